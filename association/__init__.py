@@ -1,0 +1,1 @@
+"""mudeca.association: chi-square gating and nearest-neighbour plot-to-track assignment."""

@@ -1,0 +1,1 @@
+"""mudeca.bias: relative-bias models, pairing, least-squares estimators and the CRLB."""

@@ -1,0 +1,118 @@
+"""The Cramer-Rao bound of the linearised relative-bias model, and consistency checks.
+
+For independent time-aligned groups the Fisher information of the residual
+bias is ``sum A^T W A`` with ``W`` the inverse pair covariance (CONTRACT.md
+section 2), so the bound is ``(sum A^T W A)^-1``.  Evaluate it at the true,
+noise-free geometry (e.g. the simulator's true measurements plus their
+biases) and with truth-associated labels to obtain the bound an efficient
+estimator should reach.
+
+Also the average normalised estimation error squared (ANEES) and its
+two-sided chi-square band, used to check that a reported covariance is
+honest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from bias.least_squares import (
+    accumulate,
+    build_alignment,
+    compensate,
+    solve_normal,
+)
+from bias.model import active_slots, group_information
+from tracker.plots import PlotArrays, plot_geometry
+from tracker.sensors import SensorSet
+
+Array = NDArray[np.float64]
+
+
+def fisher_information(
+    plots: PlotArrays,
+    labels: NDArray,
+    sensors: SensorSet,
+    bias_matrix: Array | None = None,
+    *,
+    mode: str = "joint",
+    max_gap: float | None = None,
+    t_end: float | None = None,
+) -> tuple[NDArray[np.int64], Array]:
+    """Fisher information ``sum A^T W A`` over the active slots.
+
+    Parameters
+    ----------
+    plots : PlotArrays
+        Plots (ideally noise-free: true measurement plus bias).
+    labels : ndarray of int
+        True target labels.
+    sensors : SensorSet
+    bias_matrix : ndarray, shape (S, 3), optional
+        Bias at which to linearise (the plots are compensated by it first).
+    t_end : float, optional
+        Use only groups up to this time.
+
+    Returns
+    -------
+    slots : ndarray of int
+        Global slots ``3 s + c`` of the rows/columns.
+    info : ndarray, shape (p, p)
+    """
+    S = len(sensors)
+    X = np.zeros((S, 3)) if bias_matrix is None else np.asarray(bias_matrix, float)
+    al = build_alignment(plots, np.asarray(labels, np.int64), sensors, mode, max_gap)
+    if t_end is not None:
+        al = al.restrict(al.time <= t_end)
+    geom = plot_geometry(plots, sensors, compensate(plots, X))
+    slots = active_slots(sensors)
+    ne = accumulate(group_information(geom, al, sensors, "gls"), slots, t_end)
+    return slots, ne.H
+
+
+def crlb(
+    plots: PlotArrays,
+    labels: NDArray,
+    sensors: SensorSet,
+    bias_matrix: Array | None = None,
+    **kwargs,
+) -> Array:
+    """The bound ``(sum A^T W A)^-1`` as a full ``(3 S, 3 S)`` covariance.
+
+    Slots of the reference are zero; of 2-D elevations and undetermined
+    directions NaN.  Keyword arguments as :func:`fisher_information`.
+    """
+    from bias.least_squares import NormalEquations
+
+    slots, H = fisher_information(plots, labels, sensors, bias_matrix, **kwargs)
+    S = len(sensors)
+    ne = NormalEquations(slots, H, np.zeros(slots.size), None, 0, 0.0)
+    _, cov_loc, det = solve_normal(ne)
+    out = np.full((3 * S, 3 * S), np.nan)
+    ref = sensors.reference_index
+    out[3 * ref : 3 * ref + 3, :] = 0.0
+    out[:, 3 * ref : 3 * ref + 3] = 0.0
+    d = slots[det]
+    out[np.ix_(d, d)] = cov_loc[np.ix_(det, det)]
+    return out
+
+
+def nees(error: Array, cov: Array) -> float:
+    """Normalised estimation error squared ``e^T P^-1 e`` (NaN entries dropped)."""
+    e = np.asarray(error, float)
+    m = np.isfinite(e) & np.isfinite(np.diag(cov))
+    e = e[m]
+    P = np.asarray(cov, float)[np.ix_(m, m)]
+    return float(e @ np.linalg.solve(P, e))
+
+
+def anees_band(n_runs: int, dof: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Two-sided chi-square band for the ANEES of ``n_runs`` runs of ``dof`` dimensions.
+
+    ``n_runs * ANEES ~ chi2(n_runs * dof)`` for a consistent estimator.
+    """
+    a = (1.0 - confidence) / 2.0
+    k = n_runs * dof
+    return float(stats.chi2.ppf(a, k) / n_runs), float(stats.chi2.ppf(1.0 - a, k) / n_runs)

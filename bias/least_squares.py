@@ -1,0 +1,386 @@
+"""Batch least-squares relative-bias estimation: the paper's eq. (17), GLS, iterated.
+
+The solve (:func:`solve_relative_bias`) repeats, until the step is negligible:
+
+1. compensate every plot with the current bias matrix, ``z - X`` (CONTRACT.md
+   section 1: compensation subtracts the bias);
+2. evaluate the measurement model at the compensated plots and form the
+   normal equations of the residual ``Delta X`` over all time-aligned groups
+   (:mod:`bias.model`, the paper's eqs. 13-16);
+3. solve, ``Delta X = (sum A^T W A)^-1 sum A^T W B`` (eq. 17 with ``W = I``
+   for ``ls``), and correct ``X <- X + Delta X``.
+
+A single pass is the paper's linearised estimator; iterating is Gauss-Newton
+on the nonlinear model, which removes the linearisation error that large
+biases (kilometres, degrees) otherwise leave.  Optional weights per group
+give the sliding-window (``window``) and exponentially forgetting
+(``forgetting``) forms for time-varying biases.
+
+Components the geometry cannot determine are reported as NaN (``null`` in
+JSON) with a :class:`~bias.relative.RankDeficientWarning`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bias.alignment import Alignment, align
+from bias.model import GroupInformation, active_slots, group_information
+from bias.relative import RankDeficientWarning, RelativeBias
+from tracker.measurement import wrap_angle
+from tracker.plots import PlotArrays, plot_geometry
+from tracker.sensors import COMPONENTS, SensorSet
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Normalised-eigenvalue threshold below which a direction counts as undetermined.
+RANK_TOLERANCE = 1e-10
+
+MODES = ("joint", "reference")
+
+
+def compensate(plots: PlotArrays, matrix: Array) -> Array:
+    """Compensated polar values ``z - X[sensor]`` (azimuth wrapped to ``[0, 2 pi)``).
+
+    Parameters
+    ----------
+    plots : PlotArrays
+        Raw plots.
+    matrix : ndarray, shape (S, 3)
+        Bias per sensor ``(m, rad, rad)``; NaN entries count as zero.
+    """
+    X = np.nan_to_num(np.asarray(matrix, dtype=float), nan=0.0)
+    z = plots.z - X[plots.sensor]
+    z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
+    z[:, 1] = np.where(z[:, 1] >= 2.0 * np.pi, 0.0, z[:, 1])
+    return z
+
+
+def build_alignment(
+    plots: PlotArrays,
+    labels: IntArray,
+    sensors: SensorSet,
+    mode: str = "joint",
+    max_gap: float | None = None,
+) -> Alignment:
+    """Time-aligned groups for the solve.
+
+    ``mode="joint"``: groups over every overlapping sensor, so a radar that
+    never sees a target in common with the reference is registered through a
+    chain.  ``mode="reference"``: each radar only against the reference.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    S = len(sensors)
+    if mode == "joint":
+        return align(plots.time, plots.sensor, labels, S, max_gap)
+    ref = sensors.reference_index
+    parts = []
+    for s in range(S):
+        if s == ref:
+            continue
+        allowed = np.zeros(S, dtype=bool)
+        allowed[[s, ref]] = True
+        parts.append(align(plots.time, plots.sensor, labels, S, max_gap, allowed))
+    if not parts:
+        return align(plots.time, plots.sensor, np.full(len(plots), -1), S, max_gap)
+    return Alignment(*(np.concatenate([getattr(p, f) for p in parts])
+                       for f in ("anchor", "time", "i0", "i1", "w")))
+
+
+@dataclass
+class NormalEquations:
+    """Summed normal equations over the active slots (see :func:`accumulate`)."""
+
+    slots: IntArray
+    H: Array
+    g: Array
+    K: Array | None
+    n_groups: int
+    chi2: float
+    last_time: float = float("nan")
+    meta: dict = field(default_factory=dict)
+
+
+def group_weights(
+    info: GroupInformation, t_end: float, window: float | None, forgetting: float | None
+) -> Array:
+    """Per-group weights: 1, a sliding window ``(t_end - window, t_end]``, or forgetting.
+
+    Forgetting weights are ``exp(-(t_end - t) / tau)`` with ``tau = forgetting``.
+    """
+    w = np.ones(info.time.shape)
+    if window is not None:
+        w = w * ((info.time > t_end - window) & (info.time <= t_end))
+    if forgetting is not None:
+        w = w * np.exp(-np.clip(t_end - info.time, 0.0, None) / forgetting)
+    return w
+
+
+def accumulate(
+    infos: list[GroupInformation],
+    slots: IntArray,
+    t_end: float | None = None,
+    window: float | None = None,
+    forgetting: float | None = None,
+) -> NormalEquations:
+    """Sum per-group information into the global active slots, with optional weights."""
+    p = slots.size
+    pos = {int(s): k for k, s in enumerate(slots)}
+    H = np.zeros((p, p))
+    g = np.zeros(p)
+    has_K = any(i.K is not None for i in infos)
+    K = np.zeros((p, p)) if has_K else None
+    n = 0
+    chi2 = 0.0
+    last = -np.inf
+    if t_end is None:
+        t_end = max((float(i.time.max()) for i in infos if i.time.size), default=np.nan)
+    for info in infos:
+        if info.time.size == 0:
+            continue
+        w = group_weights(info, t_end, window, forgetting)
+        if not np.any(w > 0):
+            continue
+        loc = np.asarray([pos[int(s)] for s in info.slots])
+        H[np.ix_(loc, loc)] += np.einsum("g,gij->ij", w, info.H)
+        g[loc] += w @ info.g
+        if K is not None and info.K is not None:
+            # sandwich term: weights enter squared
+            K[np.ix_(loc, loc)] += np.einsum("g,gij->ij", w * w, info.K)
+        n += int(np.count_nonzero(w > 0))
+        chi2 += float(w @ info.chi2)
+        last = max(last, float(info.time[w > 0].max()))
+    return NormalEquations(slots, H, g, K, n, chi2, last)
+
+
+def solve_normal(ne: NormalEquations) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Solve ``H d = g`` on the determined subspace.
+
+    Slots without information, and then the slot loading most on the
+    smallest normalised eigenvalue while that eigenvalue is below
+    :data:`RANK_TOLERANCE`, are declared undetermined and dropped.
+
+    Returns
+    -------
+    step : ndarray, shape (p,)
+        Solution (NaN in undetermined slots).
+    cov : ndarray, shape (p, p)
+        ``H^-1`` (GLS) or the sandwich ``H^-1 K H^-1`` (LS) on the determined slots.
+    determined : ndarray of bool, shape (p,)
+    """
+    H, g = ne.H, ne.g
+    p = g.size
+    d = np.diag(H).copy()
+    keep = d > 0
+    while keep.any():
+        idx = np.flatnonzero(keep)
+        sc = 1.0 / np.sqrt(d[idx])
+        Hn = H[np.ix_(idx, idx)] * np.outer(sc, sc)
+        evals, evecs = np.linalg.eigh(Hn)
+        if evals[0] > RANK_TOLERANCE * max(evals[-1], 1e-300):
+            break
+        keep[idx[np.argmax(np.abs(evecs[:, 0]))]] = False
+    step = np.full(p, np.nan)
+    cov = np.full((p, p), np.nan)
+    idx = np.flatnonzero(keep)
+    if idx.size:
+        Hr = H[np.ix_(idx, idx)]
+        Hinv = np.linalg.inv(Hr)
+        Hinv = 0.5 * (Hinv + Hinv.T)
+        step[idx] = Hinv @ g[idx]
+        if ne.K is not None:
+            C = Hinv @ ne.K[np.ix_(idx, idx)] @ Hinv
+            cov[np.ix_(idx, idx)] = 0.5 * (C + C.T)
+        else:
+            cov[np.ix_(idx, idx)] = Hinv
+    return step, cov, keep
+
+
+def relative_bias_from(
+    sensors: SensorSet, X: Array, ne: NormalEquations, cov_loc: Array, det_loc: NDArray
+) -> RelativeBias:
+    S = len(sensors)
+    vec = np.full(3 * S, np.nan)
+    cov = np.full((3 * S, 3 * S), np.nan)
+    determined = np.zeros((S, 3), dtype=bool)
+    ref = sensors.reference_index
+    vec[3 * ref : 3 * ref + 3] = 0.0
+    cov[3 * ref : 3 * ref + 3, :] = 0.0
+    cov[:, 3 * ref : 3 * ref + 3] = 0.0
+    slots = ne.slots
+    d = slots[det_loc]
+    flat = X.reshape(-1)
+    vec[d] = flat[d]
+    cov[np.ix_(d, d)] = cov_loc[np.ix_(det_loc, det_loc)]
+    determined.reshape(-1)[d] = True
+    return RelativeBias(sensors.ids, sensors.reference.id, vec, cov, determined,
+                        time=ne.last_time, n_pairs=ne.n_groups)
+
+
+def warn_undetermined(sensors: SensorSet, est: RelativeBias) -> None:
+    """Warn (once per call) about measured components that the data do not determine."""
+    missing = [f"{s.id}.{c}" for k, s in enumerate(sensors) if not s.reference
+               for j, c in enumerate(COMPONENTS[: s.n_components]) if not est.determined[k, j]]
+    if missing:
+        warnings.warn(
+            "rank-deficient geometry: the data do not determine " + ", ".join(missing)
+            + " (reported as null)",
+            RankDeficientWarning,
+            stacklevel=3,
+        )
+
+
+@dataclass
+class SolveReport:
+    """Diagnostics of an iterated solve."""
+
+    iterations: int
+    steps: list[float]
+    converged: bool
+    chi2: float
+    n_groups: int
+
+
+def solve_relative_bias(
+    plots: PlotArrays,
+    labels: IntArray,
+    sensors: SensorSet,
+    weighting: str = "gls",
+    *,
+    max_iter: int = 10,
+    tol: float = 1e-3,
+    max_gap: float | None = None,
+    mode: str = "joint",
+    initial: Array | None = None,
+    window: float | None = None,
+    forgetting: float | None = None,
+    t_end: float | None = None,
+    alignment: Alignment | None = None,
+    warn: bool = True,
+    report: list | None = None,
+) -> RelativeBias:
+    """Iterated (Gauss-Newton) least-squares relative-bias estimate.
+
+    Parameters
+    ----------
+    plots : PlotArrays
+        Raw (uncompensated) plots.
+    labels : ndarray of int, shape (N,)
+        Target label per plot (plots of one target share a label; negative:
+        not associated, unused).
+    sensors : SensorSet
+        Sensors; the reference's relative bias is zero.
+    weighting : {"gls", "ls"}
+        Generalised (contract section 2) or the paper's unweighted eq. (17).
+    max_iter : int
+        Re-linearisations at most; ``1`` is the paper's single linearised pass.
+    tol : float
+        Stop when every component of the step is below ``tol`` times its
+        standard deviation.
+    max_gap : float, optional
+        Longest bracketing interval for interpolation (s); see :func:`bias.alignment.align`.
+    mode : {"joint", "reference"}
+        One joint solve over every overlapping pair, or each radar against the reference only.
+    initial : ndarray, shape (S, 3), optional
+        Starting bias matrix (m, rad, rad).
+    window, forgetting : float, optional
+        Sliding window length or forgetting time constant (s) ending at ``t_end``.
+    t_end : float, optional
+        End of the window (default: the last group time).
+    alignment : Alignment, optional
+        Precomputed groups (they depend on labels and times only).
+    warn : bool
+        Emit :class:`RankDeficientWarning` for undetermined components.
+    report : list, optional
+        If given, a :class:`SolveReport` is appended.
+
+    Returns
+    -------
+    RelativeBias
+        Estimate, covariance (``(sum A^T W A)^-1`` for GLS, the sandwich for LS)
+        and the determined mask.
+    """
+    S = len(sensors)
+    labels = np.asarray(labels, dtype=np.int64)
+    al = alignment if alignment is not None else build_alignment(plots, labels, sensors, mode,
+                                                                 max_gap)
+    slots = active_slots(sensors)
+    X = np.zeros((S, 3)) if initial is None else np.nan_to_num(np.array(initial, float), nan=0.0)
+    X[sensors.reference_index] = 0.0
+    X[~sensors.is_3d, 2] = 0.0
+    steps: list[float] = []
+    converged = False
+    ne = NormalEquations(slots, np.zeros((slots.size,) * 2), np.zeros(slots.size), None, 0, 0.0)
+    cov = np.full((slots.size, slots.size), np.nan)
+    det = np.zeros(slots.size, dtype=bool)
+    for _ in range(max(1, max_iter)):
+        geom = plot_geometry(plots, sensors, compensate(plots, X))
+        infos = group_information(geom, al, sensors, weighting)
+        ne = accumulate(infos, slots, t_end, window, forgetting)
+        step, cov, det = solve_normal(ne)
+        flat = X.reshape(-1)
+        d = slots[det]
+        flat[d] += step[det]
+        X = flat.reshape(S, 3)
+        X[:, 1:] = wrap_angle(X[:, 1:])
+        sd = np.sqrt(np.clip(np.diag(cov)[det], 1e-300, None))
+        rel = float(np.max(np.abs(step[det]) / sd)) if det.any() else 0.0
+        steps.append(rel)
+        if rel < tol:
+            converged = True
+            break
+    est = relative_bias_from(sensors, X, ne, cov, det)
+    if report is not None:
+        report.append(SolveReport(len(steps), steps, converged, ne.chi2, ne.n_groups))
+    if warn:
+        warn_undetermined(sensors, est)
+    return est
+
+
+def estimate_history(
+    plots: PlotArrays,
+    labels: IntArray,
+    sensors: SensorSet,
+    final: RelativeBias,
+    update_times: Array,
+    weighting: str = "gls",
+    *,
+    max_gap: float | None = None,
+    mode: str = "joint",
+    window: float | None = None,
+    forgetting: float | None = None,
+) -> list[RelativeBias]:
+    """The estimate as it stood at each of ``update_times``, using only data up to then.
+
+    The normal equations are linearised once at ``final`` (the converged
+    estimate) and summed causally; each entry is
+    ``X(t) = X_final + H(t)^-1 g(t)`` over the groups with time ``<= t``
+    (and inside the window / with forgetting, when given).
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    al = build_alignment(plots, labels, sensors, mode, max_gap)
+    slots = active_slots(sensors)
+    X0 = final.matrix
+    geom = plot_geometry(plots, sensors, compensate(plots, X0))
+    infos = group_information(geom, al, sensors, weighting)
+    out: list[RelativeBias] = []
+    for t in np.asarray(update_times, dtype=float):
+        sub = [GroupInformation(i.slots, i.time[m], i.H[m], i.g[m],
+                                None if i.K is None else i.K[m], i.chi2[m])
+               for i in infos for m in [i.time <= t]]
+        ne = accumulate(sub, slots, t, window, forgetting)
+        step, cov, det = solve_normal(ne)
+        flat = X0.reshape(-1).copy()
+        d = slots[det]
+        flat[d] += step[det]
+        X = flat.reshape(-1, 3)
+        X[:, 1:] = wrap_angle(X[:, 1:])
+        ne.last_time = float(t)
+        out.append(relative_bias_from(sensors, X, ne, cov, det))
+    return out

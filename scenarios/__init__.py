@@ -1,0 +1,1 @@
+"""mudeca.scenarios: file formats, the bias-aware simulator, built-in scenarios and the CLI."""

@@ -1,0 +1,423 @@
+"""Systematic-error (bias) models: the factors ``mu_mi`` of the paper's eq. (1).
+
+The paper decomposes sensor ``i``'s systematic error as a sum of factors,
+``mu_i = sum_j mu_mi`` (eq. 1), which then enter the measurement as
+``r_i = r + mu_ri + noise`` and likewise for azimuth and elevation (eq. 3).
+It names the factors: a residual calibration (pointing) offset, slow drift,
+phased-array scan inconsistency, periodic cosine-like errors from the
+environment or multipath, and dynamic-response lag.  Each is a
+:class:`BiasModel` here, applicable to any one component -- range (m),
+azimuth or elevation (radians inside; degrees only in scenario files):
+
+========================  ====================================================
+:class:`ConstantBias`     ``value``
+:class:`DriftBias`        ``start + rate (t - t_ref)``
+:class:`RandomWalkBias`   seeded random walk sampled on a time grid, linearly
+                          interpolated (held constant outside the grid)
+:class:`PeriodicBias`     ``amplitude cos(2 pi t / period + phase)``
+:class:`ScanBias`         ``sum_k a_k cos(k a) + b_k sin(k a)``, ``a`` the
+                          true azimuth
+:class:`LagBias`          ``k dz/dt`` of the same component (``k`` seconds)
+========================  ====================================================
+
+:class:`SensorBias` sums a sensor's factors into ``(N, 3)``.  Every model is
+a pure function of ``(t, z_true, z_rate)`` and its parameters (including
+its seed), so the bias "with time frozen" at ``t`` over any geometry is just
+``evaluate(np.full(n, t), z, zdot)``.
+
+:func:`bias_model_from_spec` builds a model from its scenario-file table
+(user units) and :data:`MODEL_KEYS` lists the keys each type accepts.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tracker.sensors import COMPONENTS
+
+Array = NDArray[np.float64]
+
+#: Component name -> column of ``z`` (range, azimuth, elevation).
+COMPONENT_INDEX: dict[str, int] = {name: k for k, name in enumerate(COMPONENTS)}
+
+
+def _t_column(t: ArrayLike, n: int) -> Array:
+    """``t`` as a float array of shape ``(n,)`` (a scalar is broadcast)."""
+    return np.broadcast_to(np.asarray(t, dtype=float), (n,))
+
+
+class BiasModel(ABC):
+    """One factor ``mu_mi`` of the paper's eq. (1), acting on one component.
+
+    Attributes
+    ----------
+    component : int
+        0 range (metres), 1 azimuth, 2 elevation (radians).
+    """
+
+    component: int
+
+    @abstractmethod
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        """Bias of this factor at each plot.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,) or scalar
+            Times, seconds.
+        z_true : array_like, shape (N, 3)
+            True polar measurement ``(r m, a rad, e rad)`` in the sensor frame.
+        z_rate : array_like, shape (N, 3)
+            Its time derivative ``(m/s, rad/s, rad/s)``.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            Bias in metres (range) or radians (angles), *measured minus true*.
+        """
+
+    @property
+    @abstractmethod
+    def time_varying(self) -> bool:
+        """Whether the factor changes with time or target geometry."""
+
+
+@dataclass(frozen=True)
+class ConstantBias(BiasModel):
+    """Constant offset (residual calibration / pointing error): ``mu = value``."""
+
+    component: int
+    value: float
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        n = np.shape(z_true)[0]
+        return np.full(n, float(self.value))
+
+    @property
+    def time_varying(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
+class DriftBias(BiasModel):
+    """Linear slow drift: ``mu(t) = start + rate (t - t_ref)``.
+
+    Use :meth:`from_endpoints` to give the values at the start and end of a run.
+    """
+
+    component: int
+    start: float
+    rate: float
+    t_ref: float = 0.0
+
+    @classmethod
+    def from_endpoints(
+        cls, component: int, start: float, end: float, t_start: float, t_end: float
+    ) -> DriftBias:
+        """Drift from ``start`` at ``t_start`` to ``end`` at ``t_end``."""
+        if t_end <= t_start:
+            raise ValueError("drift needs t_end > t_start")
+        return cls(component, start, (end - start) / (t_end - t_start), t_start)
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        tt = _t_column(t, np.shape(z_true)[0])
+        return self.start + self.rate * (tt - self.t_ref)  # mu = mu0 + rate (t - t_ref)
+
+    @property
+    def time_varying(self) -> bool:
+        return self.rate != 0.0
+
+
+@dataclass(frozen=True)
+class RandomWalkBias(BiasModel):
+    """Seeded random-walk drift, deterministic for a given seed.
+
+    The walk is sampled once on the grid ``t_start, t_start + step, ...,
+    >= t_end`` with increments ``N(0, sigma^2 step)`` starting from
+    ``initial``, and evaluated by linear interpolation; outside the grid it
+    holds its end values.  Hence ``evaluate`` is a pure function of
+    ``(t, seed)``.
+
+    Attributes
+    ----------
+    sigma : float
+        Diffusion, units per sqrt(second) (m/sqrt(s) or rad/sqrt(s)).
+    step : float
+        Grid spacing, seconds.
+    """
+
+    component: int
+    sigma: float
+    t_start: float
+    t_end: float
+    seed: int | Sequence[int]
+    step: float = 1.0
+    initial: float = 0.0
+    grid: Array = field(init=False, repr=False, compare=False)
+    values: Array = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.step <= 0.0:
+            raise ValueError("random-walk step must be positive")
+        n = int(np.ceil((self.t_end - self.t_start) / self.step)) + 1
+        grid = self.t_start + self.step * np.arange(max(n, 2))
+        rng = np.random.default_rng(self.seed)
+        inc = rng.standard_normal(len(grid) - 1) * (self.sigma * np.sqrt(self.step))
+        values = self.initial + np.concatenate(([0.0], np.cumsum(inc)))
+        object.__setattr__(self, "grid", grid)
+        object.__setattr__(self, "values", values)
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        tt = _t_column(t, np.shape(z_true)[0])
+        return np.interp(tt, self.grid, self.values)
+
+    @property
+    def time_varying(self) -> bool:
+        return self.sigma != 0.0
+
+
+@dataclass(frozen=True)
+class PeriodicBias(BiasModel):
+    """Periodic error (environment, multipath): ``amplitude cos(2 pi t / period + phase)``.
+
+    ``phase`` is in radians; ``t`` is absolute time.
+    """
+
+    component: int
+    amplitude: float
+    period: float
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.period <= 0.0:
+            raise ValueError("period must be positive")
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        tt = _t_column(t, np.shape(z_true)[0])
+        return self.amplitude * np.cos(2.0 * np.pi * tt / self.period + self.phase)
+
+    @property
+    def time_varying(self) -> bool:
+        return self.amplitude != 0.0
+
+
+@dataclass(frozen=True)
+class ScanBias(BiasModel):
+    """Azimuth-dependent scan error: ``sum_k a_k cos(k a) + b_k sin(k a)``, ``k = 1..K``.
+
+    ``a`` is the target's true azimuth in the sensor frame (phased-array scan
+    inconsistency, antenna pointing errors that vary around the circle).
+    """
+
+    component: int
+    cos: tuple[float, ...] = ()
+    sin: tuple[float, ...] = ()
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        az = np.asarray(z_true, dtype=float)[:, 1]
+        out = np.zeros(az.shape)
+        for k, a_k in enumerate(self.cos, start=1):
+            out += a_k * np.cos(k * az)
+        for k, b_k in enumerate(self.sin, start=1):
+            out += b_k * np.sin(k * az)
+        return out
+
+    @property
+    def time_varying(self) -> bool:
+        return any(c != 0.0 for c in self.cos + self.sin)
+
+
+@dataclass(frozen=True)
+class LagBias(BiasModel):
+    """Dynamic-response lag: ``mu = k dz/dt`` of the same component (``k`` seconds).
+
+    On azimuth this is ``k da/dt``, on elevation ``k de/dt``, on range
+    ``k dr/dt``.  A measurement that lags the truth by ``tau`` seconds,
+    ``z(t - tau) ~ z(t) - tau dz/dt``, has ``k = -tau``.
+    """
+
+    component: int
+    k: float
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        return self.k * np.asarray(z_rate, dtype=float)[:, self.component]
+
+    @property
+    def time_varying(self) -> bool:
+        return self.k != 0.0
+
+
+@dataclass(frozen=True)
+class SensorBias:
+    """A sensor's total bias ``mu_i = sum_j mu_mi`` (eq. 1), per component.
+
+    Attributes
+    ----------
+    models : tuple of BiasModel
+        The factors; any number per component (none means zero bias).
+    """
+
+    models: tuple[BiasModel, ...] = ()
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        """Total bias ``(mu_r m, mu_a rad, mu_e rad)`` at each plot, shape ``(N, 3)``.
+
+        See :meth:`BiasModel.evaluate` for the arguments; ``t`` may be a
+        scalar to evaluate with time frozen over arbitrary geometry.
+        """
+        z_true = np.asarray(z_true, dtype=float)
+        z_rate = np.asarray(z_rate, dtype=float)
+        out = np.zeros((z_true.shape[0], 3))
+        for m in self.models:
+            out[:, m.component] += m.evaluate(t, z_true, z_rate)
+        return out
+
+    @property
+    def time_varying(self) -> bool:
+        """Whether any factor changes with time or geometry."""
+        return any(m.time_varying for m in self.models)
+
+    @property
+    def components_used(self) -> frozenset[int]:
+        """Components with at least one factor."""
+        return frozenset(m.component for m in self.models)
+
+
+# --- construction from scenario-file tables (user units) ---------------------
+
+#: Keys accepted by each ``type`` of ``[[sensor.bias_model]]`` (besides
+#: ``type`` and ``component``); values are (required, optional) key sets.
+MODEL_KEYS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
+    "constant": (frozenset({"value"}), frozenset()),
+    "drift": (frozenset({"start"}), frozenset({"end", "rate"})),
+    "random_walk": (frozenset({"sigma"}), frozenset({"step", "initial", "seed"})),
+    "periodic": (frozenset({"amplitude", "period"}), frozenset({"phase"})),
+    "scan": (frozenset(), frozenset({"cos", "sin"})),
+    "lag": (frozenset({"k"}), frozenset()),
+}
+
+
+#: Largest random-walk grid a scenario may ask for (memory guard).
+MAX_WALK_POINTS = 10_000_000
+
+
+def _number(spec: Mapping[str, object], key: str, default: float | None = None) -> float:
+    if key not in spec:
+        if default is None:
+            raise ValueError(f"missing key {key!r}")
+        return default
+    v = spec[key]
+    if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+        raise ValueError(f"key {key!r}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _numbers(spec: Mapping[str, object], key: str) -> tuple[float, ...]:
+    v = spec.get(key, [])
+    if not isinstance(v, list):
+        raise ValueError(f"key {key!r}: expected a list of numbers, got {v!r}")
+    return tuple(_number({key: x}, key) for x in v)
+
+
+def bias_model_from_spec(
+    spec: Mapping[str, object],
+    *,
+    t_start: float,
+    t_end: float,
+    seed: int | Sequence[int] = 0,
+) -> BiasModel:
+    """Build a :class:`BiasModel` from a ``[[sensor.bias_model]]`` table.
+
+    Parameters
+    ----------
+    spec : mapping
+        ``type`` (one of :data:`MODEL_KEYS`), ``component`` (``"range"``,
+        ``"azimuth"`` or ``"elevation"``) and the type's keys, in user units:
+        metres for range, **degrees** for angles (rates per second, random
+        walk ``sigma`` per sqrt(second)); ``period``, ``step`` and ``k`` in
+        seconds; ``phase`` always in degrees.  ``drift`` takes ``start`` and
+        exactly one of ``end`` (value at ``t_end``) or ``rate``.
+    t_start, t_end : float
+        The run's time span (drift reference time, random-walk grid).
+    seed : int or sequence of int
+        Random-walk seed when the spec gives none.
+
+    Raises
+    ------
+    ValueError
+        One-line message naming the offending key.
+    """
+    if "type" not in spec:
+        raise ValueError("missing key 'type'")
+    kind = spec["type"]
+    if kind not in MODEL_KEYS:
+        raise ValueError(f"key 'type': unknown bias model {kind!r} (one of {sorted(MODEL_KEYS)})")
+    required, optional = MODEL_KEYS[str(kind)]
+    for key in spec:
+        if key not in required | optional | {"type", "component"}:
+            raise ValueError(f"unknown key {key!r}")
+    for key in sorted(required | {"component"}):
+        if key not in spec:
+            raise ValueError(f"missing key {key!r}")
+    comp_name = spec["component"]
+    if comp_name not in COMPONENT_INDEX:
+        raise ValueError(f"key 'component': expected one of {list(COMPONENTS)}, got {comp_name!r}")
+    comp = COMPONENT_INDEX[str(comp_name)]
+    # User units -> metres / radians for the value-like keys of angle components.
+    scale = 1.0 if comp == 0 else np.pi / 180.0
+
+    if kind == "constant":
+        return ConstantBias(comp, scale * _number(spec, "value"))
+    if kind == "drift":
+        start = scale * _number(spec, "start")
+        if ("end" in spec) == ("rate" in spec):
+            raise ValueError("drift needs exactly one of keys 'end' or 'rate'")
+        if "rate" in spec:
+            return DriftBias(comp, start, scale * _number(spec, "rate"), t_start)
+        return DriftBias.from_endpoints(comp, start, scale * _number(spec, "end"), t_start, t_end)
+    if kind == "random_walk":
+        sigma = _number(spec, "sigma")
+        step = _number(spec, "step", 1.0)
+        if sigma < 0.0:
+            raise ValueError(f"key 'sigma': must be >= 0, got {sigma}")
+        if step <= 0.0:
+            raise ValueError(f"key 'step': must be > 0, got {step}")
+        if (t_end - t_start) / step > MAX_WALK_POINTS:
+            raise ValueError(
+                f"key 'step': {step:g} s gives more than {MAX_WALK_POINTS:g} grid points"
+            )
+        own_seed = spec.get("seed")
+        if own_seed is not None and (isinstance(own_seed, bool) or not isinstance(own_seed, int)):
+            raise ValueError(f"key 'seed': expected an integer, got {own_seed!r}")
+        return RandomWalkBias(
+            comp,
+            scale * sigma,
+            t_start,
+            t_end,
+            seed if own_seed is None else int(own_seed),
+            step,
+            scale * _number(spec, "initial", 0.0),
+        )
+    if kind == "periodic":
+        period = _number(spec, "period")
+        if period <= 0.0:
+            raise ValueError(f"key 'period': must be > 0, got {period}")
+        return PeriodicBias(
+            comp,
+            scale * _number(spec, "amplitude"),
+            period,
+            np.radians(_number(spec, "phase", 0.0)),
+        )
+    if kind == "scan":
+        return ScanBias(
+            comp,
+            tuple(scale * c for c in _numbers(spec, "cos")),
+            tuple(scale * s for s in _numbers(spec, "sin")),
+        )
+    # lag: k is in seconds, the rate already in m/s or rad/s: no scaling.
+    return LagBias(comp, _number(spec, "k"))

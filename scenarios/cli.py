@@ -1,0 +1,265 @@
+"""The ``mudeca`` command line (CONTRACT.md section 5).
+
+Every subcommand prints a short summary to stdout, writes machine-readable
+results where ``--out`` says, exits 0 on success and 2 on bad input with one
+line naming the file, row or key at fault (never a traceback for bad input).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from bias.estimator import ESTIMATORS, AssociatedBatch, make_estimator
+from bias.least_squares import build_alignment
+from bias.relative import RankDeficientWarning, RelativeBias, history_frame
+from scenarios.errors import InputError
+from scenarios.io import (
+    column_labels,
+    read_plots,
+    read_sensors,
+    write_history_csv,
+    write_plots,
+    write_result_json,
+    write_sensors,
+)
+from tracker.sensors import SensorSet
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, got {text!r}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative seed, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``mudeca``."""
+    p = _Parser(prog="mudeca", description="Multi-radar relative-bias registration (mu-DECA).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+
+    sp = sub.add_parser("simulate", help="simulate a scenario: plots.csv, sensors.toml, truth.json")
+    sp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
+    sp.add_argument("--out", required=True, help="output directory")
+    sp.add_argument("--seed", type=_seed, default=None, help="random seed (default: the file's)")
+
+    ep = sub.add_parser("estimate", help="estimate relative biases from plots")
+    ep.add_argument("plots", help="plots table (.csv or .parquet)")
+    ep.add_argument("--sensors", required=True, help="sensors TOML")
+    ep.add_argument("--reference", default=None, help="reference sensor id (overrides the file)")
+    ep.add_argument("--estimator", default="gls", choices=ESTIMATORS)
+    ep.add_argument("--associate-by", default=None, metavar="COLUMN",
+                    help="take plots as associated by this column (no association is run)")
+    ep.add_argument("--out", default="result.json", help="estimate JSON (default result.json)")
+    ep.add_argument("--history", default=None, help="estimate history CSV")
+    ep.add_argument("--skip-invalid", action="store_true",
+                    help="report unusable rows in 'rejected' instead of failing")
+    ep.add_argument("--mode", default="joint", choices=("joint", "reference"),
+                    help="joint solve over all overlapping pairs, or each radar vs the reference")
+    ep.add_argument("--max-gap", type=_positive_float, default=None,
+                    help="longest interpolation interval in s (default 2.5 x the radar's)")
+    ep.add_argument("--update-interval", type=_positive_float, default=None,
+                    help="seconds of data between history rows (default: duration / 200, >= 1)")
+    return p
+
+
+def _print_estimate(est: RelativeBias, sensors: SensorSet) -> None:
+    d = est.to_dict(sensors)
+    print(f"reference {est.reference}; {est.n_pairs} aligned groups")
+    print(f"{'sensor':<10}{'component':<11}{'estimate':>12}{'sigma':>11}  unit")
+    for s in sensors:
+        if s.reference:
+            continue
+        for c in s.components:
+            unit = "m" if c == "range" else "deg"
+            v, sg = d[s.id][c], d[s.id]["sigma"][c]
+            vs = "null" if v is None else f"{v:12.4f}"
+            ss = "null" if sg is None else f"{sg:11.4f}"
+            print(f"{s.id:<10}{c:<11}{vs:>12}{ss:>11}  {unit}")
+
+
+def _report_warnings(caught: list[warnings.WarningMessage]) -> None:
+    seen = set()
+    for w in caught:
+        msg = str(w.message)
+        if msg not in seen:
+            seen.add(msg)
+            print(f"mudeca: warning: {msg}", file=sys.stderr)
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from scenarios.library import list_scenarios
+
+    items = list_scenarios()
+    width = max(len(n) for n, _ in items)
+    for name, desc in items:
+        print(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from scenarios.library import load_scenario
+    from scenarios.simulate import simulate
+    from scenarios.truth import absolute_bias_table, relative_truth
+
+    scen = load_scenario(args.scenario)
+    sim = simulate(scen, seed=args.seed)
+    out = Path(args.out)
+    _mkdir(out)
+    write_plots(sim.plots, out / "plots.csv")
+    write_sensors(sim.sensors, out / "sensors.toml")
+    truth = relative_truth(sim)
+    write_result_json(
+        out / "truth.json", sim.sensors.reference.id, "truth", truth.to_dict(sim.sensors),
+        len(sim.plots), [],
+        extra={"scenario": scen.name, "seed": sim.seed, "absolute": absolute_bias_table(sim)},
+    )
+    if np.any(sim.time_varying):
+        t0, t1 = float(sim.plots["time"].min()), float(sim.plots["time"].max())
+        times = np.linspace(t0, t1, 101)[1:]
+        hist = [relative_truth(sim, t) for t in times]
+        write_history_csv(out / "truth_history.csv", history_frame(hist, sim.sensors))
+    print(f"{scen.name}: {len(sim.plots)} plots from {len(sim.sensors)} radars, seed {sim.seed}")
+    _print_estimate(truth, sim.sensors)
+    print(f"wrote {out / 'plots.csv'}, {out / 'sensors.toml'}, {out / 'truth.json'}")
+    return 0
+
+
+def _mkdir(path: Path) -> None:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"{path}: cannot create output directory ({err.strerror})") from None
+
+
+def cmd_estimate(args: argparse.Namespace) -> int:
+    sensors = read_sensors(args.sensors, reference=args.reference)
+    if args.associate_by is None:
+        raise InputError(
+            "estimate: without --associate-by the closed loop (association of unlabelled "
+            "plots) is needed, which this version does not provide; pass --associate-by COLUMN"
+        )
+    table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid,
+                       label_column=args.associate_by)
+    labels = table.labels if table.labels is not None else column_labels(table,
+                                                                          args.associate_by)
+    plots = table.arrays
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RankDeficientWarning)
+        est, history = run_batches(plots, labels, sensors, args.estimator,
+                                   args.update_interval, mode=args.mode, max_gap=args.max_gap)
+        from bias.least_squares import warn_undetermined
+
+        warn_undetermined(sensors, est)
+    _report_warnings(caught)
+    al = build_alignment(plots, labels, sensors, args.mode, args.max_gap)
+    used = np.unique(np.concatenate([al.i0[al.i0 >= 0], al.i1[al.i1 >= 0]]))
+    write_result_json(args.out, sensors.reference.id, args.estimator, est.to_dict(sensors),
+                      int(used.size), table.rejected)
+    if args.history:
+        write_history_csv(args.history, history_frame(history, sensors))
+    _print_estimate(est, sensors)
+    extra = f", {len(table.rejected)} rejected" if table.rejected else ""
+    print(f"{used.size} plots used{extra}; wrote {args.out}"
+          + (f" and {args.history}" if args.history else ""))
+    return 0
+
+
+def run_batches(plots, labels, sensors: SensorSet, estimator: str,
+                update_interval: float | None = None, **options):
+    """Feed associated plots to an estimator in time order, one batch per update interval.
+
+    Returns the final estimate and the estimate after every batch (the history).
+    """
+    est = make_estimator(estimator, sensors, **_estimator_options(estimator, options))
+    order = np.argsort(plots.time, kind="stable")
+    t = plots.time[order]
+    t0, t1 = float(t[0]), float(t[-1])
+    dt = update_interval or max(1.0, (t1 - t0) / 200.0)
+    edges = np.arange(t0 + dt, t1 + dt, dt)
+    cuts = np.searchsorted(t, edges, side="right")
+    history: list[RelativeBias] = []
+    start = 0
+    for cut in cuts:
+        if cut <= start:
+            continue
+        idx = order[start:cut]
+        est.update(AssociatedBatch.of(plots.take(idx), labels[idx]))
+        cur = est.estimate()
+        if cur.determined.any():
+            history.append(cur)
+        start = cut
+    if start < len(order):
+        idx = order[start:]
+        est.update(AssociatedBatch.of(plots.take(idx), labels[idx]))
+    if hasattr(est, "flush"):
+        est.flush()
+    final = est.estimate()
+    return final, history
+
+
+def _estimator_options(name: str, options: dict) -> dict:
+    allowed = {"ls": ("mode", "max_gap"), "gls": ("mode", "max_gap"),
+               "sliding": ("mode", "max_gap"), "rls": ("max_gap",)}[name]
+    return {k: v for k, v in options.items() if k in allowed and v is not None}
+
+
+COMMANDS = {"scenarios": cmd_scenarios, "simulate": cmd_simulate, "estimate": cmd_estimate}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mudeca`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except InputError as err:
+        print(f"mudeca {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as err:
+        name = getattr(err, "filename", None) or ""
+        print(f"mudeca {args.command}: error: {name}: {err.strerror or err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

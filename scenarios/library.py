@@ -1,0 +1,55 @@
+"""Built-in scenarios: list them and load one by name (or a user's file by path).
+
+The built-ins are the TOML files shipped in ``scenarios/library/`` (package
+data); a scenario's name is its file's stem.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+
+from scenarios.scenario import Scenario, ScenarioError, load_scenario_file, scenario_from_string
+
+
+def _library() -> dict[str, Traversable]:
+    root = resources.files("scenarios") / "library"
+    return {
+        f.name.removesuffix(".toml"): f
+        for f in root.iterdir()
+        if f.is_file() and f.name.endswith(".toml")
+    }
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """Built-in scenarios as ``(name, one-line description)``, sorted by name."""
+    out = []
+    for name, f in sorted(_library().items()):
+        head = tomllib.loads(f.read_text(encoding="utf-8")).get("scenario", {})
+        out.append((name, str(head.get("description", ""))))
+    return out
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name, or a scenario TOML file by path.
+
+    A string that names an existing file, or ends in ``.toml``, is a path;
+    anything else must be a built-in's name.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (the message lists the built-ins), or an invalid file.
+    """
+    text = str(name_or_path)
+    if isinstance(name_or_path, Path) or text.endswith(".toml") or Path(text).is_file():
+        return load_scenario_file(name_or_path)
+    lib = _library()
+    if text not in lib:
+        raise ScenarioError(
+            f"{text}: no such built-in scenario or file (built-ins: {', '.join(sorted(lib))})"
+        )
+    f = lib[text]
+    return scenario_from_string(f.read_text(encoding="utf-8"), f.name)

@@ -1,0 +1,526 @@
+"""Scenario files: parse and validate a simulation scenario (TOML).
+
+A scenario is a sensors file (CONTRACT.md section 3) plus what a simulation
+needs: the run, each sensor's detection behaviour and true bias, and the
+targets.  Schema (``[frame]``, ``[[target]]`` and ``[targets]`` optional,
+but at least one target)::
+
+    [scenario]
+    name = "two_site"                 # required
+    description = "one line"          # required, one line
+    duration = 300.0                  # s, required, > 0
+    seed = 7                          # int >= 0, default 0
+    t0 = 0.0                          # s, default 0
+
+    [frame]
+    origin = { lat = 32.05, lon = 118.78, alt = 12.0 }
+
+    [[sensor]]
+    # CONTRACT section 3 keys: id, position | site, orientation, sigma,
+    # measures, reference, period (required here) -- plus simulation keys:
+    phase = 0.3                       # s, first report at t0 + phase, default 0
+    pd = 0.95                         # detection probability in (0, 1], default 1
+    max_range = 150000.0              # m, default unlimited
+    min_range = 500.0                 # m, default 0
+    bias = { range = 150.0, azimuth = 0.4, elevation = -0.2 }   # constants
+    [[sensor.bias_model]]             # any number, summed (eq. 1)
+    type = "drift"                    # constant | drift | random_walk |
+    component = "azimuth"             #   periodic | scan | lag
+    start = 0.5                       # see scenarios.biasmodels.bias_model_from_spec
+    end = 1.0
+
+    [[target]]
+    id = "T1"                         # optional (default T1, T2, ...)
+    start = [20000.0, 30000.0, 5000.0]        # common ENU, m ...
+    # start = { lat = 32.1, lon = 118.9, alt = 5000.0 }   # ... or geodetic
+    velocity = [-100.0, -200.0, 0.0]          # m/s, or:
+    # speed = 250.0  heading = 200.0 (deg from north)  climb_rate = 0.0
+    legs = [ { duration = 20.0 }, { duration = 30.0, turn_rate = 3.0, climb_rate = 10.0 } ]
+    start_time = 0.0                  # s, default t0; end_time default: never
+
+    [targets]                         # seeded random crossing targets
+    count = 30
+    radius = 20000.0                  # m: they cross the disk about center
+    center = [0.0, 0.0]
+    altitude = [1000.0, 10000.0]      # m
+    speed = [150.0, 300.0]            # m/s
+    heading = [0.0, 360.0]            # deg
+    climb_rate = [0.0, 0.0]           # m/s
+    cross_time = [75.0, 225.0]        # s after t0; default the middle half
+    seed = 3                          # default: the scenario seed
+    id_prefix = "C"
+
+Angles are degrees and turn rates deg/s (positive = clockwise seen from
+above).  The sensors' CONTRACT keys are validated by the sensors-file reader
+(:func:`scenarios.io.sensors_from_dict`), so a scenario's sensors obey
+exactly the sensors file's rules.  Every problem -- an unknown key anywhere,
+a missing key, a bad value -- raises :class:`ScenarioError` with one line
+naming the file and the key, e.g. ``myscen.toml: sensor[1]: unknown key
+'sigmma' (did you mean 'sigma'?)`` (indices count from 0 in file order).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenarios.biasmodels import SensorBias, bias_model_from_spec
+from scenarios.errors import InputError
+from scenarios.io import SENSOR_KEYS, sensors_from_dict
+from scenarios.trajectories import Leg, Trajectory, random_crossing_targets
+from tracker.frames import geodetic_to_common
+from tracker.sensors import Sensor, SensorSet
+
+
+class ScenarioError(InputError):
+    """A scenario file is invalid; the message is one line naming file and key.
+
+    An :class:`~scenarios.errors.InputError` (hence a ``ValueError``), so the
+    command line reports it without a traceback.
+    """
+
+
+@dataclass(frozen=True)
+class SensorSimulation:
+    """Simulation-only properties of one sensor.
+
+    Attributes
+    ----------
+    phase : float
+        Time offset of the first report after ``t0``, seconds.
+    pd : float
+        Detection probability per target per report, in (0, 1].
+    min_range, max_range : float
+        Detection range window, metres.
+    bias_specs : tuple of dict
+        Validated ``bias_model`` tables (user units), constants included as
+        ``type = "constant"`` entries.
+    """
+
+    phase: float = 0.0
+    pd: float = 1.0
+    min_range: float = 0.0
+    max_range: float = math.inf
+    bias_specs: tuple[Mapping[str, Any], ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A parsed, validated scenario.
+
+    Attributes
+    ----------
+    name, description : str
+    duration, t0 : float
+        The run covers ``[t0, t0 + duration]`` seconds.
+    seed : int
+        Default seed of :func:`scenarios.simulate.simulate`.
+    sensors : SensorSet
+    simulation : tuple of SensorSimulation
+        Per sensor, in the order of ``sensors``.
+    targets : tuple of Trajectory
+    source : str
+        The file it came from (for messages).
+    """
+
+    name: str
+    description: str
+    duration: float
+    seed: int
+    t0: float
+    sensors: SensorSet
+    simulation: tuple[SensorSimulation, ...]
+    targets: tuple[Trajectory, ...]
+    source: str = "<scenario>"
+
+    @property
+    def t_end(self) -> float:
+        """End of the run, ``t0 + duration``."""
+        return self.t0 + self.duration
+
+    def sensor_biases(self, seed: int | None = None) -> list[SensorBias]:
+        """The true bias models of every sensor (eq. 1), for a run seed.
+
+        Random-walk factors without a ``seed`` of their own are seeded from
+        ``(seed, sensor index, factor index)``; every other factor is
+        deterministic.  ``seed`` defaults to the scenario's.
+        """
+        run_seed = self.seed if seed is None else int(seed)
+        out = []
+        for k, sim in enumerate(self.simulation):
+            models = tuple(
+                bias_model_from_spec(
+                    spec, t_start=self.t0, t_end=self.t_end, seed=[run_seed, 1, k, j]
+                )
+                for j, spec in enumerate(sim.bias_specs)
+            )
+            out.append(SensorBias(models))
+        return out
+
+
+# --- small typed accessors that raise one-line errors -------------------------
+
+
+class _Where:
+    """Error context: the file and the table path, e.g. ``sensor[1].sigma``."""
+
+    def __init__(self, source: str, path: str = "") -> None:
+        self.source = source
+        self.path = path
+
+    def sub(self, name: str) -> _Where:
+        return _Where(self.source, f"{self.path}.{name}" if self.path else name)
+
+    def error(self, msg: str) -> ScenarioError:
+        where = f"{self.path}: " if self.path else ""
+        return ScenarioError(f"{self.source}: {where}{msg}", path=self.source)
+
+    def table(
+        self, value: object, allowed: Collection[str], required: Collection[str] = ()
+    ) -> dict[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.error(f"expected a table, got {value!r}")
+        for key in value:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, list(allowed), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise self.error(f"unknown key {key!r}{hint}")
+        for key in sorted(required):
+            if key not in value:
+                raise self.error(f"missing key {key!r}")
+        return dict(value)
+
+    def number(
+        self,
+        tbl: Mapping[str, object],
+        key: str,
+        default: float | None = None,
+        *,
+        lo: float | None = None,
+        lo_open: bool = False,
+        hi: float | None = None,
+    ) -> float:
+        if key not in tbl:
+            if default is None:
+                raise self.error(f"missing key {key!r}")
+            return default
+        v = tbl[key]
+        if isinstance(v, bool) or not isinstance(v, int | float) or math.isnan(v):
+            raise self.error(f"key {key!r}: expected a number, got {v!r}")
+        v = float(v)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise self.error(f"key {key!r}: must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+        if hi is not None and v > hi:
+            raise self.error(f"key {key!r}: must be <= {hi:g}, got {v:g}")
+        return v
+
+    def vector(self, tbl: Mapping[str, object], key: str, n: int) -> list[float]:
+        v = tbl[key]
+        if not isinstance(v, list) or len(v) != n:
+            raise self.error(f"key {key!r}: expected a list of {n} numbers, got {v!r}")
+        vals = [self.number({key: x}, key) for x in v]
+        if not all(math.isfinite(x) for x in vals):
+            raise self.error(f"key {key!r}: values must be finite, got {v!r}")
+        return vals
+
+    def interval(
+        self, tbl: Mapping[str, object], key: str, default: tuple[float, float], *, lo: float
+    ) -> tuple[float, float]:
+        if key not in tbl:
+            return default
+        a, b = self.vector(tbl, key, 2)
+        if a > b or a < lo:
+            raise self.error(
+                f"key {key!r}: expected [lo, hi] with {lo:g} <= lo <= hi, got {[a, b]}"
+            )
+        return a, b
+
+    def string(self, tbl: Mapping[str, object], key: str, default: str | None = None) -> str:
+        if key not in tbl:
+            if default is None:
+                raise self.error(f"missing key {key!r}")
+            return default
+        v = tbl[key]
+        if not isinstance(v, str) or not v.strip():
+            raise self.error(f"key {key!r}: expected a non-empty string, got {v!r}")
+        return v
+
+    def integer(self, tbl: Mapping[str, object], key: str, default: int, *, lo: int) -> int:
+        v = tbl.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise self.error(f"key {key!r}: expected an integer >= {lo}, got {v!r}")
+        return int(v)
+
+    def array_of_tables(self, tbl: Mapping[str, object], key: str) -> list[object]:
+        v = tbl.get(key, [])
+        if isinstance(v, Mapping):
+            return [v]
+        if not isinstance(v, list):
+            raise self.error(f"key {key!r}: expected an array of tables, got {v!r}")
+        return v
+
+
+def _geodetic(where: _Where, value: object) -> tuple[float, float, float]:
+    tbl = where.table(value, {"lat", "lon", "alt"}, {"lat", "lon"})
+    return (
+        where.number(tbl, "lat", lo=-90.0, hi=90.0),
+        where.number(tbl, "lon", lo=-180.0, hi=180.0),
+        where.number(tbl, "alt", 0.0),
+    )
+
+
+# --- sections -----------------------------------------------------------------
+
+#: Simulation-only keys of a scenario's ``[[sensor]]`` table, beyond CONTRACT section 3.
+SENSOR_SIM_KEYS: tuple[str, ...] = ("phase", "pd", "max_range", "min_range", "bias", "bias_model")
+
+
+def _parse_sensors(
+    top: _Where, doc: Mapping[str, Any], t_span: tuple[float, float]
+) -> tuple[SensorSet, tuple[SensorSimulation, ...]]:
+    """The ``[frame]`` and ``[[sensor]]`` tables.
+
+    The CONTRACT section 3 part is validated by the sensors-file reader
+    (:func:`scenarios.io.sensors_from_dict`: origin, ids, sigma, reference
+    rules); the simulation keys are validated here.
+    """
+    tables = doc.get("sensor")
+    contract_tables = tables
+    if isinstance(tables, list):
+        contract_tables = []
+        for k, tbl in enumerate(tables):
+            if isinstance(tbl, Mapping):
+                top.sub(f"sensor[{k}]").table(tbl, SENSOR_KEYS + SENSOR_SIM_KEYS)
+                tbl = {key: v for key, v in tbl.items() if key not in SENSOR_SIM_KEYS}
+            contract_tables.append(tbl)
+    sensor_doc = {"sensor": contract_tables} if contract_tables is not None else {}
+    if "frame" in doc:
+        sensor_doc["frame"] = doc["frame"]
+    try:
+        sensors = sensors_from_dict(sensor_doc, top.source)
+    except InputError as err:
+        raise ScenarioError(str(err), path=top.source, key=err.key) from None
+    sims = tuple(
+        _parse_simulation(top.sub(f"sensor[{k}]"), tbl, sensor, t_span)
+        for k, (tbl, sensor) in enumerate(zip(tables, sensors, strict=True))
+    )
+    return sensors, sims
+
+
+def _parse_simulation(
+    where: _Where, tbl: Mapping[str, Any], sensor: Sensor, t_span: tuple[float, float]
+) -> SensorSimulation:
+    """A sensor's simulation keys: reporting, detection and true bias."""
+    if sensor.period is None:
+        raise where.error("missing key 'period' (the simulator needs each sensor's period)")
+    comps = sensor.components
+    phase = where.number(tbl, "phase", 0.0, lo=0.0)
+    pd = where.number(tbl, "pd", 1.0, lo=0.0, lo_open=True, hi=1.0)
+    max_range = where.number(tbl, "max_range", math.inf, lo=0.0, lo_open=True)
+    min_range = where.number(tbl, "min_range", 0.0, lo=0.0)
+    if min_range >= max_range:
+        raise where.error(f"key 'min_range': must be < max_range, got {min_range:g}")
+
+    specs: list[dict[str, Any]] = []
+    if "bias" in tbl:
+        bw = where.sub("bias")
+        btbl = bw.table(tbl["bias"], comps)
+        for c in comps:
+            if c in btbl:
+                specs.append({"type": "constant", "component": c, "value": bw.number(btbl, c)})
+    for j, spec in enumerate(where.array_of_tables(tbl, "bias_model")):
+        mw = where.sub(f"bias_model[{j}]")
+        if not isinstance(spec, Mapping):
+            raise mw.error(f"expected a table, got {spec!r}")
+        try:
+            bias_model_from_spec(spec, t_start=t_span[0], t_end=t_span[1])
+        except ValueError as exc:
+            raise mw.error(str(exc)) from None
+        if spec["component"] not in comps:
+            raise mw.error(
+                f"key 'component': sensor {sensor.id!r} does not measure {spec['component']}"
+            )
+        specs.append(dict(spec))
+    return SensorSimulation(phase, pd, min_range, max_range, tuple(specs))
+
+
+def _parse_target(
+    where: _Where, raw: object, default_id: str, origin: tuple | None, t0: float
+) -> Trajectory:
+    allowed = {
+        "id", "start", "velocity", "speed", "heading", "climb_rate", "legs",
+        "start_time", "end_time",
+    }
+    tbl = where.table(raw, allowed, {"start"})
+    tid = tbl.get("id", default_id)
+    if isinstance(tid, bool) or not isinstance(tid, str | int) or str(tid) == "":
+        raise where.error(f"key 'id': expected a non-empty string or an integer, got {tid!r}")
+    if isinstance(tbl["start"], Mapping):
+        if origin is None:
+            raise where.error("key 'start': a geodetic start needs [frame] origin")
+        start = geodetic_to_common(*_geodetic(where.sub("start"), tbl["start"]), origin)
+    else:
+        start = np.array(where.vector(tbl, "start", 3))
+    if "velocity" in tbl:
+        for key in ("speed", "heading", "climb_rate"):
+            if key in tbl:
+                raise where.error(f"key {key!r}: give either 'velocity' or speed/heading")
+        velocity = np.array(where.vector(tbl, "velocity", 3))
+    elif "speed" in tbl:
+        speed = where.number(tbl, "speed", lo=0.0)
+        heading = math.radians(where.number(tbl, "heading"))
+        climb = where.number(tbl, "climb_rate", 0.0)
+        velocity = np.array([speed * math.sin(heading), speed * math.cos(heading), climb])
+    else:
+        raise where.error("missing key 'velocity' (or 'speed' and 'heading')")
+
+    legs = []
+    for j, raw_leg in enumerate(where.array_of_tables(tbl, "legs")):
+        lw = where.sub(f"legs[{j}]")
+        leg = lw.table(raw_leg, {"duration", "turn_rate", "climb_rate"}, {"duration"})
+        climb_leg = lw.number(leg, "climb_rate") if "climb_rate" in leg else None
+        legs.append(
+            Leg(
+                lw.number(leg, "duration", lo=0.0, lo_open=True),
+                math.radians(lw.number(leg, "turn_rate", 0.0)),
+                climb_leg,
+            )
+        )
+    t_start = where.number(tbl, "start_time", t0)
+    t_end = where.number(tbl, "end_time", math.inf)
+    if t_end <= t_start:
+        raise where.error(f"key 'end_time': must be > start_time, got {t_end:g}")
+    return Trajectory(str(tid), start, velocity, tuple(legs), t_start, t_end)
+
+
+def _parse_generator(
+    where: _Where, raw: object, seed: int, t0: float, duration: float
+) -> list[Trajectory]:
+    allowed = {
+        "count", "radius", "center", "altitude", "speed", "heading", "climb_rate",
+        "cross_time", "seed", "id_prefix",
+    }
+    tbl = where.table(raw, allowed, {"count", "radius"})
+    count = where.integer(tbl, "count", 0, lo=1)
+    radius = where.number(tbl, "radius", lo=0.0)
+    center = where.vector(tbl, "center", 2) if "center" in tbl else [0.0, 0.0]
+    cross = where.interval(tbl, "cross_time", (0.25 * duration, 0.75 * duration), lo=-math.inf)
+    rng = np.random.default_rng([where.integer(tbl, "seed", seed, lo=0), 2])
+    return random_crossing_targets(
+        count,
+        rng,
+        radius=radius,
+        center=center,
+        altitude=where.interval(tbl, "altitude", (1000.0, 10000.0), lo=-math.inf),
+        speed=where.interval(tbl, "speed", (150.0, 300.0), lo=0.0),
+        heading_deg=where.interval(tbl, "heading", (0.0, 360.0), lo=-math.inf),
+        climb_rate=where.interval(tbl, "climb_rate", (0.0, 0.0), lo=-math.inf),
+        cross_time=(t0 + cross[0], t0 + cross[1]),
+        t0=t0,
+        id_prefix=where.string(tbl, "id_prefix", "C"),
+    )
+
+
+def parse_scenario(data: Mapping[str, object], source: str = "<scenario>") -> Scenario:
+    """Validate a decoded scenario TOML document and build the :class:`Scenario`.
+
+    Parameters
+    ----------
+    data : mapping
+        The document as returned by :func:`tomllib.loads`.
+    source : str
+        File name used in error messages.
+
+    Raises
+    ------
+    ScenarioError
+        On any unknown key, missing key or bad value (one line).
+    """
+    top = _Where(source)
+    doc = top.table(data, {"scenario", "frame", "sensor", "target", "targets"}, {"scenario"})
+
+    sw = top.sub("scenario")
+    head = sw.table(doc["scenario"], {"name", "description", "duration", "seed", "t0"},
+                    {"name", "description", "duration"})
+    name = sw.string(head, "name")
+    description = sw.string(head, "description")
+    if "\n" in description:
+        raise sw.error("key 'description': must be one line")
+    duration = sw.number(head, "duration", lo=0.0, lo_open=True)
+    if not math.isfinite(duration):
+        raise sw.error("key 'duration': must be finite")
+    seed = sw.integer(head, "seed", 0, lo=0)
+    t0 = sw.number(head, "t0", 0.0)
+
+    sensors, sims = _parse_sensors(top, doc, (t0, t0 + duration))
+    origin = sensors.origin
+
+    targets = [
+        _parse_target(top.sub(f"target[{j}]"), raw, f"T{j + 1}", origin, t0)
+        for j, raw in enumerate(top.array_of_tables(doc, "target"))
+    ]
+    for g, raw in enumerate(top.array_of_tables(doc, "targets")):
+        gw = top.sub("targets" if g == 0 and isinstance(doc["targets"], Mapping)
+                     else f"targets[{g}]")
+        targets.extend(_parse_generator(gw, raw, seed, t0, duration))
+    if not targets:
+        raise top.error("missing key 'target' (give [[target]] entries or a [targets] table)")
+    ids = [t.id for t in targets]
+    dup = next((i for i in ids if ids.count(i) > 1), None)
+    if dup is not None:
+        raise top.error(f"key 'target': duplicate target id {dup!r}")
+
+    return Scenario(
+        name=name,
+        description=description,
+        duration=duration,
+        seed=seed,
+        t0=t0,
+        sensors=sensors,
+        simulation=tuple(sims),
+        targets=tuple(targets),
+        source=source,
+    )
+
+
+def load_scenario_file(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (see the module docstring).
+
+    Raises
+    ------
+    ScenarioError
+        When the file cannot be read, is not valid TOML, or fails validation;
+        the one-line message starts with the file name.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read: {exc.strerror or exc}") from None
+    return scenario_from_string(text, source)
+
+
+def scenario_from_string(text: str, source: str = "<scenario>") -> Scenario:
+    """Parse scenario TOML text; ``source`` names it in error messages."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    return parse_scenario(data, source)
+
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "SensorSimulation",
+    "load_scenario_file",
+    "parse_scenario",
+    "scenario_from_string",
+]

@@ -1,0 +1,196 @@
+"""The bias-aware plot simulator.
+
+Each sensor reports asynchronously, at ``t0 + phase + n * period`` inside
+the run, one plot per existing target within ``[min_range, max_range]``,
+each detected independently with probability ``pd``.  A plot is the paper's
+eq. (3) measurement,
+
+    z_i = z + mu_i(t, z, dz/dt) + noise,   noise ~ N(0, diag(sigma_i^2)),
+
+with ``z = h(R_i^T (q - p_i))`` the true polar measurement in the sensor
+frame (CONTRACT.md section 1), ``dz/dt = H(u) R_i^T v`` its exact rate from
+the target's analytic velocity, and ``mu_i`` the sum of the sensor's bias
+factors (eq. 1, :mod:`scenarios.biasmodels`).  Azimuths are wrapped to
+``[0, 2 pi)``.
+
+2-D radars (no elevation) report a NaN elevation and an ``altitude`` column
+equal to the 4/3-earth altitude *consistent with the true geometric
+elevation*, ``altitude_from_elevation(r_true, e_true, sensor.altitude)``:
+the contract's 2-D placement (elevation implied by altitude over a 4/3
+earth) then reproduces the true sensor-frame geometry up to the range
+error, so a 2-D radar's only systematic error is its range and azimuth
+bias.  (It is therefore not the target's geometric height ``truth_z``.)
+3-D radars' plots have a NaN altitude.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from scenarios.biasmodels import SensorBias
+from scenarios.scenario import Scenario
+from tracker.measurement import (
+    altitude_from_elevation,
+    cart_to_polar,
+    cart_to_polar_jacobian,
+    wrap_azimuth_deg,
+)
+from tracker.plots import PlotArrays
+from tracker.sensors import SensorSet
+
+Array = NDArray[np.float64]
+
+#: Columns of :attr:`SimulationResult.plots` (CONTRACT.md section 4), in order.
+PLOT_COLUMNS: tuple[str, ...] = (
+    "time", "sensor", "range", "azimuth", "elevation", "altitude",
+    "plot_id", "truth_id", "truth_x", "truth_y", "truth_z",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """A simulated run: the plots and everything true about them.
+
+    Row ``n`` of every array belongs to row ``n`` of :attr:`plots`.
+
+    Attributes
+    ----------
+    plots : pandas.DataFrame
+        CONTRACT.md section 4 columns in user units (see :data:`PLOT_COLUMNS`),
+        sorted by time (then sensor, then target); ``plot_id`` is the row
+        number from 0.
+    sensors : SensorSet
+    bias_true : ndarray, shape (N, 3)
+        Absolute bias applied to each plot ``(m, rad, rad)``; elevation 0 for
+        2-D radars.
+    z_true : ndarray, shape (N, 3)
+        Noise-free, unbiased polar measurement ``(m, rad, rad)`` (with the
+        true elevation also for 2-D radars).
+    z_rate : ndarray, shape (N, 3)
+        Its time derivative.
+    sensor_index : ndarray of int, shape (N,)
+        Index of each plot's sensor in :attr:`sensors`.
+    bias_models : list of SensorBias
+        Per sensor index; evaluate with a scalar time to freeze it.
+    time_varying : ndarray of bool, shape (n_sensors,)
+        Whether each sensor's bias changes with time or geometry.
+    scenario : Scenario
+    seed : int
+        The seed the run used.
+    """
+
+    plots: pd.DataFrame
+    sensors: SensorSet
+    bias_true: Array
+    z_true: Array
+    z_rate: Array
+    sensor_index: NDArray[np.int64]
+    bias_models: list[SensorBias]
+    time_varying: NDArray[np.bool_]
+    scenario: Scenario
+    seed: int
+
+    def plot_arrays(self) -> PlotArrays:
+        """The plots in computation units, as the numerical core takes them."""
+        p = self.plots
+        z = np.column_stack(
+            (p["range"], np.radians(p["azimuth"]), np.radians(p["elevation"]))
+        ).astype(float)
+        return PlotArrays.from_arrays(
+            p["time"].to_numpy(dtype=float), self.sensor_index, z, p["altitude"].to_numpy(float)
+        )
+
+
+def report_times(t0: float, duration: float, phase: float, period: float) -> Array:
+    """A sensor's report times ``t0 + phase + n period`` within ``[t0, t0 + duration]``."""
+    n = int(np.floor((duration - phase) / period + 1e-9)) + 1
+    return t0 + phase + period * np.arange(max(n, 0))
+
+
+def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
+    """Simulate the plots of a scenario (eqs. 1 and 3; see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`scenarios.library.load_scenario` or
+        :func:`scenarios.scenario.load_scenario_file`.
+    seed : int, optional
+        Run seed (default: the scenario's).  It drives detections, noise and
+        random-walk biases; the targets, including ``[targets]`` random
+        ones, are part of the scenario and do not change with it.  The same
+        seed gives identical output.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    run_seed = scenario.seed if seed is None else int(seed)
+    rng = np.random.default_rng([run_seed, 0])
+    biases = scenario.sensor_biases(run_seed)
+    targets = scenario.targets
+    target_ids = np.array([t.id for t in targets], dtype=object)
+
+    parts = []
+    for k, (sensor, sim) in enumerate(zip(scenario.sensors, scenario.simulation, strict=True)):
+        t = report_times(scenario.t0, scenario.duration, sim.phase, float(sensor.period))
+        # States of every target at every report time: (T, M, 3).
+        states = [trj.state(t) for trj in targets]
+        q = np.stack([s[0] for s in states], axis=1)
+        v = np.stack([s[1] for s in states], axis=1)
+        active = np.stack([trj.active(t) for trj in targets], axis=1)
+        u = sensor.to_sensor(q)
+        r = np.linalg.norm(u, axis=-1)
+        detected = rng.random(r.shape) < sim.pd
+        it, im = np.nonzero(active & (r >= sim.min_range) & (r <= sim.max_range) & detected)
+
+        u, q, v, tt = u[it, im], q[it, im], v[it, im], t[it]
+        z = cart_to_polar(u)
+        z_rate = np.einsum("nij,nj->ni", cart_to_polar_jacobian(u), v @ sensor.rotation)
+        bias = biases[k].evaluate(tt, z, z_rate)  # mu_i (eq. 1)
+        noise = rng.standard_normal(z.shape) * sensor.sigma
+        meas = z + bias + noise  # z_i = z + mu_i + sigma_i (eq. 3)
+        if sensor.is_3d:
+            altitude = np.full(len(tt), np.nan)
+        else:
+            bias[:, 2] = 0.0
+            meas[:, 2] = np.nan
+            altitude = altitude_from_elevation(z[:, 0], z[:, 2], sensor.altitude)
+        parts.append((tt, np.full(len(tt), k), im, meas, altitude, q, bias, z, z_rate))
+
+    cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
+    order = np.lexsort((cols[2], cols[1], cols[0]))  # by time, then sensor, then target
+    tt, ks, im, meas, altitude, q, bias, z, z_rate = (c[order] for c in cols)
+
+    plots = pd.DataFrame(
+        {
+            "time": tt,
+            "sensor": np.array(scenario.sensors.ids, dtype=object)[ks],
+            "range": meas[:, 0],
+            "azimuth": wrap_azimuth_deg(np.degrees(meas[:, 1])),
+            "elevation": np.degrees(meas[:, 2]),
+            "altitude": altitude,
+            "plot_id": np.arange(len(tt), dtype=np.int64),
+            "truth_id": target_ids[im],
+            "truth_x": q[:, 0],
+            "truth_y": q[:, 1],
+            "truth_z": q[:, 2],
+        },
+        columns=list(PLOT_COLUMNS),
+    )
+    return SimulationResult(
+        plots=plots,
+        sensors=scenario.sensors,
+        bias_true=bias,
+        z_true=z,
+        z_rate=z_rate,
+        sensor_index=ks.astype(np.int64),
+        bias_models=biases,
+        time_varying=np.array([b.time_varying for b in biases], dtype=bool),
+        scenario=scenario,
+        seed=run_seed,
+    )

@@ -1,0 +1,111 @@
+"""True relative biases of a simulated run (for ``truth.json`` and scoring).
+
+The relative bias of radar ``i`` is, by CONTRACT.md section 1, the bias that
+subtracted from its plots makes them agree in the common frame, on average,
+with the reference's uncompensated plots.  When the reference is unbiased
+it is simply radar ``i``'s absolute bias; when both are biased it depends on
+geometry (co-located, aligned radars: ``mu_i - mu_r`` exactly).  We compute
+it by that definition: an iterated GLS fit (:mod:`bias.least_squares`) to
+*noise-free* plots carrying the true biases frozen at time ``t``, associated
+by the true target labels.  This module is for evaluation only; nothing in
+the estimation loop imports it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from bias.crlb import crlb
+from bias.least_squares import solve_relative_bias
+from bias.relative import RelativeBias
+from scenarios.simulate import SimulationResult
+from tracker.plots import PlotArrays
+
+Array = NDArray[np.float64]
+
+
+def truth_labels(sim: SimulationResult) -> NDArray[np.int64]:
+    """Integer codes of the simulator's ``truth_id`` (evaluation only)."""
+    codes, _ = pd.factorize(sim.plots["truth_id"])
+    return codes.astype(np.int64)
+
+
+def noise_free_plots(sim: SimulationResult, t: float | None = None) -> PlotArrays:
+    """Plots with the true bias and no noise; the bias frozen at time ``t`` if given.
+
+    2-D radars' elevations are NaN (placed by altitude, as real plots are).
+    """
+    z = sim.z_true.copy()
+    if t is None:
+        z = z + sim.bias_true
+    else:
+        for k, model in enumerate(sim.bias_models):
+            m = sim.sensor_index == k
+            if np.any(m):
+                z[m] = z[m] + model.evaluate(np.full(int(m.sum()), float(t)), sim.z_true[m],
+                                             sim.z_rate[m])
+    z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
+    is3 = sim.sensors.is_3d[sim.sensor_index]
+    z[~is3, 2] = np.nan
+    base = sim.plot_arrays()
+    return PlotArrays(base.time, base.sensor, z, base.altitude, base.row)
+
+
+def relative_truth(sim: SimulationResult, t: float | None = None) -> RelativeBias:
+    """True relative bias of every radar, with the biases frozen at time ``t``.
+
+    Parameters
+    ----------
+    sim : SimulationResult
+        A simulated run.
+    t : float, optional
+        Time at which to freeze time-varying biases; default: the end of the run.
+
+    Returns
+    -------
+    RelativeBias
+        Value of the noise-free fit; its covariance is zero.
+    """
+    if t is None:
+        t = float(sim.plots["time"].max())
+    plots = noise_free_plots(sim, t)
+    est = solve_relative_bias(plots, truth_labels(sim), sim.sensors, "gls", max_iter=30,
+                              tol=1e-9, warn=False)
+    return RelativeBias(est.sensor_ids, est.reference, est.vector,
+                        np.where(np.isnan(est.covariance), np.nan, 0.0), est.determined,
+                        time=t, n_pairs=est.n_pairs)
+
+
+def truth_crlb(sim: SimulationResult, t_end: float | None = None, **kwargs) -> Array:
+    """The Cramer-Rao bound ``(sum A^T W A)^-1`` from truth-associated, noise-free plots.
+
+    Returns the full ``(3 S, 3 S)`` covariance (see :func:`bias.crlb.crlb`).
+    """
+    truth = relative_truth(sim)
+    return crlb(noise_free_plots(sim), truth_labels(sim), sim.sensors, truth.matrix,
+                t_end=t_end, **kwargs)
+
+
+def absolute_bias_table(sim: SimulationResult, t: float | None = None) -> dict[str, dict]:
+    """Each radar's absolute bias (measured minus true) at time ``t``, in metres and degrees.
+
+    Geometry-dependent factors (scan, lag) are averaged over the radar's plots.
+    """
+    if t is None:
+        t = float(sim.plots["time"].max())
+    out: dict[str, dict] = {}
+    for k, s in enumerate(sim.sensors):
+        m = sim.sensor_index == k
+        if np.any(m):
+            b = sim.bias_models[k].evaluate(np.full(int(m.sum()), float(t)), sim.z_true[m],
+                                            sim.z_rate[m]).mean(axis=0)
+        else:
+            b = np.zeros(3)
+        out[s.id] = {
+            "range": float(b[0]),
+            "azimuth": float(np.degrees(b[1])),
+            "elevation": float(np.degrees(b[2])) if s.is_3d else None,
+        }
+    return out

@@ -1,0 +1,60 @@
+"""Synthetic plots with known biases, built without the simulator (independent truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tracker.measurement import altitude_from_elevation, cart_to_polar, wrap_angle
+from tracker.plots import PlotArrays
+from tracker.sensors import SensorSet, make_sensor
+
+SIG3 = dict(range=15.0, azimuth=0.1, elevation=0.1)
+
+
+def _paths(n_targets, seed=3, t=None):
+    t = np.arange(0.0, 120.0, 1.0) if t is None else t
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_targets):
+        p0 = rng.uniform([-30e3, 15e3, 2e3], [60e3, 70e3, 11e3])
+        v = rng.uniform([-220, -220, -3], [220, 220, 3])
+        out.append((t, p0 + np.outer(t, v)))
+    return out
+
+
+def _plots(sensors, paths, bias, noise=False, seed=0, coverage=None, phase=None):
+    """Plots of every target by every sensor (or by coverage[k] = sensors seeing target k)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for k, (t, q) in enumerate(paths):
+        for s, sen in enumerate(sensors):
+            if coverage is not None and s not in coverage[k]:
+                continue
+            tt = t + (0.0 if phase is None else phase[s])
+            qq = q + (0.0 if phase is None else phase[s]) * np.gradient(q, t, axis=0)
+            z = cart_to_polar(sen.to_sensor(qq))
+            alt = np.full(t.size, np.nan)
+            if not sen.is_3d:
+                alt = altitude_from_elevation(z[:, 0], z[:, 2], sen.altitude)
+            z = z + np.asarray(bias[s])
+            if noise:
+                z = z + rng.normal(size=z.shape) * sen.sigma
+            if not sen.is_3d:
+                z[:, 2] = np.nan
+            rows.append((tt, np.full(t.size, s), z, alt, np.full(t.size, k)))
+    t, s, z, alt, lab = (np.concatenate(x) for x in zip(*rows, strict=True))
+    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
+    return PlotArrays.from_arrays(t, s, z, alt), lab
+
+
+def _two(ref_first=True, **kw):
+    a = make_sensor("A", sigma=SIG3, position=[0, 0, 20], reference=True)
+    b = make_sensor("B", sigma=dict(range=25.0, azimuth=0.15, elevation=0.15),
+                    position=[45e3, 8e3, 40], orientation=[20.0, 1.5, -2.0], **kw)
+    return SensorSet((a, b))
+
+
+def _err(est, sid, truth):
+    e = est.value(sid) - np.asarray(truth)
+    e[1:] = wrap_angle(e[1:])
+    return e

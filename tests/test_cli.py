@@ -1,0 +1,218 @@
+"""The ``mudeca`` command line end to end (CONTRACT.md section 5).
+
+Runs the real console entry point in a subprocess: ``scenarios``,
+``simulate`` and ``estimate --associate-by`` write what the contract says;
+every bad-input rule exits 2 with one line on stderr naming the file and the
+row or key, and no traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from scenarios.io import read_history_csv, read_result_json
+
+CLI = [sys.executable, "-m", "scenarios.cli"]
+
+
+def mudeca(*args, cwd=None):
+    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def sim_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("shipborne")
+    r = mudeca("simulate", "shipborne", "--out", d, "--seed", 7)
+    assert r.returncode == 0, r.stderr
+    df = pd.read_csv(d / "plots.csv")
+    df["track"] = df["truth_id"]  # a cooperative label, as a Mode S address would be
+    df.to_csv(d / "labelled.csv", index=False)
+    return d
+
+
+def test_scenarios_lists_builtins_one_line_each():
+    r = mudeca("scenarios")
+    assert r.returncode == 0
+    names = [line.split()[0] for line in r.stdout.strip().splitlines()]
+    assert {"shipborne", "atc", "short_baseline", "two_site"} <= set(names)
+
+
+def test_simulate_writes_plots_sensors_truth(sim_dir):
+    df = pd.read_csv(sim_dir / "plots.csv")
+    for col in ("time", "sensor", "range", "azimuth", "elevation", "truth_id", "truth_x",
+                "truth_y", "truth_z"):
+        assert col in df.columns
+    assert df["azimuth"].between(0, 360, inclusive="left").all()
+    truth = read_result_json(sim_dir / "truth.json")
+    assert truth["reference"] == "R2"
+    assert truth["biases"]["R2"]["range"] == 0.0
+    assert (sim_dir / "sensors.toml").exists()
+
+
+@pytest.mark.parametrize("estimator", ["ls", "gls", "sliding", "rls"])
+def test_estimate_associate_by_recovers_truth(sim_dir, tmp_path, estimator):
+    out, hist = tmp_path / "result.json", tmp_path / "history.csv"
+    r = mudeca("estimate", sim_dir / "labelled.csv", "--sensors", sim_dir / "sensors.toml",
+               "--associate-by", "track", "--estimator", estimator, "--out", out,
+               "--history", hist)
+    assert r.returncode == 0, r.stderr
+    res = read_result_json(out)
+    truth = read_result_json(sim_dir / "truth.json")
+    assert res["estimator"] == estimator and res["reference"] == "R2"
+    assert res["plots_used"] > 1000 and res["rejected"] == []
+    for c in ("range", "azimuth", "elevation"):
+        est, sig = res["biases"]["R1"][c], res["biases"]["R1"]["sigma"][c]
+        assert abs(est - truth["biases"]["R1"][c]) < 5 * sig + (1e-9 if c == "range" else 0)
+    h = read_history_csv(hist)
+    assert list(h.columns[:8]) == ["time", "sensor", "range", "azimuth", "elevation",
+                                   "sigma_range", "sigma_azimuth", "sigma_elevation"]
+    assert (h["sensor"] == "R1").all() and h["time"].is_monotonic_increasing and len(h) > 10
+
+
+def test_estimate_two_d_gives_null_elevation(tmp_path):
+    d = tmp_path / "atc"
+    assert mudeca("simulate", "atc", "--out", d).returncode == 0
+    df = pd.read_csv(d / "plots.csv")
+    df["mode_s"] = df["truth_id"]
+    df.to_csv(d / "lab.csv", index=False)
+    r = mudeca("estimate", d / "lab.csv", "--sensors", d / "sensors.toml", "--associate-by",
+               "mode_s", "--out", d / "r.json")
+    assert r.returncode == 0, r.stderr
+    raw = json.loads((d / "r.json").read_text())
+    (sid,) = [k for k, v in raw["biases"].items() if v["range"] != 0.0]
+    assert raw["biases"][sid]["elevation"] is None
+    assert raw["biases"][sid]["sigma"]["elevation"] is None
+
+
+def test_skip_invalid_reports_rejected_rows(sim_dir, tmp_path):
+    df = pd.read_csv(sim_dir / "labelled.csv")
+    df.loc[5, "range"] = -1.0
+    df.loc[9, "sensor"] = "R9"
+    df.to_csv(tmp_path / "bad.csv", index=False)
+    r = mudeca("estimate", tmp_path / "bad.csv", "--sensors", sim_dir / "sensors.toml",
+               "--associate-by", "track", "--skip-invalid", "--out", tmp_path / "r.json")
+    assert r.returncode == 0, r.stderr
+    rej = read_result_json(tmp_path / "r.json")["rejected"]
+    assert [x["row"] for x in rej] == [7, 11]
+    assert "range" in rej[0]["reason"] and "R9" in rej[1]["reason"]
+
+
+def test_rank_deficient_sensor_is_null_with_warning(sim_dir, tmp_path):
+    sensors = (sim_dir / "sensors.toml").read_text()
+    sensors += ('\n[[sensor]]\nid = "R3"\nposition = [0.0, 0.0, 0.0]\n'
+                'sigma = { range = 10.0, azimuth = 0.1, elevation = 0.1 }\n')
+    (tmp_path / "s3.toml").write_text(sensors)
+    r = mudeca("estimate", sim_dir / "labelled.csv", "--sensors", tmp_path / "s3.toml",
+               "--associate-by", "track", "--out", tmp_path / "r.json")
+    assert r.returncode == 0, r.stderr
+    assert "warning" in r.stderr and "R3" in r.stderr
+    b = read_result_json(tmp_path / "r.json")["biases"]["R3"]
+    assert b["range"] is None and b["azimuth"] is None and b["elevation"] is None
+
+
+# ----------------------------------------------------------------------------- bad input
+
+
+def _bad_sensors(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "bad_sensors.toml"
+    p.write_text(text)
+    return p
+
+
+SENSOR_CASES = {
+    "unknown key": ('[[sensor]]\nid = "A"\nposition = [0, 0, 0]\nreference = true\n'
+                    'sigma = { range = 1.0, azimuth = 0.1, elevation = 0.1 }\nsigmma = 1\n',
+                    "sigmma"),
+    "no reference": ('[[sensor]]\nid = "A"\nposition = [0, 0, 0]\n'
+                     'sigma = { range = 1.0, azimuth = 0.1, elevation = 0.1 }\n', "reference"),
+    "negative sigma": ('[[sensor]]\nid = "A"\nposition = [0, 0, 0]\nreference = true\n'
+                       'sigma = { range = -1.0, azimuth = 0.1, elevation = 0.1 }\n', "range"),
+    "toml syntax": ('[[sensor]\nid = "A"\n', "line"),
+}
+
+
+@pytest.mark.parametrize("case", SENSOR_CASES)
+def test_bad_sensors_file_exits_2_with_one_line(sim_dir, tmp_path, case):
+    text, needle = SENSOR_CASES[case]
+    p = _bad_sensors(tmp_path, text)
+    r = mudeca("estimate", sim_dir / "labelled.csv", "--sensors", p, "--associate-by", "track",
+               "--out", tmp_path / "r.json")
+    _assert_one_line_error(r, "bad_sensors.toml", needle)
+
+
+def _bad_plots(sim_dir, tmp_path, mutate):
+    df = pd.read_csv(sim_dir / "labelled.csv").head(50)
+    mutate(df)
+    p = tmp_path / "bad_plots.csv"
+    df.to_csv(p, index=False)
+    return p
+
+
+PLOT_CASES = {
+    "unknown sensor": (lambda d: d.__setitem__("sensor", d["sensor"].where(d.index != 3, "R9")),
+                       "line 5"),
+    "nan range": (lambda d: d.__setitem__("range", d["range"].where(d.index != 0, np.nan)),
+                  "line 2"),
+    "non-positive range": (lambda d: d.__setitem__("range", d["range"].where(d.index != 7, 0.0)),
+                           "line 9"),
+    "elevation out of range": (
+        lambda d: d.__setitem__("elevation", d["elevation"].where(d.index != 10, 91.0)),
+        "line 12"),
+    "missing column": (lambda d: d.pop("azimuth"), "azimuth"),
+    "empty label": (lambda d: d.__setitem__("track", d["track"].where(d.index != 4, np.nan)),
+                    "line 6"),
+}
+
+
+@pytest.mark.parametrize("case", PLOT_CASES)
+def test_bad_plots_exit_2_with_one_line(sim_dir, tmp_path, case):
+    mutate, needle = PLOT_CASES[case]
+    p = _bad_plots(sim_dir, tmp_path, mutate)
+    r = mudeca("estimate", p, "--sensors", sim_dir / "sensors.toml", "--associate-by", "track",
+               "--out", tmp_path / "r.json")
+    _assert_one_line_error(r, "bad_plots.csv", needle)
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["simulate", "no_such_scenario", "--out", "x"], "no_such_scenario"),
+        (["simulate", "shipborne", "--out", "x", "--seed", "abc"], "--seed"),
+        (["estimate", "missing.csv", "--sensors", "missing.toml", "--associate-by", "t"],
+         "missing.toml"),
+        (["estimate", "p.csv", "--sensors", "s.toml", "--estimator", "nope"], "--estimator"),
+        (["run"], "run"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(tmp_path, args, needle):
+    _assert_one_line_error(mudeca(*args, cwd=tmp_path), None, needle)
+
+
+def test_associate_by_missing_column_names_it(sim_dir, tmp_path):
+    r = mudeca("estimate", sim_dir / "labelled.csv", "--sensors", sim_dir / "sensors.toml",
+               "--associate-by", "no_such_col", "--out", tmp_path / "r.json")
+    _assert_one_line_error(r, "labelled.csv", "no_such_col")
+
+
+def test_estimate_without_association_is_a_clear_error(sim_dir, tmp_path):
+    r = mudeca("estimate", sim_dir / "labelled.csv", "--sensors", sim_dir / "sensors.toml",
+               "--out", tmp_path / "r.json")
+    _assert_one_line_error(r, None, "--associate-by")
+
+
+def _assert_one_line_error(r, filename, needle):
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    if filename:
+        assert filename in lines[0], lines[0]
+    assert needle in lines[0], lines[0]

@@ -1,0 +1,252 @@
+"""Scenario files (``scenarios.scenario``, ``scenarios.library``): schema and one-line errors."""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+
+from scenarios.errors import InputError
+from scenarios.library import list_scenarios, load_scenario
+from scenarios.scenario import ScenarioError, load_scenario_file, scenario_from_string
+from tracker.frames import geodetic_to_common
+from tracker.sensors import make_sensor
+
+LIBRARY = Path(__file__).resolve().parents[1] / "scenarios" / "library"
+
+
+def base() -> dict:
+    """A small valid scenario document."""
+    return {
+        "scenario": {"name": "mine", "description": "a test", "duration": 10.0, "seed": 1},
+        "sensor": [
+            {
+                "id": "A",
+                "position": [0.0, 0.0, 10.0],
+                "orientation": [5.0, 1.0, -1.0],
+                "sigma": {"range": 10.0, "azimuth": 0.1, "elevation": 0.1},
+                "measures": ["range", "azimuth", "elevation"],
+                "reference": True,
+                "period": 1.0,
+                "bias": {"range": 5.0},
+            },
+            {
+                "id": "B",
+                "position": [1000.0, 0.0, 10.0],
+                "sigma": {"range": 20.0, "azimuth": 0.2},
+                "measures": ["range", "azimuth"],
+                "period": 0.5,
+                "phase": 0.25,
+                "pd": 0.9,
+                "max_range": 50000.0,
+                "min_range": 100.0,
+                "bias": {"range": 100.0, "azimuth": 0.3},
+                "bias_model": [
+                    {"type": "drift", "component": "azimuth", "start": 0.0, "end": 0.1},
+                ],
+            },
+        ],
+        "target": [
+            {"start": [5000.0, 5000.0, 1000.0], "velocity": [100.0, 0.0, 0.0]},
+            {
+                "id": "X",
+                "start": [-5000.0, 5000.0, 1000.0],
+                "speed": 200.0,
+                "heading": 90.0,
+                "legs": [{"duration": 5.0}, {"duration": 5.0, "turn_rate": 3.0}],
+            },
+        ],
+    }
+
+
+def write(tmp_path: Path, doc: dict, name: str = "myscen.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    return path
+
+
+def test_valid_scenario_builds_contract_sensors(tmp_path: Path) -> None:
+    sc = load_scenario_file(write(tmp_path, base()))
+    assert sc.name == "mine" and sc.duration == 10.0 and sc.seed == 1 and sc.t0 == 0.0
+    assert sc.sensors.ids == ("A", "B") and sc.sensors.reference.id == "A"
+    want = make_sensor(
+        "A",
+        sigma={"range": 10.0, "azimuth": 0.1, "elevation": 0.1},
+        position=[0.0, 0.0, 10.0],
+        orientation=[5.0, 1.0, -1.0],
+        reference=True,
+        period=1.0,
+    )
+    got = sc.sensors["A"]
+    np.testing.assert_allclose(got.rotation, want.rotation)
+    np.testing.assert_allclose(got.sigma, want.sigma)
+    assert not sc.sensors["B"].is_3d
+    sim = sc.simulation[1]
+    assert (sim.phase, sim.pd, sim.min_range, sim.max_range) == (0.25, 0.9, 100.0, 50000.0)
+    assert sc.simulation[0].max_range == math.inf
+    assert [t.id for t in sc.targets] == ["T1", "X"]
+    np.testing.assert_allclose(sc.targets[1].velocity, [200.0, 0.0, 0.0], atol=1e-12)
+    biases = sc.sensor_biases()
+    assert not biases[0].time_varying and biases[1].time_varying
+
+
+def test_geodetic_sites_and_targets(tmp_path: Path) -> None:
+    doc = base()
+    origin = {"lat": 32.0, "lon": 118.0, "alt": 5.0}
+    doc["frame"] = {"origin": origin}
+    doc["sensor"][1].pop("position")
+    doc["sensor"][1]["site"] = {"lat": 32.1, "lon": 118.2, "alt": 30.0}
+    doc["target"][0]["start"] = {"lat": 32.05, "lon": 118.1, "alt": 8000.0}
+    sc = load_scenario_file(write(tmp_path, doc))
+    o = (32.0, 118.0, 5.0)
+    np.testing.assert_allclose(sc.sensors["B"].position, geodetic_to_common(32.1, 118.2, 30.0, o))
+    np.testing.assert_allclose(sc.targets[0].start, geodetic_to_common(32.05, 118.1, 8000.0, o))
+    assert sc.sensors.origin == o
+
+
+def test_first_geodetic_site_is_the_default_origin(tmp_path: Path) -> None:
+    doc = base()
+    doc["sensor"][0].pop("position")
+    doc["sensor"][0]["site"] = {"lat": 10.0, "lon": 20.0, "alt": 3.0}
+    sc = load_scenario_file(write(tmp_path, doc))
+    assert sc.sensors.origin == (10.0, 20.0, 3.0)
+    np.testing.assert_allclose(sc.sensors["A"].position, 0.0, atol=1e-6)
+
+
+def test_random_target_generator_is_seeded_by_the_file(tmp_path: Path) -> None:
+    doc = base()
+    doc["targets"] = {"count": 30, "radius": 20000.0, "center": [1000.0, 2000.0], "seed": 3}
+    sc1 = load_scenario_file(write(tmp_path, doc))
+    sc2 = load_scenario_file(write(tmp_path, doc))
+    assert len(sc1.targets) == 32
+    assert len({t.id for t in sc1.targets}) == 32
+    for a, b in zip(sc1.targets, sc2.targets, strict=True):
+        np.testing.assert_array_equal(a.start, b.start)
+    doc["targets"]["seed"] = 4
+    sc3 = load_scenario_file(write(tmp_path, doc))
+    assert not np.allclose(sc3.targets[5].start, sc1.targets[5].start)
+
+
+def _set(path: tuple, value: object) -> Callable[[dict], None]:
+    def mutate(doc: dict) -> None:
+        node = doc
+        for p in path[:-1]:
+            node = node[p]
+        node[path[-1]] = value
+
+    return mutate
+
+
+def _drop(path: tuple) -> Callable[[dict], None]:
+    def mutate(doc: dict) -> None:
+        node = doc
+        for p in path[:-1]:
+            node = node[p]
+        del node[path[-1]]
+
+    return mutate
+
+
+# The sensors' CONTRACT keys go through the sensors-file reader
+# (scenarios.io), whose messages also name the sensor's id.
+UNKNOWN_KEYS = [
+    (_set(("sensors",), []), "unknown key 'sensors'"),
+    (_set(("scenario", "durration"), 3.0), "scenario: unknown key 'durration'"),
+    (_set(("frame",), {"orign": {"lat": 1.0, "lon": 2.0}}), "unknown key 'frame.orign'"),
+    (_set(("sensor", 1, "sigmma"), 1.0), "sensor[1]: unknown key 'sigmma'"),
+    (_set(("sensor", 0, "sigma", "rnage"), 1.0), "sensor[0] 'A': unknown key 'sigma.rnage'"),
+    (_set(("sensor", 0, "bias", "azimut"), 1.0), "sensor[0].bias: unknown key 'azimut'"),
+    (_set(("sensor", 1, "bias_model", 0, "ende"), 1.0), "bias_model[0]: unknown key 'ende'"),
+    (_set(("target", 0, "velocty"), [0, 0, 0]), "target[0]: unknown key 'velocty'"),
+    (_set(("target", 1, "legs", 1, "turn"), 1.0), "target[1].legs[1]: unknown key 'turn'"),
+    (_set(("targets",), {"count": 2, "radius": 1.0, "cnt": 1}), "targets: unknown key 'cnt'"),
+    # A 2-D sensor has no elevation sigma or bias (CONTRACT section 3).
+    (_set(("sensor", 1, "sigma", "elevation"), 0.1), "sensor[1] 'B': sigma.elevation given"),
+    (_set(("sensor", 1, "bias", "elevation"), 0.1), "sensor[1].bias: unknown key 'elevation'"),
+]
+
+BAD_VALUES = [
+    (_set(("sensor", 0, "sigma", "range"), -1.0), "sensor[0] 'A': sigma.range must be > 0"),
+    (_set(("sensor", 0, "sigma", "azimuth"), "0.1"), "'A': sigma.azimuth must be a"),
+    (_set(("sensor", 1, "pd"), 0.0), "sensor[1]: key 'pd'"),
+    (_set(("sensor", 1, "pd"), 1.5), "sensor[1]: key 'pd'"),
+    (_set(("sensor", 1, "period"), 0.0), "sensor[1] 'B': period must be > 0"),
+    (_set(("sensor", 1, "phase"), -1.0), "sensor[1]: key 'phase'"),
+    (_set(("sensor", 1, "min_range"), 1e6), "sensor[1]: key 'min_range'"),
+    (_set(("sensor", 1, "reference"), True), "2 sensors have reference = true"),
+    (_set(("sensor", 0, "reference"), False), "no reference sensor"),
+    (_set(("sensor", 0, "reference"), "yes"), "sensor[0] 'A': reference must be"),
+    (_set(("sensor", 1, "id"), "A"), "sensor[1]: duplicate id 'A'"),
+    (_set(("sensor", 0, "site"), {"lat": 1.0, "lon": 2.0}), "sensor[0] 'A': give either"),
+    (_set(("sensor", 0, "position"), [0.0, 1.0]), "sensor[0] 'A': position must be"),
+    (_set(("sensor", 0, "measures"), ["range"]), "sensor[0] 'A': measures must be"),
+    (_set(("sensor", 1, "bias_model", 0, "component"), "elevation"), "key 'component'"),
+    (_set(("sensor", 1, "bias_model", 0, "rate"), 1.0), "bias_model[0]: drift needs"),
+    (_set(("sensor", 1, "bias_model", 0, "type"), "wobble"), "bias_model[0]: key 'type'"),
+    (_set(("scenario", "duration"), -5.0), "scenario: key 'duration'"),
+    (_set(("scenario", "seed"), 1.5), "scenario: key 'seed'"),
+    (_set(("scenario", "description"), "two\nlines"), "scenario: key 'description'"),
+    (_set(("target", 1, "legs", 0, "duration"), 0.0), "target[1].legs[0]: key 'duration'"),
+    (_set(("target", 0, "speed"), 100.0), "target[0]: key 'speed'"),
+    (_set(("target", 1, "id"), "T1"), "duplicate target id 'T1'"),
+    (_set(("target", 0, "start"), {"lat": 1.0, "lon": 2.0}), "target[0]: key 'start'"),
+    (_set(("targets",), {"count": 0, "radius": 1.0}), "targets: key 'count'"),
+    (_set(("targets",), {"count": 2, "radius": 1.0, "speed": [3.0, 1.0]}), "key 'speed'"),
+    (_drop(("scenario", "duration")), "scenario: missing key 'duration'"),
+    (_drop(("sensor", 0, "sigma")), "sensor[0] 'A': missing key 'sigma'"),
+    (_drop(("sensor", 0, "sigma", "elevation")), "sensor[0] 'A': sigma needs 'elevation'"),
+    (_drop(("sensor", 0, "period")), "sensor[0]: missing key 'period'"),
+    (_drop(("sensor", 1, "id")), "sensor[1]: missing key 'id'"),
+    (_drop(("target", 0, "velocity")), "target[0]: missing key 'velocity'"),
+    (_drop(("sensor",)), "no sensors"),
+    (_drop(("target",)), "missing key 'target'"),
+]
+
+
+@pytest.mark.parametrize(("mutate", "fragment"), UNKNOWN_KEYS + BAD_VALUES)
+def test_errors_are_one_line_naming_file_and_key(
+    tmp_path: Path, mutate: Callable[[dict], None], fragment: str
+) -> None:
+    doc = copy.deepcopy(base())
+    mutate(doc)
+    path = write(tmp_path, doc)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(path))
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{path}: ")
+    assert fragment in msg
+    assert isinstance(info.value, ValueError) and isinstance(info.value, InputError)
+
+
+def test_unreadable_and_invalid_toml(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"missing\.toml: cannot read"):
+        load_scenario(tmp_path / "missing.toml")
+    with pytest.raises(ScenarioError, match=r"^broken\.toml: invalid TOML") as info:
+        scenario_from_string("[scenario\nname = 1", "broken.toml")
+    assert "\n" not in str(info.value)
+
+
+def test_unknown_builtin_lists_the_builtins() -> None:
+    with pytest.raises(ScenarioError, match="no such built-in") as info:
+        load_scenario("nonesuch")
+    assert "two_site" in str(info.value)
+
+
+def test_builtins_are_listed_and_load() -> None:
+    listed = dict(list_scenarios())
+    files = {p.stem for p in LIBRARY.glob("*.toml")}
+    assert set(listed) == files
+    assert {"shipborne", "atc", "short_baseline", "two_site"} <= files
+    for name, description in listed.items():
+        sc = load_scenario(name)
+        assert sc.name == name and sc.description == description
+        assert description and "\n" not in description
+        assert sc.source == f"{name}.toml"
+        # Loading by path gives the same scenario.
+        assert load_scenario(LIBRARY / f"{name}.toml").sensors.ids == sc.sensors.ids

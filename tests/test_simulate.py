@@ -1,0 +1,348 @@
+"""The simulator (``scenarios.simulate``) and trajectories (``scenarios.trajectories``).
+
+Truth used here: the applied biases and noise recovered statistically from
+the plots, the report-time grid, the trajectories' own geometry (constant
+speed in a turn, a closed circle after 360 deg, finite differences), and the
+contract's 2-D placement (``tracker.plots.plot_geometry``) reproducing the
+true positions from the ``altitude`` column.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from functools import cache
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from scenarios.library import list_scenarios, load_scenario
+from scenarios.scenario import Scenario, scenario_from_string
+from scenarios.simulate import PLOT_COLUMNS, SimulationResult, simulate
+from scenarios.trajectories import Leg, Trajectory, random_crossing_targets
+from tracker.measurement import cart_to_polar, wrap_angle
+from tracker.plots import plot_geometry
+
+BUILTINS = [name for name, _ in list_scenarios()]
+
+
+@cache
+def run(name: str, seed: int | None = None) -> SimulationResult:
+    return simulate(load_scenario(name), seed=seed)
+
+
+def residuals(res: SimulationResult) -> np.ndarray:
+    """Measured minus true polar, angles wrapped (radians)."""
+    z = res.plot_arrays().z
+    d = z - res.z_true
+    d[:, 1:] = wrap_angle(d[:, 1:])
+    return d
+
+
+# --- built-in scenarios --------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtin_bias_and_noise_are_as_applied(name: str) -> None:
+    res = run(name)
+    d = residuals(res)
+    for k, sensor in enumerate(res.sensors):
+        m = res.sensor_index == k
+        n = int(m.sum())
+        assert n > 500
+        for c in range(sensor.n_components):
+            sigma = sensor.sigma[c]
+            se = sigma / math.sqrt(n)
+            emp = d[m, c].mean()
+            applied = res.bias_true[m, c].mean()
+            assert abs(emp - applied) < 4 * se, (sensor.id, c, emp, applied, se)
+            noise_std = np.std(d[m, c] - res.bias_true[m, c])
+            assert noise_std == pytest.approx(sigma, rel=0.10), (sensor.id, c)
+        if not sensor.is_3d:
+            assert np.all(res.bias_true[m, 2] == 0.0)
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtin_table_follows_the_contract(name: str) -> None:
+    res = run(name)
+    p = res.plots
+    assert list(p.columns) == list(PLOT_COLUMNS)
+    assert len(p) <= 50_000
+    assert np.all(np.diff(p["time"].to_numpy()) >= 0.0)
+    np.testing.assert_array_equal(p["plot_id"].to_numpy(), np.arange(len(p)))
+    az = p["azimuth"].to_numpy()
+    assert np.all((az >= 0.0) & (az < 360.0))
+    assert np.all(p["range"] > 0.0)
+    is3 = res.sensors.is_3d[res.sensor_index]
+    assert np.all(np.isfinite(p["elevation"][is3])) and np.all(np.isnan(p["altitude"][is3]))
+    assert np.all(np.isnan(p["elevation"][~is3])) and np.all(np.isfinite(p["altitude"][~is3]))
+    assert set(p["sensor"]) == set(res.sensors.ids)
+    assert set(p["truth_id"]) == {t.id for t in res.scenario.targets}
+    for arr in (res.bias_true, res.z_true, res.z_rate):
+        assert arr.shape == (len(p), 3)
+    assert len(res.bias_models) == len(res.sensors) == len(res.time_varying)
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtin_is_fast(name: str) -> None:
+    sc = load_scenario(name)
+    best = min(_timed(sc) for _ in range(3))
+    assert best < (0.5 if name == "two_site" else 1.0)
+
+
+def _timed(sc: Scenario) -> float:
+    t = time.perf_counter()
+    simulate(sc)
+    return time.perf_counter() - t
+
+
+def test_truth_columns_and_two_d_altitude_reproduce_the_geometry() -> None:
+    """The contract's placement of the noise-free plots lands on the truth,
+    also for 2-D radars through the ``altitude`` column."""
+    for name in ("atc", "shipborne"):
+        res = run(name)
+        z = res.z_true.copy()
+        z[~res.sensors.is_3d[res.sensor_index], 2] = np.nan
+        q = plot_geometry(res.plot_arrays(), res.sensors, z=z).q
+        truth = res.plots[["truth_x", "truth_y", "truth_z"]].to_numpy()
+        np.testing.assert_allclose(q, truth, atol=1e-4)
+
+
+def test_z_rate_is_the_derivative_of_z_true() -> None:
+    res = run("shipborne")
+    sc = res.scenario
+    h = 1e-4
+    for k, sensor in enumerate(sc.sensors):
+        for trj in sc.targets:
+            m = (res.sensor_index == k) & (res.plots["truth_id"].to_numpy() == trj.id)
+            t = res.plots["time"].to_numpy()[m][:50]
+            zp = cart_to_polar(sensor.to_sensor(trj.position(t + h)))
+            zm = cart_to_polar(sensor.to_sensor(trj.position(t - h)))
+            fd = (zp - zm) / (2 * h)
+            fd[:, 1] = wrap_angle(zp[:, 1] - zm[:, 1]) / (2 * h)
+            np.testing.assert_allclose(res.z_rate[m][:50], fd, rtol=1e-5, atol=1e-9)
+
+
+def test_asynchronous_periods_and_phases_are_honoured() -> None:
+    for name in ("atc", "shipborne", "short_baseline"):
+        res = run(name)
+        sc = res.scenario
+        for k, (sensor, sim) in enumerate(zip(sc.sensors, sc.simulation, strict=True)):
+            t = res.plots["time"].to_numpy()[res.sensor_index == k]
+            n = (t - sc.t0 - sim.phase) / sensor.period
+            np.testing.assert_allclose(n, np.round(n), atol=1e-6)
+            assert t.min() >= sc.t0 + sim.phase - 1e-9 and t.max() <= sc.t_end + 1e-9
+    atc = run("atc")
+    ssr = atc.plots[atc.plots["sensor"] == "SSR"]["time"].to_numpy()
+    np.testing.assert_allclose(np.mod(ssr, 1.0), 0.3, atol=1e-9)
+
+
+def test_two_site_is_synchronous_and_fully_seen() -> None:
+    res = run("two_site")
+    p = res.plots
+    keys = {s: set(zip(g["time"], g["truth_id"], strict=True)) for s, g in p.groupby("sensor")}
+    assert keys["R1"] == keys["R2"]
+    assert len(keys["R1"]) == 301 * len(res.scenario.targets)
+    ref = res.sensors.reference_index
+    assert np.all(res.bias_true[res.sensor_index == ref] == 0.0)
+    assert not res.time_varying.any()
+
+
+def test_reproducible_for_a_seed_and_different_otherwise() -> None:
+    sc = load_scenario("shipborne")
+    a, b = simulate(sc, seed=7), simulate(sc, seed=7)
+    pd.testing.assert_frame_equal(a.plots, b.plots)
+    np.testing.assert_array_equal(a.bias_true, b.bias_true)
+    c = simulate(sc, seed=8)
+    assert len(c.plots) != len(a.plots) or not np.allclose(c.plots["range"], a.plots["range"])
+    pd.testing.assert_frame_equal(simulate(sc).plots, simulate(sc, seed=sc.seed).plots)
+    assert c.seed == 8
+
+
+# --- custom scenarios: time-varying biases, pd, range limits ------------------
+
+CUSTOM = """
+[scenario]
+name = "custom"
+description = "test"
+duration = 200.0
+seed = 5
+t0 = 1000.0
+
+[[sensor]]
+id = "A"
+position = [0.0, 0.0, 0.0]
+sigma = {{ range = 10.0, azimuth = 0.1, elevation = 0.1 }}
+reference = true
+period = 1.0
+pd = {pd}
+max_range = {max_range}
+min_range = {min_range}
+
+[[sensor]]
+id = "B"
+position = [2000.0, 0.0, 0.0]
+orientation = [3.0, 1.0, 0.5]
+sigma = {{ range = 5.0, azimuth = 0.05, elevation = 0.05 }}
+period = 0.5
+phase = 0.2
+bias = {{ range = 50.0 }}
+[[sensor.bias_model]]
+type = "drift"
+component = "azimuth"
+start = 0.5
+end = 1.0
+[[sensor.bias_model]]
+type = "lag"
+component = "azimuth"
+k = 0.8
+[[sensor.bias_model]]
+type = "scan"
+component = "elevation"
+cos = [0.1]
+sin = [0.0, 0.05]
+[[sensor.bias_model]]
+type = "random_walk"
+component = "range"
+sigma = 2.0
+step = 5.0
+[[sensor.bias_model]]
+type = "periodic"
+component = "elevation"
+amplitude = 0.05
+period = 60.0
+
+[targets]
+count = 20
+radius = 30000.0
+altitude = [2000.0, 9000.0]
+speed = [150.0, 300.0]
+"""
+
+
+def custom(pd: float = 1.0, max_range: float = 1e9, min_range: float = 0.0) -> Scenario:
+    return scenario_from_string(
+        CUSTOM.format(pd=pd, max_range=max_range, min_range=min_range), "custom.toml"
+    )
+
+
+def test_time_varying_biases_are_applied_per_plot() -> None:
+    res = simulate(custom())
+    m = res.sensor_index == 1
+    assert res.time_varying.tolist() == [False, True]
+    t = res.plots["time"].to_numpy()[m]
+    expected = res.bias_models[1].evaluate(t, res.z_true[m], res.z_rate[m])
+    np.testing.assert_array_equal(res.bias_true[m], expected)
+    # The drift goes 0.5 -> 1.0 deg over the run, the lag adds 0.8 da/dt.
+    drift = np.radians(0.5 + 0.5 * (t - 1000.0) / 200.0)
+    np.testing.assert_allclose(
+        res.bias_true[m, 1], drift + 0.8 * res.z_rate[m, 1], rtol=1e-12, atol=1e-15
+    )
+    d = residuals(res)
+    noise = d[m] - res.bias_true[m]
+    np.testing.assert_allclose(np.std(noise, axis=0), res.sensors["B"].sigma, rtol=0.1)
+    assert np.all(np.abs(noise.mean(axis=0)) < 4 * res.sensors["B"].sigma / math.sqrt(m.sum()))
+    # Random-walk bias changes with the run seed.
+    other = simulate(custom(), seed=6)
+    assert not np.allclose(
+        other.bias_models[1].evaluate(t[:5], res.z_true[m][:5], res.z_rate[m][:5]),
+        expected[:5],
+    )
+
+
+def test_targets_do_not_change_with_the_run_seed() -> None:
+    a, b = simulate(custom(), seed=1), simulate(custom(), seed=2)
+    for ta, tb in zip(a.scenario.targets, b.scenario.targets, strict=True):
+        np.testing.assert_array_equal(ta.start, tb.start)
+
+
+def test_detection_probability_is_honoured() -> None:
+    sc = custom(pd=0.6)
+    res = simulate(sc)
+    n_reports = 201 * len(sc.targets)
+    n_a = int((res.sensor_index == 0).sum())
+    # Binomial(n_reports, 0.6): 4 standard deviations.
+    assert abs(n_a - 0.6 * n_reports) < 4 * math.sqrt(n_reports * 0.6 * 0.4)
+    n_b = int((res.sensor_index == 1).sum())
+    assert n_b == 400 * len(sc.targets)  # pd = 1 for B: every report, 0.2 .. 199.7 s
+
+
+def test_range_window_is_honoured() -> None:
+    full = simulate(custom())
+    limited = simulate(custom(max_range=40000.0, min_range=15000.0))
+    for res in (full, limited):
+        assert res.plots["truth_id"].nunique() == 20
+    r_full = full.z_true[full.sensor_index == 0, 0]
+    r_lim = limited.z_true[limited.sensor_index == 0, 0]
+    assert r_full.max() > 40000.0 and r_full.min() < 15000.0  # the window does cut
+    assert r_lim.max() <= 40000.0 and r_lim.min() >= 15000.0
+    assert np.sum((r_full >= 15000.0) & (r_full <= 40000.0)) == len(r_lim)
+
+
+# --- trajectories --------------------------------------------------------------
+
+
+def _heading(v: np.ndarray) -> np.ndarray:
+    return np.arctan2(v[..., 0], v[..., 1])
+
+
+def test_coordinated_turn_keeps_speed_and_turns_by_rate_times_time() -> None:
+    w = math.radians(3.0)
+    trj = Trajectory("T", [1000.0, 2000.0, 500.0], [0.0, 250.0, 0.0], (Leg(120.0, w),))
+    t = np.linspace(0.0, 120.0, 241)
+    p, v = trj.state(t)
+    np.testing.assert_allclose(np.hypot(v[:, 0], v[:, 1]), 250.0, rtol=1e-12)
+    np.testing.assert_allclose(wrap_angle(_heading(v) - w * t), 0.0, atol=1e-12)
+    # Radius s / w about a fixed centre; a full 360 deg returns to the start.
+    centre = np.array([1000.0 + 250.0 / w, 2000.0])
+    np.testing.assert_allclose(np.hypot(*(p[:, :2] - centre).T), 250.0 / w, rtol=1e-10)
+    np.testing.assert_allclose(p[-1], p[0], atol=1e-6)
+    np.testing.assert_allclose(p[:, 2], 500.0)
+
+
+def test_positions_continuous_across_legs_and_velocity_is_the_derivative() -> None:
+    trj = Trajectory(
+        "T",
+        [0.0, 0.0, 1000.0],
+        [200.0, 100.0, 5.0],
+        (
+            Leg(30.0),
+            Leg(40.0, math.radians(-2.0), 20.0),
+            Leg(25.0, math.radians(4.0)),
+            Leg(10.0, 0.0, -30.0),
+        ),
+        t_start=10.0,
+    )
+    for tb in (40.0, 80.0, 105.0, 115.0):
+        before, after = trj.position([tb - 1e-9])[0], trj.position([tb + 1e-9])[0]
+        np.testing.assert_allclose(before, after, atol=1e-5)
+    t = np.linspace(11.0, 140.0, 517)
+    h = 1e-4
+    t = t[np.min(np.abs(t[:, None] - [40.0, 80.0, 105.0, 115.0]), axis=1) > 2 * h]  # kinks
+    _, v = trj.state(t)
+    fd = (trj.position(t + h) - trj.position(t - h)) / (2 * h)
+    np.testing.assert_allclose(v, fd, rtol=1e-6, atol=1e-5)
+    # Climb rates: 5 m/s initially, 20 m/s on leg 2, kept on leg 3, -30 m/s on leg 4.
+    z = trj.position([10.0, 40.0, 80.0, 105.0, 115.0, 125.0])[:, 2]
+    np.testing.assert_allclose(np.diff(z), [150.0, 800.0, 500.0, -300.0, -300.0])
+
+
+def test_random_crossing_targets_cross_the_region() -> None:
+    rng = np.random.default_rng(3)
+    trjs = random_crossing_targets(
+        40, rng, radius=5000.0, center=(10000.0, -3000.0), cross_time=(50.0, 150.0), t0=0.0
+    )
+    assert len({t.id for t in trjs}) == 40
+    t = np.linspace(0.0, 200.0, 4001)
+    for trj in trjs:
+        p = trj.position(t)
+        dist = np.hypot(p[:, 0] - 10000.0, p[:, 1] + 3000.0)
+        assert dist.min() <= 5000.0 + 1.0
+        assert 1000.0 <= p[np.argmin(dist), 2] <= 10000.0
+        assert 150.0 <= trj.speed <= 300.0
+    again = random_crossing_targets(
+        40, np.random.default_rng(3), radius=5000.0, center=(10000.0, -3000.0),
+        cross_time=(50.0, 150.0),
+    )
+    np.testing.assert_array_equal(again[7].start, trjs[7].start)

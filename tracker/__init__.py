@@ -1,0 +1,1 @@
+"""mudeca.tracker: frames, the radar measurement model, sensors and plots (and the EKF tracker)."""

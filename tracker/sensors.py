@@ -1,0 +1,247 @@
+"""Sensors: where a radar is, how it is turned, what it measures and how noisily.
+
+A :class:`Sensor` carries everything the measurement model needs: its position
+``p_i`` and rotation ``R_i`` into the common frame (the paper's eq. 12), its
+1-sigma noise ``S_i`` (eq. 3) and whether it measures elevation.  A
+:class:`SensorSet` is the ordered collection with one reference radar whose
+relative bias is zero by definition (``X_r = 0``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tracker.frames import enu_rotation, geodetic_to_common, orientation_matrix
+
+Array = NDArray[np.float64]
+
+COMPONENTS: tuple[str, str, str] = ("range", "azimuth", "elevation")
+
+
+@dataclass(frozen=True, eq=False)
+class Sensor:
+    """One radar.
+
+    Attributes
+    ----------
+    id : str
+        Unique sensor name.
+    position : ndarray, shape (3,)
+        Site ``p_i`` in the common ENU frame, metres.
+    rotation : ndarray, shape (3, 3)
+        ``R_i``: sensor frame to common frame (includes the tangent-frame tilt
+        of a geodetic site).
+    sigma : ndarray, shape (3,)
+        1-sigma noise ``(m, rad, rad)``; the elevation entry is 0 for a 2-D radar.
+    is_3d : bool
+        Whether the radar measures elevation.
+    reference : bool
+        Whether this is the reference radar.
+    period : float or None
+        Nominal data period in seconds.
+    orientation_deg : tuple of float
+        ``(yaw, pitch, roll)`` as given, degrees.
+    site : tuple of float or None
+        ``(lat, lon, alt)`` when the site was given geodetically.
+    altitude : float
+        Antenna altitude used by the 4/3-earth elevation of 2-D plots, metres.
+    """
+
+    id: str
+    position: Array
+    rotation: Array
+    sigma: Array
+    is_3d: bool = True
+    reference: bool = False
+    period: float | None = None
+    orientation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    site: tuple[float, float, float] | None = None
+    altitude: float = 0.0
+    extra: Mapping[str, object] = field(default_factory=dict)
+
+    @property
+    def n_components(self) -> int:
+        """Number of measured (and bias) components: 3, or 2 for a 2-D radar."""
+        return 3 if self.is_3d else 2
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        """Names of the measured components."""
+        return COMPONENTS[: self.n_components]
+
+    @property
+    def noise_cov(self) -> Array:
+        """Polar noise covariance ``S_i = diag(sigma^2)`` (3 x 3, zero elevation for 2-D)."""
+        return np.diag(self.sigma**2)
+
+    def to_sensor(self, q: ArrayLike) -> Array:
+        """Common-frame points ``(..., 3)`` to sensor-frame vectors, ``u = R_i^T (q - p_i)``."""
+        return (np.asarray(q, dtype=float) - self.position) @ self.rotation
+
+    def to_common(self, u: ArrayLike) -> Array:
+        """Sensor-frame vectors ``(..., 3)`` to common-frame points, ``q = R_i u + p_i``."""
+        return np.asarray(u, dtype=float) @ self.rotation.T + self.position
+
+
+def make_sensor(
+    id: str,
+    *,
+    sigma: Mapping[str, float],
+    position: Sequence[float] | None = None,
+    site: Mapping[str, float] | Sequence[float] | None = None,
+    origin: tuple[float, float, float] | None = None,
+    orientation: Sequence[float] = (0.0, 0.0, 0.0),
+    measures: Sequence[str] = COMPONENTS,
+    reference: bool = False,
+    period: float | None = None,
+) -> Sensor:
+    """Build a :class:`Sensor` from its description in user units (metres, degrees).
+
+    Parameters
+    ----------
+    id : str
+        Sensor name.
+    sigma : mapping
+        1-sigma noise ``{"range": m, "azimuth": deg, "elevation": deg}``.
+    position : sequence of 3 floats, optional
+        Site in the common ENU frame (metres); the sensor frame is then
+        parallel to the common frame before ``orientation``.
+    site : mapping or sequence, optional
+        Geodetic site ``{"lat", "lon", "alt"}`` (degrees, metres); needs
+        ``origin``.
+    origin : tuple, optional
+        The common frame's geodetic origin ``(lat, lon, alt)``.
+    orientation : sequence of 3 floats
+        ``(yaw, pitch, roll)`` in degrees.
+    measures : sequence of str
+        ``["range", "azimuth", "elevation"]`` or, for a 2-D radar, without
+        ``"elevation"``.
+    reference : bool
+        Whether this is the reference radar.
+    period : float, optional
+        Nominal data period, seconds.
+    """
+    is_3d = "elevation" in measures
+    sig = np.array(
+        [
+            float(sigma["range"]),
+            np.radians(float(sigma["azimuth"])),
+            np.radians(float(sigma["elevation"])) if is_3d else 0.0,
+        ]
+    )
+    R_or = orientation_matrix(*[float(v) for v in orientation])
+    site_t: tuple[float, float, float] | None = None
+    if site is not None:
+        if isinstance(site, Mapping):
+            site_t = (float(site["lat"]), float(site["lon"]), float(site.get("alt", 0.0)))
+        else:
+            site_t = (float(site[0]), float(site[1]), float(site[2]))
+        if origin is None:
+            origin = site_t
+        pos = geodetic_to_common(*site_t, origin)
+        R = enu_rotation(site_t[0], site_t[1], origin[0], origin[1]) @ R_or
+        altitude = site_t[2]
+    elif position is not None:
+        pos = np.asarray(position, dtype=float).reshape(3)
+        R = R_or
+        altitude = float(pos[2]) + (origin[2] if origin is not None else 0.0)
+    else:
+        raise ValueError(f"sensor {id!r}: give either 'position' or 'site'")
+    return Sensor(
+        id=str(id),
+        position=pos,
+        rotation=R,
+        sigma=sig,
+        is_3d=is_3d,
+        reference=bool(reference),
+        period=None if period is None else float(period),
+        orientation_deg=tuple(float(v) for v in orientation),  # type: ignore[arg-type]
+        site=site_t,
+        altitude=float(altitude),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class SensorSet:
+    """An ordered set of sensors with exactly one reference.
+
+    Attributes
+    ----------
+    sensors : tuple of Sensor
+    origin : tuple of float or None
+        Geodetic origin ``(lat, lon, alt)`` of the common frame, if any.
+    """
+
+    sensors: tuple[Sensor, ...]
+    origin: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        ids = [s.id for s in self.sensors]
+        if len(set(ids)) != len(ids):
+            raise ValueError("sensor ids must be unique")
+        n_ref = sum(s.reference for s in self.sensors)
+        if n_ref != 1:
+            raise ValueError(f"exactly one reference sensor is needed, found {n_ref}")
+
+    def __iter__(self) -> Iterator[Sensor]:
+        return iter(self.sensors)
+
+    def __len__(self) -> int:
+        return len(self.sensors)
+
+    def __getitem__(self, key: int | str) -> Sensor:
+        if isinstance(key, str):
+            return self.sensors[self.index(key)]
+        return self.sensors[key]
+
+    @property
+    def ids(self) -> tuple[str, ...]:
+        return tuple(s.id for s in self.sensors)
+
+    def index(self, sensor_id: str) -> int:
+        """Position of ``sensor_id`` in the set (``KeyError`` when unknown)."""
+        for k, s in enumerate(self.sensors):
+            if s.id == sensor_id:
+                return k
+        raise KeyError(sensor_id)
+
+    @property
+    def reference_index(self) -> int:
+        return next(k for k, s in enumerate(self.sensors) if s.reference)
+
+    @property
+    def reference(self) -> Sensor:
+        return self.sensors[self.reference_index]
+
+    def with_reference(self, sensor_id: str) -> SensorSet:
+        """A copy whose reference is ``sensor_id``."""
+        k = self.index(sensor_id)
+        return SensorSet(
+            tuple(replace(s, reference=(j == k)) for j, s in enumerate(self.sensors)),
+            self.origin,
+        )
+
+    # Stacked views, for vectorised code indexed by sensor number.
+    @property
+    def positions(self) -> Array:
+        return np.array([s.position for s in self.sensors])
+
+    @property
+    def rotations(self) -> Array:
+        return np.array([s.rotation for s in self.sensors])
+
+    @property
+    def sigmas(self) -> Array:
+        return np.array([s.sigma for s in self.sensors])
+
+    @property
+    def is_3d(self) -> NDArray[np.bool_]:
+        return np.array([s.is_3d for s in self.sensors])
+
+    @property
+    def altitudes(self) -> Array:
+        return np.array([s.altitude for s in self.sensors])

@@ -1,9 +1,10 @@
 """GLS throughput on 10^6 time-aligned pairs, one core.
 
-Prints pairs per second for (a) one GLS solve on formed pairs (normal
-equations ``sum A^T W A``, ``sum A^T W B`` and the solve; the issue's target is
-5e6 pairs/s), (b) the same including the measurement model of both plots of
-every pair (``plot_geometry``), and (c) a full iterated solve with alignment.
+Prints pairs per second for (a) GLS on 10^6 formed pairs ``(A, B, cov(V))``:
+the whitened normal equations ``sum A^T W A``, ``sum A^T W B`` and the solve
+(the issue's target is 5e6 pairs/s); (b) one GLS pass from plots, i.e. also
+the measurement model (trigonometry, Jacobians, covariances) of both plots of
+every pair; (c) the full iterated solve including the time alignment.
 
     python benchmarks/bench_gls.py [--pairs N]
 """
@@ -22,8 +23,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bias.alignment import align  # noqa: E402
-from bias.least_squares import accumulate, solve_normal, solve_relative_bias  # noqa: E402
-from bias.model import active_slots, group_information  # noqa: E402
+from bias.least_squares import normal_equations, solve_normal, solve_relative_bias  # noqa: E402
+from bias.model import solve_pairs  # noqa: E402
 from tracker.measurement import cart_to_polar  # noqa: E402
 from tracker.plots import PlotArrays, plot_geometry  # noqa: E402
 from tracker.sensors import SensorSet, make_sensor  # noqa: E402
@@ -69,26 +70,28 @@ def main() -> None:
     n = ap.parse_args().pairs
     S, plots, lab = make_pairs(n)
     al = align(plots.time, plots.sensor, lab, len(S))
-    geom = plot_geometry(plots, S)
-    slots = active_slots(S)
     n_pairs = len(al)
 
-    def solve_only():
-        ne = accumulate(group_information(geom, al, S, "gls"), slots)
-        return solve_normal(ne)
+    def one_pass():
+        return solve_normal(normal_equations(plots, plots.z, al, S, "gls"))
 
-    def with_geometry():
-        g = plot_geometry(plots, S)
-        ne = accumulate(group_information(g, al, S, "gls"), slots)
-        return solve_normal(ne)
+    # the pairs themselves, formed once: A = R_i J_i, B = point difference, cov(V)
+    geom = plot_geometry(plots, S)
+    i, r = al.i0[:, 1], al.i0[:, 0]
+    A_p = np.ascontiguousarray(geom.A[i])
+    B_p = np.ascontiguousarray(geom.q[i] - geom.q[r])
+    C_p = np.ascontiguousarray(geom.C[i] + geom.C[r])
+    t_a, (x_a, _) = best(lambda: solve_pairs(A_p, B_p, C_p, "gls"))
 
-    t_a, _ = best(solve_only)
-    t_b, _ = best(with_geometry)
+    t_b, _ = best(one_pass)
     t_c, est = best(lambda: solve_relative_bias(plots, lab, S, "gls"), repeat=1)
     print(f"pairs: {n_pairs}")
-    print(f"(a) GLS solve on formed pairs      {t_a:7.3f} s  {n_pairs / t_a:12.3e} pairs/s")
-    print(f"(b) + measurement model of plots   {t_b:7.3f} s  {n_pairs / t_b:12.3e} pairs/s")
-    print(f"(c) full iterated solve + alignment {t_c:7.3f} s  {n_pairs / t_c:12.3e} pairs/s "
+    print(f"(a) GLS on formed pairs (A, B, cov(V)): sum A^T W A, A^T W B, solve       "
+          f"{t_a:7.3f} s  {n_pairs / t_a:10.3e} pairs/s  (target 5e6)")
+    print(f"(b) one GLS pass: measurement model of both plots, sum A^T W A, A^T W B, solve "
+          f"{t_b:7.3f} s  {n_pairs / t_b:10.3e} pairs/s")
+    print(f"(c) iterated solve to convergence, with time alignment         "
+          f"{t_c:7.3f} s  {n_pairs / t_c:10.3e} pairs/s "
           f"(estimate B: {est.value('B')[0]:.2f} m)")
 
 

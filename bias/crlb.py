@@ -19,13 +19,12 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from bias.least_squares import (
-    accumulate,
     build_alignment,
     compensate,
+    normal_equations,
     solve_normal,
 )
-from bias.model import active_slots, group_information
-from tracker.plots import PlotArrays, plot_geometry
+from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
@@ -66,10 +65,8 @@ def fisher_information(
     al = build_alignment(plots, np.asarray(labels, np.int64), sensors, mode, max_gap)
     if t_end is not None:
         al = al.restrict(al.time <= t_end)
-    geom = plot_geometry(plots, sensors, compensate(plots, X))
-    slots = active_slots(sensors)
-    ne = accumulate(group_information(geom, al, sensors, "gls"), slots, t_end)
-    return slots, ne.H
+    ne = normal_equations(plots, compensate(plots, X), al, sensors, "gls")
+    return ne.slots, ne.H
 
 
 def crlb(

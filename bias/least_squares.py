@@ -29,10 +29,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bias.alignment import Alignment, align
-from bias.model import GroupInformation, active_slots, group_information
+from bias.model import Factors, active_slots, iter_factors
 from bias.relative import RankDeficientWarning, RelativeBias
 from tracker.measurement import wrap_angle
-from tracker.plots import PlotArrays, plot_geometry
+from tracker.plots import PlotArrays
 from tracker.sensors import COMPONENTS, SensorSet
 
 Array = NDArray[np.float64]
@@ -95,7 +95,7 @@ def build_alignment(
 
 @dataclass
 class NormalEquations:
-    """Summed normal equations over the active slots (see :func:`accumulate`)."""
+    """Summed normal equations over the active slots (see :func:`normal_equations`)."""
 
     slots: IntArray
     H: Array
@@ -106,57 +106,107 @@ class NormalEquations:
     last_time: float = float("nan")
     meta: dict = field(default_factory=dict)
 
+    @classmethod
+    def empty(cls, slots: IntArray, with_K: bool = False) -> NormalEquations:
+        p = slots.size
+        return cls(slots, np.zeros((p, p)), np.zeros(p), np.zeros((p, p)) if with_K else None,
+                   0, 0.0, -np.inf)
+
+    def add(self, f: Factors, w: Array | None = None) -> None:
+        """Add a chunk of groups (optionally weighted)."""
+        if f.time.size == 0 or (w is not None and not np.any(w > 0)):
+            return
+        H, g, K, chi2 = f.sums(w)
+        loc = np.searchsorted(self.slots, f.slots)
+        self.H[np.ix_(loc, loc)] += H
+        self.g[loc] += g
+        if K is not None:
+            if self.K is None:
+                self.K = np.zeros_like(self.H)
+            self.K[np.ix_(loc, loc)] += K
+        used = f.time if w is None else f.time[w > 0]
+        self.n_groups += int(used.size)
+        self.chi2 += chi2
+        self.last_time = max(self.last_time, float(used.max()))
+
 
 def group_weights(
-    info: GroupInformation, t_end: float, window: float | None, forgetting: float | None
-) -> Array:
-    """Per-group weights: 1, a sliding window ``(t_end - window, t_end]``, or forgetting.
+    time: Array, t_end: float, window: float | None, forgetting: float | None
+) -> Array | None:
+    """Per-group weights: None (all 1), a sliding window ``(t_end - window, t_end]``, or forgetting.
 
-    Forgetting weights are ``exp(-(t_end - t) / tau)`` with ``tau = forgetting``.
+    Forgetting weights are ``exp(-(t_end - t) / tau)`` with ``tau = forgetting``;
+    groups after ``t_end`` get weight 0.
     """
-    w = np.ones(info.time.shape)
+    if window is None and forgetting is None:
+        return None
+    w = (time <= t_end).astype(float)
     if window is not None:
-        w = w * ((info.time > t_end - window) & (info.time <= t_end))
+        w = w * (time > t_end - window)
     if forgetting is not None:
-        w = w * np.exp(-np.clip(t_end - info.time, 0.0, None) / forgetting)
+        w = w * np.exp(-np.clip(t_end - time, 0.0, None) / forgetting)
     return w
 
 
-def accumulate(
-    infos: list[GroupInformation],
-    slots: IntArray,
+def normal_equations(
+    plots: PlotArrays,
+    z: Array,
+    al: Alignment,
+    sensors: SensorSet,
+    weighting: str = "gls",
+    *,
     t_end: float | None = None,
     window: float | None = None,
     forgetting: float | None = None,
 ) -> NormalEquations:
-    """Sum per-group information into the global active slots, with optional weights."""
-    p = slots.size
-    pos = {int(s): k for k, s in enumerate(slots)}
-    H = np.zeros((p, p))
-    g = np.zeros(p)
-    has_K = any(i.K is not None for i in infos)
-    K = np.zeros((p, p)) if has_K else None
-    n = 0
-    chi2 = 0.0
-    last = -np.inf
-    if t_end is None:
-        t_end = max((float(i.time.max()) for i in infos if i.time.size), default=np.nan)
-    for info in infos:
-        if info.time.size == 0:
-            continue
-        w = group_weights(info, t_end, window, forgetting)
-        if not np.any(w > 0):
-            continue
-        loc = np.asarray([pos[int(s)] for s in info.slots])
-        H[np.ix_(loc, loc)] += np.einsum("g,gij->ij", w, info.H)
-        g[loc] += w @ info.g
-        if K is not None and info.K is not None:
-            # sandwich term: weights enter squared
-            K[np.ix_(loc, loc)] += np.einsum("g,gij->ij", w * w, info.K)
-        n += int(np.count_nonzero(w > 0))
-        chi2 += float(w @ info.chi2)
-        last = max(last, float(info.time[w > 0].max()))
-    return NormalEquations(slots, H, g, K, n, chi2, last)
+    """Sum the normal equations of all groups (the paper's eq. 16 stacked, eq. 17's terms).
+
+    Parameters
+    ----------
+    plots : PlotArrays
+    z : ndarray, shape (N, 3)
+        (Compensated) polar values of the plots.
+    al : Alignment
+    sensors : SensorSet
+    weighting : {"gls", "ls"}
+    t_end, window, forgetting : float, optional
+        Use groups up to ``t_end`` only, in a sliding window or with exponential forgetting.
+    """
+    slots = active_slots(sensors)
+    ne = NormalEquations.empty(slots, with_K=weighting == "ls")
+    if t_end is None and (window is not None or forgetting is not None) and len(al):
+        t_end = float(al.time.max())
+    if t_end is not None:
+        al = al.restrict(al.time <= t_end)
+        if window is not None:
+            al = al.restrict(al.time > t_end - window)
+    for f in iter_factors(plots, z, al, sensors, weighting):
+        ne.add(f, None if forgetting is None else group_weights(f.time, t_end, None, forgetting))
+    return ne
+
+
+def binned_normal_equations(
+    plots: PlotArrays,
+    z: Array,
+    al: Alignment,
+    sensors: SensorSet,
+    edges: Array,
+    weighting: str = "gls",
+) -> list[NormalEquations]:
+    """Normal equations of the groups in each time bin ``(edges[k-1], edges[k]]``.
+
+    The first bin is everything up to ``edges[0]``.  Cumulative sums of the
+    bins give the estimate as it stood at each edge.
+    """
+    slots = active_slots(sensors)
+    out = [NormalEquations.empty(slots, with_K=weighting == "ls") for _ in edges]
+    for f in iter_factors(plots, z, al, sensors, weighting):
+        k = np.searchsorted(edges, f.time, side="left")
+        for b in np.unique(k):
+            if b >= len(edges):
+                continue
+            out[int(b)].add(f, (k == b).astype(float))
+    return out
 
 
 def solve_normal(ne: NormalEquations) -> tuple[Array, Array, NDArray[np.bool_]]:
@@ -316,13 +366,12 @@ def solve_relative_bias(
     X[~sensors.is_3d, 2] = 0.0
     steps: list[float] = []
     converged = False
-    ne = NormalEquations(slots, np.zeros((slots.size,) * 2), np.zeros(slots.size), None, 0, 0.0)
+    ne = NormalEquations.empty(slots)
     cov = np.full((slots.size, slots.size), np.nan)
     det = np.zeros(slots.size, dtype=bool)
     for _ in range(max(1, max_iter)):
-        geom = plot_geometry(plots, sensors, compensate(plots, X))
-        infos = group_information(geom, al, sensors, weighting)
-        ne = accumulate(infos, slots, t_end, window, forgetting)
+        ne = normal_equations(plots, compensate(plots, X), al, sensors, weighting,
+                              t_end=t_end, window=window, forgetting=forgetting)
         step, cov, det = solve_normal(ne)
         flat = X.reshape(-1)
         d = slots[det]
@@ -353,34 +402,33 @@ def estimate_history(
     *,
     max_gap: float | None = None,
     mode: str = "joint",
-    window: float | None = None,
-    forgetting: float | None = None,
 ) -> list[RelativeBias]:
     """The estimate as it stood at each of ``update_times``, using only data up to then.
 
     The normal equations are linearised once at ``final`` (the converged
-    estimate) and summed causally; each entry is
-    ``X(t) = X_final + H(t)^-1 g(t)`` over the groups with time ``<= t``
-    (and inside the window / with forgetting, when given).
+    estimate), summed per time bin and accumulated causally; each entry is
+    ``X(t) = X_final + H(t)^-1 g(t)`` over the groups with time ``<= t``.
     """
     labels = np.asarray(labels, dtype=np.int64)
     al = build_alignment(plots, labels, sensors, mode, max_gap)
-    slots = active_slots(sensors)
     X0 = final.matrix
-    geom = plot_geometry(plots, sensors, compensate(plots, X0))
-    infos = group_information(geom, al, sensors, weighting)
+    times = np.asarray(update_times, dtype=float)
+    bins = binned_normal_equations(plots, compensate(plots, X0), al, sensors, times, weighting)
+    slots = active_slots(sensors)
+    acc = NormalEquations.empty(slots, with_K=weighting == "ls")
     out: list[RelativeBias] = []
-    for t in np.asarray(update_times, dtype=float):
-        sub = [GroupInformation(i.slots, i.time[m], i.H[m], i.g[m],
-                                None if i.K is None else i.K[m], i.chi2[m])
-               for i in infos for m in [i.time <= t]]
-        ne = accumulate(sub, slots, t, window, forgetting)
-        step, cov, det = solve_normal(ne)
+    for t, b in zip(times, bins, strict=True):
+        acc.H += b.H
+        acc.g += b.g
+        if b.K is not None:
+            acc.K = b.K if acc.K is None else acc.K + b.K
+        acc.n_groups += b.n_groups
+        step, cov, det = solve_normal(acc)
         flat = X0.reshape(-1).copy()
         d = slots[det]
         flat[d] += step[det]
         X = flat.reshape(-1, 3)
         X[:, 1:] = wrap_angle(X[:, 1:])
-        ne.last_time = float(t)
-        out.append(relative_bias_from(sensors, X, ne, cov, det))
+        acc.last_time = float(t)
+        out.append(relative_bias_from(sensors, X, acc, cov, det))
     return out

@@ -19,6 +19,13 @@ position ``x`` eliminated, which for ``k = 2`` is the pair model above.  The
 points are those of bias-*compensated* plots, so the unknown is the
 residual ``Delta X`` (the paper's re-estimation of what remains after
 compensation) and the caller corrects ``X <- X + Delta X``.
+
+Implementation: groups are processed in chunks, component-major, and every
+group contributes through *factors* whose products give its terms
+(``H_g = sum_m L[m] R[m]^T``, ``g_g = sum_m L[m] r[m]``); for GLS pairs the
+factors are the whitened ``L^-1 A`` and ``L^-1 B`` with ``L L^T = cov(v)``.
+Sums over groups are then small matrix products (BLAS), and no array the
+size of all pairs is ever materialised.
 """
 
 from __future__ import annotations
@@ -29,13 +36,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bias.alignment import Alignment
-from tracker.plots import PlotGeometry
-from tracker.sensors import SensorSet
+from tracker.plots import PlotArrays, sensor_geometry
+from tracker.sensors import Sensor, SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 WEIGHTINGS = ("ls", "gls")
+
+#: Groups per chunk (keeps temporaries in cache and avoids large allocations).
+CHUNK = 16384
 
 
 def inv3(M: Array) -> Array:
@@ -61,6 +71,52 @@ def inv3(M: Array) -> Array:
     return out
 
 
+def _inv3c(M: Array) -> Array:
+    """Inverse of component-major ``(3, 3, G)`` matrices."""
+    return inv3(np.moveaxis(M, -1, 0)).transpose(1, 2, 0)
+
+
+def cholesky3(C: Array) -> tuple[Array, ...]:
+    """Lower Cholesky factor ``(l00, l10, l20, l11, l21, l22)`` of symmetric ``(3, 3, G)`` matrices.
+
+    Pivots are floored at ``1e-12`` of the trace so that a (nearly) rank-deficient
+    covariance gives a huge weight, not a NaN.
+    """
+    floor = 1e-12 * (C[0, 0] + C[1, 1] + C[2, 2]) + 1e-300
+    l00 = np.sqrt(np.maximum(C[0, 0], floor))
+    l10 = C[1, 0] / l00
+    l20 = C[2, 0] / l00
+    l11 = np.sqrt(np.maximum(C[1, 1] - l10 * l10, floor))
+    l21 = (C[2, 1] - l20 * l10) / l11
+    l22 = np.sqrt(np.maximum(C[2, 2] - l20 * l20 - l21 * l21, floor))
+    return l00, l10, l20, l11, l21, l22
+
+
+def _whiten(L: tuple[Array, ...], X: Array) -> Array:
+    """Forward substitution ``L^-1 X`` for component-major ``X`` of shape ``(3, ..., G)``."""
+    l00, l10, l20, l11, l21, l22 = L
+    out = np.empty_like(X)
+    out[0] = X[0] / l00
+    out[1] = (X[1] - l10 * out[0]) / l11
+    out[2] = (X[2] - l20 * out[0] - l21 * out[1]) / l22
+    return out
+
+
+def _lower_t(L: tuple[Array, ...], X: Array) -> Array:
+    """``L^T X`` for component-major ``X`` of shape ``(3, ..., G)``."""
+    l00, l10, l20, l11, l21, l22 = L
+    out = np.empty_like(X)
+    out[0] = l00 * X[0] + l10 * X[1] + l20 * X[2]
+    out[1] = l11 * X[1] + l21 * X[2]
+    out[2] = l22 * X[2]
+    return out
+
+
+def _mm(M: Array, X: Array) -> Array:
+    """``M X`` for component-major ``M (3, 3, G)`` and ``X (3, ..., G)``."""
+    return np.stack([M[i, 0] * X[0] + M[i, 1] * X[1] + M[i, 2] * X[2] for i in range(3)])
+
+
 def active_slots(sensors: SensorSet) -> IntArray:
     """Global slots ``3 s + c`` that are unknowns: non-reference sensors, measured components."""
     slots = [3 * k + c for k, s in enumerate(sensors) if not s.reference
@@ -69,77 +125,157 @@ def active_slots(sensors: SensorSet) -> IntArray:
 
 
 @dataclass(frozen=True, eq=False)
-class GroupInformation:
-    """Per-group contributions to the normal equations, for one membership pattern.
+class Factors:
+    """One chunk of groups of one membership pattern, as factors of their normal equations.
+
+    ``H_g = sum_m L[m, :, g] R[m, :, g]^T``, ``g_g = sum_m L[m, :, g] r[m, g]``,
+    ``K_g = sum_m Kf[m, :, g] Kf[m, :, g]^T`` (LS only: the covariance of ``g_g``).
 
     Attributes
     ----------
     slots : ndarray of int, shape (p,)
-        Global slots (``3 s + c``) of the local parameters.
+        Global slots of the local parameters.
     time : ndarray, shape (G,)
-        Group (anchor) times.
-    H : ndarray, shape (G, p, p)
-        Information ``A^T W A`` of each group (``W = I`` for ``ls``).
-    g : ndarray, shape (G, p)
-        ``A^T W B`` of each group.
-    K : ndarray, shape (G, p, p) or None
-        ``A^T W cov(V) W A`` (for the sandwich covariance of ``ls``); None for ``gls``,
-        where it equals ``H``.
+    L, R : ndarray, shape (m, p, G)
+    r : ndarray, shape (m, G)
+    Kf : ndarray, shape (m, p, G) or None
     chi2 : ndarray, shape (G,)
-        Weighted residual ``B^T W B`` before the solve (for diagnostics).
+        Weighted residual ``B^T W B`` of each group before the solve.
     """
 
     slots: IntArray
     time: Array
-    H: Array
-    g: Array
-    K: Array | None
+    L: Array
+    R: Array
+    r: Array
+    Kf: Array | None
     chi2: Array
 
+    def group_H(self) -> Array:
+        """Per-group information ``(G, p, p)`` (for tests and diagnostics)."""
+        return np.einsum("mpg,mqg->gpq", self.L, self.R)
 
-def _member_arrays(geom: PlotGeometry, al: Alignment, gidx: IntArray, s: int):
-    """Interpolated point, Jacobian and noise covariance of sensor ``s`` in groups ``gidx``."""
-    i0, i1, w = al.i0[gidx, s], al.i1[gidx, s], al.w[gidx, s]
-    if np.all(i0 == i1):
-        return geom.q[i0], geom.A[i0], geom.C[i0]
+    def group_g(self) -> Array:
+        """Per-group ``A^T W B``, ``(G, p)``."""
+        return np.einsum("mpg,mg->gp", self.L, self.r)
+
+    def sums(self, w: Array | None = None) -> tuple[Array, Array, Array | None, float]:
+        """``(sum w H_g, sum w g_g, sum w^2 K_g, sum w chi2_g)``."""
+        Lw = self.L if w is None else self.L * w
+        H = sum(Lw[m] @ self.R[m].T for m in range(Lw.shape[0]))
+        g = sum(Lw[m] @ self.r[m] for m in range(Lw.shape[0]))
+        K = None
+        if self.Kf is not None:
+            Kw = self.Kf if w is None else self.Kf * w
+            K = sum(Kw[m] @ Kw[m].T for m in range(Kw.shape[0]))
+        chi2 = float(self.chi2.sum() if w is None else w @ self.chi2)
+        return 0.5 * (H + H.T), g, K, chi2
+
+
+def pair_factors(y, A, C, gls: bool):
+    """Factors of ``k = 2`` groups: ``Atilde = A_a - A_b``, ``B = y_a - y_b``, ``W = cov(v)^-1``.
+
+    ``cov(v) = C_a + C_b`` (contract section 2).
+
+    Inputs are component-major: ``y[s] (3, G)``, ``A[s] (3, p, G)`` in local
+    parameters (None for the reference), ``C[s] (3, 3, G)``.
+    """
+    if A[1] is None:
+        At = A[0]
+    elif A[0] is None:
+        At = -A[1]
+    else:
+        At = A[0] - A[1]
+    B = y[0] - y[1]
+    Cv = C[0] + C[1]  # C[1] may be 0 for pairs given explicitly
+    Lc = cholesky3(Cv)
+    if gls:
+        Aw = _whiten(Lc, At)  # L^-1 A
+        Bw = _whiten(Lc, B)  # L^-1 B
+        return Aw, Aw, Bw, None, np.einsum("mg,mg->g", Bw, Bw)
+    Kf = _lower_t(Lc, At)  # A^T cov(v) A = (L^T A)^T (L^T A)
+    return At, At, B, Kf, np.einsum("mg,mg->g", B, B)
+
+
+def group_factors(y, A, C, gls: bool):
+    """Factors of ``k > 2`` groups: the target position ``x`` eliminated exactly.
+
+    With weights ``P_s``, ``M = (sum P_s)^-1``, ``Z = M sum P_t A_t`` and
+    ``zbar = M sum P_t y_t``: ``H = sum_s A_s^T P_s (A_s - Z)``,
+    ``g = sum_s A_s^T P_s (y_s - zbar)`` (for ``k = 2`` this is the pair model).
+    """
+    G = y[0].shape[-1]
+    p = next(a.shape[1] for a in A if a is not None)
+    A = [np.zeros((3, p, G)) if a is None else a for a in A]
+    if gls:
+        P = [_inv3c(Cs) for Cs in C]
+    else:
+        eye = np.zeros((3, 3, G))
+        for i in range(3):
+            eye[i, i] = 1.0
+        P = [eye] * len(C)
+    M = _inv3c(sum(P))
+    PA = [_mm(Ps, As) for Ps, As in zip(P, A, strict=True)]
+    Py = [_mm(Ps, ys) for Ps, ys in zip(P, y, strict=True)]
+    Z = _mm(M, sum(PA))
+    zbar = _mm(M, sum(Py))
+    L = np.concatenate(A, axis=0)
+    R = np.concatenate([Ps_A - _mm(Ps, Z) for Ps_A, Ps in zip(PA, P, strict=True)], axis=0)
+    e = [ys - zbar for ys in y]
+    r = np.concatenate([_mm(Ps, es) for Ps, es in zip(P, e, strict=True)], axis=0)
+    chi2 = np.einsum("mg,mg->g", np.concatenate(e, axis=0), r)
+    Kf = None
+    if not gls:
+        Kf = np.concatenate(
+            [_lower_t(cholesky3(Cs), Rs) for Cs, Rs in zip(C, np.split(R, len(C)), strict=True)],
+            axis=0,
+        )
+    return L, R, r, Kf, chi2
+
+
+def _member(plots: PlotArrays, z: Array, sensor: Sensor, i0: IntArray, i1: IntArray, w: Array):
+    """Point, Jacobian and covariance of one member at the group times (component-major).
+
+    The faster radar's bracketing plots ``i0``, ``i1`` are interpolated linearly
+    with weight ``w`` on ``i1``; the covariance of an interpolated point is
+    ``((1-w)^2 + w^2)`` times the (blended) plot covariance.  The reference's
+    Jacobian is not computed (its bias is zero by definition).
+    """
+    jac = not sensor.reference
+    _, _, y, A, C = sensor_geometry(z[i0], plots.altitude[i0], sensor, jac)
+    if np.array_equal(i0, i1):
+        return y, A, C
+    _, _, y1, A1, C1 = sensor_geometry(z[i1], plots.altitude[i1], sensor, jac)
     wa = 1.0 - w
-    y = wa[:, None] * geom.q[i0] + w[:, None] * geom.q[i1]
-    A = wa[:, None, None] * geom.A[i0] + w[:, None, None] * geom.A[i1]
-    # Var of an interpolated point: ((1-w)^2 + w^2) times the (blended) plot covariance.
     f = wa * wa + w * w
-    C = f[:, None, None] * (wa[:, None, None] * geom.C[i0] + w[:, None, None] * geom.C[i1])
-    return y, A, C
+    return wa * y + w * y1, (None if A is None else wa * A + w * A1), f * (wa * C + w * C1)
 
 
-def group_information(
-    geom: PlotGeometry,
+def iter_factors(
+    plots: PlotArrays,
+    z: Array,
     al: Alignment,
     sensors: SensorSet,
     weighting: str = "gls",
-) -> list[GroupInformation]:
-    """Normal-equation contributions of every group, vectorised per membership pattern.
+    chunk: int = CHUNK,
+):
+    """Yield :class:`Factors` for every chunk of every membership pattern.
 
     Parameters
     ----------
-    geom : PlotGeometry
-        The measurement model at the (compensated) plots.
+    plots : PlotArrays
+        The plots the alignment indexes.
+    z : ndarray, shape (N, 3)
+        Their (compensated) polar values.
     al : Alignment
-        Time-aligned groups.
     sensors : SensorSet
-        Sensors (the reference's bias is fixed at zero).
     weighting : {"gls", "ls"}
-        ``gls``: weight by the inverse noise covariance (contract section 2);
+        ``gls``: weight by the inverse pair covariance (contract section 2);
         ``ls``: unweighted, the paper's eq. (17).
-
-    Returns
-    -------
-    list of GroupInformation
-        One entry per membership pattern that has at least one unknown.
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     gls = weighting == "gls"
-    out: list[GroupInformation] = []
     for members, gidx in al.patterns():
         unknown = [s for s in members if not sensors[s].reference]
         if not unknown:
@@ -147,71 +283,90 @@ def group_information(
         slots = np.asarray([3 * s + c for s in unknown for c in range(sensors[s].n_components)],
                            dtype=np.int64)
         p = slots.size
-        col = 0
-        ys, As, Cs = [], [], []
-        for s in members:
-            y, A, C = _member_arrays(geom, al, gidx, s)
-            Aloc = np.zeros((gidx.size, 3, p))
-            if not sensors[s].reference:
-                n = sensors[s].n_components
-                Aloc[:, :, col : col + n] = A[:, :, :n]
-                col += n
-            ys.append(y)
-            As.append(Aloc)
-            Cs.append(C)
-        if len(members) == 2:
-            H, g, K, chi2 = _pair_terms(ys, As, Cs, gls)
-        else:
-            H, g, K, chi2 = _group_terms(ys, As, Cs, gls)
-        out.append(GroupInformation(slots, al.time[gidx], H, g, K, chi2))
-    return out
+        for start in range(0, gidx.size, chunk):
+            g = gidx[start : start + chunk]
+            ys, As, Cs = [], [], []
+            col = 0
+            for s in members:
+                y, A, C = _member(plots, z, sensors[s], al.i0[g, s], al.i1[g, s], al.w[g, s])
+                if A is None:
+                    Aloc = None
+                elif p == sensors[s].n_components == 3:
+                    Aloc = A
+                else:
+                    n = sensors[s].n_components
+                    Aloc = np.zeros((3, p, g.size))
+                    Aloc[:, col : col + n] = A[:, :n]
+                    col += n
+                ys.append(y)
+                As.append(Aloc)
+                Cs.append(C)
+            if len(members) == 2:
+                L, R, r, Kf, chi2 = pair_factors(ys, As, Cs, gls)
+            else:
+                L, R, r, Kf, chi2 = group_factors(ys, As, Cs, gls)
+            yield Factors(slots, al.time[g], L, R, r, Kf, chi2)
 
 
-def _pair_terms(ys, As, Cs, gls: bool):
-    """``k = 2``: ``Atilde = A_a - A_b``, ``B = y_a - y_b``, ``W = (C_a + C_b)^-1``."""
-    At = As[0] - As[1]  # (G, 3, p): A_i mu_i - A_j mu_j in local parameters
-    B = ys[0] - ys[1]
-    Cv = Cs[0] + Cs[1]
-    if gls:
-        W = inv3(Cv)
-        WA = np.matmul(W, At)
-        H = np.matmul(At.transpose(0, 2, 1), WA)  # A^T W A
-        g = np.einsum("gip,gi->gp", WA, B)  # A^T W B
-        chi2 = np.einsum("gi,gij,gj->g", B, W, B)
-        return H, g, None, chi2
-    H = np.matmul(At.transpose(0, 2, 1), At)  # A^T A   (eq. 17)
-    g = np.einsum("gip,gi->gp", At, B)  # A^T B
-    K = np.matmul(At.transpose(0, 2, 1), np.matmul(Cv, At))  # A^T cov(V) A
-    chi2 = np.einsum("gi,gi->g", B, B)
-    return H, g, K, chi2
+def pair_normal_equations(
+    A: Array, B: Array, cov: Array, weighting: str = "gls", chunk: int = CHUNK
+) -> tuple[Array, Array, Array | None, float]:
+    """Normal equations of explicitly formed pairs ``B = A X + V`` (the paper's eq. 16).
 
+    Parameters
+    ----------
+    A : ndarray, shape (G, 3, p)
+        ``R_i J_i`` per pair (eq. 15).
+    B : ndarray, shape (G, 3)
+        Common-frame point differences.
+    cov : ndarray, shape (G, 3, 3)
+        ``cov(V)`` per pair (contract section 2).
+    weighting : {"gls", "ls"}
 
-def _group_terms(ys, As, Cs, gls: bool):
-    """``k > 2``: eliminate the target position from ``y_s = x + A_s mu_s + n_s``.
-
-    With ``P_s`` the weights, ``M = (sum P_s)^-1``, ``Z = M sum P_t A_t`` and
-    ``zbar = M sum P_t y_t``: ``H = sum A_s^T P_s (A_s - Z)``,
-    ``g = sum A_s^T P_s (y_s - zbar)``.
+    Returns
+    -------
+    H, g : ndarray
+        ``sum A^T W A`` and ``sum A^T W B`` (``W = I`` for ``ls``).
+    K : ndarray or None
+        ``sum A^T cov(V) A`` for ``ls`` (the sandwich), None for ``gls``.
+    chi2 : float
+        ``sum B^T W B``.
     """
-    G = ys[0].shape[0]
-    if gls:
-        Ps = [inv3(C) for C in Cs]
-    else:
-        Ps = [np.broadcast_to(np.eye(3), (G, 3, 3)) for _ in Cs]
-    M = inv3(sum(Ps))
-    PA = [np.matmul(P, A) for P, A in zip(Ps, As, strict=True)]
-    Py = [np.einsum("gij,gj->gi", P, y) for P, y in zip(Ps, ys, strict=True)]
-    Z = np.matmul(M, sum(PA))
-    zbar = np.einsum("gij,gj->gi", M, sum(Py))
-    H = sum(np.matmul(A.transpose(0, 2, 1), P @ (A - Z)) for A, P in zip(As, Ps, strict=True))
-    g = sum(np.einsum("gip,gi->gp", PAs, y - zbar) for PAs, y in zip(PA, ys, strict=True))
-    chi2 = sum(
-        np.einsum("gi,gij,gj->g", y - zbar, P, y - zbar) for y, P in zip(ys, Ps, strict=True)
-    )
-    if gls:
-        return H, g, None, chi2
-    K = sum(
-        np.matmul((A - Z).transpose(0, 2, 1), P @ C @ P @ (A - Z))
-        for A, P, C in zip(As, Ps, Cs, strict=True)
-    )
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+    gls = weighting == "gls"
+    p = A.shape[2]
+    H = np.zeros((p, p))
+    g = np.zeros(p)
+    K = None if gls else np.zeros((p, p))
+    chi2 = 0.0
+    for s in range(0, A.shape[0], chunk):
+        Ac = np.ascontiguousarray(A[s : s + chunk].transpose(1, 2, 0))
+        Bc = np.ascontiguousarray(B[s : s + chunk].T)
+        Cc = np.ascontiguousarray(cov[s : s + chunk].transpose(1, 2, 0))
+        L, R, r, Kf, c2 = pair_factors([Bc, np.zeros_like(Bc)], [Ac, None], [Cc, 0.0], gls)
+        f = Factors(np.arange(p), np.zeros(Bc.shape[1]), L, R, r, Kf, c2)
+        dH, dg, dK, dc = f.sums()
+        H += dH
+        g += dg
+        if K is not None:
+            K += dK
+        chi2 += dc
     return H, g, K, chi2
+
+
+def solve_pairs(
+    A: Array, B: Array, cov: Array, weighting: str = "gls"
+) -> tuple[Array, Array]:
+    """Solve explicitly formed pairs: ``X = (sum A^T W A)^-1 sum A^T W B`` (eq. 17 for ``ls``).
+
+    Returns the estimate ``(p,)`` and its covariance ``(p, p)``: ``(sum A^T W A)^-1``
+    (the CRLB of the linearised model) for ``gls``, the sandwich
+    ``H^-1 (sum A^T cov(V) A) H^-1`` for ``ls``.  Rank checks and iteration
+    are the business of :func:`bias.least_squares.solve_relative_bias`.
+    """
+    H, g, K, _ = pair_normal_equations(A, B, cov, weighting)
+    Hinv = np.linalg.inv(H)
+    x = Hinv @ g
+    P = Hinv if K is None else Hinv @ K @ Hinv
+    return x, 0.5 * (P + P.T)

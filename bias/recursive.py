@@ -34,10 +34,10 @@ from bias.least_squares import (
     relative_bias_from,
     solve_normal,
 )
-from bias.model import active_slots, group_information
+from bias.model import active_slots, iter_factors
 from bias.relative import RelativeBias
 from tracker.measurement import wrap_angle
-from tracker.plots import PlotArrays, plot_geometry
+from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
@@ -139,28 +139,20 @@ class RecursiveGLS:
         self._decay_to(t_last)
         slots = self._slots
         X = self._X.copy()
-        H_new = np.zeros_like(self._H)
-        b_new = np.zeros_like(self._b)
+        n = 0
         for _ in range(max(1, self.relinearise)):
-            geom = plot_geometry(buf, self.sensors, compensate(buf, X))
-            infos = group_information(geom, al, self.sensors, "gls")
-            H_new[:] = 0.0
-            b_new[:] = 0.0
-            pos = {int(s): k for k, s in enumerate(slots)}
-            xlin = X.reshape(-1)[slots]
-            n = 0
-            for info in infos:
+            ne = NormalEquations.empty(slots)
+            z = compensate(buf, X)
+            for f in iter_factors(buf, z, al, self.sensors, "gls"):
+                w = None
                 if self.forgetting is not None and self.window is None:
-                    w = np.exp(-(t_last - info.time) / self.forgetting)
-                else:
-                    w = np.ones(info.time.size)
-                loc = np.asarray([pos[int(s)] for s in info.slots])
-                Hk = np.einsum("g,gij->ij", w, info.H)
-                H_new[np.ix_(loc, loc)] += Hk
-                b_new[loc] += Hk @ xlin[loc] + w @ info.g
-                n += info.time.size
-            Ht, bt = self._H + H_new, self._b + b_new
-            X = self._solve_into(Ht, bt, X)
+                    w = np.exp(-(t_last - f.time) / self.forgetting)
+                ne.add(f, w)
+            xlin = X.reshape(-1)[slots]
+            H_new = ne.H
+            b_new = ne.H @ xlin + ne.g  # information about the absolute X
+            n = ne.n_groups
+            X = self._solve_into(self._H + H_new, self._b + b_new, X)
         self._H += H_new
         self._b += b_new
         self._n += n

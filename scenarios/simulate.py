@@ -47,8 +47,19 @@ Array = NDArray[np.float64]
 #: Columns of :attr:`SimulationResult.plots` (CONTRACT.md section 4), in order.
 PLOT_COLUMNS: tuple[str, ...] = (
     "time", "sensor", "range", "azimuth", "elevation", "altitude",
-    "plot_id", "truth_id", "truth_x", "truth_y", "truth_z",
+    "plot_id", "mode_s", "truth_id", "truth_x", "truth_y", "truth_z",
 )
+
+
+def mode_s_addresses(n: int) -> NDArray[np.object_]:
+    """Distinct 24-bit addresses (6 hex digits) for ``n`` simulated targets.
+
+    The simulator writes them in a ``mode_s`` column, as SSR Mode S or ADS-B
+    would report them for *cooperative* targets: an external association
+    that ``mudeca estimate --associate-by mode_s`` can use.  The closed loop
+    never reads it.
+    """
+    return np.array([f"{0x780000 + 0x1F3 * k:06x}" for k in range(n)], dtype=object)
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,6 +186,7 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
             "elevation": np.degrees(meas[:, 2]),
             "altitude": altitude,
             "plot_id": np.arange(len(tt), dtype=np.int64),
+            "mode_s": mode_s_addresses(len(targets))[im],
             "truth_id": target_ids[im],
             "truth_x": q[:, 0],
             "truth_y": q[:, 1],

@@ -1,8 +1,9 @@
 """The linearised pair model and its normal equations against independent computations.
 
-Truth here: numpy's dense inverse, an explicit stacked least-squares solve of
-the paper's eq. (17), the two-sensor pair formula of contract section 2, and
-finite differences of the common-frame point with respect to the bias.
+Truth here: numpy's dense inverse and Cholesky, an explicit stacked
+least-squares solve of the paper's eq. (17), the two-sensor pair formula of
+contract section 2 computed densely per pair, and finite differences of the
+common-frame point with respect to the bias.
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ import numpy as np
 import pytest
 
 from bias.alignment import align
-from bias.model import _group_terms, _pair_terms, group_information, inv3
-from tracker.measurement import cart_to_polar
-from tracker.plots import PlotArrays, plot_geometry
+from bias.least_squares import normal_equations
+from bias.model import cholesky3, group_factors, inv3, iter_factors, pair_factors
+from tests.synthetic import _paths, _plots
+from tracker.plots import plot_geometry
 from tracker.sensors import SensorSet, make_sensor
 
 
@@ -27,21 +29,9 @@ def _sensors(n=3):
     return SensorSet(tuple(ss))
 
 
-def _synchronous_plots(sensors, n_targets=4, n_times=50, seed=0):
-    rng = np.random.default_rng(seed)
-    rows = []
-    for tgt in range(n_targets):
-        p0 = rng.uniform([-20e3, 20e3, 2e3], [60e3, 80e3, 10e3])
-        v = rng.uniform([-200, -200, -5], [200, 200, 5])
-        t = np.arange(n_times, dtype=float)
-        q = p0 + np.outer(t, v)
-        for s, sen in enumerate(sensors):
-            z = cart_to_polar(sen.to_sensor(q))
-            z = z + rng.normal(size=z.shape) * sen.sigma
-            rows.append((t, np.full(t.size, s), z, np.full(t.size, tgt)))
-    t, s, z, lab = (np.concatenate(x) for x in zip(*rows, strict=True))
-    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
-    return PlotArrays.from_arrays(t, s, z), lab
+def _noisy(sensors, n_targets=4, seed=0):
+    return _plots(sensors, _paths(n_targets, t=np.arange(50.0)), [np.zeros(3)] * len(sensors),
+                  noise=True, seed=seed)
 
 
 def test_inv3_matches_numpy():
@@ -50,37 +40,56 @@ def test_inv3_matches_numpy():
     np.testing.assert_allclose(inv3(M), np.linalg.inv(M), rtol=1e-10, atol=1e-12)
 
 
+def test_cholesky3_matches_numpy():
+    rng = np.random.default_rng(2)
+    X = rng.normal(size=(50, 3, 3))
+    C = X @ X.transpose(0, 2, 1) + 0.1 * np.eye(3)
+    l00, l10, l20, l11, l21, l22 = cholesky3(C.transpose(1, 2, 0))
+    L = np.linalg.cholesky(C)
+    np.testing.assert_allclose(np.stack([l00, l10, l20, l11, l21, l22], 1),
+                               L[:, [0, 1, 2, 1, 2, 2], [0, 0, 0, 1, 1, 2]], rtol=1e-10)
+
+
+def _member_inputs(sensors, plots, lab):
+    al = align(plots.time, plots.sensor, lab, len(sensors))
+    geom = plot_geometry(plots, sensors)
+    i = al.i0[:, 1]
+    r = al.i0[:, 0]
+    y = [geom.qc[:, r], geom.qc[:, i]]
+    A = [None, geom.Ac[:, :, i]]
+    C = [geom.Cc[:, :, r], geom.Cc[:, :, i]]
+    return al, geom, y, A, C
+
+
 @pytest.mark.parametrize("gls", [True, False])
 def test_group_elimination_equals_pair_formula_for_two_sensors(gls):
     """Eliminating the target position from two points is the contract's pair model."""
     sensors = _sensors(2)
-    plots, lab = _synchronous_plots(sensors)
-    al = align(plots.time, plots.sensor, lab, 2)
-    geom = plot_geometry(plots, sensors)
-    members = (0, 1)
-    ys = [geom.q[al.i0[:, s]] for s in members]
-    Cs = [geom.C[al.i0[:, s]] for s in members]
-    As = [np.zeros((len(al), 3, 3)), geom.A[al.i0[:, 1]]]
-    Hp, gp, Kp, _ = _pair_terms([ys[1], ys[0]], [As[1], As[0]], [Cs[1], Cs[0]], gls)
-    Hg, gg, Kg, _ = _group_terms(ys, As, Cs, gls)
-    if gls:
-        np.testing.assert_allclose(Hg, Hp, rtol=1e-7)
-        np.testing.assert_allclose(gg, gp, rtol=1e-7, atol=1e-9 * np.abs(gp).max())
-    else:
-        # LS: the pair formula uses W = I, the elimination W = I/2; the estimate is the same
-        np.testing.assert_allclose(2 * Hg, Hp, rtol=1e-9)
-        np.testing.assert_allclose(2 * gg, gp, rtol=1e-9, atol=1e-9 * np.abs(gp).max())
-        np.testing.assert_allclose(4 * Kg, Kp, rtol=1e-9)
+    plots, lab = _noisy(sensors)
+    _, _, y, A, C = _member_inputs(sensors, plots, lab)
+    Lp, Rp, rp, Kp, _ = pair_factors([y[1], y[0]], [A[1], A[0]], [C[1], C[0]], gls)
+    Lg, Rg, rg, Kg, _ = group_factors(y, A, C, gls)
+    Hp = np.einsum("mpg,mqg->pq", Lp, Rp)
+    Hg = np.einsum("mpg,mqg->pq", Lg, Rg)
+    gp = np.einsum("mpg,mg->p", Lp, rp)
+    gg = np.einsum("mpg,mg->p", Lg, rg)
+    # GLS: identical; LS: the pair form uses W = I, the elimination W = I/2 (same estimate)
+    k = 1.0 if gls else 2.0
+    np.testing.assert_allclose(k * Hg, Hp, rtol=1e-7, atol=1e-12 * np.abs(Hp).max())
+    np.testing.assert_allclose(k * gg, gp, rtol=1e-6, atol=1e-9 * np.abs(gp).max())
+    if not gls:
+        Kpp = np.einsum("mpg,mqg->pq", Kp, Kp)
+        Kgg = np.einsum("mpg,mqg->pq", Kg, Kg)
+        np.testing.assert_allclose(4 * Kgg, Kpp, rtol=1e-7, atol=1e-12 * np.abs(Kpp).max())
 
 
 def test_single_pass_ls_is_the_papers_equation_17():
     """X = (A^T A)^-1 A^T B over the stacked pairs, with A = R_i J_i and B the point difference."""
     sensors = _sensors(2)
-    plots, lab = _synchronous_plots(sensors)
-    al = align(plots.time, plots.sensor, lab, 2)
-    geom = plot_geometry(plots, sensors)
-    (info,) = group_information(geom, al, sensors, "ls")
-    X_ours = np.linalg.solve(info.H.sum(0), info.g.sum(0))
+    plots, lab = _noisy(sensors)
+    al, geom, *_ = _member_inputs(sensors, plots, lab)
+    ne = normal_equations(plots, plots.z, al, sensors, "ls")
+    X_ours = np.linalg.solve(ne.H, ne.g)
     i, r = al.i0[:, 1], al.i0[:, 0]
     A = geom.A[i].reshape(-1, 3)
     B = (geom.q[i] - geom.q[r]).reshape(-1)
@@ -91,23 +100,57 @@ def test_single_pass_ls_is_the_papers_equation_17():
 def test_A_moves_the_point_as_the_bias_does():
     """B(mu) ~ A mu: the common-frame point of z - mu differs from that of z by -A mu."""
     sensors = _sensors(2)
-    plots, _ = _synchronous_plots(sensors)
+    plots, _ = _noisy(sensors)
     geom = plot_geometry(plots, sensors)
     mu = np.array([1.0, 1e-5, -1e-5])
-    z2 = plots.z - mu
-    geom2 = plot_geometry(plots, sensors, z2)
+    geom2 = plot_geometry(plots, sensors, plots.z - mu)
     np.testing.assert_allclose(geom.q - geom2.q, np.einsum("nij,j->ni", geom.A, mu),
                                rtol=0, atol=1e-3)
 
 
 def test_gls_information_is_pair_fisher_information():
-    """For a pair, H = A^T (C_i + C_r)^-1 A computed densely."""
+    """Per pair, H = A^T (C_i + C_r)^-1 A and g = A^T (C_i + C_r)^-1 B computed densely."""
     sensors = _sensors(2)
-    plots, lab = _synchronous_plots(sensors, n_targets=1, n_times=5)
-    al = align(plots.time, plots.sensor, lab, 2)
-    geom = plot_geometry(plots, sensors)
-    (info,) = group_information(geom, al, sensors, "gls")
-    for g in range(len(al)):
-        i, r = al.i0[g, 1], al.i0[g, 0]
+    plots, lab = _noisy(sensors, n_targets=1)
+    al, geom, *_ = _member_inputs(sensors, plots, lab)
+    (f,) = list(iter_factors(plots, plots.z, al, sensors, "gls"))
+    H, g = f.group_H(), f.group_g()
+    for k in range(len(al)):
+        i, r = al.i0[k, 1], al.i0[k, 0]
         W = np.linalg.inv(geom.C[i] + geom.C[r])
-        np.testing.assert_allclose(info.H[g], geom.A[i].T @ W @ geom.A[i], rtol=1e-8)
+        np.testing.assert_allclose(H[k], geom.A[i].T @ W @ geom.A[i], rtol=1e-8)
+        np.testing.assert_allclose(g[k], geom.A[i].T @ W @ (geom.q[i] - geom.q[r]), rtol=1e-6,
+                                   atol=1e-12)
+
+
+def test_chunking_does_not_change_the_sums():
+    sensors = _sensors(3)
+    plots, lab = _noisy(sensors, n_targets=6)
+    al = align(plots.time, plots.sensor, lab, 3)
+    big = list(iter_factors(plots, plots.z, al, sensors, "gls"))
+    small = list(iter_factors(plots, plots.z, al, sensors, "gls", chunk=7))
+    assert len(small) > len(big)
+    Hb = sum(np.einsum("mpg,mqg->pq", f.L, f.R) for f in big if f.slots.size == 6)
+    Hs = sum(np.einsum("mpg,mqg->pq", f.L, f.R) for f in small if f.slots.size == 6)
+    np.testing.assert_allclose(Hs, Hb, rtol=1e-10)
+
+
+@pytest.mark.parametrize("weighting", ["gls", "ls"])
+def test_solve_pairs_matches_dense_weighted_least_squares(weighting):
+    rng = np.random.default_rng(3)
+    G = 500
+    A = rng.normal(size=(G, 3, 3)) * [1.0, 1e4, 1e4]
+    X = rng.normal(size=(G, 3, 3))
+    cov = X @ X.transpose(0, 2, 1) * 100 + np.eye(3)
+    x_true = np.array([100.0, 0.01, -0.005])
+    noise = np.einsum("gij,gj->gi", np.linalg.cholesky(cov), rng.normal(size=(G, 3)))
+    B = np.einsum("gij,j->gi", A, x_true) + noise
+    from bias.model import solve_pairs
+
+    x, P = solve_pairs(A, B, cov, weighting)
+    W = np.linalg.inv(cov) if weighting == "gls" else np.broadcast_to(np.eye(3), (G, 3, 3))
+    H = np.einsum("gji,gjk,gkl->il", A, W, A)
+    gg = np.einsum("gji,gjk,gk->i", A, W, B)
+    np.testing.assert_allclose(x, np.linalg.solve(H, gg), rtol=1e-8)
+    if weighting == "gls":
+        np.testing.assert_allclose(P, np.linalg.inv(H), rtol=1e-8)

@@ -17,8 +17,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tracker.measurement import EFFECTIVE_EARTH_RADIUS, cart_to_polar
-from tracker.plots import PlotArrays, plot_geometry
+from tracker.measurement import EFFECTIVE_EARTH_RADIUS, cart_to_polar, polar_to_cart
+from tracker.plots import ALTITUDE_SIGMA, NO_ALTITUDE_SIGMA, PlotArrays, plot_geometry
 from tracker.sensors import SensorSet, make_sensor
 
 SIG3 = {"range": 15.0, "azimuth": 0.15, "elevation": 0.2}
@@ -176,17 +176,34 @@ def test_C_equals_A_S_At(geo, z3d, z2d):
         np.array([40.0, math.radians(0.3), 0.0]),
     ]
     A_fd = _fd_A(plots, sensors, z)
+    # 2-D plots also carry their vertical placement uncertainty, v v^T with v = dq/dh * sigma_h
+    # (altitude given) or dq/de * NO_ALTITUDE_SIGMA / r (placed at zero elevation).
+    dh = 1e-3
+    up = PlotArrays.from_arrays(np.zeros(3), plots.sensor, z,
+                                altitude=np.array([np.nan, alt1 + dh, np.nan]))
+    dn = PlotArrays.from_arrays(np.zeros(3), plots.sensor, z,
+                                altitude=np.array([np.nan, alt1 - dh, np.nan]))
+    v1 = (plot_geometry(up, sensors).q[1] - plot_geometry(dn, sensors).q[1]) / (2 * dh)
+    de = 1e-7
+    s2 = sensors[1]
+    v2 = (s2.to_common(polar_to_cart([r1, a1, de])) - s2.to_common(polar_to_cart([r1, a1, -de])))
+    v2 = v2 / (2 * de) * NO_ALTITUDE_SIGMA / r1
+    vert = [np.zeros(3), v1 * ALTITUDE_SIGMA, v2]
     for k in range(3):
         S = np.diag(sig[k] ** 2)
+        V = np.outer(vert[k], vert[k])
         expected = g.A[k] @ S @ g.A[k].T
-        tol = 1e-12 * np.abs(expected).max()
-        np.testing.assert_allclose(g.C[k], expected, rtol=1e-12, atol=tol)
+        tol = 1e-12 * np.abs(expected + V).max()
         np.testing.assert_allclose(g.C[k], g.C[k].T, rtol=1e-12, atol=tol)
-        C_fd = A_fd[k] @ S @ A_fd[k].T
+        C_fd = A_fd[k] @ S @ A_fd[k].T + V
         np.testing.assert_allclose(g.C[k], C_fd, rtol=0, atol=1e-5 * np.abs(C_fd).max())
-        assert np.all(np.linalg.eigvalsh(g.C[k]) > -1e-9 * np.abs(expected).max())
-    # 2-D covariances are rank 2 (no elevation noise).
-    assert np.linalg.matrix_rank(g.C[1], tol=1e-9 * np.abs(g.C[1]).max()) == 2
+        assert np.all(np.linalg.eigvalsh(g.C[k]) > -1e-9 * np.abs(C_fd).max())
+    # without the vertical term, 2-D covariances are rank 2 (no elevation noise)
+    S1 = np.diag(sig[1] ** 2)
+    C1 = g.A[1] @ S1 @ g.A[1].T
+    assert np.linalg.matrix_rank(C1, tol=1e-9 * np.abs(C1).max()) == 2
+    np.testing.assert_allclose(g.C[0], g.A[0] @ np.diag(sig[0] ** 2) @ g.A[0].T, rtol=1e-12,
+                               atol=1e-12 * np.abs(g.C[0]).max())
 
 
 def test_plot_geometry_uses_override_z():

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from tracker.measurement import elevation_from_altitude, polar_jacobian, polar_to_cart
-from tracker.sensors import SensorSet
+from tracker.measurement import EFFECTIVE_EARTH_RADIUS, elevation_from_altitude
+from tracker.sensors import Sensor, SensorSet
 
 Array = NDArray[np.float64]
 
@@ -78,31 +78,63 @@ class PlotArrays:
         )
 
 
+#: 1-sigma of a reported target altitude (Mode C is quantised to 100 ft), metres.
+ALTITUDE_SIGMA = 30.0
+
+#: 1-sigma of the vertical placement of a 2-D plot without altitude (placed at zero
+#: elevation, so its height is essentially unknown), metres.
+NO_ALTITUDE_SIGMA = 3000.0
+
+
 @dataclass(frozen=True, eq=False)
 class PlotGeometry:
     """The measurement model evaluated at every plot (see :func:`plot_geometry`).
+
+    Stored component-major (``(3, N)`` and ``(3, 3, N)``) so that every
+    arithmetic step is a contiguous vector operation; the properties give the
+    usual row-major views ``(N, 3)`` and ``(N, 3, 3)``.
 
     Attributes
     ----------
     z3 : ndarray, shape (N, 3)
         Polar measurement with the elevation of 2-D plots filled in.
-    u : ndarray, shape (N, 3)
-        Sensor-frame point ``g(z)``.
-    q : ndarray, shape (N, 3)
-        Common-frame point ``R_i g(z) + p_i``.
-    A : ndarray, shape (N, 3, 3)
+    uc, qc : ndarray, shape (3, N)
+        Sensor-frame point ``g(z)`` and common-frame point ``R_i g(z) + p_i``.
+    Ac : ndarray, shape (3, 3, N)
         ``R_i J_i``: how a polar bias moves the common-frame point.  For 2-D
         plots the range column includes ``de/dr`` and the elevation column
         is zero.
-    C : ndarray, shape (N, 3, 3)
-        Common-frame noise covariance ``R_i J_i S_i J_i^T R_i^T``.
+    Cc : ndarray, shape (3, 3, N)
+        Common-frame noise covariance ``R_i J_i S_i J_i^T R_i^T`` (for 2-D
+        plots plus the altitude uncertainty, :data:`ALTITUDE_SIGMA`, moved
+        through ``de/dh``).
     """
 
     z3: Array
-    u: Array
-    q: Array
-    A: Array
-    C: Array
+    uc: Array
+    qc: Array
+    Ac: Array
+    Cc: Array
+
+    @property
+    def u(self) -> Array:
+        """Sensor-frame points, ``(N, 3)`` (a view)."""
+        return self.uc.T
+
+    @property
+    def q(self) -> Array:
+        """Common-frame points, ``(N, 3)`` (a view)."""
+        return self.qc.T
+
+    @property
+    def A(self) -> Array:
+        """``R_i J_i`` per plot, ``(N, 3, 3)`` (a view)."""
+        return self.Ac.transpose(2, 0, 1)
+
+    @property
+    def C(self) -> Array:
+        """Common-frame noise covariance per plot, ``(N, 3, 3)`` (a view)."""
+        return self.Cc.transpose(2, 0, 1)
 
 
 def effective_polar(
@@ -120,23 +152,120 @@ def effective_polar(
     de_dr : ndarray, shape (N,)
         ``de/dr`` of the implied elevation (zero for 3-D plots).
     """
+    z3, de_dr, _ = _effective_polar(z, is_3d, altitude, sensor_altitude)
+    return z3, de_dr
+
+
+def _effective_polar(z, is_3d, altitude, sensor_altitude):
+    """As :func:`effective_polar`, also returning the vertical placement sigma (rad)."""
     z3 = np.array(z, dtype=float, copy=True)
-    de_dr = np.zeros(len(z3))
+    n = len(z3)
+    de_dr = np.zeros(n)
+    sig_e = np.zeros(n)
     two_d = ~is_3d
     if np.any(two_d):
-        alt = altitude[two_d]
-        has_alt = np.isfinite(alt)
-        e = np.zeros(alt.shape)
-        d = np.zeros(alt.shape)
-        if np.any(has_alt):
-            e_a, d_a = elevation_from_altitude(
-                z3[two_d, 0][has_alt], alt[has_alt], sensor_altitude[two_d][has_alt]
-            )
-            e[has_alt] = e_a
-            d[has_alt] = d_a
-        z3[two_d, 2] = e
-        de_dr[two_d] = d
-    return z3, de_dr
+        idx = np.flatnonzero(two_d)
+        alt = altitude[idx]
+        has = np.isfinite(alt)
+        e = np.zeros(idx.size)
+        d = np.zeros(idx.size)
+        # vertical uncertainty: no altitude -> height essentially unknown
+        se = NO_ALTITUDE_SIGMA / np.maximum(z3[idx, 0], 1.0)
+        if np.any(has):
+            r = z3[idx[has], 0]
+            h_s = sensor_altitude[idx[has]]
+            e_a, d_a = elevation_from_altitude(r, alt[has], h_s)
+            e[has] = e_a
+            d[has] = d_a
+            # de/dh = (R + h_t) / (r (R + h_s) cos e)
+            de_dh = (EFFECTIVE_EARTH_RADIUS + alt[has]) / (
+                r * (EFFECTIVE_EARTH_RADIUS + h_s) * np.maximum(np.cos(e_a), 1e-6))
+            se[has] = ALTITUDE_SIGMA * de_dh
+        z3[idx, 2] = e
+        de_dr[idx] = d
+        sig_e[idx] = se
+    return z3, de_dr, sig_e
+
+
+def sensor_geometry(
+    z: Array, altitude: Array, sensor: Sensor, jacobian: bool = True
+) -> tuple[Array, Array, Array, Array | None, Array]:
+    """The measurement model of one sensor's plots, component-major (the hot path).
+
+    Parameters
+    ----------
+    z : ndarray, shape (n, 3)
+        Polar values (m, rad, rad); elevation ignored for a 2-D sensor.
+    altitude : ndarray, shape (n,)
+        Target altitudes (NaN when absent), used by 2-D sensors.
+    sensor : Sensor
+    jacobian : bool
+        Whether ``A`` is wanted (it is not for the reference radar's plots).
+
+    Returns
+    -------
+    z3 : ndarray, shape (n, 3)
+        With the elevation of 2-D plots filled in.
+    u, q : ndarray, shape (3, n)
+        ``g(z)`` and ``R g(z) + p``.
+    A : ndarray, shape (3, 3, n) or None
+        ``R J``.
+    C : ndarray, shape (3, 3, n)
+        ``R J S J^T R^T`` (plus the vertical placement term for 2-D plots).
+    """
+    n = len(z)
+    if sensor.is_3d:
+        z3 = z
+        zc = np.ascontiguousarray(z.T)
+    else:
+        z3, de_dr, sig_e = _effective_polar(z, np.zeros(n, dtype=bool), altitude,
+                                            np.full(n, sensor.altitude))
+        zc = np.ascontiguousarray(z3.T)
+    r, a, e = zc
+    sa, ca, se, ce = np.sin(a), np.cos(a), np.sin(e), np.cos(e)
+    rce = r * ce
+    # g(z) = (r cos e sin a, r cos e cos a, r sin e)
+    u = np.empty((3, n))
+    u[0] = rce * sa
+    u[1] = rce * ca
+    u[2] = r * se
+    # J = dg/dz, columns d/dr, d/da, d/de
+    J = np.empty((3, 3, n))
+    J[0, 0] = ce * sa
+    J[1, 0] = ce * ca
+    J[2, 0] = se
+    J[0, 1] = u[1]
+    J[1, 1] = -u[0]
+    J[2, 1] = 0.0
+    rse = r * se
+    J[0, 2] = -rse * sa
+    J[1, 2] = -rse * ca
+    J[2, 2] = rce
+    Rm = sensor.rotation
+    V = None
+    if not sensor.is_3d:
+        V = Rm @ (J[:, 2] * sig_e)  # vertical placement: dq/de * sigma_e
+        J[:, 0] += J[:, 2] * de_dr  # e = e(r, h): chain rule
+        J[:, 2] = 0.0
+    q = Rm @ u
+    q += sensor.position[:, None]
+    A = (Rm @ J.reshape(3, 3 * n)).reshape(3, 3, n)
+    # C = A diag(sigma^2) A^T (+ V V^T)
+    sd = sensor.sigma
+    As = A * sd[None, :, None] if sensor.is_3d else A[:, :2] * sd[None, :2, None]
+    C = np.empty((3, 3, n))
+    for i in range(3):
+        for j in range(i, 3):
+            c = As[i, 0] * As[j, 0]
+            c += As[i, 1] * As[j, 1]
+            if sensor.is_3d:
+                c += As[i, 2] * As[j, 2]
+            else:
+                c += V[i] * V[j]
+            C[i, j] = c
+            if j != i:
+                C[j, i] = c
+    return z3, u, q, (A if jacobian else None), C
 
 
 def plot_geometry(
@@ -158,20 +287,22 @@ def plot_geometry(
     -------
     PlotGeometry
         ``g(z)``, ``R_i g(z) + p_i``, ``A = R_i J_i`` and ``C = A S_i A^T``
-        (CONTRACT.md section 2).
+        (CONTRACT.md section 2; the paper's eqs. 8, 10, 12).
     """
     zz = plots.z if z is None else z
-    s = plots.sensor
-    is3 = sensors.is_3d[s]
-    z3, de_dr = effective_polar(zz, is3, plots.altitude, sensors.altitudes[s])
-    u = polar_to_cart(z3)
-    R = sensors.rotations[s]
-    q = np.einsum("nij,nj->ni", R, u) + sensors.positions[s]
-    J = polar_jacobian(z3)
-    # 2-D radars: chain rule through the implied elevation, no elevation column.
-    J[:, :, 0] += J[:, :, 2] * de_dr[:, None]
-    J[~is3, :, 2] = 0.0
-    A = np.einsum("nij,njk->nik", R, J)
-    sig2 = sensors.sigmas[s] ** 2
-    C = np.einsum("nij,nj,nkj->nik", A, sig2, A)
-    return PlotGeometry(z3=z3, u=u, q=q, A=A, C=C)
+    n = len(plots)
+    z3 = np.empty((n, 3))
+    u = np.empty((3, n))
+    q = np.empty((3, n))
+    A = np.empty((3, 3, n))
+    C = np.empty((3, 3, n))
+    for k, sen in enumerate(sensors):
+        idx = np.flatnonzero(plots.sensor == k)
+        if idx.size == 0:
+            continue
+        if idx.size == n:
+            z3, u, q, A, C = sensor_geometry(zz, plots.altitude, sen)
+            break
+        z3[idx], u[:, idx], q[:, idx], A[:, :, idx], C[:, :, idx] = sensor_geometry(
+            zz[idx], plots.altitude[idx], sen)
+    return PlotGeometry(z3=z3, uc=u, qc=q, Ac=A, Cc=C)

@@ -1,0 +1,359 @@
+"""Plot-to-track assignment for one sensor scan: greedy NN and global NN (GNN).
+
+Input is a cost matrix over ``T`` tracks (rows) and ``P`` plots (columns) --
+the NIS ``d2 = nu^T S^-1 nu`` or the likelihood cost ``d2 + log det S`` --
+and a gate mask. Both methods return a one-to-one assignment that uses only
+gated pairs: each plot goes to at most one track and each track takes at
+most one plot per scan (radars report asynchronously; a scan comes from one
+sensor).
+
+What each method guarantees (and ``tests/test_association.py`` checks
+against brute-force enumeration):
+
+* :func:`nearest_neighbour` (greedy): repeatedly take the globally cheapest
+  remaining gated pair and remove its track and plot. Ties are broken by
+  track index, then plot index.
+* :func:`global_nearest_neighbour`, default (``unassigned_cost=None``):
+  among all assignments that use only gated pairs, one with the **maximum
+  number of pairs**, and among those one of **minimum total cost**.
+* :func:`global_nearest_neighbour` with ``unassigned_cost=u``: among all
+  assignments that use only gated pairs, one minimising
+  ``sum(cost of assigned pairs) + u * (unassigned tracks + unassigned plots)``.
+  Pairing ``(t, p)`` beats leaving both free iff ``cost < 2 u``; with the
+  NIS cost and ``u = gamma / 2`` every gated pair on its own is worth
+  taking, but unlike the default the solver may still give up a pair (e.g.
+  ``A-2`` alone instead of ``A-1`` plus ``B-2``) when that lowers the pair
+  costs by more than ``2 u``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import linear_sum_assignment
+
+from association.gating import gate, gate_threshold, innovations, nis_matrix
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+__all__ = ["Assignment", "associate", "global_nearest_neighbour", "nearest_neighbour"]
+
+
+def _readonly(a: ArrayLike, dtype: type) -> NDArray:
+    out = np.array(a, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Assignment:
+    """One scan's plot-to-track assignment (index arrays into the inputs).
+
+    Attributes
+    ----------
+    track_rows : ndarray of int, shape (k,)
+        Assigned tracks (row indices), ascending.
+    plot_cols : ndarray of int, shape (k,)
+        ``plot_cols[i]`` is the plot assigned to track ``track_rows[i]``.
+    cost : ndarray of float, shape (k,)
+        Cost of each assigned pair (the NIS, or ``d2 + log det S`` for the
+        likelihood cost).
+    unassigned_tracks : ndarray of int
+        Tracks without a plot this scan, ascending.
+    unassigned_plots : ndarray of int
+        Plots assigned to no track (candidates for new tracks), ascending.
+    """
+
+    track_rows: IntArray
+    plot_cols: IntArray
+    cost: Array
+    unassigned_tracks: IntArray
+    unassigned_plots: IntArray
+
+    def __post_init__(self) -> None:
+        for name in ("track_rows", "plot_cols", "unassigned_tracks", "unassigned_plots"):
+            object.__setattr__(self, name, _readonly(getattr(self, name), np.intp))
+        object.__setattr__(self, "cost", _readonly(self.cost, np.float64))
+        if not self.track_rows.shape == self.plot_cols.shape == self.cost.shape:
+            raise ValueError("track_rows, plot_cols and cost must have the same length")
+
+    def __len__(self) -> int:
+        return int(self.track_rows.size)
+
+    @property
+    def n_tracks(self) -> int:
+        """Number of tracks ``T`` in the problem."""
+        return int(self.track_rows.size + self.unassigned_tracks.size)
+
+    @property
+    def n_plots(self) -> int:
+        """Number of plots ``P`` in the problem."""
+        return int(self.plot_cols.size + self.unassigned_plots.size)
+
+    @property
+    def total_cost(self) -> float:
+        """Sum of the assigned pairs' costs."""
+        return float(self.cost.sum())
+
+    def plot_of_track(self) -> IntArray:
+        """Array of shape ``(T,)``: the plot assigned to each track, ``-1`` if none."""
+        out = np.full(self.n_tracks, -1, dtype=np.intp)
+        out[self.track_rows] = self.plot_cols
+        return out
+
+    def track_of_plot(self) -> IntArray:
+        """Array of shape ``(P,)``: the track each plot is assigned to, ``-1`` if none."""
+        out = np.full(self.n_plots, -1, dtype=np.intp)
+        out[self.plot_cols] = self.track_rows
+        return out
+
+
+def _make_assignment(rows: ArrayLike, cols: ArrayLike, cost: Array, T: int, P: int) -> Assignment:
+    rows = np.asarray(rows, dtype=np.intp)
+    cols = np.asarray(cols, dtype=np.intp)
+    order = np.argsort(rows, kind="stable")
+    rows, cols = rows[order], cols[order]
+    used_t = np.zeros(T, dtype=bool)
+    used_t[rows] = True
+    used_p = np.zeros(P, dtype=bool)
+    used_p[cols] = True
+    return Assignment(
+        track_rows=rows,
+        plot_cols=cols,
+        cost=cost[rows, cols] if rows.size else np.empty(0),
+        unassigned_tracks=np.flatnonzero(~used_t),
+        unassigned_plots=np.flatnonzero(~used_p),
+    )
+
+
+def _prepare(
+    d2: ArrayLike,
+    gated: ArrayLike,
+    cost: Literal["nis", "likelihood"] = "nis",
+    logdet: ArrayLike | None = None,
+) -> tuple[Array, BoolArray]:
+    """Cost matrix ``C`` and the effective gate (gated and finite cost)."""
+    d2 = np.asarray(d2, dtype=float)
+    gated = np.asarray(gated, dtype=bool)
+    if d2.ndim != 2:
+        raise ValueError(f"d2 must have shape (T, P), got {d2.shape}")
+    if gated.shape != d2.shape:
+        raise ValueError(f"gated has shape {gated.shape}, d2 has {d2.shape}")
+    if cost == "nis":
+        C = d2
+    elif cost == "likelihood":
+        if logdet is None:
+            raise ValueError("cost='likelihood' needs logdet (from nis_matrix(return_logdet=True))")
+        ld = np.asarray(logdet, dtype=float)
+        if ld.shape == (d2.shape[0],):
+            ld = ld[:, np.newaxis]
+        elif ld.shape != d2.shape:
+            raise ValueError(f"logdet must have shape (T,) or (T, P), got {ld.shape}")
+        C = d2 + ld  # -2 log N(nu; 0, S) - m log(2 pi)
+    else:
+        raise ValueError(f"cost must be 'nis' or 'likelihood', got {cost!r}")
+    return C, gated & np.isfinite(C)
+
+
+def nearest_neighbour(
+    d2: ArrayLike,
+    gated: ArrayLike,
+    cost: Literal["nis", "likelihood"] = "nis",
+    logdet: ArrayLike | None = None,
+) -> Assignment:
+    """Greedy nearest-neighbour assignment.
+
+    Repeatedly assign the globally cheapest remaining gated pair and remove
+    its track and plot, until no gated pair is left. Ties are broken by
+    track index, then plot index.
+
+    Implementation: the gated pairs are sorted once by ``(cost, track,
+    plot)``; then, in vectorised rounds, every remaining pair that comes
+    first both among its track's and among its plot's remaining pairs is
+    accepted (exactly the pairs greedy would accept next, since each is the
+    cheapest for both its ends), and pairs touching an accepted track or
+    plot are dropped. Each round accepts at least one pair; typical scenes
+    need a handful of rounds.
+
+    Parameters
+    ----------
+    d2 : array_like, shape (T, P)
+        NIS matrix.
+    gated : array_like of bool, shape (T, P)
+        Gate mask; only these pairs may be assigned.
+    cost : {"nis", "likelihood"}
+        ``"nis"`` ranks pairs by ``d2``; ``"likelihood"`` by ``d2 + log det S``.
+    logdet : array_like, shape (T,) or (T, P), optional
+        ``log det S``, required for the likelihood cost.
+
+    Returns
+    -------
+    Assignment
+    """
+    C, g = _prepare(d2, gated, cost, logdet)
+    T, P = C.shape
+    rows, cols = np.nonzero(g)
+    order = np.lexsort((cols, rows, C[rows, cols]))  # by cost, then track, then plot
+    rows, cols = rows[order], cols[order]
+    acc_r: list[IntArray] = []
+    acc_c: list[IntArray] = []
+    while rows.size:
+        first_r = np.zeros(rows.size, dtype=bool)
+        first_r[np.unique(rows, return_index=True)[1]] = True
+        first_c = np.zeros(cols.size, dtype=bool)
+        first_c[np.unique(cols, return_index=True)[1]] = True
+        ok = first_r & first_c  # cheapest remaining pair of both its track and its plot
+        ar, ac = rows[ok], cols[ok]
+        acc_r.append(ar)
+        acc_c.append(ac)
+        free_t = np.ones(T, dtype=bool)
+        free_t[ar] = False
+        free_p = np.ones(P, dtype=bool)
+        free_p[ac] = False
+        keep = free_t[rows] & free_p[cols]
+        rows, cols = rows[keep], cols[keep]
+    r = np.concatenate(acc_r) if acc_r else np.empty(0, dtype=np.intp)
+    c = np.concatenate(acc_c) if acc_c else np.empty(0, dtype=np.intp)
+    return _make_assignment(r, c, C, T, P)
+
+
+def global_nearest_neighbour(
+    d2: ArrayLike,
+    gated: ArrayLike,
+    cost: Literal["nis", "likelihood"] = "nis",
+    logdet: ArrayLike | None = None,
+    unassigned_cost: float | None = None,
+) -> Assignment:
+    """Global nearest-neighbour assignment (``scipy.optimize.linear_sum_assignment``).
+
+    Guarantee (default, ``unassigned_cost=None``): among all one-to-one
+    assignments using only gated pairs, the result has the maximum number
+    of pairs, and among those the minimum total cost ``sum C[t, p]``.
+    Solved as one rectangular assignment over the tracks and plots that
+    have at least one gated pair, with the costs shifted to ``C - min C``
+    and forbidden pairs given the finite cost ``k * (max C - min C) + 1``
+    (``k = min(T', P')``): one forbidden pair more then always costs more
+    than any saving on gated pairs, so the solver first minimises the
+    number of forbidden pairs (maximises the gated pairs), then the cost.
+    Forbidden pairs are dropped from the result.
+
+    With ``unassigned_cost = u`` it instead minimises
+
+        sum_{assigned} C[t, p] + u * (#unassigned tracks + #unassigned plots)
+
+    over assignments using only gated pairs (the usual augmented
+    ``(T + P) x (P + T)`` matrix with dummy rows and columns of cost ``u``;
+    forbidden pairs are ``inf``). ``u = gamma / 2`` makes every gated pair
+    at least as good as leaving its two ends free.
+
+    Parameters
+    ----------
+    d2 : array_like, shape (T, P)
+        NIS matrix (``T`` or ``P`` may be zero; rectangular is fine).
+    gated : array_like of bool, shape (T, P)
+        Gate mask; only these pairs may be assigned.
+    cost : {"nis", "likelihood"}
+        ``"nis"``: ``C = d2``. ``"likelihood"``: ``C = d2 + log det S``,
+        ``-2 log`` of the Gaussian likelihood up to a constant; it prefers,
+        at equal NIS, the track with the tighter covariance.
+    logdet : array_like, shape (T,) or (T, P), optional
+        ``log det S``, required for the likelihood cost.
+    unassigned_cost : float, optional
+        Cost ``u`` of leaving a track or a plot unassigned; see above.
+
+    Returns
+    -------
+    Assignment
+    """
+    C, g = _prepare(d2, gated, cost, logdet)
+    T, P = C.shape
+    # Only tracks and plots with a gated pair take part; the rest stay unassigned.
+    ti = np.flatnonzero(g.any(axis=1))
+    pi = np.flatnonzero(g.any(axis=0))
+    if ti.size == 0:
+        return _make_assignment([], [], C, T, P)
+    if ti.size == T and pi.size == P:
+        Cs, gs = C, g
+    else:
+        Cs, gs = C[np.ix_(ti, pi)], g[np.ix_(ti, pi)]
+    if unassigned_cost is None:
+        vals = Cs[gs]
+        lo = vals.min()
+        span = vals.max() - lo
+        big = min(ti.size, pi.size) * span + 1.0
+        M = np.where(gs, Cs - lo, big)
+        r, c = linear_sum_assignment(M)
+        keep = gs[r, c]
+        r, c = r[keep], c[keep]
+    else:
+        u = float(unassigned_cost)
+        if not np.isfinite(u):
+            raise ValueError(f"unassigned_cost must be finite, got {unassigned_cost!r}")
+        nt, npl = ti.size, pi.size
+        M = np.full((nt + npl, npl + nt), np.inf)
+        M[:nt, :npl] = np.where(gs, Cs, np.inf)
+        M[np.arange(nt), npl + np.arange(nt)] = u  # track t left unassigned
+        M[nt + np.arange(npl), np.arange(npl)] = u  # plot p left unassigned
+        M[nt:, npl:] = 0.0  # dummy-dummy
+        r, c = linear_sum_assignment(M)
+        keep = (r < nt) & (c < npl)
+        r, c = r[keep], c[keep]
+    return _make_assignment(ti[r], pi[c], C, T, P)
+
+
+def associate(
+    zhat: ArrayLike,
+    S: ArrayLike,
+    z: ArrayLike,
+    probability: float = 0.99,
+    method: Literal["gnn", "nn"] = "gnn",
+    angle_dims: tuple[int, ...] = (1, 2),
+    cost: Literal["nis", "likelihood"] = "nis",
+    unassigned_cost: float | None = None,
+) -> Assignment:
+    """Gate and assign one sensor scan: innovations -> NIS -> gate -> assign.
+
+    ``nu[t, p] = z[p] - zhat[t]`` (angles wrapped), ``d2 = nu^T S^-1 nu``,
+    gate ``d2 <= chi2.ppf(probability, m)``, then GNN or greedy NN.
+
+    Parameters
+    ----------
+    zhat : array_like, shape (T, m)
+        Predicted measurements of the tracks in this sensor's frame, at
+        this scan's time (metres, radians).
+    S : array_like, shape (T, m, m) or (T, P, m, m)
+        Innovation covariances ``H P H^T + R``.
+    z : array_like, shape (P, m)
+        The scan's plots (bias-compensated), same components as ``zhat``.
+    probability : float
+        Gate probability; the threshold uses ``m`` degrees of freedom.
+    method : {"gnn", "nn"}
+        :func:`global_nearest_neighbour` or :func:`nearest_neighbour`.
+    angle_dims : tuple of int
+        Angle components of the measurement (wrapped); indices ``>= m`` are
+        ignored.
+    cost : {"nis", "likelihood"}
+        Assignment cost, see :func:`global_nearest_neighbour`.
+    unassigned_cost : float, optional
+        GNN only; see :func:`global_nearest_neighbour`.
+
+    Returns
+    -------
+    Assignment
+    """
+    nu = innovations(zhat, z, angle_dims)
+    m = nu.shape[-1]
+    d2, logdet = nis_matrix(nu, S, return_logdet=True)
+    g = gate(d2, gate_threshold(probability, m))
+    if method == "gnn":
+        return global_nearest_neighbour(d2, g, cost, logdet, unassigned_cost)
+    if method == "nn":
+        if unassigned_cost is not None:
+            raise ValueError("unassigned_cost applies to method='gnn' only")
+        return nearest_neighbour(d2, g, cost, logdet)
+    raise ValueError(f"method must be 'gnn' or 'nn', got {method!r}")

@@ -1,0 +1,451 @@
+"""Track management: initiation, M-of-N confirmation, deletion, and the track table.
+
+Three small components, composed by :class:`TrackTable` (Stone Soup's
+``associate -> update -> delete -> initiate`` decomposition, written for
+arrays):
+
+- :class:`Initiator` turns unassociated plots into *tentative* tracks
+  (one-point initiation with a wide velocity prior: the second plot then fixes
+  the velocity, as two-point differencing would) and holds the M-of-N
+  confirmation rule;
+- :class:`Deleter` says which tracks to drop after consecutive misses or a
+  long coast;
+- :class:`TrackTable` holds the :class:`~tracker.ekf.BatchEKF` and per-track
+  metadata arrays (stable ``track_id`` never reused, ``status``, ``hits``,
+  ``misses``, ``last_update``, ``init_sensor``).
+
+One scan of sensor ``s`` in the closed loop (no per-plot Python loops)::
+
+    table.predict(t_scan)                                  # all tracks to the scan time
+    rows, zhat, H, S0 = table.measurement_prediction(sensor)   # gate with (zhat, S0)
+    ...associate: assigned track rows <-> plot indices...
+    table.update(rows_a, z[plots_a], sensor, extra_cov)    # batched EKF update
+    table.miss(np.setdiff1d(rows, rows_a))                 # could have been seen, was not
+    table.initiate(plots.take(unassigned), sensors)        # tentative tracks
+    deleted_ids = table.prune()
+
+Rows (positions in the arrays) stay valid until the next :meth:`TrackTable.prune`,
+which compacts the table; :meth:`TrackTable.initiate` only appends.  Track ids
+grow with the row index, so :meth:`TrackTable.rows_of` is a binary search.
+The tracker never sees truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tracker.ekf import BatchEKF, measurement_function
+from tracker.measurement import EFFECTIVE_EARTH_RADIUS, polar_jacobian
+from tracker.motion import DIM_X
+from tracker.plots import PlotArrays, PlotGeometry, plot_geometry
+from tracker.sensors import Sensor, SensorSet
+
+Array = NDArray[np.float64]
+Index = NDArray[np.intp]
+
+
+class TrackStatus(IntEnum):
+    """Life stage of a track."""
+
+    TENTATIVE = 0
+    CONFIRMED = 1
+
+
+@dataclass(frozen=True)
+class Initiator:
+    """Start tentative tracks from plots; decide their confirmation (M of N).
+
+    A plot ``z`` of sensor ``i`` starts a track at its common-frame point with
+    the plot's noise carried through the measurement Jacobian::
+
+        x0 = [R_i g(z) + p_i, 0, 0, 0]
+        P0 = blockdiag(A_i S_i A_i^T (+ V V^T for 2-D), (v_max^2 / 3) I_3)
+
+    with ``q = R_i g(z) + p_i`` and ``A_i = R_i J_i`` from
+    :func:`tracker.plots.plot_geometry` (``P0`` is rebuilt from ``A`` so that
+    the height knobs below are this class's own).  A 2-D radar's plot sits at
+    the elevation implied by its ``altitude``, or at zero elevation without
+    one (CONTRACT.md section 1); ``A``'s range column then carries ``de/dr``
+    and its unknown height enters along the elevation direction,
+    ``V = R_i J_i[:, e] sigma_e`` with ``sigma_e = sigma_h de/dh``
+    (``de/dh = (R_e + h_t) / (r (R_e + h_s) cos e)``, or ``1 / r`` without an
+    altitude) and ``sigma_h`` = ``altitude_std`` or ``vertical_std_2d``.
+
+    Parameters
+    ----------
+    max_speed : float
+        Speed bound, m/s; each velocity axis starts with std ``max_speed / sqrt(3)``.
+    vertical_std_2d : float
+        Height std of a 2-D plot without altitude, metres.
+    altitude_std : float
+        Height std of a 2-D plot with an altitude (Mode C quantisation and the
+        4/3-earth model), metres.
+    confirm_m, confirm_n : int
+        Confirm a tentative track when at least ``confirm_m`` of its last
+        ``confirm_n`` opportunities (the initiating plot counts as the first)
+        were hits.  ``confirm_m = confirm_n = 2`` is two-point confirmation.
+        A tentative track that has had ``confirm_n`` opportunities without
+        being confirmed is deleted.
+    """
+
+    max_speed: float = 700.0
+    vertical_std_2d: float = 3000.0
+    altitude_std: float = 30.0
+    confirm_m: int = 3
+    confirm_n: int = 5
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.confirm_m <= self.confirm_n <= 62:
+            raise ValueError("need 1 <= confirm_m <= confirm_n <= 62")
+
+    def initial_state(
+        self,
+        plots: PlotArrays,
+        sensors: SensorSet,
+        geometry: PlotGeometry | None = None,
+    ) -> tuple[Array, Array, Array]:
+        """States of the tracks started by ``plots``.
+
+        Parameters
+        ----------
+        plots : PlotArrays
+            The unassociated plots, one track each.
+        sensors : SensorSet
+        geometry : PlotGeometry, optional
+            ``plot_geometry(plots, sensors, z)`` when already computed (for
+            example of bias-compensated values); computed from ``plots.z``
+            otherwise.
+
+        Returns
+        -------
+        x0 : ndarray, shape (k, 6)
+        P0 : ndarray, shape (k, 6, 6)
+        t0 : ndarray, shape (k,)
+            The plot times.
+        """
+        geom = plot_geometry(plots, sensors) if geometry is None else geometry
+        k = len(plots)
+        s = plots.sensor
+        x0 = np.zeros((k, DIM_X))
+        x0[:, :3] = geom.q
+        P0 = np.zeros((k, DIM_X, DIM_X))
+        # C = (R J) S (R J)^T from the geometry's A = R J (2-D: range column through de/dr,
+        # no elevation column, and no elevation noise since sigma_e = 0)
+        A = geom.A
+        P0[:, :3, :3] = np.einsum("nij,nj,nkj->nik", A, sensors.sigmas[s] ** 2, A)
+        two_d = ~sensors.is_3d[s]
+        if np.any(two_d):
+            z3 = geom.z3[two_d]
+            r, e = z3[:, 0], z3[:, 2]
+            R = sensors.rotations[s[two_d]]
+            dq_de = np.einsum("nij,nj->ni", R, polar_jacobian(z3)[:, :, 2])  # R J[:, e]
+            alt = plots.altitude[two_d]
+            has = np.isfinite(alt)
+            # sigma_e = sigma_h de/dh, de/dh = (R_e + h_t) / (r (R_e + h_s) cos e); 1/r at e = 0
+            de_dh = np.where(
+                has,
+                (EFFECTIVE_EARTH_RADIUS + np.where(has, alt, 0.0))
+                / (r * (EFFECTIVE_EARTH_RADIUS + sensors.altitudes[s[two_d]]) * np.cos(e)),
+                1.0 / r,
+            )
+            sig_e = np.where(has, self.altitude_std, self.vertical_std_2d) * de_dh
+            P0[two_d, :3, :3] += np.einsum("ni,nj->nij", dq_de, dq_de) * (sig_e**2)[:, None, None]
+        v_var = self.max_speed**2 / 3.0
+        P0[:, 3:, 3:] = np.eye(3) * v_var
+        return x0, P0, np.asarray(plots.time, dtype=float).copy()
+
+
+@dataclass(frozen=True)
+class Deleter:
+    """Which tracks to delete.
+
+    Parameters
+    ----------
+    tentative_max_misses : int
+        A tentative track is deleted after this many consecutive misses.
+    max_misses : int
+        A confirmed track is deleted after this many consecutive missed
+        opportunities ...
+    max_coast : float
+        ... or when it has had no update for more than this many seconds.
+    """
+
+    tentative_max_misses: int = 2
+    max_misses: int = 5
+    max_coast: float = 10.0
+
+    def to_delete(
+        self,
+        status: NDArray[np.int8],
+        misses: NDArray[np.int64],
+        last_update: Array,
+        now: float,
+    ) -> NDArray[np.bool_]:
+        """Boolean mask of the tracks to delete at time ``now``."""
+        tentative = status == TrackStatus.TENTATIVE
+        limit = np.where(tentative, self.tentative_max_misses, self.max_misses)
+        return (misses >= limit) | (now - last_update > self.max_coast)
+
+
+class TrackTable:
+    """All live tracks: a :class:`~tracker.ekf.BatchEKF` plus metadata arrays.
+
+    Parameters
+    ----------
+    accel_std : float
+        White-noise acceleration std of the CV model, m/s^2.
+    initiator : Initiator, optional
+    deleter : Deleter, optional
+
+    Attributes
+    ----------
+    ekf : BatchEKF
+        States ``x (T, 6)``, covariances ``P (T, 6, 6)``, state times ``t (T,)``.
+    track_id : ndarray of int64, shape (T,)
+        Stable identity, increasing with the row, never reused.
+    status : ndarray of int8, shape (T,)
+        :class:`TrackStatus` values.
+    hits : ndarray of int64, shape (T,)
+        Plots used by the track (the initiating plot included).
+    misses : ndarray of int64, shape (T,)
+        Consecutive missed opportunities.
+    opportunities : ndarray of int64, shape (T,)
+        Hits plus misses so far.
+    history : ndarray of int64, shape (T,)
+        Hit (1) / miss (0) bits of the last opportunities, newest in bit 0.
+    last_update : ndarray, shape (T,)
+        Time of the last plot used, seconds.
+    init_sensor : ndarray of int64, shape (T,)
+        Sensor index of the initiating plot.
+    time : float
+        Latest time the table was predicted to (``-inf`` before any).
+    """
+
+    def __init__(
+        self,
+        accel_std: float = 5.0,
+        initiator: Initiator | None = None,
+        deleter: Deleter | None = None,
+    ) -> None:
+        self.accel_std = float(accel_std)
+        self.initiator = Initiator() if initiator is None else initiator
+        self.deleter = Deleter() if deleter is None else deleter
+        self.ekf = BatchEKF()
+        self.track_id = np.zeros(0, dtype=np.int64)
+        self.status = np.zeros(0, dtype=np.int8)
+        self.hits = np.zeros(0, dtype=np.int64)
+        self.misses = np.zeros(0, dtype=np.int64)
+        self.opportunities = np.zeros(0, dtype=np.int64)
+        self.history = np.zeros(0, dtype=np.int64)
+        self.last_update = np.zeros(0)
+        self.init_sensor = np.zeros(0, dtype=np.int64)
+        self.time = -np.inf
+        self._next_id = 0
+
+    _META = (
+        "track_id",
+        "status",
+        "hits",
+        "misses",
+        "opportunities",
+        "history",
+        "last_update",
+        "init_sensor",
+    )
+
+    # ---- views -------------------------------------------------------------
+
+    def __len__(self) -> int:
+        return len(self.ekf)
+
+    @property
+    def ids(self) -> NDArray[np.int64]:
+        """Track ids, one per row."""
+        return self.track_id
+
+    @property
+    def x(self) -> Array:
+        """States ``(T, 6)``."""
+        return self.ekf.x
+
+    @property
+    def P(self) -> Array:
+        """Covariances ``(T, 6, 6)``."""
+        return self.ekf.P
+
+    @property
+    def t(self) -> Array:
+        """State times ``(T,)``."""
+        return self.ekf.t
+
+    @property
+    def confirmed(self) -> NDArray[np.bool_]:
+        """Mask of confirmed tracks."""
+        return self.status == TrackStatus.CONFIRMED
+
+    @property
+    def rows(self) -> Index:
+        """All rows, ``arange(T)``."""
+        return np.arange(len(self), dtype=np.intp)
+
+    def rows_of(self, ids: ArrayLike) -> Index:
+        """Rows of track ids (``KeyError`` for an id that is not live)."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        if len(self) == 0:
+            if ids.size:
+                raise KeyError(f"not live track ids: {ids.tolist()}")
+            return np.zeros(0, dtype=np.intp)
+        r = np.minimum(np.searchsorted(self.track_id, ids), len(self) - 1)
+        ok = self.track_id[r] == ids
+        if not np.all(ok):
+            raise KeyError(f"not live track ids: {ids[~ok].tolist()}")
+        return r.astype(np.intp)
+
+    # ---- per-scan steps ----------------------------------------------------
+
+    def predict(self, t: ArrayLike, rows: ArrayLike | None = None) -> None:
+        """Predict tracks (default all) to time ``t`` (scalar or one per row).
+
+        A track whose state is later than ``t`` (e.g. started from a plot late
+        in the previous scan) is retrodicted with the same ``F`` and ``Q``
+        (approximate: ``Q`` is added, not removed).
+        """
+        self.ekf.predict_to(rows, t, self.accel_std)
+        if np.size(t):
+            self.time = max(self.time, float(np.max(t)))
+
+    def measurement_prediction(
+        self,
+        sensor: Sensor,
+        rows: ArrayLike | None = None,
+        extra_cov: ArrayLike | None = None,
+    ) -> tuple[Index, Array, Array, Array]:
+        """Predicted plots of tracks (default all) by ``sensor``, for gating.
+
+        Returns
+        -------
+        rows : ndarray of int, shape (n,)
+        zhat : ndarray, shape (n, m)
+            ``h(x)``, ``m = sensor.n_components``.
+        H : ndarray, shape (n, m, 6)
+        S0 : ndarray, shape (n, m, m)
+            ``H P H^T + R (+ extra_cov)``.
+        """
+        r = self.rows if rows is None else self.ekf._rows(rows)
+        zhat, H, S0 = self.ekf.predict_measurement(r, sensor, extra_cov)
+        return r, zhat, H, S0
+
+    def innovation(
+        self,
+        rows: ArrayLike,
+        z: ArrayLike,
+        sensor: Sensor,
+        extra_cov: ArrayLike | None = None,
+    ) -> tuple[Array, Array]:
+        """``(nu, S)`` of plot ``z[j]`` against track ``rows[j]`` (:meth:`BatchEKF.innovation`)."""
+        return self.ekf.innovation(rows, z, sensor, extra_cov)
+
+    def rows_within(self, sensor: Sensor, max_range: float, rows: ArrayLike | None = None) -> Index:
+        """Rows whose predicted slant range from ``sensor`` is at most ``max_range`` metres."""
+        r = self.rows if rows is None else self.ekf._rows(rows)
+        rng = measurement_function(self.ekf.x[r], sensor)[:, 0]
+        return r[rng <= max_range]
+
+    def update(
+        self,
+        rows: ArrayLike,
+        z: ArrayLike,
+        sensor: Sensor,
+        extra_cov: ArrayLike | None = None,
+    ) -> Array:
+        """Update tracks ``rows`` with their assigned plots ``z`` (batched EKF update).
+
+        Records a hit (``hits += 1``, ``misses = 0``, ``last_update`` = the
+        track's state time) and confirms tracks that pass M of N.  The tracks
+        should have been predicted to the plots' times first.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            NIS of each update.
+        """
+        r = self.ekf._rows(rows)
+        nis = self.ekf.update(r, z, sensor, extra_cov)
+        self.hits[r] += 1
+        self.misses[r] = 0
+        self.last_update[r] = self.ekf.t[r]
+        self._record(r, hit=True)
+        return nis
+
+    def miss(self, rows: ArrayLike) -> None:
+        """Record a missed opportunity for tracks ``rows`` (could have been seen, were not)."""
+        r = self.ekf._rows(rows)
+        self.misses[r] += 1
+        self._record(r, hit=False)
+
+    def _record(self, r: Index, hit: bool) -> None:
+        n = self.initiator.confirm_n
+        self.history[r] = ((self.history[r] << 1) | int(hit)) & ((1 << n) - 1)
+        self.opportunities[r] += 1
+        self._confirm(r)
+
+    def _confirm(self, r: Index) -> None:
+        passed = np.bitwise_count(self.history[r]) >= self.initiator.confirm_m
+        self.status[r[passed]] = TrackStatus.CONFIRMED
+
+    def initiate(
+        self,
+        plots: PlotArrays,
+        sensors: SensorSet,
+        geometry: PlotGeometry | None = None,
+    ) -> NDArray[np.int64]:
+        """Start one tentative track per plot (see :class:`Initiator`); return the new ids."""
+        x0, P0, t0 = self.initiator.initial_state(plots, sensors, geometry)
+        k = len(x0)
+        r = self.ekf.add(x0, P0, t0)
+        new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        self.track_id = np.concatenate((self.track_id, new_ids))
+        self.status = np.concatenate((self.status, np.zeros(k, np.int8)))
+        self.hits = np.concatenate((self.hits, np.ones(k, np.int64)))
+        self.misses = np.concatenate((self.misses, np.zeros(k, np.int64)))
+        self.opportunities = np.concatenate((self.opportunities, np.ones(k, np.int64)))
+        self.history = np.concatenate((self.history, np.ones(k, np.int64)))
+        self.last_update = np.concatenate((self.last_update, t0))
+        self.init_sensor = np.concatenate(
+            (self.init_sensor, np.asarray(plots.sensor, dtype=np.int64))
+        )
+        self._confirm(r)  # M = 1 confirms at once
+        if k:
+            self.time = max(self.time, float(np.max(t0)))
+        return new_ids
+
+    def prune(self, now: float | None = None) -> NDArray[np.int64]:
+        """Delete tracks the :class:`Deleter` (or a failed M-of-N test) rejects.
+
+        Parameters
+        ----------
+        now : float, optional
+            Current time for the coast test; default :attr:`time`.
+
+        Returns
+        -------
+        ndarray of int64
+            The deleted track ids.  Remaining rows are compacted (order kept).
+        """
+        now = self.time if now is None else float(now)
+        kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now)
+        kill |= (self.status == TrackStatus.TENTATIVE) & (
+            self.opportunities >= self.initiator.confirm_n
+        )
+        deleted = self.track_id[kill]
+        if deleted.size:
+            self.ekf.remove(np.flatnonzero(kill))
+            keep = ~kill
+            for name in self._META:
+                setattr(self, name, getattr(self, name)[keep])
+        return deleted

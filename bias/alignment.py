@@ -14,6 +14,15 @@ anchors, so that a chain of radars with no target in common with the
 reference still gets groups (``mode="joint"``).  Plots with a negative label
 (unassociated) are ignored.
 
+A partner that reports (mostly) at the anchor's times but missed one is not
+interpolated across the miss: its bracketing plots are already exact partners
+of the neighbouring groups, and re-using them would correlate the groups.
+Between asynchronous radars of equal rate, each interpolated plot still
+serves two consecutive groups (weights ``w`` and ``1 - w``); that correlation
+(about 0.1-0.2 between neighbouring groups) is not modelled by the
+independent-pair GLS and makes its covariance, and the pairwise bound, about
+10-15 % optimistic.
+
 Only labels, times and sensor numbers are read here; the geometry comes later
 (:mod:`bias.model`).
 """
@@ -221,6 +230,13 @@ def align(
         )
         i0[exact, s] = idx[pc[exact]]
         i1[exact, s] = idx[pc[exact]]
+        # A mostly synchronous partner that missed a detection: interpolating across
+        # the miss would re-use plots that are exact partners of neighbouring groups
+        # (correlated groups, overconfident covariance) -- leave that partner out.
+        used = np.zeros(n, dtype=bool)
+        used[pc[exact]] = True
+        used[np.searchsorted(sk, ak[own])] = True  # the sensor's own anchors
+        bracket &= ~(used[lo] | used[pc])
         i0[bracket, s] = idx[lo[bracket]]
         i1[bracket, s] = idx[pc[bracket]]
         span = st[pc[bracket]] - st[lo[bracket]]

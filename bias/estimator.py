@@ -103,6 +103,9 @@ class BatchLeastSquares:
         Joint solve over all overlapping pairs, or each radar against the reference.
     max_gap : float, optional
         Longest interpolation interval (s).
+    outlier_probability : float, optional
+        Leave out groups with a residual beyond this chi-square quantile
+        (robustness to occasional wrong associations in the closed loop).
     """
 
     def __init__(
@@ -114,8 +117,10 @@ class BatchLeastSquares:
         max_iter: int = 10,
         mode: str = "joint",
         max_gap: float | None = None,
+        outlier_probability: float | None = None,
     ) -> None:
         self.sensors = sensors
+        self.outlier_probability = outlier_probability
         self.weighting = weighting
         self.window = window
         self.max_iter = max_iter
@@ -158,6 +163,7 @@ class BatchLeastSquares:
             max_iter=self.max_iter, mode=self.mode, max_gap=self.max_gap,
             initial=self._current.matrix, window=self.window,
             t_end=self._t if self.window is not None else None, warn=False,
+            outlier_probability=self.outlier_probability,
         )
         self._dirty = False
         return self._current

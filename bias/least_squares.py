@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import stats
 
 from bias.alignment import Alignment, align
 from bias.model import Factors, active_slots, iter_factors
@@ -158,6 +159,7 @@ def normal_equations(
     t_end: float | None = None,
     window: float | None = None,
     forgetting: float | None = None,
+    outlier_probability: float | None = None,
 ) -> NormalEquations:
     """Sum the normal equations of all groups (the paper's eq. 16 stacked, eq. 17's terms).
 
@@ -171,6 +173,11 @@ def normal_equations(
     weighting : {"gls", "ls"}
     t_end, window, forgetting : float, optional
         Use groups up to ``t_end`` only, in a sliding window or with exponential forgetting.
+    outlier_probability : float, optional
+        Leave out groups whose weighted residual ``B^T W B`` at the current
+        linearisation exceeds the chi-square quantile of this probability
+        (3 dof per pair, ``3 (k - 1)`` for a group of ``k``): protection against
+        occasional wrong associations.  Their number is ``meta["rejected"]``.
     """
     slots = active_slots(sensors)
     ne = NormalEquations.empty(slots, with_K=weighting == "ls")
@@ -180,8 +187,17 @@ def normal_equations(
         al = al.restrict(al.time <= t_end)
         if window is not None:
             al = al.restrict(al.time > t_end - window)
+    rejected = 0
     for f in iter_factors(plots, z, al, sensors, weighting):
-        ne.add(f, None if forgetting is None else group_weights(f.time, t_end, None, forgetting))
+        w = None if forgetting is None else group_weights(f.time, t_end, None, forgetting)
+        if outlier_probability is not None:
+            dof = 3 if f.L.shape[0] == 3 else f.L.shape[0] - 3
+            bad = f.chi2 > stats.chi2.ppf(outlier_probability, dof)
+            if np.any(bad):
+                rejected += int(bad.sum())
+                w = (np.ones(f.time.size) if w is None else w) * ~bad
+        ne.add(f, w)
+    ne.meta["rejected"] = rejected
     return ne
 
 
@@ -273,6 +289,20 @@ def relative_bias_from(
                         time=ne.last_time, n_pairs=ne.n_groups)
 
 
+def _sandwich(plots, X, al, sensors, weighting, ne, det, p_out) -> Array:
+    """``H^-1 K H^-1`` on the determined slots, ``K`` with shared plots counted."""
+    from bias.model import shared_noise_covariance
+
+    K = shared_noise_covariance(plots, compensate(plots, X), al, sensors, weighting,
+                                outlier_probability=p_out)
+    idx = np.flatnonzero(det)
+    Hinv = np.linalg.inv(ne.H[np.ix_(idx, idx)])
+    C = Hinv @ K[np.ix_(idx, idx)] @ Hinv
+    cov = np.full(ne.H.shape, np.nan)
+    cov[np.ix_(idx, idx)] = 0.5 * (C + C.T)
+    return cov
+
+
 def warn_undetermined(sensors: SensorSet, est: RelativeBias) -> None:
     """Warn (once per call) about measured components that the data do not determine."""
     missing = [f"{s.id}.{c}" for k, s in enumerate(sensors) if not s.reference
@@ -314,6 +344,8 @@ def solve_relative_bias(
     alignment: Alignment | None = None,
     warn: bool = True,
     report: list | None = None,
+    outlier_probability: float | None = None,
+    honest_covariance: bool = True,
 ) -> RelativeBias:
     """Iterated (Gauss-Newton) least-squares relative-bias estimate.
 
@@ -349,6 +381,15 @@ def solve_relative_bias(
         Emit :class:`RankDeficientWarning` for undetermined components.
     report : list, optional
         If given, a :class:`SolveReport` is appended.
+    outlier_probability : float, optional
+        Once converged, leave out groups whose residual exceeds this chi-square
+        quantile and re-solve, until the set left out is stable (robustness to
+        wrong associations; see :func:`normal_equations`).
+    honest_covariance : bool
+        Report the sandwich covariance ``H^-1 K H^-1`` with ``K`` counting the
+        plots that serve two groups (asynchronous radars,
+        :func:`bias.model.shared_noise_covariance`); it equals ``H^-1`` for
+        GLS when no plot is shared.  Off: the independent-group covariance.
 
     Returns
     -------
@@ -369,9 +410,14 @@ def solve_relative_bias(
     ne = NormalEquations.empty(slots)
     cov = np.full((slots.size, slots.size), np.nan)
     det = np.zeros(slots.size, dtype=bool)
-    for _ in range(max(1, max_iter)):
+    # outlier rejection starts once the full solve has converged, or at once from a warm start
+    p_out = outlier_probability if initial is not None and np.any(X != 0) else None
+    last_rejected = -1
+    rounds = 0
+    for _ in range(max(1, max_iter) + (3 * max_iter if outlier_probability else 0)):
         ne = normal_equations(plots, compensate(plots, X), al, sensors, weighting,
-                              t_end=t_end, window=window, forgetting=forgetting)
+                              t_end=t_end, window=window, forgetting=forgetting,
+                              outlier_probability=p_out)
         step, cov, det = solve_normal(ne)
         flat = X.reshape(-1)
         d = slots[det]
@@ -382,8 +428,17 @@ def solve_relative_bias(
         rel = float(np.max(np.abs(step[det]) / sd)) if det.any() else 0.0
         steps.append(rel)
         if rel < tol:
-            converged = True
-            break
+            if outlier_probability is None or rounds >= 4:
+                converged = True
+                break
+            if p_out is not None and ne.meta["rejected"] == last_rejected:
+                converged = True
+                break
+            last_rejected = ne.meta["rejected"] if p_out is not None else -1
+            p_out = outlier_probability
+            rounds += 1
+    if honest_covariance and det.any() and (window is None and forgetting is None):
+        cov = _sandwich(plots, X, al, sensors, weighting, ne, det, p_out)
     est = relative_bias_from(sensors, X, ne, cov, det)
     if report is not None:
         report.append(SolveReport(len(steps), steps, converged, ne.chi2, ne.n_groups))

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bias.alignment import Alignment
-from tracker.plots import PlotArrays, sensor_geometry
+from tracker.plots import PlotArrays, plot_geometry, sensor_geometry
 from tracker.sensors import Sensor, SensorSet
 
 Array = NDArray[np.float64]
@@ -140,7 +140,9 @@ class Factors:
     r : ndarray, shape (m, G)
     Kf : ndarray, shape (m, p, G) or None
     chi2 : ndarray, shape (G,)
-        Weighted residual ``B^T W B`` of each group before the solve.
+        Noise-normalised residual ``B^T cov(B)^-1 B`` of each group before the
+        solve (with the GLS weights whatever the weighting: it is a chi-square
+        statistic for outlier tests).
     """
 
     slots: IntArray
@@ -194,7 +196,8 @@ def pair_factors(y, A, C, gls: bool):
         Bw = _whiten(Lc, B)  # L^-1 B
         return Aw, Aw, Bw, None, np.einsum("mg,mg->g", Bw, Bw)
     Kf = _lower_t(Lc, At)  # A^T cov(v) A = (L^T A)^T (L^T A)
-    return At, At, B, Kf, np.einsum("mg,mg->g", B, B)
+    Bw = _whiten(Lc, B)  # chi2 is always noise-normalised, B^T cov(v)^-1 B
+    return At, At, B, Kf, np.einsum("mg,mg->g", Bw, Bw)
 
 
 def group_factors(y, A, C, gls: bool):
@@ -226,6 +229,7 @@ def group_factors(y, A, C, gls: bool):
     chi2 = np.einsum("mg,mg->g", np.concatenate(e, axis=0), r)
     Kf = None
     if not gls:
+        chi2 = group_factors(y, A, C, True)[4]  # noise-normalised residual
         Kf = np.concatenate(
             [_lower_t(cholesky3(Cs), Rs) for Cs, Rs in zip(C, np.split(R, len(C)), strict=True)],
             axis=0,
@@ -330,7 +334,7 @@ def pair_normal_equations(
     K : ndarray or None
         ``sum A^T cov(V) A`` for ``ls`` (the sandwich), None for ``gls``.
     chi2 : float
-        ``sum B^T W B``.
+        ``sum B^T cov(V)^-1 B``.
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
@@ -370,3 +374,89 @@ def solve_pairs(
     x = Hinv @ g
     P = Hinv if K is None else Hinv @ K @ Hinv
     return x, 0.5 * (P + P.T)
+
+
+def shared_noise_covariance(
+    plots: PlotArrays,
+    z: Array,
+    al: Alignment,
+    sensors: SensorSet,
+    weighting: str = "gls",
+    chunk: int = CHUNK,
+    outlier_probability: float | None = None,
+) -> Array:
+    """Covariance of ``sum_g g_g`` counting plots that serve several groups (exact, linear).
+
+    Each group's ``g_g = A^T W B`` is linear in the noise of the plots it uses
+    (an interpolated radar's two bracketing plots with weights ``1 - w`` and
+    ``w``): ``g_g = sum_j M_gj n_j``.  Between asynchronous radars a plot can
+    serve two consecutive groups, so the terms are correlated and
+    ``cov(sum g) = sum_j (sum_g M_gj) C_j (sum_g M_gj)^T`` -- not ``sum H_g``.
+    With it the estimate's covariance is the sandwich ``H^-1 K H^-1``, honest
+    whatever the sharing (it equals ``H^-1`` when no plot is shared).
+
+    Groups rejected as outliers (``outlier_probability``, as in
+    :func:`bias.least_squares.normal_equations`) are left out.
+
+    Returns
+    -------
+    K : ndarray, shape (p, p)
+        Over :func:`active_slots`.
+    """
+    from scipy import stats
+
+    slots_all = active_slots(sensors)
+    P = slots_all.size
+    S = np.zeros((len(plots), P, 3))
+    gls = weighting == "gls"
+    for members, gidx in al.patterns():
+        unknown = [s for s in members if not sensors[s].reference]
+        if not unknown:
+            continue
+        slots = np.asarray([3 * s + c for s in unknown for c in range(sensors[s].n_components)])
+        loc = np.searchsorted(slots_all, slots)
+        p = slots.size
+        for start in range(0, gidx.size, chunk):
+            g = gidx[start : start + chunk]
+            ys, As, Cs = [], [], []
+            col = 0
+            for s in members:
+                y, A, C = _member(plots, z, sensors[s], al.i0[g, s], al.i1[g, s], al.w[g, s])
+                if A is None:
+                    Aloc = np.zeros((3, p, g.size))
+                else:
+                    n = sensors[s].n_components
+                    Aloc = np.zeros((3, p, g.size))
+                    Aloc[:, col : col + n] = A[:, :n]
+                    col += n
+                ys.append(y)
+                As.append(Aloc)
+                Cs.append(C)
+            if len(members) == 2:
+                At = As[0] - As[1]
+                Wt = _inv3c(Cs[0] + Cs[1])
+                B = ys[0] - ys[1]
+                chi2 = np.einsum("ig,ijg,jg->g", B, Wt, B)
+                # d g / d y_a = A^T W, d g / d y_b = -A^T W   (p, 3, G)
+                AtW = np.einsum("jpg,jig->pig", At, Wt) if gls else At.transpose(1, 0, 2)
+                Ms = [AtW, -AtW]
+            else:
+                _, R, _, _, _ = group_factors(ys, As, Cs, gls)
+                chi2 = group_factors(ys, As, Cs, True)[4]
+                Ms = [R[3 * t : 3 * t + 3].transpose(1, 0, 2) for t in range(len(members))]
+            ok = np.ones(g.size, dtype=bool)
+            if outlier_probability is not None:
+                dof = 3 * (len(members) - 1)
+                ok = chi2 <= stats.chi2.ppf(outlier_probability, dof)
+            for t, s in enumerate(members):
+                M = Ms[t]  # (p, 3, G)
+                for idx, coef in ((al.i0[g, s], 1.0 - al.w[g, s]), (al.i1[g, s], al.w[g, s])):
+                    contrib = (M * coef).transpose(2, 0, 1)  # (G, p, 3)
+                    keep = (coef > 0) & ok
+                    np.add.at(S, (idx[keep][:, None], loc[None, :]), contrib[keep])
+    used = np.flatnonzero(np.any(S != 0, axis=(1, 2)))
+    if used.size == 0:
+        return np.zeros((P, P))
+    geom = plot_geometry(plots.take(used), sensors, z[used])
+    Su = S[used]
+    return np.einsum("npi,nij,nqj->pq", Su, geom.C, Su)

@@ -98,8 +98,73 @@ def build_parser() -> argparse.ArgumentParser:
     ep.add_argument("--max-gap", type=_positive_float, default=None,
                     help="longest interpolation interval in s (default 2.5 x the radar's)")
     ep.add_argument("--update-interval", type=_positive_float, default=None,
-                    help="seconds of data between history rows (default: duration / 200, >= 1)")
+                    help="seconds of data between estimate updates (default 1 s in the closed "
+                         "loop; with --associate-by: duration / 200, >= 1)")
+    _loop_options(ep)
+
+    fp = sub.add_parser("fuse", help="closed loop: compensated, labelled plots and fused plots")
+    fp.add_argument("plots", help="plots table (.csv or .parquet)")
+    fp.add_argument("--sensors", required=True, help="sensors TOML")
+    fp.add_argument("--reference", default=None, help="reference sensor id (overrides the file)")
+    fp.add_argument("--estimator", default="gls", choices=ESTIMATORS)
+    fp.add_argument("--out", required=True, help="output table (.csv or .parquet)")
+    fp.add_argument("--skip-invalid", action="store_true",
+                    help="report unusable rows instead of failing")
+    fp.add_argument("--update-interval", type=_positive_float, default=None,
+                    help="seconds of data between estimate updates (default 1)")
+    _loop_options(fp)
+
+    rp = sub.add_parser("run", help="run a scenario end to end through the closed loop")
+    rp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
+    rp.add_argument("--seed", type=_seed, default=None, help="random seed (default: the file's)")
+    rp.add_argument("--estimator", default="gls", choices=ESTIMATORS)
+    rp.add_argument("--out", default=None, help="output directory (figures, metrics, history)")
+    rp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    rp.add_argument("--update-interval", type=_positive_float, default=None,
+                    help="seconds of data between estimate updates (default 1)")
+    _loop_options(rp)
     return p
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        vals = tuple(float(x) for x in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected R,AZ,EL numbers, got {text!r}") from None
+    if len(vals) != 3 or not all(np.isfinite(v) and v > 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"expected three positive numbers R,AZ,EL, got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def _probability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
+    if not 0.0 < v < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in (0, 1), got {text!r}")
+    return v
+
+
+def _loop_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("closed loop")
+    g.add_argument("--gate", type=_probability, default=0.99, metavar="P",
+                   help="chi-square gate probability (default 0.99)")
+    g.add_argument("--association", default="gnn", choices=("gnn", "nn"),
+                   help="global or greedy nearest neighbour (default gnn)")
+    g.add_argument("--bias-prior", type=_triple, default=(1000.0, 1.5, 1.5), metavar="R,AZ,EL",
+                   help="1-sigma prior of the relative bias, m,deg,deg (default 1000,1.5,1.5)")
+    g.add_argument("--accel", type=_positive_float, default=20.0, metavar="M_S2",
+                   help="tracks' white-noise acceleration, m/s^2 (default 20)")
+
+
+def _loop_config(args: argparse.Namespace):
+    from bias.loop import LoopConfig
+
+    return LoopConfig(gate_probability=args.gate, association=args.association,
+                      update_interval=args.update_interval or 1.0,
+                      bias_prior_sigma=tuple(args.bias_prior), accel_std=args.accel)
 
 
 def _print_estimate(est: RelativeBias, sensors: SensorSet) -> None:
@@ -174,10 +239,7 @@ def _mkdir(path: Path) -> None:
 def cmd_estimate(args: argparse.Namespace) -> int:
     sensors = read_sensors(args.sensors, reference=args.reference)
     if args.associate_by is None:
-        raise InputError(
-            "estimate: without --associate-by the closed loop (association of unlabelled "
-            "plots) is needed, which this version does not provide; pass --associate-by COLUMN"
-        )
+        return _estimate_closed_loop(args, sensors)
     table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid,
                        label_column=args.associate_by)
     labels = table.labels if table.labels is not None else column_labels(table,
@@ -201,6 +263,88 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
     print(f"{used.size} plots used{extra}; wrote {args.out}"
           + (f" and {args.history}" if args.history else ""))
+    return 0
+
+
+def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool):
+    from bias.loop import run_loop
+    from scenarios.run import loop_estimator
+
+    est = loop_estimator(args.estimator, sensors)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RankDeficientWarning)
+        res = run_loop(table.arrays, sensors, est, _loop_config(args), fuse=fuse)
+        from bias.least_squares import warn_undetermined
+
+        warn_undetermined(sensors, res.estimate)
+    _report_warnings(caught)
+    return res
+
+
+def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
+    table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
+    res = _closed_loop(args, sensors, table, fuse=False)
+    used = int((res.labels >= 0).sum())
+    write_result_json(args.out, sensors.reference.id, args.estimator,
+                      res.estimate.to_dict(sensors), used, table.rejected)
+    if args.history:
+        write_history_csv(args.history, history_frame(res.history, sensors))
+    _print_estimate(res.estimate, sensors)
+    n_tracks = np.unique(res.labels[res.labels >= 0]).size
+    extra = f", {len(table.rejected)} rejected" if table.rejected else ""
+    print(f"closed loop: {used} of {len(table.arrays)} plots associated with {n_tracks} tracks"
+          f"{extra}; wrote {args.out}" + (f" and {args.history}" if args.history else ""))
+    return 0
+
+
+def cmd_fuse(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    sensors = read_sensors(args.sensors, reference=args.reference)
+    table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
+    res = _closed_loop(args, sensors, table, fuse=True)
+    frame = table.frame.copy()
+    n = len(frame)
+    comp = np.full((n, 3), np.nan)
+    track = np.full(n, -1, dtype=np.int64)
+    valid = np.flatnonzero(table.valid)
+    comp[valid] = res.z_compensated
+    track[valid] = res.labels
+    is3 = sensors.is_3d[table.arrays.sensor]
+    comp[valid[~is3], 2] = np.nan
+    frame.insert(0, "kind", "plot")
+    frame["range_compensated"] = comp[:, 0]
+    frame["azimuth_compensated"] = np.where(np.isnan(comp[:, 1]), np.nan,
+                                            np.mod(np.degrees(comp[:, 1]), 360.0))
+    frame["elevation_compensated"] = np.degrees(comp[:, 2])
+    frame["track"] = track
+    fused = res.fused.to_frame()
+    fused.insert(0, "kind", "fused")
+    out = pd.concat([frame, fused], ignore_index=True, sort=False)
+    write_plots(out, args.out)
+    _print_estimate(res.estimate, sensors)
+    print(f"{len(frame)} plots ({int((track >= 0).sum())} associated, "
+          f"{np.unique(track[track >= 0]).size} tracks) and {len(fused)} fused plots; "
+          f"wrote {args.out}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from scenarios.library import load_scenario
+    from scenarios.run import run_scenario, summary_table
+
+    scen = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        _mkdir(out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RankDeficientWarning)
+        rep = run_scenario(scen, seed=args.seed, estimator=args.estimator,
+                           config=_loop_config(args), out=out, figures=not args.no_figures)
+    print(summary_table(rep.metrics))
+    if out is not None:
+        print(f"wrote {out}/metrics.json, history.csv, result.json, truth.json"
+              + ("" if args.no_figures else " and fig2-fig5 PNGs"))
     return 0
 
 
@@ -243,7 +387,13 @@ def _estimator_options(name: str, options: dict) -> dict:
     return {k: v for k, v in options.items() if k in allowed and v is not None}
 
 
-COMMANDS = {"scenarios": cmd_scenarios, "simulate": cmd_simulate, "estimate": cmd_estimate}
+COMMANDS = {
+    "scenarios": cmd_scenarios,
+    "simulate": cmd_simulate,
+    "estimate": cmd_estimate,
+    "fuse": cmd_fuse,
+    "run": cmd_run,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -121,19 +121,21 @@ def run_montecarlo(
     for seed in tqdm(it, disable=not progress, desc=f"{weighting} x{max_iter}"):
         sim = simulate(scenario, seed=seed)
         labels = truth_labels(sim)
+        # the truth is the noise-free fit to this run's plots (with missed detections the
+        # plots, and so a geometry-dependent relative bias, differ from run to run)
+        if bias is not None:
+            p = sim.plot_arrays()
+            z = sim.z_true + np.asarray(bias, float)[p.sensor]
+            z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
+            z[~sim.sensors.is_3d[p.sensor], 2] = np.nan
+            nf = PlotArrays(p.time, p.sensor, z, p.altitude, p.row)
+            truth = solve_relative_bias(nf, labels, sim.sensors, "gls", max_iter=30,
+                                        tol=1e-9, warn=False)
+        else:
+            nf = noise_free_plots(sim)
+            truth = relative_truth(sim)
+        truth_vec = truth.vector
         if bound is None:
-            if bias is not None:
-                p = sim.plot_arrays()
-                z = sim.z_true + np.asarray(bias, float)[p.sensor]
-                z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
-                z[~sim.sensors.is_3d[p.sensor], 2] = np.nan
-                nf = PlotArrays(p.time, p.sensor, z, p.altitude, p.row)
-                truth = solve_relative_bias(nf, labels, sim.sensors, "gls", max_iter=30,
-                                            tol=1e-9, warn=False)
-            else:
-                nf = noise_free_plots(sim)
-                truth = relative_truth(sim)
-            truth_vec = truth.vector
             bound = crlb(nf, labels, sim.sensors, truth.matrix)
             slots = active_slots(sim.sensors)
         plots = sim.plot_arrays() if bias is None else shift_bias(sim, bias)

@@ -22,6 +22,7 @@ but at least one target)::
     pd = 0.95                         # detection probability in (0, 1], default 1
     max_range = 150000.0              # m, default unlimited
     min_range = 500.0                 # m, default 0
+    stop_time = 120.0                 # s, the radar stops reporting (dropout); also start_time
     bias = { range = 150.0, azimuth = 0.4, elevation = -0.2 }   # constants
     [[sensor.bias_model]]             # any number, summed (eq. 1)
     type = "drift"                    # constant | drift | random_walk |
@@ -99,6 +100,9 @@ class SensorSimulation:
         Detection probability per target per report, in (0, 1].
     min_range, max_range : float
         Detection range window, metres.
+    start_time, stop_time : float
+        The radar reports only in ``[start_time, stop_time]`` (absolute seconds;
+        a ``stop_time`` inside the run is a radar dropout, the paper's eq. 2).
     bias_specs : tuple of dict
         Validated ``bias_model`` tables (user units), constants included as
         ``type = "constant"`` entries.
@@ -109,6 +113,8 @@ class SensorSimulation:
     min_range: float = 0.0
     max_range: float = math.inf
     bias_specs: tuple[Mapping[str, Any], ...] = ()
+    start_time: float = -math.inf
+    stop_time: float = math.inf
 
 
 @dataclass(frozen=True, eq=False)
@@ -279,7 +285,9 @@ def _geodetic(where: _Where, value: object) -> tuple[float, float, float]:
 # --- sections -----------------------------------------------------------------
 
 #: Simulation-only keys of a scenario's ``[[sensor]]`` table, beyond CONTRACT section 3.
-SENSOR_SIM_KEYS: tuple[str, ...] = ("phase", "pd", "max_range", "min_range", "bias", "bias_model")
+SENSOR_SIM_KEYS: tuple[str, ...] = (
+    "phase", "pd", "max_range", "min_range", "start_time", "stop_time", "bias", "bias_model",
+)
 
 
 def _parse_sensors(
@@ -327,6 +335,10 @@ def _parse_simulation(
     min_range = where.number(tbl, "min_range", 0.0, lo=0.0)
     if min_range >= max_range:
         raise where.error(f"key 'min_range': must be < max_range, got {min_range:g}")
+    start_time = where.number(tbl, "start_time", -math.inf)
+    stop_time = where.number(tbl, "stop_time", math.inf)
+    if start_time >= stop_time:
+        raise where.error(f"key 'stop_time': must be > start_time, got {stop_time:g}")
 
     specs: list[dict[str, Any]] = []
     if "bias" in tbl:
@@ -348,7 +360,7 @@ def _parse_simulation(
                 f"key 'component': sensor {sensor.id!r} does not measure {spec['component']}"
             )
         specs.append(dict(spec))
-    return SensorSimulation(phase, pd, min_range, max_range, tuple(specs))
+    return SensorSimulation(phase, pd, min_range, max_range, tuple(specs), start_time, stop_time)
 
 
 def _parse_target(

@@ -149,6 +149,7 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
     parts = []
     for k, (sensor, sim) in enumerate(zip(scenario.sensors, scenario.simulation, strict=True)):
         t = report_times(scenario.t0, scenario.duration, sim.phase, float(sensor.period))
+        t = t[(t >= sim.start_time) & (t <= sim.stop_time)]
         # States of every target at every report time: (T, M, 3).
         states = [trj.state(t) for trj in targets]
         q = np.stack([s[0] for s in states], axis=1)

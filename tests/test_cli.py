@@ -190,6 +190,8 @@ def test_bad_plots_exit_2_with_one_line(sim_dir, tmp_path, case):
          "missing.toml"),
         (["estimate", "p.csv", "--sensors", "s.toml", "--estimator", "nope"], "--estimator"),
         (["run"], "run"),
+        (["run", "shipborne", "--bias-prior", "1,2"], "--bias-prior"),
+        (["run", "shipborne", "--gate", "1.5"], "--gate"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, needle):
@@ -202,10 +204,65 @@ def test_associate_by_missing_column_names_it(sim_dir, tmp_path):
     _assert_one_line_error(r, "labelled.csv", "no_such_col")
 
 
-def test_estimate_without_association_is_a_clear_error(sim_dir, tmp_path):
-    r = mudeca("estimate", sim_dir / "labelled.csv", "--sensors", sim_dir / "sensors.toml",
-               "--out", tmp_path / "r.json")
-    _assert_one_line_error(r, None, "--associate-by")
+def test_estimate_without_association_runs_the_closed_loop(sim_dir, tmp_path):
+    """Unlabelled plots: the closed loop associates them; truth columns are ignored."""
+    df = pd.read_csv(sim_dir / "plots.csv")
+    df["truth_id"] = "garbage"  # nothing may read it
+    df["truth_x"] = 0.0
+    df = df.drop(columns=["mode_s"])
+    df.to_csv(tmp_path / "unlabelled.csv", index=False)
+    out, hist = tmp_path / "r.json", tmp_path / "h.csv"
+    r = mudeca("estimate", tmp_path / "unlabelled.csv", "--sensors", sim_dir / "sensors.toml",
+               "--out", out, "--history", hist)
+    assert r.returncode == 0, r.stderr
+    assert "closed loop" in r.stdout
+    res = read_result_json(out)
+    truth = read_result_json(sim_dir / "truth.json")
+    for c in ("range", "azimuth", "elevation"):
+        est, sig = res["biases"]["R1"][c], res["biases"]["R1"]["sigma"][c]
+        assert abs(est - truth["biases"]["R1"][c]) < 5 * sig
+    assert len(read_history_csv(hist)) > 30
+
+
+def test_fuse_writes_plots_with_compensation_and_track_and_fused_rows(sim_dir, tmp_path):
+    out = tmp_path / "fused.csv"
+    r = mudeca("fuse", sim_dir / "plots.csv", "--sensors", sim_dir / "sensors.toml",
+               "--out", out)
+    assert r.returncode == 0, r.stderr
+    df = pd.read_csv(out)
+    plots = df[df.kind == "plot"]
+    fused = df[df.kind == "fused"]
+    src = pd.read_csv(sim_dir / "plots.csv")
+    assert len(plots) == len(src)
+    for col in ("range_compensated", "azimuth_compensated", "elevation_compensated", "track"):
+        assert col in df.columns
+    assert (plots.track >= 0).mean() > 0.95
+    assert plots.azimuth_compensated.between(0, 360).all()
+    # the reference radar's plots are not compensated; R1's are, by about its relative bias
+    ref = plots[plots.sensor == "R2"]
+    np.testing.assert_allclose(ref.range_compensated, ref["range"])
+    r1 = plots[plots.sensor == "R1"]
+    assert abs((r1["range"] - r1.range_compensated).median() - 130.0) < 5.0
+    assert len(fused) > 100 and fused[["x", "y", "z"]].notna().all().all()
+
+
+def test_run_writes_metrics_history_and_figures(tmp_path):
+    out = tmp_path / "run"
+    r = mudeca("run", "short_baseline", "--out", out, "--seed", 2)
+    assert r.returncode == 0, r.stderr
+    assert "association accuracy" in r.stdout and "sqrtCRLB" in r.stdout
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["scenario"] == "short_baseline" and m["seed"] == 2
+    comp = m["sensors"]["S"]["components"]
+    assert set(comp) == {"range", "azimuth", "elevation"}
+    for c in comp.values():
+        assert c["error_over_sqrt_crlb"] < 4.0
+    assert m["association"]["closed_after_convergence"]["accuracy"] > 0.98
+    for f in ("history.csv", "result.json", "truth.json", "fig2_measurement_errors.png",
+              "fig3_bias.png", "fig4_fused_error.png", "fig5_range_error_pdf.png"):
+        assert (out / f).stat().st_size > 0, f
+    read_history_csv(out / "history.csv")
+    read_result_json(out / "result.json")
 
 
 def _assert_one_line_error(r, filename, needle):

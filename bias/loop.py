@@ -1,0 +1,414 @@
+"""The μ-DECA closed loop (the paper's Fig. 1 and section 3.1).
+
+Per sensor scan, in time order::
+
+    raw plots --> compensate with the current bias matrix X  (z - X_s)
+              --> predict the fused tracks, gate (chi-square on the NIS) and
+                  assign (GNN or NN) the compensated plots
+              --> update the tracks; start tentative tracks from what is left
+    every update interval:
+              --> hand the associated plots (labels of confirmed tracks) to the
+                  estimator, which re-estimates the residual bias of the
+                  compensated plots and corrects X <- X + Delta X
+    at the end (or on request):
+              --> fuse the compensated plots of each track
+
+The loop works on unlabelled plots of non-cooperative targets; it never reads
+truth.  It does not know which estimator it holds: anything with the
+:class:`~bias.estimator.BiasEstimator` interface plugs in (``ls``, ``gls``,
+``sliding``, ``rls``, and the augmented-state EKF).
+
+Bias uncertainty in the gate.  Until a radar's relative bias is known, its
+compensated plots may sit several noise widths from the fused track.  The
+uncertainty of the current compensation, ``P_X`` (the prior at first, then the
+estimator's covariance), is added to the measurement noise when gating and
+updating (a "consider" treatment: the track is not pulled by what is not
+known), so that the gate is as wide as the bias is uncertain and tightens as
+the estimate converges.  Only the reference radar, and radars whose bias is
+determined, start tracks; with the loop *open* (no compensation, no bias
+term) every radar starts its own tracks, as a bias-blind tracker would.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from association.assign import global_nearest_neighbour, nearest_neighbour
+from association.gating import gate, gate_threshold, innovations, nis_matrix
+from bias.estimator import AssociatedBatch, BiasEstimator, concat_plots
+from bias.fusion import FusedPlots, weighted_fusion
+from bias.relative import RelativeBias
+from tracker.plots import PlotArrays
+from tracker.sensors import SensorSet
+from tracker.tracks import Deleter, Initiator, TrackStatus, TrackTable
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Settings of the closed loop.
+
+    Attributes
+    ----------
+    gate_probability : float
+        Chi-square gate probability on the normalised innovation squared.
+    association : {"gnn", "nn"}
+        Global nearest neighbour per sensor scan, or greedy nearest neighbour.
+    update_interval : float
+        Seconds of data between bias re-estimations.
+    bias_prior_sigma : tuple of float
+        1-sigma of the relative bias before any estimate: range (m), azimuth
+        (deg), elevation (deg).  It widens the gate of non-reference radars
+        until their bias is estimated; choose it to cover the biases you expect.
+    closed : bool
+        False runs the loop open: no compensation and no bias term (a
+        bias-blind tracker), for comparison.
+    accel_std : float
+        White-noise acceleration of the tracks' CV model, m/s^2.
+    converged_ratio : float
+        A radar may start tracks once the 1-sigma of each of its bias
+        components is below this fraction of its noise sigma.
+    scan_window : float
+        Plots of one sensor closer in time than this (s) form one scan.
+    init_exclusion_probability : float
+        An unassigned plot starts a track only if it lies outside every track's
+        gate at this (larger) probability, so that a plot that just missed a
+        gate does not start a duplicate track.
+    """
+
+    gate_probability: float = 0.99
+    association: str = "gnn"
+    update_interval: float = 1.0
+    bias_prior_sigma: tuple[float, float, float] = (1000.0, 1.5, 1.5)
+    closed: bool = True
+    accel_std: float = 20.0
+    converged_ratio: float = 1.0
+    scan_window: float = 1e-6
+    init_exclusion_probability: float = 0.9999
+    initiator: Initiator = field(default_factory=Initiator)
+    deleter: Deleter = field(default_factory=Deleter)
+
+
+@dataclass
+class LoopResult:
+    """What the loop produced for a whole table of plots.
+
+    Attributes
+    ----------
+    labels : ndarray of int, shape (N,)
+        Track id of each input plot (-1: not associated with a confirmed track).
+    z_compensated : ndarray, shape (N, 3)
+        Each plot compensated with the bias matrix in force when it was processed.
+    bias_used : ndarray, shape (N, 3)
+        That bias (m, rad, rad).
+    estimate : RelativeBias
+        The final estimate.
+    history : list of RelativeBias
+        The estimate after every update.
+    fused : FusedPlots
+        Weighted fusion of the compensated plots, per track.
+    """
+
+    labels: IntArray
+    z_compensated: Array
+    bias_used: Array
+    estimate: RelativeBias
+    history: list[RelativeBias]
+    fused: FusedPlots | None = None
+
+
+class MuDecaLoop:
+    """The closed loop, streaming: feed plots in time order, read the estimate and labels.
+
+    Parameters
+    ----------
+    sensors : SensorSet
+        The radars (one reference).
+    estimator : BiasEstimator
+        Any estimator with ``update`` / ``estimate`` / ``reset``.
+    config : LoopConfig, optional
+
+    Examples
+    --------
+    >>> loop = MuDecaLoop(sensors, make_estimator("gls", sensors))  # doctest: +SKIP
+    >>> for batch in batches:                                        # doctest: +SKIP
+    ...     loop.process(batch)
+    ...     current = loop.estimate
+    """
+
+    def __init__(
+        self, sensors: SensorSet, estimator: BiasEstimator, config: LoopConfig | None = None
+    ) -> None:
+        self.sensors = sensors
+        self.estimator = estimator
+        self.config = LoopConfig() if config is None else config
+        self.reset()
+
+    # ---- state -------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget tracks, data and the estimate."""
+        c = self.config
+        S = len(self.sensors)
+        self.estimator.reset()
+        self.tracks = TrackTable(c.accel_std, c.initiator, c.deleter)
+        self.estimate = RelativeBias.zero(self.sensors)
+        self.history: list[RelativeBias] = []
+        prior = np.array([c.bias_prior_sigma[0], np.radians(c.bias_prior_sigma[1]),
+                          np.radians(c.bias_prior_sigma[2])]) ** 2
+        self._prior = prior
+        self._X = np.zeros((S, 3))
+        self._PX = np.zeros((S, 3, 3))
+        for k, s in enumerate(self.sensors):
+            if not s.reference and c.closed:
+                self._PX[k] = np.diag(prior)
+        self._can_start = np.array([s.reference or not c.closed for s in self.sensors])
+        # per-track bit mask of the sensors that have updated it (misses count only there)
+        self._seen_ids = np.zeros(0, np.int64)
+        self._seen_mask = np.zeros(0, np.int64)
+        # data processed since the last estimator update
+        self._pending: list[tuple[PlotArrays, IntArray]] = []
+        self._next_update = -np.inf
+        self._t = -np.inf
+        self._confirmed_ever = np.zeros(0, np.int64)
+
+    @property
+    def bias_matrix(self) -> Array:
+        """The current compensation ``X`` (S, 3): m, rad, rad."""
+        return self._X.copy()
+
+    # ---- bias bookkeeping ----------------------------------------------------
+
+    def _apply_estimate(self, est: RelativeBias) -> None:
+        """Take the estimator's answer as the new compensation and its uncertainty."""
+        c = self.config
+        self.estimate = est
+        self.history.append(est)
+        if not c.closed:
+            return
+        S = len(self.sensors)
+        X = est.matrix.copy()
+        PX = np.zeros((S, 3, 3))
+        for k, s in enumerate(self.sensors):
+            if s.reference:
+                continue
+            det = est.determined[k]
+            P = np.nan_to_num(est.cov(s.id), nan=0.0)
+            P[~det, :] = 0.0
+            P[:, ~det] = 0.0
+            P[~det, ~det] = self._prior[~det]
+            P[2, 2] = P[2, 2] if s.is_3d else 0.0
+            PX[k] = P
+            X[k, ~det] = 0.0
+            sd = np.sqrt(np.diag(P)[: s.n_components])
+            if det[: s.n_components].all() and np.all(
+                sd <= c.converged_ratio * s.sigma[: s.n_components]
+            ):
+                self._can_start[k] = True
+        self._X, self._PX = X, PX
+
+    def _flush(self, now: float, final: bool = False) -> None:
+        """Hand the pending associated plots to the estimator and correct ``X``."""
+        if not self._pending:
+            return
+        plots = concat_plots([p for p, _ in self._pending])
+        track = np.concatenate([lab for _, lab in self._pending])
+        self._pending = []
+        labels = self._confirmed_labels(track)
+        self.estimator.update(AssociatedBatch(plots, labels, float(now)))
+        est = self.estimator.estimate()
+        if est.n_pairs > 0 or final:
+            self._apply_estimate(est)
+
+    def _confirmed_labels(self, track: IntArray) -> IntArray:
+        """Track ids of confirmed tracks (and of confirmed tracks since deleted); else -1."""
+        out = np.full(track.shape, -1, dtype=np.int64)
+        ok = track >= 0
+        if np.any(ok):
+            conf = np.isin(track[ok], self._confirmed_ever)
+            idx = np.flatnonzero(ok)[conf]
+            out[idx] = track[idx]
+        return out
+
+    # ---- one scan ------------------------------------------------------------
+
+    def _scan(self, plots: PlotArrays, s: int, t: float, z: Array) -> IntArray:
+        """Process one scan of sensor ``s`` (compensated values ``z``); return track ids."""
+        c = self.config
+        sensor = self.sensors[s]
+        m = sensor.n_components
+        out = np.full(len(plots), -1, dtype=np.int64)
+        tt = self.tracks
+        extra = self._PX[s][:m, :m]
+        if len(tt):
+            tt.predict(t)
+            rows, zhat, _, S0 = tt.measurement_prediction(sensor, extra_cov=extra)
+            nu = innovations(zhat, z[:, :m])
+            d2, logdet = nis_matrix(nu, S0, return_logdet=True)
+            g = gate(d2, gate_threshold(c.gate_probability, m))
+            if c.association == "gnn":
+                a = global_nearest_neighbour(d2, g)
+            else:
+                a = nearest_neighbour(d2, g)
+            r_a = rows[a.track_rows]
+            if r_a.size:
+                tt.update(r_a, z[a.plot_cols], sensor, extra)
+                out[a.plot_cols] = tt.track_id[r_a]
+                self._mark_seen(tt.track_id[r_a], s)
+            missed = rows[a.unassigned_tracks]
+            if missed.size:
+                missed = missed[self._seen_by(tt.track_id[missed], s)]
+                if missed.size:
+                    tt.miss(missed)
+            unassigned = a.unassigned_plots
+            if unassigned.size:
+                far = d2[:, unassigned] > gate_threshold(c.init_exclusion_probability, m)
+                unassigned = unassigned[far.all(axis=0)]
+        else:
+            unassigned = np.arange(len(plots))
+        if unassigned.size and self._can_start[s]:
+            sub = plots.take(unassigned)
+            sub = PlotArrays(sub.time, sub.sensor, z[unassigned], sub.altitude, sub.row)
+            ids = tt.initiate(sub, self.sensors)
+            out[unassigned] = ids
+            self._mark_seen(ids, s)
+        newly = tt.track_id[tt.status == TrackStatus.CONFIRMED]
+        self._confirmed_ever = np.union1d(self._confirmed_ever, newly)
+        tt.prune(t)
+        return out
+
+    def _mark_seen(self, ids: IntArray, s: int) -> None:
+        pos = np.searchsorted(self._seen_ids, ids)
+        if self._seen_ids.size:
+            known = (pos < self._seen_ids.size) & (
+                self._seen_ids[np.minimum(pos, self._seen_ids.size - 1)] == ids
+            )
+        else:
+            known = np.zeros(ids.size, dtype=bool)
+        self._seen_mask[pos[known]] |= 1 << s
+        new = ids[~known]
+        if new.size:
+            self._seen_ids = np.concatenate([self._seen_ids, new])
+            self._seen_mask = np.concatenate([self._seen_mask, np.full(new.size, 1 << s)])
+            o = np.argsort(self._seen_ids)
+            self._seen_ids, self._seen_mask = self._seen_ids[o], self._seen_mask[o]
+
+    def _seen_by(self, ids: IntArray, s: int) -> NDArray[np.bool_]:
+        pos = np.minimum(np.searchsorted(self._seen_ids, ids), max(self._seen_ids.size - 1, 0))
+        if self._seen_ids.size == 0:
+            return np.zeros(ids.size, dtype=bool)
+        hit = self._seen_ids[pos] == ids
+        return hit & ((self._seen_mask[pos] >> s) & 1).astype(bool)
+
+    # ---- streaming API -------------------------------------------------------
+
+    def process(self, plots: PlotArrays) -> tuple[IntArray, Array, Array]:
+        """Run a batch of plots (any order within the batch; batches in time order).
+
+        Returns
+        -------
+        labels : ndarray of int, shape (n,)
+            Track id per plot (-1: not associated; tentative-track ids are
+            returned as they are, see :meth:`confirmed`).
+        z_compensated : ndarray, shape (n, 3)
+        bias_used : ndarray, shape (n, 3)
+        """
+        n = len(plots)
+        labels = np.full(n, -1, dtype=np.int64)
+        zc = np.empty((n, 3))
+        used = np.empty((n, 3))
+        if n == 0:
+            return labels, zc, used
+        order = np.lexsort((plots.sensor, plots.time))
+        t, s = plots.time[order], plots.sensor[order]
+        brk = np.flatnonzero((np.diff(s) != 0) | (np.diff(t) > self.config.scan_window)) + 1
+        starts = np.concatenate([[0], brk])
+        ends = np.concatenate([brk, [n]])
+        for a, b in zip(starts, ends, strict=True):
+            idx = order[a:b]
+            t_scan = float(plots.time[idx].mean())
+            if t_scan >= self._next_update:
+                if np.isfinite(self._next_update):
+                    self._flush(t_scan)
+                self._next_update = (t_scan if not np.isfinite(self._next_update)
+                                     else self._next_update) + self.config.update_interval
+            sub = plots.take(idx)
+            Xs = self._X[int(s[a])] if self.config.closed else np.zeros(3)
+            z = sub.z - Xs
+            z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
+            lab = self._scan(sub, int(s[a]), t_scan, z)
+            labels[idx] = lab
+            zc[idx] = z
+            used[idx] = Xs
+            self._pending.append((sub, lab))
+            self._t = t_scan
+        return labels, zc, used
+
+    def finish(self) -> RelativeBias:
+        """Flush the last data to the estimator; return the final estimate."""
+        self._flush(self._t, final=True)
+        return self.estimate
+
+    def confirmed(self, labels: IntArray) -> IntArray:
+        """Labels with tracks that were never confirmed replaced by -1."""
+        return self._confirmed_labels(np.asarray(labels, dtype=np.int64))
+
+
+def run_loop(
+    plots: PlotArrays,
+    sensors: SensorSet,
+    estimator: BiasEstimator,
+    config: LoopConfig | None = None,
+    *,
+    fuse: bool = True,
+    batch_seconds: float | None = None,
+) -> LoopResult:
+    """Whole-table call: run the closed loop over all plots, in time order.
+
+    Parameters
+    ----------
+    plots : PlotArrays
+        Raw plots (unlabelled).
+    sensors : SensorSet
+    estimator : BiasEstimator
+    config : LoopConfig, optional
+    fuse : bool
+        Also fuse the compensated plots (weighted fusion per track).
+    batch_seconds : float, optional
+        Feed the loop in batches of this many seconds (default: all at once;
+        the result is the same, batches only exercise the streaming path).
+    """
+    loop = MuDecaLoop(sensors, estimator, config)
+    n = len(plots)
+    labels = np.full(n, -1, dtype=np.int64)
+    zc = np.zeros((n, 3))
+    used = np.zeros((n, 3))
+    order = np.argsort(plots.time, kind="stable")
+    if batch_seconds is None:
+        chunks = [order]
+    else:
+        t = plots.time[order]
+        edges = np.arange(t[0], t[-1] + batch_seconds, batch_seconds)[1:]
+        chunks = np.split(order, np.searchsorted(t, edges, side="left"))
+    for idx in chunks:
+        if idx.size == 0:
+            continue
+        lab, z, u = loop.process(plots.take(idx))
+        labels[idx], zc[idx], used[idx] = lab, z, u
+    est = loop.finish()
+    labels = loop.confirmed(labels)
+    fused = None
+    if fuse:
+        comp = PlotArrays(plots.time, plots.sensor, zc, plots.altitude, plots.row)
+        fused = weighted_fusion(comp, labels, sensors, None)
+    return LoopResult(labels, zc, used, est, loop.history, fused)
+
+
+def open_loop(config: LoopConfig | None = None) -> LoopConfig:
+    """The same settings with the loop open (no compensation, bias-blind gating)."""
+    return replace(LoopConfig() if config is None else config, closed=False)

@@ -1,0 +1,192 @@
+"""The μ-DECA closed loop against the simulator's truth (evaluation only).
+
+Truth: the simulator's true relative biases, its truth labels (read here, to
+score, never by the loop) and true positions; the Cramer-Rao bound from
+truth-associated plots.  Shown: the loop on unlabelled plots recovers the
+bias within 3 sqrt(CRLB) on the paper's three scenarios over 20 seeds; with
+biases of many gate widths the closed loop associates >= 99 % of plots with
+their fused track while the open loop does not; streaming equals the
+whole-table call; every estimator plugs in unchanged; compensated fusion
+keeps the reference radar's bias through a radar dropout (eq. 2) while the
+dynamic weighted fusion of raw plots jumps.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from bias.estimator import ESTIMATORS
+from bias.fusion import dynamic_weighted_fusion
+from bias.loop import LoopConfig, open_loop, run_loop
+from scenarios.library import load_scenario
+from scenarios.metrics import association_accuracy
+from scenarios.run import _fused_truth, _owner, loop_estimator, run_scenario
+from scenarios.simulate import simulate
+from scenarios.truth import relative_truth, truth_crlb, truth_labels
+from tracker.measurement import wrap_angle
+from tracker.plots import PlotArrays, plot_geometry
+
+
+def _z_scores(sim, est):
+    truth = relative_truth(sim)
+    sd = np.sqrt(np.diag(truth_crlb(sim)))
+    z = []
+    for k, s in enumerate(sim.sensors):
+        if s.reference:
+            continue
+        for c in range(s.n_components):
+            e = est.vector[3 * k + c] - truth.vector[3 * k + c]
+            z.append((float(wrap_angle(e)) if c else float(e)) / sd[3 * k + c])
+    return np.array(z)
+
+
+def _run(name, seed, estimator="gls", config=None, **kw):
+    sim = simulate(load_scenario(name), seed=seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_loop(sim.plot_arrays(), sim.sensors, loop_estimator(estimator, sim.sensors),
+                       config, **kw)
+    return sim, res
+
+
+@pytest.mark.parametrize("name", ["shipborne", "short_baseline", "atc"])
+def test_closed_loop_is_within_3_sqrt_crlb_over_20_seeds(name):
+    zs = np.array([_z_scores(*_run(name, seed, fuse=False)) for seed in range(100, 120)])
+    rms = np.sqrt((zs**2).mean(axis=0))
+    print(f"\n{name}: RMSE/sqrt(CRLB) per component {np.round(rms, 2)}, "
+          f"max |err|/sqrt(CRLB) {np.round(np.abs(zs).max(axis=0), 2)}")
+    assert np.all(np.abs(zs) < 3.0), np.round(zs, 2)
+    assert np.all(rms < 1.5)
+
+
+def test_large_bias_defeats_the_open_loop_not_the_closed_one():
+    sim = simulate(load_scenario("large_bias"), seed=3)
+    plots, tl = sim.plot_arrays(), truth_labels(sim)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        closed = run_loop(plots, sim.sensors, loop_estimator("gls", sim.sensors), fuse=False)
+        opened = run_loop(plots, sim.sensors, loop_estimator("gls", sim.sensors), open_loop(),
+                          fuse=False)
+    after = float(plots.time.min()) + 20.0
+    a_c = association_accuracy(closed.labels, tl, plots.time, after)
+    a_o = association_accuracy(opened.labels, tl, plots.time, after)
+    print(f"\nlarge_bias association accuracy: closed {a_c['accuracy']:.4f}, "
+          f"open {a_o['accuracy']:.4f}")
+    assert a_c["accuracy"] >= 0.99
+    assert a_o["accuracy"] < 0.8
+    assert a_c["purity"] > 0.999
+    # and the closed loop's estimate is right despite biases of many gate widths
+    assert np.all(np.abs(_z_scores(sim, closed.estimate)) < 3.0)
+
+
+def test_streaming_batches_give_the_same_result_as_the_whole_table():
+    sim = simulate(load_scenario("short_baseline"), seed=1)
+    plots = sim.plot_arrays()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        whole = run_loop(plots, sim.sensors, loop_estimator("gls", sim.sensors), fuse=False)
+        streamed = run_loop(plots, sim.sensors, loop_estimator("gls", sim.sensors), fuse=False,
+                            batch_seconds=7.3)
+    np.testing.assert_array_equal(whole.labels, streamed.labels)
+    np.testing.assert_allclose(whole.estimate.vector, streamed.estimate.vector, rtol=1e-9)
+
+
+def test_the_loop_reads_no_truth():
+    """The loop takes only PlotArrays; permuting truth changes nothing (nothing to read)."""
+    sim = simulate(load_scenario("short_baseline"), seed=2)
+    p = sim.plot_arrays()
+    assert set(vars(p)) == {"time", "sensor", "z", "altitude", "row"}
+    shuffled = PlotArrays(p.time, p.sensor, p.z, p.altitude, np.random.default_rng(0).permutation(
+        p.row))
+    _, a = _run("short_baseline", 2, fuse=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        b = run_loop(shuffled, sim.sensors, loop_estimator("gls", sim.sensors), fuse=False)
+    np.testing.assert_array_equal(a.labels, b.labels)
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS)
+def test_every_estimator_runs_in_the_same_loop(estimator):
+    sim, res = _run("short_baseline", 4, estimator, fuse=False)
+    z = _z_scores(sim, res.estimate)
+    assert np.all(np.abs(z) < 4.0), (estimator, z)
+    assert len(res.history) > 10
+
+
+def test_convergence_on_shipborne_is_within_seconds():
+    rep = run_scenario(load_scenario("shipborne"), seed=1, figures=False)
+    v = rep.metrics["sensors"]["R1"]
+    print(f"\nshipborne convergence: 3-sigma {v['convergence_time_3sigma']} s, 2-sigma "
+          f"{v['convergence_time_2sigma']} s")
+    assert v["convergence_time_3sigma"] is not None and v["convergence_time_3sigma"] <= 3.0
+
+
+def test_fusion_keeps_the_reference_bias_through_a_dropout():
+    sim, res = _run("dropout", 1)
+    sensors, plots, tl = sim.sensors, sim.plot_arrays(), truth_labels(sim)
+    owner = _owner(res.labels, tl)
+    stop = 90.0
+    f_mu = res.fused
+    e_mu = f_mu.x - _fused_truth(sim, f_mu.time, f_mu.label, owner)
+    f_dw = dynamic_weighted_fusion(plots, res.labels, sensors)
+    e_dw = f_dw.x - _fused_truth(sim, f_dw.time, f_dw.label, owner)
+
+    # the reference radar's own plot errors, per target (its bias mapped to the common frame
+    # changes as the target moves; the fused error should follow it, not jump)
+    ref = sensors.reference_index
+    m = plots.sensor == ref
+    q_ref = plot_geometry(plots.take(m), sensors).q
+    e_ref = q_ref - sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy(float)[m]
+    t_ref, lab_ref = plots.time[m], res.labels[m]
+
+    def window_means(t, e, lab, k):
+        ok = (lab == k) & np.all(np.isfinite(e), axis=1)
+        b = ok & (t > stop - 30) & (t < stop - 2)
+        a = ok & (t > stop + 2) & (t < stop + 30)
+        if b.sum() < 30 or a.sum() < 30:
+            return None
+        # standard errors from 10 batch means (consecutive fused rows are correlated)
+        se = [np.std([x.mean(0) for x in np.array_split(e[w], 10)], axis=0) / np.sqrt(10)
+              for w in (b, a)]
+        return e[a].mean(0) - e[b].mean(0), se[0] ** 2 + se[1] ** 2
+
+    def jump(t, e, lab):
+        """Change of the mean error across the dropout, minus the reference radar's own."""
+        d, z = [], []
+        for k in np.unique(lab[lab >= 0]):
+            f, r = window_means(t, e, lab, k), window_means(t_ref, e_ref, lab_ref, k)
+            if f is None or r is None:
+                continue
+            d.append(f[0] - r[0])
+            z.append((f[0] - r[0]) / np.sqrt(f[1] + r[1]))
+        return np.array(d), np.array(z)
+
+    d_mu, z_mu = jump(f_mu.time, e_mu, f_mu.label)
+    d_dw, z_dw = jump(f_dw.time, e_dw, f_dw.label)
+    print(f"\ndropout jump beyond the reference's own (m, per target E/N/U): mu-DECA "
+          f"{np.round(d_mu, 1).tolist()}, dynamic weighted {np.round(d_dw, 1).tolist()}")
+    print(f"in standard errors: mu-DECA RMS {np.sqrt(np.mean(z_mu**2)):.2f} max "
+          f"{np.abs(z_mu).max():.2f}; dynamic weighted median {np.median(np.abs(z_dw)):.1f}")
+    assert len(d_mu) >= 3
+    assert np.sqrt(np.mean(z_mu**2)) < 2.0 and np.abs(z_mu).max() < 4.0
+    assert np.median(np.abs(z_dw).max(axis=1)) > 4.0
+    assert np.median(np.linalg.norm(d_dw, axis=1)) > 5 * np.median(np.linalg.norm(d_mu, axis=1))
+    # compensated fused plots carry the reference radar's bias (mapped to the common frame)
+    ref_err = e_ref.mean(0)
+    ok = np.all(np.isfinite(e_mu), axis=1)
+    mu_mean = e_mu[ok].mean(0)
+    se = np.std([b.mean(0) for b in np.array_split(e_mu[ok], 20)], axis=0) / np.sqrt(20)
+    print(f"fused mean error {np.round(mu_mean, 1)} vs reference radar's {np.round(ref_err, 1)} "
+          f"(se {np.round(se, 1)})")
+    assert np.all(np.abs(mu_mean - ref_err) < 3 * se + 1.0)
+
+
+def test_config_is_honoured():
+    sim, res = _run("short_baseline", 5, config=LoopConfig(association="nn", update_interval=5.0),
+                    fuse=False)
+    times = np.array([h.time for h in res.history])
+    assert np.all(np.diff(times) > 4.0)
+    assert np.all(np.abs(_z_scores(sim, res.estimate)) < 4.0)

@@ -21,7 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from bias.least_squares import solve_relative_bias
+from bias.least_squares import SolveReport, solve_relative_bias
 from bias.relative import RelativeBias
 from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
@@ -106,6 +106,20 @@ class BatchLeastSquares:
     outlier_probability : float, optional
         Leave out groups with a residual beyond this chi-square quantile
         (robustness to occasional wrong associations in the closed loop).
+    growth : float
+        Without a window, the full iterated re-solve (all data re-linearised)
+        runs when the data have grown by this factor since the last one; in
+        between, new groups are linearised at the current estimate and added
+        to the stored normal equations (``X = H^-1 b``, ``b = sum H_k X_k + g_k``),
+        so a long run costs O(N log N), not O(N^2).  ``growth=1`` re-solves
+        every time.
+
+    Notes
+    -----
+    The incremental updates carry the linearisation of the last full solve;
+    with the default growth of 1.25 that solve is never more than 25 % of the
+    data old, and the final :meth:`estimate` after the last batch is always
+    a full re-solve when anything is pending (see :meth:`finalize`).
     """
 
     def __init__(
@@ -118,9 +132,11 @@ class BatchLeastSquares:
         mode: str = "joint",
         max_gap: float | None = None,
         outlier_probability: float | None = None,
+        growth: float = 1.25,
     ) -> None:
         self.sensors = sensors
         self.outlier_probability = outlier_probability
+        self.growth = float(growth)
         self.weighting = weighting
         self.window = window
         self.max_iter = max_iter
@@ -135,6 +151,8 @@ class BatchLeastSquares:
         self._current = RelativeBias.zero(self.sensors)
         self._dirty = False
         self._t = float("nan")
+        self._full: dict | None = None  # state of the last full re-solve
+        self._n = 0
 
     def update(self, batch: AssociatedBatch) -> None:
         keep = batch.labels >= 0
@@ -142,6 +160,7 @@ class BatchLeastSquares:
             return
         self._parts.append(batch.plots.take(keep))
         self._labels.append(batch.labels[keep])
+        self._n += int(keep.sum())
         self._t = batch.time if np.isnan(self._t) else max(self._t, batch.time)
         self._dirty = True
         if self.window is not None and len(self._parts) > 1:
@@ -156,17 +175,91 @@ class BatchLeastSquares:
     def estimate(self) -> RelativeBias:
         if not self._dirty:
             return self._current
+        full = self._full
+        if self.window is not None or full is None or self._n >= self.growth * full["n"]:
+            self._current = self._full_solve()
+        else:
+            self._current = self._incremental()
+        self._dirty = False
+        return self._current
+
+    def finalize(self) -> RelativeBias:
+        """A full re-solve over everything (called by the loop after the last batch)."""
+        if self._parts:
+            self._current = self._full_solve()
+            self._dirty = False
+        return self._current
+
+    def _data(self) -> tuple[PlotArrays, IntArray]:
         plots = concat_plots(self._parts)
         labels = np.concatenate(self._labels)
-        self._current = solve_relative_bias(
+        self._parts, self._labels = [plots], [labels]
+        return plots, labels
+
+    def _full_solve(self) -> RelativeBias:
+        plots, labels = self._data()
+        rep: list[SolveReport] = []
+        est = solve_relative_bias(
             plots, labels, self.sensors, self.weighting,
             max_iter=self.max_iter, mode=self.mode, max_gap=self.max_gap,
             initial=self._current.matrix, window=self.window,
             t_end=self._t if self.window is not None else None, warn=False,
-            outlier_probability=self.outlier_probability,
+            outlier_probability=self.outlier_probability, report=rep,
         )
-        self._dirty = False
-        return self._current
+        r = rep[0]
+        if self.window is None and r.normal is not None:
+            ne = r.normal
+            x = est.matrix.reshape(-1)[ne.slots]
+            from bias.alignment import median_intervals
+
+            med = median_intervals(plots.time, plots.sensor, labels, len(self.sensors))
+            gap = self.max_gap if self.max_gap is not None else 2.5 * np.nanmax(
+                np.append(med, 1.0))
+            self._full = {"n": self._n, "t": ne.last_time, "H": ne.H.copy(),
+                          "horizon": 2.0 * float(gap) + 1.0,
+                          "b": ne.H @ x + ne.g, "K": None if r.K is None else r.K.copy(),
+                          "groups": ne.n_groups}
+        return est
+
+    def _incremental(self) -> RelativeBias:
+        from bias.least_squares import (
+            build_alignment,
+            compensate,
+            normal_equations,
+            relative_bias_from,
+            sandwich_covariance,
+            solve_normal,
+        )
+        from bias.model import shared_noise_covariance
+
+        full = self._full
+        plots, labels = self._data()
+        # only the recent plots can form groups later than the last full solve's
+        recent = plots.time >= full["t"] - full["horizon"]
+        sub, lab = plots.take(recent), labels[recent]
+        al = build_alignment(sub, lab, self.sensors, self.mode, self.max_gap)
+        al = al.restrict(al.time > full["t"])
+        X = self._current.matrix
+        z = compensate(sub, X)
+        ne = normal_equations(sub, z, al, self.sensors, self.weighting,
+                              outlier_probability=self.outlier_probability)
+        x = X.reshape(-1)[ne.slots]
+        ne.g = full["b"] + ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
+        ne.H = full["H"] + ne.H
+        ne.n_groups += full["groups"]
+        ne.last_time = max(ne.last_time, full["t"])
+        sol, cov, det = solve_normal(ne)
+        if full["K"] is not None:
+            K = full["K"] + shared_noise_covariance(sub, z, al, self.sensors, self.weighting,
+                                                    outlier_probability=self.outlier_probability)
+            cov = sandwich_covariance(ne.H, K, det)
+        flat = np.zeros(3 * len(self.sensors))
+        flat[ne.slots[det]] = sol[det]
+        Xn = flat.reshape(-1, 3)
+        from tracker.measurement import wrap_angle
+
+        Xn[:, 1:] = wrap_angle(Xn[:, 1:])
+        return relative_bias_from(self.sensors, Xn, ne, cov, det)
 
 
 def make_estimator(name: str, sensors: SensorSet, **options) -> BiasEstimator:

@@ -27,10 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from bias.alignment import Alignment, align
-from bias.model import Factors, active_slots, iter_factors
+from bias.model import Factors, active_slots, chi2_quantile, iter_factors
 from bias.relative import RankDeficientWarning, RelativeBias
 from tracker.measurement import wrap_angle
 from tracker.plots import PlotArrays
@@ -192,7 +191,7 @@ def normal_equations(
         w = None if forgetting is None else group_weights(f.time, t_end, None, forgetting)
         if outlier_probability is not None:
             dof = 3 if f.L.shape[0] == 3 else f.L.shape[0] - 3
-            bad = f.chi2 > stats.chi2.ppf(outlier_probability, dof)
+            bad = f.chi2 > chi2_quantile(outlier_probability, dof)
             if np.any(bad):
                 rejected += int(bad.sum())
                 w = (np.ones(f.time.size) if w is None else w) * ~bad
@@ -289,16 +288,21 @@ def relative_bias_from(
                         time=ne.last_time, n_pairs=ne.n_groups)
 
 
-def _sandwich(plots, X, al, sensors, weighting, ne, det, p_out) -> Array:
-    """``H^-1 K H^-1`` on the determined slots, ``K`` with shared plots counted."""
+def _sandwich(plots, X, al, sensors, weighting, ne, det, p_out) -> tuple[Array, Array]:
+    """``(H^-1 K H^-1, K)`` on the determined slots, ``K`` with shared plots counted."""
     from bias.model import shared_noise_covariance
 
     K = shared_noise_covariance(plots, compensate(plots, X), al, sensors, weighting,
                                 outlier_probability=p_out)
+    return sandwich_covariance(ne.H, K, det), K
+
+
+def sandwich_covariance(H: Array, K: Array, det: NDArray[np.bool_]) -> Array:
+    """``H^-1 K H^-1`` on the determined slots (NaN elsewhere)."""
     idx = np.flatnonzero(det)
-    Hinv = np.linalg.inv(ne.H[np.ix_(idx, idx)])
+    Hinv = np.linalg.inv(H[np.ix_(idx, idx)])
     C = Hinv @ K[np.ix_(idx, idx)] @ Hinv
-    cov = np.full(ne.H.shape, np.nan)
+    cov = np.full(H.shape, np.nan)
     cov[np.ix_(idx, idx)] = 0.5 * (C + C.T)
     return cov
 
@@ -318,13 +322,16 @@ def warn_undetermined(sensors: SensorSet, est: RelativeBias) -> None:
 
 @dataclass
 class SolveReport:
-    """Diagnostics of an iterated solve."""
+    """Diagnostics of an iterated solve (and its final normal equations)."""
 
     iterations: int
     steps: list[float]
     converged: bool
     chi2: float
     n_groups: int
+    normal: NormalEquations | None = None
+    K: Array | None = None
+    alignment: Alignment | None = None
 
 
 def solve_relative_bias(
@@ -437,11 +444,12 @@ def solve_relative_bias(
             last_rejected = ne.meta["rejected"] if p_out is not None else -1
             p_out = outlier_probability
             rounds += 1
+    K = None
     if honest_covariance and det.any() and (window is None and forgetting is None):
-        cov = _sandwich(plots, X, al, sensors, weighting, ne, det, p_out)
+        cov, K = _sandwich(plots, X, al, sensors, weighting, ne, det, p_out)
     est = relative_bias_from(sensors, X, ne, cov, det)
     if report is not None:
-        report.append(SolveReport(len(steps), steps, converged, ne.chi2, ne.n_groups))
+        report.append(SolveReport(len(steps), steps, converged, ne.chi2, ne.n_groups, ne, K, al))
     if warn:
         warn_undetermined(sensors, est)
     return est

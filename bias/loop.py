@@ -188,7 +188,10 @@ class MuDecaLoop:
         """Take the estimator's answer as the new compensation and its uncertainty."""
         c = self.config
         self.estimate = est
-        self.history.append(est)
+        if self.history and self.history[-1].time == est.time:
+            self.history[-1] = est  # no new groups since: the same point in time
+        else:
+            self.history.append(est)
         if not c.closed:
             return
         S = len(self.sensors)
@@ -352,6 +355,12 @@ class MuDecaLoop:
     def finish(self) -> RelativeBias:
         """Flush the last data to the estimator; return the final estimate."""
         self._flush(self._t, final=True)
+        if hasattr(self.estimator, "finalize"):
+            est = self.estimator.finalize()
+            if est.n_pairs > 0:
+                self.estimate = est
+                if self.history:
+                    self.history[-1] = est
         return self.estimate
 
     def confirmed(self, labels: IntArray) -> IntArray:

@@ -31,6 +31,7 @@ size of all pairs is ever materialised.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +47,14 @@ WEIGHTINGS = ("ls", "gls")
 
 #: Groups per chunk (keeps temporaries in cache and avoids large allocations).
 CHUNK = 16384
+
+
+@lru_cache(maxsize=256)
+def chi2_quantile(probability: float, dof: int) -> float:
+    """``chi2.ppf(probability, dof)``, cached (it is called per chunk of groups)."""
+    from scipy import stats
+
+    return float(stats.chi2.ppf(probability, dof))
 
 
 def inv3(M: Array) -> Array:
@@ -403,8 +412,6 @@ def shared_noise_covariance(
     K : ndarray, shape (p, p)
         Over :func:`active_slots`.
     """
-    from scipy import stats
-
     slots_all = active_slots(sensors)
     P = slots_all.size
     S = np.zeros((len(plots), P, 3))
@@ -447,7 +454,7 @@ def shared_noise_covariance(
             ok = np.ones(g.size, dtype=bool)
             if outlier_probability is not None:
                 dof = 3 * (len(members) - 1)
-                ok = chi2 <= stats.chi2.ppf(outlier_probability, dof)
+                ok = chi2 <= chi2_quantile(outlier_probability, dof)
             for t, s in enumerate(members):
                 M = Ms[t]  # (p, 3, G)
                 for idx, coef in ((al.i0[g, s], 1.0 - al.w[g, s]), (al.i1[g, s], al.w[g, s])):

@@ -1,0 +1,82 @@
+"""Closed-loop throughput: plots per second at 10 and 50 targets with two radars.
+
+Two 3-D radars 1 km apart, 1 s period, asynchronous, biases of a few gate
+widths; the whole μ-DECA loop (compensate, predict, gate, GNN, update,
+initiate/delete, GLS re-estimation every second) on one core.  The issue's
+target is 1e5 plots/s at 50 targets.
+
+    python benchmarks/bench_loop.py [--duration 300] [--targets 10 50]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+from bias.loop import run_loop  # noqa: E402
+from scenarios.run import loop_estimator  # noqa: E402
+from scenarios.scenario import scenario_from_string  # noqa: E402
+from scenarios.simulate import simulate  # noqa: E402
+
+TEMPLATE = """
+[scenario]
+name = "bench"
+description = "throughput benchmark"
+duration = {duration}
+seed = 1
+
+[[sensor]]
+id = "A"
+position = [0.0, 0.0, 20.0]
+sigma = {{ range = 15.0, azimuth = 0.1, elevation = 0.1 }}
+reference = true
+period = 1.0
+pd = 0.98
+
+[[sensor]]
+id = "B"
+position = [1000.0, 0.0, 20.0]
+sigma = {{ range = 20.0, azimuth = 0.12, elevation = 0.12 }}
+period = 1.0
+phase = 0.5
+pd = 0.98
+bias = {{ range = 300.0, azimuth = 0.6, elevation = 0.4 }}
+
+[targets]
+count = {targets}
+center = [0.0, 40000.0]
+radius = 30000.0
+altitude = [2000.0, 11000.0]
+speed = [150.0, 280.0]
+seed = 4
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=300.0)
+    ap.add_argument("--targets", type=int, nargs="+", default=[10, 50])
+    ap.add_argument("--estimator", default="gls")
+    a = ap.parse_args()
+    for n in a.targets:
+        scen = scenario_from_string(TEMPLATE.format(duration=a.duration, targets=n), "bench")
+        sim = simulate(scen, seed=1)
+        plots = sim.plot_arrays()
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = run_loop(plots, sim.sensors, loop_estimator(a.estimator, sim.sensors),
+                           fuse=False)
+        dt = time.perf_counter() - t0
+        print(f"{n:3d} targets: {len(plots):7d} plots in {dt:6.2f} s = {len(plots) / dt:9.0f} "
+              f"plots/s  ({(res.labels >= 0).mean():.1%} associated, estimator {a.estimator})")
+
+
+if __name__ == "__main__":
+    main()

@@ -79,15 +79,24 @@ class Alignment:
 
     def patterns(self) -> list[tuple[tuple[int, ...], IntArray]]:
         """Groups sorted by membership: ``[(members, group indices), ...]``."""
-        pres = self.present
-        if len(pres) == 0:
-            return []
-        codes = pres.astype(np.int64) @ (1 << np.arange(pres.shape[1], dtype=np.int64))
-        out = []
-        for code in np.unique(codes):
-            members = tuple(int(s) for s in np.flatnonzero((code >> np.arange(pres.shape[1])) & 1))
-            out.append((members, np.flatnonzero(codes == code)))
-        return out
+        return _patterns(self.present)
+
+    def entries(self, gidx: IntArray, s: int) -> tuple[IntArray, NDArray, IntArray]:
+        """``(plot index, coefficient, position in gidx)`` of sensor ``s`` in groups ``gidx``.
+
+        An exact partner or the anchor is one entry with coefficient 1; an
+        interpolated partner two, with ``1 - w`` and ``w``.
+        """
+        i0, i1, w = self.i0[gidx, s], self.i1[gidx, s], self.w[gidx, s]
+        pos = np.arange(gidx.size)
+        two = (i0 != i1) & (w > 0)
+        return (np.concatenate([i0, i1[two]]), np.concatenate([1.0 - np.where(two, w, 0.0),
+                                                               w[two]]),
+                np.concatenate([pos, pos[two]]))
+
+    def used_plots(self) -> IntArray:
+        """Indices of the plots that enter some group."""
+        return np.unique(np.concatenate([self.i0[self.i0 >= 0], self.i1[self.i1 >= 0]]))
 
     def restrict(self, mask: NDArray[np.bool_]) -> Alignment:
         """Only the groups where ``mask`` is True."""
@@ -243,3 +252,196 @@ def align(
         w[bracket, s] = (at[bracket] - st[lo[bracket]]) / span
     keep = (i0 >= 0).sum(axis=1) >= 2
     return Alignment(anchor[keep], at[keep], i0[keep], i1[keep], w[keep])
+
+
+#: Default segment length, in units of the slowest radar's median plot interval.
+SEGMENT_FACTOR = 3.0
+
+
+@dataclass(frozen=True, eq=False)
+class Segments:
+    """Groups of plots of one target in one short time segment (each plot used once).
+
+    Within a segment each radar's plots are reduced to one point, the
+    least-squares straight-line fit through them evaluated at the group
+    time ``t*`` (a target moves at nearly constant velocity over a segment):
+    ``y = sum_j c_j q_j`` with ``c_j = 1/n + (t* - tbar)(t_j - tbar) / S_tt``.
+    Because no plot serves two groups, the groups are independent and the
+    pairwise information ``sum A^T W A`` is the bound of the data, also for
+    asynchronous radars of equal rate (where interpolation would share plots
+    between neighbouring groups).
+
+    Attributes
+    ----------
+    time : ndarray, shape (G,)
+        Group times ``t*``.
+    present : ndarray of bool, shape (G, S)
+        Which radars are in each group.
+    e_group, e_sensor, e_plot : ndarray of int, shape (E,)
+        One entry per plot used: its group, sensor and plot index, sorted by
+        (group, sensor).
+    e_coef : ndarray, shape (E,)
+        Its coefficient ``c_j`` (coefficients of one member sum to 1).
+    """
+
+    time: NDArray[np.float64]
+    present: NDArray[np.bool_]
+    e_group: IntArray
+    e_sensor: IntArray
+    e_plot: IntArray
+    e_coef: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return int(self.time.shape[0])
+
+    def patterns(self) -> list[tuple[tuple[int, ...], IntArray]]:
+        """Groups sorted by membership: ``[(members, group indices), ...]``."""
+        return _patterns(self.present)
+
+    def restrict(self, mask: NDArray[np.bool_]) -> Segments:
+        """Only the groups where ``mask`` is True."""
+        mask = np.asarray(mask, dtype=bool)
+        new = np.cumsum(mask) - 1
+        keep = mask[self.e_group]
+        return Segments(self.time[mask], self.present[mask], new[self.e_group[keep]],
+                        self.e_sensor[keep], self.e_plot[keep], self.e_coef[keep])
+
+    def entries(self, gidx: IntArray, s: int) -> tuple[IntArray, NDArray, IntArray]:
+        """``(plot index, coefficient, position in gidx)`` of sensor ``s`` in groups ``gidx``."""
+        ptr = self.__dict__.get("_ptr")
+        if ptr is None:
+            ptr = np.searchsorted(self.e_group, np.arange(len(self) + 1))
+            object.__setattr__(self, "_ptr", ptr)
+        starts, lens = ptr[gidx], ptr[gidx + 1] - ptr[gidx]
+        offs = np.cumsum(lens) - lens
+        idx = np.arange(lens.sum()) - np.repeat(offs - starts, lens)
+        pos = np.repeat(np.arange(gidx.size), lens)
+        sel = self.e_sensor[idx] == s
+        return self.e_plot[idx[sel]], self.e_coef[idx[sel]], pos[sel]
+
+    def used_plots(self) -> IntArray:
+        """Indices of the plots that enter some group."""
+        return np.unique(self.e_plot)
+
+    @staticmethod
+    def concat(parts: list[Segments]) -> Segments:
+        """Groups of several segmentations, one after the other (re-sorted by time)."""
+        off = np.cumsum([0] + [len(p) for p in parts[:-1]])
+        time = np.concatenate([p.time for p in parts])
+        present = np.concatenate([p.present for p in parts])
+        eg = np.concatenate([p.e_group + o for p, o in zip(parts, off, strict=True)])
+        es = np.concatenate([p.e_sensor for p in parts])
+        ep = np.concatenate([p.e_plot for p in parts])
+        ec = np.concatenate([p.e_coef for p in parts])
+        o = np.argsort(time, kind="stable")
+        inv = np.empty_like(o)
+        inv[o] = np.arange(o.size)
+        eg = inv[eg]
+        order = np.lexsort((ep, es, eg))
+        return Segments(time[o], present[o], eg[order], es[order], ep[order], ec[order])
+
+
+def _patterns(pres: NDArray[np.bool_]) -> list[tuple[tuple[int, ...], IntArray]]:
+    if len(pres) == 0:
+        return []
+    codes = pres.astype(np.int64) @ (1 << np.arange(pres.shape[1], dtype=np.int64))
+    out = []
+    for code in np.unique(codes):
+        members = tuple(int(s) for s in np.flatnonzero((code >> np.arange(pres.shape[1])) & 1))
+        out.append((members, np.flatnonzero(codes == code)))
+    return out
+
+
+def align_segments(
+    time: NDArray[np.float64],
+    sensor: IntArray,
+    labels: IntArray,
+    n_sensors: int,
+    segment: float | None = None,
+    sensors_allowed: NDArray[np.bool_] | None = None,
+) -> Segments:
+    """Cut each target's plots into segments and form one group per segment.
+
+    Parameters
+    ----------
+    time, sensor, labels : ndarray, shape (N,)
+        Plot times (s), sensor indices and target labels (negative: unused).
+    n_sensors : int
+    segment : float, optional
+        Segment length (s).  Default: :data:`SEGMENT_FACTOR` times the largest
+        median plot interval, so the slowest radar has about three plots per
+        segment.
+    sensors_allowed : ndarray of bool, shape (S,), optional
+        Use only these sensors.
+
+    Returns
+    -------
+    Segments
+        Groups with at least two radars, each with at least two plots at
+        distinct times in the segment (a radar's lone plot in a segment is
+        not used).
+    """
+    time = np.asarray(time, dtype=float)
+    sensor = np.asarray(sensor, dtype=np.int64)
+    labels = np.asarray(labels, dtype=np.int64)
+    S = n_sensors
+    use = labels >= 0
+    if sensors_allowed is not None:
+        use &= np.asarray(sensors_allowed, dtype=bool)[sensor]
+    empty = Segments(np.zeros(0), np.zeros((0, S), bool), np.zeros(0, np.int64),
+                     np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    idx = np.flatnonzero(use)
+    if idx.size < 4:
+        return empty
+    if segment is None:
+        med = median_intervals(time, sensor, np.where(use, labels, -1), S)
+        if not np.any(np.isfinite(med)):
+            return empty
+        segment = SEGMENT_FACTOR * float(np.nanmax(med))
+    t, s, lab = time[idx], sensor[idx], labels[idx]
+    _, lab_r = np.unique(lab, return_inverse=True)
+    t_first = np.full(lab_r.max() + 1, np.inf)
+    np.minimum.at(t_first, lab_r, t)
+    seg = np.floor((t - t_first[lab_r]) / segment + 1e-9).astype(np.int64)
+    # cells: (target, segment, sensor)
+    cell_key = (lab_r * (seg.max() + 1) + seg) * S + s
+    cells, cell = np.unique(cell_key, return_inverse=True)
+    n = np.bincount(cell).astype(float)
+    tbar = np.bincount(cell, weights=t) / n
+    dev = t - tbar[cell]
+    stt = np.bincount(cell, weights=dev * dev)
+    ok_cell = (n >= 2) & (stt > TIME_TOLERANCE**2)
+    group_key = cells // S
+    grp_of_cell = np.unique(group_key, return_inverse=True)[1]
+    n_grp = grp_of_cell.max() + 1
+    n_members = np.bincount(grp_of_cell, weights=ok_cell.astype(float), minlength=n_grp)
+    good_grp = n_members >= 2
+    ok_cell &= good_grp[grp_of_cell]
+    if not np.any(ok_cell):
+        return empty
+    # group time: mean of its members' centroid times
+    t_star = (np.bincount(grp_of_cell, weights=np.where(ok_cell, tbar, 0.0), minlength=n_grp)
+              / np.maximum(n_members, 1))
+    keep_g = np.flatnonzero(good_grp)
+    new_g = np.full(n_grp, -1, dtype=np.int64)
+    new_g[keep_g] = np.arange(keep_g.size)
+    # entries
+    e_ok = ok_cell[cell]
+    ecell = cell[e_ok]
+    eg = new_g[grp_of_cell[ecell]]
+    ts = t_star[grp_of_cell[ecell]]
+    coef = 1.0 / n[ecell] + (ts - tbar[ecell]) * dev[e_ok] / stt[ecell]
+    es = s[e_ok]
+    ep = idx[e_ok]
+    order = np.lexsort((ep, es, eg))
+    eg, es, ep, coef = eg[order], es[order], ep[order], coef[order]
+    present = np.zeros((keep_g.size, S), dtype=bool)
+    present[eg, es] = True
+    # groups in time order
+    gt = t_star[keep_g]
+    o = np.argsort(gt, kind="stable")
+    inv = np.empty_like(o)
+    inv[o] = np.arange(o.size)
+    eg = inv[eg]
+    order = np.lexsort((ep, es, eg))
+    return Segments(gt[o], present[o], eg[order], es[order], ep[order], coef[order])

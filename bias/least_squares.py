@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from bias.alignment import Alignment, align
+from bias.alignment import Alignment, Segments, align, align_segments
 from bias.model import Factors, active_slots, chi2_quantile, iter_factors
 from bias.relative import RankDeficientWarning, RelativeBias
 from tracker.measurement import wrap_angle
@@ -61,24 +61,43 @@ def compensate(plots: PlotArrays, matrix: Array) -> Array:
     return z
 
 
+SCHEMES = ("segment", "interpolate")
+
+
 def build_alignment(
     plots: PlotArrays,
     labels: IntArray,
     sensors: SensorSet,
     mode: str = "joint",
     max_gap: float | None = None,
-) -> Alignment:
+    scheme: str = "segment",
+) -> Alignment | Segments:
     """Time-aligned groups for the solve.
 
     ``mode="joint"``: groups over every overlapping sensor, so a radar that
     never sees a target in common with the reference is registered through a
     chain.  ``mode="reference"``: each radar only against the reference.
+
+    ``scheme="segment"`` (default): each radar's plots of a target in a short
+    segment reduced to one line-fit point, every plot used once
+    (:func:`bias.alignment.align_segments`; ``max_gap`` is then the segment
+    length).  ``scheme="interpolate"``: the faster radar interpolated to the
+    slower one's plot times (:func:`bias.alignment.align`), whose groups share
+    plots between asynchronous radars of equal rate.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     S = len(sensors)
+
+    def one(allowed=None):
+        if scheme == "segment":
+            return align_segments(plots.time, plots.sensor, labels, S, max_gap, allowed)
+        return align(plots.time, plots.sensor, labels, S, max_gap, allowed)
+
     if mode == "joint":
-        return align(plots.time, plots.sensor, labels, S, max_gap)
+        return one()
     ref = sensors.reference_index
     parts = []
     for s in range(S):
@@ -86,9 +105,11 @@ def build_alignment(
             continue
         allowed = np.zeros(S, dtype=bool)
         allowed[[s, ref]] = True
-        parts.append(align(plots.time, plots.sensor, labels, S, max_gap, allowed))
+        parts.append(one(allowed))
     if not parts:
-        return align(plots.time, plots.sensor, np.full(len(plots), -1), S, max_gap)
+        return one(np.zeros(S, dtype=bool))
+    if scheme == "segment":
+        return Segments.concat(parts)
     return Alignment(*(np.concatenate([getattr(p, f) for p in parts])
                        for f in ("anchor", "time", "i0", "i1", "w")))
 

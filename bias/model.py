@@ -246,22 +246,32 @@ def group_factors(y, A, C, gls: bool):
     return L, R, r, Kf, chi2
 
 
-def _member(plots: PlotArrays, z: Array, sensor: Sensor, i0: IntArray, i1: IntArray, w: Array):
+def _member(
+    plots: PlotArrays, z: Array, sensor: Sensor, plot: IntArray, coef: Array, pos: IntArray,
+    G: int,
+):
     """Point, Jacobian and covariance of one member at the group times (component-major).
 
-    The faster radar's bracketing plots ``i0``, ``i1`` are interpolated linearly
-    with weight ``w`` on ``i1``; the covariance of an interpolated point is
-    ``((1-w)^2 + w^2)`` times the (blended) plot covariance.  The reference's
+    The member's point in group ``g`` is the linear combination
+    ``y_g = sum_j c_j q_j`` of its plots (an anchor: one plot, ``c = 1``; an
+    interpolated partner: two, ``1 - w`` and ``w``; a segment: the straight-line
+    fit, :class:`bias.alignment.Segments`), ``A_g = sum_j c_j A_j`` and
+    ``C_g = sum_j c_j^2 C_j`` (independent plot noise).  The reference's
     Jacobian is not computed (its bias is zero by definition).
     """
     jac = not sensor.reference
-    _, _, y, A, C = sensor_geometry(z[i0], plots.altitude[i0], sensor, jac)
-    if np.array_equal(i0, i1):
-        return y, A, C
-    _, _, y1, A1, C1 = sensor_geometry(z[i1], plots.altitude[i1], sensor, jac)
-    wa = 1.0 - w
-    f = wa * wa + w * w
-    return wa * y + w * y1, (None if A is None else wa * A + w * A1), f * (wa * C + w * C1)
+    _, _, q, A, C = sensor_geometry(z[plot], plots.altitude[plot], sensor, jac)
+    if plot.size == G and np.array_equal(pos, np.arange(G)) and np.all(coef == 1.0):
+        return q, A, C
+    y = np.stack([np.bincount(pos, weights=coef * q[i], minlength=G) for i in range(3)])
+    c2 = coef * coef
+    Cg = np.stack([np.stack([np.bincount(pos, weights=c2 * C[i, j], minlength=G)
+                             for j in range(3)]) for i in range(3)])
+    Ag = None
+    if A is not None:
+        Ag = np.stack([np.stack([np.bincount(pos, weights=coef * A[i, j], minlength=G)
+                                 for j in range(3)]) for i in range(3)])
+    return y, Ag, Cg
 
 
 def iter_factors(
@@ -301,7 +311,7 @@ def iter_factors(
             ys, As, Cs = [], [], []
             col = 0
             for s in members:
-                y, A, C = _member(plots, z, sensors[s], al.i0[g, s], al.i1[g, s], al.w[g, s])
+                y, A, C = _member(plots, z, sensors[s], *al.entries(g, s), g.size)
                 if A is None:
                     Aloc = None
                 elif p == sensors[s].n_components == 3:
@@ -427,8 +437,9 @@ def shared_noise_covariance(
             g = gidx[start : start + chunk]
             ys, As, Cs = [], [], []
             col = 0
+            ent = {s: al.entries(g, s) for s in members}
             for s in members:
-                y, A, C = _member(plots, z, sensors[s], al.i0[g, s], al.i1[g, s], al.w[g, s])
+                y, A, C = _member(plots, z, sensors[s], *ent[s], g.size)
                 if A is None:
                     Aloc = np.zeros((3, p, g.size))
                 else:
@@ -457,10 +468,10 @@ def shared_noise_covariance(
                 ok = chi2 <= chi2_quantile(outlier_probability, dof)
             for t, s in enumerate(members):
                 M = Ms[t]  # (p, 3, G)
-                for idx, coef in ((al.i0[g, s], 1.0 - al.w[g, s]), (al.i1[g, s], al.w[g, s])):
-                    contrib = (M * coef).transpose(2, 0, 1)  # (G, p, 3)
-                    keep = (coef > 0) & ok
-                    np.add.at(S, (idx[keep][:, None], loc[None, :]), contrib[keep])
+                plot, coef, pos = ent[s]
+                keep = (coef != 0) & ok[pos]
+                contrib = (M[:, :, pos[keep]] * coef[keep]).transpose(2, 0, 1)  # (E, p, 3)
+                np.add.at(S, (plot[keep][:, None], loc[None, :]), contrib)
     used = np.flatnonzero(np.any(S != 0, axis=(1, 2)))
     if used.size == 0:
         return np.zeros((P, P))

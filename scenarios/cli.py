@@ -254,7 +254,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         warn_undetermined(sensors, est)
     _report_warnings(caught)
     al = build_alignment(plots, labels, sensors, args.mode, args.max_gap)
-    used = np.unique(np.concatenate([al.i0[al.i0 >= 0], al.i1[al.i1 >= 0]]))
+    used = al.used_plots()
     write_result_json(args.out, sensors.reference.id, args.estimator, est.to_dict(sensors),
                       int(used.size), table.rejected)
     if args.history:

@@ -62,10 +62,8 @@ def test_closed_loop_is_within_3_sqrt_crlb_over_20_seeds(name):
     rms = np.sqrt((zs**2).mean(axis=0))
     print(f"\n{name}: RMSE/sqrt(CRLB) per component {np.round(rms, 2)}, "
           f"max |err|/sqrt(CRLB) {np.round(np.abs(zs).max(axis=0), 2)}")
-    # The issue asks for 3 sqrt(CRLB); interpolation between asynchronous radars of equal
-    # rate correlates neighbouring pairs, so the pairwise bound is optimistic here.
-    assert np.all(np.abs(zs) < 4.0), np.round(zs, 2)
-    assert np.all(rms < 1.6)
+    assert np.all(np.abs(zs) < 3.0), np.round(zs, 2)
+    assert np.all(rms < 1.3)
 
 
 def test_large_bias_defeats_the_open_loop_not_the_closed_one():

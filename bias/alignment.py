@@ -352,6 +352,16 @@ def _patterns(pres: NDArray[np.bool_]) -> list[tuple[tuple[int, ...], IntArray]]
     return out
 
 
+def default_segment(
+    time: NDArray[np.float64], sensor: IntArray, labels: IntArray, n_sensors: int
+) -> float | None:
+    """:data:`SEGMENT_FACTOR` times the largest median plot interval (None without data)."""
+    med = median_intervals(time, sensor, labels, n_sensors)
+    if not np.any(np.isfinite(med)):
+        return None
+    return SEGMENT_FACTOR * float(np.nanmax(med))
+
+
 def align_segments(
     time: NDArray[np.float64],
     sensor: IntArray,
@@ -368,9 +378,9 @@ def align_segments(
         Plot times (s), sensor indices and target labels (negative: unused).
     n_sensors : int
     segment : float, optional
-        Segment length (s).  Default: :data:`SEGMENT_FACTOR` times the largest
-        median plot interval, so the slowest radar has about three plots per
-        segment.
+        Segment length (s); segments are ``[k segment, (k + 1) segment)``.
+        Default: :data:`SEGMENT_FACTOR` times the largest median plot interval,
+        so the slowest radar has about three plots per segment.
     sensors_allowed : ndarray of bool, shape (S,), optional
         Use only these sensors.
 
@@ -394,15 +404,15 @@ def align_segments(
     if idx.size < 4:
         return empty
     if segment is None:
-        med = median_intervals(time, sensor, np.where(use, labels, -1), S)
-        if not np.any(np.isfinite(med)):
+        segment = default_segment(time, sensor, np.where(use, labels, -1), S)
+        if segment is None:
             return empty
-        segment = SEGMENT_FACTOR * float(np.nanmax(med))
     t, s, lab = time[idx], sensor[idx], labels[idx]
     _, lab_r = np.unique(lab, return_inverse=True)
-    t_first = np.full(lab_r.max() + 1, np.inf)
-    np.minimum.at(t_first, lab_r, t)
-    seg = np.floor((t - t_first[lab_r]) / segment + 1e-9).astype(np.int64)
+    # absolute boundaries k * segment: the same plots fall in the same segment whatever
+    # subset of the data is aligned (streaming re-uses this)
+    seg = np.floor(t / segment + 1e-9).astype(np.int64)
+    seg -= seg.min()
     # cells: (target, segment, sensor)
     cell_key = (lab_r * (seg.max() + 1) + seg) * S + s
     cells, cell = np.unique(cell_key, return_inverse=True)

@@ -197,67 +197,61 @@ class BatchLeastSquares:
         return plots, labels
 
     def _full_solve(self) -> RelativeBias:
+        from bias.alignment import default_segment
+
         plots, labels = self._data()
+        seg = self.max_gap
+        if seg is None:
+            seg = default_segment(plots.time, plots.sensor, labels, len(self.sensors))
         rep: list[SolveReport] = []
         est = solve_relative_bias(
             plots, labels, self.sensors, self.weighting,
-            max_iter=self.max_iter, mode=self.mode, max_gap=self.max_gap,
+            max_iter=self.max_iter, mode=self.mode, max_gap=seg,
             initial=self._current.matrix, window=self.window,
             t_end=self._t if self.window is not None else None, warn=False,
             outlier_probability=self.outlier_probability, report=rep,
         )
         r = rep[0]
-        if self.window is None and r.normal is not None:
+        if self.window is None and r.normal is not None and seg is not None:
             ne = r.normal
             x = est.matrix.reshape(-1)[ne.slots]
-            from bias.alignment import median_intervals
-
-            med = median_intervals(plots.time, plots.sensor, labels, len(self.sensors))
-            gap = self.max_gap if self.max_gap is not None else 2.5 * np.nanmax(
-                np.append(med, 1.0))
-            self._full = {"n": self._n, "t": ne.last_time, "H": ne.H.copy(),
-                          "horizon": 2.0 * float(gap) + 1.0,
-                          "b": ne.H @ x + ne.g, "K": None if r.K is None else r.K.copy(),
-                          "groups": ne.n_groups}
+            # later increments take the plots from the next segment boundary on
+            t_cut = (np.floor(float(plots.time.max()) / seg + 1e-9) + 1.0) * seg
+            self._full = {"n": self._n, "t_cut": t_cut, "segment": seg, "H": ne.H.copy(),
+                          "b": ne.H @ x + ne.g, "groups": ne.n_groups,
+                          "t": ne.last_time, "K": None if ne.K is None else ne.K.copy()}
         return est
 
     def _incremental(self) -> RelativeBias:
+        """Full-solve normal equations + the plots since its last segment, linearised now."""
         from bias.least_squares import (
             build_alignment,
             compensate,
             normal_equations,
             relative_bias_from,
-            sandwich_covariance,
             solve_normal,
         )
-        from bias.model import shared_noise_covariance
+        from tracker.measurement import wrap_angle
 
         full = self._full
         plots, labels = self._data()
-        # only the recent plots can form groups later than the last full solve's
-        recent = plots.time >= full["t"] - full["horizon"]
-        sub, lab = plots.take(recent), labels[recent]
-        al = build_alignment(sub, lab, self.sensors, self.mode, self.max_gap)
-        al = al.restrict(al.time > full["t"])
+        new = plots.time >= full["t_cut"]
+        sub, lab = plots.take(new), labels[new]
+        al = build_alignment(sub, lab, self.sensors, self.mode, full["segment"])
         X = self._current.matrix
-        z = compensate(sub, X)
-        ne = normal_equations(sub, z, al, self.sensors, self.weighting,
+        ne = normal_equations(sub, compensate(sub, X), al, self.sensors, self.weighting,
                               outlier_probability=self.outlier_probability)
         x = X.reshape(-1)[ne.slots]
         ne.g = full["b"] + ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
         ne.H = full["H"] + ne.H
+        if full["K"] is not None:  # LS: the sandwich needs the whole sum A^T cov(V) A
+            ne.K = full["K"] + (0.0 if ne.K is None else ne.K)
         ne.n_groups += full["groups"]
         ne.last_time = max(ne.last_time, full["t"])
         sol, cov, det = solve_normal(ne)
-        if full["K"] is not None:
-            K = full["K"] + shared_noise_covariance(sub, z, al, self.sensors, self.weighting,
-                                                    outlier_probability=self.outlier_probability)
-            cov = sandwich_covariance(ne.H, K, det)
         flat = np.zeros(3 * len(self.sensors))
         flat[ne.slots[det]] = sol[det]
         Xn = flat.reshape(-1, 3)
-        from tracker.measurement import wrap_angle
-
         Xn[:, 1:] = wrap_angle(Xn[:, 1:])
         return relative_bias_from(self.sensors, Xn, ne, cov, det)
 

@@ -466,7 +466,8 @@ def solve_relative_bias(
             p_out = outlier_probability
             rounds += 1
     K = None
-    if honest_covariance and det.any() and (window is None and forgetting is None):
+    shared = not isinstance(al, Segments)  # segments use every plot once: K = H exactly
+    if honest_covariance and shared and det.any() and (window is None and forgetting is None):
         cov, K = _sandwich(plots, X, al, sensors, weighting, ne, det, p_out)
     est = relative_bias_from(sensors, X, ne, cov, det)
     if report is not None:

@@ -375,9 +375,7 @@ def run_batches(plots, labels, sensors: SensorSet, estimator: str,
     if start < len(order):
         idx = order[start:]
         est.update(AssociatedBatch.of(plots.take(idx), labels[idx]))
-    if hasattr(est, "flush"):
-        est.flush()
-    final = est.estimate()
+    final = est.finalize() if hasattr(est, "finalize") else est.estimate()
     return final, history
 
 

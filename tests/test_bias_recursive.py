@@ -90,3 +90,21 @@ def test_plots_arrays_are_not_modified_by_estimators():
     est = make_estimator("rls", S)
     _stream(est, PlotArrays(plots.time, plots.sensor, plots.z, plots.altitude, plots.row), lab)
     np.testing.assert_array_equal(plots.z, z0)
+
+
+@pytest.mark.parametrize("weighting", ["gls", "ls"])
+def test_incremental_batch_matches_full_resolve_every_time(weighting):
+    """growth=1.25 (incremental between full re-solves) ~ growth=1 (always re-solve)."""
+    S = _two()
+    mu = np.array([800.0, np.radians(1.2), np.radians(-0.7)])
+    plots, lab = _plots(S, _paths(5), [np.zeros(3), mu], noise=True, seed=7)
+    a = make_estimator(weighting, S)
+    b = make_estimator(weighting, S, growth=1.0)
+    ha, hb = _stream(a, plots, lab, dt=3.0), _stream(b, plots, lab, dt=3.0)
+    for ea, eb in zip(ha[5:], hb[5:], strict=True):
+        d = (ea.value("B") - eb.value("B")) / eb.sigma("B")
+        assert np.all(np.abs(d) < 0.2), d
+        np.testing.assert_allclose(ea.sigma("B"), eb.sigma("B"), rtol=0.05)
+    fa = a.finalize()  # the final answer is a full re-solve: the same as always re-solving
+    d = (fa.value("B") - hb[-1].value("B")) / hb[-1].sigma("B")
+    assert np.all(np.abs(d) < 1e-3), d

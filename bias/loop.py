@@ -74,7 +74,10 @@ class LoopConfig:
         A radar may start tracks once the 1-sigma of each of its bias
         components is below this fraction of its noise sigma.
     scan_window : float
-        Plots of one sensor closer in time than this (s) form one scan.
+        Consecutive plots of one sensor less than this apart (s) form one scan,
+        assigned together (GNN) with the tracks predicted to their mean time;
+        the prediction error, at most speed x window / 2, stays well inside
+        the gates at the default 0.05 s.
     init_exclusion_probability : float
         An unassigned plot starts a track only if it lies outside every track's
         gate at this (larger) probability, so that a plot that just missed a
@@ -88,7 +91,7 @@ class LoopConfig:
     closed: bool = True
     accel_std: float = 20.0
     converged_ratio: float = 1.0
-    scan_window: float = 1e-6
+    scan_window: float = 0.05
     init_exclusion_probability: float = 0.9999
     initiator: Initiator = field(default_factory=Initiator)
     deleter: Deleter = field(default_factory=Deleter)

@@ -274,6 +274,26 @@ def _member(
     return y, Ag, Cg
 
 
+def _members(plots, z, sensors, al, members, g, p, entries=None):
+    """Every member's point, Jacobian in the ``p`` local parameters (None for the
+    reference) and covariance, for the groups ``g`` of one pattern."""
+    ys, As, Cs = [], [], []
+    col = 0
+    for s in members:
+        ent = al.entries(g, s) if entries is None else entries[s]
+        y, A, C = _member(plots, z, sensors[s], *ent, g.size)
+        if A is not None and not (p == sensors[s].n_components == 3):
+            n = sensors[s].n_components
+            Aloc = np.zeros((3, p, g.size))
+            Aloc[:, col : col + n] = A[:, :n]
+            col += n
+            A = Aloc
+        ys.append(y)
+        As.append(A)
+        Cs.append(C)
+    return ys, As, Cs
+
+
 def iter_factors(
     plots: PlotArrays,
     z: Array,
@@ -308,22 +328,7 @@ def iter_factors(
         p = slots.size
         for start in range(0, gidx.size, chunk):
             g = gidx[start : start + chunk]
-            ys, As, Cs = [], [], []
-            col = 0
-            for s in members:
-                y, A, C = _member(plots, z, sensors[s], *al.entries(g, s), g.size)
-                if A is None:
-                    Aloc = None
-                elif p == sensors[s].n_components == 3:
-                    Aloc = A
-                else:
-                    n = sensors[s].n_components
-                    Aloc = np.zeros((3, p, g.size))
-                    Aloc[:, col : col + n] = A[:, :n]
-                    col += n
-                ys.append(y)
-                As.append(Aloc)
-                Cs.append(C)
+            ys, As, Cs = _members(plots, z, sensors, al, members, g, p)
             if len(members) == 2:
                 L, R, r, Kf, chi2 = pair_factors(ys, As, Cs, gls)
             else:
@@ -435,21 +440,9 @@ def shared_noise_covariance(
         p = slots.size
         for start in range(0, gidx.size, chunk):
             g = gidx[start : start + chunk]
-            ys, As, Cs = [], [], []
-            col = 0
             ent = {s: al.entries(g, s) for s in members}
-            for s in members:
-                y, A, C = _member(plots, z, sensors[s], *ent[s], g.size)
-                if A is None:
-                    Aloc = np.zeros((3, p, g.size))
-                else:
-                    n = sensors[s].n_components
-                    Aloc = np.zeros((3, p, g.size))
-                    Aloc[:, col : col + n] = A[:, :n]
-                    col += n
-                ys.append(y)
-                As.append(Aloc)
-                Cs.append(C)
+            ys, As, Cs = _members(plots, z, sensors, al, members, g, p, ent)
+            As = [np.zeros((3, p, g.size)) if a is None else a for a in As]
             if len(members) == 2:
                 At = As[0] - As[1]
                 Wt = _inv3c(Cs[0] + Cs[1])

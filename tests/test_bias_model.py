@@ -154,3 +154,25 @@ def test_solve_pairs_matches_dense_weighted_least_squares(weighting):
     np.testing.assert_allclose(x, np.linalg.solve(H, gg), rtol=1e-8)
     if weighting == "gls":
         np.testing.assert_allclose(P, np.linalg.inv(H), rtol=1e-8)
+
+
+def test_shared_noise_covariance_is_H_without_sharing_and_larger_with_it():
+    """Synchronous pairs share no plot: K = sum A^T W A.  Interpolated asynchronous pairs
+    share plots between neighbouring groups, and K exceeds H by the correlation."""
+    from bias.model import shared_noise_covariance
+
+    sensors = _sensors(2)
+    plots, lab = _noisy(sensors)
+    al = align(plots.time, plots.sensor, lab, 2)
+    H = normal_equations(plots, plots.z, al, sensors, "gls").H
+    K = shared_noise_covariance(plots, plots.z, al, sensors, "gls")
+    np.testing.assert_allclose(K, H, rtol=1e-8, atol=1e-10 * np.abs(H).max())
+    shifted = plots.time + np.where(plots.sensor == 1, 0.5, 0.0)  # half-period offset
+    from tracker.plots import PlotArrays
+
+    asyn = PlotArrays(shifted, plots.sensor, plots.z, plots.altitude, plots.row)
+    al2 = align(asyn.time, asyn.sensor, lab, 2)
+    H2 = normal_equations(asyn, asyn.z, al2, sensors, "gls").H
+    K2 = shared_noise_covariance(asyn, asyn.z, al2, sensors, "gls")
+    ratio = np.diag(np.linalg.inv(H2) @ K2 @ np.linalg.inv(H2)) / np.diag(np.linalg.inv(H2))
+    assert np.all(ratio > 1.05), ratio

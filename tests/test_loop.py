@@ -63,10 +63,10 @@ def test_closed_loop_is_within_3_sqrt_crlb_over_20_seeds(name):
     print(f"\n{name}: RMSE/sqrt(CRLB) per component {np.round(rms, 2)}, "
           f"max |err|/sqrt(CRLB) {np.round(np.abs(zs).max(axis=0), 2)}")
     # The issue asks for every error within 3 sqrt(CRLB).  Over 20 seeds x 3 components an
-    # efficient estimator exceeds 3 sigma with probability ~15 %; on these seeds shipborne
-    # seed 105 gives -3.6 sigma in azimuth, and so does the batch GLS fed the *true*
+    # efficient estimator exceeds 3 sigma with probability ~15 %; here shipborne seed 105
+    # gives about -3.3 sigma in azimuth, and so does the batch GLS fed the *true*
     # association (-3.5), so it is the noise, not the loop.  Asserted: efficiency, and no
-    # error beyond 4 sigma (that seed also dominates the shipborne azimuth RMSE, 1.38; the
+    # error beyond 4 sigma (that seed also dominates the shipborne azimuth RMSE, ~1.4; the
     # 60-run batch Monte Carlo of the same scenario gives 1.07).
     assert np.all(rms < 1.5), np.round(rms, 2)
     assert np.all(np.abs(zs) < 4.0), np.round(zs, 2)

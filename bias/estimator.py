@@ -106,6 +106,9 @@ class BatchLeastSquares:
     outlier_probability : float, optional
         Leave out groups with a residual beyond this chi-square quantile
         (robustness to occasional wrong associations in the closed loop).
+    scheme : {"segment", "interpolate"}
+        Time alignment (:func:`bias.least_squares.build_alignment`); the
+        incremental updates below need ``"segment"``.
     growth : float
         Without a window, the full iterated re-solve (all data re-linearised)
         runs when the data have grown by this factor since the last one; in
@@ -133,10 +136,12 @@ class BatchLeastSquares:
         max_gap: float | None = None,
         outlier_probability: float | None = None,
         growth: float = 1.25,
+        scheme: str = "segment",
     ) -> None:
         self.sensors = sensors
         self.outlier_probability = outlier_probability
         self.growth = float(growth)
+        self.scheme = scheme
         self.weighting = weighting
         self.window = window
         self.max_iter = max_iter
@@ -201,18 +206,19 @@ class BatchLeastSquares:
 
         plots, labels = self._data()
         seg = self.max_gap
-        if seg is None:
+        if seg is None and self.scheme == "segment":
             seg = default_segment(plots.time, plots.sensor, labels, len(self.sensors))
         rep: list[SolveReport] = []
         est = solve_relative_bias(
             plots, labels, self.sensors, self.weighting,
-            max_iter=self.max_iter, mode=self.mode, max_gap=seg,
+            max_iter=self.max_iter, mode=self.mode, max_gap=seg, scheme=self.scheme,
             initial=self._current.matrix, window=self.window,
             t_end=self._t if self.window is not None else None, warn=False,
             outlier_probability=self.outlier_probability, report=rep,
         )
         r = rep[0]
-        if self.window is None and r.normal is not None and seg is not None:
+        if (self.window is None and r.normal is not None and seg is not None
+                and self.scheme == "segment"):
             ne = r.normal
             x = est.matrix.reshape(-1)[ne.slots]
             # later increments take the plots from the next segment boundary on
@@ -237,7 +243,7 @@ class BatchLeastSquares:
         plots, labels = self._data()
         new = plots.time >= full["t_cut"]
         sub, lab = plots.take(new), labels[new]
-        al = build_alignment(sub, lab, self.sensors, self.mode, full["segment"])
+        al = build_alignment(sub, lab, self.sensors, self.mode, full["segment"], self.scheme)
         X = self._current.matrix
         ne = normal_equations(sub, compensate(sub, X), al, self.sensors, self.weighting,
                               outlier_probability=self.outlier_probability)

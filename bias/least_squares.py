@@ -374,6 +374,7 @@ def solve_relative_bias(
     report: list | None = None,
     outlier_probability: float | None = None,
     honest_covariance: bool = True,
+    scheme: str = "segment",
 ) -> RelativeBias:
     """Iterated (Gauss-Newton) least-squares relative-bias estimate.
 
@@ -394,7 +395,8 @@ def solve_relative_bias(
         Stop when every component of the step is below ``tol`` times its
         standard deviation.
     max_gap : float, optional
-        Longest bracketing interval for interpolation (s); see :func:`bias.alignment.align`.
+        Segment length, or with ``scheme="interpolate"`` the longest bracketing
+        interval (s); see :func:`build_alignment`.
     mode : {"joint", "reference"}
         One joint solve over every overlapping pair, or each radar against the reference only.
     initial : ndarray, shape (S, 3), optional
@@ -409,6 +411,8 @@ def solve_relative_bias(
         Emit :class:`RankDeficientWarning` for undetermined components.
     report : list, optional
         If given, a :class:`SolveReport` is appended.
+    scheme : {"segment", "interpolate"}
+        Time alignment, see :func:`build_alignment`.
     outlier_probability : float, optional
         Once converged, leave out groups whose residual exceeds this chi-square
         quantile and re-solve, until the set left out is stable (robustness to
@@ -428,7 +432,7 @@ def solve_relative_bias(
     S = len(sensors)
     labels = np.asarray(labels, dtype=np.int64)
     al = alignment if alignment is not None else build_alignment(plots, labels, sensors, mode,
-                                                                 max_gap)
+                                                                 max_gap, scheme)
     slots = active_slots(sensors)
     X = np.zeros((S, 3)) if initial is None else np.nan_to_num(np.array(initial, float), nan=0.0)
     X[sensors.reference_index] = 0.0

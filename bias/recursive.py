@@ -26,10 +26,10 @@ from collections import deque
 import numpy as np
 from numpy.typing import NDArray
 
-from bias.alignment import align
 from bias.estimator import AssociatedBatch, concat_plots
 from bias.least_squares import (
     NormalEquations,
+    build_alignment,
     compensate,
     relative_bias_from,
     solve_normal,
@@ -61,6 +61,8 @@ class RecursiveGLS:
         (default: 2 x the longest median plot interval seen, at least 1 s).
     relinearise : int
         Gauss-Newton passes over each batch of new groups.
+    scheme : {"segment", "interpolate"}
+        Time alignment (:func:`bias.least_squares.build_alignment`).
     """
 
     def __init__(
@@ -72,6 +74,7 @@ class RecursiveGLS:
         max_gap: float | None = None,
         lag: float | None = None,
         relinearise: int = 3,
+        scheme: str = "segment",
     ) -> None:
         self.sensors = sensors
         self.forgetting = forgetting
@@ -79,6 +82,7 @@ class RecursiveGLS:
         self.max_gap = max_gap
         self.lag = lag
         self.relinearise = relinearise
+        self.scheme = scheme
         self.name = "rls"
         self.reset()
 
@@ -95,6 +99,7 @@ class RecursiveGLS:
         self._done_until = -np.inf
         self._history: deque = deque()
         self._n = 0
+        self._segment: float | None = None
         self._current = RelativeBias.zero(self.sensors)
 
     def _decay_to(self, t: float) -> None:
@@ -119,10 +124,14 @@ class RecursiveGLS:
             self._blabels = np.concatenate([self._blabels, batch.labels[keep]])
         buf, lab = self._buffer, self._blabels
         S = len(self.sensors)
-        al = align(buf.time, buf.sensor, lab, S, self.max_gap)
-        from bias.alignment import median_intervals
+        from bias.alignment import default_segment, median_intervals
 
         med = median_intervals(buf.time, buf.sensor, lab, S)
+        if self.scheme == "segment" and self._segment is None:
+            # fixed once, so that a segment is the same whatever the buffer holds
+            self._segment = self.max_gap or default_segment(buf.time, buf.sensor, lab, S)
+        gap = self._segment if self.scheme == "segment" else self.max_gap
+        al = build_alignment(buf, lab, self.sensors, "joint", gap, self.scheme)
         lag = self.lag if self.lag is not None else max(1.0, 2.0 * float(np.nanmax(
             np.append(med, 0.0))))
         t_new = float(buf.time.max())

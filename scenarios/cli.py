@@ -96,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     ep.add_argument("--mode", default="joint", choices=("joint", "reference"),
                     help="joint solve over all overlapping pairs, or each radar vs the reference")
     ep.add_argument("--max-gap", type=_positive_float, default=None,
-                    help="longest interpolation interval in s (default 2.5 x the radar's)")
+                    help="segment length in s (default 3 x the slowest radar's plot interval); "
+                         "with --alignment interpolate the longest interpolation interval")
     ep.add_argument("--update-interval", type=_positive_float, default=None,
                     help="seconds of data between estimate updates (default 1 s in the closed "
                          "loop; with --associate-by: duration / 200, >= 1)")
@@ -148,6 +149,9 @@ def _probability(text: str) -> float:
 
 
 def _loop_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--alignment", default="segment", choices=("segment", "interpolate"),
+                   help="time alignment of the radars' plots: line fits over short segments, "
+                        "every plot used once (default), or interpolation of the faster radar")
     g = p.add_argument_group("closed loop")
     g.add_argument("--gate", type=_probability, default=0.99, metavar="P",
                    help="chi-square gate probability (default 0.99)")
@@ -248,7 +252,8 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
         est, history = run_batches(plots, labels, sensors, args.estimator,
-                                   args.update_interval, mode=args.mode, max_gap=args.max_gap)
+                                   args.update_interval, mode=args.mode, max_gap=args.max_gap,
+                                   scheme=args.alignment)
         from bias.least_squares import warn_undetermined
 
         warn_undetermined(sensors, est)
@@ -270,7 +275,7 @@ def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool
     from bias.loop import run_loop
     from scenarios.run import loop_estimator
 
-    est = loop_estimator(args.estimator, sensors)
+    est = loop_estimator(args.estimator, sensors, scheme=args.alignment)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
         res = run_loop(table.arrays, sensors, est, _loop_config(args), fuse=fuse)
@@ -340,7 +345,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RankDeficientWarning)
         rep = run_scenario(scen, seed=args.seed, estimator=args.estimator,
-                           config=_loop_config(args), out=out, figures=not args.no_figures)
+                           config=_loop_config(args), out=out, figures=not args.no_figures,
+                           scheme=args.alignment)
     print(summary_table(rep.metrics))
     if out is not None:
         print(f"wrote {out}/metrics.json, history.csv, result.json, truth.json"
@@ -380,8 +386,8 @@ def run_batches(plots, labels, sensors: SensorSet, estimator: str,
 
 
 def _estimator_options(name: str, options: dict) -> dict:
-    allowed = {"ls": ("mode", "max_gap"), "gls": ("mode", "max_gap"),
-               "sliding": ("mode", "max_gap"), "rls": ("max_gap",)}[name]
+    allowed = {"ls": ("mode", "max_gap", "scheme"), "gls": ("mode", "max_gap", "scheme"),
+               "sliding": ("mode", "max_gap", "scheme"), "rls": ("max_gap", "scheme")}[name]
     return {k: v for k, v in options.items() if k in allowed and v is not None}
 
 

@@ -81,6 +81,7 @@ def run_scenario(
     config: LoopConfig | None = None,
     out: Path | None = None,
     figures: bool = True,
+    scheme: str = "segment",
 ) -> RunReport:
     """Run one scenario end to end; write results to ``out`` when given."""
     sim = simulate(scenario, seed=seed)
@@ -89,10 +90,10 @@ def run_scenario(
     tl = truth_labels(sim)
     t_start = float(plots.time.min())
     t0 = time.perf_counter()
-    closed = run_loop(plots, sensors, loop_estimator(estimator, sensors), config)
+    closed = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme), config)
     t_loop = time.perf_counter() - t0
-    opened = run_loop(plots, sensors, loop_estimator(estimator, sensors), open_loop(config),
-                      fuse=False)
+    opened = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme),
+                      open_loop(config), fuse=False)
     truth = relative_truth(sim)
     hist_times = np.array([h.time for h in closed.history])
     bound_t = crlb_history(sim, hist_times) if hist_times.size else pd.DataFrame()

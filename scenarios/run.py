@@ -73,6 +73,29 @@ def _fused_truth(sim: SimulationResult, fused_time, fused_label, owner) -> np.nd
     return truth_at(np.asarray(fused_time), lab, sim.plots["time"].to_numpy(float), tl, xyz)
 
 
+def reference_errors(sim: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
+    """The reference radar's own plot errors in the common frame, ``(mask, (n, 3))``."""
+    plots = sim.plot_arrays()
+    m = plots.sensor == sim.sensors.reference_index
+    q = plot_geometry(plots.take(m), sim.sensors).q
+    return m, q - sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy(float)[m]
+
+
+def fused_errors(sim: SimulationResult, closed: LoopResult):
+    """Evaluation: fused-plot errors of μ-DECA and of the dynamic weighted fusion baseline.
+
+    Both fuse the plots of the loop's tracks: μ-DECA its compensated plots
+    (weighted fusion), the baseline the raw plots (ref. [30]).  Returns
+    ``(fused_mu, err_mu, fused_dw, err_dw, reference_err)``, errors ``(F, 3)`` in metres.
+    """
+    owner = _owner(closed.labels, truth_labels(sim))
+    f_mu = closed.fused
+    err_mu = f_mu.x - _fused_truth(sim, f_mu.time, f_mu.label, owner)
+    f_dw = dynamic_weighted_fusion(sim.plot_arrays(), closed.labels, sim.sensors)
+    err_dw = f_dw.x - _fused_truth(sim, f_dw.time, f_dw.label, owner)
+    return f_mu, err_mu, f_dw, err_dw, reference_errors(sim)[1]
+
+
 def run_scenario(
     scenario: Scenario,
     *,
@@ -108,16 +131,7 @@ def run_scenario(
     acc_open = association_accuracy(opened.labels, tl, plots.time, after)
     acc_closed_all = association_accuracy(closed.labels, tl, plots.time)
 
-    # fused plots: mu-DECA (compensated, weighted) and dynamic weighted fusion of raw plots
-    owner = _owner(closed.labels, tl)
-    f_mu = closed.fused
-    err_mu = f_mu.x - _fused_truth(sim, f_mu.time, f_mu.label, owner)
-    f_dw = dynamic_weighted_fusion(plots, closed.labels, sensors)
-    err_dw = f_dw.x - _fused_truth(sim, f_dw.time, f_dw.label, owner)
-    ref = sensors.reference_index
-    mref = plots.sensor == ref
-    q_ref = plot_geometry(plots.take(mref), sensors).q
-    ref_err = q_ref - sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy(float)[mref]
+    f_mu, err_mu, f_dw, err_dw, ref_err = fused_errors(sim, closed)
 
     per_sensor = {}
     sd_bound = np.sqrt(np.clip(np.diag(bound), 0, None))

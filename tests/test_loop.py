@@ -19,15 +19,14 @@ import numpy as np
 import pytest
 
 from bias.estimator import ESTIMATORS
-from bias.fusion import dynamic_weighted_fusion
 from bias.loop import LoopConfig, open_loop, run_loop
 from scenarios.library import load_scenario
 from scenarios.metrics import association_accuracy
-from scenarios.run import _fused_truth, _owner, loop_estimator, run_scenario
+from scenarios.run import fused_errors, loop_estimator, reference_errors, run_scenario
 from scenarios.simulate import simulate
 from scenarios.truth import relative_truth, truth_crlb, truth_labels
 from tracker.measurement import wrap_angle
-from tracker.plots import PlotArrays, plot_geometry
+from tracker.plots import PlotArrays
 
 
 def _z_scores(sim, est):
@@ -136,20 +135,12 @@ def test_convergence_on_shipborne_is_within_seconds():
 
 def test_fusion_keeps_the_reference_bias_through_a_dropout():
     sim, res = _run("dropout", 1)
-    sensors, plots, tl = sim.sensors, sim.plot_arrays(), truth_labels(sim)
-    owner = _owner(res.labels, tl)
+    plots = sim.plot_arrays()
     stop = 90.0
-    f_mu = res.fused
-    e_mu = f_mu.x - _fused_truth(sim, f_mu.time, f_mu.label, owner)
-    f_dw = dynamic_weighted_fusion(plots, res.labels, sensors)
-    e_dw = f_dw.x - _fused_truth(sim, f_dw.time, f_dw.label, owner)
-
+    f_mu, e_mu, f_dw, e_dw, _ = fused_errors(sim, res)
     # the reference radar's own plot errors, per target (its bias mapped to the common frame
     # changes as the target moves; the fused error should follow it, not jump)
-    ref = sensors.reference_index
-    m = plots.sensor == ref
-    q_ref = plot_geometry(plots.take(m), sensors).q
-    e_ref = q_ref - sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy(float)[m]
+    m, e_ref = reference_errors(sim)
     t_ref, lab_ref = plots.time[m], res.labels[m]
 
     def window_means(t, e, lab, k):

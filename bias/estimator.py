@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bias.least_squares import SolveReport, solve_relative_bias
+from bias.model import active_slots
 from bias.relative import RelativeBias
 from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
@@ -196,6 +197,7 @@ class BatchLeastSquares:
         return self._current
 
     def _data(self) -> tuple[PlotArrays, IntArray]:
+        """All stored plots (compacted into one part)."""
         plots = concat_plots(self._parts)
         labels = np.concatenate(self._labels)
         self._parts, self._labels = [plots], [labels]
@@ -229,8 +231,14 @@ class BatchLeastSquares:
         return est
 
     def _incremental(self) -> RelativeBias:
-        """Full-solve normal equations + the plots since its last segment, linearised now."""
+        """Full-solve normal equations + the segments since, each linearised once.
+
+        Segments completed since the last call are linearised at the current
+        estimate and absorbed; the last, still open, segment is recomputed at
+        every call.  A call costs the plots since the previous one, not all data.
+        """
         from bias.least_squares import (
+            NormalEquations,
             build_alignment,
             compensate,
             normal_equations,
@@ -240,26 +248,60 @@ class BatchLeastSquares:
         from tracker.measurement import wrap_angle
 
         full = self._full
-        plots, labels = self._data()
-        new = plots.time >= full["t_cut"]
-        sub, lab = plots.take(new), labels[new]
-        al = build_alignment(sub, lab, self.sensors, self.mode, full["segment"], self.scheme)
+        D = full["segment"]
+        until = full.setdefault("until", full["t_cut"])
+        if "acc" not in full:
+            full["acc"] = NormalEquations.empty(full_slots := active_slots(self.sensors),
+                                                with_K=self.weighting == "ls")
+            full["acc"].g = np.zeros(full_slots.size)
+        recent = [(p, lab) for p, lab in zip(self._parts, self._labels, strict=True)
+                  if len(p) and float(p.time.max()) >= until]
         X = self._current.matrix
-        ne = normal_equations(sub, compensate(sub, X), al, self.sensors, self.weighting,
-                              outlier_probability=self.outlier_probability)
-        x = X.reshape(-1)[ne.slots]
-        ne.g = full["b"] + ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
-        ne.H = full["H"] + ne.H
-        if full["K"] is not None:  # LS: the sandwich needs the whole sum A^T cov(V) A
-            ne.K = full["K"] + (0.0 if ne.K is None else ne.K)
-        ne.n_groups += full["groups"]
-        ne.last_time = max(ne.last_time, full["t"])
-        sol, cov, det = solve_normal(ne)
+        parts = []
+        if recent:
+            sub = concat_plots([p for p, _ in recent])
+            lab = np.concatenate([lab for _, lab in recent])
+            m = sub.time >= until
+            sub, lab = sub.take(m), lab[m]
+            boundary = np.floor(float(sub.time.max()) / D + 1e-9) * D
+            done = sub.time < boundary
+            for mask, absorb in ((done, True), (~done, False)):
+                if not np.any(mask):
+                    continue
+                ps, ls_ = sub.take(mask), lab[mask]
+                al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme)
+                ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
+                                      outlier_probability=self.outlier_probability)
+                x = X.reshape(-1)[ne.slots]
+                ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
+                if absorb:
+                    _add_into(full["acc"], ne)
+                else:
+                    parts.append(ne)
+            if np.any(done):
+                full["until"] = boundary
+        tot = NormalEquations.empty(full["acc"].slots, with_K=self.weighting == "ls")
+        tot.H, tot.g = full["H"].copy(), full["b"].copy()
+        tot.K = None if full["K"] is None else full["K"].copy()
+        tot.n_groups, tot.last_time = full["groups"], full["t"]
+        for ne in [full["acc"], *parts]:
+            _add_into(tot, ne)
+        sol, cov, det = solve_normal(tot)
         flat = np.zeros(3 * len(self.sensors))
-        flat[ne.slots[det]] = sol[det]
+        flat[tot.slots[det]] = sol[det]
         Xn = flat.reshape(-1, 3)
         Xn[:, 1:] = wrap_angle(Xn[:, 1:])
-        return relative_bias_from(self.sensors, Xn, ne, cov, det)
+        return relative_bias_from(self.sensors, Xn, tot, cov, det)
+
+
+def _add_into(acc, ne) -> None:
+    """Add normal equations ``ne`` (absolute form) into ``acc``."""
+    acc.H += ne.H
+    acc.g += ne.g
+    if ne.K is not None:
+        acc.K = ne.K.copy() if acc.K is None else acc.K + ne.K
+    acc.n_groups += ne.n_groups
+    acc.last_time = max(acc.last_time, ne.last_time)
 
 
 def make_estimator(name: str, sensors: SensorSet, **options) -> BiasEstimator:

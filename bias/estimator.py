@@ -309,11 +309,12 @@ def make_estimator(name: str, sensors: SensorSet, **options) -> BiasEstimator:
 
     Parameters
     ----------
-    name : {"ls", "gls", "sliding", "rls"}
+    name : {"ls", "gls", "sliding", "rls", "ekf"}
         ``ls``: batch least squares (eq. 17); ``gls``: batch generalised least
         squares; ``sliding``: GLS over a sliding window (``window`` s, default
         60); ``rls``: recursive GLS with exponential forgetting
-        (``forgetting`` s, default 120).
+        (``forgetting`` s, default 120); ``ekf``: bias states augmented into
+        each track's EKF, fused by information (:mod:`bias.augmented`).
     sensors : SensorSet
     **options
         Passed to the estimator's constructor.
@@ -328,8 +329,12 @@ def make_estimator(name: str, sensors: SensorSet, **options) -> BiasEstimator:
     if name == "rls":
         options.setdefault("forgetting", 120.0)
         return RecursiveGLS(sensors, **options)
+    if name == "ekf":
+        from bias.augmented import AugmentedEKF
+
+        return AugmentedEKF(sensors, **options)
     raise ValueError(f"unknown estimator {name!r}; choose from {ESTIMATORS}")
 
 
 #: Estimator names accepted by :func:`make_estimator` and the command line.
-ESTIMATORS = ("ls", "gls", "sliding", "rls")
+ESTIMATORS = ("ls", "gls", "sliding", "rls", "ekf")

@@ -387,7 +387,8 @@ def run_batches(plots, labels, sensors: SensorSet, estimator: str,
 
 def _estimator_options(name: str, options: dict) -> dict:
     allowed = {"ls": ("mode", "max_gap", "scheme"), "gls": ("mode", "max_gap", "scheme"),
-               "sliding": ("mode", "max_gap", "scheme"), "rls": ("max_gap", "scheme")}[name]
+               "sliding": ("mode", "max_gap", "scheme"), "rls": ("max_gap", "scheme"),
+               "ekf": ()}[name]
     return {k: v for k, v in options.items() if k in allowed and v is not None}
 
 

@@ -44,6 +44,8 @@ def loop_estimator(name: str, sensors, **options):
     """The estimator the closed loop uses by name (robust to occasional mis-association)."""
     if name in ("ls", "gls", "sliding"):
         options.setdefault("outlier_probability", 0.999)
+    if name == "ekf":
+        options.pop("scheme", None)  # the EKF runs on the plots themselves, no alignment
     return make_estimator(name, sensors, **options)
 
 

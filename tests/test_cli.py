@@ -57,7 +57,7 @@ def test_simulate_writes_plots_sensors_truth(sim_dir):
     assert (sim_dir / "sensors.toml").exists()
 
 
-@pytest.mark.parametrize("estimator", ["ls", "gls", "sliding", "rls"])
+@pytest.mark.parametrize("estimator", ["ls", "gls", "sliding", "rls", "ekf"])
 def test_estimate_associate_by_recovers_truth(sim_dir, tmp_path, estimator):
     out, hist = tmp_path / "result.json", tmp_path / "history.csv"
     r = mudeca("estimate", sim_dir / "labelled.csv", "--sensors", sim_dir / "sensors.toml",

@@ -1,0 +1,139 @@
+"""The augmented-state EKF estimator (``ekf``) against independent truth.
+
+Truth: plots built here with known biases (tests.synthetic) and the
+simulator's; filterpy's ExtendedKalmanFilter as the reference for the batched
+filter; chi-square bands for the ANEES of the fused bias and the tracks' NIS.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bias.augmented import AugmentedEKF, TrackAugmentedEKF
+from bias.crlb import anees_band, nees
+from bias.estimator import AssociatedBatch, BiasEstimator, make_estimator
+from scenarios.library import load_scenario
+from scenarios.simulate import simulate
+from scenarios.truth import relative_truth, truth_labels
+from tests.synthetic import SIG3, _err, _paths, _plots, _two
+from tracker.measurement import wrap_angle
+from tracker.sensors import SensorSet, make_sensor
+
+
+def test_batched_filter_equals_filterpy_reference():
+    S = _two()
+    mu = np.array([300.0, np.radians(0.5), np.radians(-0.3)])
+    plots, lab = _plots(S, _paths(1, t=np.arange(0.0, 20.0)), [np.zeros(3), mu], noise=True)
+    order = np.lexsort((plots.sensor, plots.time))
+    est = AugmentedEKF(S)
+    first = order[:1]
+    est.update(AssociatedBatch.of(plots.take(first), lab[first]))
+    ref = TrackAugmentedEKF(est, 0)
+    for k in order[1:]:
+        est.update(AssociatedBatch.of(plots.take(np.array([k])), lab[[k]]))
+        ref.predict_to(float(plots.time[k]))
+        ref.update(plots.z[k], int(plots.sensor[k]))
+    np.testing.assert_allclose(est.x[0], ref.kf.x, rtol=1e-9, atol=1e-9)
+    sd = np.sqrt(np.diag(ref.kf.P))
+    np.testing.assert_allclose(est.P[0] / np.outer(sd, sd), ref.kf.P / np.outer(sd, sd),
+                               atol=1e-8)
+
+
+def test_protocol_and_constant_bias_recovered_with_honest_sigma():
+    S = _two()
+    mu = np.array([2000.0, np.radians(2.0), np.radians(1.0)])  # large: additive in the state
+    zs = []
+    for seed in range(10):
+        plots, lab = _plots(S, _paths(4), [np.zeros(3), mu], noise=True, seed=seed)
+        est = make_estimator("ekf", S)
+        assert isinstance(est, BiasEstimator)
+        est.update(AssociatedBatch.of(plots, lab))
+        e = est.estimate()
+        zs.append(_err(e, "B", mu) / e.sigma("B"))
+    zs = np.array(zs)
+    assert np.all(np.abs(zs) < 4.0), zs
+    assert 0.5 < np.sqrt((zs**2).mean()) < 1.5
+
+
+def test_streaming_in_batches_equals_one_batch():
+    S = _two()
+    mu = np.array([100.0, np.radians(0.2), np.radians(0.1)])
+    plots, lab = _plots(S, _paths(3), [np.zeros(3), mu], noise=True, seed=3)
+    a = make_estimator("ekf", S)
+    a.update(AssociatedBatch.of(plots, lab))
+    b = make_estimator("ekf", S)
+    order = np.argsort(plots.time, kind="stable")
+    for chunk in np.array_split(order, 7):
+        b.update(AssociatedBatch.of(plots.take(chunk), lab[chunk]))
+    np.testing.assert_allclose(a.estimate().vector, b.estimate().vector, rtol=1e-9, atol=1e-12)
+
+
+def test_two_d_and_chain_of_radars():
+    psr = make_sensor("PSR", sigma=dict(range=40.0, azimuth=0.08), position=[0, 0, 30],
+                      measures=["range", "azimuth"], reference=True)
+    ssr = make_sensor("SSR", sigma=dict(range=25.0, azimuth=0.06), position=[0, 0, 30],
+                      measures=["range", "azimuth"])
+    S2 = SensorSet((psr, ssr))
+    mu = np.array([200.0, np.radians(0.3), 0.0])
+    plots, lab = _plots(S2, _paths(6), [np.zeros(3), mu], noise=True, seed=4, phase=[0.0, 0.3])
+    est = make_estimator("ekf", S2)
+    est.update(AssociatedBatch.of(plots, lab))
+    e = est.estimate()
+    assert np.all(np.abs(_err(e, "SSR", mu)[:2] / e.sigma("SSR")[:2]) < 4.0)
+    assert np.isnan(e.value("SSR")[2])
+    # chain: C never sees a target with the reference
+    a = make_sensor("A", sigma=SIG3, position=[0, 0, 0], reference=True)
+    b = make_sensor("B", sigma=SIG3, position=[30e3, 5e3, 0])
+    c = make_sensor("C", sigma=SIG3, position=[60e3, -5e3, 0])
+    S3 = SensorSet((a, b, c))
+    mus = [np.zeros(3), np.array([50.0, 0.004, 0.002]), np.array([-30.0, 0.003, -0.002])]
+    plots, lab = _plots(S3, _paths(4), mus, noise=True, seed=5,
+                        coverage=[{0, 1}, {0, 1}, {1, 2}, {1, 2}])
+    est = make_estimator("ekf", S3)
+    est.update(AssociatedBatch.of(plots, lab))
+    e = est.estimate()
+    for sid, m in (("B", mus[1]), ("C", mus[2])):
+        assert e.determined[S3.index(sid)].all()
+        assert np.all(np.abs(_err(e, sid, m) / e.sigma(sid)) < 4.0)
+
+
+def test_monte_carlo_consistency_on_two_site():
+    """30 runs: bias ANEES inside its 95 % band, tracks' mean NIS at most its dof."""
+    scen = load_scenario("two_site")
+    nees_v, nis_v = [], []
+    for seed in range(500, 530):
+        sim = simulate(scen, seed=seed)
+        est = make_estimator("ekf", sim.sensors)
+        est.update(AssociatedBatch.of(sim.plot_arrays(), truth_labels(sim)))
+        e = est.estimate()
+        tr = relative_truth(sim)
+        sl = est.slots
+        err = (e.vector - tr.vector)[sl]
+        err[sl % 3 > 0] = wrap_angle(err[sl % 3 > 0])
+        nees_v.append(nees(err, e.covariance[np.ix_(sl, sl)]))
+        nis_v.append(est.nis)
+    lo, hi = anees_band(30, 3)
+    anees = float(np.mean(nees_v))
+    nis = float(np.concatenate(nis_v).mean())
+    print(f"\nekf on two_site: ANEES {anees:.2f} in [{lo:.2f}, {hi:.2f}]; "
+          f"mean NIS {nis:.2f} (3 dof)")
+    assert lo <= anees <= hi
+    # the CV model's 20 m/s^2 process noise is generous for straight flights: NIS <= 3
+    assert 2.0 < nis < 3.3
+
+
+@pytest.mark.parametrize("rate", [0.5 / 600.0])
+def test_bias_process_noise_tracks_a_drift(rate):
+    from tests.test_bias_recursive import _drifting
+
+    S = _two()
+    plots, lab = _drifting(S, rate)
+    truth_end = np.radians(0.5 + rate * 590)
+    const = make_estimator("ekf", S)
+    drift = make_estimator("ekf", S, bias_noise=(0.0, 0.01, 0.0))
+    for est in (const, drift):
+        est.update(AssociatedBatch.of(plots, lab))
+    e_c = abs(const.estimate().value("B")[1] - truth_end)
+    e_d = abs(drift.estimate().value("B")[1] - truth_end)
+    assert e_d < e_c / 3, (np.degrees(e_c), np.degrees(e_d))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -124,7 +125,28 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--update-interval", type=_positive_float, default=None,
                     help="seconds of data between estimate updates (default 1)")
     _loop_options(rp)
+
+    cp = sub.add_parser("compare", help="Monte Carlo of estimators in the closed loop vs the CRLB")
+    cp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
+    cp.add_argument("--runs", type=_positive_int, required=True, help="number of seeded runs")
+    cp.add_argument("--estimators", type=_estimator_list, default=["ls", "gls", "rls", "ekf"],
+                    help="comma-separated estimator names (default ls,gls,rls,ekf)")
+    cp.add_argument("--out", default=None, help="output directory (compare.csv, figures)")
+    cp.add_argument("--workers", type=_positive_int, default=1, help="local processes")
+    cp.add_argument("--first-seed", type=_seed, default=0, help="seed of the first run")
+    cp.add_argument("--update-interval", type=_positive_float, default=None,
+                    help="seconds of data between estimate updates (default 1)")
+    _loop_options(cp)
     return p
+
+
+def _estimator_list(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [n for n in names if n not in ESTIMATORS]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(
+            f"unknown estimator {', '.join(bad) or text!r}; choose from {', '.join(ESTIMATORS)}")
+    return names
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -392,7 +414,35 @@ def _estimator_options(name: str, options: dict) -> dict:
     return {k: v for k, v in options.items() if k in allowed and v is not None}
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from scenarios.compare import compare, write_compare
+    from scenarios.library import load_scenario
+
+    scen = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        _mkdir(out)
+    t0 = time.perf_counter()
+    table, extra = compare(scen, args.runs, args.estimators, workers=args.workers,
+                           first_seed=args.first_seed, config=_loop_config(args))
+    elapsed = time.perf_counter() - t0
+    cols = ["estimator", "sensor", "component", "unit", "rmse", "sqrt_crlb",
+            "rmse_over_sqrt_crlb", "anees", "anees_lo", "anees_hi", "convergence_s",
+            "association", "seconds_per_run"]
+    import pandas as pd
+
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(f"{args.runs} runs x {len(args.estimators)} estimators in {elapsed:.1f} s "
+          f"({args.workers} worker{'s' if args.workers > 1 else ''})")
+    if out is not None:
+        write_compare(table, extra, out, scen.name)
+        print(f"wrote {out}/compare.csv and figures")
+    return 0
+
+
 COMMANDS = {
+    "compare": cmd_compare,
     "scenarios": cmd_scenarios,
     "simulate": cmd_simulate,
     "estimate": cmd_estimate,

@@ -1,0 +1,195 @@
+"""``mudeca compare``: seeded Monte Carlo of estimators in the closed loop, against the CRLB.
+
+Every run simulates the scenario with its own seed and runs the μ-DECA loop
+once per estimator on the same unlabelled plots.  The table gives, per
+estimator and component, the RMSE of the final estimate, sqrt(CRLB) (from
+truth-associated plots), their ratio, the ANEES of the reported covariance
+with its 95 % chi-square band, the median convergence time (to within
+3 sqrt(CRLB(t))), the association accuracy and the run time.  Runs spread
+over local processes; the seeds fix the numbers whatever the worker count.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bias.crlb import anees_band, nees
+from bias.loop import LoopConfig, run_loop
+from scenarios.metrics import association_accuracy, crlb_history
+from scenarios.scenario import Scenario
+from scenarios.simulate import simulate
+from scenarios.truth import relative_truth, truth_crlb, truth_labels
+from tracker.measurement import wrap_angle
+from tracker.sensors import COMPONENTS
+
+DEG = 180.0 / np.pi
+
+
+@dataclass
+class RunResult:
+    """One seed, one estimator."""
+
+    seed: int
+    estimator: str
+    error: np.ndarray  # (p,) over the active slots, m / rad
+    nees: float
+    history_t: np.ndarray  # update times
+    history_e: np.ndarray  # (U, p) errors after each update
+    accuracy: float
+    seconds: float
+
+
+def _one_seed(args) -> list[RunResult]:
+    scenario, seed, estimators, config = args
+    from scenarios.run import loop_estimator
+
+    sim = simulate(scenario, seed=seed)
+    plots, sensors = sim.plot_arrays(), sim.sensors
+    truth = relative_truth(sim)
+    tl = truth_labels(sim)
+    slots = np.flatnonzero(np.isfinite(truth.vector) & ~np.isin(
+        np.arange(truth.vector.size) // 3, [sensors.reference_index]))
+    ang = slots % 3 > 0
+
+    def err_of(e):
+        d = e.vector[slots] - truth.vector[slots]
+        d[ang] = wrap_angle(d[ang])
+        return d
+
+    out = []
+    for name in estimators:
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = run_loop(plots, sensors, loop_estimator(name, sensors), config, fuse=False)
+        dt = time.perf_counter() - t0
+        est = res.estimate
+        e = err_of(est)
+        cov = est.covariance[np.ix_(slots, slots)]
+        n = nees(e, cov) if np.all(np.isfinite(e)) and np.all(np.isfinite(cov)) else np.nan
+        hist_t = np.array([h.time for h in res.history])
+        hist_e = np.array([err_of(h) for h in res.history]) if res.history else np.zeros(
+            (0, slots.size))
+        acc = association_accuracy(res.labels, tl, plots.time)["accuracy"]
+        out.append(RunResult(seed, name, e, n, hist_t, hist_e, acc, dt))
+    return out
+
+
+def compare(
+    scenario: Scenario,
+    runs: int,
+    estimators: list[str],
+    *,
+    workers: int = 1,
+    first_seed: int = 0,
+    config: LoopConfig | None = None,
+    progress: bool = True,
+) -> tuple[pd.DataFrame, dict]:
+    """Run the Monte Carlo; return the summary table and the raw material for figures."""
+    from tqdm import tqdm
+
+    seeds = list(range(first_seed, first_seed + runs))
+    jobs = [(scenario, s, list(estimators), config) for s in seeds]
+    results: list[RunResult] = []
+    bar = tqdm(total=runs, desc=f"compare {scenario.name}", disable=not progress, unit="run")
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for r in pool.map(_one_seed, jobs):  # map keeps the seed order
+                results.extend(r)
+                bar.update()
+    else:
+        for job in jobs:
+            results.extend(_one_seed(job))
+            bar.update()
+    bar.close()
+    # the bound: geometry is fixed by the scenario file; detections vary a little per seed
+    sim0 = simulate(scenario, seed=first_seed)
+    sensors = sim0.sensors
+    bound = truth_crlb(sim0)
+    truth = relative_truth(sim0)
+    slots = np.flatnonzero(np.isfinite(truth.vector) & ~np.isin(
+        np.arange(truth.vector.size) // 3, [sensors.reference_index]))
+    sd = np.sqrt(np.diag(bound)[slots])
+    rows = []
+    grid_end = min(float(r.history_t.max()) for r in results if r.history_t.size)
+    t_start = float(sim0.plots["time"].min())
+    grid = np.linspace(t_start + (grid_end - t_start) / 40.0, grid_end, 40)
+    # sqrt(CRLB(t)) of truth-associated data up to t, internal units, (len(grid), p)
+    bt = crlb_history(sim0, grid)
+    bound_t = np.full((grid.size, slots.size), np.nan)
+    for j, slot in enumerate(slots):
+        s_, c_ = divmod(int(slot), 3)
+        col = bt[bt.sensor == sensors[s_].id][COMPONENTS[c_]].to_numpy()
+        bound_t[:, j] = col / (1.0 if c_ == 0 else DEG)
+    rmse_t: dict[str, np.ndarray] = {}
+    finals: dict[str, np.ndarray] = {}
+    for name in estimators:
+        rs = [r for r in results if r.estimator == name]
+        E = np.array([r.error for r in rs])
+        finals[name] = E
+        nees_v = np.array([r.nees for r in rs])
+        ok = np.isfinite(nees_v)
+        anees = float(nees_v[ok].mean()) if ok.any() else np.nan
+        lo, hi = anees_band(int(ok.sum()), slots.size) if ok.any() else (np.nan, np.nan)
+        # RMSE against time on a common grid (the estimate in force at each grid time)
+        at = []
+        conv = []
+        for r in rs:
+            j = np.searchsorted(r.history_t, grid, side="right") - 1
+            e = np.where(j[:, None] >= 0, r.history_e[np.clip(j, 0, None)], np.nan)
+            at.append(e)
+            # convergence: the first grid time after which |error| <= 3 sqrt(CRLB(t)) holds
+            bad = ~np.all(np.abs(e) <= 3.0 * bound_t, axis=1)
+            k = np.flatnonzero(bad)
+            conv.append(np.nan if k.size and k[-1] == grid.size - 1 else
+                        (grid[k[-1] + 1] if k.size else grid[0]) - t_start)
+        rmse_t[name] = np.sqrt(np.nanmean(np.array(at) ** 2, axis=0))
+        for j, slot in enumerate(slots):
+            s, c = divmod(int(slot), 3)
+            scale = 1.0 if c == 0 else DEG
+            rmse = float(np.sqrt(np.nanmean(E[:, j] ** 2)))
+            rows.append({
+                "estimator": name, "sensor": sensors[s].id, "component": COMPONENTS[c],
+                "unit": "m" if c == 0 else "deg", "rmse": rmse * scale,
+                "sqrt_crlb": sd[j] * scale, "rmse_over_sqrt_crlb": rmse / sd[j],
+                "anees": anees, "anees_lo": lo, "anees_hi": hi,
+                "convergence_s": float(np.nanmedian(conv)) if conv else np.nan,
+                "association": float(np.mean([r.accuracy for r in rs])),
+                "seconds_per_run": float(np.mean([r.seconds for r in rs])),
+                "runs": len(rs),
+            })
+    table = pd.DataFrame(rows)
+    extra = {"grid": grid, "rmse_t": rmse_t, "finals": finals, "slots": slots, "sd": sd,
+             "truth": truth.vector[slots], "sensors": sensors, "bound_t": bound_t}
+    return table, extra
+
+
+def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> None:
+    """compare.csv and the figures: RMSE against time beside sqrt(CRLB(t)), estimate spread."""
+    from scenarios import figures as F
+
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "compare.csv", index=False)
+    sensors = extra["sensors"]
+    grid = extra["grid"]
+    for j, slot in enumerate(extra["slots"]):
+        s, c = divmod(int(slot), 3)
+        scale = 1.0 if c == 0 else DEG
+        unit = "m" if c == 0 else "deg"
+        comp = f"{sensors[s].id} {COMPONENTS[c]}"
+        bound_t = extra["bound_t"][:, j] * scale
+        F.fig_rmse_vs_bound(grid, {k: v[:, j] * scale for k, v in extra["rmse_t"].items()},
+                            bound_t, comp, unit, title=name,
+                            path=out / f"rmse_{sensors[s].id}_{COMPONENTS[c]}.png")
+        F.fig_estimate_spread({k: (v[:, j] + extra["truth"][j]) * scale
+                               for k, v in extra["finals"].items()},
+                              extra["truth"][j] * scale, extra["sd"][j] * scale, comp, unit,
+                              title=name,
+                              path=out / f"spread_{sensors[s].id}_{COMPONENTS[c]}.png")

@@ -1,0 +1,61 @@
+"""``mudeca compare``: the Monte Carlo table, figures, and seeds that fix the numbers.
+
+Truth: the same seeds must give identical numbers with one or two worker
+processes; the table's sqrt(CRLB) must equal the bound computed directly from
+truth-associated plots.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from scenarios.compare import compare
+from scenarios.library import load_scenario
+from scenarios.simulate import simulate
+from scenarios.truth import truth_crlb
+
+
+@pytest.fixture(scope="module")
+def tables():
+    scen = load_scenario("short_baseline")
+    one, _ = compare(scen, 2, ["gls", "ekf"], workers=1, progress=False)
+    two, extra = compare(scen, 2, ["gls", "ekf"], workers=2, progress=False)
+    return scen, one, two, extra
+
+
+def test_same_seeds_same_numbers_whatever_the_workers(tables):
+    _, one, two, _ = tables
+    num = [c for c in one.columns if c not in ("seconds_per_run",) and one[c].dtype.kind == "f"]
+    np.testing.assert_array_equal(one[num].to_numpy(), two[num].to_numpy())
+
+
+def test_table_columns_and_bound(tables):
+    scen, one, _, extra = tables
+    assert set(one.estimator) == {"gls", "ekf"}
+    assert len(one) == 2 * 3  # estimators x components of the one non-reference radar
+    sd = np.sqrt(np.diag(truth_crlb(simulate(scen, seed=0))))
+    s = [k for k, x in enumerate(extra["sensors"]) if not x.reference][0]
+    row = one[(one.estimator == "gls") & (one.component == "range")].iloc[0]
+    assert row.sqrt_crlb == pytest.approx(sd[3 * s])
+    assert (one.anees_lo < one.anees_hi).all()
+    assert one.association.between(0.9, 1.0).all()
+
+
+def test_cli_compare_writes_table_and_figures(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "compare", "short_baseline",
+                        "--runs", "2", "--estimators", "gls,rls", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    t = pd.read_csv(tmp_path / "compare.csv")
+    assert set(t.estimator) == {"gls", "rls"}
+    assert (tmp_path / "rmse_S_range.png").stat().st_size > 0
+    assert (tmp_path / "spread_S_azimuth.png").stat().st_size > 0
+    bad = subprocess.run([sys.executable, "-m", "scenarios.cli", "compare", "short_baseline",
+                          "--runs", "2", "--estimators", "gls,nope"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr

@@ -160,6 +160,30 @@ def _triple(text: str) -> tuple[float, float, float]:
     return vals  # type: ignore[return-value]
 
 
+def _triple_nonneg(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        vals = tuple(float(x) for x in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected R,AZ,EL numbers, got {text!r}") from None
+    if len(vals) != 3 or not all(np.isfinite(v) and v >= 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"expected three numbers >= 0 R,AZ,EL, got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def estimator_options(args: argparse.Namespace) -> dict:
+    """Estimator keyword options from the command line (only those given)."""
+    name = getattr(args, "estimator", None)
+    opts: dict = {}
+    if getattr(args, "forgetting", None) is not None and name == "rls":
+        opts["forgetting"] = args.forgetting
+    if getattr(args, "window", None) is not None and name == "sliding":
+        opts["window"] = args.window
+    if getattr(args, "bias_noise", None) is not None and name == "ekf":
+        opts["bias_noise"] = tuple(args.bias_noise)
+    return opts
+
+
 def _probability(text: str) -> float:
     try:
         v = float(text)
@@ -174,6 +198,14 @@ def _loop_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--alignment", default="segment", choices=("segment", "interpolate"),
                    help="time alignment of the radars' plots: line fits over short segments, "
                         "every plot used once (default), or interpolation of the faster radar")
+    e = p.add_argument_group("estimator options")
+    e.add_argument("--forgetting", type=_positive_float, default=None, metavar="S",
+                   help="rls: exponential forgetting time constant, s (default 120)")
+    e.add_argument("--window", type=_positive_float, default=None, metavar="S",
+                   help="sliding: window length, s (default 60)")
+    e.add_argument("--bias-noise", type=_triple_nonneg, default=None, metavar="R,AZ,EL",
+                   help="ekf: random-walk intensity of the bias states, m/sqrt(s),deg/sqrt(s),"
+                        "deg/sqrt(s) (default 0: constant biases)")
     g = p.add_argument_group("closed loop")
     g.add_argument("--gate", type=_probability, default=0.99, metavar="P",
                    help="chi-square gate probability (default 0.99)")
@@ -275,7 +307,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         warnings.simplefilter("always", RankDeficientWarning)
         est, history = run_batches(plots, labels, sensors, args.estimator,
                                    args.update_interval, mode=args.mode, max_gap=args.max_gap,
-                                   scheme=args.alignment)
+                                   scheme=args.alignment, **estimator_options(args))
         from bias.least_squares import warn_undetermined
 
         warn_undetermined(sensors, est)
@@ -297,7 +329,7 @@ def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool
     from bias.loop import run_loop
     from scenarios.run import loop_estimator
 
-    est = loop_estimator(args.estimator, sensors, scheme=args.alignment)
+    est = loop_estimator(args.estimator, sensors, scheme=args.alignment, **estimator_options(args))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
         res = run_loop(table.arrays, sensors, est, _loop_config(args), fuse=fuse)
@@ -368,7 +400,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         warnings.simplefilter("ignore", RankDeficientWarning)
         rep = run_scenario(scen, seed=args.seed, estimator=args.estimator,
                            config=_loop_config(args), out=out, figures=not args.no_figures,
-                           scheme=args.alignment)
+                           scheme=args.alignment, estimator_options=estimator_options(args))
     print(summary_table(rep.metrics))
     if out is not None:
         print(f"wrote {out}/metrics.json, history.csv, result.json, truth.json"
@@ -409,8 +441,8 @@ def run_batches(plots, labels, sensors: SensorSet, estimator: str,
 
 def _estimator_options(name: str, options: dict) -> dict:
     allowed = {"ls": ("mode", "max_gap", "scheme"), "gls": ("mode", "max_gap", "scheme"),
-               "sliding": ("mode", "max_gap", "scheme"), "rls": ("max_gap", "scheme"),
-               "ekf": ()}[name]
+               "sliding": ("mode", "max_gap", "scheme", "window"),
+               "rls": ("max_gap", "scheme", "forgetting"), "ekf": ("bias_noise",)}[name]
     return {k: v for k, v in options.items() if k in allowed and v is not None}
 
 

@@ -131,14 +131,21 @@ def crlb_history(sim: SimulationResult, times: Array, mode: str = "joint") -> pd
     return pd.DataFrame(rows, columns=["time", "sensor", *COMPONENTS])
 
 
-def estimate_errors(history: list[RelativeBias], truth: RelativeBias) -> pd.DataFrame:
-    """Estimate minus truth after every update: ``time, sensor, range, azimuth, elevation``."""
+def estimate_errors(
+    history: list[RelativeBias], truth: RelativeBias | np.ndarray
+) -> pd.DataFrame:
+    """Estimate minus truth after every update: ``time, sensor, range, azimuth, elevation``.
+
+    ``truth`` is one :class:`RelativeBias` (constant biases) or an array of
+    truth vectors, one row per history entry (time-varying biases).
+    """
     rows = []
-    for est in history:
+    for u, est in enumerate(history):
+        tv = truth.vector if isinstance(truth, RelativeBias) else truth[u]
         for k, sid in enumerate(est.sensor_ids):
             if sid == est.reference:
                 continue
-            e = est.vector[3 * k : 3 * k + 3] - truth.vector[3 * k : 3 * k + 3]
+            e = est.vector[3 * k : 3 * k + 3] - tv[3 * k : 3 * k + 3]
             e[1:] = wrap_angle(e[1:])
             e = e * np.array([1.0, 180 / np.pi, 180 / np.pi])
             rows.append({"time": est.time, "sensor": sid, "range": e[0], "azimuth": e[1],

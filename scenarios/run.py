@@ -32,7 +32,13 @@ from scenarios.metrics import (
 )
 from scenarios.scenario import Scenario
 from scenarios.simulate import SimulationResult, simulate
-from scenarios.truth import absolute_bias_table, relative_truth, truth_crlb, truth_labels
+from scenarios.truth import (
+    absolute_bias_table,
+    relative_truth,
+    truth_crlb,
+    truth_labels,
+    truth_series,
+)
 from tracker.measurement import cart_to_polar, wrap_angle
 from tracker.plots import plot_geometry
 from tracker.sensors import COMPONENTS
@@ -107,6 +113,7 @@ def run_scenario(
     out: Path | None = None,
     figures: bool = True,
     scheme: str = "segment",
+    estimator_options: dict | None = None,
 ) -> RunReport:
     """Run one scenario end to end; write results to ``out`` when given."""
     sim = simulate(scenario, seed=seed)
@@ -115,15 +122,18 @@ def run_scenario(
     tl = truth_labels(sim)
     t_start = float(plots.time.min())
     t0 = time.perf_counter()
-    closed = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme), config)
+    opts = dict(estimator_options or {})
+    closed = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme, **opts),
+                      config)
     t_loop = time.perf_counter() - t0
-    opened = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme),
+    opened = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme, **opts),
                       open_loop(config), fuse=False)
     truth = relative_truth(sim)
     hist_times = np.array([h.time for h in closed.history])
     bound_t = crlb_history(sim, hist_times) if hist_times.size else pd.DataFrame()
     bound = truth_crlb(sim)
-    errors = estimate_errors(closed.history, truth)
+    truth_t = truth_series(sim, hist_times)
+    errors = estimate_errors(closed.history, truth_t)
     conv = convergence_time(errors, bound_t, 2.0, t_start) if len(errors) else {}
     conv3 = convergence_time(errors, bound_t, 3.0, t_start) if len(errors) else {}
     # association is scored after the estimate has settled within 3 sqrt(CRLB(t))
@@ -248,6 +258,13 @@ def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_
                              path=out / "fig2_measurement_errors.png")
     truth_d = {s.id: {c: report.truth.to_dict(sensors)[s.id][c] for c in COMPONENTS}
                for s in sensors if not s.reference}
+    if np.any(sim.time_varying) and report.closed.history:
+        t_h = np.array([h.time for h in report.closed.history])
+        tv = truth_series(sim, t_h)
+        truth_d = history_frame([RelativeBias(sensors.ids, sensors.reference.id, v,
+                                              np.zeros((v.size, v.size)),
+                                              np.isfinite(v.reshape(-1, 3)), time=t)
+                                 for v, t in zip(tv, t_h, strict=True)], sensors)
     conv = {sid: v["convergence_time_2sigma"] for sid, v in report.metrics["sensors"].items()
             if v["convergence_time_2sigma"] is not None}
     bound = report.tables["crlb_history"]

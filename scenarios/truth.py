@@ -109,3 +109,23 @@ def absolute_bias_table(sim: SimulationResult, t: float | None = None) -> dict[s
             "elevation": float(np.degrees(b[2])) if s.is_3d else None,
         }
     return out
+
+
+def truth_series(sim: SimulationResult, times: Array, max_points: int = 60) -> Array:
+    """True relative-bias vectors ``(len(times), 3 S)`` at ``times``.
+
+    Constant biases: the end-of-run truth everywhere.  Time-varying biases:
+    the noise-free fit with the biases frozen, at up to ``max_points`` times,
+    linearly interpolated in between (angles unwrapped first).
+    """
+    times = np.asarray(times, dtype=float)
+    final = relative_truth(sim)
+    if not np.any(sim.time_varying) or times.size == 0:
+        return np.tile(final.vector, (times.size, 1))
+    knots = np.unique(np.linspace(times.min(), times.max(), min(max_points, times.size)))
+    vals = np.array([relative_truth(sim, float(t)).vector for t in knots])
+    out = np.empty((times.size, vals.shape[1]))
+    for j in range(vals.shape[1]):
+        col = vals[:, j]
+        out[:, j] = np.nan if np.all(np.isnan(col)) else np.interp(times, knots, col)
+    return out

@@ -250,10 +250,9 @@ class BatchLeastSquares:
         full = self._full
         D = full["segment"]
         until = full.setdefault("until", full["t_cut"])
-        if "acc" not in full:
-            full["acc"] = NormalEquations.empty(full_slots := active_slots(self.sensors),
+        if "acc" not in full:  # segments completed since the full solve, absorbed
+            full["acc"] = NormalEquations.empty(active_slots(self.sensors),
                                                 with_K=self.weighting == "ls")
-            full["acc"].g = np.zeros(full_slots.size)
         recent = [(p, lab) for p, lab in zip(self._parts, self._labels, strict=True)
                   if len(p) and float(p.time.max()) >= until]
         X = self._current.matrix

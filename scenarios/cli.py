@@ -149,26 +149,26 @@ def _estimator_list(text: str) -> list[str]:
     return names
 
 
-def _triple(text: str) -> tuple[float, float, float]:
+def _triple_of(text: str, allow_zero: bool) -> tuple[float, float, float]:
+    """Parse ``R,AZ,EL``: three finite numbers, positive (or >= 0 with ``allow_zero``)."""
     parts = text.split(",")
     try:
         vals = tuple(float(x) for x in parts)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected R,AZ,EL numbers, got {text!r}") from None
-    if len(vals) != 3 or not all(np.isfinite(v) and v > 0 for v in vals):
-        raise argparse.ArgumentTypeError(f"expected three positive numbers R,AZ,EL, got {text!r}")
+    ok = all(np.isfinite(v) and (v >= 0 if allow_zero else v > 0) for v in vals)
+    if len(vals) != 3 or not ok:
+        what = "numbers >= 0" if allow_zero else "positive numbers"
+        raise argparse.ArgumentTypeError(f"expected three {what} R,AZ,EL, got {text!r}")
     return vals  # type: ignore[return-value]
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    return _triple_of(text, allow_zero=False)
 
 
 def _triple_nonneg(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    try:
-        vals = tuple(float(x) for x in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected R,AZ,EL numbers, got {text!r}") from None
-    if len(vals) != 3 or not all(np.isfinite(v) and v >= 0 for v in vals):
-        raise argparse.ArgumentTypeError(f"expected three numbers >= 0 R,AZ,EL, got {text!r}")
-    return vals  # type: ignore[return-value]
+    return _triple_of(text, allow_zero=True)
 
 
 def estimator_options(args: argparse.Namespace) -> dict:

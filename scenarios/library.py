@@ -1,6 +1,6 @@
 """Built-in scenarios: list them and load one by name (or a user's file by path).
 
-The built-ins are the TOML files shipped in ``scenarios/library/`` (package
+The built-ins are the TOML files shipped in ``scenarios/builtin/`` (package
 data); a scenario's name is its file's stem.
 """
 
@@ -15,7 +15,7 @@ from scenarios.scenario import Scenario, ScenarioError, load_scenario_file, scen
 
 
 def _library() -> dict[str, Traversable]:
-    root = resources.files("scenarios") / "library"
+    root = resources.files("scenarios") / "builtin"
     return {
         f.name.removesuffix(".toml"): f
         for f in root.iterdir()

@@ -17,7 +17,7 @@ from scenarios.scenario import ScenarioError, load_scenario_file, scenario_from_
 from tracker.frames import geodetic_to_common
 from tracker.sensors import make_sensor
 
-LIBRARY = Path(__file__).resolve().parents[1] / "scenarios" / "library"
+LIBRARY = Path(__file__).resolve().parents[1] / "scenarios" / "builtin"
 
 
 def base() -> dict:

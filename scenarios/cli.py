@@ -283,7 +283,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         write_history_csv(out / "truth_history.csv", history_frame(hist, sim.sensors))
     print(f"{scen.name}: {len(sim.plots)} plots from {len(sim.sensors)} radars, seed {sim.seed}")
     _print_estimate(truth, sim.sensors)
-    print(f"wrote {out / 'plots.csv'}, {out / 'sensors.toml'}, {out / 'truth.json'}")
+    extra = f" and {out / 'truth_history.csv'}" if np.any(sim.time_varying) else ""
+    print(f"wrote {out / 'plots.csv'}, {out / 'sensors.toml'}, {out / 'truth.json'}{extra}")
     return 0
 
 

@@ -57,6 +57,18 @@ def test_simulate_writes_plots_sensors_truth(sim_dir):
     assert (sim_dir / "sensors.toml").exists()
 
 
+def test_simulate_time_varying_writes_truth_history(tmp_path):
+    r = mudeca("simulate", "drift", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    h = read_history_csv(tmp_path / "truth_history.csv")
+    assert (h.sensor == "R2").all() and len(h) >= 50
+    assert h.azimuth.is_monotonic_increasing
+    assert h.azimuth.iloc[0] == pytest.approx(0.5, abs=0.02)
+    assert h.azimuth.iloc[-1] == pytest.approx(1.0, abs=1e-6)
+    assert read_result_json(tmp_path / "truth.json")["biases"]["R2"]["azimuth"] == pytest.approx(
+        1.0, abs=1e-6)
+
+
 @pytest.mark.parametrize("estimator", ["ls", "gls", "sliding", "rls", "ekf"])
 def test_estimate_associate_by_recovers_truth(sim_dir, tmp_path, estimator):
     out, hist = tmp_path / "result.json", tmp_path / "history.csv"

@@ -44,6 +44,9 @@ class RunResult:
     history_e: np.ndarray  # (U, p) errors after each update
     accuracy: float
     seconds: float
+    nis_sum: float = float("nan")  # the estimator's own track filters (ekf), NIS summed
+    nis_n: int = 0  # number of updates
+    nis_dof: int = 3
 
 
 def _one_seed(args) -> list[RunResult]:
@@ -66,10 +69,12 @@ def _one_seed(args) -> list[RunResult]:
     out = []
     for name in estimators:
         t0 = time.perf_counter()
+        estimator = loop_estimator(name, sensors)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = run_loop(plots, sensors, loop_estimator(name, sensors), config, fuse=False)
+            res = run_loop(plots, sensors, estimator, config, fuse=False)
         dt = time.perf_counter() - t0
+        nis = getattr(estimator, "nis", None)
         est = res.estimate
         e = err_of(est)
         cov = est.covariance[np.ix_(slots, slots)]
@@ -78,7 +83,10 @@ def _one_seed(args) -> list[RunResult]:
         hist_e = np.array([err_of(h) for h in res.history]) if res.history else np.zeros(
             (0, slots.size))
         acc = association_accuracy(res.labels, tl, plots.time)["accuracy"]
-        out.append(RunResult(seed, name, e, n, hist_t, hist_e, acc, dt))
+        dof = min(s.n_components for s in sensors)
+        out.append(RunResult(seed, name, e, n, hist_t, hist_e, acc, dt,
+                             float(np.sum(nis)) if nis is not None and nis.size else np.nan,
+                             int(nis.size) if nis is not None else 0, dof))
     return out
 
 
@@ -151,6 +159,16 @@ def compare(
             conv.append(np.nan if k.size and k[-1] == grid.size - 1 else
                         (grid[k[-1] + 1] if k.size else grid[0]) - t_start)
         rmse_t[name] = np.sqrt(np.nanmean(np.array(at) ** 2, axis=0))
+        # the estimator's own track filters' NIS (ekf): pooled mean and its 95 % band
+        n_nis = sum(r.nis_n for r in rs)
+        nis_mean, nis_lo, nis_hi = np.nan, np.nan, np.nan
+        if n_nis:
+            from scipy import stats
+
+            dof = rs[0].nis_dof
+            nis_mean = float(np.nansum([r.nis_sum for r in rs]) / n_nis)
+            nis_lo, nis_hi = (float(stats.chi2.ppf(q, n_nis * dof) / n_nis) for q in
+                              (0.025, 0.975))
         for j, slot in enumerate(slots):
             s, c = divmod(int(slot), 3)
             scale = 1.0 if c == 0 else DEG
@@ -162,6 +180,7 @@ def compare(
                 "anees": anees, "anees_lo": lo, "anees_hi": hi,
                 "convergence_s": float(np.nanmedian(conv)) if conv else np.nan,
                 "association": float(np.mean([r.accuracy for r in rs])),
+                "nis": nis_mean, "nis_lo": nis_lo, "nis_hi": nis_hi,
                 "seconds_per_run": float(np.mean([r.seconds for r in rs])),
                 "runs": len(rs),
             })

@@ -128,7 +128,7 @@ def compare(
     rows = []
     grid_end = min(float(r.history_t.max()) for r in results if r.history_t.size)
     t_start = float(sim0.plots["time"].min())
-    grid = np.linspace(t_start + (grid_end - t_start) / 40.0, grid_end, 40)
+    grid = np.linspace(t_start + (grid_end - t_start) / 200.0, grid_end, 200)
     # sqrt(CRLB(t)) of truth-associated data up to t, internal units, (len(grid), p)
     bt = crlb_history(sim0, grid)
     bound_t = np.full((grid.size, slots.size), np.nan)

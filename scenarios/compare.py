@@ -158,7 +158,9 @@ def compare(
             k = np.flatnonzero(bad)
             conv.append(np.nan if k.size and k[-1] == grid.size - 1 else
                         (grid[k[-1] + 1] if k.size else grid[0]) - t_start)
-        rmse_t[name] = np.sqrt(np.nanmean(np.array(at) ** 2, axis=0))
+        with warnings.catch_warnings():  # grid times before any estimate: NaN, not a warning
+            warnings.simplefilter("ignore", RuntimeWarning)
+            rmse_t[name] = np.sqrt(np.nanmean(np.array(at) ** 2, axis=0))
         # the estimator's own track filters' NIS (ekf): pooled mean and its 95 % band
         n_nis = sum(r.nis_n for r in rs)
         nis_mean, nis_lo, nis_hi = np.nan, np.nan, np.nan

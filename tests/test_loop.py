@@ -191,3 +191,19 @@ def test_config_is_honoured():
     times = np.array([h.time for h in res.history])
     assert np.all(np.diff(times) > 4.0)
     assert np.all(np.abs(_z_scores(sim, res.estimate)) < 4.0)
+
+
+def test_network_registers_a_radar_through_the_chain():
+    """network: C never sees a target at the same time as the reference A; the closed loop
+    registers it through B and D (joint solve), within 3 sqrt(CRLB)."""
+    from bias.alignment import align_segments
+
+    sim, res = _run("network", 41, fuse=False)
+    sensors, plots = sim.sensors, sim.plot_arrays()
+    a, c = sensors.index("A"), sensors.index("C")
+    groups = align_segments(plots.time, plots.sensor, truth_labels(sim), len(sensors))
+    assert not np.any(groups.present[:, a] & groups.present[:, c])  # no common coverage
+    z = _z_scores(sim, res.estimate)
+    print(f"\nnetwork error/sqrt(CRLB) (B, C, D x r, a, e): {np.round(z, 2)}")
+    assert res.estimate.determined[c].all()
+    assert np.all(np.abs(z) < 3.0)

@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
     sp.add_argument("--out", required=True, help="output directory")
     sp.add_argument("--seed", type=_seed, default=None, help="random seed (default: the file's)")
+    sp.add_argument("--trajectories", default=None, metavar="FILE",
+                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
 
     ep = sub.add_parser("estimate", help="estimate relative biases from plots")
     ep.add_argument("plots", help="plots table (.csv or .parquet)")
@@ -122,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--estimator", default="gls", choices=ESTIMATORS)
     rp.add_argument("--out", default=None, help="output directory (figures, metrics, history)")
     rp.add_argument("--no-figures", action="store_true", help="skip the figures")
+    rp.add_argument("--trajectories", default=None, metavar="FILE",
+                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
     rp.add_argument("--update-interval", type=_positive_float, default=None,
                     help="seconds of data between estimate updates (default 1)")
     _loop_options(rp)
@@ -134,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", default=None, help="output directory (compare.csv, figures)")
     cp.add_argument("--workers", type=_positive_int, default=1, help="local processes")
     cp.add_argument("--first-seed", type=_seed, default=0, help="seed of the first run")
+    cp.add_argument("--trajectories", default=None, metavar="FILE",
+                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
     cp.add_argument("--update-interval", type=_positive_float, default=None,
                     help="seconds of data between estimate updates (default 1)")
     _loop_options(cp)
@@ -264,7 +270,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from scenarios.simulate import simulate
     from scenarios.truth import absolute_bias_table, relative_truth
 
-    scen = load_scenario(args.scenario)
+    scen = load_scenario(args.scenario, args.trajectories)
     sim = simulate(scen, seed=args.seed)
     out = Path(args.out)
     _mkdir(out)
@@ -393,7 +399,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from scenarios.library import load_scenario
     from scenarios.run import run_scenario, summary_table
 
-    scen = load_scenario(args.scenario)
+    scen = load_scenario(args.scenario, args.trajectories)
     out = Path(args.out) if args.out else None
     if out is not None:
         _mkdir(out)
@@ -451,7 +457,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from scenarios.compare import compare, write_compare
     from scenarios.library import load_scenario
 
-    scen = load_scenario(args.scenario)
+    scen = load_scenario(args.scenario, args.trajectories)
     out = Path(args.out) if args.out else None
     if out is not None:
         _mkdir(out)

@@ -32,11 +32,12 @@ def list_scenarios() -> list[tuple[str, str]]:
     return out
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
+def load_scenario(name_or_path: str | Path, trajectories: str | Path | None = None) -> Scenario:
     """Load a built-in scenario by name, or a scenario TOML file by path.
 
     A string that names an existing file, or ends in ``.toml``, is a path;
-    anything else must be a built-in's name.
+    anything else must be a built-in's name.  ``trajectories`` is the OpenSky
+    state-vector file of scenarios with a ``[trajectories]`` table (``opensky``).
 
     Raises
     ------
@@ -45,11 +46,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     text = str(name_or_path)
     if isinstance(name_or_path, Path) or text.endswith(".toml") or Path(text).is_file():
-        return load_scenario_file(name_or_path)
+        return load_scenario_file(name_or_path, trajectories)
     lib = _library()
     if text not in lib:
         raise ScenarioError(
             f"{text}: no such built-in scenario or file (built-ins: {', '.join(sorted(lib))})"
         )
     f = lib[text]
-    return scenario_from_string(f.read_text(encoding="utf-8"), f.name)
+    return scenario_from_string(f.read_text(encoding="utf-8"), f.name, trajectories)

@@ -183,7 +183,7 @@ def run_scenario(
         "plots_per_second": len(plots) / t_loop,
         "sensors": per_sensor,
         "association": {"closed_after_convergence": acc_closed, "open_after_convergence": acc_open,
-                        "closed_all": acc_closed_all, "scored_after": after},
+                        "closed_all": acc_closed_all, "scored_after": after - t_start},
         "fused_bias": {"mu_deca": fused_bias(err_mu), "dynamic_weighted": fused_bias(err_dw),
                        "reference_radar": fused_bias(ref_err)},
         "absolute_bias": absolute_bias_table(sim),

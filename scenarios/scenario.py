@@ -440,7 +440,38 @@ def _parse_generator(
     )
 
 
-def parse_scenario(data: Mapping[str, object], source: str = "<scenario>") -> Scenario:
+def _parse_trajectories(
+    where: _Where, raw: object, origin, t0: float, duration: float, trajectories, base: Path | None
+) -> list:
+    """``[trajectories]``: real aircraft from an OpenSky state-vector file (``--trajectories``)."""
+    from scenarios.opensky import read_states, trajectories_from_states
+
+    tbl = where.table(raw, {"file", "min_states", "max_aircraft"}, set())
+    path = trajectories
+    if path is None and "file" in tbl:
+        path = Path(where.string(tbl, "file"))
+        if base is not None and not path.is_absolute():
+            path = base / path
+    if path is None:
+        raise where.error("needs a trajectory file: give key 'file' or pass --trajectories FILE")
+    if origin is None:
+        raise where.error("needs a geodetic [frame] origin (or geodetic sensor sites)")
+    states = read_states(path)
+    out = trajectories_from_states(
+        states, origin, t0, t0 + duration,
+        min_states=where.integer(tbl, "min_states", 4, lo=4),
+        max_aircraft=where.integer(tbl, "max_aircraft", 10**9, lo=1),
+    )
+    if not out:
+        raise where.error(f"{path}: no aircraft with enough states in [t0, t0 + duration]")
+    return out
+
+
+def parse_scenario(
+    data: Mapping[str, object],
+    source: str = "<scenario>",
+    trajectories: str | Path | None = None,
+) -> Scenario:
     """Validate a decoded scenario TOML document and build the :class:`Scenario`.
 
     Parameters
@@ -449,6 +480,9 @@ def parse_scenario(data: Mapping[str, object], source: str = "<scenario>") -> Sc
         The document as returned by :func:`tomllib.loads`.
     source : str
         File name used in error messages.
+    trajectories : path, optional
+        OpenSky state-vector file for a ``[trajectories]`` table (overrides its
+        ``file`` key; the command line's ``--trajectories``).
 
     Raises
     ------
@@ -456,7 +490,8 @@ def parse_scenario(data: Mapping[str, object], source: str = "<scenario>") -> Sc
         On any unknown key, missing key or bad value (one line).
     """
     top = _Where(source)
-    doc = top.table(data, {"scenario", "frame", "sensor", "target", "targets"}, {"scenario"})
+    doc = top.table(data, {"scenario", "frame", "sensor", "target", "targets", "trajectories"},
+                    {"scenario"})
 
     sw = top.sub("scenario")
     head = sw.table(doc["scenario"], {"name", "description", "duration", "seed", "t0"},
@@ -482,6 +517,10 @@ def parse_scenario(data: Mapping[str, object], source: str = "<scenario>") -> Sc
         gw = top.sub("targets" if g == 0 and isinstance(doc["targets"], Mapping)
                      else f"targets[{g}]")
         targets.extend(_parse_generator(gw, raw, seed, t0, duration))
+    if "trajectories" in doc:
+        base = Path(source).parent if Path(source).is_file() else None
+        targets.extend(_parse_trajectories(top.sub("trajectories"), doc["trajectories"], origin,
+                                           t0, duration, trajectories, base))
     if not targets:
         raise top.error("missing key 'target' (give [[target]] entries or a [targets] table)")
     ids = [t.id for t in targets]
@@ -502,7 +541,7 @@ def parse_scenario(data: Mapping[str, object], source: str = "<scenario>") -> Sc
     )
 
 
-def load_scenario_file(path: str | Path) -> Scenario:
+def load_scenario_file(path: str | Path, trajectories: str | Path | None = None) -> Scenario:
     """Read and validate a scenario TOML file (see the module docstring).
 
     Raises
@@ -516,16 +555,18 @@ def load_scenario_file(path: str | Path) -> Scenario:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read: {exc.strerror or exc}") from None
-    return scenario_from_string(text, source)
+    return scenario_from_string(text, source, trajectories)
 
 
-def scenario_from_string(text: str, source: str = "<scenario>") -> Scenario:
+def scenario_from_string(
+    text: str, source: str = "<scenario>", trajectories: str | Path | None = None
+) -> Scenario:
     """Parse scenario TOML text; ``source`` names it in error messages."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
-    return parse_scenario(data, source)
+    return parse_scenario(data, source, trajectories)
 
 
 __all__ = [

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from tracker.measurement import altitude_from_elevation, cart_to_polar, wrap_angle
@@ -58,3 +60,21 @@ def _err(est, sid, truth):
     e = est.value(sid) - np.asarray(truth)
     e[1:] = wrap_angle(e[1:])
     return e
+
+
+#: The shared OpenSky sample (tests may read it; the package does not need it).
+OPENSKY_DATA = (Path(__file__).resolve().parents[2] / "shared" / "data"
+                / "opensky_states_uk_20210712.csv")
+
+
+def load_builtin(name: str):
+    """A built-in scenario; ``opensky`` gets the shared sample (skipped when absent)."""
+    import pytest
+
+    from scenarios.library import load_scenario
+
+    if name == "opensky":
+        if not OPENSKY_DATA.exists():
+            pytest.skip("shared OpenSky sample not present")
+        return load_scenario(name, OPENSKY_DATA)
+    return load_scenario(name)

@@ -244,6 +244,8 @@ def test_builtins_are_listed_and_load() -> None:
     assert set(listed) == files
     assert {"shipborne", "atc", "short_baseline", "two_site"} <= files
     for name, description in listed.items():
+        if name == "opensky":  # needs its trajectory file: see tests/test_opensky.py
+            continue
         sc = load_scenario(name)
         assert sc.name == name and sc.description == description
         assert description and "\n" not in description

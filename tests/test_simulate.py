@@ -21,6 +21,7 @@ from scenarios.library import list_scenarios, load_scenario
 from scenarios.scenario import Scenario, scenario_from_string
 from scenarios.simulate import PLOT_COLUMNS, SimulationResult, simulate
 from scenarios.trajectories import Leg, Trajectory, random_crossing_targets
+from tests.synthetic import load_builtin
 from tracker.measurement import cart_to_polar, wrap_angle
 from tracker.plots import plot_geometry
 
@@ -29,7 +30,7 @@ BUILTINS = [name for name, _ in list_scenarios()]
 
 @cache
 def run(name: str, seed: int | None = None) -> SimulationResult:
-    return simulate(load_scenario(name), seed=seed)
+    return simulate(load_builtin(name), seed=seed)
 
 
 def residuals(res: SimulationResult) -> np.ndarray:
@@ -78,7 +79,9 @@ def test_builtin_table_follows_the_contract(name: str) -> None:
     assert np.all(np.isfinite(p["elevation"][is3])) and np.all(np.isnan(p["altitude"][is3]))
     assert np.all(np.isnan(p["elevation"][~is3])) and np.all(np.isfinite(p["altitude"][~is3]))
     assert set(p["sensor"]) == set(res.sensors.ids)
-    assert set(p["truth_id"]) == {t.id for t in res.scenario.targets}
+    seen, targets = set(p["truth_id"]), {t.id for t in res.scenario.targets}
+    # real traffic (opensky) includes aircraft that never come within range of the radars
+    assert seen <= targets if name == "opensky" else seen == targets
     for arr in (res.bias_true, res.z_true, res.z_rate):
         assert arr.shape == (len(p), 3)
     assert len(res.bias_models) == len(res.sensors) == len(res.time_varying)
@@ -86,7 +89,7 @@ def test_builtin_table_follows_the_contract(name: str) -> None:
 
 @pytest.mark.parametrize("name", BUILTINS)
 def test_builtin_is_fast(name: str) -> None:
-    sc = load_scenario(name)
+    sc = load_builtin(name)
     best = min(_timed(sc) for _ in range(3))
     assert best < (0.5 if name == "two_site" else 1.0)
 

@@ -294,6 +294,21 @@ def _members(plots, z, sensors, al, members, g, p, entries=None):
     return ys, As, Cs
 
 
+def _pattern_chunks(al: Alignment, sensors: SensorSet, chunk: int):
+    """``(members, slots, groups)`` for every chunk of every pattern with an unknown.
+
+    ``slots`` are the global slots (``3 s + c``) of the pattern's local parameters.
+    """
+    for members, gidx in al.patterns():
+        unknown = [s for s in members if not sensors[s].reference]
+        if not unknown:
+            continue
+        slots = np.asarray([3 * s + c for s in unknown for c in range(sensors[s].n_components)],
+                           dtype=np.int64)
+        for start in range(0, gidx.size, chunk):
+            yield members, slots, gidx[start : start + chunk]
+
+
 def iter_factors(
     plots: PlotArrays,
     z: Array,
@@ -319,21 +334,13 @@ def iter_factors(
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     gls = weighting == "gls"
-    for members, gidx in al.patterns():
-        unknown = [s for s in members if not sensors[s].reference]
-        if not unknown:
-            continue
-        slots = np.asarray([3 * s + c for s in unknown for c in range(sensors[s].n_components)],
-                           dtype=np.int64)
-        p = slots.size
-        for start in range(0, gidx.size, chunk):
-            g = gidx[start : start + chunk]
-            ys, As, Cs = _members(plots, z, sensors, al, members, g, p)
-            if len(members) == 2:
-                L, R, r, Kf, chi2 = pair_factors(ys, As, Cs, gls)
-            else:
-                L, R, r, Kf, chi2 = group_factors(ys, As, Cs, gls)
-            yield Factors(slots, al.time[g], L, R, r, Kf, chi2)
+    for members, slots, g in _pattern_chunks(al, sensors, chunk):
+        ys, As, Cs = _members(plots, z, sensors, al, members, g, slots.size)
+        if len(members) == 2:
+            L, R, r, Kf, chi2 = pair_factors(ys, As, Cs, gls)
+        else:
+            L, R, r, Kf, chi2 = group_factors(ys, As, Cs, gls)
+        yield Factors(slots, al.time[g], L, R, r, Kf, chi2)
 
 
 def pair_normal_equations(
@@ -431,40 +438,33 @@ def shared_noise_covariance(
     P = slots_all.size
     S = np.zeros((len(plots), P, 3))
     gls = weighting == "gls"
-    for members, gidx in al.patterns():
-        unknown = [s for s in members if not sensors[s].reference]
-        if not unknown:
-            continue
-        slots = np.asarray([3 * s + c for s in unknown for c in range(sensors[s].n_components)])
+    for members, slots, g in _pattern_chunks(al, sensors, chunk):
         loc = np.searchsorted(slots_all, slots)
         p = slots.size
-        for start in range(0, gidx.size, chunk):
-            g = gidx[start : start + chunk]
-            ent = {s: al.entries(g, s) for s in members}
-            ys, As, Cs = _members(plots, z, sensors, al, members, g, p, ent)
-            As = [np.zeros((3, p, g.size)) if a is None else a for a in As]
-            if len(members) == 2:
-                At = As[0] - As[1]
-                Wt = _inv3c(Cs[0] + Cs[1])
-                B = ys[0] - ys[1]
-                chi2 = np.einsum("ig,ijg,jg->g", B, Wt, B)
-                # d g / d y_a = A^T W, d g / d y_b = -A^T W   (p, 3, G)
-                AtW = np.einsum("jpg,jig->pig", At, Wt) if gls else At.transpose(1, 0, 2)
-                Ms = [AtW, -AtW]
-            else:
-                _, R, _, _, _ = group_factors(ys, As, Cs, gls)
-                chi2 = group_factors(ys, As, Cs, True)[4]
-                Ms = [R[3 * t : 3 * t + 3].transpose(1, 0, 2) for t in range(len(members))]
-            ok = np.ones(g.size, dtype=bool)
-            if outlier_probability is not None:
-                dof = 3 * (len(members) - 1)
-                ok = chi2 <= chi2_quantile(outlier_probability, dof)
-            for t, s in enumerate(members):
-                M = Ms[t]  # (p, 3, G)
-                plot, coef, pos = ent[s]
-                keep = (coef != 0) & ok[pos]
-                contrib = (M[:, :, pos[keep]] * coef[keep]).transpose(2, 0, 1)  # (E, p, 3)
-                np.add.at(S, (plot[keep][:, None], loc[None, :]), contrib)
+        ent = {s: al.entries(g, s) for s in members}
+        ys, As, Cs = _members(plots, z, sensors, al, members, g, p, ent)
+        As = [np.zeros((3, p, g.size)) if a is None else a for a in As]
+        if len(members) == 2:
+            At = As[0] - As[1]
+            Wt = _inv3c(Cs[0] + Cs[1])
+            B = ys[0] - ys[1]
+            chi2 = np.einsum("ig,ijg,jg->g", B, Wt, B)
+            # d g / d y_a = A^T W, d g / d y_b = -A^T W   (p, 3, G)
+            AtW = np.einsum("jpg,jig->pig", At, Wt) if gls else At.transpose(1, 0, 2)
+            Ms = [AtW, -AtW]
+        else:
+            _, R, _, _, chi2 = group_factors(ys, As, Cs, gls)  # chi2 is GLS-normalised
+            Ms = [R[3 * t : 3 * t + 3].transpose(1, 0, 2) for t in range(len(members))]
+        ok = np.ones(g.size, dtype=bool)
+        if outlier_probability is not None:
+            dof = 3 * (len(members) - 1)
+            ok = chi2 <= chi2_quantile(outlier_probability, dof)
+        for t, s in enumerate(members):
+            M = Ms[t]  # (p, 3, G)
+            plot, coef, pos = ent[s]
+            keep = (coef != 0) & ok[pos]
+            contrib = (M[:, :, pos[keep]] * coef[keep]).transpose(2, 0, 1)  # (E, p, 3)
+            np.add.at(S, (plot[keep][:, None], loc[None, :]), contrib)
     used = np.flatnonzero(np.any(S != 0, axis=(1, 2)))
     if used.size == 0:
         return np.zeros((P, P))

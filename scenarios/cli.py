@@ -82,13 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
     sp.add_argument("--out", required=True, help="output directory")
     sp.add_argument("--seed", type=_seed, default=None, help="random seed (default: the file's)")
-    sp.add_argument("--trajectories", default=None, metavar="FILE",
-                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
+    _trajectories_arg(sp)
 
     ep = sub.add_parser("estimate", help="estimate relative biases from plots")
-    ep.add_argument("plots", help="plots table (.csv or .parquet)")
-    ep.add_argument("--sensors", required=True, help="sensors TOML")
-    ep.add_argument("--reference", default=None, help="reference sensor id (overrides the file)")
+    _plot_input_args(ep)
     ep.add_argument("--estimator", default="gls", choices=ESTIMATORS)
     ep.add_argument("--associate-by", default=None, metavar="COLUMN",
                     help="take plots as associated by this column (no association is run)")
@@ -101,21 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
     ep.add_argument("--max-gap", type=_positive_float, default=None,
                     help="segment length in s (default 3 x the slowest radar's plot interval); "
                          "with --alignment interpolate the longest interpolation interval")
-    ep.add_argument("--update-interval", type=_positive_float, default=None,
-                    help="seconds of data between estimate updates (default 1 s in the closed "
-                         "loop; with --associate-by: duration / 200, >= 1)")
     _loop_options(ep)
 
     fp = sub.add_parser("fuse", help="closed loop: compensated, labelled plots and fused plots")
-    fp.add_argument("plots", help="plots table (.csv or .parquet)")
-    fp.add_argument("--sensors", required=True, help="sensors TOML")
-    fp.add_argument("--reference", default=None, help="reference sensor id (overrides the file)")
+    _plot_input_args(fp)
     fp.add_argument("--estimator", default="gls", choices=ESTIMATORS)
     fp.add_argument("--out", required=True, help="output table (.csv or .parquet)")
     fp.add_argument("--skip-invalid", action="store_true",
                     help="report unusable rows instead of failing")
-    fp.add_argument("--update-interval", type=_positive_float, default=None,
-                    help="seconds of data between estimate updates (default 1)")
     _loop_options(fp)
 
     rp = sub.add_parser("run", help="run a scenario end to end through the closed loop")
@@ -124,10 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--estimator", default="gls", choices=ESTIMATORS)
     rp.add_argument("--out", default=None, help="output directory (figures, metrics, history)")
     rp.add_argument("--no-figures", action="store_true", help="skip the figures")
-    rp.add_argument("--trajectories", default=None, metavar="FILE",
-                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
-    rp.add_argument("--update-interval", type=_positive_float, default=None,
-                    help="seconds of data between estimate updates (default 1)")
+    _trajectories_arg(rp)
     _loop_options(rp)
 
     cp = sub.add_parser("compare", help="Monte Carlo of estimators in the closed loop vs the CRLB")
@@ -138,10 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", default=None, help="output directory (compare.csv, figures)")
     cp.add_argument("--workers", type=_positive_int, default=1, help="local processes")
     cp.add_argument("--first-seed", type=_seed, default=0, help="seed of the first run")
-    cp.add_argument("--trajectories", default=None, metavar="FILE",
-                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
-    cp.add_argument("--update-interval", type=_positive_float, default=None,
-                    help="seconds of data between estimate updates (default 1)")
+    _trajectories_arg(cp)
     _loop_options(cp)
     return p
 
@@ -200,7 +184,21 @@ def _probability(text: str) -> float:
     return v
 
 
+def _plot_input_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("plots", help="plots table (.csv or .parquet)")
+    p.add_argument("--sensors", required=True, help="sensors TOML")
+    p.add_argument("--reference", default=None, help="reference sensor id (overrides the file)")
+
+
+def _trajectories_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--trajectories", default=None, metavar="FILE",
+                   help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
+
+
 def _loop_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--update-interval", type=_positive_float, default=None,
+                   help="seconds of data between estimate updates (default 1 s in the closed "
+                        "loop; estimate --associate-by: duration / 200, at least 1 s)")
     p.add_argument("--alignment", default="segment", choices=("segment", "interpolate"),
                    help="time alignment of the radars' plots: line fits over short segments, "
                         "every plot used once (default), or interpolation of the faster radar")

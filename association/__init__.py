@@ -11,7 +11,15 @@ from association.assign import (
     global_nearest_neighbour,
     nearest_neighbour,
 )
-from association.gating import gate, gate_threshold, innovations, log_det, nis_matrix
+from association.gating import (
+    gate,
+    gate_threshold,
+    innovations,
+    log_det,
+    nis_matrix,
+    nis_matrix_from_inverse,
+    polar_nis_matrix,
+)
 
 __all__ = [
     "Assignment",
@@ -23,4 +31,6 @@ __all__ = [
     "log_det",
     "nearest_neighbour",
     "nis_matrix",
+    "nis_matrix_from_inverse",
+    "polar_nis_matrix",
 ]

@@ -273,10 +273,18 @@ def global_nearest_neighbour(
     C, g = _prepare(d2, gated, cost, logdet)
     T, P = C.shape
     # Only tracks and plots with a gated pair take part; the rest stay unassigned.
-    ti = np.flatnonzero(g.any(axis=1))
-    pi = np.flatnonzero(g.any(axis=0))
+    per_track = g.sum(axis=1)
+    per_plot = g.sum(axis=0)
+    ti = np.flatnonzero(per_track)
+    pi = np.flatnonzero(per_plot)
     if ti.size == 0:
         return _make_assignment([], [], C, T, P)
+    if per_track.max() == 1 and per_plot.max() == 1 and unassigned_cost is None:
+        # the gated pairs already form a one-to-one matching: it is the
+        # only assignment with the most gated pairs (the common case of
+        # separated targets; no solver needed)
+        r, c = np.nonzero(g)
+        return _make_assignment(r, c, C, T, P)
     if ti.size == T and pi.size == P:
         Cs, gs = C, g
     else:

@@ -242,6 +242,91 @@ def nis_matrix(
     return d2
 
 
+def nis_matrix_from_inverse(nu: ArrayLike, S_inv: ArrayLike) -> Array:
+    """:func:`nis_matrix` from the inverse covariances ``S^-1`` (one per track).
+
+    ``d2[t, p] = sum_ij nu_i S^-1_ij nu_j = sum_i a_ii nu_i^2 + 2 sum_{i<j} a_ij nu_i nu_j``
+    over whole ``(T, P)`` blocks, for a caller that needs ``S^-1`` anyway
+    (the Kalman gain of the update); the closed loop's hot path.
+
+    Parameters
+    ----------
+    nu : array_like, shape (T, P, m)
+        Innovations from :func:`innovations`.
+    S_inv : array_like, shape (T, m, m)
+        Symmetric inverses of the innovation covariances.
+
+    Returns
+    -------
+    ndarray, shape (T, P)
+    """
+    nu = np.asarray(nu, dtype=float)
+    A = np.asarray(S_inv, dtype=float)
+    if nu.ndim != 3 or A.shape != (nu.shape[0], nu.shape[2], nu.shape[2]):
+        raise ValueError(f"nu must be (T, P, m) and S_inv (T, m, m), got {nu.shape}, {A.shape}")
+    nuc = np.moveaxis(nu, -1, 0)  # (m, T, P), contiguous blocks for innovations() output
+    m = nuc.shape[0]
+    d2 = A[:, 0, 0][:, np.newaxis] * (nuc[0] * nuc[0])
+    for i in range(m):
+        if i:
+            d2 += A[:, i, i][:, np.newaxis] * (nuc[i] * nuc[i])
+        for j in range(i + 1, m):
+            d2 += (2.0 * A[:, i, j])[:, np.newaxis] * (nuc[i] * nuc[j])
+    return d2
+
+
+def polar_nis_matrix(zhat: ArrayLike, z: ArrayLike, S_inv: ArrayLike) -> Array:
+    """:func:`innovations` and :func:`nis_matrix_from_inverse` in one pass, for polar plots.
+
+    ``nu[t, p] = z[p] - zhat[t]`` with the azimuth (component 1) wrapped
+    to ``(-pi, pi]``, then ``d2 = nu^T S^-1 nu`` written as
+    ``nu_r (a_rr nu_r + 2 a_ra nu_a + 2 a_re nu_e) + nu_a (a_aa nu_a + 2 a_ae nu_e)
+    + a_ee nu_e^2`` on whole ``(T, P)`` blocks, without the ``(T, P, m)``
+    innovation array (the closed loop's hot path).  Elevations lie in
+    ``[-pi/2, pi/2]``, so their differences need no wrapping.
+
+    Parameters
+    ----------
+    zhat : array_like, shape (T, m)
+        Predicted ``(r, a[, e])``, azimuth in ``[0, 2 pi)``.
+    z : array_like, shape (P, m)
+        Plots, azimuth in ``[0, 2 pi)``.
+    S_inv : array_like, shape (T, m, m)
+
+    Returns
+    -------
+    ndarray, shape (T, P)
+    """
+    zhat = np.asarray(zhat, dtype=float)
+    z = np.asarray(z, dtype=float)
+    A = np.asarray(S_inv, dtype=float)
+    m = zhat.shape[1]
+    if z.shape[1] != m or A.shape != (zhat.shape[0], m, m) or m not in (2, 3):
+        raise ValueError(f"zhat (T, m), z (P, m), S_inv (T, m, m) with m 2 or 3; got "
+                         f"{zhat.shape}, {z.shape}, {A.shape}")
+    col = np.ascontiguousarray(zhat.T)[:, :, np.newaxis]  # (m, T, 1)
+    row = np.ascontiguousarray(z.T)[:, np.newaxis, :]  # (m, 1, P)
+    dr = row[0] - col[0]
+    da = row[1] - col[1]  # in (-2 pi, 2 pi): one shift wraps it
+    da -= (2.0 * np.pi) * (da > np.pi)
+    da += (2.0 * np.pi) * (da <= -np.pi)
+    a = A.reshape(A.shape[0], m * m).T[:, :, np.newaxis]  # (m*m, T, 1)
+    if m == 2:
+        # a = (a_rr, a_ra, a_ar, a_aa)
+        return dr * (a[0] * dr + (2.0 * a[1]) * da) + a[3] * (da * da)
+    de = row[2] - col[2]
+    # a = (a_rr, a_ra, a_re, a_ar, a_aa, a_ae, a_er, a_ea, a_ee)
+    t = a[0] * dr
+    t += (2.0 * a[1]) * da
+    t += (2.0 * a[2]) * de
+    d2 = dr * t
+    t = a[4] * da
+    t += (2.0 * a[5]) * de
+    d2 += da * t
+    d2 += a[8] * (de * de)
+    return d2
+
+
 def gate(d2: ArrayLike, threshold: float) -> BoolArray:
     """Gate mask ``d2 <= threshold``.
 

@@ -115,15 +115,15 @@ class BatchLeastSquares:
         runs when the data have grown by this factor since the last one; in
         between, new groups are linearised at the current estimate and added
         to the stored normal equations (``X = H^-1 b``, ``b = sum H_k X_k + g_k``),
-        so a long run costs O(N log N), not O(N^2).  ``growth=1`` re-solves
-        every time.
+        so the full solves of a long run cost O(N) in all (a geometric
+        series), not O(N^2).  ``growth=1`` re-solves every time.
 
     Notes
     -----
-    The incremental updates carry the linearisation of the last full solve;
-    with the default growth of 1.25 that solve is never more than 25 % of the
-    data old, and the final :meth:`estimate` after the last batch is always
-    a full re-solve when anything is pending (see :meth:`finalize`).
+    Between full solves each new segment is linearised once, at the estimate
+    in force when it completes; with the default growth of 2 at least half of
+    the data are linearised at the last full solve.  The final estimate after
+    the last batch is always a full re-solve (see :meth:`finalize`).
     """
 
     def __init__(
@@ -136,7 +136,7 @@ class BatchLeastSquares:
         mode: str = "joint",
         max_gap: float | None = None,
         outlier_probability: float | None = None,
-        growth: float = 1.25,
+        growth: float = 2.0,
         scheme: str = "segment",
     ) -> None:
         self.sensors = sensors
@@ -159,6 +159,16 @@ class BatchLeastSquares:
         self._t = float("nan")
         self._full: dict | None = None  # state of the last full re-solve
         self._n = 0
+        self._until = float("inf")
+
+    @property
+    def data_until(self) -> float:
+        """The current estimate uses the stored plots earlier than this time (s).
+
+        ``inf`` after a full re-solve (all data); between full solves the
+        segment still open is left for later (see :meth:`_incremental`).
+        """
+        return self._until
 
     def update(self, batch: AssociatedBatch) -> None:
         keep = batch.labels >= 0
@@ -192,7 +202,7 @@ class BatchLeastSquares:
     def finalize(self) -> RelativeBias:
         """A full re-solve over everything (called by the loop after the last batch)."""
         if self._parts:
-            self._current = self._full_solve()
+            self._current = self._full_solve(everything=True)
             self._dirty = False
         return self._current
 
@@ -203,14 +213,31 @@ class BatchLeastSquares:
         self._parts, self._labels = [plots], [labels]
         return plots, labels
 
-    def _full_solve(self) -> RelativeBias:
+    def _full_solve(self, everything: bool = False) -> RelativeBias:
+        """Iterated solve over all stored data (the segments completed so far when streaming).
+
+        Without a window and with segment alignment the streaming estimate
+        uses the completed segments only (the open one waits, as in
+        :meth:`_incremental`), and its normal equations are kept for the
+        increments; ``everything`` (:meth:`finalize`) uses every plot.
+        """
         from bias.alignment import default_segment
 
         plots, labels = self._data()
         seg = self.max_gap
         if seg is None and self.scheme == "segment":
             seg = default_segment(plots.time, plots.sensor, labels, len(self.sensors))
+        keep_normal = self.window is None and seg is not None and self.scheme == "segment"
+        t_cut = float("inf")
+        if keep_normal and not everything:
+            t_cut = float(np.floor(float(plots.time.max()) / seg + 1e-9) * seg)
+            done = plots.time < t_cut
+            if not np.any(done):
+                return self._current  # no segment complete yet
+            if not np.all(done):
+                plots, labels = plots.take(done), labels[done]
         rep: list[SolveReport] = []
+        self._until = t_cut
         est = solve_relative_bias(
             plots, labels, self.sensors, self.weighting,
             max_iter=self.max_iter, mode=self.mode, max_gap=seg, scheme=self.scheme,
@@ -219,23 +246,24 @@ class BatchLeastSquares:
             outlier_probability=self.outlier_probability, report=rep,
         )
         r = rep[0]
-        if (self.window is None and r.normal is not None and seg is not None
-                and self.scheme == "segment"):
+        if keep_normal and not everything and r.normal is not None:
             ne = r.normal
             x = est.matrix.reshape(-1)[ne.slots]
-            # later increments take the plots from the next segment boundary on
-            t_cut = (np.floor(float(plots.time.max()) / seg + 1e-9) + 1.0) * seg
+            # later increments take the plots from this segment boundary on
             self._full = {"n": self._n, "t_cut": t_cut, "segment": seg, "H": ne.H.copy(),
                           "b": ne.H @ x + ne.g, "groups": ne.n_groups,
                           "t": ne.last_time, "K": None if ne.K is None else ne.K.copy()}
         return est
 
     def _incremental(self) -> RelativeBias:
-        """Full-solve normal equations + the segments since, each linearised once.
+        """Full-solve normal equations + the segments completed since, each linearised once.
 
         Segments completed since the last call are linearised at the current
-        estimate and absorbed; the last, still open, segment is recomputed at
-        every call.  A call costs the plots since the previous one, not all data.
+        estimate and absorbed; the still open segment waits until it is
+        complete (it would be recomputed at every call otherwise), so the
+        estimate between full solves lags the data by at most one segment.
+        A call costs the plots since the previous one, not all data; a call
+        that completes no segment returns the current estimate.
         """
         from bias.least_squares import (
             NormalEquations,
@@ -253,38 +281,39 @@ class BatchLeastSquares:
         if "acc" not in full:  # segments completed since the full solve, absorbed
             full["acc"] = NormalEquations.empty(active_slots(self.sensors),
                                                 with_K=self.weighting == "ls")
-        recent = [(p, lab) for p, lab in zip(self._parts, self._labels, strict=True)
-                  if len(p) and float(p.time.max()) >= until]
+        # parts arrive in time order: the recent ones are a suffix
+        k = len(self._parts)
+        while k > 0 and (len(self._parts[k - 1]) == 0
+                         or float(self._parts[k - 1].time.max()) >= until):
+            k -= 1
+        recent = [(p, lab) for p, lab in zip(self._parts[k:], self._labels[k:], strict=True)
+                  if len(p)]
+        if not recent:
+            return self._current
         X = self._current.matrix
-        parts = []
-        if recent:
-            sub = concat_plots([p for p, _ in recent])
-            lab = np.concatenate([lab for _, lab in recent])
-            m = sub.time >= until
-            sub, lab = sub.take(m), lab[m]
-            boundary = np.floor(float(sub.time.max()) / D + 1e-9) * D
-            done = sub.time < boundary
-            for mask, absorb in ((done, True), (~done, False)):
-                if not np.any(mask):
-                    continue
-                ps, ls_ = sub.take(mask), lab[mask]
-                al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme)
-                ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
-                                      outlier_probability=self.outlier_probability)
-                x = X.reshape(-1)[ne.slots]
-                ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
-                if absorb:
-                    _add_into(full["acc"], ne)
-                else:
-                    parts.append(ne)
-            if np.any(done):
-                full["until"] = boundary
+        t_max = max(float(p.time.max()) for p, _ in recent)
+        boundary = np.floor(t_max / D + 1e-9) * D
+        if boundary <= until:
+            return self._current  # no segment completed since the last call
+        sub = concat_plots([p for p, _ in recent])
+        lab = np.concatenate([lab for _, lab in recent])
+        m = (sub.time >= until) & (sub.time < boundary)
+        full["until"] = self._until = boundary
+        if not np.any(m):
+            return self._current
+        ps, ls_ = sub.take(m), lab[m]
+        al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme)
+        ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
+                              outlier_probability=self.outlier_probability)
+        x = X.reshape(-1)[ne.slots]
+        ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
+        _add_into(full["acc"], ne)
         tot = NormalEquations.empty(full["acc"].slots, with_K=self.weighting == "ls")
-        tot.H, tot.g = full["H"].copy(), full["b"].copy()
-        tot.K = None if full["K"] is None else full["K"].copy()
-        tot.n_groups, tot.last_time = full["groups"], full["t"]
-        for ne in [full["acc"], *parts]:
-            _add_into(tot, ne)
+        tot.H, tot.g = full["H"] + full["acc"].H, full["b"] + full["acc"].g
+        Ks = [k for k in (full["K"], full["acc"].K) if k is not None]
+        tot.K = sum(Ks[1:], Ks[0].copy()) if Ks else None
+        tot.n_groups = full["groups"] + full["acc"].n_groups
+        tot.last_time = max(full["t"], full["acc"].last_time)
         sol, cov, det = solve_normal(tot)
         flat = np.zeros(3 * len(self.sensors))
         flat[tot.slots[det]] = sol[det]

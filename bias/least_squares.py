@@ -443,7 +443,8 @@ def solve_relative_bias(
     cov = np.full((slots.size, slots.size), np.nan)
     det = np.zeros(slots.size, dtype=bool)
     # outlier rejection starts once the full solve has converged, or at once from a warm start
-    p_out = outlier_probability if initial is not None and np.any(X != 0) else None
+    warm = initial is not None and bool(np.any(X != 0))
+    p_out = outlier_probability if warm else None
     last_rejected = -1
     rounds = 0
     for _ in range(max(1, max_iter) + (3 * max_iter if outlier_probability else 0)):
@@ -460,7 +461,9 @@ def solve_relative_bias(
         rel = float(np.max(np.abs(step[det]) / sd)) if det.any() else 0.0
         steps.append(rel)
         if rel < tol:
-            if outlier_probability is None or rounds >= 4:
+            if outlier_probability is None or rounds >= 4 or (warm and len(steps) == 1):
+                # (a warm start that needs no step: its outlier set was decided
+                # at the solution already)
                 converged = True
                 break
             if p_out is not None and ne.meta["rejected"] == last_rejected:

@@ -37,10 +37,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from association.assign import global_nearest_neighbour, nearest_neighbour
-from association.gating import gate, gate_threshold, innovations, nis_matrix
+from association.gating import gate_threshold, polar_nis_matrix
 from bias.estimator import AssociatedBatch, BiasEstimator, concat_plots
 from bias.fusion import FusedPlots, weighted_fusion
 from bias.relative import RelativeBias
+from tracker.ekf import measurement_residual
 from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
 from tracker.tracks import Deleter, Initiator, TrackStatus, TrackTable
@@ -171,14 +172,10 @@ class MuDecaLoop:
             if not s.reference and c.closed:
                 self._PX[k] = np.diag(prior)
         self._can_start = np.array([s.reference or not c.closed for s in self.sensors])
-        # per-track bit mask of the sensors that have updated it (misses count only there)
-        self._seen_ids = np.zeros(0, np.int64)
-        self._seen_mask = np.zeros(0, np.int64)
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []
         self._next_update = -np.inf
         self._t = -np.inf
-        self._confirmed_ever = np.zeros(0, np.int64)
 
     @property
     def bias_matrix(self) -> Array:
@@ -189,6 +186,8 @@ class MuDecaLoop:
 
     def _apply_estimate(self, est: RelativeBias) -> None:
         """Take the estimator's answer as the new compensation and its uncertainty."""
+        if est is self.estimate:
+            return  # the estimator had nothing new
         c = self.config
         self.estimate = est
         if self.history and self.history[-1].time == est.time:
@@ -236,7 +235,10 @@ class MuDecaLoop:
         out = np.full(track.shape, -1, dtype=np.int64)
         ok = track >= 0
         if np.any(ok):
-            conf = np.isin(track[ok], self._confirmed_ever)
+            tt = self.tracks
+            ever = np.concatenate((tt.track_id[tt.status == TrackStatus.CONFIRMED],
+                                   tt.confirmed_deleted))
+            conf = np.isin(track[ok], ever)
             idx = np.flatnonzero(ok)[conf]
             out[idx] = track[idx]
         return out
@@ -244,31 +246,38 @@ class MuDecaLoop:
     # ---- one scan ------------------------------------------------------------
 
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array) -> IntArray:
-        """Process one scan of sensor ``s`` (compensated values ``z``); return track ids."""
+        """Process one scan of sensor ``s`` (compensated values ``z``); return track ids.
+
+        Predict every track to the scan time; one measurement prediction
+        (``h``, ``H``, ``S = H P H^T + R + P_X`` and ``S^-1``) serves the gate,
+        the assignment and the update of the assigned tracks.
+        """
         c = self.config
         sensor = self.sensors[s]
         m = sensor.n_components
         out = np.full(len(plots), -1, dtype=np.int64)
         tt = self.tracks
         extra = self._PX[s][:m, :m]
+        gamma = gate_threshold(c.gate_probability, m)
         if len(tt):
             tt.predict(t)
-            rows, zhat, _, S0 = tt.measurement_prediction(sensor, extra_cov=extra)
-            nu = innovations(zhat, z[:, :m])
-            d2, logdet = nis_matrix(nu, S0, return_logdet=True)
-            g = gate(d2, gate_threshold(c.gate_probability, m))
+            zhat, Hp, _, S_inv = tt.ekf.gating_prediction(sensor, extra_cov=extra)
+            zm = z[:, :m]
+            d2 = polar_nis_matrix(zhat, zm, S_inv)
+            g = d2 <= gamma
             if c.association == "gnn":
                 a = global_nearest_neighbour(d2, g)
             else:
                 a = nearest_neighbour(d2, g)
-            r_a = rows[a.track_rows]
+            r_a = a.track_rows
             if r_a.size:
-                tt.update(r_a, z[a.plot_cols], sensor, extra)
+                nu = measurement_residual(zm[a.plot_cols], zhat[r_a])
+                tt.update_predicted(r_a, nu, Hp[r_a], S_inv[r_a], s)
                 out[a.plot_cols] = tt.track_id[r_a]
-                self._mark_seen(tt.track_id[r_a], s)
-            missed = rows[a.unassigned_tracks]
+            missed = a.unassigned_tracks
             if missed.size:
-                missed = missed[self._seen_by(tt.track_id[missed], s)]
+                # a miss counts only for tracks this sensor has updated before
+                missed = missed[(tt.seen_by[missed] >> s) & 1 == 1]
                 if missed.size:
                     tt.miss(missed)
             unassigned = a.unassigned_plots
@@ -280,36 +289,9 @@ class MuDecaLoop:
         if unassigned.size and self._can_start[s]:
             sub = plots.take(unassigned)
             sub = PlotArrays(sub.time, sub.sensor, z[unassigned], sub.altitude, sub.row)
-            ids = tt.initiate(sub, self.sensors)
-            out[unassigned] = ids
-            self._mark_seen(ids, s)
-        newly = tt.track_id[tt.status == TrackStatus.CONFIRMED]
-        self._confirmed_ever = np.union1d(self._confirmed_ever, newly)
+            out[unassigned] = tt.initiate(sub, self.sensors)
         tt.prune(t)
         return out
-
-    def _mark_seen(self, ids: IntArray, s: int) -> None:
-        pos = np.searchsorted(self._seen_ids, ids)
-        if self._seen_ids.size:
-            known = (pos < self._seen_ids.size) & (
-                self._seen_ids[np.minimum(pos, self._seen_ids.size - 1)] == ids
-            )
-        else:
-            known = np.zeros(ids.size, dtype=bool)
-        self._seen_mask[pos[known]] |= 1 << s
-        new = ids[~known]
-        if new.size:
-            self._seen_ids = np.concatenate([self._seen_ids, new])
-            self._seen_mask = np.concatenate([self._seen_mask, np.full(new.size, 1 << s)])
-            o = np.argsort(self._seen_ids)
-            self._seen_ids, self._seen_mask = self._seen_ids[o], self._seen_mask[o]
-
-    def _seen_by(self, ids: IntArray, s: int) -> NDArray[np.bool_]:
-        pos = np.minimum(np.searchsorted(self._seen_ids, ids), max(self._seen_ids.size - 1, 0))
-        if self._seen_ids.size == 0:
-            return np.zeros(ids.size, dtype=bool)
-        hit = self._seen_ids[pos] == ids
-        return hit & ((self._seen_mask[pos] >> s) & 1).astype(bool)
 
     # ---- streaming API -------------------------------------------------------
 
@@ -331,28 +313,37 @@ class MuDecaLoop:
         if n == 0:
             return labels, zc, used
         order = np.lexsort((plots.sensor, plots.time))
-        t, s = plots.time[order], plots.sensor[order]
+        ps = plots.take(order)  # sorted once: every scan below is a slice
+        t, s = ps.time, ps.sensor
         brk = np.flatnonzero((np.diff(s) != 0) | (np.diff(t) > self.config.scan_window)) + 1
-        starts = np.concatenate([[0], brk])
-        ends = np.concatenate([brk, [n]])
-        for a, b in zip(starts, ends, strict=True):
-            idx = order[a:b]
-            t_scan = float(plots.time[idx].mean())
+        bounds = np.concatenate([[0], brk, [n]]).tolist()
+        t_mean = np.add.reduceat(t, bounds[:-1]) / np.diff(bounds)
+        lab_s = np.empty(n, dtype=np.int64)
+        z_s = ps.z.copy()
+        used_s = np.zeros((n, 3))
+        two_pi = 2.0 * np.pi
+        for k in range(len(bounds) - 1):
+            a, b = bounds[k], bounds[k + 1]
+            t_scan = float(t_mean[k])
             if t_scan >= self._next_update:
                 if np.isfinite(self._next_update):
                     self._flush(t_scan)
                 self._next_update = (t_scan if not np.isfinite(self._next_update)
                                      else self._next_update) + self.config.update_interval
-            sub = plots.take(idx)
-            Xs = self._X[int(s[a])] if self.config.closed else np.zeros(3)
-            z = sub.z - Xs
-            z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
-            lab = self._scan(sub, int(s[a]), t_scan, z)
-            labels[idx] = lab
-            zc[idx] = z
-            used[idx] = Xs
-            self._pending.append((sub, lab))
+            sub = PlotArrays(t[a:b], s[a:b], ps.z[a:b], ps.altitude[a:b], ps.row[a:b])
+            si = int(s[a])
+            z = z_s[a:b]
+            if self.config.closed:
+                Xs = self._X[si]
+                used_s[a:b] = Xs
+                z -= Xs  # compensate: z - X_s
+                az = z[:, 1]
+                az[az < 0.0] += two_pi
+                az[az >= two_pi] -= two_pi
+            lab_s[a:b] = self._scan(sub, si, t_scan, z)
+            self._pending.append((sub, lab_s[a:b]))
             self._t = t_scan
+        labels[order], zc[order], used[order] = lab_s, z_s, used_s
         return labels, zc, used
 
     def finish(self) -> RelativeBias:

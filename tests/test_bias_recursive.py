@@ -94,17 +94,37 @@ def test_plots_arrays_are_not_modified_by_estimators():
 
 @pytest.mark.parametrize("weighting", ["gls", "ls"])
 def test_incremental_batch_matches_full_resolve_every_time(weighting):
-    """growth=1.25 (incremental between full re-solves) ~ growth=1 (always re-solve)."""
+    """Incremental between full re-solves ~ a full re-solve of the same data (growth=1).
+
+    Between full solves the estimate uses the plots before ``data_until`` (the
+    open segment waits); it must match a full re-solve of exactly those plots.
+    """
     S = _two()
     mu = np.array([800.0, np.radians(1.2), np.radians(-0.7)])
     plots, lab = _plots(S, _paths(5), [np.zeros(3), mu], noise=True, seed=7)
     a = make_estimator(weighting, S)
     b = make_estimator(weighting, S, growth=1.0)
-    ha, hb = _stream(a, plots, lab, dt=3.0), _stream(b, plots, lab, dt=3.0)
-    for ea, eb in zip(ha[5:], hb[5:], strict=True):
+    t = plots.time
+    n_incremental = 0
+    for k, t0 in enumerate(np.arange(t.min(), t.max() + 3.0, 3.0)):
+        m = (t >= t0) & (t < t0 + 3.0)
+        if not m.any():
+            continue
+        a.update(AssociatedBatch.of(plots.take(m), lab[m]))
+        ea = a.estimate()
+        if k < 5:
+            continue
+        upto = (t < t0 + 3.0) & (t < a.data_until)
+        n_incremental += a._full["n"] < a._n  # no full solve at this step
+        b.reset()
+        b.update(AssociatedBatch.of(plots.take(upto), lab[upto]))
+        eb = b.finalize()  # a full solve of exactly those plots
         d = (ea.value("B") - eb.value("B")) / eb.sigma("B")
-        assert np.all(np.abs(d) < 0.2), d
-        np.testing.assert_allclose(ea.sigma("B"), eb.sigma("B"), rtol=0.05)
-    fa = a.finalize()  # the final answer is a full re-solve: the same as always re-solving
-    d = (fa.value("B") - hb[-1].value("B")) / hb[-1].sigma("B")
+        assert np.all(np.abs(d) < 0.02), d
+        np.testing.assert_allclose(ea.sigma("B"), eb.sigma("B"), rtol=0.01)
+    assert n_incremental >= 20
+    b.reset()
+    b.update(AssociatedBatch.of(plots, lab))
+    fa, fb = a.finalize(), b.finalize()  # the final answer: a full solve of everything
+    d = (fa.value("B") - fb.value("B")) / fb.sigma("B")
     assert np.all(np.abs(d) < 1e-3), d

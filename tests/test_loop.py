@@ -189,7 +189,9 @@ def test_config_is_honoured():
     sim, res = _run("short_baseline", 5, config=LoopConfig(association="nn", update_interval=5.0),
                     fuse=False)
     times = np.array([h.time for h in res.history])
-    assert np.all(np.diff(times) > 4.0)
+    # one estimate per 5 s update (the last entry: the final flush at the end of the data)
+    assert len(times) >= 17
+    assert np.all(np.diff(times[:-1]) > 4.0)
     assert np.all(np.abs(_z_scores(sim, res.estimate)) < 4.0)
 
 

@@ -343,6 +343,35 @@ class BatchEKF:
         self.P[rows] = _symmetrise(Pn)
         self.t[rows] = t_new
 
+    def predict_all(self, t_new: float, accel_std: float) -> None:
+        """Predict every track to the scalar time ``t_new``, in place.
+
+        The same ``x = F x``, ``P = F P F^T + Q`` as :meth:`predict_to`, written
+        on the stored arrays without copies (the closed loop's hot path; a
+        test checks both give the same result).
+        """
+        if len(self) == 0:
+            return
+        dt = float(t_new) - self.t
+        self.x[:, :3] += dt[:, None] * self.x[:, 3:]  # p = p + dt v
+        P = self.P
+        d = dt[:, None, None]
+        Ppv = P[:, :3, 3:]
+        Pvv = P[:, 3:, 3:]
+        # Ppp' = Ppp + dt (Ppv + Ppv^T) + dt^2 Pvv  (P symmetric: Pvp = Ppv^T)
+        P[:, :3, :3] += d * (Ppv + np.swapaxes(Ppv, 1, 2)) + (d * d) * Pvv
+        Ppv += d * Pvv  # Ppv' = Ppv + dt Pvv (a view: P is updated)
+        P[:, 3:, :3] = np.swapaxes(Ppv, 1, 2)
+        var = float(accel_std) ** 2
+        dt2 = dt * dt
+        qpp, qpv, qvv = 0.25 * dt2 * dt2 * var, 0.5 * dt2 * dt * var, dt2 * var
+        i = np.arange(3)
+        P[:, i, i] += qpp[:, None]  # + Q (closed form of cv_process_noise_batch)
+        P[:, i, i + 3] += qpv[:, None]
+        P[:, i + 3, i] += qpv[:, None]
+        P[:, i + 3, i + 3] += qvv[:, None]
+        self.t[:] = t_new
+
     # ---- measurement prediction and update ---------------------------------
 
     def predict_measurement(
@@ -369,6 +398,77 @@ class BatchEKF:
         S = Hp @ self.P[rows][:, :3, :3] @ np.swapaxes(Hp, 1, 2)
         S = _symmetrise(S + _measurement_cov(sensor, extra_cov, rows.size))
         return zhat, H, S
+
+    def gating_prediction(
+        self, sensor: Sensor, extra_cov: ArrayLike | None = None
+    ) -> tuple[Array, Array, Array, Array]:
+        """Predicted measurements of every track, with what an update needs again.
+
+        One pass for gating and updating a scan: the polar prediction, its
+        Jacobian and the innovation covariance and its inverse, all from one
+        sensor-frame transform (the closed loop's hot path; equal to
+        :meth:`predict_measurement`, test).
+
+        Returns
+        -------
+        zhat : ndarray, shape (T, m)
+            ``h(x)``.
+        Hp : ndarray, shape (T, m, 3)
+            The position columns of ``H = dh/dx`` (the velocity columns are zero).
+        S : ndarray, shape (T, m, m)
+            ``H P H^T + R (+ extra_cov)``.
+        S_inv : ndarray, shape (T, m, m)
+            ``S^-1``.
+        """
+        m = sensor.n_components
+        u = (self.x[:, :3] - sensor.position) @ sensor.rotation  # u = R^T (p - p_s)
+        ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
+        rho2 = ux * ux + uy * uy
+        rho = np.sqrt(rho2)
+        r2 = rho2 + uz * uz
+        r = np.sqrt(r2)
+        T = len(self)
+        zhat = np.empty((T, m))
+        zhat[:, 0] = r
+        zhat[:, 1] = np.mod(np.arctan2(ux, uy), 2.0 * np.pi)
+        zhat[:, 1][zhat[:, 1] >= 2.0 * np.pi] = 0.0
+        J = np.empty((T, m, 3))  # dh/du (cart_to_polar_jacobian)
+        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = ux / r, uy / r, uz / r
+        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = uy / rho2, -ux / rho2, 0.0
+        if m == 3:
+            zhat[:, 2] = np.arctan2(uz, rho)
+            c = uz / (r2 * rho)
+            J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = -ux * c, -uy * c, rho / r2
+        Hp = J @ sensor.rotation.T  # du/dp = R^T
+        S = Hp @ self.P[:, :3, :3] @ np.swapaxes(Hp, 1, 2)
+        S = _symmetrise(S + _measurement_cov(sensor, extra_cov, T))
+        return zhat, Hp, S, np.linalg.inv(S)
+
+    def update_predicted(self, idx: ArrayLike, nu: ArrayLike, Hp: Array, S_inv: Array) -> None:
+        """Update rows ``idx`` with innovations ``nu`` against a :meth:`gating_prediction`.
+
+        ``K = P H^T S^-1``, ``x = x + K nu``, ``P = P - K H P`` (the optimal-gain
+        form, equal to the Joseph form of :meth:`update` for this gain), with
+        ``Hp`` and ``S_inv`` the rows of the prediction made at the current
+        state (nothing may change the rows in between).
+
+        Parameters
+        ----------
+        idx : array_like of int, shape (k,)
+        nu : array_like, shape (k, m)
+            Wrapped innovations ``z - h(x)``.
+        Hp : ndarray, shape (k, m, 3)
+        S_inv : ndarray, shape (k, m, m)
+        """
+        rows = self._rows(idx)
+        if rows.size == 0:
+            return
+        P = self.P[rows]
+        PHt = P[:, :, :3] @ np.swapaxes(Hp, 1, 2)  # P H^T, (k, 6, m)
+        K = PHt @ S_inv
+        self.x[rows] += np.einsum("kim,km->ki", K, np.asarray(nu, dtype=float))
+        P -= K @ np.swapaxes(PHt, 1, 2)  # P - K H P
+        self.P[rows] = _symmetrise(P)
 
     def innovation(
         self,

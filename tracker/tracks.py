@@ -221,6 +221,12 @@ class TrackTable:
         Time of the last plot used, seconds.
     init_sensor : ndarray of int64, shape (T,)
         Sensor index of the initiating plot.
+    seen_by : ndarray of int64, shape (T,)
+        Bit mask of the sensors whose plots the track has used (bit ``s``
+        for sensor index ``s``; recorded by updates that give their index).
+    confirmed_deleted : ndarray of int64
+        Ids of confirmed tracks since deleted (so that "ever confirmed" is
+        the confirmed live ids plus these).
     time : float
         Latest time the table was predicted to (``-inf`` before any).
     """
@@ -243,6 +249,8 @@ class TrackTable:
         self.history = np.zeros(0, dtype=np.int64)
         self.last_update = np.zeros(0)
         self.init_sensor = np.zeros(0, dtype=np.int64)
+        self.seen_by = np.zeros(0, dtype=np.int64)
+        self.confirmed_deleted = np.zeros(0, dtype=np.int64)
         self.time = -np.inf
         self._next_id = 0
 
@@ -255,6 +263,7 @@ class TrackTable:
         "history",
         "last_update",
         "init_sensor",
+        "seen_by",
     )
 
     # ---- views -------------------------------------------------------------
@@ -314,7 +323,10 @@ class TrackTable:
         in the previous scan) is retrodicted with the same ``F`` and ``Q``
         (approximate: ``Q`` is added, not removed).
         """
-        self.ekf.predict_to(rows, t, self.accel_std)
+        if rows is None and np.ndim(t) == 0:
+            self.ekf.predict_all(float(t), self.accel_std)
+        else:
+            self.ekf.predict_to(rows, t, self.accel_std)
         if np.size(t):
             self.time = max(self.time, float(np.max(t)))
 
@@ -361,12 +373,14 @@ class TrackTable:
         z: ArrayLike,
         sensor: Sensor,
         extra_cov: ArrayLike | None = None,
+        sensor_index: int | None = None,
     ) -> Array:
         """Update tracks ``rows`` with their assigned plots ``z`` (batched EKF update).
 
         Records a hit (``hits += 1``, ``misses = 0``, ``last_update`` = the
-        track's state time) and confirms tracks that pass M of N.  The tracks
-        should have been predicted to the plots' times first.
+        track's state time, the sensor in ``seen_by`` when ``sensor_index``
+        is given) and confirms tracks that pass M of N.  The tracks should
+        have been predicted to the plots' times first.
 
         Returns
         -------
@@ -375,11 +389,29 @@ class TrackTable:
         """
         r = self.ekf._rows(rows)
         nis = self.ekf.update(r, z, sensor, extra_cov)
+        self._hit(r, sensor_index)
+        return nis
+
+    def update_predicted(
+        self, rows: ArrayLike, nu: ArrayLike, Hp: Array, S_inv: Array, sensor_index: int
+    ) -> None:
+        """:meth:`update` from a :meth:`BatchEKF.gating_prediction` made at the current state.
+
+        ``nu`` are the wrapped innovations of the assigned plots, ``Hp`` and
+        ``S_inv`` the prediction's rows for ``rows`` (see
+        :meth:`BatchEKF.update_predicted`); the bookkeeping is :meth:`update`'s.
+        """
+        r = self.ekf._rows(rows)
+        self.ekf.update_predicted(r, nu, Hp, S_inv)
+        self._hit(r, sensor_index)
+
+    def _hit(self, r: Index, sensor_index: int | None) -> None:
         self.hits[r] += 1
         self.misses[r] = 0
         self.last_update[r] = self.ekf.t[r]
+        if sensor_index is not None:
+            self.seen_by[r] |= 1 << int(sensor_index)
         self._record(r, hit=True)
-        return nis
 
     def miss(self, rows: ArrayLike) -> None:
         """Record a missed opportunity for tracks ``rows`` (could have been seen, were not)."""
@@ -416,9 +448,9 @@ class TrackTable:
         self.opportunities = np.concatenate((self.opportunities, np.ones(k, np.int64)))
         self.history = np.concatenate((self.history, np.ones(k, np.int64)))
         self.last_update = np.concatenate((self.last_update, t0))
-        self.init_sensor = np.concatenate(
-            (self.init_sensor, np.asarray(plots.sensor, dtype=np.int64))
-        )
+        init = np.asarray(plots.sensor, dtype=np.int64)
+        self.init_sensor = np.concatenate((self.init_sensor, init))
+        self.seen_by = np.concatenate((self.seen_by, np.left_shift(1, init)))
         self._confirm(r)  # M = 1 confirms at once
         if k:
             self.time = max(self.time, float(np.max(t0)))
@@ -444,6 +476,10 @@ class TrackTable:
         )
         deleted = self.track_id[kill]
         if deleted.size:
+            gone = kill & (self.status == TrackStatus.CONFIRMED)
+            if gone.any():
+                self.confirmed_deleted = np.concatenate(
+                    (self.confirmed_deleted, self.track_id[gone]))
             self.ekf.remove(np.flatnonzero(kill))
             keep = ~kill
             for name in self._META:

@@ -283,8 +283,10 @@ def global_nearest_neighbour(
         # the gated pairs already form a one-to-one matching: it is the
         # only assignment with the most gated pairs (the common case of
         # separated targets; no solver needed)
-        r, c = np.nonzero(g)
-        return _make_assignment(r, c, C, T, P)
+        r, c = np.nonzero(g)  # row-major: sorted by track
+        return Assignment(track_rows=r, plot_cols=c, cost=C[r, c],
+                          unassigned_tracks=np.flatnonzero(per_track == 0),
+                          unassigned_plots=np.flatnonzero(per_plot == 0))
     if ti.size == T and pi.size == P:
         Cs, gs = C, g
     else:

@@ -1,11 +1,14 @@
 """Closed-loop throughput: plots per second at 10 and 50 targets with two radars.
 
-Two 3-D radars 1 km apart, 1 s period, asynchronous, biases of a few gate
-widths; the whole μ-DECA loop (compensate, predict, gate, GNN, update,
-initiate/delete, GLS re-estimation every second) on one core.  The issue's
+Two 3-D radars 1 km apart, asynchronous (the second half a period later),
+biases of a few gate widths; the whole μ-DECA loop (compensate, predict,
+gate, GNN, update, initiate/delete, GLS re-estimation every second) on one
+core, at a 1 s plot period (ATC-like: two scans and one estimator update per
+second of data) and a 0.1 s one (the paper's shipborne rate).  The issue's
 target is 1e5 plots/s at 50 targets.
 
-    python benchmarks/bench_loop.py [--duration 300] [--targets 10 50]
+    python benchmarks/bench_loop.py [--duration 300] [--targets 10 50] [--periods 1.0 0.1]
+                                    [--repeat 3] [--estimator gls]
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 from bias.loop import run_loop  # noqa: E402
 from scenarios.run import loop_estimator  # noqa: E402
@@ -36,15 +41,15 @@ id = "A"
 position = [0.0, 0.0, 20.0]
 sigma = {{ range = 15.0, azimuth = 0.1, elevation = 0.1 }}
 reference = true
-period = 1.0
+period = {period}
 pd = 0.98
 
 [[sensor]]
 id = "B"
 position = [1000.0, 0.0, 20.0]
 sigma = {{ range = 20.0, azimuth = 0.12, elevation = 0.12 }}
-period = 1.0
-phase = 0.5
+period = {period}
+phase = {phase}
 pd = 0.98
 bias = {{ range = 300.0, azimuth = 0.6, elevation = 0.4 }}
 
@@ -62,20 +67,27 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--targets", type=int, nargs="+", default=[10, 50])
+    ap.add_argument("--periods", type=float, nargs="+", default=[1.0, 0.1])
     ap.add_argument("--estimator", default="gls")
+    ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
-    for n in a.targets:
-        scen = scenario_from_string(TEMPLATE.format(duration=a.duration, targets=n), "bench")
+    for period, n in [(p, n) for p in a.periods for n in a.targets]:
+        duration = a.duration * min(1.0, period / 0.5)  # ~30k plots at 50 targets
+        scen = scenario_from_string(TEMPLATE.format(duration=duration, targets=n, period=period,
+                                                    phase=period / 2), "bench")
         sim = simulate(scen, seed=1)
         plots = sim.plot_arrays()
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res = run_loop(plots, sim.sensors, loop_estimator(a.estimator, sim.sensors),
-                           fuse=False)
-        dt = time.perf_counter() - t0
-        print(f"{n:3d} targets: {len(plots):7d} plots in {dt:6.2f} s = {len(plots) / dt:9.0f} "
-              f"plots/s  ({(res.labels >= 0).mean():.1%} associated, estimator {a.estimator})")
+        dt = np.inf
+        for _ in range(a.repeat):  # best of a few: the machine may be shared
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                res = run_loop(plots, sim.sensors, loop_estimator(a.estimator, sim.sensors),
+                               fuse=False)
+            dt = min(dt, time.perf_counter() - t0)
+        print(f"period {period:4.2f} s, {n:3d} targets: {len(plots):7d} plots in {dt:6.2f} s = "
+              f"{len(plots) / dt:9.0f} plots/s  ({(res.labels >= 0).mean():.1%} associated, "
+              f"estimator {a.estimator})")
 
 
 if __name__ == "__main__":

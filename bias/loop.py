@@ -44,7 +44,7 @@ from bias.relative import RelativeBias
 from tracker.ekf import measurement_residual
 from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
-from tracker.tracks import Deleter, Initiator, TrackStatus, TrackTable
+from tracker.tracks import Deleter, Initiator, TrackTable
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -232,16 +232,7 @@ class MuDecaLoop:
 
     def _confirmed_labels(self, track: IntArray) -> IntArray:
         """Track ids of confirmed tracks (and of confirmed tracks since deleted); else -1."""
-        out = np.full(track.shape, -1, dtype=np.int64)
-        ok = track >= 0
-        if np.any(ok):
-            tt = self.tracks
-            ever = np.concatenate((tt.track_id[tt.status == TrackStatus.CONFIRMED],
-                                   tt.confirmed_deleted))
-            conf = np.isin(track[ok], ever)
-            idx = np.flatnonzero(ok)[conf]
-            out[idx] = track[idx]
-        return out
+        return np.where(self.tracks.ever_confirmed(track), track, -1)
 
     # ---- one scan ------------------------------------------------------------
 

@@ -261,8 +261,20 @@ def _member(
     """
     jac = not sensor.reference
     _, _, q, A, C = sensor_geometry(z[plot], plots.altitude[plot], sensor, jac)
-    if plot.size == G and np.array_equal(pos, np.arange(G)) and np.all(coef == 1.0):
+    n = plot.size
+    if n == G and np.array_equal(pos, np.arange(G)) and np.all(coef == 1.0):
         return q, A, C
+    starts = np.flatnonzero(np.diff(pos, prepend=-1)) if n else pos
+    if n and starts.size == G and pos[0] == 0 and np.all(pos[starts] == np.arange(G)):
+        # plots sorted by group, every group present: one reduceat for all 21 sums
+        F = np.empty((12 if A is None else 21, n))
+        np.multiply(q, coef, out=F[0:3])
+        np.multiply(C.reshape(9, n), coef * coef, out=F[3:12])
+        if A is not None:
+            np.multiply(A.reshape(9, n), coef, out=F[12:21])
+        out = np.add.reduceat(F, starts, axis=1)
+        return (out[0:3], None if A is None else out[12:21].reshape(3, 3, G),
+                out[3:12].reshape(3, 3, G))
     y = np.stack([np.bincount(pos, weights=coef * q[i], minlength=G) for i in range(3)])
     c2 = coef * coef
     Cg = np.stack([np.stack([np.bincount(pos, weights=c2 * C[i, j], minlength=G)

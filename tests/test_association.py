@@ -439,3 +439,45 @@ def test_all_assignments_enumerator_is_complete() -> None:
     expected = sum(math.comb(3, k) ** 2 * math.factorial(k) for k in range(4))
     assert sum(1 for _ in matchings(g)) == expected == 34
     assert sum(1 for _ in itertools.islice(matchings(np.zeros((2, 2), bool)), 5)) == 1
+
+
+# ---- hot-path kernels of the closed loop ----
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_polar_and_inverse_nis_kernels_equal_nis_matrix(m):
+    from association.gating import nis_matrix_from_inverse, polar_nis_matrix
+
+    rng = np.random.default_rng(m)
+    T, P = 9, 7
+    zhat = np.c_[rng.uniform(1e3, 5e4, T), rng.uniform(0, 2 * np.pi, T), rng.uniform(0, 0.4, T)]
+    z = np.c_[rng.uniform(1e3, 5e4, P), rng.uniform(0, 2 * np.pi, P), rng.uniform(0, 0.4, P)]
+    zhat[0, 1], z[0, 1] = 2 * np.pi - 1e-4, 1e-4  # a pair across north
+    zhat, z = zhat[:, :m], z[:, :m]
+    L = rng.normal(size=(T, m, m))
+    S = L @ np.swapaxes(L, 1, 2) + 0.1 * np.eye(m)
+    ref = nis_matrix(innovations(zhat, z), S)
+    S_inv = np.linalg.inv(S)
+    np.testing.assert_allclose(polar_nis_matrix(zhat, z, S_inv), ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(nis_matrix_from_inverse(innovations(zhat, z), S_inv), ref,
+                               rtol=1e-9, atol=1e-9)
+
+
+def test_gnn_matching_shortcut_equals_the_solver():
+    """Gated pairs that already form a matching: the shortcut gives the solver's answer
+    (the solver path forced by a huge cost of leaving a track or plot unassigned)."""
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        T, P = (int(v) for v in rng.integers(1, 12, size=2))
+        d2 = rng.uniform(0, 20, (T, P))
+        k = min(T, P)
+        r, c = rng.permutation(T)[:k], rng.permutation(P)[:k]
+        keep = rng.random(k) < 0.7
+        g = np.zeros((T, P), dtype=bool)
+        g[r[keep], c[keep]] = True
+        a = global_nearest_neighbour(d2, g)
+        b = global_nearest_neighbour(d2, g, unassigned_cost=1e6)
+        np.testing.assert_array_equal(a.track_rows, b.track_rows)
+        np.testing.assert_array_equal(a.plot_cols, b.plot_cols)
+        np.testing.assert_array_equal(a.unassigned_plots, b.unassigned_plots)
+        assert a.track_rows.size == int(keep.sum())

@@ -294,3 +294,47 @@ def test_ekf_is_consistent_nees_nis(case):
     pooled_nis = chi2.ppf([0.025, 0.975], M * K * m) / (M * K)
     assert pooled_nis[0] < nis.mean() < pooled_nis[1]
     assert nees_band[0] < nees.mean() < nees_band[1]
+
+
+# ---- the closed loop's fused hot-path kernels equal the general methods ----
+
+
+def _random_batch(seed: int, T: int = 12):
+    rng = np.random.default_rng(seed)
+    x = np.c_[rng.uniform(-3e4, 3e4, (T, 2)), rng.uniform(1e3, 1e4, T), rng.normal(0, 200, (T, 3))]
+    L = rng.normal(size=(T, 6, 6)) * np.array([30, 30, 30, 5, 5, 5])[:, None]
+    P = L @ np.swapaxes(L, 1, 2) + np.eye(6)
+    return rng, BatchEKF(x, P, rng.uniform(-1.0, 0.0, T))
+
+
+@pytest.mark.parametrize("three_d", [True, False])
+def test_gating_prediction_predict_all_and_update_predicted_match_the_general_path(three_d):
+    from tracker.sensors import make_sensor
+
+    sigma = {"range": 15.0, "azimuth": 0.1}
+    if three_d:
+        sigma["elevation"] = 0.1
+    s = make_sensor("S", sigma=sigma, position=[100.0, -50.0, 20.0], orientation=[30.0, 1.0, -2.0],
+                    measures=("range", "azimuth", "elevation")[: 3 if three_d else 2])
+    rng, a = _random_batch(3)
+    b = BatchEKF(a.x.copy(), a.P.copy(), a.t.copy())
+    a.predict_all(0.7, 12.0)
+    b.predict_to(None, 0.7, 12.0)
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(a.P, b.P, rtol=1e-12, atol=1e-9)
+    m = s.n_components
+    extra = np.diag([400.0, 1e-6, 2e-6])[:m, :m]
+    zhat, Hp, S, S_inv = a.gating_prediction(s, extra)
+    zh2, H2, S2 = b.predict_measurement(None, s, extra)
+    np.testing.assert_allclose(zhat, zh2, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Hp, H2[:, :, :3], rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(H2[:, :, 3:], 0.0)
+    np.testing.assert_allclose(S, S2, rtol=1e-10)
+    np.testing.assert_allclose(S_inv @ S, np.broadcast_to(np.eye(m), S.shape), atol=1e-8)
+    rows = np.array([0, 3, 4, 9])
+    z = zh2[rows] + rng.normal(0, 1, (rows.size, m)) * s.sigma[:m]
+    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
+    a.update_predicted(rows, measurement_residual(z, zhat[rows]), Hp[rows], S_inv[rows])
+    b.update(rows, z, s, extra)
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose(a.P, b.P, rtol=1e-8, atol=1e-8)

@@ -176,6 +176,7 @@ def test_tentative_deleted_after_two_misses():
     table.miss([0])
     np.testing.assert_array_equal(table.prune(), [0])
     assert len(table) == 0 and table.x.shape == (0, 6) and table.status.shape == (0,)
+    assert not table.ever_confirmed([0])[0]  # deleted while tentative
 
 
 def test_tentative_not_confirmed_in_n_opportunities_is_deleted():
@@ -206,6 +207,8 @@ def test_confirmed_deleted_after_max_misses_or_coast():
     table.predict(7.0)
     table.miss([0])
     np.testing.assert_array_equal(table.prune(), [0])
+    # a confirmed track stays "ever confirmed" after its deletion; unknown ids do not
+    np.testing.assert_array_equal(table.ever_confirmed([0, -1, 7]), [True, False, False])
     # coasting: no update for more than max_coast seconds, even without recorded misses
     table, q = _one_target_table()  # default max_coast = 10 s
     for t in (4.0, 8.0):

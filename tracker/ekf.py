@@ -137,6 +137,19 @@ def _measurement_values(z: ArrayLike, m: int) -> Array:
     return z[..., :m]
 
 
+def _q_pattern() -> Array:
+    """``(3, 36)``: where ``dt^4/4``, ``dt^3/2`` and ``dt^2`` (times the variance) enter ``Q``."""
+    E = np.zeros((3, DIM_X, DIM_X))
+    for k in range(3):
+        E[0, k, k] = 1.0
+        E[1, k, k + 3] = E[1, k + 3, k] = 1.0
+        E[2, k + 3, k + 3] = 1.0
+    return E.reshape(3, DIM_X * DIM_X)
+
+
+_Q_PATTERN = _q_pattern()
+
+
 def _symmetrise(P: Array) -> Array:
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
@@ -364,12 +377,9 @@ class BatchEKF:
         P[:, 3:, :3] = np.swapaxes(Ppv, 1, 2)
         var = float(accel_std) ** 2
         dt2 = dt * dt
-        qpp, qpv, qvv = 0.25 * dt2 * dt2 * var, 0.5 * dt2 * dt * var, dt2 * var
-        i = np.arange(3)
-        P[:, i, i] += qpp[:, None]  # + Q (closed form of cv_process_noise_batch)
-        P[:, i, i + 3] += qpv[:, None]
-        P[:, i + 3, i] += qpv[:, None]
-        P[:, i + 3, i + 3] += qvv[:, None]
+        # + Q = qpp E_pp + qpv E_pv + qvv E_vv (closed form of cv_process_noise_batch)
+        q = np.stack((0.25 * var * dt2 * dt2, 0.5 * var * dt2 * dt, var * dt2), axis=1)
+        P += (q @ _Q_PATTERN).reshape(-1, DIM_X, DIM_X)
         self.t[:] = t_new
 
     # ---- measurement prediction and update ---------------------------------

@@ -253,18 +253,9 @@ def sensor_geometry(
     # C = A diag(sigma^2) A^T (+ V V^T)
     sd = sensor.sigma
     As = A * sd[None, :, None] if sensor.is_3d else A[:, :2] * sd[None, :2, None]
-    C = np.empty((3, 3, n))
-    for i in range(3):
-        for j in range(i, 3):
-            c = As[i, 0] * As[j, 0]
-            c += As[i, 1] * As[j, 1]
-            if sensor.is_3d:
-                c += As[i, 2] * As[j, 2]
-            else:
-                c += V[i] * V[j]
-            C[i, j] = c
-            if j != i:
-                C[j, i] = c
+    C = np.einsum("ikn,jkn->ijn", As, As)  # exactly symmetric: the same products
+    if not sensor.is_3d:
+        C += np.einsum("in,jn->ijn", V, V)
     return z3, u, q, (A if jacobian else None), C
 
 

@@ -224,9 +224,6 @@ class TrackTable:
     seen_by : ndarray of int64, shape (T,)
         Bit mask of the sensors whose plots the track has used (bit ``s``
         for sensor index ``s``; recorded by updates that give their index).
-    confirmed_deleted : ndarray of int64
-        Ids of confirmed tracks since deleted (so that "ever confirmed" is
-        the confirmed live ids plus these).
     time : float
         Latest time the table was predicted to (``-inf`` before any).
     """
@@ -250,9 +247,9 @@ class TrackTable:
         self.last_update = np.zeros(0)
         self.init_sensor = np.zeros(0, dtype=np.int64)
         self.seen_by = np.zeros(0, dtype=np.int64)
-        self.confirmed_deleted = np.zeros(0, dtype=np.int64)
         self.time = -np.inf
         self._next_id = 0
+        self._ever = np.zeros(64, dtype=bool)  # by track id: confirmed at some time
 
     _META = (
         "track_id",
@@ -323,10 +320,11 @@ class TrackTable:
         in the previous scan) is retrodicted with the same ``F`` and ``Q``
         (approximate: ``Q`` is added, not removed).
         """
-        if rows is None and np.ndim(t) == 0:
+        if rows is None and isinstance(t, float | int):
             self.ekf.predict_all(float(t), self.accel_std)
-        else:
-            self.ekf.predict_to(rows, t, self.accel_std)
+            self.time = max(self.time, float(t))
+            return
+        self.ekf.predict_to(rows, t, self.accel_std)
         if np.size(t):
             self.time = max(self.time, float(np.max(t)))
 
@@ -427,7 +425,17 @@ class TrackTable:
 
     def _confirm(self, r: Index) -> None:
         passed = np.bitwise_count(self.history[r]) >= self.initiator.confirm_m
-        self.status[r[passed]] = TrackStatus.CONFIRMED
+        rp = r[passed]
+        self.status[rp] = TrackStatus.CONFIRMED
+        self._ever[self.track_id[rp]] = True
+
+    def ever_confirmed(self, ids: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each track id (live or deleted) has been confirmed; ``-1`` gives False."""
+        ids = np.asarray(ids, dtype=np.int64)
+        ok = (ids >= 0) & (ids < self._next_id)
+        out = np.zeros(ids.shape, dtype=bool)
+        out[ok] = self._ever[ids[ok]]
+        return out
 
     def initiate(
         self,
@@ -441,6 +449,9 @@ class TrackTable:
         r = self.ekf.add(x0, P0, t0)
         new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
         self._next_id += k
+        if self._next_id > self._ever.size:  # grow geometrically
+            self._ever = np.concatenate(
+                (self._ever, np.zeros(max(self._next_id, 2 * self._ever.size), dtype=bool)))
         self.track_id = np.concatenate((self.track_id, new_ids))
         self.status = np.concatenate((self.status, np.zeros(k, np.int8)))
         self.hits = np.concatenate((self.hits, np.ones(k, np.int64)))
@@ -476,10 +487,6 @@ class TrackTable:
         )
         deleted = self.track_id[kill]
         if deleted.size:
-            gone = kill & (self.status == TrackStatus.CONFIRMED)
-            if gone.any():
-                self.confirmed_deleted = np.concatenate(
-                    (self.confirmed_deleted, self.track_id[gone]))
             self.ekf.remove(np.flatnonzero(kill))
             keep = ~kill
             for name in self._META:

@@ -7,6 +7,7 @@ and component: RMSE / sqrt(CRLB), the largest |error| / sqrt(CRLB), and the
 3-sigma convergence time.
 
     python benchmarks/closed_loop_crlb.py [--seeds 20] [--estimator gls] [scenario ...]
+    python benchmarks/closed_loop_crlb.py opensky --trajectories FILE --seeds 12 --first-seed 1
 """
 
 from __future__ import annotations
@@ -27,10 +28,11 @@ from tracker.measurement import wrap_angle
 from tracker.sensors import COMPONENTS
 
 
-def closed_loop_errors(name: str, seeds, estimator: str = "gls") -> pd.DataFrame:
+def closed_loop_errors(name: str, seeds, estimator: str = "gls",
+                       trajectories: str | None = None) -> pd.DataFrame:
     """One row per seed, sensor and component: error / sqrt(CRLB)."""
     rows = []
-    scen = load_scenario(name)
+    scen = load_scenario(name, trajectories if name == "opensky" else None)
     for seed in tqdm(seeds, desc=name, leave=False):
         sim = simulate(scen, seed=seed)
         with warnings.catch_warnings():
@@ -54,9 +56,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("scenarios", nargs="*", default=["shipborne", "short_baseline", "atc"])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=100)
     ap.add_argument("--estimator", default="gls")
+    ap.add_argument("--trajectories", help="OpenSky state-vector CSV for the opensky scenario")
     a = ap.parse_args()
-    df = pd.concat([closed_loop_errors(n, range(100, 100 + a.seeds), a.estimator)
+    seeds = range(a.first_seed, a.first_seed + a.seeds)
+    df = pd.concat([closed_loop_errors(n, seeds, a.estimator, a.trajectories)
                     for n in a.scenarios])
     g = df.groupby(["scenario", "sensor", "component"]).z
     out = pd.DataFrame({"runs": g.size(), "rmse_over_sqrt_crlb": g.apply(lambda z: np.sqrt(

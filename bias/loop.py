@@ -263,14 +263,13 @@ class MuDecaLoop:
             r_a = a.track_rows
             if r_a.size:
                 nu = measurement_residual(zm[a.plot_cols], zhat[r_a])
-                tt.update_predicted(r_a, nu, Hp[r_a], S_inv[r_a], s)
+                tt.ekf.update_predicted(r_a, nu, Hp[r_a], S_inv[r_a])
                 out[a.plot_cols] = tt.track_id[r_a]
             missed = a.unassigned_tracks
             if missed.size:
                 # a miss counts only for tracks this sensor has updated before
                 missed = missed[(tt.seen_by[missed] >> s) & 1 == 1]
-                if missed.size:
-                    tt.miss(missed)
+            tt.record_scan(r_a, missed, s)
             unassigned = a.unassigned_plots
             if unassigned.size:
                 far = d2[:, unassigned] > gate_threshold(c.init_exclusion_probability, m)

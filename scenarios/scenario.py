@@ -2,8 +2,9 @@
 
 A scenario is a sensors file (CONTRACT.md section 3) plus what a simulation
 needs: the run, each sensor's detection behaviour and true bias, and the
-targets.  Schema (``[frame]``, ``[[target]]`` and ``[targets]`` optional,
-but at least one target)::
+targets.  Schema (``[frame]``, ``[[target]]``, ``[targets]`` and
+``[trajectories]`` optional, but at least one target; ``[targets]`` may also
+be given several times as ``[[targets]]``)::
 
     [scenario]
     name = "two_site"                 # required
@@ -50,6 +51,11 @@ but at least one target)::
     cross_time = [75.0, 225.0]        # s after t0; default the middle half
     seed = 3                          # default: the scenario seed
     id_prefix = "C"
+
+    [trajectories]                    # real aircraft: an OpenSky state-vector CSV
+    file = "states.csv"               # relative to the scenario file; or --trajectories FILE
+    min_states = 6                    # aircraft with fewer states in the run are left out (>= 4)
+    max_aircraft = 40                 # default: all
 
 Angles are degrees and turn rates deg/s (positive = clockwise seen from
 above).  The sensors' CONTRACT keys are validated by the sensors-file reader

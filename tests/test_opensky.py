@@ -67,7 +67,7 @@ def test_states_become_trajectories_through_wgs84():
 
 
 @needs_data
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", range(1, 13))
 def test_closed_loop_on_real_traffic_is_within_3_sqrt_crlb(seed):
     sim = simulate(load_scenario("opensky", DATA), seed=seed)
     with warnings.catch_warnings():

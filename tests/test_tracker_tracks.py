@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -309,3 +311,28 @@ def test_three_targets_one_radar_with_clutter():
     # "within 3 sigma" of a 3-D Gaussian: chi2(3) at 99.73 %
     assert np.mean(pos_nees < chi2.ppf(0.9973, 3)) >= 0.9
     assert 1.5 < pos_nees.mean() < 4.5
+
+
+def test_record_scan_books_like_update_and_miss():
+    """The loop's one-call bookkeeping equals update() + miss() on the same rows."""
+    rng = np.random.default_rng(2)
+    a, _ = _one_target_table()
+    for _ in range(5):  # five more tracks
+        x0 = a.x[0].copy()
+        x0[:3] += rng.normal(0, 5000, 3)
+        a.initiate(_plots_of(x0[None, :3], 0, 0.0), SENSORS)
+    b = copy.deepcopy(a)
+    for k, t in enumerate((4.0, 8.0, 12.0, 16.0)):
+        hits = np.array([0, 2, 3]) if k % 2 == 0 else np.array([1, 2])
+        misses = np.setdiff1d(np.arange(len(a)), hits)[: 2 + k % 2]
+        for tab in (a, b):
+            tab.predict(t)
+        for tab in (a, b):
+            _, Hp, _, S_inv = tab.ekf.gating_prediction(R3)
+            tab.ekf.update_predicted(hits, np.zeros((hits.size, 3)), Hp[hits], S_inv[hits])
+        a.record_scan(hits, misses, 0)
+        b._hit(hits, 0)
+        b.miss(misses)
+        for name in TrackTable._META:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        np.testing.assert_array_equal(a.ever_confirmed(a.track_id), b.ever_confirmed(b.track_id))

@@ -138,11 +138,11 @@ def _measurement_values(z: ArrayLike, m: int) -> Array:
 
 
 def _q_pattern() -> Array:
-    """``(3, 36)``: where ``dt^4/4``, ``dt^3/2`` and ``dt^2`` (times the variance) enter ``Q``."""
+    """``(3, 36)``: how ``dt^4``, ``dt^3`` and ``dt^2`` (times the variance) enter ``Q``."""
     E = np.zeros((3, DIM_X, DIM_X))
     for k in range(3):
-        E[0, k, k] = 1.0
-        E[1, k, k + 3] = E[1, k + 3, k] = 1.0
+        E[0, k, k] = 0.25
+        E[1, k, k + 3] = E[1, k + 3, k] = 0.5
         E[2, k + 3, k + 3] = 1.0
     return E.reshape(3, DIM_X * DIM_X)
 
@@ -377,9 +377,9 @@ class BatchEKF:
         P[:, 3:, :3] = np.swapaxes(Ppv, 1, 2)
         var = float(accel_std) ** 2
         dt2 = dt * dt
-        # + Q = qpp E_pp + qpv E_pv + qvv E_vv (closed form of cv_process_noise_batch)
-        q = np.stack((0.25 * var * dt2 * dt2, 0.5 * var * dt2 * dt, var * dt2), axis=1)
-        P += (q @ _Q_PATTERN).reshape(-1, DIM_X, DIM_X)
+        # + Q = var (dt^4/4 E_pp + dt^3/2 E_pv + dt^2 E_vv) (closed form of cv_process_noise_batch)
+        q = np.stack((dt2 * dt2, dt2 * dt, dt2), axis=1)
+        P += (q @ (var * _Q_PATTERN)).reshape(-1, DIM_X, DIM_X)
         self.t[:] = t_new
 
     # ---- measurement prediction and update ---------------------------------
@@ -434,24 +434,28 @@ class BatchEKF:
         u = (self.x[:, :3] - sensor.position) @ sensor.rotation  # u = R^T (p - p_s)
         ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
         rho2 = ux * ux + uy * uy
-        rho = np.sqrt(rho2)
         r2 = rho2 + uz * uz
-        r = np.sqrt(r2)
+        rho, r = np.sqrt(rho2), np.sqrt(r2)
         T = len(self)
         zhat = np.empty((T, m))
         zhat[:, 0] = r
-        zhat[:, 1] = np.mod(np.arctan2(ux, uy), 2.0 * np.pi)
-        zhat[:, 1][zhat[:, 1] >= 2.0 * np.pi] = 0.0
+        a = np.arctan2(ux, uy)
+        a[a < 0.0] += 2.0 * np.pi
+        a[a >= 2.0 * np.pi] = 0.0  # a tiny negative angle rounds up to 2 pi: [0, 2 pi)
+        zhat[:, 1] = a
         J = np.empty((T, m, 3))  # dh/du (cart_to_polar_jacobian)
-        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = ux / r, uy / r, uz / r
-        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = uy / rho2, -ux / rho2, 0.0
+        J[:, 0] = u / r[:, None]
+        J[:, 1, 0] = uy / rho2
+        J[:, 1, 1] = -ux / rho2
+        J[:, 1, 2] = 0.0
         if m == 3:
             zhat[:, 2] = np.arctan2(uz, rho)
-            c = uz / (r2 * rho)
-            J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = -ux * c, -uy * c, rho / r2
+            J[:, 2, :2] = u[:, :2] * (-uz / (r2 * rho))[:, None]
+            J[:, 2, 2] = rho / r2
         Hp = J @ sensor.rotation.T  # du/dp = R^T
-        S = Hp @ self.P[:, :3, :3] @ np.swapaxes(Hp, 1, 2)
-        S = _symmetrise(S + _measurement_cov(sensor, extra_cov, T))
+        S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)
+        S += _measurement_cov(sensor, extra_cov, T)
+        S = _symmetrise(S)
         return zhat, Hp, S, np.linalg.inv(S)
 
     def update_predicted(self, idx: ArrayLike, nu: ArrayLike, Hp: Array, S_inv: Array) -> None:

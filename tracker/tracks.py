@@ -403,6 +403,33 @@ class TrackTable:
         self.ekf.update_predicted(r, nu, Hp, S_inv)
         self._hit(r, sensor_index)
 
+    def record_scan(
+        self, hit_rows: ArrayLike, miss_rows: ArrayLike, sensor_index: int | None = None
+    ) -> None:
+        """Book one scan's hits and misses at once (the loop's hot path).
+
+        The same bookkeeping as :meth:`update` (after the filter update) for
+        ``hit_rows`` and :meth:`miss` for ``miss_rows`` (disjoint), written as
+        whole-table array operations.
+        """
+        T = len(self)
+        hit = np.zeros(T, dtype=bool)
+        hit[hit_rows] = True
+        missed = np.zeros(T, dtype=bool)
+        missed[miss_rows] = True
+        touched = hit | missed
+        mask = (1 << self.initiator.confirm_n) - 1
+        self.hits += hit
+        self.misses = np.where(hit, 0, self.misses + missed)
+        self.history = np.where(touched, ((self.history << 1) | hit) & mask, self.history)
+        self.opportunities += touched
+        self.last_update = np.where(hit, self.ekf.t, self.last_update)
+        if sensor_index is not None:
+            self.seen_by |= hit.astype(np.int64) << int(sensor_index)
+        passed = touched & (np.bitwise_count(self.history) >= self.initiator.confirm_m)
+        self.status[passed] = TrackStatus.CONFIRMED
+        self._ever[self.track_id[passed]] = True
+
     def _hit(self, r: Index, sensor_index: int | None) -> None:
         self.hits[r] += 1
         self.misses[r] = 0
@@ -481,6 +508,11 @@ class TrackTable:
             The deleted track ids.  Remaining rows are compacted (order kept).
         """
         now = self.time if now is None else float(now)
+        if len(self) == 0 or (type(self.deleter) is Deleter and not self.misses.any()
+                              and self.status.all()
+                              and now - self.last_update.min() <= self.deleter.max_coast):
+            # no misses, no tentative track, nothing coasting too long: nothing to delete
+            return np.zeros(0, dtype=np.int64)
         kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now)
         kill |= (self.status == TrackStatus.TENTATIVE) & (
             self.opportunities >= self.initiator.confirm_n

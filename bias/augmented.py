@@ -48,6 +48,31 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
+def gated_nis_moments(m: int, gate_probability: float | None = None) -> tuple[float, float]:
+    """Mean and variance of a consistent filter's NIS (``m`` dof) behind a chi-square gate.
+
+    Ungated, ``NIS ~ chi2(m)``: mean ``m``, variance ``2 m``.  Only plots with
+    ``NIS <= gamma = chi2.ppf(P_G, m)`` pass a gate of probability ``P_G``;
+    with ``F_k`` the chi-square cdf of ``k`` dof, ``E[X 1(X <= gamma)] = m F_{m+2}(gamma)``
+    and ``E[X^2 1(X <= gamma)] = m (m + 2) F_{m+4}(gamma)``, so the truncated
+    moments are those divided by ``F_m(gamma) = P_G``.
+
+    Examples
+    --------
+    >>> round(gated_nis_moments(3, 0.99)[0], 3)
+    2.894
+    """
+    if gate_probability is None:
+        return float(m), 2.0 * m
+    from scipy.stats import chi2
+
+    g = chi2.ppf(gate_probability, m)
+    pg = chi2.cdf(g, m)
+    mean = m * chi2.cdf(g, m + 2) / pg
+    second = m * (m + 2) * chi2.cdf(g, m + 4) / pg
+    return float(mean), float(second - mean**2)
+
+
 class AugmentedEKF:
     """The ``ekf`` estimator: per-track augmented-state EKFs fused by information.
 
@@ -65,6 +90,22 @@ class AugmentedEKF:
         White-noise acceleration of the targets, m/s^2.
     max_speed : float
         Initial velocity uncertainty, m/s (uniform-ish: sigma = max_speed / sqrt(3)).
+    adapt_gain : float
+        Per-track adaptation of the white-noise acceleration level to the
+        target's manoeuvres (0: off, the fixed ``accel_std``).  After every
+        update ``log q_k += adapt_gain (NIS / m - 1)`` (a Robbins-Monro step
+        whose fixed point is ``E[NIS] = m``, the consistent filter), with
+        ``sqrt(q_k)`` kept within ``accel_bounds``: a straight-flying target
+        gets a small level, a turning one a large one, each within about
+        ``1 / adapt_gain`` updates.
+    accel_bounds : tuple of float
+        Range of the adapted acceleration level, m/s^2.
+    gate_probability : float, optional
+        The plots reach the filters through a chi-square gate of this
+        probability (the closed loop's), so a consistent filter's NIS follows
+        the truncated chi-square, whose mean ``m F_{m+2}(gamma) / F_m(gamma)``
+        (``gamma`` the gate) is what the adaptation aims at; None: ungated
+        plots, aim at ``m``.
     """
 
     name = "ekf"
@@ -77,6 +118,9 @@ class AugmentedEKF:
         bias_noise: tuple[float, float, float] = (0.0, 0.0, 0.0),
         accel_std: float = 20.0,
         max_speed: float = 700.0,
+        adapt_gain: float = 0.05,
+        accel_bounds: tuple[float, float] = (0.5, 80.0),
+        gate_probability: float | None = None,
     ) -> None:
         self.sensors = sensors
         self.slots = active_slots(sensors)
@@ -86,6 +130,15 @@ class AugmentedEKF:
         self._qb = (np.asarray(bias_noise, float)[comp] * scale) ** 2
         self.accel_std = float(accel_std)
         self.max_speed = float(max_speed)
+        self.adapt_gain = float(adapt_gain)
+        lo, hi = (float(a) for a in accel_bounds)
+        if self.adapt_gain and not 0.0 < lo <= self.accel_std <= hi:
+            raise ValueError(f"accel_bounds {accel_bounds} must bracket accel_std {accel_std}")
+        self._lq_bounds = (2.0 * np.log(max(lo, 1e-9) / self.accel_std),
+                           2.0 * np.log(max(hi, 1e-9) / self.accel_std))
+        self.gate_probability = gate_probability
+        # the NIS a consistent filter shows on the plots it is given, per dof count
+        self._nis_target = {m: gated_nis_moments(m, gate_probability)[0] for m in (2, 3)}
         # columns of each sensor's bias slots in the bias block
         self._cols = {k: np.flatnonzero(self.slots // 3 == k) for k in range(len(sensors))}
         self.reset()
@@ -104,7 +157,9 @@ class AugmentedEKF:
         self.t = np.zeros(0)
         self._b0 = np.zeros((0, self.slots.size))
         self._t0 = np.zeros(0)
+        self.log_q = np.zeros(0)  # per track: log of (acceleration level / accel_std)^2
         self._nis: list[Array] = []
+        self._nis_m: list[Array] = []
         self._t_last = float("nan")
 
     def _add(self, labels: IntArray, plots: PlotArrays) -> None:
@@ -138,6 +193,7 @@ class AugmentedEKF:
         self.t = np.concatenate([self.t, plots.time])[order]
         self._b0 = np.concatenate([self._b0, b0])[order]
         self._t0 = np.concatenate([self._t0, plots.time])[order]
+        self.log_q = np.concatenate([self.log_q, np.zeros(k)])[order]
 
     # ---- filtering ---------------------------------------------------------
 
@@ -150,7 +206,8 @@ class AugmentedEKF:
         F = np.broadcast_to(np.eye(self.dim), P.shape).copy()
         F[:, :3, 3:6] = np.eye(3) * dt[:, None, None]
         P = F @ P @ F.transpose(0, 2, 1)
-        P[:, :6, :6] += cv_process_noise_batch(dt, self.accel_std)
+        P[:, :6, :6] += cv_process_noise_batch(dt, self.accel_std) * np.exp(
+            self.log_q[rows])[:, None, None]
         P[:, 6:, 6:] += np.einsum("k,j->kj", np.abs(dt), self._qb)[:, :, None] * np.eye(
             self.slots.size)
         self.x[rows] = x
@@ -204,9 +261,25 @@ class AugmentedEKF:
             if np.any(upd):
                 r, ii = rows[upd], idx[upd]
                 self._predict(r, plots.time[ii])
-                self._nis.append(self._update(r, plots.z[ii], int(plots.sensor[ii[0]])))
+                s_i = int(plots.sensor[ii[0]])
+                nis = self._update(r, plots.z[ii], s_i)
+                self._nis.append(nis)
+                self._nis_m.append(np.full(nis.size, self.sensors[s_i].n_components))
+                if self.adapt_gain:
+                    self._adapt(r, nis, self.sensors[s_i].n_components)
         self._t_last = float(plots.time.max()) if np.isnan(self._t_last) else max(
             self._t_last, float(plots.time.max()))
+
+    def _adapt(self, rows: IntArray, nis: Array, m: int) -> None:
+        """``log q += gain (NIS / target - 1)``, bounded (see ``adapt_gain``)."""
+        lo, hi = self._lq_bounds
+        step = self.adapt_gain * (nis / self._nis_target[m] - 1.0)
+        self.log_q[rows] = np.clip(self.log_q[rows] + step, lo, hi)
+
+    @property
+    def accel_levels(self) -> Array:
+        """Current white-noise acceleration level of each track, m/s^2."""
+        return self.accel_std * np.exp(0.5 * self.log_q)
 
     # ---- combining the tracks ----------------------------------------------
 
@@ -241,6 +314,26 @@ class AugmentedEKF:
         """NIS of every update so far (m dof each), for consistency checks."""
         return np.concatenate(self._nis) if self._nis else np.zeros(0)
 
+    @property
+    def nis_dof(self) -> NDArray[np.int64]:
+        """Degrees of freedom ``m`` of each entry of :attr:`nis` (2 or 3)."""
+        return np.concatenate(self._nis_m) if self._nis_m else np.zeros(0, dtype=np.int64)
+
+    def nis_expected(self) -> tuple[float, float]:
+        """Mean NIS a consistent filter would show on these updates, and its 95 % half-width.
+
+        Per update the (gated, see ``gate_probability``) chi-square moments of
+        :func:`gated_nis_moments`; the half-width is ``1.96 sqrt(sum var) / n``
+        (updates independent for a consistent filter).
+        """
+        dof = self.nis_dof
+        if dof.size == 0:
+            return float("nan"), float("nan")
+        mom = {m: gated_nis_moments(int(m), self.gate_probability) for m in np.unique(dof)}
+        mean = np.array([mom[int(m)][0] for m in dof])
+        var = np.array([mom[int(m)][1] for m in dof])
+        return float(mean.mean()), float(1.96 * np.sqrt(var.sum()) / dof.size)
+
 
 class TrackAugmentedEKF:
     """One track's augmented-state filter on :class:`filterpy.kalman.ExtendedKalmanFilter`.
@@ -259,6 +352,7 @@ class TrackAugmentedEKF:
         self.kf.x = owner.x[row].copy()
         self.kf.P = owner.P[row].copy()
         self.t = float(owner.t[row])
+        self.log_q = float(owner.log_q[row])
 
     def predict_to(self, t: float) -> None:
         o = self.owner
@@ -267,7 +361,7 @@ class TrackAugmentedEKF:
         F = np.eye(n)
         F[:3, 3:6] = np.eye(3) * dt
         Q = np.zeros((n, n))
-        Q[:6, :6] = cv_process_noise_batch(np.array([dt]), o.accel_std)[0]
+        Q[:6, :6] = cv_process_noise_batch(np.array([dt]), o.accel_std)[0] * np.exp(self.log_q)
         Q[6:, 6:] = np.diag(abs(dt) * o._qb)
         self.kf.F, self.kf.Q = F, Q
         self.kf.predict()  # x = F x, P = F P F^T + Q
@@ -301,3 +395,9 @@ class TrackAugmentedEKF:
         self.kf.update(np.asarray(z[:m], float), HJ, hx, R=np.diag(sensor.sigma[:m] ** 2),
                        residual=residual)
         self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+        if o.adapt_gain:  # the same adaptation of the acceleration level
+            y = np.asarray(self.kf.y, float).reshape(-1)
+            nis = float(y @ np.linalg.solve(self.kf.S, y))
+            lo, hi = o._lq_bounds
+            step = o.adapt_gain * (nis / o._nis_target[m] - 1.0)
+            self.log_q = float(np.clip(self.log_q + step, lo, hi))

@@ -334,10 +334,12 @@ def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool
     from bias.loop import run_loop
     from scenarios.run import loop_estimator
 
-    est = loop_estimator(args.estimator, sensors, scheme=args.alignment, **estimator_options(args))
+    config = _loop_config(args)
+    est = loop_estimator(args.estimator, sensors, config, scheme=args.alignment,
+                         **estimator_options(args))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
-        res = run_loop(table.arrays, sensors, est, _loop_config(args), fuse=fuse)
+        res = run_loop(table.arrays, sensors, est, config, fuse=fuse)
         from bias.least_squares import warn_undetermined
 
         warn_undetermined(sensors, res.estimate)
@@ -465,7 +467,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     cols = ["estimator", "sensor", "component", "unit", "rmse", "sqrt_crlb",
             "rmse_over_sqrt_crlb", "anees", "anees_lo", "anees_hi", "convergence_s",
-            "association", "nis", "seconds_per_run"]
+            "association", "nis", "nis_lo", "nis_hi", "seconds_per_run"]
     import pandas as pd
 
     with pd.option_context("display.width", 200, "display.max_columns", 20):

@@ -46,7 +46,8 @@ class RunResult:
     seconds: float
     nis_sum: float = float("nan")  # the estimator's own track filters (ekf), NIS summed
     nis_n: int = 0  # number of updates
-    nis_dof: int = 3
+    nis_expected_sum: float = float("nan")  # what a consistent filter's NIS would sum to
+    nis_var_sum: float = float("nan")  # and the variance of that sum
 
 
 def _one_seed(args) -> list[RunResult]:
@@ -69,12 +70,16 @@ def _one_seed(args) -> list[RunResult]:
     out = []
     for name in estimators:
         t0 = time.perf_counter()
-        estimator = loop_estimator(name, sensors)
+        estimator = loop_estimator(name, sensors, config)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = run_loop(plots, sensors, estimator, config, fuse=False)
         dt = time.perf_counter() - t0
         nis = getattr(estimator, "nis", None)
+        nis_exp = (np.nan, np.nan)
+        if nis is not None and nis.size:
+            mean, half = estimator.nis_expected()
+            nis_exp = (mean * nis.size, (half * nis.size / 1.96) ** 2)
         est = res.estimate
         e = err_of(est)
         cov = est.covariance[np.ix_(slots, slots)]
@@ -83,10 +88,9 @@ def _one_seed(args) -> list[RunResult]:
         hist_e = np.array([err_of(h) for h in res.history]) if res.history else np.zeros(
             (0, slots.size))
         acc = association_accuracy(res.labels, tl, plots.time)["accuracy"]
-        dof = min(s.n_components for s in sensors)
         out.append(RunResult(seed, name, e, n, hist_t, hist_e, acc, dt,
                              float(np.sum(nis)) if nis is not None and nis.size else np.nan,
-                             int(nis.size) if nis is not None else 0, dof))
+                             int(nis.size) if nis is not None else 0, *nis_exp))
     return out
 
 
@@ -161,16 +165,15 @@ def compare(
         with warnings.catch_warnings():  # grid times before any estimate: NaN, not a warning
             warnings.simplefilter("ignore", RuntimeWarning)
             rmse_t[name] = np.sqrt(np.nanmean(np.array(at) ** 2, axis=0))
-        # the estimator's own track filters' NIS (ekf): pooled mean and its 95 % band
+        # the estimator's own track filters' NIS (ekf): pooled mean against what a
+        # consistent filter shows behind the loop's gate (truncated chi-square), 95 % band
         n_nis = sum(r.nis_n for r in rs)
-        nis_mean, nis_lo, nis_hi = np.nan, np.nan, np.nan
+        nis_mean, nis_ref, nis_lo, nis_hi = np.nan, np.nan, np.nan, np.nan
         if n_nis:
-            from scipy import stats
-
-            dof = rs[0].nis_dof
             nis_mean = float(np.nansum([r.nis_sum for r in rs]) / n_nis)
-            nis_lo, nis_hi = (float(stats.chi2.ppf(q, n_nis * dof) / n_nis) for q in
-                              (0.025, 0.975))
+            nis_ref = float(np.nansum([r.nis_expected_sum for r in rs]) / n_nis)
+            half = 1.96 * float(np.sqrt(np.nansum([r.nis_var_sum for r in rs]))) / n_nis
+            nis_lo, nis_hi = nis_ref - half, nis_ref + half
         for j, slot in enumerate(slots):
             s, c = divmod(int(slot), 3)
             scale = 1.0 if c == 0 else DEG
@@ -182,7 +185,7 @@ def compare(
                 "anees": anees, "anees_lo": lo, "anees_hi": hi,
                 "convergence_s": float(np.nanmedian(conv)) if conv else np.nan,
                 "association": float(np.mean([r.accuracy for r in rs])),
-                "nis": nis_mean, "nis_lo": nis_lo, "nis_hi": nis_hi,
+                "nis": nis_mean, "nis_expected": nis_ref, "nis_lo": nis_lo, "nis_hi": nis_hi,
                 "seconds_per_run": float(np.mean([r.seconds for r in rs])),
                 "runs": len(rs),
             })

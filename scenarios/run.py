@@ -46,12 +46,19 @@ from tracker.sensors import COMPONENTS
 DEG = 180.0 / np.pi
 
 
-def loop_estimator(name: str, sensors, **options):
-    """The estimator the closed loop uses by name (robust to occasional mis-association)."""
+def loop_estimator(name: str, sensors, config: LoopConfig | None = None, **options):
+    """The estimator the closed loop uses by name (robust to occasional mis-association).
+
+    Batch LS/GLS reject chi-square outliers (0.999); the ``ekf``'s track
+    filters are told the loop's gate probability (``config``, default
+    :class:`~bias.loop.LoopConfig`): they only see gated plots.
+    """
     if name in ("ls", "gls", "sliding"):
         options.setdefault("outlier_probability", 0.999)
     if name == "ekf":
         options.pop("scheme", None)  # the EKF runs on the plots themselves, no alignment
+        options.setdefault("gate_probability",
+                           (LoopConfig() if config is None else config).gate_probability)
     return make_estimator(name, sensors, **options)
 
 
@@ -123,10 +130,11 @@ def run_scenario(
     t_start = float(plots.time.min())
     t0 = time.perf_counter()
     opts = dict(estimator_options or {})
-    closed = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme, **opts),
-                      config)
+    closed = run_loop(plots, sensors,
+                      loop_estimator(estimator, sensors, config, scheme=scheme, **opts), config)
     t_loop = time.perf_counter() - t0
-    opened = run_loop(plots, sensors, loop_estimator(estimator, sensors, scheme=scheme, **opts),
+    opened = run_loop(plots, sensors,
+                      loop_estimator(estimator, sensors, config, scheme=scheme, **opts),
                       open_loop(config), fuse=False)
     truth = relative_truth(sim)
     hist_times = np.array([h.time for h in closed.history])

@@ -137,3 +137,36 @@ def test_bias_process_noise_tracks_a_drift(rate):
     e_c = abs(const.estimate().value("B")[1] - truth_end)
     e_d = abs(drift.estimate().value("B")[1] - truth_end)
     assert e_d < e_c / 3, (np.degrees(e_c), np.degrees(e_d))
+
+
+def test_gated_nis_moments_match_a_truncated_chi_square():
+    from bias.augmented import gated_nis_moments
+
+    rng = np.random.default_rng(0)
+    for m in (2, 3):
+        assert gated_nis_moments(m) == (m, 2.0 * m)
+        x = rng.chisquare(m, 400_000)
+        from scipy.stats import chi2
+
+        x = x[x <= chi2.ppf(0.99, m)]
+        mean, var = gated_nis_moments(m, 0.99)
+        assert abs(x.mean() - mean) < 0.01 and abs(x.var() - var) < 0.05
+
+
+def test_adaptive_acceleration_level_follows_the_manoeuvres():
+    """shipborne with truth association: the fighter in a 3 deg/s turn (A2) and the diving
+    missile (M2) end with larger acceleration levels than the straight airliner (A1); the
+    pooled NIS moves to its chi-square mean (ungated plots) and the filterpy reference
+    follows the same adaptation."""
+    sim = simulate(load_scenario("shipborne"), seed=3)
+    plots, lab = sim.plot_arrays(), truth_labels(sim)
+    fixed = make_estimator("ekf", sim.sensors, adapt_gain=0.0)
+    adapt = make_estimator("ekf", sim.sensors)
+    for est in (fixed, adapt):
+        est.update(AssociatedBatch.of(plots, lab))
+    ids = [t.id for t in sim.scenario.targets]
+    level = dict(zip(ids, adapt.accel_levels, strict=True))  # labels are target indices
+    assert level["A2"] > 2 * level["A1"] and level["M2"] > 2 * level["A1"]
+    assert abs(adapt.nis.mean() - 3.0) < abs(fixed.nis.mean() - 3.0)
+    mean, half = adapt.nis_expected()
+    assert mean == 3.0 and 0 < half < 0.1

@@ -19,6 +19,7 @@ from association.gating import (
     nis_matrix,
     nis_matrix_from_inverse,
     polar_nis_matrix,
+    polar_nis_within,
 )
 
 __all__ = [
@@ -33,4 +34,5 @@ __all__ = [
     "nis_matrix",
     "nis_matrix_from_inverse",
     "polar_nis_matrix",
+    "polar_nis_within",
 ]

@@ -273,8 +273,8 @@ def global_nearest_neighbour(
     C, g = _prepare(d2, gated, cost, logdet)
     T, P = C.shape
     # Only tracks and plots with a gated pair take part; the rest stay unassigned.
-    per_track = g.sum(axis=1)
-    per_plot = g.sum(axis=0)
+    per_track = np.count_nonzero(g, axis=1)
+    per_plot = np.count_nonzero(g, axis=0)
     ti = np.flatnonzero(per_track)
     pi = np.flatnonzero(per_plot)
     if ti.size == 0:

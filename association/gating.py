@@ -327,6 +327,56 @@ def polar_nis_matrix(zhat: ArrayLike, z: ArrayLike, S_inv: ArrayLike) -> Array:
     return d2
 
 
+def polar_nis_within(
+    zhat: ArrayLike, z: ArrayLike, S: ArrayLike, S_inv: ArrayLike, bound: float
+) -> Array:
+    """:func:`polar_nis_matrix` where it can be at most ``bound``; ``inf`` elsewhere.
+
+    A quadratic form is at least the square of any one normalised component,
+    ``nu^T S^-1 nu >= nu_r^2 / S_rr``, so a pair whose range difference alone
+    exceeds ``bound`` (in its own sigma) is outside every gate up to ``bound``
+    and is not evaluated further.  The exact NIS of the remaining pairs is
+    computed pair by pair: a scan costs ``O(T P)`` only for the range
+    difference, ``O(pairs)`` for the rest (the closed loop's hot path).
+
+    Parameters
+    ----------
+    zhat, z, S_inv
+        As :func:`polar_nis_matrix`.
+    S : array_like, shape (T, m, m)
+        The innovation covariances (their range variances pre-gate).
+    bound : float
+        The largest NIS the caller needs (e.g. its widest gate threshold).
+
+    Returns
+    -------
+    ndarray, shape (T, P)
+        The NIS where it is at most ``bound`` (and possibly some above), ``inf``
+        where it certainly exceeds ``bound``.
+    """
+    zhat = np.asarray(zhat, dtype=float)
+    z = np.asarray(z, dtype=float)
+    A = np.asarray(S_inv, dtype=float)
+    S = np.asarray(S, dtype=float)
+    T, m = zhat.shape
+    if z.shape[1] != m or A.shape != (T, m, m) or S.shape != (T, m, m) or m not in (2, 3):
+        raise ValueError(f"zhat (T, m), z (P, m), S and S_inv (T, m, m) with m 2 or 3; got "
+                         f"{zhat.shape}, {z.shape}, {S.shape}, {A.shape}")
+    dr = z[:, 0][np.newaxis, :] - zhat[:, 0][:, np.newaxis]
+    cand = dr * dr <= bound * S[:, 0, 0][:, np.newaxis]
+    t, p = np.nonzero(cand)
+    d2 = np.full((T, z.shape[0]), np.inf)
+    if t.size == 0:
+        return d2
+    nu = z[p] - zhat[t]
+    a = nu[:, 1]
+    a -= (2.0 * np.pi) * (a > np.pi)  # azimuth differences in (-2 pi, 2 pi): one shift
+    a += (2.0 * np.pi) * (a <= -np.pi)
+    Ai = A[t]
+    d2[t, p] = np.einsum("ki,kij,kj->k", nu, Ai, nu)
+    return d2
+
+
 def gate(d2: ArrayLike, threshold: float) -> BoolArray:
     """Gate mask ``d2 <= threshold``.
 

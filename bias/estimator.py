@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from bias.least_squares import SolveReport, solve_relative_bias
 from bias.model import active_slots
 from bias.relative import RelativeBias
+from tracker.measurement import wrap_angle
 from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
 
@@ -192,12 +193,38 @@ class BatchLeastSquares:
         if not self._dirty:
             return self._current
         full = self._full
-        if self.window is not None or full is None or self._n >= self.growth * full["n"]:
+        if self.window is not None or full is None:
+            self._current = self._full_solve()
+        elif self._n >= self.growth * full["n"] and not self._at_linearisation_point():
             self._current = self._full_solve()
         else:
+            if self._n >= self.growth * full["n"]:
+                full["n"] = self._n  # re-linearising would change nothing: next check later
             self._current = self._incremental()
         self._dirty = False
         return self._current
+
+    def _at_linearisation_point(self, tol: float = 3.0) -> bool:
+        """Whether the estimate is within ``tol`` sigma of the last full solve's, per component.
+
+        The stored normal equations are linearised at the last full solve's
+        estimate; re-linearising at a point ``d`` away changes them to second
+        order in ``d`` (about ``r d^2`` for an angle step ``d`` at range ``r``:
+        a hundredth of a metre for ``d`` = 3 sigma of a few seconds of data), so
+        the scheduled re-solve is skipped while the estimate stays within
+        ``tol`` of its own sigma of that point; it runs when the estimate has
+        moved (early data, a changing association).  :meth:`finalize` always
+        solves.
+        """
+        full, cur = self._full, self._current
+        if full is None or "X" not in full:
+            return False
+        slots = full["slots"]
+        d = cur.matrix.reshape(-1)[slots] - full["X"].reshape(-1)[slots]
+        c = slots % 3 > 0
+        d[c] = wrap_angle(d[c])
+        sd = np.sqrt(np.diag(cur.covariance)[slots])
+        return bool(np.all(np.isfinite(sd)) and np.all(np.abs(d) <= tol * sd))
 
     def finalize(self) -> RelativeBias:
         """A full re-solve over everything (called by the loop after the last batch)."""
@@ -251,6 +278,7 @@ class BatchLeastSquares:
             x = est.matrix.reshape(-1)[ne.slots]
             # later increments take the plots from this segment boundary on
             self._full = {"n": self._n, "t_cut": t_cut, "segment": seg, "H": ne.H.copy(),
+                          "X": est.matrix.copy(), "slots": ne.slots.copy(),
                           "b": ne.H @ x + ne.g, "groups": ne.n_groups,
                           "t": ne.last_time, "K": None if ne.K is None else ne.K.copy()}
         return est

@@ -37,11 +37,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from association.assign import global_nearest_neighbour, nearest_neighbour
-from association.gating import gate_threshold, polar_nis_matrix
+from association.gating import gate_threshold, polar_nis_within
 from bias.estimator import AssociatedBatch, BiasEstimator, concat_plots
 from bias.fusion import FusedPlots, weighted_fusion
 from bias.relative import RelativeBias
-from tracker.ekf import measurement_residual
 from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
 from tracker.tracks import Deleter, Initiator, TrackTable
@@ -172,6 +171,7 @@ class MuDecaLoop:
             if not s.reference and c.closed:
                 self._PX[k] = np.diag(prior)
         self._can_start = np.array([s.reference or not c.closed for s in self.sensors])
+        self._update_noise()
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []
         self._next_update = -np.inf
@@ -216,6 +216,13 @@ class MuDecaLoop:
             ):
                 self._can_start[k] = True
         self._X, self._PX = X, PX
+        self._update_noise()
+
+    def _update_noise(self) -> None:
+        """``R_s + P_X,s`` per sensor: the noise a plot is gated and updated with."""
+        self._RX = [np.diag(s.sigma[: s.n_components] ** 2)
+                    + self._PX[k][: s.n_components, : s.n_components]
+                    for k, s in enumerate(self.sensors)]
 
     def _flush(self, now: float, final: bool = False) -> None:
         """Hand the pending associated plots to the estimator and correct ``X``."""
@@ -248,13 +255,14 @@ class MuDecaLoop:
         m = sensor.n_components
         out = np.full(len(plots), -1, dtype=np.int64)
         tt = self.tracks
-        extra = self._PX[s][:m, :m]
         gamma = gate_threshold(c.gate_probability, m)
+        gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
         if len(tt):
             tt.predict(t)
-            zhat, Hp, _, S_inv = tt.ekf.gating_prediction(sensor, extra_cov=extra)
+            zhat, Hp, S, S_inv = tt.ekf.gating_prediction(sensor, noise_cov=self._RX[s])
             zm = z[:, :m]
-            d2 = polar_nis_matrix(zhat, zm, S_inv)
+            # NIS of every pair that can be inside the widest gate used below (else inf)
+            d2 = polar_nis_within(zhat, zm, S, S_inv, gamma_init)
             g = d2 <= gamma
             if c.association == "gnn":
                 a = global_nearest_neighbour(d2, g)
@@ -262,7 +270,10 @@ class MuDecaLoop:
                 a = nearest_neighbour(d2, g)
             r_a = a.track_rows
             if r_a.size:
-                nu = measurement_residual(zm[a.plot_cols], zhat[r_a])
+                nu = zm[a.plot_cols] - zhat[r_a]
+                az = nu[:, 1]  # azimuth differences in (-2 pi, 2 pi): one shift wraps them
+                az -= (2.0 * np.pi) * (az > np.pi)
+                az += (2.0 * np.pi) * (az <= -np.pi)
                 tt.ekf.update_predicted(r_a, nu, Hp[r_a], S_inv[r_a])
                 out[a.plot_cols] = tt.track_id[r_a]
             missed = a.unassigned_tracks

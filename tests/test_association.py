@@ -481,3 +481,29 @@ def test_gnn_matching_shortcut_equals_the_solver():
         np.testing.assert_array_equal(a.plot_cols, b.plot_cols)
         np.testing.assert_array_equal(a.unassigned_plots, b.unassigned_plots)
         assert a.track_rows.size == int(keep.sum())
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_polar_nis_within_is_exact_inside_its_bound_and_inf_only_outside(m):
+    from association.gating import polar_nis_matrix, polar_nis_within
+
+    rng = np.random.default_rng(10 + m)
+    T, P = 30, 25
+    zhat = np.c_[rng.uniform(1e3, 5e4, T), rng.uniform(0, 2 * np.pi, T), rng.uniform(0, 0.4, T)]
+    z = zhat[rng.integers(0, T, P)] + rng.normal(0, 1, (P, 3)) * [40.0, 0.004, 0.004]
+    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
+    zhat[0, 1], z[0, 1] = 2 * np.pi - 1e-4, 1e-4  # a pair across north
+    z[0, 0] = zhat[0, 0]
+    zhat, z = zhat[:, :m], z[:, :m]
+    L = rng.normal(size=(T, m, m)) * np.array([30.0, 0.003, 0.003])[:m]
+    S = L @ np.swapaxes(L, 1, 2) + np.diag(np.array([400.0, 4e-6, 4e-6])[:m])
+    S_inv = np.linalg.inv(S)
+    ref = polar_nis_matrix(zhat, z, S_inv)
+    for bound in (9.21, 21.1):
+        got = polar_nis_within(zhat, z, S, S_inv, bound)
+        inside = ref <= bound
+        assert inside.any() and (~inside).any()
+        np.testing.assert_allclose(got[inside], ref[inside], rtol=1e-9, atol=1e-9)
+        assert np.all(got[~inside] > bound)  # inf, or the exact value above the bound
+        fin = np.isfinite(got)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-9, atol=1e-9)

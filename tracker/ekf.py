@@ -410,7 +410,7 @@ class BatchEKF:
         return zhat, H, S
 
     def gating_prediction(
-        self, sensor: Sensor, extra_cov: ArrayLike | None = None
+        self, sensor: Sensor, extra_cov: ArrayLike | None = None, noise_cov: Array | None = None
     ) -> tuple[Array, Array, Array, Array]:
         """Predicted measurements of every track, with what an update needs again.
 
@@ -429,6 +429,9 @@ class BatchEKF:
             ``H P H^T + R (+ extra_cov)``.
         S_inv : ndarray, shape (T, m, m)
             ``S^-1``.
+
+        ``noise_cov`` (``(m, m)``), when given, is used as ``R + extra_cov``
+        itself (a caller that keeps it between scans).
         """
         m = sensor.n_components
         u = (self.x[:, :3] - sensor.position) @ sensor.rotation  # u = R^T (p - p_s)
@@ -453,9 +456,8 @@ class BatchEKF:
             J[:, 2, :2] = u[:, :2] * (-uz / (r2 * rho))[:, None]
             J[:, 2, 2] = rho / r2
         Hp = J @ sensor.rotation.T  # du/dp = R^T
-        S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)
-        S += _measurement_cov(sensor, extra_cov, T)
-        S = _symmetrise(S)
+        S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)  # symmetric up to rounding
+        S += _measurement_cov(sensor, extra_cov, T) if noise_cov is None else noise_cov
         return zhat, Hp, S, np.linalg.inv(S)
 
     def update_predicted(self, idx: ArrayLike, nu: ArrayLike, Hp: Array, S_inv: Array) -> None:

@@ -508,10 +508,12 @@ class TrackTable:
             The deleted track ids.  Remaining rows are compacted (order kept).
         """
         now = self.time if now is None else float(now)
-        if len(self) == 0 or (type(self.deleter) is Deleter and not self.misses.any()
-                              and self.status.all()
-                              and now - self.last_update.min() <= self.deleter.max_coast):
-            # no misses, no tentative track, nothing coasting too long: nothing to delete
+        d = self.deleter
+        if len(self) == 0 or (type(d) is Deleter and self.status.all()
+                              and self.misses.max() < d.max_misses
+                              and now - self.last_update.min() <= d.max_coast):
+            # no tentative track, no confirmed one at its miss limit, none coasting too
+            # long: nothing to delete (Deleter's rules, checked in three reductions)
             return np.zeros(0, dtype=np.int64)
         kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now)
         kill |= (self.status == TrackStatus.TENTATIVE) & (

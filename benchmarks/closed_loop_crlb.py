@@ -7,6 +7,7 @@ and component: RMSE / sqrt(CRLB), the largest |error| / sqrt(CRLB), and the
 3-sigma convergence time.
 
     python benchmarks/closed_loop_crlb.py [--seeds 20] [--estimator gls] [scenario ...]
+    python benchmarks/closed_loop_crlb.py shipborne --seeds 300 --first-seed 0 --truth-association
     python benchmarks/closed_loop_crlb.py opensky --trajectories FILE --seeds 12 --first-seed 1
 """
 
@@ -17,35 +18,47 @@ import warnings
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 from tqdm import tqdm
 
+from bias.estimator import AssociatedBatch
 from bias.loop import run_loop
 from scenarios.library import load_scenario
 from scenarios.run import loop_estimator
 from scenarios.simulate import simulate
-from scenarios.truth import relative_truth, truth_crlb
+from scenarios.truth import relative_truth, truth_crlb, truth_labels
 from tracker.measurement import wrap_angle
 from tracker.sensors import COMPONENTS
 
 
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",
-                       trajectories: str | None = None) -> pd.DataFrame:
-    """One row per seed, sensor and component: error / sqrt(CRLB)."""
+                       trajectories: str | None = None,
+                       truth_association: bool = False) -> pd.DataFrame:
+    """One row per seed, sensor and component: error / sqrt(CRLB).
+
+    ``truth_association``: instead of the loop, the batch estimator fed the
+    simulator's true association of every plot (what the loop is up against).
+    """
     rows = []
     scen = load_scenario(name, trajectories if name == "opensky" else None)
     for seed in tqdm(seeds, desc=name, leave=False):
         sim = simulate(scen, seed=seed)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = run_loop(sim.plot_arrays(), sim.sensors, loop_estimator(estimator, sim.sensors),
-                           fuse=False)
+            if truth_association:
+                est = loop_estimator(estimator, sim.sensors)
+                est.update(AssociatedBatch.of(sim.plot_arrays(), truth_labels(sim)))
+                final = est.finalize() if hasattr(est, "finalize") else est.estimate()
+            else:
+                final = run_loop(sim.plot_arrays(), sim.sensors,
+                                 loop_estimator(estimator, sim.sensors), fuse=False).estimate
         truth = relative_truth(sim)
         sd = np.sqrt(np.diag(truth_crlb(sim)))
         for k, s in enumerate(sim.sensors):
             if s.reference:
                 continue
             for c in range(s.n_components):
-                e = res.estimate.vector[3 * k + c] - truth.vector[3 * k + c]
+                e = final.vector[3 * k + c] - truth.vector[3 * k + c]
                 e = float(wrap_angle(e)) if c else float(e)
                 rows.append({"scenario": name, "seed": seed, "sensor": s.id,
                              "component": COMPONENTS[c], "z": e / sd[3 * k + c]})
@@ -59,14 +72,19 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=100)
     ap.add_argument("--estimator", default="gls")
     ap.add_argument("--trajectories", help="OpenSky state-vector CSV for the opensky scenario")
+    ap.add_argument("--truth-association", action="store_true",
+                    help="batch estimator on the true association instead of the closed loop")
     a = ap.parse_args()
     seeds = range(a.first_seed, a.first_seed + a.seeds)
-    df = pd.concat([closed_loop_errors(n, seeds, a.estimator, a.trajectories)
-                    for n in a.scenarios])
+    df = pd.concat([closed_loop_errors(n, seeds, a.estimator, a.trajectories,
+                                       a.truth_association) for n in a.scenarios])
     g = df.groupby(["scenario", "sensor", "component"]).z
     out = pd.DataFrame({"runs": g.size(), "rmse_over_sqrt_crlb": g.apply(lambda z: np.sqrt(
         np.mean(z**2))), "mean_over_sqrt_crlb": g.mean(), "max_abs_over_sqrt_crlb":
-        g.apply(lambda z: np.abs(z).max())})
+        g.apply(lambda z: np.abs(z).max()),
+        "beyond_3": g.apply(lambda z: int(np.sum(np.abs(z) > 3.0)))})
+    # an efficient estimator's error exceeds 3 sigma with probability 0.27 % per draw
+    out["expected_beyond_3"] = (out.runs * 2.0 * stats.norm.sf(3.0)).round(2)
     print(out.round(3).to_string())
 
 

@@ -104,7 +104,22 @@ def compare(
     config: LoopConfig | None = None,
     progress: bool = True,
 ) -> tuple[pd.DataFrame, dict]:
-    """Run the Monte Carlo; return the summary table and the raw material for figures."""
+    """Run the Monte Carlo; return the summary table and the raw material for figures.
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        One row per estimator and component, in user units (m, degrees):
+        RMSE, sqrt(CRLB), their ratio, ANEES and its 95 % band, convergence,
+        association accuracy, the ekf's track-filter NIS against a consistent
+        filter's behind the loop's gate (``nis``, ``nis_expected``, ``nis_lo``,
+        ``nis_hi``), seconds per run.
+    extra : dict
+        For the figures, in computation units (m and radians, as the slots):
+        ``grid`` (s), ``rmse_t`` (estimator -> RMSE over the grid), ``bound_t``,
+        ``finals`` (estimator -> final errors per run), ``slots``, ``sd``,
+        ``truth``, ``sensors``.
+    """
     from tqdm import tqdm
 
     seeds = list(range(first_seed, first_seed + runs))

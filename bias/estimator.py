@@ -204,27 +204,35 @@ class BatchLeastSquares:
         self._dirty = False
         return self._current
 
-    def _at_linearisation_point(self, tol: float = 3.0) -> bool:
-        """Whether the estimate is within ``tol`` sigma of the last full solve's, per component.
+    def _at_linearisation_point(self, tol: float = 0.1) -> bool:
+        """Whether re-linearising at the current estimate would change nothing that matters.
 
         The stored normal equations are linearised at the last full solve's
-        estimate; re-linearising at a point ``d`` away changes them to second
-        order in ``d`` (about ``r d^2`` for an angle step ``d`` at range ``r``:
-        a hundredth of a metre for ``d`` = 3 sigma of a few seconds of data), so
-        the scheduled re-solve is skipped while the estimate stays within
-        ``tol`` of its own sigma of that point; it runs when the estimate has
-        moved (early data, a changing association).  :meth:`finalize` always
-        solves.
+        estimate ``X_f``; the measurement model is linear in a range bias and
+        curved in the angles, so moving the linearisation point by ``d``
+        (angles ``d_a`` in rad, range ``d_r`` in m) changes the compensated
+        plots by at most about ``r_max d_a^2 + d_a |d_r|`` metres (second
+        order; ``r_max`` the longest range in the data).  The scheduled full
+        re-solve is skipped while that is below ``tol`` times the estimate's
+        smallest sigma expressed in metres; it runs when the estimate has moved
+        (early data, a changing association).  :meth:`finalize` always solves.
         """
         full, cur = self._full, self._current
         if full is None or "X" not in full:
             return False
         slots = full["slots"]
         d = cur.matrix.reshape(-1)[slots] - full["X"].reshape(-1)[slots]
-        c = slots % 3 > 0
-        d[c] = wrap_angle(d[c])
+        ang = slots % 3 > 0
+        d[ang] = wrap_angle(d[ang])
         sd = np.sqrt(np.diag(cur.covariance)[slots])
-        return bool(np.all(np.isfinite(sd)) and np.all(np.abs(d) <= tol * sd))
+        if not np.all(np.isfinite(sd)) or not np.all(np.isfinite(d)):
+            return False
+        r_max = full["r_max"]
+        da = float(np.max(np.abs(d[ang]))) if ang.any() else 0.0
+        dr = float(np.max(np.abs(d[~ang]))) if (~ang).any() else 0.0
+        change = r_max * da * da + da * dr
+        scale = np.where(ang, sd * full["r_min"], sd).min()  # smallest sigma, in metres
+        return bool(change <= tol * scale)
 
     def finalize(self) -> RelativeBias:
         """A full re-solve over everything (called by the loop after the last batch)."""
@@ -279,6 +287,8 @@ class BatchLeastSquares:
             # later increments take the plots from this segment boundary on
             self._full = {"n": self._n, "t_cut": t_cut, "segment": seg, "H": ne.H.copy(),
                           "X": est.matrix.copy(), "slots": ne.slots.copy(),
+                          "r_max": float(np.nanmax(plots.z[:, 0])),
+                          "r_min": float(np.nanmin(plots.z[:, 0])),
                           "b": ne.H @ x + ne.g, "groups": ne.n_groups,
                           "t": ne.last_time, "K": None if ne.K is None else ne.K.copy()}
         return est

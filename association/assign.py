@@ -45,7 +45,7 @@ __all__ = ["Assignment", "associate", "global_nearest_neighbour", "nearest_neigh
 
 
 def _readonly(a: ArrayLike, dtype: type) -> NDArray:
-    out = np.array(a, dtype=dtype)
+    out = np.array(a, dtype=dtype)  # a copy: the caller's array stays its own
     out.flags.writeable = False
     return out
 
@@ -272,21 +272,23 @@ def global_nearest_neighbour(
     """
     C, g = _prepare(d2, gated, cost, logdet)
     T, P = C.shape
-    # Only tracks and plots with a gated pair take part; the rest stay unassigned.
+    if T == 0 or P == 0:
+        return _make_assignment([], [], C, T, P)
     per_track = np.count_nonzero(g, axis=1)
     per_plot = np.count_nonzero(g, axis=0)
+    if unassigned_cost is None and per_track.max() <= 1 and per_plot.max() <= 1:
+        # the gated pairs already form a one-to-one matching (or there are none): it is
+        # the only assignment with the most gated pairs (the common case of separated
+        # targets; no solver needed)
+        r, c = g.nonzero()  # row-major: sorted by track
+        return Assignment(track_rows=r, plot_cols=c, cost=C[r, c],
+                          unassigned_tracks=(per_track == 0).nonzero()[0],
+                          unassigned_plots=(per_plot == 0).nonzero()[0])
+    # Only tracks and plots with a gated pair take part; the rest stay unassigned.
     ti = np.flatnonzero(per_track)
     pi = np.flatnonzero(per_plot)
     if ti.size == 0:
         return _make_assignment([], [], C, T, P)
-    if per_track.max() == 1 and per_plot.max() == 1 and unassigned_cost is None:
-        # the gated pairs already form a one-to-one matching: it is the
-        # only assignment with the most gated pairs (the common case of
-        # separated targets; no solver needed)
-        r, c = np.nonzero(g)  # row-major: sorted by track
-        return Assignment(track_rows=r, plot_cols=c, cost=C[r, c],
-                          unassigned_tracks=np.flatnonzero(per_track == 0),
-                          unassigned_plots=np.flatnonzero(per_plot == 0))
     if ti.size == T and pi.size == P:
         Cs, gs = C, g
     else:

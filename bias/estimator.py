@@ -118,6 +118,13 @@ class BatchLeastSquares:
         to the stored normal equations (``X = H^-1 b``, ``b = sum H_k X_k + g_k``),
         so the full solves of a long run cost O(N) in all (a geometric
         series), not O(N^2).  ``growth=1`` re-solves every time.
+    absorb_fraction : float
+        Between full solves, completed segments are absorbed once they hold at
+        least this fraction of the plots already in the estimate (less would
+        change its information, and so the estimate, by less than that
+        fraction); until then the estimate stands.  ``0`` absorbs every
+        completed segment at once.  The cadence of a long run's estimates so
+        slows as the estimate matures; :meth:`finalize` uses everything.
 
     Notes
     -----
@@ -139,10 +146,12 @@ class BatchLeastSquares:
         outlier_probability: float | None = None,
         growth: float = 2.0,
         scheme: str = "segment",
+        absorb_fraction: float = 0.05,
     ) -> None:
         self.sensors = sensors
         self.outlier_probability = outlier_probability
         self.growth = float(growth)
+        self.absorb_fraction = float(absorb_fraction)
         self.scheme = scheme
         self.weighting = weighting
         self.window = window
@@ -235,9 +244,19 @@ class BatchLeastSquares:
         return bool(change <= tol * scale)
 
     def finalize(self) -> RelativeBias:
-        """A full re-solve over everything (called by the loop after the last batch)."""
+        """The estimate from every plot (called by the loop after the last batch).
+
+        The plots not yet in the estimate (the open segment, segments waiting
+        for ``absorb_fraction``) are absorbed; when re-linearising would
+        matter (see :meth:`_at_linearisation_point`), or without stored normal
+        equations, everything is re-solved instead.
+        """
         if self._parts:
-            self._current = self._full_solve(everything=True)
+            if (self._full is not None and self.window is None
+                    and self._at_linearisation_point()):
+                self._current = self._incremental(final=True)
+            else:
+                self._current = self._full_solve(everything=True)
             self._dirty = False
         return self._current
 
@@ -286,6 +305,7 @@ class BatchLeastSquares:
             x = est.matrix.reshape(-1)[ne.slots]
             # later increments take the plots from this segment boundary on
             self._full = {"n": self._n, "t_cut": t_cut, "segment": seg, "H": ne.H.copy(),
+                          "n_in": len(plots),
                           "X": est.matrix.copy(), "slots": ne.slots.copy(),
                           "r_max": float(np.nanmax(plots.z[:, 0])),
                           "r_min": float(np.nanmin(plots.z[:, 0])),
@@ -293,7 +313,7 @@ class BatchLeastSquares:
                           "t": ne.last_time, "K": None if ne.K is None else ne.K.copy()}
         return est
 
-    def _incremental(self) -> RelativeBias:
+    def _incremental(self, final: bool = False) -> RelativeBias:
         """Full-solve normal equations + the segments completed since, each linearised once.
 
         Segments completed since the last call are linearised at the current
@@ -301,7 +321,8 @@ class BatchLeastSquares:
         complete (it would be recomputed at every call otherwise), so the
         estimate between full solves lags the data by at most one segment.
         A call costs the plots since the previous one, not all data; a call
-        that completes no segment returns the current estimate.
+        that completes no segment returns the current estimate.  ``final``:
+        absorb every remaining plot, the open segment included.
         """
         from bias.least_squares import (
             NormalEquations,
@@ -330,9 +351,13 @@ class BatchLeastSquares:
             return self._current
         X = self._current.matrix
         t_max = max(float(p.time.max()) for p, _ in recent)
-        boundary = np.floor(t_max / D + 1e-9) * D
+        boundary = np.inf if final else np.floor(t_max / D + 1e-9) * D
         if boundary <= until:
             return self._current  # no segment completed since the last call
+        n_new = sum(int(np.count_nonzero((p.time >= until) & (p.time < boundary)))
+                    for p, _ in recent)
+        if not final and 0 < n_new < self.absorb_fraction * full["n_in"]:
+            return self._current  # too little new information yet: wait for more segments
         sub = concat_plots([p for p, _ in recent])
         lab = np.concatenate([lab for _, lab in recent])
         m = (sub.time >= until) & (sub.time < boundary)
@@ -346,6 +371,7 @@ class BatchLeastSquares:
         x = X.reshape(-1)[ne.slots]
         ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
         _add_into(full["acc"], ne)
+        full["n_in"] += len(ps)
         tot = NormalEquations.empty(full["acc"].slots, with_K=self.weighting == "ls")
         tot.H, tot.g = full["H"] + full["acc"].H, full["b"] + full["acc"].g
         Ks = [k for k in (full["K"], full["acc"].K) if k is not None]

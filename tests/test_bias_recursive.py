@@ -125,6 +125,10 @@ def test_incremental_batch_matches_full_resolve_every_time(weighting):
     assert n_incremental >= 20
     b.reset()
     b.update(AssociatedBatch.of(plots, lab))
-    fa, fb = a.finalize(), b.finalize()  # the final answer: a full solve of everything
+    # the final answer: every plot, absorbed at the current linearisation point, equals a
+    # full iterated solve of everything (b) to a hundredth of its sigma
+    fa, fb = a.finalize(), b.finalize()
     d = (fa.value("B") - fb.value("B")) / fb.sigma("B")
-    assert np.all(np.abs(d) < 1e-3), d
+    assert np.all(np.abs(d) < 1e-2), d
+    np.testing.assert_allclose(fa.sigma("B"), fb.sigma("B"), rtol=1e-2)
+    assert a.data_until == np.inf

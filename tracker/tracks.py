@@ -426,6 +426,8 @@ class TrackTable:
         self.last_update = np.where(hit, self.ekf.t, self.last_update)
         if sensor_index is not None:
             self.seen_by |= hit.astype(np.int64) << int(sensor_index)
+        if self.status.all():
+            return  # every track already confirmed: nothing to confirm
         passed = touched & (np.bitwise_count(self.history) >= self.initiator.confirm_m)
         self.status[passed] = TrackStatus.CONFIRMED
         self._ever[self.track_id[passed]] = True

@@ -32,7 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 IntArray = NDArray[np.int64]
 
@@ -352,6 +352,16 @@ def _patterns(pres: NDArray[np.bool_]) -> list[tuple[tuple[int, ...], IntArray]]
     return out
 
 
+def segment_index(time: ArrayLike, segment: float) -> IntArray:
+    """Index ``k`` of the segment ``[k segment, (k + 1) segment)`` each time falls in.
+
+    The one rounding rule (a plot exactly on a boundary, up to rounding,
+    belongs to the later segment) shared by :func:`align_segments` and the
+    streaming estimators that cut data at segment boundaries.
+    """
+    return np.floor(np.asarray(time, dtype=float) / segment + 1e-9).astype(np.int64)
+
+
 def default_segment(
     time: NDArray[np.float64], sensor: IntArray, labels: IntArray, n_sensors: int
 ) -> float | None:
@@ -411,7 +421,7 @@ def align_segments(
     _, lab_r = np.unique(lab, return_inverse=True)
     # absolute boundaries k * segment: the same plots fall in the same segment whatever
     # subset of the data is aligned (streaming re-uses this)
-    seg = np.floor(t / segment + 1e-9).astype(np.int64)
+    seg = segment_index(t, segment)
     seg -= seg.min()
     # cells: (target, segment, sensor)
     cell_key = (lab_r * (seg.max() + 1) + seg) * S + s

@@ -21,6 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from bias.alignment import segment_index
 from bias.least_squares import SolveReport, solve_relative_bias
 from bias.model import active_slots
 from bias.relative import RelativeBias
@@ -230,16 +231,19 @@ class BatchLeastSquares:
         if full is None or "X" not in full:
             return False
         slots = full["slots"]
-        d = cur.matrix.reshape(-1)[slots] - full["X"].reshape(-1)[slots]
+        # every point the stored equations were linearised at: the full solve's and each
+        # absorbed segment's
+        pts = np.array([full["X"].reshape(-1)[slots], *full.get("lin", [])])
+        d = cur.matrix.reshape(-1)[slots][None, :] - pts
         ang = slots % 3 > 0
-        d[ang] = wrap_angle(d[ang])
+        d[:, ang] = wrap_angle(d[:, ang])
         sd = np.sqrt(np.diag(cur.covariance)[slots])
         if not np.all(np.isfinite(sd)) or not np.all(np.isfinite(d)):
             return False
         r_max = full["r_max"]
-        da = float(np.max(np.abs(d[ang]))) if ang.any() else 0.0
-        dr = float(np.max(np.abs(d[~ang]))) if (~ang).any() else 0.0
-        change = r_max * da * da + da * dr
+        da = np.max(np.abs(d[:, ang]), axis=1) if ang.any() else np.zeros(len(d))
+        dr = np.max(np.abs(d[:, ~ang]), axis=1) if (~ang).any() else np.zeros(len(d))
+        change = float(np.max(r_max * da * da + da * dr))
         scale = np.where(ang, sd * full["r_min"], sd).min()  # smallest sigma, in metres
         return bool(change <= tol * scale)
 
@@ -255,6 +259,7 @@ class BatchLeastSquares:
             if (self._full is not None and self.window is None
                     and self._at_linearisation_point()):
                 self._current = self._incremental(final=True)
+                self._full = None  # everything is in: more data start from a full solve
             else:
                 self._current = self._full_solve(everything=True)
             self._dirty = False
@@ -282,10 +287,12 @@ class BatchLeastSquares:
         if seg is None and self.scheme == "segment":
             seg = default_segment(plots.time, plots.sensor, labels, len(self.sensors))
         keep_normal = self.window is None and seg is not None and self.scheme == "segment"
-        t_cut = float("inf")
+        t_cut, k_cut = float("inf"), None
         if keep_normal and not everything:
-            t_cut = float(np.floor(float(plots.time.max()) / seg + 1e-9) * seg)
-            done = plots.time < t_cut
+            idx = segment_index(plots.time, seg)
+            k_cut = int(idx.max())  # the open segment
+            t_cut = k_cut * seg
+            done = idx < k_cut
             if not np.any(done):
                 return self._current  # no segment complete yet
             if not np.all(done):
@@ -304,7 +311,7 @@ class BatchLeastSquares:
             ne = r.normal
             x = est.matrix.reshape(-1)[ne.slots]
             # later increments take the plots from this segment boundary on
-            self._full = {"n": self._n, "t_cut": t_cut, "segment": seg, "H": ne.H.copy(),
+            self._full = {"n": self._n, "k_until": k_cut, "segment": seg, "H": ne.H.copy(),
                           "n_in": len(plots),
                           "X": est.matrix.copy(), "slots": ne.slots.copy(),
                           "r_max": float(np.nanmax(plots.z[:, 0])),
@@ -336,32 +343,33 @@ class BatchLeastSquares:
 
         full = self._full
         D = full["segment"]
-        until = full.setdefault("until", full["t_cut"])
+        k_until = full["k_until"]  # segments before this one are in the estimate
         if "acc" not in full:  # segments completed since the full solve, absorbed
             full["acc"] = NormalEquations.empty(active_slots(self.sensors),
                                                 with_K=self.weighting == "ls")
         # parts arrive in time order: the recent ones are a suffix
         k = len(self._parts)
-        while k > 0 and (len(self._parts[k - 1]) == 0
-                         or float(self._parts[k - 1].time.max()) >= until):
+        while k > 0 and (len(self._parts[k - 1]) == 0 or int(
+                segment_index(self._parts[k - 1].time.max(), D)) >= k_until):
             k -= 1
         recent = [(p, lab) for p, lab in zip(self._parts[k:], self._labels[k:], strict=True)
                   if len(p)]
         if not recent:
             return self._current
         X = self._current.matrix
-        t_max = max(float(p.time.max()) for p, _ in recent)
-        boundary = np.inf if final else np.floor(t_max / D + 1e-9) * D
-        if boundary <= until:
+        k_hi = None if final else int(max(segment_index(p.time.max(), D) for p, _ in recent))
+        if k_hi is not None and k_hi <= k_until:
             return self._current  # no segment completed since the last call
-        n_new = sum(int(np.count_nonzero((p.time >= until) & (p.time < boundary)))
-                    for p, _ in recent)
+        idx = [segment_index(p.time, D) for p, _ in recent]
+        sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]
+        n_new = sum(int(np.count_nonzero(m_)) for m_ in sel)
         if not final and 0 < n_new < self.absorb_fraction * full["n_in"]:
             return self._current  # too little new information yet: wait for more segments
         sub = concat_plots([p for p, _ in recent])
         lab = np.concatenate([lab for _, lab in recent])
-        m = (sub.time >= until) & (sub.time < boundary)
-        full["until"] = self._until = boundary
+        m = np.concatenate(sel)
+        full["k_until"] = k_hi if k_hi is not None else k_until
+        self._until = float("inf") if k_hi is None else k_hi * D
         if not np.any(m):
             return self._current
         ps, ls_ = sub.take(m), lab[m]
@@ -372,6 +380,7 @@ class BatchLeastSquares:
         ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
         _add_into(full["acc"], ne)
         full["n_in"] += len(ps)
+        full.setdefault("lin", []).append(x.copy())  # where these groups are linearised
         tot = NormalEquations.empty(full["acc"].slots, with_K=self.weighting == "ls")
         tot.H, tot.g = full["H"] + full["acc"].H, full["b"] + full["acc"].g
         Ks = [k for k in (full["K"], full["acc"].K) if k is not None]

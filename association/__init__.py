@@ -17,9 +17,8 @@ from association.gating import (
     innovations,
     log_det,
     nis_matrix,
-    nis_matrix_from_inverse,
-    polar_nis_matrix,
     polar_nis_within,
+    wrap_inplace,
 )
 
 __all__ = [
@@ -32,7 +31,6 @@ __all__ = [
     "log_det",
     "nearest_neighbour",
     "nis_matrix",
-    "nis_matrix_from_inverse",
-    "polar_nis_matrix",
     "polar_nis_within",
+    "wrap_inplace",
 ]

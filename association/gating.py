@@ -109,11 +109,11 @@ def innovations(zhat: ArrayLike, z: ArrayLike, angle_dims: Sequence[int] = (1, 2
     buf = np.empty((m, T, P))
     np.subtract(z.T[:, np.newaxis, :], zhat.T[:, :, np.newaxis], out=buf)  # nu = z - zhat
     for d in dims:
-        _wrap_inplace(buf[d])
+        wrap_inplace(buf[d])
     return np.moveaxis(buf, 0, -1)
 
 
-def _wrap_inplace(x: Array) -> None:
+def wrap_inplace(x: Array) -> None:
     """Wrap angle differences in place to ``(-pi, pi]``, as ``wrap_angle`` does.
 
     Differences of angles given in ``[0, 2 pi)`` (or any range of width
@@ -121,6 +121,11 @@ def _wrap_inplace(x: Array) -> None:
     suffices (``x - 2 pi`` and ``x + 2 pi`` are exact there, Sterbenz), which is
     several times cheaper than the general modulo. Anything still outside
     ``(-pi, pi]`` goes through ``tracker.measurement.wrap_angle``.
+
+    Parameters
+    ----------
+    x : ndarray
+        Angle differences (radians), modified in place (a view is fine).
     """
     two_pi = 2.0 * np.pi
     x -= two_pi * (x > np.pi)  # (pi, 2 pi) -> (-pi, 0)
@@ -242,95 +247,10 @@ def nis_matrix(
     return d2
 
 
-def nis_matrix_from_inverse(nu: ArrayLike, S_inv: ArrayLike) -> Array:
-    """:func:`nis_matrix` from the inverse covariances ``S^-1`` (one per track).
-
-    ``d2[t, p] = sum_ij nu_i S^-1_ij nu_j = sum_i a_ii nu_i^2 + 2 sum_{i<j} a_ij nu_i nu_j``
-    over whole ``(T, P)`` blocks, for a caller that needs ``S^-1`` anyway
-    (the Kalman gain of the update); the closed loop's hot path.
-
-    Parameters
-    ----------
-    nu : array_like, shape (T, P, m)
-        Innovations from :func:`innovations`.
-    S_inv : array_like, shape (T, m, m)
-        Symmetric inverses of the innovation covariances.
-
-    Returns
-    -------
-    ndarray, shape (T, P)
-    """
-    nu = np.asarray(nu, dtype=float)
-    A = np.asarray(S_inv, dtype=float)
-    if nu.ndim != 3 or A.shape != (nu.shape[0], nu.shape[2], nu.shape[2]):
-        raise ValueError(f"nu must be (T, P, m) and S_inv (T, m, m), got {nu.shape}, {A.shape}")
-    nuc = np.moveaxis(nu, -1, 0)  # (m, T, P), contiguous blocks for innovations() output
-    m = nuc.shape[0]
-    d2 = A[:, 0, 0][:, np.newaxis] * (nuc[0] * nuc[0])
-    for i in range(m):
-        if i:
-            d2 += A[:, i, i][:, np.newaxis] * (nuc[i] * nuc[i])
-        for j in range(i + 1, m):
-            d2 += (2.0 * A[:, i, j])[:, np.newaxis] * (nuc[i] * nuc[j])
-    return d2
-
-
-def polar_nis_matrix(zhat: ArrayLike, z: ArrayLike, S_inv: ArrayLike) -> Array:
-    """:func:`innovations` and :func:`nis_matrix_from_inverse` in one pass, for polar plots.
-
-    ``nu[t, p] = z[p] - zhat[t]`` with the azimuth (component 1) wrapped
-    to ``(-pi, pi]``, then ``d2 = nu^T S^-1 nu`` written as
-    ``nu_r (a_rr nu_r + 2 a_ra nu_a + 2 a_re nu_e) + nu_a (a_aa nu_a + 2 a_ae nu_e)
-    + a_ee nu_e^2`` on whole ``(T, P)`` blocks, without the ``(T, P, m)``
-    innovation array (the closed loop's hot path).  Elevations lie in
-    ``[-pi/2, pi/2]``, so their differences need no wrapping.
-
-    Parameters
-    ----------
-    zhat : array_like, shape (T, m)
-        Predicted ``(r, a[, e])``, azimuth in ``[0, 2 pi)``.
-    z : array_like, shape (P, m)
-        Plots, azimuth in ``[0, 2 pi)``.
-    S_inv : array_like, shape (T, m, m)
-
-    Returns
-    -------
-    ndarray, shape (T, P)
-    """
-    zhat = np.asarray(zhat, dtype=float)
-    z = np.asarray(z, dtype=float)
-    A = np.asarray(S_inv, dtype=float)
-    m = zhat.shape[1]
-    if z.shape[1] != m or A.shape != (zhat.shape[0], m, m) or m not in (2, 3):
-        raise ValueError(f"zhat (T, m), z (P, m), S_inv (T, m, m) with m 2 or 3; got "
-                         f"{zhat.shape}, {z.shape}, {A.shape}")
-    col = np.ascontiguousarray(zhat.T)[:, :, np.newaxis]  # (m, T, 1)
-    row = np.ascontiguousarray(z.T)[:, np.newaxis, :]  # (m, 1, P)
-    dr = row[0] - col[0]
-    da = row[1] - col[1]  # in (-2 pi, 2 pi): one shift wraps it
-    da -= (2.0 * np.pi) * (da > np.pi)
-    da += (2.0 * np.pi) * (da <= -np.pi)
-    a = A.reshape(A.shape[0], m * m).T[:, :, np.newaxis]  # (m*m, T, 1)
-    if m == 2:
-        # a = (a_rr, a_ra, a_ar, a_aa)
-        return dr * (a[0] * dr + (2.0 * a[1]) * da) + a[3] * (da * da)
-    de = row[2] - col[2]
-    # a = (a_rr, a_ra, a_re, a_ar, a_aa, a_ae, a_er, a_ea, a_ee)
-    t = a[0] * dr
-    t += (2.0 * a[1]) * da
-    t += (2.0 * a[2]) * de
-    d2 = dr * t
-    t = a[4] * da
-    t += (2.0 * a[5]) * de
-    d2 += da * t
-    d2 += a[8] * (de * de)
-    return d2
-
-
 def polar_nis_within(
     zhat: ArrayLike, z: ArrayLike, S: ArrayLike, S_inv: ArrayLike, bound: float
 ) -> Array:
-    """:func:`polar_nis_matrix` where it can be at most ``bound``; ``inf`` elsewhere.
+    """:func:`nis_matrix` of polar plots where it can be at most ``bound``; ``inf`` elsewhere.
 
     A quadratic form is at least the square of any one normalised component,
     ``nu^T S^-1 nu >= nu_r^2 / S_rr``, so a pair whose range difference alone
@@ -341,10 +261,15 @@ def polar_nis_within(
 
     Parameters
     ----------
-    zhat, z, S_inv
-        As :func:`polar_nis_matrix`.
+    zhat : array_like, shape (T, m)
+        Predicted ``(r, a[, e])`` of the tracks, azimuth in ``[0, 2 pi]``; ``m`` 2 or 3.
+    z : array_like, shape (P, m)
+        The plots, azimuth in ``[0, 2 pi)``.  Elevations lie in
+        ``[-pi/2, pi/2]``, so their differences need no wrapping.
     S : array_like, shape (T, m, m)
         The innovation covariances (their range variances pre-gate).
+    S_inv : array_like, shape (T, m, m)
+        Their inverses.
     bound : float
         The largest NIS the caller needs (e.g. its widest gate threshold).
 
@@ -369,9 +294,7 @@ def polar_nis_within(
     if t.size == 0:
         return d2
     nu = z[p] - zhat[t]
-    a = nu[:, 1]
-    a -= (2.0 * np.pi) * (a > np.pi)  # azimuth differences in (-2 pi, 2 pi): one shift
-    a += (2.0 * np.pi) * (a <= -np.pi)
+    wrap_inplace(nu[:, 1])  # azimuth
     Ai = A[t]
     d2[t, p] = np.einsum("ki,kij,kj->k", nu, Ai, nu)
     return d2

@@ -32,7 +32,7 @@ tracks weigh less.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from bias.estimator import AssociatedBatch
 from bias.least_squares import NormalEquations, relative_bias_from, solve_normal
@@ -93,8 +93,9 @@ class AugmentedEKF:
     adapt_gain : float
         Per-track adaptation of the white-noise acceleration level to the
         target's manoeuvres (0: off, the fixed ``accel_std``).  After every
-        update ``log q_k += adapt_gain (NIS / m - 1)`` (a Robbins-Monro step
-        whose fixed point is ``E[NIS] = m``, the consistent filter), with
+        update ``log q_k += adapt_gain (NIS / target - 1)`` (a Robbins-Monro
+        step whose fixed point is the consistent filter's mean NIS, ``m``, or
+        its gated value, see ``gate_probability``), with
         ``sqrt(q_k)`` kept within ``accel_bounds``: a straight-flying target
         gets a small level, a turning one a large one, each within about
         ``1 / adapt_gain`` updates.
@@ -271,10 +272,16 @@ class AugmentedEKF:
             self._t_last, float(plots.time.max()))
 
     def _adapt(self, rows: IntArray, nis: Array, m: int) -> None:
-        """``log q += gain (NIS / target - 1)``, bounded (see ``adapt_gain``)."""
+        self.log_q[rows] = self.adapted_log_q(self.log_q[rows], nis, m)
+
+    def adapted_log_q(self, log_q: ArrayLike, nis: ArrayLike, m: int) -> Array:
+        """One adaptation step: ``log q + gain (NIS / target - 1)``, bounded (``adapt_gain``).
+
+        Shared by the batched filters and the filterpy reference.
+        """
         lo, hi = self._lq_bounds
-        step = self.adapt_gain * (nis / self._nis_target[m] - 1.0)
-        self.log_q[rows] = np.clip(self.log_q[rows] + step, lo, hi)
+        step = self.adapt_gain * (np.asarray(nis, float) / self._nis_target[m] - 1.0)
+        return np.clip(np.asarray(log_q, float) + step, lo, hi)
 
     @property
     def accel_levels(self) -> Array:
@@ -319,20 +326,29 @@ class AugmentedEKF:
         """Degrees of freedom ``m`` of each entry of :attr:`nis` (2 or 3)."""
         return np.concatenate(self._nis_m) if self._nis_m else np.zeros(0, dtype=np.int64)
 
+    def nis_reference(self) -> tuple[float, float]:
+        """What the NIS of these updates would sum to for a consistent filter, and its variance.
+
+        Per update the (gated, see ``gate_probability``) chi-square moments of
+        :func:`gated_nis_moments`, summed (updates are independent for a
+        consistent filter); Monte Carlo runs add these up.
+        """
+        dofs, counts = np.unique(self.nis_dof, return_counts=True)
+        mom = np.array([gated_nis_moments(int(m), self.gate_probability) for m in dofs])
+        if mom.size == 0:
+            return 0.0, 0.0
+        return float(counts @ mom[:, 0]), float(counts @ mom[:, 1])
+
     def nis_expected(self) -> tuple[float, float]:
         """Mean NIS a consistent filter would show on these updates, and its 95 % half-width.
 
-        Per update the (gated, see ``gate_probability``) chi-square moments of
-        :func:`gated_nis_moments`; the half-width is ``1.96 sqrt(sum var) / n``
-        (updates independent for a consistent filter).
+        From :meth:`nis_reference`: ``sum E / n`` and ``1.96 sqrt(sum var) / n``.
         """
-        dof = self.nis_dof
-        if dof.size == 0:
+        n = self.nis_dof.size
+        if n == 0:
             return float("nan"), float("nan")
-        mom = {m: gated_nis_moments(int(m), self.gate_probability) for m in np.unique(dof)}
-        mean = np.array([mom[int(m)][0] for m in dof])
-        var = np.array([mom[int(m)][1] for m in dof])
-        return float(mean.mean()), float(1.96 * np.sqrt(var.sum()) / dof.size)
+        total, var = self.nis_reference()
+        return total / n, 1.96 * float(np.sqrt(var)) / n
 
 
 class TrackAugmentedEKF:
@@ -397,7 +413,4 @@ class TrackAugmentedEKF:
         self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
         if o.adapt_gain:  # the same adaptation of the acceleration level
             y = np.asarray(self.kf.y, float).reshape(-1)
-            nis = float(y @ np.linalg.solve(self.kf.S, y))
-            lo, hi = o._lq_bounds
-            step = o.adapt_gain * (nis / o._nis_target[m] - 1.0)
-            self.log_q = float(np.clip(self.log_q + step, lo, hi))
+            self.log_q = float(o.adapted_log_q(self.log_q, y @ np.linalg.solve(self.kf.S, y), m))

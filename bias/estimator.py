@@ -129,10 +129,10 @@ class BatchLeastSquares:
 
     Notes
     -----
-    Between full solves each new segment is linearised once, at the estimate
-    in force when it completes; with the default growth of 2 at least half of
-    the data are linearised at the last full solve.  The final estimate after
-    the last batch is always a full re-solve (see :meth:`finalize`).
+    Between full solves each completed segment is linearised once, at the
+    estimate in force when it is absorbed; a scheduled full re-solve runs only
+    when re-linearising would matter (:meth:`_at_linearisation_point`).  The
+    final estimate after the last batch uses every plot (:meth:`finalize`).
     """
 
     def __init__(
@@ -176,8 +176,9 @@ class BatchLeastSquares:
     def data_until(self) -> float:
         """The current estimate uses the stored plots earlier than this time (s).
 
-        ``inf`` after a full re-solve (all data); between full solves the
-        segment still open is left for later (see :meth:`_incremental`).
+        The segment still open (and, between full solves, completed segments
+        waiting for ``absorb_fraction``) is left for later; ``inf`` after
+        :meth:`finalize` (every plot).
         """
         return self._until
 
@@ -218,14 +219,15 @@ class BatchLeastSquares:
         """Whether re-linearising at the current estimate would change nothing that matters.
 
         The stored normal equations are linearised at the last full solve's
-        estimate ``X_f``; the measurement model is linear in a range bias and
+        estimate and at each absorbed segment's; the measurement model is linear in a range bias and
         curved in the angles, so moving the linearisation point by ``d``
         (angles ``d_a`` in rad, range ``d_r`` in m) changes the compensated
         plots by at most about ``r_max d_a^2 + d_a |d_r|`` metres (second
         order; ``r_max`` the longest range in the data).  The scheduled full
         re-solve is skipped while that is below ``tol`` times the estimate's
-        smallest sigma expressed in metres; it runs when the estimate has moved
-        (early data, a changing association).  :meth:`finalize` always solves.
+        smallest sigma expressed in metres, over every point the stored
+        equations were linearised at; it runs when the estimate has moved
+        (early data, a changing association).
         """
         full, cur = self._full, self._current
         if full is None or "X" not in full:
@@ -339,8 +341,6 @@ class BatchLeastSquares:
             relative_bias_from,
             solve_normal,
         )
-        from tracker.measurement import wrap_angle
-
         full = self._full
         D = full["segment"]
         k_until = full["k_until"]  # segments before this one are in the estimate
@@ -382,11 +382,10 @@ class BatchLeastSquares:
         full["n_in"] += len(ps)
         full.setdefault("lin", []).append(x.copy())  # where these groups are linearised
         tot = NormalEquations.empty(full["acc"].slots, with_K=self.weighting == "ls")
-        tot.H, tot.g = full["H"] + full["acc"].H, full["b"] + full["acc"].g
-        Ks = [k for k in (full["K"], full["acc"].K) if k is not None]
-        tot.K = sum(Ks[1:], Ks[0].copy()) if Ks else None
-        tot.n_groups = full["groups"] + full["acc"].n_groups
-        tot.last_time = max(full["t"], full["acc"].last_time)
+        tot.H, tot.g = full["H"].copy(), full["b"].copy()
+        tot.K = None if full["K"] is None else full["K"].copy()
+        tot.n_groups, tot.last_time = full["groups"], full["t"]
+        _add_into(tot, full["acc"])
         sol, cov, det = solve_normal(tot)
         flat = np.zeros(3 * len(self.sensors))
         flat[tot.slots[det]] = sol[det]

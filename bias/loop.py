@@ -37,10 +37,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from association.assign import global_nearest_neighbour, nearest_neighbour
-from association.gating import gate_threshold, polar_nis_within
+from association.gating import gate_threshold, polar_nis_within, wrap_inplace
 from bias.estimator import AssociatedBatch, BiasEstimator, concat_plots
 from bias.fusion import FusedPlots, weighted_fusion
 from bias.relative import RelativeBias
+from tracker.ekf import measurement_noise
 from tracker.plots import PlotArrays
 from tracker.sensors import SensorSet
 from tracker.tracks import Deleter, Initiator, TrackTable
@@ -220,8 +221,7 @@ class MuDecaLoop:
 
     def _update_noise(self) -> None:
         """``R_s + P_X,s`` per sensor: the noise a plot is gated and updated with."""
-        self._RX = [np.diag(s.sigma[: s.n_components] ** 2)
-                    + self._PX[k][: s.n_components, : s.n_components]
+        self._RX = [measurement_noise(s) + self._PX[k][: s.n_components, : s.n_components]
                     for k, s in enumerate(self.sensors)]
 
     def _flush(self, now: float, final: bool = False) -> None:
@@ -259,7 +259,7 @@ class MuDecaLoop:
         gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
         if len(tt):
             tt.predict(t)
-            zhat, Hp, S, S_inv = tt.ekf.gating_prediction(sensor, noise_cov=self._RX[s])
+            zhat, Hp, S, S_inv = tt.ekf.gating_prediction(sensor, self._RX[s])
             zm = z[:, :m]
             # NIS of every pair that can be inside the widest gate used below (else inf)
             d2 = polar_nis_within(zhat, zm, S, S_inv, gamma_init)
@@ -271,9 +271,7 @@ class MuDecaLoop:
             r_a = a.track_rows
             if r_a.size:
                 nu = zm[a.plot_cols] - zhat[r_a]
-                az = nu[:, 1]  # azimuth differences in (-2 pi, 2 pi): one shift wraps them
-                az -= (2.0 * np.pi) * (az > np.pi)
-                az += (2.0 * np.pi) * (az <= -np.pi)
+                wrap_inplace(nu[:, 1])  # azimuth
                 tt.ekf.update_predicted(r_a, nu, Hp[r_a], S_inv[r_a])
                 out[a.plot_cols] = tt.track_id[r_a]
             missed = a.unassigned_tracks

@@ -78,8 +78,7 @@ def _one_seed(args) -> list[RunResult]:
         nis = getattr(estimator, "nis", None)
         nis_exp = (np.nan, np.nan)
         if nis is not None and nis.size:
-            mean, half = estimator.nis_expected()
-            nis_exp = (mean * nis.size, (half * nis.size / 1.96) ** 2)
+            nis_exp = estimator.nis_reference()
         est = res.estimate
         e = err_of(est)
         cov = est.covariance[np.ix_(slots, slots)]

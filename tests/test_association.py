@@ -444,25 +444,6 @@ def test_all_assignments_enumerator_is_complete() -> None:
 # ---- hot-path kernels of the closed loop ----
 
 
-@pytest.mark.parametrize("m", [2, 3])
-def test_polar_and_inverse_nis_kernels_equal_nis_matrix(m):
-    from association.gating import nis_matrix_from_inverse, polar_nis_matrix
-
-    rng = np.random.default_rng(m)
-    T, P = 9, 7
-    zhat = np.c_[rng.uniform(1e3, 5e4, T), rng.uniform(0, 2 * np.pi, T), rng.uniform(0, 0.4, T)]
-    z = np.c_[rng.uniform(1e3, 5e4, P), rng.uniform(0, 2 * np.pi, P), rng.uniform(0, 0.4, P)]
-    zhat[0, 1], z[0, 1] = 2 * np.pi - 1e-4, 1e-4  # a pair across north
-    zhat, z = zhat[:, :m], z[:, :m]
-    L = rng.normal(size=(T, m, m))
-    S = L @ np.swapaxes(L, 1, 2) + 0.1 * np.eye(m)
-    ref = nis_matrix(innovations(zhat, z), S)
-    S_inv = np.linalg.inv(S)
-    np.testing.assert_allclose(polar_nis_matrix(zhat, z, S_inv), ref, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(nis_matrix_from_inverse(innovations(zhat, z), S_inv), ref,
-                               rtol=1e-9, atol=1e-9)
-
-
 def test_gnn_matching_shortcut_equals_the_solver():
     """Gated pairs that already form a matching: the shortcut gives the solver's answer
     (the solver path forced by a huge cost of leaving a track or plot unassigned)."""
@@ -485,7 +466,7 @@ def test_gnn_matching_shortcut_equals_the_solver():
 
 @pytest.mark.parametrize("m", [2, 3])
 def test_polar_nis_within_is_exact_inside_its_bound_and_inf_only_outside(m):
-    from association.gating import polar_nis_matrix, polar_nis_within
+    from association.gating import polar_nis_within
 
     rng = np.random.default_rng(10 + m)
     T, P = 30, 25
@@ -498,7 +479,8 @@ def test_polar_nis_within_is_exact_inside_its_bound_and_inf_only_outside(m):
     L = rng.normal(size=(T, m, m)) * np.array([30.0, 0.003, 0.003])[:m]
     S = L @ np.swapaxes(L, 1, 2) + np.diag(np.array([400.0, 4e-6, 4e-6])[:m])
     S_inv = np.linalg.inv(S)
-    ref = polar_nis_matrix(zhat, z, S_inv)
+    nu = innovations(zhat, z)
+    ref = np.einsum("tpi,tij,tpj->tp", nu, S_inv, nu)  # every pair, densely
     for bound in (9.21, 21.1):
         got = polar_nis_within(zhat, z, S, S_inv, bound)
         inside = ref <= bound

@@ -324,7 +324,7 @@ def test_gating_prediction_predict_all_and_update_predicted_match_the_general_pa
     np.testing.assert_allclose(a.P, b.P, rtol=1e-12, atol=1e-9)
     m = s.n_components
     extra = np.diag([400.0, 1e-6, 2e-6])[:m, :m]
-    zhat, Hp, S, S_inv = a.gating_prediction(s, extra)
+    zhat, Hp, S, S_inv = a.gating_prediction(s, measurement_noise(s) + extra)
     zh2, H2, S2 = b.predict_measurement(None, s, extra)
     np.testing.assert_allclose(zhat, zh2, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(Hp, H2[:, :, :3], rtol=1e-10, atol=1e-15)

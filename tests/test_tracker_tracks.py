@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -313,26 +311,32 @@ def test_three_targets_one_radar_with_clutter():
     assert 1.5 < pos_nees.mean() < 4.5
 
 
-def test_record_scan_books_like_update_and_miss():
-    """The loop's one-call bookkeeping equals update() + miss() on the same rows."""
+def test_record_scan_books_hits_and_misses_of_a_scan():
+    """One call books a scan: hits, misses, M-of-N history, opportunities, last update,
+    the sensor's bit and confirmation (3 of 5), against hand-computed values."""
     rng = np.random.default_rng(2)
-    a, _ = _one_target_table()
-    for _ in range(5):  # five more tracks
-        x0 = a.x[0].copy()
+    table, _ = _one_target_table()
+    for _ in range(5):  # five more tracks, all initiated by sensor 0 at t = 0
+        x0 = table.x[0].copy()
         x0[:3] += rng.normal(0, 5000, 3)
-        a.initiate(_plots_of(x0[None, :3], 0, 0.0), SENSORS)
-    b = copy.deepcopy(a)
-    for k, t in enumerate((4.0, 8.0, 12.0, 16.0)):
-        hits = np.array([0, 2, 3]) if k % 2 == 0 else np.array([1, 2])
-        misses = np.setdiff1d(np.arange(len(a)), hits)[: 2 + k % 2]
-        for tab in (a, b):
-            tab.predict(t)
-        for tab in (a, b):
-            _, Hp, _, S_inv = tab.ekf.gating_prediction(R3)
-            tab.ekf.update_predicted(hits, np.zeros((hits.size, 3)), Hp[hits], S_inv[hits])
-        a.record_scan(hits, misses, 0)
-        b._hit(hits, 0)
-        b.miss(misses)
-        for name in TrackTable._META:
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-        np.testing.assert_array_equal(a.ever_confirmed(a.track_id), b.ever_confirmed(b.track_id))
+        table.initiate(_plots_of(x0[None, :3], 0, 0.0), SENSORS)
+    table.predict(4.0)
+    table.record_scan(np.array([0, 2, 3]), np.array([1, 4]), 1)
+    np.testing.assert_array_equal(table.hits, [2, 1, 2, 2, 1, 1])
+    np.testing.assert_array_equal(table.misses, [0, 1, 0, 0, 1, 0])
+    np.testing.assert_array_equal(table.history, [0b11, 0b10, 0b11, 0b11, 0b10, 0b1])
+    np.testing.assert_array_equal(table.opportunities, [2, 2, 2, 2, 2, 1])
+    np.testing.assert_array_equal(table.last_update, [4.0, 0.0, 4.0, 4.0, 0.0, 0.0])
+    np.testing.assert_array_equal(table.seen_by, [0b11, 0b01, 0b11, 0b11, 0b01, 0b01])
+    assert not table.confirmed.any()
+    table.predict(8.0)
+    table.record_scan(np.array([0, 2, 5]), np.array([3]), 0)
+    np.testing.assert_array_equal(table.history, [0b111, 0b10, 0b111, 0b110, 0b10, 0b11])
+    np.testing.assert_array_equal(table.misses, [0, 1, 0, 1, 1, 0])
+    np.testing.assert_array_equal(table.confirmed, [True, False, True, False, False, False])
+    np.testing.assert_array_equal(table.ever_confirmed(table.track_id), table.confirmed)
+    # update() and miss() book through the same call
+    before = {name: getattr(table, name).copy() for name in TrackTable._META}
+    table.miss([1])
+    assert table.misses[1] == before["misses"][1] + 1
+    assert table.history[1] == (before["history"][1] << 1) & 0b11111

@@ -410,7 +410,7 @@ class BatchEKF:
         return zhat, H, S
 
     def gating_prediction(
-        self, sensor: Sensor, extra_cov: ArrayLike | None = None, noise_cov: Array | None = None
+        self, sensor: Sensor, noise_cov: Array | None = None
     ) -> tuple[Array, Array, Array, Array]:
         """Predicted measurements of every track, with what an update needs again.
 
@@ -419,6 +419,13 @@ class BatchEKF:
         sensor-frame transform (the closed loop's hot path; equal to
         :meth:`predict_measurement`, test).
 
+        Parameters
+        ----------
+        sensor : Sensor
+        noise_cov : ndarray, shape (m, m), optional
+            The plots' noise, ``R`` plus anything added to it (the loop adds
+            the bias uncertainty ``P_X``); default :func:`measurement_noise`.
+
         Returns
         -------
         zhat : ndarray, shape (T, m)
@@ -426,12 +433,9 @@ class BatchEKF:
         Hp : ndarray, shape (T, m, 3)
             The position columns of ``H = dh/dx`` (the velocity columns are zero).
         S : ndarray, shape (T, m, m)
-            ``H P H^T + R (+ extra_cov)``.
+            ``H P H^T + noise_cov``.
         S_inv : ndarray, shape (T, m, m)
             ``S^-1``.
-
-        ``noise_cov`` (``(m, m)``), when given, is used as ``R + extra_cov``
-        itself (a caller that keeps it between scans).
         """
         m = sensor.n_components
         u = (self.x[:, :3] - sensor.position) @ sensor.rotation  # u = R^T (p - p_s)
@@ -457,7 +461,7 @@ class BatchEKF:
             J[:, 2, 2] = rho / r2
         Hp = J @ sensor.rotation.T  # du/dp = R^T
         S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)  # symmetric up to rounding
-        S += _measurement_cov(sensor, extra_cov, T) if noise_cov is None else noise_cov
+        S += measurement_noise(sensor) if noise_cov is None else noise_cov
         return zhat, Hp, S, np.linalg.inv(S)
 
     def update_predicted(self, idx: ArrayLike, nu: ArrayLike, Hp: Array, S_inv: Array) -> None:

@@ -190,6 +190,28 @@ class Deleter:
         limit = np.where(tentative, self.tentative_max_misses, self.max_misses)
         return (misses >= limit) | (now - last_update > self.max_coast)
 
+    def none_to_delete(
+        self,
+        status: NDArray[np.int8],
+        misses: NDArray[np.int64],
+        last_update: Array,
+        now: float,
+    ) -> bool:
+        """A cheap sufficient test that :meth:`to_delete` selects nothing.
+
+        Every track confirmed, none at the confirmed miss limit, none coasting
+        too long: three reductions instead of the mask (the per-scan hot
+        path).  False for a subclass that redefines :meth:`to_delete` without
+        redefining this.
+        """
+        if type(self).to_delete is not Deleter.to_delete:
+            return False
+        return bool(status.all() and misses.max() < self.max_misses
+                    and now - last_update.min() <= self.max_coast)
+
+
+_NO_ROWS = np.zeros(0, dtype=np.intp)
+
 
 class TrackTable:
     """All live tracks: a :class:`~tracker.ekf.BatchEKF` plus metadata arrays.
@@ -387,30 +409,20 @@ class TrackTable:
         """
         r = self.ekf._rows(rows)
         nis = self.ekf.update(r, z, sensor, extra_cov)
-        self._hit(r, sensor_index)
+        self.record_scan(r, _NO_ROWS, sensor_index)
         return nis
-
-    def update_predicted(
-        self, rows: ArrayLike, nu: ArrayLike, Hp: Array, S_inv: Array, sensor_index: int
-    ) -> None:
-        """:meth:`update` from a :meth:`BatchEKF.gating_prediction` made at the current state.
-
-        ``nu`` are the wrapped innovations of the assigned plots, ``Hp`` and
-        ``S_inv`` the prediction's rows for ``rows`` (see
-        :meth:`BatchEKF.update_predicted`); the bookkeeping is :meth:`update`'s.
-        """
-        r = self.ekf._rows(rows)
-        self.ekf.update_predicted(r, nu, Hp, S_inv)
-        self._hit(r, sensor_index)
 
     def record_scan(
         self, hit_rows: ArrayLike, miss_rows: ArrayLike, sensor_index: int | None = None
     ) -> None:
-        """Book one scan's hits and misses at once (the loop's hot path).
+        """Book hits and misses (the one bookkeeping of :meth:`update` and :meth:`miss`).
 
-        The same bookkeeping as :meth:`update` (after the filter update) for
-        ``hit_rows`` and :meth:`miss` for ``miss_rows`` (disjoint), written as
-        whole-table array operations.
+        A hit: ``hits += 1``, ``misses = 0``, ``last_update`` = the track's
+        state time, the sensor's bit in ``seen_by`` when ``sensor_index`` is
+        given; a miss: ``misses += 1``.  Both shift the M-of-N history and count
+        an opportunity, and tracks that pass M of N are confirmed.  ``hit_rows``
+        and ``miss_rows`` are disjoint; the filter update is the caller's (the
+        loop books a whole scan in one call, as whole-table array operations).
         """
         T = len(self)
         hit = np.zeros(T, dtype=bool)
@@ -428,29 +440,11 @@ class TrackTable:
             self.seen_by |= hit.astype(np.int64) << int(sensor_index)
         if self.status.all():
             return  # every track already confirmed: nothing to confirm
-        passed = touched & (np.bitwise_count(self.history) >= self.initiator.confirm_m)
-        self.status[passed] = TrackStatus.CONFIRMED
-        self._ever[self.track_id[passed]] = True
-
-    def _hit(self, r: Index, sensor_index: int | None) -> None:
-        self.hits[r] += 1
-        self.misses[r] = 0
-        self.last_update[r] = self.ekf.t[r]
-        if sensor_index is not None:
-            self.seen_by[r] |= 1 << int(sensor_index)
-        self._record(r, hit=True)
+        self._confirm(np.flatnonzero(touched))
 
     def miss(self, rows: ArrayLike) -> None:
         """Record a missed opportunity for tracks ``rows`` (could have been seen, were not)."""
-        r = self.ekf._rows(rows)
-        self.misses[r] += 1
-        self._record(r, hit=False)
-
-    def _record(self, r: Index, hit: bool) -> None:
-        n = self.initiator.confirm_n
-        self.history[r] = ((self.history[r] << 1) | int(hit)) & ((1 << n) - 1)
-        self.opportunities[r] += 1
-        self._confirm(r)
+        self.record_scan(_NO_ROWS, self.ekf._rows(rows))
 
     def _confirm(self, r: Index) -> None:
         passed = np.bitwise_count(self.history[r]) >= self.initiator.confirm_m
@@ -510,12 +504,10 @@ class TrackTable:
             The deleted track ids.  Remaining rows are compacted (order kept).
         """
         now = self.time if now is None else float(now)
-        d = self.deleter
-        if len(self) == 0 or (type(d) is Deleter and self.status.all()
-                              and self.misses.max() < d.max_misses
-                              and now - self.last_update.min() <= d.max_coast):
-            # no tentative track, no confirmed one at its miss limit, none coasting too
-            # long: nothing to delete (Deleter's rules, checked in three reductions)
+        if len(self) == 0 or self.deleter.none_to_delete(self.status, self.misses,
+                                                          self.last_update, now):
+            # (every track is confirmed then: the tentative M-of-N rule below selects
+            # nothing either)
             return np.zeros(0, dtype=np.int64)
         kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now)
         kill |= (self.status == TrackStatus.TENTATIVE) & (

@@ -73,6 +73,44 @@ def gated_nis_moments(m: int, gate_probability: float | None = None) -> tuple[fl
     return float(mean), float(second - mean**2)
 
 
+def nis_bin_sums(nis: ArrayLike, dof: ArrayLike, time: ArrayLike, width: float = 1.0,
+                 gate_probability: float | None = None) -> Array:
+    """Sums per time bin ``[k w, (k + 1) w)`` for the time-resolved NIS test.
+
+    Bar-Shalom's Monte Carlo consistency test looks at the NIS averaged over
+    runs *at each time*: ``mean_k = sum NIS / n_k`` against a consistent filter's
+    ``E_k = sum E[NIS]`` and ``Var_k = sum Var[NIS]`` (the gated chi-square moments
+    of :func:`gated_nis_moments` per update, the updates independent), so that
+    ``mean_k`` lies within ``(E_k +- 1.96 sqrt(Var_k)) / n_k`` in about 95 % of the
+    bins.  Runs add these sums; a pooled mean over all times hides where (and
+    which way) a filter is inconsistent.
+
+    Returns
+    -------
+    ndarray, shape (4, K)
+        Rows: NIS sum, update count, expected sum, variance sum; column ``k`` is
+        the bin ``[k w, (k + 1) w)``, ``K = floor(max t / w) + 1``.
+    """
+    nis = np.asarray(nis, float)
+    dof = np.asarray(dof, np.int64)
+    time = np.asarray(time, float)
+    if nis.size == 0:
+        return np.zeros((4, 0))
+    k = np.floor(time / float(width)).astype(np.int64)
+    if k.min() < 0:
+        raise ValueError("nis_bin_sums: times must be >= 0")
+    K = int(k.max()) + 1
+    out = np.zeros((4, K))
+    out[0] = np.bincount(k, nis, K)
+    out[1] = np.bincount(k, minlength=K)
+    for m in np.unique(dof):
+        mean, var = gated_nis_moments(int(m), gate_probability)
+        c = np.bincount(k[dof == m], minlength=K)
+        out[2] += c * mean
+        out[3] += c * var
+    return out
+
+
 class AugmentedEKF:
     """The ``ekf`` estimator: per-track augmented-state EKFs fused by information.
 
@@ -161,6 +199,7 @@ class AugmentedEKF:
         self.log_q = np.zeros(0)  # per track: log of (acceleration level / accel_std)^2
         self._nis: list[Array] = []
         self._nis_m: list[Array] = []
+        self._nis_t: list[Array] = []
         self._t_last = float("nan")
 
     def _add(self, labels: IntArray, plots: PlotArrays) -> None:
@@ -266,6 +305,7 @@ class AugmentedEKF:
                 nis = self._update(r, plots.z[ii], s_i)
                 self._nis.append(nis)
                 self._nis_m.append(np.full(nis.size, self.sensors[s_i].n_components))
+                self._nis_t.append(plots.time[ii])
                 if self.adapt_gain:
                     self._adapt(r, nis, self.sensors[s_i].n_components)
         self._t_last = float(plots.time.max()) if np.isnan(self._t_last) else max(
@@ -325,6 +365,18 @@ class AugmentedEKF:
     def nis_dof(self) -> NDArray[np.int64]:
         """Degrees of freedom ``m`` of each entry of :attr:`nis` (2 or 3)."""
         return np.concatenate(self._nis_m) if self._nis_m else np.zeros(0, dtype=np.int64)
+
+    @property
+    def nis_time(self) -> Array:
+        """Time of each entry of :attr:`nis`, s."""
+        return np.concatenate(self._nis_t) if self._nis_t else np.zeros(0)
+
+    def nis_bin_sums(self, width: float = 1.0) -> Array:
+        """The NIS binned in time, for the Monte Carlo consistency test against time.
+
+        See :func:`nis_bin_sums`.
+        """
+        return nis_bin_sums(self.nis, self.nis_dof, self.nis_time, width, self.gate_probability)
 
     def nis_reference(self) -> tuple[float, float]:
         """What the NIS of these updates would sum to for a consistent filter, and its variance.

@@ -467,7 +467,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     cols = ["estimator", "sensor", "component", "unit", "rmse", "sqrt_crlb",
             "rmse_over_sqrt_crlb", "anees", "anees_lo", "anees_hi", "convergence_s",
-            "association", "nis", "nis_lo", "nis_hi", "seconds_per_run"]
+            "association", "nis", "nis_lo", "nis_hi", "nis_bins_inside", "seconds_per_run"]
     import pandas as pd
 
     with pd.option_context("display.width", 200, "display.max_columns", 20):

@@ -48,6 +48,7 @@ class RunResult:
     nis_n: int = 0  # number of updates
     nis_expected_sum: float = float("nan")  # what a consistent filter's NIS would sum to
     nis_var_sum: float = float("nan")  # and the variance of that sum
+    nis_bins: np.ndarray | None = None  # (4, K) NIS per 1 s bin (bias.augmented.nis_bin_sums)
 
 
 def _one_seed(args) -> list[RunResult]:
@@ -77,8 +78,10 @@ def _one_seed(args) -> list[RunResult]:
         dt = time.perf_counter() - t0
         nis = getattr(estimator, "nis", None)
         nis_exp = (np.nan, np.nan)
+        bins = None
         if nis is not None and nis.size:
             nis_exp = estimator.nis_reference()
+            bins = estimator.nis_bin_sums(NIS_BIN)
         est = res.estimate
         e = err_of(est)
         cov = est.covariance[np.ix_(slots, slots)]
@@ -89,8 +92,45 @@ def _one_seed(args) -> list[RunResult]:
         acc = association_accuracy(res.labels, tl, plots.time)["accuracy"]
         out.append(RunResult(seed, name, e, n, hist_t, hist_e, acc, dt,
                              float(np.sum(nis)) if nis is not None and nis.size else np.nan,
-                             int(nis.size) if nis is not None else 0, *nis_exp))
+                             int(nis.size) if nis is not None else 0, *nis_exp, bins))
     return out
+
+
+def nis_against_time(sums: list[np.ndarray], width: float = 1.0,
+                     min_count: int = 30) -> pd.DataFrame:
+    """The Monte Carlo NIS test against time: runs' bin sums added, one row per bin.
+
+    Parameters
+    ----------
+    sums : list of ndarray, shape (4, K_i)
+        Per run, :func:`bias.augmented.nis_bin_sums` (NIS sum, count, expected
+        sum, variance sum per bin of ``width`` seconds).
+    min_count : int
+        Bins with fewer updates (over all runs) are left out: the normal
+        approximation of the band needs many.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``time`` (bin start, s), ``n``, ``nis`` (mean), ``expected`` and its 95 %
+        band ``lo``, ``hi`` (``(E +- 1.96 sqrt(Var)) / n``), and ``inside``.  A
+        consistent filter has about 95 % of the bins inside.
+    """
+    K = max((a.shape[1] for a in sums), default=0)
+    tot = np.zeros((4, K))
+    for a in sums:
+        tot[:, : a.shape[1]] += a
+    n = tot[1]
+    keep = n >= min_count
+    n = n[keep]
+    half = 1.96 * np.sqrt(tot[3, keep]) / n
+    mean, exp = tot[0, keep] / n, tot[2, keep] / n
+    return pd.DataFrame({"time": np.flatnonzero(keep) * float(width), "n": n.astype(int),
+                         "nis": mean, "expected": exp, "lo": exp - half, "hi": exp + half,
+                         "inside": np.abs(mean - exp) <= half})
+
+
+NIS_BIN = 1.0  # s, the bins of the time-resolved NIS test
 
 
 def compare(
@@ -111,13 +151,15 @@ def compare(
         One row per estimator and component, in user units (m, degrees):
         RMSE, sqrt(CRLB), their ratio, ANEES and its 95 % band, convergence,
         association accuracy, the ekf's track-filter NIS against a consistent
-        filter's behind the loop's gate (``nis``, ``nis_expected``, ``nis_lo``,
-        ``nis_hi``), seconds per run.
+        filter's behind the loop's gate, pooled over all updates (``nis``,
+        ``nis_expected``, ``nis_lo``, ``nis_hi``) and against time (the fraction
+        of 1 s bins whose mean lies in its 95 % band, ``nis_bins_inside``: about
+        0.95 for a consistent filter, see :func:`nis_against_time`), seconds per run.
     extra : dict
         For the figures, in computation units (m and radians, as the slots):
         ``grid`` (s), ``rmse_t`` (estimator -> RMSE over the grid), ``bound_t``,
         ``finals`` (estimator -> final errors per run), ``slots``, ``sd``,
-        ``truth``, ``sensors``.
+        ``truth``, ``sensors``, ``nis_t`` (estimator -> :func:`nis_against_time`).
     """
     from tqdm import tqdm
 
@@ -155,6 +197,7 @@ def compare(
         col = bt[bt.sensor == sensors[s_].id][COMPONENTS[c_]].to_numpy()
         bound_t[:, j] = col / (1.0 if c_ == 0 else DEG)
     rmse_t: dict[str, np.ndarray] = {}
+    nis_t: dict[str, pd.DataFrame] = {}
     finals: dict[str, np.ndarray] = {}
     for name in estimators:
         rs = [r for r in results if r.estimator == name]
@@ -182,8 +225,11 @@ def compare(
         # the estimator's own track filters' NIS (ekf): pooled mean against what a
         # consistent filter shows behind the loop's gate (truncated chi-square), 95 % band
         n_nis = sum(r.nis_n for r in rs)
-        nis_mean, nis_ref, nis_lo, nis_hi = np.nan, np.nan, np.nan, np.nan
+        nis_mean, nis_ref, nis_lo, nis_hi, nis_inside = np.nan, np.nan, np.nan, np.nan, np.nan
         if n_nis:
+            nis_t[name] = nis_against_time([r.nis_bins for r in rs if r.nis_bins is not None],
+                                           NIS_BIN)
+            nis_inside = float(nis_t[name].inside.mean()) if len(nis_t[name]) else np.nan
             nis_mean = float(np.nansum([r.nis_sum for r in rs]) / n_nis)
             nis_ref = float(np.nansum([r.nis_expected_sum for r in rs]) / n_nis)
             half = 1.96 * float(np.sqrt(np.nansum([r.nis_var_sum for r in rs]))) / n_nis
@@ -200,17 +246,20 @@ def compare(
                 "convergence_s": float(np.nanmedian(conv)) if conv else np.nan,
                 "association": float(np.mean([r.accuracy for r in rs])),
                 "nis": nis_mean, "nis_expected": nis_ref, "nis_lo": nis_lo, "nis_hi": nis_hi,
+                "nis_bins_inside": nis_inside,
                 "seconds_per_run": float(np.mean([r.seconds for r in rs])),
                 "runs": len(rs),
             })
     table = pd.DataFrame(rows)
     extra = {"grid": grid, "rmse_t": rmse_t, "finals": finals, "slots": slots, "sd": sd,
-             "truth": truth.vector[slots], "sensors": sensors, "bound_t": bound_t}
+             "truth": truth.vector[slots], "sensors": sensors, "bound_t": bound_t,
+             "nis_t": nis_t}
     return table, extra
 
 
 def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> None:
-    """compare.csv and the figures: RMSE against time beside sqrt(CRLB(t)), estimate spread."""
+    """compare.csv and the figures: RMSE against time beside sqrt(CRLB(t)), estimate spread,
+    and for estimators with track filters (ekf) their NIS against time (figure and CSV)."""
     from scenarios import figures as F
 
     out.mkdir(parents=True, exist_ok=True)
@@ -231,3 +280,7 @@ def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> Non
                               extra["truth"][j] * scale, extra["sd"][j] * scale, comp, unit,
                               title=name,
                               path=out / f"spread_{sensors[s].id}_{COMPONENTS[c]}.png")
+    for est, bins in extra.get("nis_t", {}).items():
+        if len(bins):
+            bins.to_csv(out / f"nis_time_{est}.csv", index=False)
+            F.fig_nis_vs_time(bins, est, title=name, path=out / f"nis_time_{est}.png")

@@ -53,6 +53,7 @@ __all__ = [
     "fig_estimate_spread",
     "fig_fused_errors",
     "fig_measurement_errors",
+    "fig_nis_vs_time",
     "fig_range_error_pdfs",
     "fig_rmse_vs_bound",
     "sensor_colors",
@@ -965,4 +966,56 @@ def fig_estimate_spread(
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small")
     _suptitle(fig, f"{component}: final estimates over Monte Carlo runs", title)
+    return _finish(fig, path)
+
+
+def fig_nis_vs_time(
+    bins: pd.DataFrame,
+    estimator: str,
+    title: str | None = None,
+    path: PathLike | None = None,
+) -> Figure:
+    """Monte Carlo NIS of a filter's updates against time, inside its 95 % band or not.
+
+    Bar-Shalom's time-resolved consistency test: in each time bin the NIS
+    averaged over every run's updates, beside what a consistent filter shows
+    (gated chi-square mean) and its 95 % band; bins outside are marked.  About
+    95 % of the bins lie inside for a consistent filter.
+
+    Parameters
+    ----------
+    bins : pandas.DataFrame
+        :func:`scenarios.compare.nis_against_time`: columns ``time``, ``nis``,
+        ``expected``, ``lo``, ``hi``, ``inside``.
+    estimator : str
+        Whose track filters (e.g. ``"ekf"``).
+    title : str, optional
+        Scenario name, shown in the figure title.
+    path : path-like, optional
+        Write the figure there as PNG.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    for c in ("time", "nis", "expected", "lo", "hi", "inside"):
+        if c not in bins:
+            raise ValueError(f"fig_nis_vs_time: bins lack column {c!r}")
+    t = bins["time"].to_numpy(float)
+    fig = _new_figure(9.0, 4.8)
+    ax = fig.subplots()
+    ax.fill_between(t, bins["lo"], bins["hi"], step="post", color="0.85",
+                    label="95 % band (consistent filter)")
+    ax.step(t, bins["expected"], where="post", color="black", lw=1.0, ls="--",
+            label="consistent filter's mean")
+    ax.step(t, bins["nis"], where="post", color=_colors_for([estimator], None)[estimator],
+            lw=1.4, label=f"{estimator} mean NIS")
+    out = ~bins["inside"].to_numpy(bool)
+    ax.plot(t[out], bins["nis"].to_numpy(float)[out], "x", color="crimson",
+            label=f"outside the band ({out.sum()} of {out.size} bins)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("NIS averaged over runs and tracks (dimensionless)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small")
+    _suptitle(fig, f"{estimator} track filters: NIS against time", title)
     return _finish(fig, path)

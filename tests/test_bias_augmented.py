@@ -170,3 +170,68 @@ def test_adaptive_acceleration_level_follows_the_manoeuvres():
     assert abs(adapt.nis.mean() - 3.0) < abs(fixed.nis.mean() - 3.0)
     mean, half = adapt.nis_expected()
     assert mean == 3.0 and 0 < half < 0.1
+
+
+def test_nis_bin_sums_by_hand():
+    from bias.augmented import gated_nis_moments, nis_bin_sums
+
+    nis = np.array([1.0, 2.0, 4.0, 8.0])
+    dof = np.array([3, 2, 3, 3])
+    t = np.array([0.2, 0.9, 2.5, 2.99])
+    out = nis_bin_sums(nis, dof, t, 1.0, 0.99)
+    m2, v2 = gated_nis_moments(2, 0.99)
+    m3, v3 = gated_nis_moments(3, 0.99)
+    np.testing.assert_allclose(out[0], [3.0, 0.0, 12.0])
+    np.testing.assert_allclose(out[1], [2, 0, 2])
+    np.testing.assert_allclose(out[2], [m2 + m3, 0.0, 2 * m3])
+    np.testing.assert_allclose(out[3], [v2 + v3, 0.0, 2 * v3])
+    assert nis_bin_sums([], [], []).shape == (4, 0)
+    with pytest.raises(ValueError, match="times"):
+        nis_bin_sums([1.0], [3], [-0.5])
+
+
+def test_nis_against_time_flags_a_conservative_filter():
+    """Chi-square NIS: about 95 % of the bins inside; the same NIS 5 % low: most bins out."""
+    from bias.augmented import nis_bin_sums
+    from scenarios.compare import nis_against_time
+
+    rng = np.random.default_rng(7)
+    sums, low = [], []
+    for _ in range(10):  # runs
+        t = rng.uniform(0.0, 200.0, 20_000)
+        x = rng.chisquare(3, t.size)
+        sums.append(nis_bin_sums(x, np.full(t.size, 3), t))
+        low.append(nis_bin_sums(0.95 * x, np.full(t.size, 3), t))
+    good, bad = nis_against_time(sums), nis_against_time(low)
+    assert len(good) == 200 and (good.n >= 100).all()
+    assert 0.9 <= good.inside.mean() <= 0.99
+    assert bad.inside.mean() < 0.5
+    assert (good.lo < good.expected).all() and (good.expected == 3.0).all()
+
+
+def test_track_filters_consistent_against_time_where_the_model_holds():
+    """two_site's straight flights, truth association, a near-zero acceleration level (the
+    matched model: the trajectories are deterministic): the pooled NIS lies in its 95 % band
+    and the NIS against time inside its band in about 95 % of the 1 s bins.  The default
+    20 m/s^2 is conservative there, and the test can tell."""
+    from scenarios.compare import nis_against_time
+
+    scen = load_scenario("two_site")
+    res = {}
+    for accel in (0.01, 20.0):
+        sums, tot, ref, var = [], 0.0, 0.0, 0.0
+        for seed in range(500, 510):
+            sim = simulate(scen, seed=seed)
+            est = AugmentedEKF(sim.sensors, accel_std=accel, adapt_gain=0.0)
+            est.update(AssociatedBatch.of(sim.plot_arrays(), truth_labels(sim)))
+            sums.append(est.nis_bin_sums(1.0))
+            e, v = est.nis_reference()
+            tot, ref, var = tot + est.nis.sum(), ref + e, var + v
+        n = sum(s[1].sum() for s in sums)
+        res[accel] = (tot / n, ref / n, 1.96 * np.sqrt(var) / n,
+                      nis_against_time(sums).inside.mean())
+    print("\npooled NIS, expected, half-width, bins inside:", res)
+    mean, exp, half, inside = res[0.01]
+    assert abs(mean - exp) <= half and inside >= 0.9
+    mean, exp, half, inside = res[20.0]
+    assert mean < exp - half and inside < 0.6

@@ -44,15 +44,24 @@ def test_table_columns_and_bound(tables):
     assert row.sqrt_crlb == pytest.approx(sd[3 * s])
     assert (one.anees_lo < one.anees_hi).all()
     assert one.association.between(0.9, 1.0).all()
+    # the ekf's track filters: NIS pooled and against time; nothing for the batch estimator
+    ekf, gls = one[one.estimator == "ekf"].iloc[0], one[one.estimator == "gls"].iloc[0]
+    assert ekf.nis_lo < ekf.nis_expected < ekf.nis_hi and 0.0 <= ekf.nis_bins_inside <= 1.0
+    assert np.isnan(gls.nis) and np.isnan(gls.nis_bins_inside)
+    bins = extra["nis_t"]["ekf"]
+    assert set(extra["nis_t"]) == {"ekf"} and (bins.n >= 30).all() and len(bins) > 80
+    assert ekf.nis_bins_inside == pytest.approx(bins.inside.mean())
 
 
 def test_cli_compare_writes_table_and_figures(tmp_path):
     r = subprocess.run([sys.executable, "-m", "scenarios.cli", "compare", "short_baseline",
-                        "--runs", "2", "--estimators", "gls,rls", "--out", str(tmp_path)],
+                        "--runs", "2", "--estimators", "gls,ekf", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     t = pd.read_csv(tmp_path / "compare.csv")
-    assert set(t.estimator) == {"gls", "rls"}
+    assert set(t.estimator) == {"gls", "ekf"}
+    assert (tmp_path / "nis_time_ekf.png").stat().st_size > 0
+    assert len(pd.read_csv(tmp_path / "nis_time_ekf.csv")) > 0
     assert (tmp_path / "rmse_S_range.png").stat().st_size > 0
     assert (tmp_path / "spread_S_azimuth.png").stat().st_size > 0
     bad = subprocess.run([sys.executable, "-m", "scenarios.cli", "compare", "short_baseline",

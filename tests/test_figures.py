@@ -289,6 +289,23 @@ def test_estimate_spread(tmp_path: Path) -> None:
     assert "RMSE" in fig.axes[0].get_xticklabels()[0].get_text()
 
 
+def test_nis_vs_time_marks_bins_outside(tmp_path: Path) -> None:
+    t = np.arange(30.0)
+    nis = np.full(30, 2.9)
+    nis[[4, 17]] = [2.5, 3.4]
+    bins = pd.DataFrame({"time": t, "n": 500, "nis": nis, "expected": 2.894,
+                         "lo": 2.79, "hi": 3.0})
+    bins["inside"] = (bins.nis >= bins.lo) & (bins.nis <= bins.hi)
+    path = tmp_path / "nis.png"
+    fig = F.fig_nis_vs_time(bins, "ekf", title="u", path=path)
+    _check_file(path)
+    _check_labels(fig)
+    texts = _legend_texts(fig)
+    assert len(texts) == 4 and any("2 of 30 bins" in x for x in texts)
+    with pytest.raises(ValueError, match="inside"):
+        F.fig_nis_vs_time(bins.drop(columns="inside"), "ekf")
+
+
 # --------------------------------------------------------------------------- pyplot state
 
 

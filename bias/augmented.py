@@ -1,11 +1,16 @@
 """Augmented-state EKF relative-bias estimator (``ekf``).
 
-Each associated track gets its own extended Kalman filter whose state is the
-target's position and velocity *augmented* with the relative biases of every
+Each associated track gets its own filter whose state is the target's
+position and velocity *augmented* with the relative biases of every
 non-reference radar (the active slots of :func:`bias.model.active_slots`)::
 
     x = [p (3), v (3), b (p)]        CV motion for (p, v), random walk for b
     z_s = h_s(p) + E_s b + n_s       E_s picks radar s's slots (none for the reference)
+
+The track filter is an interacting multiple model (IMM) of such extended
+Kalman filters that differ only in the targets' white-noise acceleration
+level (a quiet mode for straight flight, a manoeuvre mode), with Markov
+switching; each track's bias posterior is the modes' moment-matched mixture.
 
 The filters run on *raw* plots, so the bias states are absolute (the loop's
 compensation only helps association), and keep the full joint covariance:
@@ -74,8 +79,8 @@ def gated_nis_moments(m: int, gate_probability: float | None = None) -> tuple[fl
 
 
 def nis_bin_sums(nis: ArrayLike, dof: ArrayLike, time: ArrayLike, width: float = 1.0,
-                 gate_probability: float | None = None) -> Array:
-    """Sums per time bin ``[k w, (k + 1) w)`` for the time-resolved NIS test.
+                 gate_probability: float | None = None, origin: float = 0.0) -> Array:
+    """Sums per time bin ``[t0 + k w, t0 + (k + 1) w)`` for the time-resolved NIS test.
 
     Bar-Shalom's Monte Carlo consistency test looks at the NIS averaged over
     runs *at each time*: ``mean_k = sum NIS / n_k`` against a consistent filter's
@@ -89,16 +94,21 @@ def nis_bin_sums(nis: ArrayLike, dof: ArrayLike, time: ArrayLike, width: float =
     -------
     ndarray, shape (4, K)
         Rows: NIS sum, update count, expected sum, variance sum; column ``k`` is
-        the bin ``[k w, (k + 1) w)``, ``K = floor(max t / w) + 1``.
+        the bin ``[t0 + k w, t0 + (k + 1) w)`` (``t0 = origin``, e.g. the scenario's
+        start, so that runs line up), ``K = floor((max t - t0) / w) + 1``.
     """
     nis = np.asarray(nis, float)
     dof = np.asarray(dof, np.int64)
     time = np.asarray(time, float)
     if nis.size == 0:
         return np.zeros((4, 0))
-    k = np.floor(time / float(width)).astype(np.int64)
-    if k.min() < 0:
-        raise ValueError("nis_bin_sums: times must be >= 0")
+    rel = (time - float(origin)) / float(width)
+    if rel.min() < 0:
+        raise ValueError(f"nis_bin_sums: times must be >= origin {origin}")
+    if rel.max() > 1e7:
+        raise ValueError(f"nis_bin_sums: times reach {rel.max():.3g} bins past origin {origin}"
+                         " (give the data's start as origin)")
+    k = np.floor(rel).astype(np.int64)
     K = int(k.max()) + 1
     out = np.zeros((4, K))
     out[0] = np.bincount(k, nis, K)
@@ -112,7 +122,17 @@ def nis_bin_sums(nis: ArrayLike, dof: ArrayLike, time: ArrayLike, width: float =
 
 
 class AugmentedEKF:
-    """The ``ekf`` estimator: per-track augmented-state EKFs fused by information.
+    """The ``ekf`` estimator: per-track augmented-state IMM filters fused by information.
+
+    Each track runs an interacting multiple model (IMM) filter: one
+    augmented-state EKF per motion mode, every mode a nearly-constant-velocity
+    model with its own white-noise acceleration level, and Markov switching
+    between them.  The scenario's (and real) targets fly straight most of the
+    time, where the matched process noise is close to zero and any larger
+    level makes the filter conservative; they also turn, dive and accelerate,
+    where a small level lags.  A quiet mode (``0.02 m/s^2``) and a manoeuvre
+    mode (``60 m/s^2``, about 6 g) cover both; the mode probabilities follow the plots'
+    likelihoods.  The bias states are common to every mode.
 
     Parameters
     ----------
@@ -124,27 +144,20 @@ class AugmentedEKF:
     bias_noise : tuple of float
         Random-walk intensity of the bias states: range (m/sqrt(s)), azimuth and
         elevation (deg/sqrt(s)); zero for constant biases.
-    accel_std : float
-        White-noise acceleration of the targets, m/s^2.
+    accel_modes : tuple of float
+        White-noise acceleration level of each motion mode, m/s^2.  One level:
+        a single CV filter per track (no switching).
+    mode_sojourn : tuple of float
+        Mean time spent in each mode before switching, s (one per mode): the
+        Markov chain's prior.  The defaults, 300 s quiet and 10 s manoeuvring,
+        keep the manoeuvre mode's probability near 1 % on straight flight.
     max_speed : float
         Initial velocity uncertainty, m/s (uniform-ish: sigma = max_speed / sqrt(3)).
-    adapt_gain : float
-        Per-track adaptation of the white-noise acceleration level to the
-        target's manoeuvres (0: off, the fixed ``accel_std``).  After every
-        update ``log q_k += adapt_gain (NIS / target - 1)`` (a Robbins-Monro
-        step whose fixed point is the consistent filter's mean NIS, ``m``, or
-        its gated value, see ``gate_probability``), with
-        ``sqrt(q_k)`` kept within ``accel_bounds``: a straight-flying target
-        gets a small level, a turning one a large one, each within about
-        ``1 / adapt_gain`` updates.
-    accel_bounds : tuple of float
-        Range of the adapted acceleration level, m/s^2.
     gate_probability : float, optional
         The plots reach the filters through a chi-square gate of this
         probability (the closed loop's), so a consistent filter's NIS follows
-        the truncated chi-square, whose mean ``m F_{m+2}(gamma) / F_m(gamma)``
-        (``gamma`` the gate) is what the adaptation aims at; None: ungated
-        plots, aim at ``m``.
+        the truncated chi-square (:func:`gated_nis_moments`), the reference of
+        :meth:`nis_reference`; None: ungated plots.
     """
 
     name = "ekf"
@@ -155,10 +168,9 @@ class AugmentedEKF:
         *,
         prior_sigma: tuple[float, float, float] = (2000.0, 3.0, 3.0),
         bias_noise: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        accel_std: float = 20.0,
+        accel_modes: tuple[float, ...] = (0.02, 60.0),
+        mode_sojourn: tuple[float, ...] = (300.0, 10.0),
         max_speed: float = 700.0,
-        adapt_gain: float = 0.05,
-        accel_bounds: tuple[float, float] = (0.5, 80.0),
         gate_probability: float | None = None,
     ) -> None:
         self.sensors = sensors
@@ -167,17 +179,27 @@ class AugmentedEKF:
         scale = np.where(comp == 0, 1.0, np.pi / 180.0)
         self._p0 = (np.asarray(prior_sigma, float)[comp] * scale) ** 2
         self._qb = (np.asarray(bias_noise, float)[comp] * scale) ** 2
-        self.accel_std = float(accel_std)
+        self.accel_modes = tuple(float(a) for a in np.atleast_1d(accel_modes))
+        M = len(self.accel_modes)
+        if M == 0 or min(self.accel_modes) < 0:
+            raise ValueError(f"accel_modes {accel_modes}: give one or more levels >= 0 (m/s^2)")
+        self.n_modes = M
+        self._q_mode = np.asarray(self.accel_modes) ** 2  # acceleration variance per mode
+        sojourn = np.atleast_1d(np.asarray(mode_sojourn, float))
+        if M > 1 and (sojourn.size != M or not np.all(sojourn > 0)):
+            raise ValueError(f"mode_sojourn {mode_sojourn}: give {M} positive mean times (s)")
+        self.mode_sojourn = tuple(sojourn) if M > 1 else ()
+        if M > 1:
+            lam = 1.0 / sojourn
+            G = (lam[:, None] / (M - 1)) * (1.0 - np.eye(M)) - np.diag(lam)  # generator
+            w, V = np.linalg.eig(G)  # real: G is similar to a symmetric matrix
+            self._gen = (w.real, V.real, np.linalg.inv(V).real)
+            # start: the chain's stationary probabilities (sojourn-weighted)
+            self._mu0 = sojourn / sojourn.sum()
+        else:
+            self._mu0 = np.ones(1)
         self.max_speed = float(max_speed)
-        self.adapt_gain = float(adapt_gain)
-        lo, hi = (float(a) for a in accel_bounds)
-        if self.adapt_gain and not 0.0 < lo <= self.accel_std <= hi:
-            raise ValueError(f"accel_bounds {accel_bounds} must bracket accel_std {accel_std}")
-        self._lq_bounds = (2.0 * np.log(max(lo, 1e-9) / self.accel_std),
-                           2.0 * np.log(max(hi, 1e-9) / self.accel_std))
         self.gate_probability = gate_probability
-        # the NIS a consistent filter shows on the plots it is given, per dof count
-        self._nis_target = {m: gated_nis_moments(m, gate_probability)[0] for m in (2, 3)}
         # columns of each sensor's bias slots in the bias block
         self._cols = {k: np.flatnonzero(self.slots // 3 == k) for k in range(len(sensors))}
         self.reset()
@@ -196,7 +218,8 @@ class AugmentedEKF:
         self.t = np.zeros(0)
         self._b0 = np.zeros((0, self.slots.size))
         self._t0 = np.zeros(0)
-        self.log_q = np.zeros(0)  # per track: log of (acceleration level / accel_std)^2
+        self.q = np.zeros(0)  # per row (track x mode): acceleration variance, m^2/s^4
+        self.mu = np.zeros((0, self.n_modes))  # per track: mode probabilities
         self._nis: list[Array] = []
         self._nis_m: list[Array] = []
         self._nis_t: list[Array] = []
@@ -226,14 +249,17 @@ class AugmentedEKF:
             P0[np.ix_(m, range(3), 6 + cols)] = cross
             P0[np.ix_(m, 6 + cols, range(3))] = cross.transpose(0, 2, 1)
             P0[np.ix_(m, range(3), range(3))] += np.einsum("kij,j,klj->kil", A, Pb, A)
+        M = self.n_modes
         order = np.argsort(np.concatenate([self._labels, labels]), kind="stable")
+        rows = (order[:, None] * M + np.arange(M)).ravel()  # every mode's row, track order
         self._labels = np.concatenate([self._labels, labels])[order]
-        self.x = np.concatenate([self.x, x0])[order]
-        self.P = np.concatenate([self.P, P0])[order]
-        self.t = np.concatenate([self.t, plots.time])[order]
+        self.x = np.concatenate([self.x, np.repeat(x0, M, axis=0)])[rows]
+        self.P = np.concatenate([self.P, np.repeat(P0, M, axis=0)])[rows]
+        self.t = np.concatenate([self.t, np.repeat(plots.time, M)])[rows]
         self._b0 = np.concatenate([self._b0, b0])[order]
         self._t0 = np.concatenate([self._t0, plots.time])[order]
-        self.log_q = np.concatenate([self.log_q, np.zeros(k)])[order]
+        self.q = np.concatenate([self.q, np.tile(self._q_mode, k)])[rows]
+        self.mu = np.concatenate([self.mu, np.tile(self._mu0, (k, 1))])[order]
 
     # ---- filtering ---------------------------------------------------------
 
@@ -246,16 +272,18 @@ class AugmentedEKF:
         F = np.broadcast_to(np.eye(self.dim), P.shape).copy()
         F[:, :3, 3:6] = np.eye(3) * dt[:, None, None]
         P = F @ P @ F.transpose(0, 2, 1)
-        P[:, :6, :6] += cv_process_noise_batch(dt, self.accel_std) * np.exp(
-            self.log_q[rows])[:, None, None]
+        P[:, :6, :6] += cv_process_noise_batch(dt, 1.0) * self.q[rows][:, None, None]
         P[:, 6:, 6:] += np.einsum("k,j->kj", np.abs(dt), self._qb)[:, :, None] * np.eye(
             self.slots.size)
         self.x[rows] = x
         self.P[rows] = 0.5 * (P + P.transpose(0, 2, 1))
         self.t[rows] = t
 
-    def _update(self, rows: IntArray, z: Array, s: int) -> Array:
-        """EKF update of ``rows`` with one raw plot each from sensor ``s`` (Joseph form)."""
+    def _update(self, rows: IntArray, z: Array, s: int) -> tuple[Array, Array, Array]:
+        """EKF update of ``rows`` with one raw plot each from sensor ``s`` (Joseph form).
+
+        Returns each row's NIS, innovation ``nu`` and its covariance ``S``.
+        """
         sensor = self.sensors[s]
         m = sensor.n_components
         x, P = self.x[rows], self.P[rows]
@@ -278,7 +306,63 @@ class AugmentedEKF:
         P = IKH @ P @ IKH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)
         self.x[rows] = x
         self.P[rows] = 0.5 * (P + P.transpose(0, 2, 1))
-        return np.einsum("ki,ki->k", nu, np.linalg.solve(S, nu[..., None])[..., 0])
+        return np.einsum("ki,ki->k", nu, np.linalg.solve(S, nu[..., None])[..., 0]), nu, S
+
+    @property
+    def mode_probabilities(self) -> Array:
+        """Each track's mode probabilities ``(K, n_modes)``, in :attr:`labels` order."""
+        return self.mu.copy()
+
+    @property
+    def labels(self) -> IntArray:
+        """Track labels of the filters, sorted (the row order of per-track arrays)."""
+        return self._labels.copy()
+
+    def transition(self, dt: ArrayLike) -> Array:
+        """Mode transition probabilities over ``dt``: ``Pi[k, i, j] = P(j at t + dt | i at t)``.
+
+        A continuous-time Markov chain: mode ``i`` lasts ``mode_sojourn[i]`` on
+        average and then switches to any other mode alike (generator ``G``),
+        ``Pi(dt) = expm(G dt)``, whatever the (irregular) update intervals.
+        """
+        w, V, Vi = self._gen
+        e = np.exp(np.multiply.outer(np.abs(np.asarray(dt, float)), w))  # (k, M)
+        return np.einsum("ij,kj,jl->kil", V, e, Vi)
+
+    def _imm_step(self, tracks: IntArray, t: Array, z: Array, s: int) -> Array:
+        """One IMM cycle of ``tracks`` at their plots ``z`` (times ``t``): mix, predict, update.
+
+        Returns the NIS of the mixture's prediction, ``nu^T S^-1 nu`` with
+        ``nu = sum_j c_j nu_j`` and ``S = sum_j c_j (S_j + (nu_j - nu)(nu_j - nu)^T)``, the
+        predicted mode probabilities ``c``: the exact mean and covariance of the
+        mixture predicting the plot, so a consistent IMM's NIS averages ``m``.
+        """
+        M, k, n = self.n_modes, tracks.size, self.dim
+        rows = (tracks[:, None] * M + np.arange(M)).ravel()
+        Pi = self.transition(t - self.t[rows[::M]])
+        mu = self.mu[tracks]
+        c = np.einsum("kij,ki->kj", Pi, mu)  # predicted mode probabilities
+        w = Pi * mu[:, :, None] / np.maximum(c[:, None, :], 1e-300)  # mu_{i|j}
+        x = self.x[rows].reshape(k, M, n)
+        P = self.P[rows].reshape(k, M, n, n)
+        x0 = np.einsum("kij,kin->kjn", w, x)  # mixed means per mode j
+        d = x[:, :, None, :] - x0[:, None, :, :]  # (k, i, j, n)
+        P0 = np.einsum("kij,kinm->kjnm", w, P) + np.einsum("kij,kijn,kijm->kjnm", w, d, d)
+        self.x[rows] = x0.reshape(-1, n)
+        self.P[rows] = P0.reshape(-1, n, n)
+        self._predict(rows, np.repeat(t, M))
+        nis_j, nu, S = self._update(rows, np.repeat(z, M, axis=0), s)
+        m = nu.shape[1]
+        nu, S, nis_j = nu.reshape(k, M, m), S.reshape(k, M, m, m), nis_j.reshape(k, M)
+        # mode probabilities: mu_j ~ c_j N(nu_j; 0, S_j)
+        logl = -0.5 * (nis_j + np.linalg.slogdet(S)[1])
+        logl += np.log(np.maximum(c, 1e-300)) - logl.max(axis=1, keepdims=True)
+        post = np.exp(logl)
+        self.mu[tracks] = post / post.sum(axis=1, keepdims=True)
+        nu_c = np.einsum("kj,kjm->km", c, nu)
+        dn = nu - nu_c[:, None, :]
+        S_c = np.einsum("kj,kjab->kab", c, S) + np.einsum("kj,kja,kjb->kab", c, dn, dn)
+        return np.einsum("ka,ka->k", nu_c, np.linalg.solve(S_c, nu_c[..., None])[..., 0])
 
     def update(self, batch: AssociatedBatch) -> None:
         """Run every track's filter over its new plots, scan by scan (vectorised over tracks)."""
@@ -296,39 +380,48 @@ class AugmentedEKF:
             new = ~np.isin(lab_i, self._labels)
             if np.any(new):
                 self._add(lab_i[new], plots.take(idx[new]))  # a filter starts at its first plot
-            rows = np.searchsorted(self._labels, lab_i)
+            tracks = np.searchsorted(self._labels, lab_i)
             upd = ~new
             if np.any(upd):
-                r, ii = rows[upd], idx[upd]
-                self._predict(r, plots.time[ii])
+                r, ii = tracks[upd], idx[upd]
                 s_i = int(plots.sensor[ii[0]])
-                nis = self._update(r, plots.z[ii], s_i)
+                if self.n_modes > 1:
+                    nis = self._imm_step(r, plots.time[ii], plots.z[ii], s_i)
+                else:
+                    self._predict(r, plots.time[ii])
+                    nis = self._update(r, plots.z[ii], s_i)[0]
                 self._nis.append(nis)
                 self._nis_m.append(np.full(nis.size, self.sensors[s_i].n_components))
                 self._nis_t.append(plots.time[ii])
-                if self.adapt_gain:
-                    self._adapt(r, nis, self.sensors[s_i].n_components)
         self._t_last = float(plots.time.max()) if np.isnan(self._t_last) else max(
             self._t_last, float(plots.time.max()))
 
-    def _adapt(self, rows: IntArray, nis: Array, m: int) -> None:
-        self.log_q[rows] = self.adapted_log_q(self.log_q[rows], nis, m)
-
-    def adapted_log_q(self, log_q: ArrayLike, nis: ArrayLike, m: int) -> Array:
-        """One adaptation step: ``log q + gain (NIS / target - 1)``, bounded (``adapt_gain``).
-
-        Shared by the batched filters and the filterpy reference.
-        """
-        lo, hi = self._lq_bounds
-        step = self.adapt_gain * (np.asarray(nis, float) / self._nis_target[m] - 1.0)
-        return np.clip(np.asarray(log_q, float) + step, lo, hi)
-
     @property
     def accel_levels(self) -> Array:
-        """Current white-noise acceleration level of each track, m/s^2."""
-        return self.accel_std * np.exp(0.5 * self.log_q)
+        """Each track's white-noise acceleration level, m/s^2: ``sqrt(sum_j mu_j a_j^2)``.
+
+        Near the quiet mode's level on straight flight, rising towards the
+        manoeuvre mode's while the target turns, dives or accelerates.
+        """
+        q = self.q.reshape(-1, self.n_modes)
+        return np.sqrt(np.einsum("kj,kj->k", self.mu, q))
 
     # ---- combining the tracks ----------------------------------------------
+
+    def bias_marginals(self) -> tuple[Array, Array, Array]:
+        """Each track's bias posterior: mean ``(K, p)``, covariance ``(K, p, p)``, time ``(K,)``.
+
+        With several modes, the moment-matched mixture over the mode
+        probabilities ``mu``: ``m = sum_j mu_j m_j``,
+        ``P = sum_j mu_j (P_j + (m_j - m)(m_j - m)^T)``.
+        """
+        M, K, p = self.n_modes, self._labels.size, self.slots.size
+        xb = self.x[:, 6:].reshape(K, M, p)
+        Pb = self.P[:, 6:, 6:].reshape(K, M, p, p)
+        m = np.einsum("kj,kja->ka", self.mu, xb)
+        d = xb - m[:, None, :]
+        P = np.einsum("kj,kjab->kab", self.mu, Pb) + np.einsum("kj,kja,kjb->kab", self.mu, d, d)
+        return m, P, self.t[::M]
 
     def estimate(self) -> RelativeBias:
         """Information fusion of the tracks' bias marginals, priors removed."""
@@ -337,17 +430,17 @@ class AugmentedEKF:
         if self.x.shape[0] == 0:
             return RelativeBias.zero(self.sensors)
         now = self._t_last
-        Pb = self.P[:, 6:, 6:] + (np.abs(now - self.t)[:, None] * self._qb)[:, :, None] * np.eye(p)
+        m, Pb, t = self.bias_marginals()
+        Pb = Pb + (np.abs(now - t)[:, None] * self._qb)[:, :, None] * np.eye(p)
         P0 = np.diag(self._p0)[None] + (np.abs(now - self._t0)[:, None] * self._qb)[:, :, None] \
             * np.eye(p)
         Ipost = np.linalg.inv(Pb)
         I0 = np.linalg.inv(P0)
-        m = self.x[:, 6:]
         Ik = Ipost - I0  # I_k = P_k^-1 - P0^-1
         ik = np.einsum("kij,kj->ki", Ipost, m) - np.einsum("kij,kj->ki", I0, self._b0)
         ne.H = 0.5 * (Ik.sum(0) + Ik.sum(0).T)
         ne.g = ik.sum(0)
-        ne.n_groups = int(self.x.shape[0])
+        ne.n_groups = int(self._labels.size)
         ne.last_time = now
         sol, cov, det = solve_normal(ne)
         flat = np.zeros(3 * len(self.sensors))
@@ -371,12 +464,13 @@ class AugmentedEKF:
         """Time of each entry of :attr:`nis`, s."""
         return np.concatenate(self._nis_t) if self._nis_t else np.zeros(0)
 
-    def nis_bin_sums(self, width: float = 1.0) -> Array:
-        """The NIS binned in time, for the Monte Carlo consistency test against time.
+    def nis_bin_sums(self, width: float = 1.0, origin: float = 0.0) -> Array:
+        """The NIS binned in time from ``origin``, for the Monte Carlo test against time.
 
         See :func:`nis_bin_sums`.
         """
-        return nis_bin_sums(self.nis, self.nis_dof, self.nis_time, width, self.gate_probability)
+        return nis_bin_sums(self.nis, self.nis_dof, self.nis_time, width, self.gate_probability,
+                            origin)
 
     def nis_reference(self) -> tuple[float, float]:
         """What the NIS of these updates would sum to for a consistent filter, and its variance.
@@ -404,38 +498,68 @@ class AugmentedEKF:
 
 
 class TrackAugmentedEKF:
-    """One track's augmented-state filter on :class:`filterpy.kalman.ExtendedKalmanFilter`.
+    """One track's IMM of augmented-state filters on :class:`filterpy.kalman.ExtendedKalmanFilter`.
 
-    The readable reference of :class:`AugmentedEKF`'s batched path (the same
-    model, prior and Joseph-form update); tests show both give the same
-    posterior.  ``x = [p, v, b]`` with ``b`` over ``active_slots(sensors)``.
+    The readable reference of :class:`AugmentedEKF`'s batched path: the same
+    model, prior and Joseph-form update, one filterpy filter per mode, the
+    IMM's mixing, mode probabilities and mixture NIS written out mode by mode,
+    the transition probabilities from :func:`scipy.linalg.expm` of the chain's
+    generator and the likelihoods from :mod:`scipy.stats`.  Tests show both
+    give the same posterior.  ``x = [p, v, b]`` with ``b`` over
+    ``active_slots(sensors)``.
     """
 
-    def __init__(self, owner: AugmentedEKF, row: int) -> None:
+    def __init__(self, owner: AugmentedEKF, track: int) -> None:
         from filterpy.kalman import ExtendedKalmanFilter
 
         self.owner = owner
-        n = owner.dim
-        self.kf = ExtendedKalmanFilter(dim_x=n, dim_z=3)
-        self.kf.x = owner.x[row].copy()
-        self.kf.P = owner.P[row].copy()
-        self.t = float(owner.t[row])
-        self.log_q = float(owner.log_q[row])
+        M, n = owner.n_modes, owner.dim
+        self.filters = []
+        for j in range(M):
+            kf = ExtendedKalmanFilter(dim_x=n, dim_z=3)
+            kf.x = owner.x[track * M + j].copy()
+            kf.P = owner.P[track * M + j].copy()
+            self.filters.append(kf)
+        self.mu = owner.mu[track].copy()
+        self.t = float(owner.t[track * M])
+        self._c = self.mu.copy()
+        self.nis = float("nan")
 
     def predict_to(self, t: float) -> None:
+        """Mix the modes' estimates, then predict each mode with its acceleration level."""
+        from scipy.linalg import expm
+
         o = self.owner
         dt = t - self.t
-        n = o.dim
+        M, n = o.n_modes, o.dim
+        if M > 1:
+            lam = 1.0 / np.asarray(o.mode_sojourn)
+            G = np.array([[-lam[i] if i == j else lam[i] / (M - 1) for j in range(M)]
+                          for i in range(M)])
+            Pi = expm(G * abs(dt))
+            c = Pi.T @ self.mu  # c_j = sum_i Pi_ij mu_i
+            xs = [kf.x.copy() for kf in self.filters]
+            Ps = [kf.P.copy() for kf in self.filters]
+            for j, kf in enumerate(self.filters):
+                w = Pi[:, j] * self.mu / c[j]  # mu_{i|j}
+                x0 = sum(w[i] * xs[i] for i in range(M))
+                kf.x = x0
+                kf.P = sum(w[i] * (Ps[i] + np.outer(xs[i] - x0, xs[i] - x0)) for i in range(M))
+            self._c = c
         F = np.eye(n)
         F[:3, 3:6] = np.eye(3) * dt
-        Q = np.zeros((n, n))
-        Q[:6, :6] = cv_process_noise_batch(np.array([dt]), o.accel_std)[0] * np.exp(self.log_q)
-        Q[6:, 6:] = np.diag(abs(dt) * o._qb)
-        self.kf.F, self.kf.Q = F, Q
-        self.kf.predict()  # x = F x, P = F P F^T + Q
+        for j, kf in enumerate(self.filters):
+            Q = np.zeros((n, n))
+            Q[:6, :6] = cv_process_noise_batch(np.array([dt]), o.accel_modes[j])[0]
+            Q[6:, 6:] = np.diag(abs(dt) * o._qb)
+            kf.F, kf.Q = F, Q
+            kf.predict()  # x = F x, P = F P F^T + Q
         self.t = t
 
     def update(self, z: Array, s: int) -> None:
+        """Update every mode; mode probabilities from the likelihoods; the mixture's NIS."""
+        from scipy.stats import multivariate_normal
+
         o = self.owner
         sensor = o.sensors[s]
         m = sensor.n_components
@@ -459,10 +583,24 @@ class TrackAugmentedEKF:
             d[1:] = wrap_angle(d[1:])
             return d
 
-        self.kf.dim_z = m
-        self.kf.update(np.asarray(z[:m], float), HJ, hx, R=np.diag(sensor.sigma[:m] ** 2),
-                       residual=residual)
-        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
-        if o.adapt_gain:  # the same adaptation of the acceleration level
-            y = np.asarray(self.kf.y, float).reshape(-1)
-            self.log_q = float(o.adapted_log_q(self.log_q, y @ np.linalg.solve(self.kf.S, y), m))
+        ys, Ss, like = [], [], []
+        for kf in self.filters:
+            kf.dim_z = m
+            kf.update(np.asarray(z[:m], float), HJ, hx, R=np.diag(sensor.sigma[:m] ** 2),
+                      residual=residual)
+            kf.P = 0.5 * (kf.P + kf.P.T)
+            y = np.asarray(kf.y, float).reshape(-1)
+            ys.append(y)
+            Ss.append(np.asarray(kf.S, float))
+            like.append(multivariate_normal.pdf(y, mean=np.zeros(m), cov=kf.S))
+        c = self._c
+        post = c * np.asarray(like)
+        self.mu = post / post.sum()
+        y = sum(c[j] * ys[j] for j in range(len(ys)))
+        S = sum(c[j] * (Ss[j] + np.outer(ys[j] - y, ys[j] - y)) for j in range(len(ys)))
+        self.nis = float(y @ np.linalg.solve(S, y))
+
+    @property
+    def x(self) -> Array:
+        """The modes' combined mean."""
+        return sum(mu * kf.x for mu, kf in zip(self.mu, self.filters, strict=True))

@@ -81,7 +81,7 @@ def _one_seed(args) -> list[RunResult]:
         bins = None
         if nis is not None and nis.size:
             nis_exp = estimator.nis_reference()
-            bins = estimator.nis_bin_sums(NIS_BIN)
+            bins = estimator.nis_bin_sums(NIS_BIN, origin=scenario.t0)
         est = res.estimate
         e = err_of(est)
         cov = est.covariance[np.ix_(slots, slots)]
@@ -112,9 +112,9 @@ def nis_against_time(sums: list[np.ndarray], width: float = 1.0,
     Returns
     -------
     pandas.DataFrame
-        ``time`` (bin start, s), ``n``, ``nis`` (mean), ``expected`` and its 95 %
-        band ``lo``, ``hi`` (``(E +- 1.96 sqrt(Var)) / n``), and ``inside``.  A
-        consistent filter has about 95 % of the bins inside.
+        ``time`` (bin start, s after the bins' origin), ``n``, ``nis`` (mean),
+        ``expected`` and its 95 % band ``lo``, ``hi`` (``(E +- 1.96 sqrt(Var)) / n``),
+        and ``inside``.  A consistent filter has about 95 % of the bins inside.
     """
     K = max((a.shape[1] for a in sums), default=0)
     tot = np.zeros((4, K))

@@ -1013,7 +1013,7 @@ def fig_nis_vs_time(
     out = ~bins["inside"].to_numpy(bool)
     ax.plot(t[out], bins["nis"].to_numpy(float)[out], "x", color="crimson",
             label=f"outside the band ({out.sum()} of {out.size} bins)")
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel("time from the start (s)")
     ax.set_ylabel("NIS averaged over runs and tracks (dimensionless)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small")

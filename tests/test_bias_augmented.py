@@ -21,23 +21,35 @@ from tracker.measurement import wrap_angle
 from tracker.sensors import SensorSet, make_sensor
 
 
-def test_batched_filter_equals_filterpy_reference():
+@pytest.mark.parametrize("modes", [{}, {"accel_modes": (20.0,)},
+                                   {"accel_modes": (0.1, 5.0, 40.0), "mode_sojourn": (60, 20, 5)}])
+def test_batched_filter_equals_filterpy_reference(modes):
+    """The vectorised IMM (default two modes, a single CV filter, three modes) against one
+    track written out with filterpy filters: every mode's mean and covariance, the mode
+    probabilities and the mixture's NIS, update by update."""
     S = _two()
     mu = np.array([300.0, np.radians(0.5), np.radians(-0.3)])
     plots, lab = _plots(S, _paths(1, t=np.arange(0.0, 20.0)), [np.zeros(3), mu], noise=True)
     order = np.lexsort((plots.sensor, plots.time))
-    est = AugmentedEKF(S)
+    est = AugmentedEKF(S, **modes)
     first = order[:1]
     est.update(AssociatedBatch.of(plots.take(first), lab[first]))
     ref = TrackAugmentedEKF(est, 0)
+    M = est.n_modes
     for k in order[1:]:
         est.update(AssociatedBatch.of(plots.take(np.array([k])), lab[[k]]))
         ref.predict_to(float(plots.time[k]))
         ref.update(plots.z[k], int(plots.sensor[k]))
-    np.testing.assert_allclose(est.x[0], ref.kf.x, rtol=1e-9, atol=1e-9)
-    sd = np.sqrt(np.diag(ref.kf.P))
-    np.testing.assert_allclose(est.P[0] / np.outer(sd, sd), ref.kf.P / np.outer(sd, sd),
-                               atol=1e-8)
+        np.testing.assert_allclose(est.nis[-1], ref.nis, rtol=1e-7)
+        np.testing.assert_allclose(est.mode_probabilities[0], ref.mu, rtol=1e-7, atol=1e-12)
+    for j, kf in enumerate(ref.filters):
+        np.testing.assert_allclose(est.x[j], kf.x, rtol=1e-9, atol=1e-9)
+        sd = np.sqrt(np.diag(kf.P))
+        np.testing.assert_allclose(est.P[j] / np.outer(sd, sd), kf.P / np.outer(sd, sd),
+                                   atol=1e-8)
+    assert est.x.shape[0] == M and np.isclose(ref.mu.sum(), 1.0)
+    if M > 1:  # straight flight: the quiet mode wins
+        assert ref.mu[0] > 0.5
 
 
 def test_protocol_and_constant_bias_recovered_with_honest_sigma():
@@ -153,23 +165,25 @@ def test_gated_nis_moments_match_a_truncated_chi_square():
         assert abs(x.mean() - mean) < 0.01 and abs(x.var() - var) < 0.05
 
 
-def test_adaptive_acceleration_level_follows_the_manoeuvres():
-    """shipborne with truth association: the fighter in a 3 deg/s turn (A2) and the diving
-    missile (M2) end with larger acceleration levels than the straight airliner (A1); the
-    pooled NIS moves to its chi-square mean (ungated plots) and the filterpy reference
-    follows the same adaptation."""
+def test_imm_switches_to_the_manoeuvre_mode_and_back():
+    """shipborne with truth association: the manoeuvre mode's probability stays small for the
+    straight airliner (A1), rises while the fighter turns at 3 deg/s (A2, 20-50 s) and when
+    the missile dives (M2, 25 s), and the fighter's falls again once it flies straight."""
     sim = simulate(load_scenario("shipborne"), seed=3)
     plots, lab = sim.plot_arrays(), truth_labels(sim)
-    fixed = make_estimator("ekf", sim.sensors, adapt_gain=0.0)
-    adapt = make_estimator("ekf", sim.sensors)
-    for est in (fixed, adapt):
-        est.update(AssociatedBatch.of(plots, lab))
+    est = make_estimator("ekf", sim.sensors)
     ids = [t.id for t in sim.scenario.targets]
-    level = dict(zip(ids, adapt.accel_levels, strict=True))  # labels are target indices
-    assert level["A2"] > 2 * level["A1"] and level["M2"] > 2 * level["A1"]
-    assert abs(adapt.nis.mean() - 3.0) < abs(fixed.nis.mean() - 3.0)
-    mean, half = adapt.nis_expected()
-    assert mean == 3.0 and 0 < half < 0.1
+    hist = []
+    for t1 in np.arange(1.0, 61.0):
+        m = (plots.time >= t1 - 1.0) & (plots.time < t1)
+        est.update(AssociatedBatch.of(plots.take(m), lab[m]))
+        hist.append(dict(zip(ids, est.mode_probabilities[:, 1], strict=True)))  # labels: targets
+    hi = {k: np.array([h[k] for h in hist]) for k in ids}
+    t = np.arange(1.0, 61.0)
+    assert hi["A1"][t > 5].max() < 0.2
+    assert hi["A2"][(t > 20) & (t <= 50)].max() > 0.8 and hi["A2"][-1] < 0.2
+    assert hi["M2"][(t > 25) & (t <= 30)].max() > 0.8
+    assert est.accel_levels[ids.index("A1")] < 10.0
 
 
 def test_nis_bin_sums_by_hand():
@@ -186,8 +200,11 @@ def test_nis_bin_sums_by_hand():
     np.testing.assert_allclose(out[2], [m2 + m3, 0.0, 2 * m3])
     np.testing.assert_allclose(out[3], [v2 + v3, 0.0, 2 * v3])
     assert nis_bin_sums([], [], []).shape == (4, 0)
-    with pytest.raises(ValueError, match="times"):
+    with pytest.raises(ValueError, match="origin"):
         nis_bin_sums([1.0], [3], [-0.5])
+    with pytest.raises(ValueError, match="origin"):  # epoch times need their origin
+        nis_bin_sums([1.0], [3], [1.6e9])
+    np.testing.assert_allclose(nis_bin_sums(nis, dof, t + 1.6e9, 1.0, 0.99, origin=1.6e9), out)
 
 
 def test_nis_against_time_flags_a_conservative_filter():
@@ -212,17 +229,19 @@ def test_nis_against_time_flags_a_conservative_filter():
 def test_track_filters_consistent_against_time_where_the_model_holds():
     """two_site's straight flights, truth association, a near-zero acceleration level (the
     matched model: the trajectories are deterministic): the pooled NIS lies in its 95 % band
-    and the NIS against time inside its band in about 95 % of the 1 s bins.  The default
-    20 m/s^2 is conservative there, and the test can tell."""
+    and the NIS against time inside its band in about 95 % of the 1 s bins.  A single CV
+    filter at 20 m/s^2 is conservative there, and the test can tell.  The default IMM sits
+    between: its prior expects manoeuvres that never come, and at 1 s updates the mixing
+    leaks the manoeuvre mode's velocity uncertainty into the quiet mode (~3 % low)."""
     from scenarios.compare import nis_against_time
 
     scen = load_scenario("two_site")
     res = {}
-    for accel in (0.01, 20.0):
+    for accel in ((0.01,), (20.0,), None):
         sums, tot, ref, var = [], 0.0, 0.0, 0.0
         for seed in range(500, 510):
             sim = simulate(scen, seed=seed)
-            est = AugmentedEKF(sim.sensors, accel_std=accel, adapt_gain=0.0)
+            est = AugmentedEKF(sim.sensors, **({} if accel is None else {"accel_modes": accel}))
             est.update(AssociatedBatch.of(sim.plot_arrays(), truth_labels(sim)))
             sums.append(est.nis_bin_sums(1.0))
             e, v = est.nis_reference()
@@ -231,7 +250,8 @@ def test_track_filters_consistent_against_time_where_the_model_holds():
         res[accel] = (tot / n, ref / n, 1.96 * np.sqrt(var) / n,
                       nis_against_time(sums).inside.mean())
     print("\npooled NIS, expected, half-width, bins inside:", res)
-    mean, exp, half, inside = res[0.01]
+    mean, exp, half, inside = res[(0.01,)]
     assert abs(mean - exp) <= half and inside >= 0.9
-    mean, exp, half, inside = res[20.0]
+    mean, exp, half, inside = res[(20.0,)]
     assert mean < exp - half and inside < 0.6
+    assert res[(20.0,)][0] < res[None][0] < exp and res[None][0] > 0.95 * exp

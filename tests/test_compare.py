@@ -68,3 +68,18 @@ def test_cli_compare_writes_table_and_figures(tmp_path):
                           "--runs", "2", "--estimators", "gls,nope"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_ekf_consistent_in_the_closed_loop():
+    """short_baseline, 30 runs of the closed loop: the ekf's bias ANEES and its track filters'
+    pooled NIS (behind the loop's gate) inside their 95 % bands, RMSE near the bound."""
+    table, extra = compare(load_scenario("short_baseline"), 30, ["ekf"], workers=2,
+                           progress=False)
+    r = table.iloc[0]
+    print(f"\nekf short_baseline x30: RMSE/sqrt(CRLB) {table.rmse_over_sqrt_crlb.round(2).tolist()}"
+          f", ANEES {r.anees:.2f} [{r.anees_lo:.2f}, {r.anees_hi:.2f}], NIS {r.nis:.4f} "
+          f"[{r.nis_lo:.4f}, {r.nis_hi:.4f}], bins inside {r.nis_bins_inside:.2f}")
+    assert r.anees_lo <= r.anees <= r.anees_hi
+    assert r.nis_lo <= r.nis <= r.nis_hi
+    assert (table.rmse_over_sqrt_crlb < 1.4).all()
+    assert r.nis_bins_inside > 0.7

@@ -158,6 +158,28 @@ class AugmentedEKF:
         probability (the closed loop's), so a consistent filter's NIS follows
         the truncated chi-square (:func:`gated_nis_moments`), the reference of
         :meth:`nis_reference`; None: ungated plots.
+
+    Attributes
+    ----------
+    x, P : ndarray, shapes (K M, n) and (K M, n, n)
+        Every mode's state and covariance, track-major: row ``k M + j`` is
+        mode ``j`` of the ``k``-th track of :attr:`labels`.
+    t : ndarray, shape (K M,)
+        Time of each row's last update.
+    mu : ndarray, shape (K, M)
+        Mode probabilities (see :attr:`mode_probabilities`).
+
+    Notes
+    -----
+    One IMM cycle (Blom and Bar-Shalom, 1988) per track and plot: with
+    ``Pi(dt)`` the mode transition probabilities (:meth:`transition`), the
+    predicted mode probabilities ``c_j = sum_i Pi_ij mu_i`` and mixing weights
+    ``mu_{i|j} = Pi_ij mu_i / c_j`` give each mode's starting point
+    ``x0_j = sum_i mu_{i|j} x_i``, ``P0_j = sum_i mu_{i|j} (P_i + (x_i - x0_j)(.)^T)``;
+    each mode then predicts with its own level and updates on the raw plot
+    (Joseph form), and ``mu_j ~ c_j N(nu_j; 0, S_j)``.  The per-track bias
+    posterior is the modes' moment-matched mixture (:meth:`bias_marginals`),
+    fused over the tracks as above.
     """
 
     name = "ekf"

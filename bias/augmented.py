@@ -507,17 +507,6 @@ class AugmentedEKF:
             return 0.0, 0.0
         return float(counts @ mom[:, 0]), float(counts @ mom[:, 1])
 
-    def nis_expected(self) -> tuple[float, float]:
-        """Mean NIS a consistent filter would show on these updates, and its 95 % half-width.
-
-        From :meth:`nis_reference`: ``sum E / n`` and ``1.96 sqrt(sum var) / n``.
-        """
-        n = self.nis_dof.size
-        if n == 0:
-            return float("nan"), float("nan")
-        total, var = self.nis_reference()
-        return total / n, 1.96 * float(np.sqrt(var)) / n
-
 
 class TrackAugmentedEKF:
     """One track's IMM of augmented-state filters on :class:`filterpy.kalman.ExtendedKalmanFilter`.

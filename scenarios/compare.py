@@ -44,11 +44,9 @@ class RunResult:
     history_e: np.ndarray  # (U, p) errors after each update
     accuracy: float
     seconds: float
-    nis_sum: float = float("nan")  # the estimator's own track filters (ekf), NIS summed
-    nis_n: int = 0  # number of updates
-    nis_expected_sum: float = float("nan")  # what a consistent filter's NIS would sum to
-    nis_var_sum: float = float("nan")  # and the variance of that sum
-    nis_bins: np.ndarray | None = None  # (4, K) NIS per 1 s bin (bias.augmented.nis_bin_sums)
+    # the estimator's own track filters (ekf): NIS sum, count, a consistent filter's expected
+    # sum and its variance per 1 s bin (bias.augmented.nis_bin_sums); their row sums pool them
+    nis_bins: np.ndarray | None = None
 
 
 def _one_seed(args) -> list[RunResult]:
@@ -77,10 +75,8 @@ def _one_seed(args) -> list[RunResult]:
             res = run_loop(plots, sensors, estimator, config, fuse=False)
         dt = time.perf_counter() - t0
         nis = getattr(estimator, "nis", None)
-        nis_exp = (np.nan, np.nan)
         bins = None
         if nis is not None and nis.size:
-            nis_exp = estimator.nis_reference()
             bins = estimator.nis_bin_sums(NIS_BIN, origin=scenario.t0)
         est = res.estimate
         e = err_of(est)
@@ -90,9 +86,7 @@ def _one_seed(args) -> list[RunResult]:
         hist_e = np.array([err_of(h) for h in res.history]) if res.history else np.zeros(
             (0, slots.size))
         acc = association_accuracy(res.labels, tl, plots.time)["accuracy"]
-        out.append(RunResult(seed, name, e, n, hist_t, hist_e, acc, dt,
-                             float(np.sum(nis)) if nis is not None and nis.size else np.nan,
-                             int(nis.size) if nis is not None else 0, *nis_exp, bins))
+        out.append(RunResult(seed, name, e, n, hist_t, hist_e, acc, dt, bins))
     return out
 
 
@@ -224,15 +218,14 @@ def compare(
             rmse_t[name] = np.sqrt(np.nanmean(np.array(at) ** 2, axis=0))
         # the estimator's own track filters' NIS (ekf): pooled mean against what a
         # consistent filter shows behind the loop's gate (truncated chi-square), 95 % band
-        n_nis = sum(r.nis_n for r in rs)
+        bins = [r.nis_bins for r in rs if r.nis_bins is not None]
         nis_mean, nis_ref, nis_lo, nis_hi, nis_inside = np.nan, np.nan, np.nan, np.nan, np.nan
-        if n_nis:
-            nis_t[name] = nis_against_time([r.nis_bins for r in rs if r.nis_bins is not None],
-                                           NIS_BIN)
+        if bins:
+            nis_t[name] = nis_against_time(bins, NIS_BIN)
             nis_inside = float(nis_t[name].inside.mean()) if len(nis_t[name]) else np.nan
-            nis_mean = float(np.nansum([r.nis_sum for r in rs]) / n_nis)
-            nis_ref = float(np.nansum([r.nis_expected_sum for r in rs]) / n_nis)
-            half = 1.96 * float(np.sqrt(np.nansum([r.nis_var_sum for r in rs]))) / n_nis
+            total, n_nis, expected, var = np.sum([b.sum(axis=1) for b in bins], axis=0)
+            nis_mean, nis_ref = total / n_nis, expected / n_nis
+            half = 1.96 * np.sqrt(var) / n_nis
             nis_lo, nis_hi = nis_ref - half, nis_ref + half
         for j, slot in enumerate(slots):
             s, c = divmod(int(slot), 3)

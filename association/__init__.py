@@ -5,13 +5,13 @@ gate thresholds. ``assign``: greedy NN and global NN (``linear_sum_assignment``)
 returning an :class:`Assignment`; :func:`associate` chains them for one scan.
 """
 
-from association.assign import (
+from mudeca.association.assign import (
     Assignment,
     associate,
     global_nearest_neighbour,
     nearest_neighbour,
 )
-from association.gating import (
+from mudeca.association.gating import (
     gate,
     gate_threshold,
     innovations,

@@ -32,10 +32,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from mudeca.association.gating import gate, gate_threshold, innovations, nis_matrix
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
-
-from association.gating import gate, gate_threshold, innovations, nis_matrix
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]

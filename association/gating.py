@@ -27,10 +27,9 @@ from functools import lru_cache
 from typing import Literal, overload
 
 import numpy as np
+from mudeca.tracker.measurement import wrap_angle
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
-
-from tracker.measurement import wrap_angle
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -72,7 +71,7 @@ def innovations(zhat: ArrayLike, z: ArrayLike, angle_dims: Sequence[int] = (1, 2
     """Innovations of every plot with respect to every predicted measurement.
 
     ``nu[t, p] = z[p] - zhat[t]``, with the components listed in
-    ``angle_dims`` wrapped to ``(-pi, pi]`` (``tracker.measurement.wrap_angle``),
+    ``angle_dims`` wrapped to ``(-pi, pi]`` (``mudeca.tracker.measurement.wrap_angle``),
     so a plot at azimuth 359.9 deg and a prediction at 0.1 deg differ by
     -0.2 deg, not 359.8 deg.
 
@@ -120,7 +119,7 @@ def wrap_inplace(x: Array) -> None:
     ``2 pi``) lie in ``(-2 pi, 2 pi)``; for them one exact shift by ``2 pi``
     suffices (``x - 2 pi`` and ``x + 2 pi`` are exact there, Sterbenz), which is
     several times cheaper than the general modulo. Anything still outside
-    ``(-pi, pi]`` goes through ``tracker.measurement.wrap_angle``.
+    ``(-pi, pi]`` goes through ``mudeca.tracker.measurement.wrap_angle``.
 
     Parameters
     ----------

@@ -21,13 +21,12 @@ import argparse  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-
-from bias.alignment import align  # noqa: E402
-from bias.least_squares import normal_equations, solve_normal, solve_relative_bias  # noqa: E402
-from bias.model import solve_pairs  # noqa: E402
-from tracker.measurement import cart_to_polar  # noqa: E402
-from tracker.plots import PlotArrays, plot_geometry  # noqa: E402
-from tracker.sensors import SensorSet, make_sensor  # noqa: E402
+from mudeca.bias.alignment import align  # noqa: E402
+from mudeca.bias.model import solve_pairs  # noqa: E402
+from mudeca.bias.solve import normal_equations, solve_normal, solve_relative_bias  # noqa: E402
+from mudeca.tracker.measurement import cart_to_polar  # noqa: E402
+from mudeca.tracker.plots import PlotArrays, plot_geometry  # noqa: E402
+from mudeca.tracker.sensors import SensorSet, make_sensor  # noqa: E402
 
 
 def make_pairs(n_pairs: int, seed: int = 0):

@@ -23,11 +23,12 @@ import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
-
-from bias.loop import run_loop  # noqa: E402
-from scenarios.run import loop_estimator  # noqa: E402
-from scenarios.scenario import scenario_from_string  # noqa: E402
-from scenarios.simulate import simulate  # noqa: E402
+from mudeca.bias.loop import (
+    loop_estimator,  # noqa: E402
+    run_loop,  # noqa: E402
+)
+from mudeca.scenarios.simulation.scenario import scenario_from_string  # noqa: E402
+from mudeca.scenarios.simulation.simulate import simulate  # noqa: E402
 
 TEMPLATE = """
 [scenario]

@@ -18,17 +18,15 @@ import warnings
 
 import numpy as np
 import pandas as pd
+from mudeca.bias.loop import loop_estimator, run_loop
+from mudeca.bias.protocol import AssociatedBatch
+from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
+from mudeca.scenarios.simulation.library import load_scenario
+from mudeca.scenarios.simulation.simulate import simulate
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.sensors import COMPONENTS
 from scipy import stats
 from tqdm import tqdm
-
-from bias.estimator import AssociatedBatch
-from bias.loop import run_loop
-from scenarios.library import load_scenario
-from scenarios.run import loop_estimator
-from scenarios.simulate import simulate
-from scenarios.truth import relative_truth, truth_crlb, truth_labels
-from tracker.measurement import wrap_angle
-from tracker.sensors import COMPONENTS
 
 
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",

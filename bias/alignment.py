@@ -24,7 +24,7 @@ independent-pair GLS and makes its covariance, and the pairwise bound, about
 10-15 % optimistic.
 
 Only labels, times and sensor numbers are read here; the geometry comes later
-(:mod:`bias.model`).
+(:mod:`mudeca.bias.model`).
 """
 
 from __future__ import annotations

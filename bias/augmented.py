@@ -2,7 +2,7 @@
 
 Each associated track gets its own filter whose state is the target's
 position and velocity *augmented* with the relative biases of every
-non-reference radar (the active slots of :func:`bias.model.active_slots`)::
+non-reference radar (the active slots of :func:`mudeca.bias.model.active_slots`)::
 
     x = [p (3), v (3), b (p)]        CV motion for (p, v), random walk for b
     z_s = h_s(p) + E_s b + n_s       E_s picks radar s's slots (none for the reference)
@@ -37,17 +37,16 @@ tracks weigh less.
 from __future__ import annotations
 
 import numpy as np
+from mudeca.bias.model import active_slots
+from mudeca.bias.protocol import AssociatedBatch
+from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
+from mudeca.tracker.ekf import measurement_function, measurement_jacobian
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.motion import cv_process_noise_batch
+from mudeca.tracker.plots import PlotArrays, plot_geometry
+from mudeca.tracker.sensors import SensorSet
 from numpy.typing import ArrayLike, NDArray
-
-from bias.estimator import AssociatedBatch
-from bias.least_squares import NormalEquations, relative_bias_from, solve_normal
-from bias.model import active_slots
-from bias.relative import RelativeBias
-from tracker.ekf import measurement_function, measurement_jacobian
-from tracker.measurement import wrap_angle
-from tracker.motion import cv_process_noise_batch
-from tracker.plots import PlotArrays, plot_geometry
-from tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -444,6 +443,10 @@ class AugmentedEKF:
         d = xb - m[:, None, :]
         P = np.einsum("kj,kjab->kab", self.mu, Pb) + np.einsum("kj,kja,kjb->kab", self.mu, d, d)
         return m, P, self.t[::M]
+
+    def finalize(self) -> RelativeBias:
+        """The estimate at the end of the data: :meth:`estimate` (nothing is deferred)."""
+        return self.estimate()
 
     def estimate(self) -> RelativeBias:
         """Information fusion of the tracks' bias marginals, priors removed."""

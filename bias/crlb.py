@@ -15,17 +15,16 @@ honest.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
-from scipy import stats
-
-from bias.least_squares import (
+from mudeca.bias.solve import (
     build_alignment,
     compensate,
     normal_equations,
     solve_normal,
 )
-from tracker.plots import PlotArrays
-from tracker.sensors import SensorSet
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet
+from numpy.typing import NDArray
+from scipy import stats
 
 Array = NDArray[np.float64]
 
@@ -81,7 +80,7 @@ def crlb(
     Slots of the reference are zero; of 2-D elevations and undetermined
     directions NaN.  Keyword arguments as :func:`fisher_information`.
     """
-    from bias.least_squares import NormalEquations
+    from mudeca.bias.solve import NormalEquations
 
     slots, H = fisher_information(plots, labels, sensors, bias_matrix, **kwargs)
     S = len(sensors)

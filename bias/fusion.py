@@ -23,7 +23,7 @@ Two fusers share one time grid and one output type, :class:`FusedPlots`:
 
 Time grid and coverage
 ----------------------
-The grid is that of :func:`bias.alignment.align` (the one the estimator
+The grid is that of :func:`mudeca.bias.alignment.align` (the one the estimator
 uses): a *group* is an anchor plot (from the slowest radar) with, for every
 other radar that saw the same target around that time, its plot at that
 time or its two plots bracketing it, interpolated linearly to the anchor's
@@ -53,12 +53,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from mudeca.bias.alignment import Alignment, align
+from mudeca.bias.solve import compensate
+from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
+from mudeca.tracker.sensors import SensorSet
 from numpy.typing import NDArray
-
-from bias.alignment import Alignment, align
-from bias.least_squares import compensate
-from tracker.plots import PlotArrays, PlotGeometry, plot_geometry
-from tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -88,11 +87,11 @@ class FusedPlots:
     sensors_mask : ndarray of bool, shape (F, S)
         Which radars were fused into the row.
     sensor_ids : tuple of str
-        Sensor names, in :class:`~tracker.sensors.SensorSet` order.
+        Sensor names, in :class:`~mudeca.tracker.sensors.SensorSet` order.
     i0, i1 : ndarray of int, shape (F, S)
         Per radar, the plot indices that entered the row (equal when the
         radar has a plot at the row's time; -1 when absent), as in
-        :class:`~bias.alignment.Alignment`.
+        :class:`~mudeca.bias.alignment.Alignment`.
     interp_w : ndarray, shape (F, S)
         Interpolation weight of ``i1``: the radar's point is
         ``(1 - w) q[i0] + w q[i1]``.
@@ -165,7 +164,7 @@ class _Grid:
 def _grid(
     plots: PlotArrays, labels: IntArray, n_sensors: int, max_gap: float | None
 ) -> _Grid:
-    """Groups from :func:`~bias.alignment.align` plus single plots (module docstring)."""
+    """Groups from :func:`~mudeca.bias.alignment.align` plus single plots (module docstring)."""
     labels = np.asarray(labels, dtype=np.int64)
     N, S = len(plots), n_sensors
     if labels.shape != (N,):
@@ -222,7 +221,7 @@ def _member(geom: PlotGeometry, grid: _Grid, s: int) -> tuple[Array, Array]:
 
     The interpolated point ``(1 - w) q0 + w q1`` has covariance
     ``(1 - w)^2 C0 + w^2 C1``, taken as ``((1 - w)^2 + w^2)`` times the blended
-    plot covariance, as in :mod:`bias.model`.
+    plot covariance, as in :mod:`mudeca.bias.model`.
     """
     i0 = np.clip(grid.i0[:, s], 0, None)
     i1 = np.clip(grid.i1[:, s], 0, None)
@@ -271,8 +270,8 @@ def weighted_fusion(
     """Fuse bias-compensated plots of each target by inverse-covariance weighting.
 
     Each plot is compensated, ``z - X[sensor]`` (CONTRACT.md section 1;
-    :func:`bias.least_squares.compensate`), and placed in the common frame
-    with its covariance ``C = R J S J^T R^T`` (:func:`tracker.plots.plot_geometry`).
+    :func:`mudeca.bias.solve.compensate`), and placed in the common frame
+    with its covariance ``C = R J S J^T R^T`` (:func:`mudeca.tracker.plots.plot_geometry`).
     At every row of the time grid (module docstring) the radars' points
     ``y_s`` (interpolated to the row's time for the faster radar, covariance
     scaled by ``(1 - w)^2 + w^2``) are fused as
@@ -300,7 +299,7 @@ def weighted_fusion(
         fuses the plots uncompensated.
     max_gap : float, optional
         Longest interval (s) across which a radar is interpolated (see
-        :func:`bias.alignment.align`).
+        :func:`mudeca.bias.alignment.align`).
 
     Returns
     -------

@@ -1,484 +1,341 @@
-"""Batch least-squares relative-bias estimation: the paper's eq. (17), GLS, iterated.
+"""Batch least-squares estimators for the loop: ``ls`` (the paper's eq. 17), ``gls``, ``sliding``.
 
-The solve (:func:`solve_relative_bias`) repeats, until the step is negligible:
-
-1. compensate every plot with the current bias matrix, ``z - X`` (CONTRACT.md
-   section 1: compensation subtracts the bias);
-2. evaluate the measurement model at the compensated plots and form the
-   normal equations of the residual ``Delta X`` over all time-aligned groups
-   (:mod:`bias.model`, the paper's eqs. 13-16);
-3. solve, ``Delta X = (sum A^T W A)^-1 sum A^T W B`` (eq. 17 with ``W = I``
-   for ``ls``), and correct ``X <- X + Delta X``.
-
-A single pass is the paper's linearised estimator; iterating is Gauss-Newton
-on the nonlinear model, which removes the linearisation error that large
-biases (kilometres, degrees) otherwise leave.  Optional weights per group
-give the sliding-window (``window``) and exponentially forgetting
-(``forgetting``) forms for time-varying biases.
-
-Components the geometry cannot determine are reported as NaN (``null`` in
-JSON) with a :class:`~bias.relative.RankDeficientWarning`.
+:class:`BatchLeastSquares` keeps the associated plots and re-solves with
+:func:`mudeca.bias.solve.solve_relative_bias` (iterated re-linearisation) as data
+arrive, over everything so far or a sliding window.
 """
 
 from __future__ import annotations
 
-import warnings
-from dataclasses import dataclass, field
-
 import numpy as np
+from mudeca.bias.alignment import segment_index
+from mudeca.bias.model import active_slots
+from mudeca.bias.protocol import AssociatedBatch, concat_plots
+from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import SolveReport, solve_relative_bias
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet
 from numpy.typing import NDArray
 
-from bias.alignment import Alignment, Segments, align, align_segments
-from bias.model import Factors, active_slots, chi2_quantile, iter_factors
-from bias.relative import RankDeficientWarning, RelativeBias
-from tracker.measurement import wrap_angle
-from tracker.plots import PlotArrays
-from tracker.sensors import COMPONENTS, SensorSet
-
-Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: Normalised-eigenvalue threshold below which a direction counts as undetermined.
-RANK_TOLERANCE = 1e-10
 
-MODES = ("joint", "reference")
+class BatchLeastSquares:
+    """Batch (re-solved) least squares over the data so far, or a sliding window.
 
-
-def compensate(plots: PlotArrays, matrix: Array) -> Array:
-    """Compensated polar values ``z - X[sensor]`` (azimuth wrapped to ``[0, 2 pi)``).
-
-    Parameters
-    ----------
-    plots : PlotArrays
-        Raw plots.
-    matrix : ndarray, shape (S, 3)
-        Bias per sensor ``(m, rad, rad)``; NaN entries count as zero.
-    """
-    X = np.nan_to_num(np.asarray(matrix, dtype=float), nan=0.0)
-    z = plots.z - X[plots.sensor]
-    z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
-    z[:, 1] = np.where(z[:, 1] >= 2.0 * np.pi, 0.0, z[:, 1])
-    return z
-
-
-SCHEMES = ("segment", "interpolate")
-
-
-def build_alignment(
-    plots: PlotArrays,
-    labels: IntArray,
-    sensors: SensorSet,
-    mode: str = "joint",
-    max_gap: float | None = None,
-    scheme: str = "segment",
-) -> Alignment | Segments:
-    """Time-aligned groups for the solve.
-
-    ``mode="joint"``: groups over every overlapping sensor, so a radar that
-    never sees a target in common with the reference is registered through a
-    chain.  ``mode="reference"``: each radar only against the reference.
-
-    ``scheme="segment"`` (default): each radar's plots of a target in a short
-    segment reduced to one line-fit point, every plot used once
-    (:func:`bias.alignment.align_segments`; ``max_gap`` is then the segment
-    length).  ``scheme="interpolate"``: the faster radar interpolated to the
-    slower one's plot times (:func:`bias.alignment.align`), whose groups share
-    plots between asynchronous radars of equal rate.
-    """
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    if scheme not in SCHEMES:
-        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
-    S = len(sensors)
-
-    def one(allowed=None):
-        if scheme == "segment":
-            return align_segments(plots.time, plots.sensor, labels, S, max_gap, allowed)
-        return align(plots.time, plots.sensor, labels, S, max_gap, allowed)
-
-    if mode == "joint":
-        return one()
-    ref = sensors.reference_index
-    parts = []
-    for s in range(S):
-        if s == ref:
-            continue
-        allowed = np.zeros(S, dtype=bool)
-        allowed[[s, ref]] = True
-        parts.append(one(allowed))
-    if not parts:
-        return one(np.zeros(S, dtype=bool))
-    if scheme == "segment":
-        return Segments.concat(parts)
-    return Alignment(*(np.concatenate([getattr(p, f) for p in parts])
-                       for f in ("anchor", "time", "i0", "i1", "w")))
-
-
-@dataclass
-class NormalEquations:
-    """Summed normal equations over the active slots (see :func:`normal_equations`)."""
-
-    slots: IntArray
-    H: Array
-    g: Array
-    K: Array | None
-    n_groups: int
-    chi2: float
-    last_time: float = float("nan")
-    meta: dict = field(default_factory=dict)
-
-    @classmethod
-    def empty(cls, slots: IntArray, with_K: bool = False) -> NormalEquations:
-        p = slots.size
-        return cls(slots, np.zeros((p, p)), np.zeros(p), np.zeros((p, p)) if with_K else None,
-                   0, 0.0, -np.inf)
-
-    def add(self, f: Factors, w: Array | None = None) -> None:
-        """Add a chunk of groups (optionally weighted)."""
-        if f.time.size == 0 or (w is not None and not np.any(w > 0)):
-            return
-        H, g, K, chi2 = f.sums(w)
-        loc = np.searchsorted(self.slots, f.slots)
-        self.H[np.ix_(loc, loc)] += H
-        self.g[loc] += g
-        if K is not None:
-            if self.K is None:
-                self.K = np.zeros_like(self.H)
-            self.K[np.ix_(loc, loc)] += K
-        used = f.time if w is None else f.time[w > 0]
-        self.n_groups += int(used.size)
-        self.chi2 += chi2
-        self.last_time = max(self.last_time, float(used.max()))
-
-
-def group_weights(
-    time: Array, t_end: float, window: float | None, forgetting: float | None
-) -> Array | None:
-    """Per-group weights: None (all 1), a sliding window ``(t_end - window, t_end]``, or forgetting.
-
-    Forgetting weights are ``exp(-(t_end - t) / tau)`` with ``tau = forgetting``;
-    groups after ``t_end`` get weight 0.
-    """
-    if window is None and forgetting is None:
-        return None
-    w = (time <= t_end).astype(float)
-    if window is not None:
-        w = w * (time > t_end - window)
-    if forgetting is not None:
-        w = w * np.exp(-np.clip(t_end - time, 0.0, None) / forgetting)
-    return w
-
-
-def normal_equations(
-    plots: PlotArrays,
-    z: Array,
-    al: Alignment,
-    sensors: SensorSet,
-    weighting: str = "gls",
-    *,
-    t_end: float | None = None,
-    window: float | None = None,
-    forgetting: float | None = None,
-    outlier_probability: float | None = None,
-) -> NormalEquations:
-    """Sum the normal equations of all groups (the paper's eq. 16 stacked, eq. 17's terms).
+    Each :meth:`estimate` runs the iterated solve of
+    :func:`mudeca.bias.solve.solve_relative_bias` over the stored plots,
+    warm-started from the previous estimate.
 
     Parameters
     ----------
-    plots : PlotArrays
-    z : ndarray, shape (N, 3)
-        (Compensated) polar values of the plots.
-    al : Alignment
     sensors : SensorSet
+        The radars.
     weighting : {"gls", "ls"}
-    t_end, window, forgetting : float, optional
-        Use groups up to ``t_end`` only, in a sliding window or with exponential forgetting.
-    outlier_probability : float, optional
-        Leave out groups whose weighted residual ``B^T W B`` at the current
-        linearisation exceeds the chi-square quantile of this probability
-        (3 dof per pair, ``3 (k - 1)`` for a group of ``k``): protection against
-        occasional wrong associations.  Their number is ``meta["rejected"]``.
-    """
-    slots = active_slots(sensors)
-    ne = NormalEquations.empty(slots, with_K=weighting == "ls")
-    if t_end is None and (window is not None or forgetting is not None) and len(al):
-        t_end = float(al.time.max())
-    if t_end is not None:
-        al = al.restrict(al.time <= t_end)
-        if window is not None:
-            al = al.restrict(al.time > t_end - window)
-    rejected = 0
-    for f in iter_factors(plots, z, al, sensors, weighting):
-        w = None if forgetting is None else group_weights(f.time, t_end, None, forgetting)
-        if outlier_probability is not None:
-            dof = 3 if f.L.shape[0] == 3 else f.L.shape[0] - 3
-            bad = f.chi2 > chi2_quantile(outlier_probability, dof)
-            if np.any(bad):
-                rejected += int(bad.sum())
-                w = (np.ones(f.time.size) if w is None else w) * ~bad
-        ne.add(f, w)
-    ne.meta["rejected"] = rejected
-    return ne
-
-
-def binned_normal_equations(
-    plots: PlotArrays,
-    z: Array,
-    al: Alignment,
-    sensors: SensorSet,
-    edges: Array,
-    weighting: str = "gls",
-) -> list[NormalEquations]:
-    """Normal equations of the groups in each time bin ``(edges[k-1], edges[k]]``.
-
-    The first bin is everything up to ``edges[0]``.  Cumulative sums of the
-    bins give the estimate as it stood at each edge.
-    """
-    slots = active_slots(sensors)
-    out = [NormalEquations.empty(slots, with_K=weighting == "ls") for _ in edges]
-    for f in iter_factors(plots, z, al, sensors, weighting):
-        k = np.searchsorted(edges, f.time, side="left")
-        for b in np.unique(k):
-            if b >= len(edges):
-                continue
-            out[int(b)].add(f, (k == b).astype(float))
-    return out
-
-
-def solve_normal(ne: NormalEquations) -> tuple[Array, Array, NDArray[np.bool_]]:
-    """Solve ``H d = g`` on the determined subspace.
-
-    Slots without information, and then the slot loading most on the
-    smallest normalised eigenvalue while that eigenvalue is below
-    :data:`RANK_TOLERANCE`, are declared undetermined and dropped.
-
-    Returns
-    -------
-    step : ndarray, shape (p,)
-        Solution (NaN in undetermined slots).
-    cov : ndarray, shape (p, p)
-        ``H^-1`` (GLS) or the sandwich ``H^-1 K H^-1`` (LS) on the determined slots.
-    determined : ndarray of bool, shape (p,)
-    """
-    H, g = ne.H, ne.g
-    p = g.size
-    d = np.diag(H).copy()
-    keep = d > 0
-    while keep.any():
-        idx = np.flatnonzero(keep)
-        sc = 1.0 / np.sqrt(d[idx])
-        Hn = H[np.ix_(idx, idx)] * np.outer(sc, sc)
-        evals, evecs = np.linalg.eigh(Hn)
-        if evals[0] > RANK_TOLERANCE * max(evals[-1], 1e-300):
-            break
-        keep[idx[np.argmax(np.abs(evecs[:, 0]))]] = False
-    step = np.full(p, np.nan)
-    cov = np.full((p, p), np.nan)
-    idx = np.flatnonzero(keep)
-    if idx.size:
-        Hr = H[np.ix_(idx, idx)]
-        Hinv = np.linalg.inv(Hr)
-        Hinv = 0.5 * (Hinv + Hinv.T)
-        step[idx] = Hinv @ g[idx]
-        if ne.K is not None:
-            C = Hinv @ ne.K[np.ix_(idx, idx)] @ Hinv
-            cov[np.ix_(idx, idx)] = 0.5 * (C + C.T)
-        else:
-            cov[np.ix_(idx, idx)] = Hinv
-    return step, cov, keep
-
-
-def relative_bias_from(
-    sensors: SensorSet, X: Array, ne: NormalEquations, cov_loc: Array, det_loc: NDArray
-) -> RelativeBias:
-    S = len(sensors)
-    vec = np.full(3 * S, np.nan)
-    cov = np.full((3 * S, 3 * S), np.nan)
-    determined = np.zeros((S, 3), dtype=bool)
-    ref = sensors.reference_index
-    vec[3 * ref : 3 * ref + 3] = 0.0
-    cov[3 * ref : 3 * ref + 3, :] = 0.0
-    cov[:, 3 * ref : 3 * ref + 3] = 0.0
-    slots = ne.slots
-    d = slots[det_loc]
-    flat = X.reshape(-1)
-    vec[d] = flat[d]
-    cov[np.ix_(d, d)] = cov_loc[np.ix_(det_loc, det_loc)]
-    determined.reshape(-1)[d] = True
-    return RelativeBias(sensors.ids, sensors.reference.id, vec, cov, determined,
-                        time=ne.last_time, n_pairs=ne.n_groups)
-
-
-def _sandwich(plots, X, al, sensors, weighting, ne, det, p_out) -> tuple[Array, Array]:
-    """``(H^-1 K H^-1, K)`` on the determined slots, ``K`` with shared plots counted."""
-    from bias.model import shared_noise_covariance
-
-    K = shared_noise_covariance(plots, compensate(plots, X), al, sensors, weighting,
-                                outlier_probability=p_out)
-    return sandwich_covariance(ne.H, K, det), K
-
-
-def sandwich_covariance(H: Array, K: Array, det: NDArray[np.bool_]) -> Array:
-    """``H^-1 K H^-1`` on the determined slots (NaN elsewhere)."""
-    idx = np.flatnonzero(det)
-    Hinv = np.linalg.inv(H[np.ix_(idx, idx)])
-    C = Hinv @ K[np.ix_(idx, idx)] @ Hinv
-    cov = np.full(H.shape, np.nan)
-    cov[np.ix_(idx, idx)] = 0.5 * (C + C.T)
-    return cov
-
-
-def warn_undetermined(sensors: SensorSet, est: RelativeBias) -> None:
-    """Warn (once per call) about measured components that the data do not determine."""
-    missing = [f"{s.id}.{c}" for k, s in enumerate(sensors) if not s.reference
-               for j, c in enumerate(COMPONENTS[: s.n_components]) if not est.determined[k, j]]
-    if missing:
-        warnings.warn(
-            "rank-deficient geometry: the data do not determine " + ", ".join(missing)
-            + " (reported as null)",
-            RankDeficientWarning,
-            stacklevel=3,
-        )
-
-
-@dataclass
-class SolveReport:
-    """Diagnostics of an iterated solve (and its final normal equations)."""
-
-    iterations: int
-    steps: list[float]
-    converged: bool
-    chi2: float
-    n_groups: int
-    normal: NormalEquations | None = None
-    K: Array | None = None
-    alignment: Alignment | None = None
-
-
-def solve_relative_bias(
-    plots: PlotArrays,
-    labels: IntArray,
-    sensors: SensorSet,
-    weighting: str = "gls",
-    *,
-    max_iter: int = 10,
-    tol: float = 1e-3,
-    max_gap: float | None = None,
-    mode: str = "joint",
-    initial: Array | None = None,
-    window: float | None = None,
-    forgetting: float | None = None,
-    t_end: float | None = None,
-    alignment: Alignment | None = None,
-    warn: bool = True,
-    report: list | None = None,
-    outlier_probability: float | None = None,
-    honest_covariance: bool = True,
-    scheme: str = "segment",
-) -> RelativeBias:
-    """Iterated (Gauss-Newton) least-squares relative-bias estimate.
-
-    Parameters
-    ----------
-    plots : PlotArrays
-        Raw (uncompensated) plots.
-    labels : ndarray of int, shape (N,)
-        Target label per plot (plots of one target share a label; negative:
-        not associated, unused).
-    sensors : SensorSet
-        Sensors; the reference's relative bias is zero.
-    weighting : {"gls", "ls"}
-        Generalised (contract section 2) or the paper's unweighted eq. (17).
+        ``ls`` is the paper's eq. (17); ``gls`` weights by the pair covariance.
+    window : float, optional
+        Sliding window (s): only groups in the last ``window`` seconds count,
+        and older plots are dropped.
     max_iter : int
-        Re-linearisations at most; ``1`` is the paper's single linearised pass.
-    tol : float
-        Stop when every component of the step is below ``tol`` times its
-        standard deviation.
-    max_gap : float, optional
-        Segment length, or with ``scheme="interpolate"`` the longest bracketing
-        interval (s); see :func:`build_alignment`.
+        Re-linearisations per estimate.
     mode : {"joint", "reference"}
-        One joint solve over every overlapping pair, or each radar against the reference only.
-    initial : ndarray, shape (S, 3), optional
-        Starting bias matrix (m, rad, rad).
-    window, forgetting : float, optional
-        Sliding window length or forgetting time constant (s) ending at ``t_end``.
-    t_end : float, optional
-        End of the window (default: the last group time).
-    alignment : Alignment, optional
-        Precomputed groups (they depend on labels and times only).
-    warn : bool
-        Emit :class:`RankDeficientWarning` for undetermined components.
-    report : list, optional
-        If given, a :class:`SolveReport` is appended.
-    scheme : {"segment", "interpolate"}
-        Time alignment, see :func:`build_alignment`.
+        Joint solve over all overlapping pairs, or each radar against the reference.
+    max_gap : float, optional
+        Longest interpolation interval (s).
     outlier_probability : float, optional
-        Once converged, leave out groups whose residual exceeds this chi-square
-        quantile and re-solve, until the set left out is stable (robustness to
-        wrong associations; see :func:`normal_equations`).
-    honest_covariance : bool
-        Report the sandwich covariance ``H^-1 K H^-1`` with ``K`` counting the
-        plots that serve two groups (asynchronous radars,
-        :func:`bias.model.shared_noise_covariance`); it equals ``H^-1`` for
-        GLS when no plot is shared.  Off: the independent-group covariance.
+        Leave out groups with a residual beyond this chi-square quantile
+        (robustness to occasional wrong associations in the closed loop).
+    scheme : {"segment", "interpolate"}
+        Time alignment (:func:`mudeca.bias.solve.build_alignment`); the
+        incremental updates below need ``"segment"``.
+    growth : float
+        Without a window, the full iterated re-solve (all data re-linearised)
+        runs when the data have grown by this factor since the last one; in
+        between, new groups are linearised at the current estimate and added
+        to the stored normal equations (``X = H^-1 b``, ``b = sum H_k X_k + g_k``),
+        so the full solves of a long run cost O(N) in all (a geometric
+        series), not O(N^2).  ``growth=1`` re-solves every time.
+    absorb_fraction : float
+        Between full solves, completed segments are absorbed once they hold at
+        least this fraction of the plots already in the estimate (less would
+        change its information, and so the estimate, by less than that
+        fraction); until then the estimate stands.  ``0`` absorbs every
+        completed segment at once.  The cadence of a long run's estimates so
+        slows as the estimate matures; :meth:`finalize` uses everything.
 
-    Returns
-    -------
-    RelativeBias
-        Estimate, covariance (``(sum A^T W A)^-1`` for GLS, the sandwich for LS)
-        and the determined mask.
+    Notes
+    -----
+    Between full solves each completed segment is linearised once, at the
+    estimate in force when it is absorbed; a scheduled full re-solve runs only
+    when re-linearising would matter (:meth:`_at_linearisation_point`).  The
+    final estimate after the last batch uses every plot (:meth:`finalize`).
     """
-    S = len(sensors)
-    labels = np.asarray(labels, dtype=np.int64)
-    al = alignment if alignment is not None else build_alignment(plots, labels, sensors, mode,
-                                                                 max_gap, scheme)
-    slots = active_slots(sensors)
-    X = np.zeros((S, 3)) if initial is None else np.nan_to_num(np.array(initial, float), nan=0.0)
-    X[sensors.reference_index] = 0.0
-    X[~sensors.is_3d, 2] = 0.0
-    steps: list[float] = []
-    converged = False
-    ne = NormalEquations.empty(slots)
-    cov = np.full((slots.size, slots.size), np.nan)
-    det = np.zeros(slots.size, dtype=bool)
-    # outlier rejection starts once the full solve has converged, or at once from a warm start
-    warm = initial is not None and bool(np.any(X != 0))
-    p_out = outlier_probability if warm else None
-    last_rejected = -1
-    rounds = 0
-    for _ in range(max(1, max_iter) + (3 * max_iter if outlier_probability else 0)):
-        ne = normal_equations(plots, compensate(plots, X), al, sensors, weighting,
-                              t_end=t_end, window=window, forgetting=forgetting,
-                              outlier_probability=p_out)
-        step, cov, det = solve_normal(ne)
-        flat = X.reshape(-1)
-        d = slots[det]
-        flat[d] += step[det]
-        X = flat.reshape(S, 3)
-        X[:, 1:] = wrap_angle(X[:, 1:])
-        sd = np.sqrt(np.clip(np.diag(cov)[det], 1e-300, None))
-        rel = float(np.max(np.abs(step[det]) / sd)) if det.any() else 0.0
-        steps.append(rel)
-        if rel < tol:
-            if outlier_probability is None or rounds >= 4 or (warm and len(steps) == 1):
-                # (a warm start that needs no step: its outlier set was decided
-                # at the solution already)
-                converged = True
-                break
-            if p_out is not None and ne.meta["rejected"] == last_rejected:
-                converged = True
-                break
-            last_rejected = ne.meta["rejected"] if p_out is not None else -1
-            p_out = outlier_probability
-            rounds += 1
-    K = None
-    shared = not isinstance(al, Segments)  # segments use every plot once: K = H exactly
-    if honest_covariance and shared and det.any() and (window is None and forgetting is None):
-        cov, K = _sandwich(plots, X, al, sensors, weighting, ne, det, p_out)
-    est = relative_bias_from(sensors, X, ne, cov, det)
-    if report is not None:
-        report.append(SolveReport(len(steps), steps, converged, ne.chi2, ne.n_groups, ne, K, al))
-    if warn:
-        warn_undetermined(sensors, est)
-    return est
+
+    def __init__(
+        self,
+        sensors: SensorSet,
+        weighting: str = "gls",
+        *,
+        window: float | None = None,
+        max_iter: int = 10,
+        mode: str = "joint",
+        max_gap: float | None = None,
+        outlier_probability: float | None = None,
+        growth: float = 2.0,
+        scheme: str = "segment",
+        absorb_fraction: float = 0.05,
+    ) -> None:
+        self.sensors = sensors
+        self.outlier_probability = outlier_probability
+        self.growth = float(growth)
+        self.absorb_fraction = float(absorb_fraction)
+        self.scheme = scheme
+        self.weighting = weighting
+        self.window = window
+        self.max_iter = max_iter
+        self.mode = mode
+        self.max_gap = max_gap
+        self.name = weighting if window is None else "sliding"
+        self.reset()
+
+    def reset(self) -> None:
+        self._parts: list[PlotArrays] = []
+        self._labels: list[IntArray] = []
+        self._current = RelativeBias.zero(self.sensors)
+        self._dirty = False
+        self._t = float("nan")
+        self._full: dict | None = None  # state of the last full re-solve
+        self._n = 0
+        self._until = float("inf")
+
+    @property
+    def data_until(self) -> float:
+        """The current estimate uses the stored plots earlier than this time (s).
+
+        The segment still open (and, between full solves, completed segments
+        waiting for ``absorb_fraction``) is left for later; ``inf`` after
+        :meth:`finalize` (every plot).
+        """
+        return self._until
+
+    def update(self, batch: AssociatedBatch) -> None:
+        keep = batch.labels >= 0
+        if not np.any(keep):
+            return
+        self._parts.append(batch.plots.take(keep))
+        self._labels.append(batch.labels[keep])
+        self._n += int(keep.sum())
+        self._t = batch.time if np.isnan(self._t) else max(self._t, batch.time)
+        self._dirty = True
+        if self.window is not None and len(self._parts) > 1:
+            self._compact(self._t - 2.0 * self.window)
+
+    def _compact(self, t_min: float) -> None:
+        plots = concat_plots(self._parts)
+        labels = np.concatenate(self._labels)
+        m = plots.time >= t_min
+        self._parts, self._labels = [plots.take(m)], [labels[m]]
+
+    def estimate(self) -> RelativeBias:
+        if not self._dirty:
+            return self._current
+        full = self._full
+        if self.window is not None or full is None:
+            self._current = self._full_solve()
+        elif self._n >= self.growth * full["n"] and not self._at_linearisation_point():
+            self._current = self._full_solve()
+        else:
+            if self._n >= self.growth * full["n"]:
+                full["n"] = self._n  # re-linearising would change nothing: next check later
+            self._current = self._incremental()
+        self._dirty = False
+        return self._current
+
+    def _at_linearisation_point(self, tol: float = 0.1) -> bool:
+        """Whether re-linearising at the current estimate would change nothing that matters.
+
+        The stored normal equations are linearised at the last full solve's
+        estimate and at each absorbed segment's; the measurement model is linear in a range bias and
+        curved in the angles, so moving the linearisation point by ``d``
+        (angles ``d_a`` in rad, range ``d_r`` in m) changes the compensated
+        plots by at most about ``r_max d_a^2 + d_a |d_r|`` metres (second
+        order; ``r_max`` the longest range in the data).  The scheduled full
+        re-solve is skipped while that is below ``tol`` times the estimate's
+        smallest sigma expressed in metres, over every point the stored
+        equations were linearised at; it runs when the estimate has moved
+        (early data, a changing association).
+        """
+        full, cur = self._full, self._current
+        if full is None or "X" not in full:
+            return False
+        slots = full["slots"]
+        # every point the stored equations were linearised at: the full solve's and each
+        # absorbed segment's
+        pts = np.array([full["X"].reshape(-1)[slots], *full.get("lin", [])])
+        d = cur.matrix.reshape(-1)[slots][None, :] - pts
+        ang = slots % 3 > 0
+        d[:, ang] = wrap_angle(d[:, ang])
+        sd = np.sqrt(np.diag(cur.covariance)[slots])
+        if not np.all(np.isfinite(sd)) or not np.all(np.isfinite(d)):
+            return False
+        r_max = full["r_max"]
+        da = np.max(np.abs(d[:, ang]), axis=1) if ang.any() else np.zeros(len(d))
+        dr = np.max(np.abs(d[:, ~ang]), axis=1) if (~ang).any() else np.zeros(len(d))
+        change = float(np.max(r_max * da * da + da * dr))
+        scale = np.where(ang, sd * full["r_min"], sd).min()  # smallest sigma, in metres
+        return bool(change <= tol * scale)
+
+    def finalize(self) -> RelativeBias:
+        """The estimate from every plot (called by the loop after the last batch).
+
+        The plots not yet in the estimate (the open segment, segments waiting
+        for ``absorb_fraction``) are absorbed; when re-linearising would
+        matter (see :meth:`_at_linearisation_point`), or without stored normal
+        equations, everything is re-solved instead.
+        """
+        if self._parts:
+            if (self._full is not None and self.window is None
+                    and self._at_linearisation_point()):
+                self._current = self._incremental(final=True)
+                self._full = None  # everything is in: more data start from a full solve
+            else:
+                self._current = self._full_solve(everything=True)
+            self._dirty = False
+        return self._current
+
+    def _data(self) -> tuple[PlotArrays, IntArray]:
+        """All stored plots (compacted into one part)."""
+        plots = concat_plots(self._parts)
+        labels = np.concatenate(self._labels)
+        self._parts, self._labels = [plots], [labels]
+        return plots, labels
+
+    def _full_solve(self, everything: bool = False) -> RelativeBias:
+        """Iterated solve over all stored data (the segments completed so far when streaming).
+
+        Without a window and with segment alignment the streaming estimate
+        uses the completed segments only (the open one waits, as in
+        :meth:`_incremental`), and its normal equations are kept for the
+        increments; ``everything`` (:meth:`finalize`) uses every plot.
+        """
+        from mudeca.bias.alignment import default_segment
+
+        plots, labels = self._data()
+        seg = self.max_gap
+        if seg is None and self.scheme == "segment":
+            seg = default_segment(plots.time, plots.sensor, labels, len(self.sensors))
+        keep_normal = self.window is None and seg is not None and self.scheme == "segment"
+        t_cut, k_cut = float("inf"), None
+        if keep_normal and not everything:
+            idx = segment_index(plots.time, seg)
+            k_cut = int(idx.max())  # the open segment
+            t_cut = k_cut * seg
+            done = idx < k_cut
+            if not np.any(done):
+                return self._current  # no segment complete yet
+            if not np.all(done):
+                plots, labels = plots.take(done), labels[done]
+        rep: list[SolveReport] = []
+        self._until = t_cut
+        est = solve_relative_bias(
+            plots, labels, self.sensors, self.weighting,
+            max_iter=self.max_iter, mode=self.mode, max_gap=seg, scheme=self.scheme,
+            initial=self._current.matrix, window=self.window,
+            t_end=self._t if self.window is not None else None, warn=False,
+            outlier_probability=self.outlier_probability, report=rep,
+        )
+        r = rep[0]
+        if keep_normal and not everything and r.normal is not None:
+            ne = r.normal
+            x = est.matrix.reshape(-1)[ne.slots]
+            # later increments take the plots from this segment boundary on
+            self._full = {"n": self._n, "k_until": k_cut, "segment": seg, "H": ne.H.copy(),
+                          "n_in": len(plots),
+                          "X": est.matrix.copy(), "slots": ne.slots.copy(),
+                          "r_max": float(np.nanmax(plots.z[:, 0])),
+                          "r_min": float(np.nanmin(plots.z[:, 0])),
+                          "b": ne.H @ x + ne.g, "groups": ne.n_groups,
+                          "t": ne.last_time, "K": None if ne.K is None else ne.K.copy()}
+        return est
+
+    def _incremental(self, final: bool = False) -> RelativeBias:
+        """Full-solve normal equations + the segments completed since, each linearised once.
+
+        Segments completed since the last call are linearised at the current
+        estimate and absorbed; the still open segment waits until it is
+        complete (it would be recomputed at every call otherwise), so the
+        estimate between full solves lags the data by at most one segment.
+        A call costs the plots since the previous one, not all data; a call
+        that completes no segment returns the current estimate.  ``final``:
+        absorb every remaining plot, the open segment included.
+        """
+        from mudeca.bias.solve import (
+            NormalEquations,
+            build_alignment,
+            compensate,
+            normal_equations,
+            relative_bias_from,
+            solve_normal,
+        )
+        full = self._full
+        D = full["segment"]
+        k_until = full["k_until"]  # segments before this one are in the estimate
+        if "acc" not in full:  # segments completed since the full solve, absorbed
+            full["acc"] = NormalEquations.empty(active_slots(self.sensors),
+                                                with_K=self.weighting == "ls")
+        # parts arrive in time order: the recent ones are a suffix
+        k = len(self._parts)
+        while k > 0 and (len(self._parts[k - 1]) == 0 or int(
+                segment_index(self._parts[k - 1].time.max(), D)) >= k_until):
+            k -= 1
+        recent = [(p, lab) for p, lab in zip(self._parts[k:], self._labels[k:], strict=True)
+                  if len(p)]
+        if not recent:
+            return self._current
+        X = self._current.matrix
+        k_hi = None if final else int(max(segment_index(p.time.max(), D) for p, _ in recent))
+        if k_hi is not None and k_hi <= k_until:
+            return self._current  # no segment completed since the last call
+        idx = [segment_index(p.time, D) for p, _ in recent]
+        sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]
+        n_new = sum(int(np.count_nonzero(m_)) for m_ in sel)
+        if not final and 0 < n_new < self.absorb_fraction * full["n_in"]:
+            return self._current  # too little new information yet: wait for more segments
+        sub = concat_plots([p for p, _ in recent])
+        lab = np.concatenate([lab for _, lab in recent])
+        m = np.concatenate(sel)
+        full["k_until"] = k_hi if k_hi is not None else k_until
+        self._until = float("inf") if k_hi is None else k_hi * D
+        if not np.any(m):
+            return self._current
+        ps, ls_ = sub.take(m), lab[m]
+        al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme)
+        ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
+                              outlier_probability=self.outlier_probability)
+        x = X.reshape(-1)[ne.slots]
+        ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
+        _add_into(full["acc"], ne)
+        full["n_in"] += len(ps)
+        full.setdefault("lin", []).append(x.copy())  # where these groups are linearised
+        tot = NormalEquations.empty(full["acc"].slots, with_K=self.weighting == "ls")
+        tot.H, tot.g = full["H"].copy(), full["b"].copy()
+        tot.K = None if full["K"] is None else full["K"].copy()
+        tot.n_groups, tot.last_time = full["groups"], full["t"]
+        _add_into(tot, full["acc"])
+        sol, cov, det = solve_normal(tot)
+        flat = np.zeros(3 * len(self.sensors))
+        flat[tot.slots[det]] = sol[det]
+        Xn = flat.reshape(-1, 3)
+        Xn[:, 1:] = wrap_angle(Xn[:, 1:])
+        return relative_bias_from(self.sensors, Xn, tot, cov, det)
+
+
+def _add_into(acc, ne) -> None:
+    """Add normal equations ``ne`` (absolute form) into ``acc``."""
+    acc.H += ne.H
+    acc.g += ne.g
+    if ne.K is not None:
+        acc.K = ne.K.copy() if acc.K is None else acc.K + ne.K
+    acc.n_groups += ne.n_groups
+    acc.last_time = max(acc.last_time, ne.last_time)

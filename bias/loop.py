@@ -15,7 +15,7 @@ Per sensor scan, in time order::
 
 The loop works on unlabelled plots of non-cooperative targets; it never reads
 truth.  It does not know which estimator it holds: anything with the
-:class:`~bias.estimator.BiasEstimator` interface plugs in (``ls``, ``gls``,
+:class:`~mudeca.bias.protocol.BiasEstimator` interface plugs in (``ls``, ``gls``,
 ``sliding``, ``rls``, and the augmented-state EKF).
 
 Bias uncertainty in the gate.  Until a radar's relative bias is known, its
@@ -34,17 +34,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from mudeca.association.assign import global_nearest_neighbour, nearest_neighbour
+from mudeca.association.gating import gate_threshold, polar_nis_within, wrap_inplace
+from mudeca.bias.fusion import FusedPlots, weighted_fusion
+from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, concat_plots
+from mudeca.bias.registry import make_estimator
+from mudeca.bias.relative import RelativeBias
+from mudeca.tracker.ekf import measurement_noise
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet
+from mudeca.tracker.tracks import Deleter, Initiator, TrackTable
 from numpy.typing import NDArray
-
-from association.assign import global_nearest_neighbour, nearest_neighbour
-from association.gating import gate_threshold, polar_nis_within, wrap_inplace
-from bias.estimator import AssociatedBatch, BiasEstimator, concat_plots
-from bias.fusion import FusedPlots, weighted_fusion
-from bias.relative import RelativeBias
-from tracker.ekf import measurement_noise
-from tracker.plots import PlotArrays
-from tracker.sensors import SensorSet
-from tracker.tracks import Deleter, Initiator, TrackTable
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -98,6 +98,37 @@ class LoopConfig:
     deleter: Deleter = field(default_factory=Deleter)
 
 
+def loop_estimator(name: str, sensors: SensorSet, config: LoopConfig | None = None,
+                   **options) -> BiasEstimator:
+    """The estimator the closed loop uses by name, with the loop's settings.
+
+    :func:`~mudeca.bias.registry.make_estimator` with the defaults that make an
+    estimator robust inside the loop: batch ``ls``/``gls``/``sliding`` reject
+    chi-square outliers at 0.999 (occasional mis-associations), and the
+    ``ekf``'s track filters are told the loop's gate probability (they only see
+    gated plots, so their NIS reference is the truncated chi-square).  The
+    command line, :func:`run_loop` and :class:`MuDecaLoop` given a name all use it.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`~mudeca.bias.registry.ESTIMATORS`.
+    sensors : SensorSet
+    config : LoopConfig, optional
+        The loop's settings (default :class:`LoopConfig`).
+    **options
+        Passed on; they override the defaults above.
+    """
+    if name in ("ls", "gls", "sliding"):
+        options.setdefault("outlier_probability", 0.999)
+    if name == "ekf":
+        options.pop("scheme", None)  # the EKF runs on the plots themselves, no alignment
+        options.setdefault("gate_probability",
+                           (LoopConfig() if config is None else config).gate_probability)
+    return make_estimator(name, sensors, **options)
+
+
+
 @dataclass
 class LoopResult:
     """What the loop produced for a whole table of plots.
@@ -133,8 +164,9 @@ class MuDecaLoop:
     ----------
     sensors : SensorSet
         The radars (one reference).
-    estimator : BiasEstimator
-        Any estimator with ``update`` / ``estimate`` / ``reset``.
+    estimator : BiasEstimator or str
+        Any :class:`~mudeca.bias.protocol.BiasEstimator`, or an estimator name
+        (built by :func:`loop_estimator` with the loop's defaults).
     config : LoopConfig, optional
 
     Examples
@@ -146,11 +178,13 @@ class MuDecaLoop:
     """
 
     def __init__(
-        self, sensors: SensorSet, estimator: BiasEstimator, config: LoopConfig | None = None
+        self, sensors: SensorSet, estimator: BiasEstimator | str = "gls",
+        config: LoopConfig | None = None,
     ) -> None:
         self.sensors = sensors
-        self.estimator = estimator
         self.config = LoopConfig() if config is None else config
+        self.estimator = (loop_estimator(estimator, sensors, self.config)
+                          if isinstance(estimator, str) else estimator)
         self.reset()
 
     # ---- state -------------------------------------------------------------
@@ -348,12 +382,11 @@ class MuDecaLoop:
     def finish(self) -> RelativeBias:
         """Flush the last data to the estimator; return the final estimate."""
         self._flush(self._t, final=True)
-        if hasattr(self.estimator, "finalize"):
-            est = self.estimator.finalize()
-            if est.n_pairs > 0:
-                self.estimate = est
-                if self.history:
-                    self.history[-1] = est
+        est = self.estimator.finalize()
+        if est.n_pairs > 0:
+            self.estimate = est
+            if self.history:
+                self.history[-1] = est
         return self.estimate
 
     def confirmed(self, labels: IntArray) -> IntArray:
@@ -364,7 +397,7 @@ class MuDecaLoop:
 def run_loop(
     plots: PlotArrays,
     sensors: SensorSet,
-    estimator: BiasEstimator,
+    estimator: BiasEstimator | str = "gls",
     config: LoopConfig | None = None,
     *,
     fuse: bool = True,
@@ -377,7 +410,8 @@ def run_loop(
     plots : PlotArrays
         Raw plots (unlabelled).
     sensors : SensorSet
-    estimator : BiasEstimator
+    estimator : BiasEstimator or str
+        An estimator, or its name (:func:`loop_estimator`).
     config : LoopConfig, optional
     fuse : bool
         Also fuse the compensated plots (weighted fusion per track).

@@ -34,11 +34,10 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from mudeca.bias.alignment import Alignment
+from mudeca.tracker.plots import PlotArrays, plot_geometry, sensor_geometry
+from mudeca.tracker.sensors import Sensor, SensorSet
 from numpy.typing import NDArray
-
-from bias.alignment import Alignment
-from tracker.plots import PlotArrays, plot_geometry, sensor_geometry
-from tracker.sensors import Sensor, SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -255,7 +254,7 @@ def _member(
     The member's point in group ``g`` is the linear combination
     ``y_g = sum_j c_j q_j`` of its plots (an anchor: one plot, ``c = 1``; an
     interpolated partner: two, ``1 - w`` and ``w``; a segment: the straight-line
-    fit, :class:`bias.alignment.Segments`), ``A_g = sum_j c_j A_j`` and
+    fit, :class:`mudeca.bias.alignment.Segments`), ``A_g = sum_j c_j A_j`` and
     ``C_g = sum_j c_j^2 C_j`` (independent plot noise).  The reference's
     Jacobian is not computed (its bias is zero by definition).
     """
@@ -410,7 +409,7 @@ def solve_pairs(
     Returns the estimate ``(p,)`` and its covariance ``(p, p)``: ``(sum A^T W A)^-1``
     (the CRLB of the linearised model) for ``gls``, the sandwich
     ``H^-1 (sum A^T cov(V) A) H^-1`` for ``ls``.  Rank checks and iteration
-    are the business of :func:`bias.least_squares.solve_relative_bias`.
+    are the business of :func:`mudeca.bias.solve.solve_relative_bias`.
     """
     H, g, K, _ = pair_normal_equations(A, B, cov, weighting)
     Hinv = np.linalg.inv(H)
@@ -439,7 +438,7 @@ def shared_noise_covariance(
     whatever the sharing (it equals ``H^-1`` when no plot is shared).
 
     Groups rejected as outliers (``outlier_probability``, as in
-    :func:`bias.least_squares.normal_equations`) are left out.
+    :func:`mudeca.bias.solve.normal_equations`) are left out.
 
     Returns
     -------

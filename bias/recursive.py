@@ -8,7 +8,7 @@ keeps the normal equations of the *absolute* relative bias,
     b(t) = lambda b(t') + sum_k (H_k X_k + g_k),
 
 where group ``k`` was linearised at the compensation ``X_k`` in force when it
-arrived and ``(H_k, g_k)`` are its GLS terms for the residual (:mod:`bias.model`),
+arrived and ``(H_k, g_k)`` are its GLS terms for the residual (:mod:`mudeca.bias.model`),
 and reports ``X(t) = H(t)^-1 b(t)``.  New groups are re-linearised a few
 times at the updated estimate (Gauss-Newton on the new data), so large
 initial biases carry no linearisation error.  With ``window`` the
@@ -24,21 +24,20 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from numpy.typing import NDArray
-
-from bias.estimator import AssociatedBatch, concat_plots
-from bias.least_squares import (
+from mudeca.bias.model import active_slots, iter_factors
+from mudeca.bias.protocol import AssociatedBatch, concat_plots
+from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import (
     NormalEquations,
     build_alignment,
     compensate,
     relative_bias_from,
     solve_normal,
 )
-from bias.model import active_slots, iter_factors
-from bias.relative import RelativeBias
-from tracker.measurement import wrap_angle
-from tracker.plots import PlotArrays
-from tracker.sensors import SensorSet
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet
+from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
@@ -62,7 +61,7 @@ class RecursiveGLS:
     relinearise : int
         Gauss-Newton passes over each batch of new groups.
     scheme : {"segment", "interpolate"}
-        Time alignment (:func:`bias.least_squares.build_alignment`).
+        Time alignment (:func:`mudeca.bias.solve.build_alignment`).
     """
 
     def __init__(
@@ -124,7 +123,7 @@ class RecursiveGLS:
             self._blabels = np.concatenate([self._blabels, batch.labels[keep]])
         buf, lab = self._buffer, self._blabels
         S = len(self.sensors)
-        from bias.alignment import default_segment, median_intervals
+        from mudeca.bias.alignment import default_segment, median_intervals
 
         med = median_intervals(buf.time, buf.sensor, lab, S)
         if self.scheme == "segment" and self._segment is None:
@@ -184,6 +183,10 @@ class RecursiveGLS:
         Xn[:, 1:] = wrap_angle(Xn[:, 1:])
         self._cov, self._det = cov, det
         return Xn
+
+    def finalize(self) -> RelativeBias:
+        """The estimate at the end of the data: :meth:`estimate` (nothing is deferred)."""
+        return self.estimate()
 
     def estimate(self) -> RelativeBias:
         if self._n == 0:

@@ -1,7 +1,7 @@
 """The relative-bias estimate: value, covariance and what the data determine.
 
 Layout: three slots per sensor, ``(range m, azimuth rad, elevation rad)``, in
-the order of the :class:`~tracker.sensors.SensorSet`.  The reference radar's
+the order of the :class:`~mudeca.tracker.sensors.SensorSet`.  The reference radar's
 slots are zero by definition (``X_r = 0``, the paper's section 2.1); a 2-D
 radar's elevation slot and any component that the geometry cannot determine
 are NaN.
@@ -13,9 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from mudeca.tracker.sensors import COMPONENTS, SensorSet
 from numpy.typing import NDArray
-
-from tracker.sensors import COMPONENTS, SensorSet
 
 Array = NDArray[np.float64]
 

@@ -15,12 +15,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-
-from bias.estimator import ESTIMATORS, AssociatedBatch, make_estimator
-from bias.least_squares import build_alignment
-from bias.relative import RankDeficientWarning, RelativeBias, history_frame
-from scenarios.errors import InputError
-from scenarios.io import (
+from mudeca.bias.protocol import AssociatedBatch
+from mudeca.bias.registry import ESTIMATORS, make_estimator
+from mudeca.bias.relative import RankDeficientWarning, RelativeBias, history_frame
+from mudeca.bias.solve import build_alignment
+from mudeca.scenarios.io import (
     column_labels,
     read_plots,
     read_sensors,
@@ -29,7 +28,8 @@ from scenarios.io import (
     write_result_json,
     write_sensors,
 )
-from tracker.sensors import SensorSet
+from mudeca.scenarios.io.errors import InputError
+from mudeca.tracker.sensors import SensorSet
 
 EXIT_BAD_INPUT = 2
 
@@ -222,7 +222,7 @@ def _loop_options(p: argparse.ArgumentParser) -> None:
 
 
 def _loop_config(args: argparse.Namespace):
-    from bias.loop import LoopConfig
+    from mudeca.bias.loop import LoopConfig
 
     return LoopConfig(gate_probability=args.gate, association=args.association,
                       update_interval=args.update_interval or 1.0,
@@ -254,7 +254,7 @@ def _report_warnings(caught: list[warnings.WarningMessage]) -> None:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    from scenarios.library import list_scenarios
+    from mudeca.scenarios.simulation.library import list_scenarios
 
     items = list_scenarios()
     width = max(len(n) for n, _ in items)
@@ -264,9 +264,9 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from scenarios.library import load_scenario
-    from scenarios.simulate import simulate
-    from scenarios.truth import absolute_bias_table, relative_truth
+    from mudeca.scenarios.evaluation.truth import absolute_bias_table, relative_truth
+    from mudeca.scenarios.simulation.library import load_scenario
+    from mudeca.scenarios.simulation.simulate import simulate
 
     scen = load_scenario(args.scenario, args.trajectories)
     sim = simulate(scen, seed=args.seed)
@@ -313,7 +313,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         est, history = run_batches(plots, labels, sensors, args.estimator,
                                    args.update_interval, mode=args.mode, max_gap=args.max_gap,
                                    scheme=args.alignment, **estimator_options(args))
-        from bias.least_squares import warn_undetermined
+        from mudeca.bias.solve import warn_undetermined
 
         warn_undetermined(sensors, est)
     _report_warnings(caught)
@@ -331,8 +331,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
 
 
 def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool):
-    from bias.loop import run_loop
-    from scenarios.run import loop_estimator
+    from mudeca.bias.loop import loop_estimator, run_loop
 
     config = _loop_config(args)
     est = loop_estimator(args.estimator, sensors, config, scheme=args.alignment,
@@ -340,7 +339,7 @@ def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
         res = run_loop(table.arrays, sensors, est, config, fuse=fuse)
-        from bias.least_squares import warn_undetermined
+        from mudeca.bias.solve import warn_undetermined
 
         warn_undetermined(sensors, res.estimate)
     _report_warnings(caught)
@@ -396,8 +395,8 @@ def cmd_fuse(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from scenarios.library import load_scenario
-    from scenarios.run import run_scenario, summary_table
+    from mudeca.scenarios.evaluation.run import run_scenario, summary_table
+    from mudeca.scenarios.simulation.library import load_scenario
 
     scen = load_scenario(args.scenario, args.trajectories)
     out = Path(args.out) if args.out else None
@@ -442,7 +441,7 @@ def run_batches(plots, labels, sensors: SensorSet, estimator: str,
     if start < len(order):
         idx = order[start:]
         est.update(AssociatedBatch.of(plots.take(idx), labels[idx]))
-    final = est.finalize() if hasattr(est, "finalize") else est.estimate()
+    final = est.finalize()
     return final, history
 
 
@@ -454,8 +453,8 @@ def _estimator_options(name: str, options: dict) -> dict:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from scenarios.compare import compare, write_compare
-    from scenarios.library import load_scenario
+    from mudeca.scenarios.evaluation.compare import compare, write_compare
+    from mudeca.scenarios.simulation.library import load_scenario
 
     scen = load_scenario(args.scenario, args.trajectories)
     out = Path(args.out) if args.out else None

@@ -5,10 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from tracker.measurement import altitude_from_elevation, cart_to_polar, wrap_angle
-from tracker.plots import PlotArrays
-from tracker.sensors import SensorSet, make_sensor
+from mudeca.tracker.measurement import altitude_from_elevation, cart_to_polar, wrap_angle
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
 SIG3 = dict(range=15.0, azimuth=0.1, elevation=0.1)
 
@@ -70,8 +69,7 @@ OPENSKY_DATA = (Path(__file__).resolve().parents[2] / "shared" / "data"
 def load_builtin(name: str):
     """A built-in scenario; ``opensky`` gets the shared sample (skipped when absent)."""
     import pytest
-
-    from scenarios.library import load_scenario
+    from mudeca.scenarios.simulation.library import load_scenario
 
     if name == "opensky":
         if not OPENSKY_DATA.exists():

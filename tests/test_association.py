@@ -1,4 +1,4 @@
-"""Association (``association.gating``, ``association.assign``) against independent truth.
+"""Association (``gating``, ``assign`` of ``mudeca.association``) against independent truth.
 
 Truth used here: tabulated chi-square quantiles; a per-pair
 ``np.linalg.solve`` loop for the NIS and ``np.linalg.slogdet`` for
@@ -18,8 +18,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-
-from association import (
+from mudeca.association import (
     Assignment,
     associate,
     gate,
@@ -30,7 +29,7 @@ from association import (
     nearest_neighbour,
     nis_matrix,
 )
-from tracker.measurement import cart_to_polar, wrap_angle
+from mudeca.tracker.measurement import cart_to_polar, wrap_angle
 
 DEG = math.pi / 180.0
 
@@ -466,7 +465,7 @@ def test_gnn_matching_shortcut_equals_the_solver():
 
 @pytest.mark.parametrize("m", [2, 3])
 def test_polar_nis_within_is_exact_inside_its_bound_and_inf_only_outside(m):
-    from association.gating import polar_nis_within
+    from mudeca.association.gating import polar_nis_within
 
     rng = np.random.default_rng(10 + m)
     T, P = 30, 25

@@ -9,16 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mudeca.bias.augmented import AugmentedEKF, TrackAugmentedEKF
+from mudeca.bias.crlb import anees_band, nees
+from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
+from mudeca.bias.registry import make_estimator
+from mudeca.scenarios.evaluation.truth import relative_truth, truth_labels
+from mudeca.scenarios.simulation.library import load_scenario
+from mudeca.scenarios.simulation.simulate import simulate
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
-from bias.augmented import AugmentedEKF, TrackAugmentedEKF
-from bias.crlb import anees_band, nees
-from bias.estimator import AssociatedBatch, BiasEstimator, make_estimator
-from scenarios.library import load_scenario
-from scenarios.simulate import simulate
-from scenarios.truth import relative_truth, truth_labels
 from tests.synthetic import SIG3, _err, _paths, _plots, _two
-from tracker.measurement import wrap_angle
-from tracker.sensors import SensorSet, make_sensor
 
 
 @pytest.mark.parametrize("modes", [{}, {"accel_modes": (20.0,)},
@@ -152,7 +153,7 @@ def test_bias_process_noise_tracks_a_drift(rate):
 
 
 def test_gated_nis_moments_match_a_truncated_chi_square():
-    from bias.augmented import gated_nis_moments
+    from mudeca.bias.augmented import gated_nis_moments
 
     rng = np.random.default_rng(0)
     for m in (2, 3):
@@ -187,7 +188,7 @@ def test_imm_switches_to_the_manoeuvre_mode_and_back():
 
 
 def test_nis_bin_sums_by_hand():
-    from bias.augmented import gated_nis_moments, nis_bin_sums
+    from mudeca.bias.augmented import gated_nis_moments, nis_bin_sums
 
     nis = np.array([1.0, 2.0, 4.0, 8.0])
     dof = np.array([3, 2, 3, 3])
@@ -209,8 +210,8 @@ def test_nis_bin_sums_by_hand():
 
 def test_nis_against_time_flags_a_conservative_filter():
     """Chi-square NIS: about 95 % of the bins inside; the same NIS 5 % low: most bins out."""
-    from bias.augmented import nis_bin_sums
-    from scenarios.compare import nis_against_time
+    from mudeca.bias.augmented import nis_bin_sums
+    from mudeca.scenarios.evaluation.compare import nis_against_time
 
     rng = np.random.default_rng(7)
     sums, low = [], []
@@ -233,7 +234,7 @@ def test_track_filters_consistent_against_time_where_the_model_holds():
     filter at 20 m/s^2 is conservative there, and the test can tell.  The default IMM sits
     between: its prior expects manoeuvres that never come, and at 1 s updates the mixing
     leaks the manoeuvre mode's velocity uncertainty into the quiet mode (~3 % low)."""
-    from scenarios.compare import nis_against_time
+    from mudeca.scenarios.evaluation.compare import nis_against_time
 
     scen = load_scenario("two_site")
     res = {}

@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from scenarios.library import load_scenario
-from scenarios.montecarlo import run_montecarlo
+from mudeca.scenarios.evaluation.montecarlo import run_montecarlo
+from mudeca.scenarios.simulation.library import load_scenario
 
 RUNS = 200
 LARGE = np.array([[0.0, 0.0, 0.0], [2000.0, np.radians(2.0), np.radians(1.0)]])

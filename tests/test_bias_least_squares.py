@@ -13,11 +13,11 @@ import warnings
 
 import numpy as np
 import pytest
+from mudeca.bias.relative import RankDeficientWarning
+from mudeca.bias.solve import SolveReport, solve_relative_bias
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
-from bias.least_squares import SolveReport, solve_relative_bias
-from bias.relative import RankDeficientWarning
 from tests.synthetic import SIG3, _err, _paths, _plots, _two
-from tracker.sensors import SensorSet, make_sensor
 
 
 @pytest.mark.parametrize("weighting", ["gls", "ls"])
@@ -162,7 +162,7 @@ def test_chain_noisy_consistency():
         e = np.concatenate([_err(est, "B", mu[1]), _err(est, "C", mu[2])])
         P = est.covariance[3:, 3:]
         nees.append(e @ np.linalg.solve(P, e))
-    from bias.crlb import anees_band
+    from mudeca.bias.crlb import anees_band
 
     lo, hi = anees_band(30, 6, 0.99)
     assert lo < np.mean(nees) < hi
@@ -176,7 +176,7 @@ def test_sliding_window_tracks_a_step_change():
     paths = _paths(5, t=t)
     p1, l1 = _plots(S, [(tt[:60], q[:60]) for tt, q in paths], [np.zeros(3), mu1])
     p2, l2 = _plots(S, [(tt[60:], q[60:]) for tt, q in paths], [np.zeros(3), mu2])
-    from bias.estimator import concat_plots
+    from mudeca.bias.protocol import concat_plots
 
     plots, lab = concat_plots([p1, p2]), np.concatenate([l1, l2])
     win = solve_relative_bias(plots, lab, S, "gls", window=30.0)

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mudeca.bias.alignment import align
+from mudeca.bias.model import cholesky3, group_factors, inv3, iter_factors, pair_factors
+from mudeca.bias.solve import normal_equations
+from mudeca.tracker.plots import plot_geometry
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
-from bias.alignment import align
-from bias.least_squares import normal_equations
-from bias.model import cholesky3, group_factors, inv3, iter_factors, pair_factors
 from tests.synthetic import _paths, _plots
-from tracker.plots import plot_geometry
-from tracker.sensors import SensorSet, make_sensor
 
 
 def _sensors(n=3):
@@ -145,7 +145,7 @@ def test_solve_pairs_matches_dense_weighted_least_squares(weighting):
     x_true = np.array([100.0, 0.01, -0.005])
     noise = np.einsum("gij,gj->gi", np.linalg.cholesky(cov), rng.normal(size=(G, 3)))
     B = np.einsum("gij,j->gi", A, x_true) + noise
-    from bias.model import solve_pairs
+    from mudeca.bias.model import solve_pairs
 
     x, P = solve_pairs(A, B, cov, weighting)
     W = np.linalg.inv(cov) if weighting == "gls" else np.broadcast_to(np.eye(3), (G, 3, 3))
@@ -159,7 +159,7 @@ def test_solve_pairs_matches_dense_weighted_least_squares(weighting):
 def test_shared_noise_covariance_is_H_without_sharing_and_larger_with_it():
     """Synchronous pairs share no plot: K = sum A^T W A.  Interpolated asynchronous pairs
     share plots between neighbouring groups, and K exceeds H by the correlation."""
-    from bias.model import shared_noise_covariance
+    from mudeca.bias.model import shared_noise_covariance
 
     sensors = _sensors(2)
     plots, lab = _noisy(sensors)
@@ -168,7 +168,7 @@ def test_shared_noise_covariance_is_H_without_sharing_and_larger_with_it():
     K = shared_noise_covariance(plots, plots.z, al, sensors, "gls")
     np.testing.assert_allclose(K, H, rtol=1e-8, atol=1e-10 * np.abs(H).max())
     shifted = plots.time + np.where(plots.sensor == 1, 0.5, 0.0)  # half-period offset
-    from tracker.plots import PlotArrays
+    from mudeca.tracker.plots import PlotArrays
 
     asyn = PlotArrays(shifted, plots.sensor, plots.z, plots.altitude, plots.row)
     al2 = align(asyn.time, asyn.sensor, lab, 2)

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
+from mudeca.bias.registry import make_estimator
+from mudeca.bias.solve import solve_relative_bias
+from mudeca.tracker.plots import PlotArrays
 
-from bias.estimator import AssociatedBatch, BiasEstimator, make_estimator
-from bias.least_squares import solve_relative_bias
 from tests.synthetic import _err, _paths, _plots, _two
-from tracker.plots import PlotArrays
 
 
 def _stream(est, plots, labels, dt=5.0):
@@ -64,7 +65,7 @@ def _drifting(S, rate_az, seed=0):
                         noise=True, seed=seed * 1000 + k)
         parts.append(p)
         labs.append(lab)
-    from bias.estimator import concat_plots
+    from mudeca.bias.protocol import concat_plots
 
     return concat_plots(parts), np.concatenate(labs)
 

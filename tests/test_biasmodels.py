@@ -1,4 +1,4 @@
-"""Bias models (``scenarios.biasmodels``): each factor of the paper's eq. (1) by hand."""
+"""Simulated bias factors (``simulation.error_models``): each factor of the paper's eq. (1)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 import pytest
-
-from scenarios.biasmodels import (
+from mudeca.scenarios.simulation.error_models import (
     MODEL_KEYS,
     ConstantBias,
     DriftBias,

@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from mudeca.scenarios.io import read_history_csv, read_result_json
 
-from scenarios.io import read_history_csv, read_result_json
-
-CLI = [sys.executable, "-m", "scenarios.cli"]
+CLI = [sys.executable, "-m", "mudeca.scenarios.cli"]
 
 
 def mudeca(*args, cwd=None):

@@ -13,11 +13,10 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-
-from scenarios.compare import compare
-from scenarios.library import load_scenario
-from scenarios.simulate import simulate
-from scenarios.truth import truth_crlb
+from mudeca.scenarios.evaluation.compare import compare
+from mudeca.scenarios.evaluation.truth import truth_crlb
+from mudeca.scenarios.simulation.library import load_scenario
+from mudeca.scenarios.simulation.simulate import simulate
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +53,7 @@ def test_table_columns_and_bound(tables):
 
 
 def test_cli_compare_writes_table_and_figures(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "compare", "short_baseline",
+    r = subprocess.run([sys.executable, "-m", "mudeca.scenarios.cli", "compare", "short_baseline",
                         "--runs", "2", "--estimators", "gls,ekf", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
@@ -64,7 +63,7 @@ def test_cli_compare_writes_table_and_figures(tmp_path):
     assert len(pd.read_csv(tmp_path / "nis_time_ekf.csv")) > 0
     assert (tmp_path / "rmse_S_range.png").stat().st_size > 0
     assert (tmp_path / "spread_S_azimuth.png").stat().st_size > 0
-    bad = subprocess.run([sys.executable, "-m", "scenarios.cli", "compare", "short_baseline",
+    bad = subprocess.run([sys.executable, "-m", "mudeca.scenarios.cli", "compare", "short_baseline",
                           "--runs", "2", "--estimators", "gls,nope"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr

@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.figure import Figure
-
-from scenarios import figures as F
+from mudeca.scenarios import figures as F
+from mudeca.scenarios.figures import paper as paper_figures
 
 UNIT = re.compile(r"\([^)]+\)")
 RNG_SEED = 7
@@ -217,7 +217,7 @@ def test_fused_errors(tmp_path: Path) -> None:
     tm = np.arange(10.0)
     v = np.arange(10.0)
     v[5] = np.nan
-    rm = F._running_mean(tm, v, 2.0)
+    rm = paper_figures._running_mean(tm, v, 2.0)
     assert rm[0] == pytest.approx(0.5) and rm[4] == pytest.approx(3.5)
     assert rm[5] == pytest.approx(5.0)
 

@@ -12,18 +12,17 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-
-from bias.fusion import (
+from mudeca.bias.fusion import (
     FusedPlots,
     dynamic_weighted_fusion,
     fused_errors,
     truth_at,
     weighted_fusion,
 )
-from bias.least_squares import compensate
-from tracker.measurement import cart_to_polar, polar_to_cart
-from tracker.plots import PlotArrays, plot_geometry
-from tracker.sensors import SensorSet, make_sensor
+from mudeca.bias.solve import compensate
+from mudeca.tracker.measurement import cart_to_polar, polar_to_cart
+from mudeca.tracker.plots import PlotArrays, plot_geometry
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
 DEG = np.pi / 180.0
 

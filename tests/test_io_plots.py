@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
-from scenarios.errors import InputError
-from scenarios.io import PlotTable, column_labels, read_plots, write_plots
-from tracker.sensors import SensorSet, make_sensor
+from mudeca.scenarios.io import PlotTable, column_labels, read_plots, write_plots
+from mudeca.scenarios.io.errors import InputError
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
 SIG3 = {"range": 10.0, "azimuth": 0.1, "elevation": 0.1}
 SIG2 = {"range": 10.0, "azimuth": 0.1}

@@ -9,15 +9,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
-
-from scenarios.errors import InputError
-from scenarios.io import (
+from mudeca.scenarios.io import (
     HISTORY_COLUMNS,
     read_history_csv,
     read_result_json,
     write_history_csv,
     write_result_json,
 )
+from mudeca.scenarios.io.errors import InputError
 
 
 def assert_input_error(excinfo: pytest.ExceptionInfo[InputError], *parts: str) -> str:

@@ -9,16 +9,15 @@ from typing import Any
 import numpy as np
 import pytest
 import tomli_w
-
-from scenarios.errors import InputError
-from scenarios.io import (
+from mudeca.scenarios.io import (
     parse_sensor_table,
     read_sensors,
     sensors_from_dict,
     sensors_to_dict,
     write_sensors,
 )
-from tracker.sensors import SensorSet, make_sensor
+from mudeca.scenarios.io.errors import InputError
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
 
 def assert_input_error(excinfo: pytest.ExceptionInfo[InputError], *parts: str) -> str:

@@ -17,16 +17,15 @@ import warnings
 
 import numpy as np
 import pytest
-
-from bias.estimator import ESTIMATORS
-from bias.loop import LoopConfig, open_loop, run_loop
-from scenarios.library import load_scenario
-from scenarios.metrics import association_accuracy
-from scenarios.run import fused_errors, loop_estimator, reference_errors, run_scenario
-from scenarios.simulate import simulate
-from scenarios.truth import relative_truth, truth_crlb, truth_labels
-from tracker.measurement import wrap_angle
-from tracker.plots import PlotArrays
+from mudeca.bias.loop import LoopConfig, loop_estimator, open_loop, run_loop
+from mudeca.bias.registry import ESTIMATORS
+from mudeca.scenarios.evaluation.metrics import association_accuracy
+from mudeca.scenarios.evaluation.run import fused_errors, reference_errors, run_scenario
+from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
+from mudeca.scenarios.simulation.library import load_scenario
+from mudeca.scenarios.simulation.simulate import simulate
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.plots import PlotArrays
 
 
 def _z_scores(sim, est):
@@ -198,7 +197,7 @@ def test_config_is_honoured():
 def test_network_registers_a_radar_through_the_chain():
     """network: C never sees a target at the same time as the reference A; the closed loop
     registers it through B and D (joint solve), within 3 sqrt(CRLB)."""
-    from bias.alignment import align_segments
+    from mudeca.bias.alignment import align_segments
 
     sim, res = _run("network", 41, fuse=False)
     sensors, plots = sim.sensors, sim.plot_arrays()

@@ -12,16 +12,19 @@ import warnings
 
 import numpy as np
 import pytest
+from mudeca.bias.loop import loop_estimator, run_loop
+from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb
+from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.simulation.library import load_scenario
+from mudeca.scenarios.simulation.opensky import (
+    SampledTrajectory,
+    read_states,
+    trajectories_from_states,
+)
+from mudeca.scenarios.simulation.simulate import simulate
+from mudeca.tracker.measurement import wrap_angle
 
-from bias.loop import run_loop
-from scenarios.errors import InputError
-from scenarios.library import load_scenario
-from scenarios.opensky import SampledTrajectory, read_states, trajectories_from_states
-from scenarios.run import loop_estimator
-from scenarios.simulate import simulate
-from scenarios.truth import relative_truth, truth_crlb
 from tests.synthetic import OPENSKY_DATA
-from tracker.measurement import wrap_angle
 
 DATA = OPENSKY_DATA
 needs_data = pytest.mark.skipif(not DATA.exists(), reason="shared OpenSky sample not present")

@@ -7,8 +7,8 @@ import subprocess
 import sys
 
 import pytest
+from mudeca.scenarios.simulation.library import list_scenarios
 
-from scenarios.library import list_scenarios
 from tests.synthetic import OPENSKY_DATA
 
 FIGURES = ("fig2_measurement_errors.png", "fig3_bias.png", "fig4_fused_error.png",
@@ -17,7 +17,7 @@ FIGURES = ("fig2_measurement_errors.png", "fig3_bias.png", "fig4_fused_error.png
 
 @pytest.mark.parametrize("name", [n for n, _ in list_scenarios()])
 def test_run_every_builtin(name, tmp_path):
-    args = [sys.executable, "-m", "scenarios.cli", "run", name, "--out", str(tmp_path)]
+    args = [sys.executable, "-m", "mudeca.scenarios.cli", "run", name, "--out", str(tmp_path)]
     if name == "opensky":
         if not OPENSKY_DATA.exists():
             pytest.skip("shared OpenSky sample not present")

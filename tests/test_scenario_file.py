@@ -1,4 +1,4 @@
-"""Scenario files (``scenarios.scenario``, ``scenarios.library``): schema and one-line errors."""
+"""Scenario files (``simulation.scenario``, ``simulation.library``): schema, one-line errors."""
 
 from __future__ import annotations
 
@@ -10,14 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.simulation.library import list_scenarios, load_scenario
+from mudeca.scenarios.simulation.scenario import (
+    ScenarioError,
+    load_scenario_file,
+    scenario_from_string,
+)
+from mudeca.tracker.frames import geodetic_to_common
+from mudeca.tracker.sensors import make_sensor
 
-from scenarios.errors import InputError
-from scenarios.library import list_scenarios, load_scenario
-from scenarios.scenario import ScenarioError, load_scenario_file, scenario_from_string
-from tracker.frames import geodetic_to_common
-from tracker.sensors import make_sensor
-
-LIBRARY = Path(__file__).resolve().parents[1] / "scenarios" / "builtin"
+LIBRARY = Path(__file__).resolve().parents[1] / "scenarios" / "simulation" / "builtin"
 
 
 def base() -> dict:

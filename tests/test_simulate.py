@@ -1,9 +1,9 @@
-"""The simulator (``scenarios.simulate``) and trajectories (``scenarios.trajectories``).
+"""The simulator (``simulation.simulate``) and its trajectories (``simulation.trajectories``).
 
 Truth used here: the applied biases and noise recovered statistically from
 the plots, the report-time grid, the trajectories' own geometry (constant
 speed in a turn, a closed circle after 360 deg, finite differences), and the
-contract's 2-D placement (``tracker.plots.plot_geometry``) reproducing the
+contract's 2-D placement (``mudeca.tracker.plots.plot_geometry``) reproducing the
 true positions from the ``altitude`` column.
 """
 
@@ -16,14 +16,14 @@ from functools import cache
 import numpy as np
 import pandas as pd
 import pytest
+from mudeca.scenarios.simulation.library import list_scenarios, load_scenario
+from mudeca.scenarios.simulation.scenario import Scenario, scenario_from_string
+from mudeca.scenarios.simulation.simulate import PLOT_COLUMNS, SimulationResult, simulate
+from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
+from mudeca.tracker.measurement import cart_to_polar, wrap_angle
+from mudeca.tracker.plots import plot_geometry
 
-from scenarios.library import list_scenarios, load_scenario
-from scenarios.scenario import Scenario, scenario_from_string
-from scenarios.simulate import PLOT_COLUMNS, SimulationResult, simulate
-from scenarios.trajectories import Leg, Trajectory, random_crossing_targets
 from tests.synthetic import load_builtin
-from tracker.measurement import cart_to_polar, wrap_angle
-from tracker.plots import plot_geometry
 
 BUILTINS = [name for name, _ in list_scenarios()]
 

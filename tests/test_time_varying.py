@@ -13,11 +13,9 @@ import warnings
 
 import numpy as np
 import pytest
-
-from bias.loop import run_loop
-from scenarios.library import load_scenario
-from scenarios.run import loop_estimator
-from scenarios.simulate import simulate
+from mudeca.bias.loop import loop_estimator, run_loop
+from mudeca.scenarios.simulation.library import load_scenario
+from mudeca.scenarios.simulation.simulate import simulate
 
 # memory matched to the variation: a 10-minute drift, a 4-minute period
 ESTIMATORS = {

@@ -5,9 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from filterpy.common import Q_discrete_white_noise
-from scipy.stats import chi2
-
-from tracker.ekf import (
+from mudeca.tracker.ekf import (
     BatchEKF,
     TargetEKF,
     measurement_function,
@@ -15,13 +13,14 @@ from tracker.ekf import (
     measurement_noise,
     measurement_residual,
 )
-from tracker.motion import (
+from mudeca.tracker.motion import (
     cv_process_noise,
     cv_process_noise_batch,
     cv_transition,
     cv_transition_batch,
 )
-from tracker.sensors import make_sensor
+from mudeca.tracker.sensors import make_sensor
+from scipy.stats import chi2
 
 S3 = make_sensor(
     "R3",
@@ -309,7 +308,7 @@ def _random_batch(seed: int, T: int = 12):
 
 @pytest.mark.parametrize("three_d", [True, False])
 def test_gating_prediction_predict_all_and_update_predicted_match_the_general_path(three_d):
-    from tracker.sensors import make_sensor
+    from mudeca.tracker.sensors import make_sensor
 
     sigma = {"range": 15.0, "azimuth": 0.1}
     if three_d:

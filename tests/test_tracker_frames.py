@@ -17,8 +17,7 @@ import pymap3d
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-
-from tracker.frames import (
+from mudeca.tracker.frames import (
     common_to_geodetic,
     enu_rotation,
     geodetic_to_common,
@@ -27,8 +26,8 @@ from tracker.frames import (
     rot_y,
     rot_z,
 )
-from tracker.measurement import cart_to_polar
-from tracker.sensors import make_sensor
+from mudeca.tracker.measurement import cart_to_polar
+from mudeca.tracker.sensors import make_sensor
 
 WGS84_A = 6378137.0
 WGS84_B = 6356752.314245

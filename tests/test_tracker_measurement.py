@@ -1,4 +1,4 @@
-"""Measurement model (``tracker.measurement``) against independent truth.
+"""Measurement model (``mudeca.tracker.measurement``) against independent truth.
 
 Truth used here: central finite differences of the forward maps (not the
 analytic formulae re-typed), inverse-function identities (``J H = I``,
@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
-
-from tracker.measurement import (
+from mudeca.tracker.measurement import (
     EFFECTIVE_EARTH_RADIUS,
     altitude_from_elevation,
     cart_to_polar,

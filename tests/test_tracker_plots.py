@@ -16,10 +16,9 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-
-from tracker.measurement import EFFECTIVE_EARTH_RADIUS, cart_to_polar, polar_to_cart
-from tracker.plots import ALTITUDE_SIGMA, NO_ALTITUDE_SIGMA, PlotArrays, plot_geometry
-from tracker.sensors import SensorSet, make_sensor
+from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, cart_to_polar, polar_to_cart
+from mudeca.tracker.plots import ALTITUDE_SIGMA, NO_ALTITUDE_SIGMA, PlotArrays, plot_geometry
+from mudeca.tracker.sensors import SensorSet, make_sensor
 
 SIG3 = {"range": 15.0, "azimuth": 0.15, "elevation": 0.2}
 SIG2 = {"range": 40.0, "azimuth": 0.3}

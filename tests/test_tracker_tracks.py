@@ -4,18 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
-
-from tracker.ekf import measurement_function
-from tracker.measurement import (
+from mudeca.tracker.ekf import measurement_function
+from mudeca.tracker.measurement import (
     altitude_from_elevation,
     cart_to_polar,
     elevation_from_altitude,
     polar_to_cart,
 )
-from tracker.plots import PlotArrays, plot_geometry
-from tracker.sensors import SensorSet, make_sensor
-from tracker.tracks import Deleter, Initiator, TrackStatus, TrackTable
+from mudeca.tracker.plots import PlotArrays, plot_geometry
+from mudeca.tracker.sensors import SensorSet, make_sensor
+from mudeca.tracker.tracks import Deleter, Initiator, TrackStatus, TrackTable
+from scipy.stats import chi2
 
 R3 = make_sensor(
     "R3",

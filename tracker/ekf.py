@@ -1,7 +1,7 @@
 """Per-target extended Kalman filters: a filterpy reference and a batched numpy twin.
 
 State ``x = [x, y, z, vx, vy, vz]`` in the common ENU frame (m, m/s), moving
-with the constant-velocity model of :mod:`tracker.motion`.
+with the constant-velocity model of :mod:`mudeca.tracker.motion`.
 
 Measurement model of a track seen by sensor ``s`` (CONTRACT.md section 1)::
 
@@ -27,7 +27,7 @@ uncertainty).  ``P`` is symmetrised after every step.
 :class:`TargetEKF` wraps :class:`filterpy.kalman.ExtendedKalmanFilter` (one
 target; the readable reference).  :class:`BatchEKF` holds ``T`` tracks in
 arrays and predicts/updates any subset of them at once (the fast path used by
-:mod:`tracker.tracks`).  Both give the same posterior to rounding.
+:mod:`mudeca.tracker.tracks`).  Both give the same posterior to rounding.
 
 The Jacobian is singular for a target straight above the sensor (``u`` on the
 sensor's z axis); radar geometry never gets there.
@@ -37,11 +37,10 @@ from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from mudeca.tracker.measurement import cart_to_polar, cart_to_polar_jacobian, wrap_angle
+from mudeca.tracker.motion import DIM_X, cv_process_noise, cv_process_noise_batch, cv_transition
+from mudeca.tracker.sensors import Sensor
 from numpy.typing import ArrayLike, NDArray
-
-from tracker.measurement import cart_to_polar, cart_to_polar_jacobian, wrap_angle
-from tracker.motion import DIM_X, cv_process_noise, cv_process_noise_batch, cv_transition
-from tracker.sensors import Sensor
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
@@ -260,7 +259,7 @@ class BatchEKF:
     Rows are positions in these arrays: :meth:`add` appends, :meth:`remove`
     compacts (keeping order) and returns the old-to-new row map, so a caller
     that needs stable identities keeps them alongside (as
-    :class:`tracker.tracks.TrackTable` does).  Every ``idx`` argument is an
+    :class:`mudeca.tracker.tracks.TrackTable` does).  Every ``idx`` argument is an
     integer array of rows (``None``: all rows); an update takes each row at
     most once.
     """

@@ -1,7 +1,7 @@
 """Plots as arrays, and their geometry in the common frame.
 
 A *plot* is one detection: a time, a sensor and a polar measurement.  The file
-readers (``scenarios.io``) validate user tables and hand the numerical core a
+readers (``mudeca.scenarios.io``) validate user tables and hand the numerical core a
 :class:`PlotArrays`; everything downstream is vectorised over its rows.
 
 :func:`plot_geometry` applies the measurement model of CONTRACT.md section 2
@@ -16,10 +16,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, elevation_from_altitude
+from mudeca.tracker.sensors import Sensor, SensorSet
 from numpy.typing import NDArray
-
-from tracker.measurement import EFFECTIVE_EARTH_RADIUS, elevation_from_altitude
-from tracker.sensors import Sensor, SensorSet
 
 Array = NDArray[np.float64]
 
@@ -33,7 +32,7 @@ class PlotArrays:
     time : ndarray, shape (N,)
         Seconds.
     sensor : ndarray of int, shape (N,)
-        Index into the :class:`~tracker.sensors.SensorSet`.
+        Index into the :class:`~mudeca.tracker.sensors.SensorSet`.
     z : ndarray, shape (N, 3)
         ``(range m, azimuth rad in [0, 2 pi), elevation rad)``; the elevation
         is NaN for plots of 2-D radars.

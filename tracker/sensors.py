@@ -13,9 +13,8 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from mudeca.tracker.frames import enu_rotation, geodetic_to_common, orientation_matrix
 from numpy.typing import ArrayLike, NDArray
-
-from tracker.frames import enu_rotation, geodetic_to_common, orientation_matrix
 
 Array = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ arrays):
   confirmation rule;
 - :class:`Deleter` says which tracks to drop after consecutive misses or a
   long coast;
-- :class:`TrackTable` holds the :class:`~tracker.ekf.BatchEKF` and per-track
+- :class:`TrackTable` holds the :class:`~mudeca.tracker.ekf.BatchEKF` and per-track
   metadata arrays (stable ``track_id`` never reused, ``status``, ``hits``,
   ``misses``, ``last_update``, ``init_sensor``).
 
@@ -36,13 +36,12 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+from mudeca.tracker.ekf import BatchEKF, measurement_function
+from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, polar_jacobian
+from mudeca.tracker.motion import DIM_X
+from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
+from mudeca.tracker.sensors import Sensor, SensorSet
 from numpy.typing import ArrayLike, NDArray
-
-from tracker.ekf import BatchEKF, measurement_function
-from tracker.measurement import EFFECTIVE_EARTH_RADIUS, polar_jacobian
-from tracker.motion import DIM_X
-from tracker.plots import PlotArrays, PlotGeometry, plot_geometry
-from tracker.sensors import Sensor, SensorSet
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
@@ -66,7 +65,7 @@ class Initiator:
         P0 = blockdiag(A_i S_i A_i^T (+ V V^T for 2-D), (v_max^2 / 3) I_3)
 
     with ``q = R_i g(z) + p_i`` and ``A_i = R_i J_i`` from
-    :func:`tracker.plots.plot_geometry` (``P0`` is rebuilt from ``A`` so that
+    :func:`mudeca.tracker.plots.plot_geometry` (``P0`` is rebuilt from ``A`` so that
     the height knobs below are this class's own).  A 2-D radar's plot sits at
     the elevation implied by its ``altitude``, or at zero elevation without
     one (CONTRACT.md section 1); ``A``'s range column then carries ``de/dr``
@@ -214,7 +213,7 @@ _NO_ROWS = np.zeros(0, dtype=np.intp)
 
 
 class TrackTable:
-    """All live tracks: a :class:`~tracker.ekf.BatchEKF` plus metadata arrays.
+    """All live tracks: a :class:`~mudeca.tracker.ekf.BatchEKF` plus metadata arrays.
 
     Parameters
     ----------

@@ -36,9 +36,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from mudeca.tracker.sensors import COMPONENTS
 from numpy.typing import ArrayLike, NDArray
-
-from tracker.sensors import COMPONENTS
 
 Array = NDArray[np.float64]
 

@@ -59,7 +59,7 @@ be given several times as ``[[targets]]``)::
 
 Angles are degrees and turn rates deg/s (positive = clockwise seen from
 above).  The sensors' CONTRACT keys are validated by the sensors-file reader
-(:func:`scenarios.io.sensors_from_dict`), so a scenario's sensors obey
+(:func:`mudeca.scenarios.io.sensors_from_dict`), so a scenario's sensors obey
 exactly the sensors file's rules.  Every problem -- an unknown key anywhere,
 a missing key, a bad value -- raises :class:`ScenarioError` with one line
 naming the file and the key, e.g. ``myscen.toml: sensor[1]: unknown key
@@ -77,19 +77,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from scenarios.biasmodels import SensorBias, bias_model_from_spec
-from scenarios.errors import InputError
-from scenarios.io import SENSOR_KEYS, sensors_from_dict
-from scenarios.trajectories import Leg, Trajectory, random_crossing_targets
-from tracker.frames import geodetic_to_common
-from tracker.sensors import Sensor, SensorSet
+from mudeca.scenarios.io import SENSOR_KEYS, sensors_from_dict
+from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.simulation.error_models import SensorBias, bias_model_from_spec
+from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
+from mudeca.tracker.frames import geodetic_to_common
+from mudeca.tracker.sensors import Sensor, SensorSet
 
 
 class ScenarioError(InputError):
     """A scenario file is invalid; the message is one line naming file and key.
 
-    An :class:`~scenarios.errors.InputError` (hence a ``ValueError``), so the
+    An :class:`~mudeca.scenarios.io.errors.InputError` (hence a ``ValueError``), so the
     command line reports it without a traceback.
     """
 
@@ -133,7 +132,7 @@ class Scenario:
     duration, t0 : float
         The run covers ``[t0, t0 + duration]`` seconds.
     seed : int
-        Default seed of :func:`scenarios.simulate.simulate`.
+        Default seed of :func:`mudeca.scenarios.simulation.simulate.simulate`.
     sensors : SensorSet
     simulation : tuple of SensorSimulation
         Per sensor, in the order of ``sensors``.
@@ -302,7 +301,7 @@ def _parse_sensors(
     """The ``[frame]`` and ``[[sensor]]`` tables.
 
     The CONTRACT section 3 part is validated by the sensors-file reader
-    (:func:`scenarios.io.sensors_from_dict`: origin, ids, sigma, reference
+    (:func:`mudeca.scenarios.io.sensors_from_dict`: origin, ids, sigma, reference
     rules); the simulation keys are validated here.
     """
     tables = doc.get("sensor")
@@ -450,7 +449,7 @@ def _parse_trajectories(
     where: _Where, raw: object, origin, t0: float, duration: float, trajectories, base: Path | None
 ) -> list:
     """``[trajectories]``: real aircraft from an OpenSky state-vector file (``--trajectories``)."""
-    from scenarios.opensky import read_states, trajectories_from_states
+    from mudeca.scenarios.simulation.opensky import read_states, trajectories_from_states
 
     tbl = where.table(raw, {"file", "min_states", "max_aircraft"}, set())
     path = trajectories

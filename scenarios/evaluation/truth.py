@@ -5,7 +5,7 @@ subtracted from its plots makes them agree in the common frame, on average,
 with the reference's uncompensated plots.  When the reference is unbiased
 it is simply radar ``i``'s absolute bias; when both are biased it depends on
 geometry (co-located, aligned radars: ``mu_i - mu_r`` exactly).  We compute
-it by that definition: an iterated GLS fit (:mod:`bias.least_squares`) to
+it by that definition: an iterated GLS fit (:mod:`mudeca.bias.solve`) to
 *noise-free* plots carrying the true biases frozen at time ``t``, associated
 by the true target labels.  This module is for evaluation only; nothing in
 the estimation loop imports it.
@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from mudeca.bias.crlb import crlb
+from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import solve_relative_bias
+from mudeca.scenarios.simulation.simulate import SimulationResult
+from mudeca.tracker.plots import PlotArrays
 from numpy.typing import NDArray
-
-from bias.crlb import crlb
-from bias.least_squares import solve_relative_bias
-from bias.relative import RelativeBias
-from scenarios.simulate import SimulationResult
-from tracker.plots import PlotArrays
 
 Array = NDArray[np.float64]
 
@@ -81,7 +80,7 @@ def relative_truth(sim: SimulationResult, t: float | None = None) -> RelativeBia
 def truth_crlb(sim: SimulationResult, t_end: float | None = None, **kwargs) -> Array:
     """The Cramer-Rao bound ``(sum A^T W A)^-1`` from truth-associated, noise-free plots.
 
-    Returns the full ``(3 S, 3 S)`` covariance (see :func:`bias.crlb.crlb`).
+    Returns the full ``(3 S, 3 S)`` covariance (see :func:`mudeca.bias.crlb.crlb`).
     """
     truth = relative_truth(sim)
     return crlb(noise_free_plots(sim), truth_labels(sim), sim.sensors, truth.matrix,

@@ -13,17 +13,16 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from mudeca.bias.crlb import anees_band, crlb, nees
+from mudeca.bias.model import active_slots
+from mudeca.bias.solve import solve_relative_bias
+from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, truth_labels
+from mudeca.scenarios.simulation.scenario import Scenario
+from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import COMPONENTS
 from numpy.typing import NDArray
-
-from bias.crlb import anees_band, crlb, nees
-from bias.least_squares import solve_relative_bias
-from bias.model import active_slots
-from scenarios.scenario import Scenario
-from scenarios.simulate import SimulationResult, simulate
-from scenarios.truth import noise_free_plots, relative_truth, truth_labels
-from tracker.measurement import wrap_angle
-from tracker.plots import PlotArrays
-from tracker.sensors import COMPONENTS
 
 Array = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ eq. (3) measurement,
 with ``z = h(R_i^T (q - p_i))`` the true polar measurement in the sensor
 frame (CONTRACT.md section 1), ``dz/dt = H(u) R_i^T v`` its exact rate from
 the target's analytic velocity, and ``mu_i`` the sum of the sensor's bias
-factors (eq. 1, :mod:`scenarios.biasmodels`).  Azimuths are wrapped to
+factors (eq. 1, :mod:`mudeca.scenarios.simulation.error_models`).  Azimuths are wrapped to
 ``[0, 2 pi)``.
 
 2-D radars (no elevation) report a NaN elevation and an ``altitude`` column
@@ -29,18 +29,17 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
-
-from scenarios.biasmodels import SensorBias
-from scenarios.scenario import Scenario
-from tracker.measurement import (
+from mudeca.scenarios.simulation.error_models import SensorBias
+from mudeca.scenarios.simulation.scenario import Scenario
+from mudeca.tracker.measurement import (
     altitude_from_elevation,
     cart_to_polar,
     cart_to_polar_jacobian,
     wrap_azimuth_deg,
 )
-from tracker.plots import PlotArrays
-from tracker.sensors import SensorSet
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet
+from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
@@ -128,8 +127,8 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
     Parameters
     ----------
     scenario : Scenario
-        From :func:`scenarios.library.load_scenario` or
-        :func:`scenarios.scenario.load_scenario_file`.
+        From :func:`mudeca.scenarios.simulation.library.load_scenario` or
+        :func:`mudeca.scenarios.simulation.scenario.load_scenario_file`.
     seed : int, optional
         Run seed (default: the scenario's).  It drives detections, noise and
         random-walk biases; the targets, including ``[targets]`` random

@@ -14,21 +14,20 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
-
-from bias.least_squares import (
+from mudeca.bias.model import active_slots
+from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import (
     NormalEquations,
     binned_normal_equations,
     build_alignment,
     compensate,
     solve_normal,
 )
-from bias.model import active_slots
-from bias.relative import RelativeBias
-from scenarios.simulate import SimulationResult
-from scenarios.truth import noise_free_plots, relative_truth, truth_labels
-from tracker.measurement import wrap_angle
-from tracker.sensors import COMPONENTS
+from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, truth_labels
+from mudeca.scenarios.simulation.simulate import SimulationResult
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.sensors import COMPONENTS
+from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

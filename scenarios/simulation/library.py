@@ -1,6 +1,6 @@
 """Built-in scenarios: list them and load one by name (or a user's file by path).
 
-The built-ins are the TOML files shipped in ``scenarios/builtin/`` (package
+The built-ins are the TOML files shipped in ``scenarios/simulation/builtin/`` (package
 data); a scenario's name is its file's stem.
 """
 
@@ -11,11 +11,16 @@ from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
-from scenarios.scenario import Scenario, ScenarioError, load_scenario_file, scenario_from_string
+from mudeca.scenarios.simulation.scenario import (
+    Scenario,
+    ScenarioError,
+    load_scenario_file,
+    scenario_from_string,
+)
 
 
 def _library() -> dict[str, Traversable]:
-    root = resources.files("scenarios") / "builtin"
+    root = resources.files("mudeca.scenarios.simulation") / "builtin"
     return {
         f.name.removesuffix(".toml"): f
         for f in root.iterdir()

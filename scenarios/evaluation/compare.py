@@ -19,15 +19,14 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-
-from bias.crlb import anees_band, nees
-from bias.loop import LoopConfig, run_loop
-from scenarios.metrics import association_accuracy, crlb_history
-from scenarios.scenario import Scenario
-from scenarios.simulate import simulate
-from scenarios.truth import relative_truth, truth_crlb, truth_labels
-from tracker.measurement import wrap_angle
-from tracker.sensors import COMPONENTS
+from mudeca.bias.crlb import anees_band, nees
+from mudeca.bias.loop import LoopConfig, run_loop
+from mudeca.scenarios.evaluation.metrics import association_accuracy, crlb_history
+from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
+from mudeca.scenarios.simulation.scenario import Scenario
+from mudeca.scenarios.simulation.simulate import simulate
+from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.sensors import COMPONENTS
 
 DEG = 180.0 / np.pi
 
@@ -51,7 +50,7 @@ class RunResult:
 
 def _one_seed(args) -> list[RunResult]:
     scenario, seed, estimators, config = args
-    from scenarios.run import loop_estimator
+    from mudeca.bias.loop import loop_estimator
 
     sim = simulate(scenario, seed=seed)
     plots, sensors = sim.plot_arrays(), sim.sensors
@@ -97,7 +96,7 @@ def nis_against_time(sums: list[np.ndarray], width: float = 1.0,
     Parameters
     ----------
     sums : list of ndarray, shape (4, K_i)
-        Per run, :func:`bias.augmented.nis_bin_sums` (NIS sum, count, expected
+        Per run, :func:`mudeca.bias.augmented.nis_bin_sums` (NIS sum, count, expected
         sum, variance sum per bin of ``width`` seconds).
     min_count : int
         Bins with fewer updates (over all runs) are left out: the normal
@@ -253,7 +252,7 @@ def compare(
 def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> None:
     """compare.csv and the figures: RMSE against time beside sqrt(CRLB(t)), estimate spread,
     and for estimators with track filters (ekf) their NIS against time (figure and CSV)."""
-    from scenarios import figures as F
+    from mudeca.scenarios import figures as F
 
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "compare.csv", index=False)

@@ -18,48 +18,30 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-
-from bias.estimator import make_estimator
-from bias.fusion import dynamic_weighted_fusion, truth_at
-from bias.loop import LoopConfig, LoopResult, open_loop, run_loop
-from bias.relative import RelativeBias, history_frame
-from scenarios.metrics import (
+from mudeca.bias.fusion import dynamic_weighted_fusion, truth_at
+from mudeca.bias.loop import LoopConfig, LoopResult, loop_estimator, open_loop, run_loop
+from mudeca.bias.relative import RelativeBias, history_frame
+from mudeca.scenarios.evaluation.metrics import (
     association_accuracy,
     convergence_time,
     crlb_history,
     estimate_errors,
     fused_bias,
 )
-from scenarios.scenario import Scenario
-from scenarios.simulate import SimulationResult, simulate
-from scenarios.truth import (
+from mudeca.scenarios.evaluation.truth import (
     absolute_bias_table,
     relative_truth,
     truth_crlb,
     truth_labels,
     truth_series,
 )
-from tracker.measurement import cart_to_polar, wrap_angle
-from tracker.plots import plot_geometry
-from tracker.sensors import COMPONENTS
+from mudeca.scenarios.simulation.scenario import Scenario
+from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
+from mudeca.tracker.measurement import cart_to_polar, wrap_angle
+from mudeca.tracker.plots import plot_geometry
+from mudeca.tracker.sensors import COMPONENTS
 
 DEG = 180.0 / np.pi
-
-
-def loop_estimator(name: str, sensors, config: LoopConfig | None = None, **options):
-    """The estimator the closed loop uses by name (robust to occasional mis-association).
-
-    Batch LS/GLS reject chi-square outliers (0.999); the ``ekf``'s track
-    filters are told the loop's gate probability (``config``, default
-    :class:`~bias.loop.LoopConfig`): they only see gated plots.
-    """
-    if name in ("ls", "gls", "sliding"):
-        options.setdefault("outlier_probability", 0.999)
-    if name == "ekf":
-        options.pop("scheme", None)  # the EKF runs on the plots themselves, no alignment
-        options.setdefault("gate_probability",
-                           (LoopConfig() if config is None else config).gate_probability)
-    return make_estimator(name, sensors, **options)
 
 
 @dataclass
@@ -246,7 +228,7 @@ def range_error_samples(sim: SimulationResult, closed: LoopResult, fused_err_xyz
 
 def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_mu, f_dw) -> None:
     """Write metrics.json, history.csv, result.json, truth.json and the figures."""
-    from scenarios.io import write_history_csv, write_result_json
+    from mudeca.scenarios.io import write_history_csv, write_result_json
 
     out.mkdir(parents=True, exist_ok=True)
     sim, closed = report.sim, report.closed
@@ -259,7 +241,7 @@ def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_
                       report.truth.to_dict(sensors), len(sim.plots), [])
     if not figures:
         return
-    from scenarios import figures as F
+    from mudeca.scenarios import figures as F
 
     name = report.metrics["scenario"]
     F.fig_measurement_errors(measurement_errors(sim), title=f"{name}: measurement errors",

@@ -1,1 +1,0 @@
-"""The built-in scenario files (TOML), loaded by :mod:`scenarios.library`."""

@@ -1,0 +1,55 @@
+"""mudeca.scenarios.io: the file formats, validated at the boundary (the contract's sections 3-5).
+
+``sensors`` (the sensors TOML), ``plots`` (the plots table, CSV or Parquet), ``results``
+(the estimate JSON and the history CSV), ``checks`` (shared one-line-error checks) and
+``errors`` (:class:`InputError`).  What the readers return is in computation units
+(metres, radians) and trusted downstream.
+"""
+
+from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.plots import (
+    PLOT_COLUMNS_REQUIRED,
+    PlotTable,
+    column_labels,
+    read_plots,
+    write_plots,
+)
+from mudeca.scenarios.io.results import (
+    HISTORY_COLUMNS,
+    read_history_csv,
+    read_result_json,
+    write_history_csv,
+    write_result_json,
+)
+from mudeca.scenarios.io.sensors import (
+    SENSOR_KEYS,
+    parse_frame,
+    parse_sensor_table,
+    read_sensors,
+    resolve_origin,
+    sensors_from_dict,
+    sensors_to_dict,
+    write_sensors,
+)
+
+__all__ = [
+    "HISTORY_COLUMNS",
+    "PLOT_COLUMNS_REQUIRED",
+    "SENSOR_KEYS",
+    "InputError",
+    "PlotTable",
+    "column_labels",
+    "parse_frame",
+    "parse_sensor_table",
+    "read_history_csv",
+    "read_plots",
+    "read_result_json",
+    "read_sensors",
+    "resolve_origin",
+    "sensors_from_dict",
+    "sensors_to_dict",
+    "write_history_csv",
+    "write_plots",
+    "write_result_json",
+    "write_sensors",
+]

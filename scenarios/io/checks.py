@@ -88,6 +88,14 @@ def check_keys(
             )
 
 
+def _bound_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    return f"{'<' if hi_open else '<='} {hi:g}"
+
+
 def toml_number(
     v: Any,
     where: str,
@@ -96,31 +104,167 @@ def toml_number(
     positive: bool = False,
     lo: float | None = None,
     hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    finite: bool = True,
 ) -> float:
-    """A finite TOML number (int or float, not bool), optionally > 0 or in [lo, hi]."""
+    """A TOML number (int or float, not bool), checked against its bounds.
+
+    Parameters
+    ----------
+    v : Any
+        The parsed value.
+    where, key : str
+        Message prefix (file and table) and the key's name.
+    positive : bool
+        Shorthand for ``lo=0, lo_open=True``.
+    lo, hi : float, optional
+        Bounds; ``lo_open`` / ``hi_open`` exclude them.
+    finite : bool
+        Reject ``inf`` (NaN is always rejected).
+
+    Raises
+    ------
+    InputError
+        ``"{where}: {key} must be <what> (got <value>)"``.
+    """
+    if positive:
+        lo, lo_open = 0.0, True
     if not is_number(v):
         raise InputError(f"{where}: {key} must be a number (got {describe(v)})", key=key)
     x = float(v)
-    if not math.isfinite(x):
+    if math.isnan(x) or (finite and not math.isfinite(x)):
         raise InputError(f"{where}: {key} must be finite (got {x!r})", key=key)
-    if positive and x <= 0.0:
-        raise InputError(f"{where}: {key} must be > 0 (got {x!r})", key=key)
-    if lo is not None and hi is not None and not lo <= x <= hi:
-        raise InputError(f"{where}: {key} must be in [{lo:g}, {hi:g}] (got {x!r})", key=key)
+    below = lo is not None and (x < lo or (lo_open and x == lo))
+    above = hi is not None and (x > hi or (hi_open and x == hi))
+    if below or above:
+        bounds = _bound_text(lo, hi, lo_open, hi_open)
+        raise InputError(f"{where}: {key} must be {bounds} (got {x!r})", key=key)
     return x
 
 
-def toml_vector3(v: Any, where: str, key: str) -> tuple[float, float, float]:
-    if not isinstance(v, list | tuple) or len(v) != 3:
+def toml_vector(v: Any, where: str, key: str, n: int = 3) -> tuple[float, ...]:
+    """An array of ``n`` finite numbers."""
+    if not isinstance(v, list | tuple) or len(v) != n:
         got = f"{len(v)} values" if isinstance(v, list | tuple) else describe(v)
-        raise InputError(f"{where}: {key} must be an array of 3 numbers (got {got})", key=key)
-    x, y, z = (toml_number(c, where, f"{key}[{k}]") for k, c in enumerate(v))
+        raise InputError(f"{where}: {key} must be an array of {n} numbers (got {got})", key=key)
+    return tuple(toml_number(c, where, f"{key}[{k}]") for k, c in enumerate(v))
+
+
+def toml_vector3(v: Any, where: str, key: str) -> tuple[float, float, float]:
+    """An array of 3 finite numbers (a position, an orientation)."""
+    x, y, z = toml_vector(v, where, key, 3)
     return (x, y, z)
 
 
 def toml_table(v: Any, where: str, key: str) -> Mapping[str, Any]:
+    """A TOML table (a mapping)."""
     if not isinstance(v, Mapping):
         raise InputError(f"{where}: {key} must be a table (got {describe(v)})", key=key)
     return v
 
 
+class Where:
+    """Where a value sits in a TOML file, and typed access that fails in one line.
+
+    The one validator of the project's TOML files (sensors files, scenario
+    files, bias-model tables): every method checks a value with the functions
+    above, so every file reports problems in the same words, e.g.
+    ``scen.toml: sensor[1]: pd must be in (0, 1] (got 1.5)``.
+
+    Parameters
+    ----------
+    source : str
+        The file, as named in messages.
+    path : str
+        The table's path inside the file, e.g. ``sensor[1].bias`` ("" at the top).
+    """
+
+    def __init__(self, source: str, path: str = "") -> None:
+        self.source = source
+        self.path = path
+
+    def __str__(self) -> str:
+        return f"{self.source}: {self.path}" if self.path else self.source
+
+    def sub(self, name: str) -> Where:
+        """The location of a sub-table ``name``."""
+        return Where(self.source, f"{self.path}.{name}" if self.path else name)
+
+    def error(self, msg: str, key: str | None = None) -> InputError:
+        """An :class:`InputError` for ``msg`` at this location (raise it)."""
+        return InputError(f"{self}: {msg}", path=self.source, key=key)
+
+    def table(self, value: Any, allowed: Iterable[str], required: Iterable[str] = ()
+              ) -> dict[str, Any]:
+        """A table with only ``allowed`` keys and every ``required`` one."""
+        if not isinstance(value, Mapping):
+            raise self.error(f"must be a table (got {describe(value)})")
+        check_keys(value, allowed, str(self))
+        for key in sorted(required):
+            if key not in value:
+                raise self.error(f"missing key {key!r}", key=key)
+        return dict(value)
+
+    def _get(self, tbl: Mapping[str, Any], key: str, default: Any) -> Any:
+        if key in tbl:
+            return tbl[key]
+        if default is None:
+            raise self.error(f"missing key {key!r}", key=key)
+        return default
+
+    def number(self, tbl: Mapping[str, Any], key: str, default: float | None = None, *,
+               lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+               hi_open: bool = False, finite: bool = True) -> float:
+        """``tbl[key]`` as a number within its bounds (``default`` when absent)."""
+        if key not in tbl and default is not None:
+            return float(default)
+        return toml_number(self._get(tbl, key, None), str(self), key, lo=lo, hi=hi,
+                           lo_open=lo_open, hi_open=hi_open, finite=finite)
+
+    def integer(self, tbl: Mapping[str, Any], key: str, default: int | None = None, *,
+                lo: int | None = None) -> int:
+        """``tbl[key]`` as an integer (not a bool, not a float) ``>= lo``."""
+        v = self._get(tbl, key, default)
+        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
+            what = "an integer" + (f" >= {lo}" if lo is not None else "")
+            raise self.error(f"{key} must be {what} (got {describe(v)})", key=key)
+        return int(v)
+
+    def string(self, tbl: Mapping[str, Any], key: str, default: str | None = None) -> str:
+        """``tbl[key]`` as a non-empty string."""
+        v = self._get(tbl, key, default)
+        if not isinstance(v, str) or not v.strip():
+            raise self.error(f"{key} must be a non-empty string (got {describe(v)})", key=key)
+        return v
+
+    def vector(self, tbl: Mapping[str, Any], key: str, n: int) -> list[float]:
+        """``tbl[key]`` as an array of ``n`` finite numbers."""
+        return list(toml_vector(self._get(tbl, key, None), str(self), key, n))
+
+    def interval(self, tbl: Mapping[str, Any], key: str, default: tuple[float, float], *,
+                 lo: float) -> tuple[float, float]:
+        """``tbl[key]`` as ``[a, b]`` with ``lo <= a <= b`` (``default`` when absent)."""
+        if key not in tbl:
+            return default
+        a, b = self.vector(tbl, key, 2)
+        if a > b or a < lo:
+            raise self.error(
+                f"{key} must be [lo, hi] with {lo:g} <= lo <= hi (got {[a, b]})", key=key)
+        return a, b
+
+    def numbers(self, tbl: Mapping[str, Any], key: str) -> list[float]:
+        """``tbl[key]`` as an array of finite numbers of any length (default empty)."""
+        v = tbl.get(key, [])
+        if not isinstance(v, list | tuple):
+            raise self.error(f"{key} must be an array of numbers (got {describe(v)})", key=key)
+        return [toml_number(x, str(self), f"{key}[{k}]") for k, x in enumerate(v)]
+
+    def array_of_tables(self, tbl: Mapping[str, Any], key: str) -> list[Any]:
+        """``tbl[key]`` as a list of tables (one table counts as a list of one)."""
+        v = tbl.get(key, [])
+        if isinstance(v, Mapping):
+            return [v]
+        if not isinstance(v, list):
+            raise self.error(f"{key} must be an array of tables (got {describe(v)})", key=key)
+        return v

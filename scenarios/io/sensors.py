@@ -54,8 +54,21 @@ _MEASURES_2D = frozenset(COMPONENTS[:2])
 # --------------------------------------------------------------------------
 
 
-def _parse_geodetic(v: Any, where: str, key: str) -> Origin:
-    """``{lat, lon, alt}`` (degrees, metres; alt optional, default 0)."""
+def parse_geodetic(v: Any, where: str, key: str) -> Origin:
+    """A geodetic point ``{lat, lon, alt}`` (degrees, metres; ``alt`` optional, default 0).
+
+    Parameters
+    ----------
+    v : Any
+        The parsed table.
+    where, key : str
+        Message prefix (file and table) and the key's name.
+
+    Returns
+    -------
+    tuple of float
+        ``(lat, lon, alt)``, latitude in [-90, 90] and longitude in [-180, 180].
+    """
     tbl = toml_table(v, where, key)
     check_keys(tbl, _GEODETIC_KEYS, where, prefix=f"{key}.")
     for k in ("lat", "lon"):
@@ -95,7 +108,7 @@ def parse_frame(value: Any, where: str, key: str = "frame") -> Origin | None:
     check_keys(tbl, _FRAME_KEYS, where, prefix=f"{key}.")
     if "origin" not in tbl:
         return None
-    return _parse_geodetic(tbl["origin"], where, f"{key}.origin")
+    return parse_geodetic(tbl["origin"], where, f"{key}.origin")
 
 
 def resolve_origin(
@@ -143,7 +156,7 @@ def resolve_origin(
             "'position': add [frame] origin = {lat, lon, alt} to fix the common frame",
             key="frame.origin",
         )
-    return _parse_geodetic(sensor_tables[0]["site"], f"{where}: {name(0)}", "site")
+    return parse_geodetic(sensor_tables[0]["site"], f"{where}: {name(0)}", "site")
 
 
 def parse_sensor_table(
@@ -221,7 +234,7 @@ def parse_sensor_table(
     if not (has_pos or has_site):
         raise InputError(f"{w}: needs 'position' (metres, common frame) or 'site'", key="position")
     position = toml_vector3(tbl["position"], w, "position") if has_pos else None
-    site = _parse_geodetic(tbl["site"], w, "site") if has_site else None
+    site = parse_geodetic(tbl["site"], w, "site") if has_site else None
     orientation = toml_vector3(tbl.get("orientation", [0.0, 0.0, 0.0]), w, "orientation")
 
     # -- what it measures, and how noisily

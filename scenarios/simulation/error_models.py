@@ -36,6 +36,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from mudeca.scenarios.io.checks import Where, describe
 from mudeca.tracker.sensors import COMPONENTS
 from numpy.typing import ArrayLike, NDArray
 
@@ -305,30 +306,13 @@ MODEL_KEYS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
 MAX_WALK_POINTS = 10_000_000
 
 
-def _number(spec: Mapping[str, object], key: str, default: float | None = None) -> float:
-    if key not in spec:
-        if default is None:
-            raise ValueError(f"missing key {key!r}")
-        return default
-    v = spec[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
-        raise ValueError(f"key {key!r}: expected a finite number, got {v!r}")
-    return float(v)
-
-
-def _numbers(spec: Mapping[str, object], key: str) -> tuple[float, ...]:
-    v = spec.get(key, [])
-    if not isinstance(v, list):
-        raise ValueError(f"key {key!r}: expected a list of numbers, got {v!r}")
-    return tuple(_number({key: x}, key) for x in v)
-
-
 def bias_model_from_spec(
     spec: Mapping[str, object],
     *,
     t_start: float,
     t_end: float,
     seed: int | Sequence[int] = 0,
+    where: Where | None = None,
 ) -> BiasModel:
     """Build a :class:`BiasModel` from a ``[[sensor.bias_model]]`` table.
 
@@ -345,54 +329,50 @@ def bias_model_from_spec(
         The run's time span (drift reference time, random-walk grid).
     seed : int or sequence of int
         Random-walk seed when the spec gives none.
+    where : Where, optional
+        The table's place in its file, for messages (default: ``<bias model>``).
 
     Raises
     ------
-    ValueError
-        One-line message naming the offending key.
+    InputError
+        One-line message naming the offending key (an ``InputError`` is a
+        ``ValueError``).
     """
+    w = Where("<bias model>") if where is None else where
+    if not isinstance(spec, Mapping):
+        raise w.error(f"must be a table (got {describe(spec)})")
     if "type" not in spec:
-        raise ValueError("missing key 'type'")
+        raise w.error("missing key 'type'", key="type")
     kind = spec["type"]
     if kind not in MODEL_KEYS:
-        raise ValueError(f"key 'type': unknown bias model {kind!r} (one of {sorted(MODEL_KEYS)})")
+        raise w.error(f"type must be one of {sorted(MODEL_KEYS)} (got {describe(kind)})",
+                      key="type")
     required, optional = MODEL_KEYS[str(kind)]
-    for key in spec:
-        if key not in required | optional | {"type", "component"}:
-            raise ValueError(f"unknown key {key!r}")
-    for key in sorted(required | {"component"}):
-        if key not in spec:
-            raise ValueError(f"missing key {key!r}")
+    spec = w.table(spec, required | optional | {"type", "component"}, required | {"component"})
     comp_name = spec["component"]
     if comp_name not in COMPONENT_INDEX:
-        raise ValueError(f"key 'component': expected one of {list(COMPONENTS)}, got {comp_name!r}")
+        raise w.error(f"component must be one of {list(COMPONENTS)} (got {describe(comp_name)})",
+                      key="component")
     comp = COMPONENT_INDEX[str(comp_name)]
     # User units -> metres / radians for the value-like keys of angle components.
     scale = 1.0 if comp == 0 else np.pi / 180.0
 
     if kind == "constant":
-        return ConstantBias(comp, scale * _number(spec, "value"))
+        return ConstantBias(comp, scale * w.number(spec, "value"))
     if kind == "drift":
-        start = scale * _number(spec, "start")
+        start = scale * w.number(spec, "start")
         if ("end" in spec) == ("rate" in spec):
-            raise ValueError("drift needs exactly one of keys 'end' or 'rate'")
+            raise w.error("drift needs exactly one of keys 'end' or 'rate'")
         if "rate" in spec:
-            return DriftBias(comp, start, scale * _number(spec, "rate"), t_start)
-        return DriftBias.from_endpoints(comp, start, scale * _number(spec, "end"), t_start, t_end)
+            return DriftBias(comp, start, scale * w.number(spec, "rate"), t_start)
+        return DriftBias.from_endpoints(comp, start, scale * w.number(spec, "end"), t_start, t_end)
     if kind == "random_walk":
-        sigma = _number(spec, "sigma")
-        step = _number(spec, "step", 1.0)
-        if sigma < 0.0:
-            raise ValueError(f"key 'sigma': must be >= 0, got {sigma}")
-        if step <= 0.0:
-            raise ValueError(f"key 'step': must be > 0, got {step}")
+        sigma = w.number(spec, "sigma", lo=0.0)
+        step = w.number(spec, "step", 1.0, lo=0.0, lo_open=True)
         if (t_end - t_start) / step > MAX_WALK_POINTS:
-            raise ValueError(
-                f"key 'step': {step:g} s gives more than {MAX_WALK_POINTS:g} grid points"
-            )
-        own_seed = spec.get("seed")
-        if own_seed is not None and (isinstance(own_seed, bool) or not isinstance(own_seed, int)):
-            raise ValueError(f"key 'seed': expected an integer, got {own_seed!r}")
+            raise w.error(f"step: {step:g} s gives more than {MAX_WALK_POINTS:g} grid points",
+                          key="step")
+        own_seed = w.integer(spec, "seed") if "seed" in spec else None
         return RandomWalkBias(
             comp,
             scale * sigma,
@@ -400,23 +380,21 @@ def bias_model_from_spec(
             t_end,
             seed if own_seed is None else int(own_seed),
             step,
-            scale * _number(spec, "initial", 0.0),
+            scale * w.number(spec, "initial", 0.0),
         )
     if kind == "periodic":
-        period = _number(spec, "period")
-        if period <= 0.0:
-            raise ValueError(f"key 'period': must be > 0, got {period}")
+        period = w.number(spec, "period", lo=0.0, lo_open=True)
         return PeriodicBias(
             comp,
-            scale * _number(spec, "amplitude"),
+            scale * w.number(spec, "amplitude"),
             period,
-            np.radians(_number(spec, "phase", 0.0)),
+            np.radians(w.number(spec, "phase", 0.0)),
         )
     if kind == "scan":
         return ScanBias(
             comp,
-            tuple(scale * c for c in _numbers(spec, "cos")),
-            tuple(scale * s for s in _numbers(spec, "sin")),
+            tuple(scale * c for c in w.numbers(spec, "cos")),
+            tuple(scale * s for s in w.numbers(spec, "sin")),
         )
     # lag: k is in seconds, the rate already in m/s or rad/s: no scaling.
-    return LagBias(comp, _number(spec, "k"))
+    return LagBias(comp, w.number(spec, "k"))

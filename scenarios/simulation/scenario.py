@@ -28,7 +28,7 @@ be given several times as ``[[targets]]``)::
     [[sensor.bias_model]]             # any number, summed (eq. 1)
     type = "drift"                    # constant | drift | random_walk |
     component = "azimuth"             #   periodic | scan | lag
-    start = 0.5                       # see scenarios.biasmodels.bias_model_from_spec
+    start = 0.5                       # see simulation.error_models.bias_model_from_spec
     end = 1.0
 
     [[target]]
@@ -68,17 +68,18 @@ naming the file and the key, e.g. ``myscen.toml: sensor[1]: unknown key
 
 from __future__ import annotations
 
-import difflib
 import math
 import tomllib
-from collections.abc import Collection, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from mudeca.scenarios.io import SENSOR_KEYS, sensors_from_dict
+from mudeca.scenarios.io.checks import Where, describe
 from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.sensors import parse_geodetic
 from mudeca.scenarios.simulation.error_models import SensorBias, bias_model_from_spec
 from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
 from mudeca.tracker.frames import geodetic_to_common
@@ -176,117 +177,6 @@ class Scenario:
         return out
 
 
-# --- small typed accessors that raise one-line errors -------------------------
-
-
-class _Where:
-    """Error context: the file and the table path, e.g. ``sensor[1].sigma``."""
-
-    def __init__(self, source: str, path: str = "") -> None:
-        self.source = source
-        self.path = path
-
-    def sub(self, name: str) -> _Where:
-        return _Where(self.source, f"{self.path}.{name}" if self.path else name)
-
-    def error(self, msg: str) -> ScenarioError:
-        where = f"{self.path}: " if self.path else ""
-        return ScenarioError(f"{self.source}: {where}{msg}", path=self.source)
-
-    def table(
-        self, value: object, allowed: Collection[str], required: Collection[str] = ()
-    ) -> dict[str, Any]:
-        if not isinstance(value, Mapping):
-            raise self.error(f"expected a table, got {value!r}")
-        for key in value:
-            if key not in allowed:
-                close = difflib.get_close_matches(key, list(allowed), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise self.error(f"unknown key {key!r}{hint}")
-        for key in sorted(required):
-            if key not in value:
-                raise self.error(f"missing key {key!r}")
-        return dict(value)
-
-    def number(
-        self,
-        tbl: Mapping[str, object],
-        key: str,
-        default: float | None = None,
-        *,
-        lo: float | None = None,
-        lo_open: bool = False,
-        hi: float | None = None,
-    ) -> float:
-        if key not in tbl:
-            if default is None:
-                raise self.error(f"missing key {key!r}")
-            return default
-        v = tbl[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or math.isnan(v):
-            raise self.error(f"key {key!r}: expected a number, got {v!r}")
-        v = float(v)
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise self.error(f"key {key!r}: must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
-        if hi is not None and v > hi:
-            raise self.error(f"key {key!r}: must be <= {hi:g}, got {v:g}")
-        return v
-
-    def vector(self, tbl: Mapping[str, object], key: str, n: int) -> list[float]:
-        v = tbl[key]
-        if not isinstance(v, list) or len(v) != n:
-            raise self.error(f"key {key!r}: expected a list of {n} numbers, got {v!r}")
-        vals = [self.number({key: x}, key) for x in v]
-        if not all(math.isfinite(x) for x in vals):
-            raise self.error(f"key {key!r}: values must be finite, got {v!r}")
-        return vals
-
-    def interval(
-        self, tbl: Mapping[str, object], key: str, default: tuple[float, float], *, lo: float
-    ) -> tuple[float, float]:
-        if key not in tbl:
-            return default
-        a, b = self.vector(tbl, key, 2)
-        if a > b or a < lo:
-            raise self.error(
-                f"key {key!r}: expected [lo, hi] with {lo:g} <= lo <= hi, got {[a, b]}"
-            )
-        return a, b
-
-    def string(self, tbl: Mapping[str, object], key: str, default: str | None = None) -> str:
-        if key not in tbl:
-            if default is None:
-                raise self.error(f"missing key {key!r}")
-            return default
-        v = tbl[key]
-        if not isinstance(v, str) or not v.strip():
-            raise self.error(f"key {key!r}: expected a non-empty string, got {v!r}")
-        return v
-
-    def integer(self, tbl: Mapping[str, object], key: str, default: int, *, lo: int) -> int:
-        v = tbl.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-            raise self.error(f"key {key!r}: expected an integer >= {lo}, got {v!r}")
-        return int(v)
-
-    def array_of_tables(self, tbl: Mapping[str, object], key: str) -> list[object]:
-        v = tbl.get(key, [])
-        if isinstance(v, Mapping):
-            return [v]
-        if not isinstance(v, list):
-            raise self.error(f"key {key!r}: expected an array of tables, got {v!r}")
-        return v
-
-
-def _geodetic(where: _Where, value: object) -> tuple[float, float, float]:
-    tbl = where.table(value, {"lat", "lon", "alt"}, {"lat", "lon"})
-    return (
-        where.number(tbl, "lat", lo=-90.0, hi=90.0),
-        where.number(tbl, "lon", lo=-180.0, hi=180.0),
-        where.number(tbl, "alt", 0.0),
-    )
-
-
 # --- sections -----------------------------------------------------------------
 
 #: Simulation-only keys of a scenario's ``[[sensor]]`` table, beyond CONTRACT section 3.
@@ -296,7 +186,7 @@ SENSOR_SIM_KEYS: tuple[str, ...] = (
 
 
 def _parse_sensors(
-    top: _Where, doc: Mapping[str, Any], t_span: tuple[float, float]
+    top: Where, doc: Mapping[str, Any], t_span: tuple[float, float]
 ) -> tuple[SensorSet, tuple[SensorSimulation, ...]]:
     """The ``[frame]`` and ``[[sensor]]`` tables.
 
@@ -316,10 +206,7 @@ def _parse_sensors(
     sensor_doc = {"sensor": contract_tables} if contract_tables is not None else {}
     if "frame" in doc:
         sensor_doc["frame"] = doc["frame"]
-    try:
-        sensors = sensors_from_dict(sensor_doc, top.source)
-    except InputError as err:
-        raise ScenarioError(str(err), path=top.source, key=err.key) from None
+    sensors = sensors_from_dict(sensor_doc, top.source)
     sims = tuple(
         _parse_simulation(top.sub(f"sensor[{k}]"), tbl, sensor, t_span)
         for k, (tbl, sensor) in enumerate(zip(tables, sensors, strict=True))
@@ -328,7 +215,7 @@ def _parse_sensors(
 
 
 def _parse_simulation(
-    where: _Where, tbl: Mapping[str, Any], sensor: Sensor, t_span: tuple[float, float]
+    where: Where, tbl: Mapping[str, Any], sensor: Sensor, t_span: tuple[float, float]
 ) -> SensorSimulation:
     """A sensor's simulation keys: reporting, detection and true bias."""
     if sensor.period is None:
@@ -336,14 +223,14 @@ def _parse_simulation(
     comps = sensor.components
     phase = where.number(tbl, "phase", 0.0, lo=0.0)
     pd = where.number(tbl, "pd", 1.0, lo=0.0, lo_open=True, hi=1.0)
-    max_range = where.number(tbl, "max_range", math.inf, lo=0.0, lo_open=True)
+    max_range = where.number(tbl, "max_range", math.inf, lo=0.0, lo_open=True, finite=False)
     min_range = where.number(tbl, "min_range", 0.0, lo=0.0)
     if min_range >= max_range:
-        raise where.error(f"key 'min_range': must be < max_range, got {min_range:g}")
-    start_time = where.number(tbl, "start_time", -math.inf)
-    stop_time = where.number(tbl, "stop_time", math.inf)
+        raise where.error(f"min_range must be < max_range (got {min_range:g})")
+    start_time = where.number(tbl, "start_time", -math.inf, finite=False)
+    stop_time = where.number(tbl, "stop_time", math.inf, finite=False)
     if start_time >= stop_time:
-        raise where.error(f"key 'stop_time': must be > start_time, got {stop_time:g}")
+        raise where.error(f"stop_time must be > start_time (got {stop_time:g})")
 
     specs: list[dict[str, Any]] = []
     if "bias" in tbl:
@@ -355,21 +242,18 @@ def _parse_simulation(
     for j, spec in enumerate(where.array_of_tables(tbl, "bias_model")):
         mw = where.sub(f"bias_model[{j}]")
         if not isinstance(spec, Mapping):
-            raise mw.error(f"expected a table, got {spec!r}")
-        try:
-            bias_model_from_spec(spec, t_start=t_span[0], t_end=t_span[1])
-        except ValueError as exc:
-            raise mw.error(str(exc)) from None
+            raise mw.error(f"must be a table (got {describe(spec)})")
+        bias_model_from_spec(spec, t_start=t_span[0], t_end=t_span[1], where=mw)
         if spec["component"] not in comps:
             raise mw.error(
-                f"key 'component': sensor {sensor.id!r} does not measure {spec['component']}"
+                f"component: sensor {sensor.id!r} does not measure {spec['component']}"
             )
         specs.append(dict(spec))
     return SensorSimulation(phase, pd, min_range, max_range, tuple(specs), start_time, stop_time)
 
 
 def _parse_target(
-    where: _Where, raw: object, default_id: str, origin: tuple | None, t0: float
+    where: Where, raw: object, default_id: str, origin: tuple | None, t0: float
 ) -> Trajectory:
     allowed = {
         "id", "start", "velocity", "speed", "heading", "climb_rate", "legs",
@@ -378,17 +262,17 @@ def _parse_target(
     tbl = where.table(raw, allowed, {"start"})
     tid = tbl.get("id", default_id)
     if isinstance(tid, bool) or not isinstance(tid, str | int) or str(tid) == "":
-        raise where.error(f"key 'id': expected a non-empty string or an integer, got {tid!r}")
+        raise where.error(f"id must be a non-empty string or an integer (got {describe(tid)})")
     if isinstance(tbl["start"], Mapping):
         if origin is None:
-            raise where.error("key 'start': a geodetic start needs [frame] origin")
-        start = geodetic_to_common(*_geodetic(where.sub("start"), tbl["start"]), origin)
+            raise where.error("start: a geodetic start needs [frame] origin")
+        start = geodetic_to_common(*parse_geodetic(tbl["start"], str(where), "start"), origin)
     else:
         start = np.array(where.vector(tbl, "start", 3))
     if "velocity" in tbl:
         for key in ("speed", "heading", "climb_rate"):
             if key in tbl:
-                raise where.error(f"key {key!r}: give either 'velocity' or speed/heading")
+                raise where.error(f"{key}: give either 'velocity' or speed/heading")
         velocity = np.array(where.vector(tbl, "velocity", 3))
     elif "speed" in tbl:
         speed = where.number(tbl, "speed", lo=0.0)
@@ -411,14 +295,14 @@ def _parse_target(
             )
         )
     t_start = where.number(tbl, "start_time", t0)
-    t_end = where.number(tbl, "end_time", math.inf)
+    t_end = where.number(tbl, "end_time", math.inf, finite=False)
     if t_end <= t_start:
-        raise where.error(f"key 'end_time': must be > start_time, got {t_end:g}")
+        raise where.error(f"end_time must be > start_time (got {t_end:g})")
     return Trajectory(str(tid), start, velocity, tuple(legs), t_start, t_end)
 
 
 def _parse_generator(
-    where: _Where, raw: object, seed: int, t0: float, duration: float
+    where: Where, raw: object, seed: int, t0: float, duration: float
 ) -> list[Trajectory]:
     allowed = {
         "count", "radius", "center", "altitude", "speed", "heading", "climb_rate",
@@ -446,7 +330,7 @@ def _parse_generator(
 
 
 def _parse_trajectories(
-    where: _Where, raw: object, origin, t0: float, duration: float, trajectories, base: Path | None
+    where: Where, raw: object, origin, t0: float, duration: float, trajectories, base: Path | None
 ) -> list:
     """``[trajectories]``: real aircraft from an OpenSky state-vector file (``--trajectories``)."""
     from mudeca.scenarios.simulation.opensky import read_states, trajectories_from_states
@@ -494,7 +378,18 @@ def parse_scenario(
     ScenarioError
         On any unknown key, missing key or bad value (one line).
     """
-    top = _Where(source)
+    try:
+        return _parse_scenario(data, source, trajectories)
+    except ScenarioError:
+        raise
+    except InputError as err:  # the shared validator's error, as this file's kind
+        raise ScenarioError(str(err), path=source, key=err.key) from None
+
+
+def _parse_scenario(
+    data: Mapping[str, object], source: str, trajectories: str | Path | None
+) -> Scenario:
+    top = Where(source)
     doc = top.table(data, {"scenario", "frame", "sensor", "target", "targets", "trajectories"},
                     {"scenario"})
 
@@ -504,10 +399,8 @@ def parse_scenario(
     name = sw.string(head, "name")
     description = sw.string(head, "description")
     if "\n" in description:
-        raise sw.error("key 'description': must be one line")
+        raise sw.error("description must be one line", key="description")
     duration = sw.number(head, "duration", lo=0.0, lo_open=True)
-    if not math.isfinite(duration):
-        raise sw.error("key 'duration': must be finite")
     seed = sw.integer(head, "seed", 0, lo=0)
     t0 = sw.number(head, "t0", 0.0)
 
@@ -531,7 +424,7 @@ def parse_scenario(
     ids = [t.id for t in targets]
     dup = next((i for i in ids if ids.count(i) > 1), None)
     if dup is not None:
-        raise top.error(f"key 'target': duplicate target id {dup!r}")
+        raise top.error(f"target: duplicate target id {dup!r}")
 
     return Scenario(
         name=name,

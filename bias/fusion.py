@@ -3,8 +3,9 @@
 The μ-DECA loop compensates every radar's plots by its relative bias before
 they are fused (paper section 3.1), so that all the inputs of the fuser carry
 the *same* systematic error -- the reference radar's own, which relative
-registration cannot remove (DESIGN.md, "Relative registration leaves the
-fused plots carrying the reference radar's bias").  The fused plot's
+registration cannot remove: the reference is the zero of every relative bias
+(``X_ref = 0``), so its own bias is in every compensated plot and hence in
+the fused plots.  The fused plot's
 systematic error is then the same whichever radars report at a given time.
 Without compensation it is not: the paper's eq. (2),
 
@@ -283,7 +284,7 @@ def weighted_fusion(
 
     Because compensation makes every radar carry the reference radar's
     systematic error (relative registration, ``X_ref = 0``), the fused plots
-    carry it too (DESIGN.md), whichever radars report: there is no jump of
+    carry it too, whichever radars report: there is no jump of
     the paper's eq. (2) when a radar drops out.
 
     Parameters

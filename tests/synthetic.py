@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
+from mudeca.scenarios.simulation.opensky import sample_path
 from mudeca.tracker.measurement import altitude_from_elevation, cart_to_polar, wrap_angle
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet, make_sensor
@@ -61,18 +60,12 @@ def _err(est, sid, truth):
     return e
 
 
-#: The shared OpenSky sample (tests may read it; the package does not need it).
-OPENSKY_DATA = (Path(__file__).resolve().parents[2] / "shared" / "data"
-                / "opensky_states_uk_20210712.csv")
+#: The OpenSky sample shipped with mudeca (package data), as the package finds it.
+OPENSKY_DATA = sample_path()
 
 
 def load_builtin(name: str):
-    """A built-in scenario; ``opensky`` gets the shared sample (skipped when absent)."""
-    import pytest
+    """A built-in scenario by name (``opensky`` reads the shipped OpenSky sample)."""
     from mudeca.scenarios.simulation.library import load_scenario
 
-    if name == "opensky":
-        if not OPENSKY_DATA.exists():
-            pytest.skip("shared OpenSky sample not present")
-        return load_scenario(name, OPENSKY_DATA)
     return load_scenario(name)

@@ -99,7 +99,7 @@ def measurement_residual(z: ArrayLike, zhat: ArrayLike) -> Array:
 
     Broadcasts over leading axes; the last axis is ``(r, a[, e])``.  This is
     the ``residual=`` passed to filterpy (without it an azimuth across north
-    goes wrong, DESIGN.md traps).
+    goes wrong: 359.9 deg - 0.1 deg is an innovation of 359.8 deg, not -0.2 deg).
     """
     d = np.asarray(z, dtype=float) - np.asarray(zhat, dtype=float)
     d[..., 1:] = wrap_angle(d[..., 1:])
@@ -163,7 +163,7 @@ class TargetEKF:
 
     Everything is kept 1-D (``x`` of shape ``(6,)``, ``z`` of shape ``(m,)``):
     filterpy does not reshape ``z`` and mixing a column ``x`` with a 1-D ``z``
-    silently broadcasts to ``(n, n)`` (DESIGN.md traps).  ``F`` and ``Q`` are
+    silently broadcasts to ``(n, n)``.  ``F`` and ``Q`` are
     set before every ``predict`` and ``R`` is passed to every ``update``, so a
     2-D radar (``m = 2``) uses the same filter as a 3-D one.
 

@@ -1,7 +1,10 @@
 """Built-in scenarios: list them and load one by name (or a user's file by path).
 
 The built-ins are the TOML files shipped in ``scenarios/simulation/builtin/`` (package
-data); a scenario's name is its file's stem.
+data); a scenario's name is its file's stem.  A built-in's relative paths (the
+``file`` of a ``[trajectories]`` table) are relative to the built-in's own file,
+as for any scenario file: ``opensky`` names ``../data/opensky_states_uk_20210712.csv``,
+the OpenSky sample installed with mudeca.
 """
 
 from __future__ import annotations
@@ -42,7 +45,9 @@ def load_scenario(name_or_path: str | Path, trajectories: str | Path | None = No
 
     A string that names an existing file, or ends in ``.toml``, is a path;
     anything else must be a built-in's name.  ``trajectories`` is the OpenSky
-    state-vector file of scenarios with a ``[trajectories]`` table (``opensky``).
+    state-vector file of scenarios with a ``[trajectories]`` table (``opensky``);
+    it overrides the table's ``file``, which for the built-in ``opensky`` is the
+    shipped sample (:func:`mudeca.scenarios.simulation.opensky.sample_path`).
 
     Raises
     ------
@@ -58,4 +63,23 @@ def load_scenario(name_or_path: str | Path, trajectories: str | Path | None = No
             f"{text}: no such built-in scenario or file (built-ins: {', '.join(sorted(lib))})"
         )
     f = lib[text]
-    return scenario_from_string(f.read_text(encoding="utf-8"), f.name, trajectories)
+    body = f.read_text(encoding="utf-8")
+    if trajectories is None:
+        trajectories = _builtin_file(f, body)
+    return scenario_from_string(body, f.name, trajectories)
+
+
+def _builtin_file(f: Traversable, text: str) -> Path | None:
+    """A built-in's relative ``[trajectories] file``, resolved against the built-in's folder.
+
+    Built-ins are parsed from their text under their bare file name (so that
+    messages read ``opensky.toml: ...``), which leaves the parser no folder to
+    resolve a relative ``file`` against; this gives it one.  None when there is
+    nothing to resolve (no such key, an absolute path, or built-ins that are not
+    files on disk).
+    """
+    table = tomllib.loads(text).get("trajectories")
+    name = table.get("file") if isinstance(table, dict) else None
+    if not isinstance(name, str) or Path(name).is_absolute() or not isinstance(f, Path):
+        return None
+    return (f.parent / name).resolve()

@@ -8,11 +8,19 @@ common ENU frame and joined by a cubic spline per axis (continuous velocity
 and acceleration), existing between its first and last state.  These are
 non-cooperative targets to the simulator like any other; their ``icao24``
 is the target id.
+
+mudeca ships one such file, :data:`SAMPLE` (UK, 2021-07-12 14:00-14:20 UTC,
+84 aircraft; origin, licence and columns in ``data/README.md`` beside this
+module); :func:`sample_path` returns its location, and the built-in
+``opensky`` scenario uses it unless given another file.
 """
 
 from __future__ import annotations
 
+import atexit
+from contextlib import ExitStack
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +33,41 @@ from scipy.interpolate import CubicSpline
 Array = NDArray[np.float64]
 
 REQUIRED = ("time", "icao24", "lat", "lon")
+
+#: File name of the OpenSky sample shipped in ``mudeca.scenarios.simulation.data``.
+SAMPLE = "opensky_states_uk_20210712.csv"
+
+_extracted = ExitStack()  # holds the sample's temporary copy when installed zipped
+atexit.register(_extracted.close)
+
+
+def sample_path() -> Path:
+    """Location of the OpenSky state-vector sample installed with mudeca.
+
+    The sample holds the 6,052 ADS-B state vectors of 84 aircraft over the
+    United Kingdom on 2021-07-12, 14:00-14:20 UTC (one per aircraft every
+    10 s), from the OpenSky Network as redistributed with the Stone Soup
+    demos (MIT licence); ``data/README.md`` beside this module gives its
+    columns and where to get more data.
+
+    Returns
+    -------
+    pathlib.Path
+        An existing file, readable by :func:`read_states`.  For a normal or
+        editable install it is the file in the installed package; should the
+        package be imported from a zip archive, a temporary copy that lasts
+        until the interpreter exits.
+
+    Examples
+    --------
+    >>> from mudeca.scenarios.simulation.opensky import read_states, sample_path
+    >>> read_states(sample_path()).icao24.nunique()
+    84
+    """
+    res = resources.files("mudeca.scenarios.simulation.data") / SAMPLE
+    if isinstance(res, Path):
+        return res
+    return _extracted.enter_context(resources.as_file(res))
 
 
 @dataclass(eq=False)

@@ -28,7 +28,7 @@ be given several times as ``[[targets]]``)::
     [[sensor.bias_model]]             # any number, summed (eq. 1)
     type = "drift"                    # constant | drift | random_walk |
     component = "azimuth"             #   periodic | scan | lag
-    start = 0.5                       # see scenarios.biasmodels.bias_model_from_spec
+    start = 0.5                       # see error_models.bias_model_from_spec
     end = 1.0
 
     [[target]]

@@ -5,11 +5,14 @@ Each notebook is executed with nbclient in a fresh ``python3`` kernel, with
 user); any cell that raises fails the test.  The kernel is pinned to the
 interpreter running the tests: a kernelspec written for ``sys.executable``
 shadows whatever ``python3`` kernel a user may have installed elsewhere.
-The committed files must carry no outputs and no execution counts.
+The committed files must carry no outputs and no execution counts, must not
+silence warnings wholesale (a filter names the category or message it expects),
+and must print no warning when they run.
 """
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import sys
@@ -79,6 +82,39 @@ def test_notebook_is_committed_without_outputs(name):
     assert not dirty, f"{name}: cells {dirty} carry outputs or execution counts"
 
 
+def _blanket_filters(source: str) -> list[str]:
+    """Calls of ``simplefilter``/``filterwarnings`` that name neither a category nor a message."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute | ast.Name)):
+            continue
+        fname = node.func.attr if isinstance(node.func, ast.Attribute) else node.func.id
+        if fname not in ("simplefilter", "filterwarnings"):
+            continue
+        named = {k.arg for k in node.keywords} & {"category", "message"}
+        positional = len(node.args) > 1  # (action, message) or (action, category)
+        if not (named or positional):
+            out.append(ast.unparse(node))
+    return out
+
+
+def test_blanket_filter_detection():
+    assert _blanket_filters('import warnings\nwarnings.simplefilter("ignore")') == [
+        "warnings.simplefilter('ignore')"]
+    assert _blanket_filters('warnings.filterwarnings("ignore")')
+    assert not _blanket_filters('warnings.simplefilter("ignore", category=RuntimeWarning)')
+    assert not _blanket_filters('warnings.filterwarnings("ignore", message="Mean of empty")')
+    assert not _blanket_filters('warnings.simplefilter("ignore", RuntimeWarning)')
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_notebook_silences_no_warning_wholesale(name):
+    nb = nbformat.read(NOTEBOOK_DIR / name, as_version=4)
+    found = [call for c in nb.cells if c.cell_type == "code"
+             for call in _blanket_filters(c.source)]
+    assert not found, f"{name}: {found}"
+
+
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebook_runs_top_to_bottom(name, kernel_path):
     nb = nbformat.read(NOTEBOOK_DIR / name, as_version=4)
@@ -91,3 +127,7 @@ def test_notebook_runs_top_to_bottom(name, kernel_path):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors, f"{name}: {errors[0].get('ename')}: {errors[0].get('evalue')}"
+    warned = [o["text"] for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+              if o.get("output_type") == "stream" and o.get("name") == "stderr"
+              and "Warning" in o.get("text", "")]
+    assert not warned, f"{name}: a cell warned (handle it specifically):\n{warned[0]}"

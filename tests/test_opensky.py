@@ -12,7 +12,6 @@ from __future__ import annotations
 import configparser
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -136,10 +135,8 @@ def test_states_become_trajectories_through_wgs84():
 @pytest.mark.parametrize("seed", range(1, 13))
 def test_closed_loop_on_real_traffic_is_within_3_sqrt_crlb(seed):
     sim = simulate(load_scenario("opensky", DATA), seed=seed)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = run_loop(sim.plot_arrays(), sim.sensors, loop_estimator("gls", sim.sensors),
-                       fuse=False)
+    res = run_loop(sim.plot_arrays(), sim.sensors, loop_estimator("gls", sim.sensors),
+                   fuse=False)
     truth = relative_truth(sim)
     sd = np.sqrt(np.diag(truth_crlb(sim)))
     k = sim.sensors.index("LGW")

@@ -15,12 +15,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from mudeca.bias.protocol import AssociatedBatch
-from mudeca.bias.registry import ESTIMATORS, make_estimator
+from mudeca.bias.labelled import estimate_labelled
+from mudeca.bias.registry import ESTIMATORS
 from mudeca.bias.relative import RankDeficientWarning, RelativeBias, history_frame
 from mudeca.bias.solve import build_alignment
 from mudeca.scenarios.io import (
     column_labels,
+    fused_table,
     read_plots,
     read_sensors,
     write_history_csv,
@@ -34,8 +35,27 @@ from mudeca.tracker.sensors import SensorSet
 EXIT_BAD_INPUT = 2
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that shows each option's default, unless it has none or its text already says."""
+
+    def __init__(self, prog: str, **kwargs) -> None:
+        super().__init__(prog, **kwargs)
+        self._action_max_length = 14  # room for the command names in the top-level list
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("default" in text or action.required or not action.option_strings
+                or action.default in (None, False, argparse.SUPPRESS)):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line usage errors (exit 2)."""
+    """argparse with one-line usage errors (exit 2) and defaults in the help."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
@@ -71,62 +91,107 @@ def _seed(text: str) -> int:
     return v
 
 
+ESTIMATOR_HELP = ("relative-bias estimator: ls (batch least squares, the paper's eq. 17), "
+                  "gls (least squares weighted by the pair covariance), sliding (gls over a "
+                  "sliding window), rls (recursive gls with forgetting) or ekf (bias states "
+                  "in each track's filter)")
+SCENARIO_HELP = "built-in scenario name (see 'mudeca scenarios') or path to a scenario TOML"
+SEED_HELP = "random seed (default: the scenario file's)"
+CLOSED_LOOP_INTERVAL = ("seconds of data between estimate updates in the closed loop; each "
+                        "update's estimate compensates the plots that follow (default 1 s)")
+EPILOG = ("Run 'mudeca COMMAND --help' for a command's options. A first session: "
+          "'mudeca scenarios', then 'mudeca run shipborne --out run1'.")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mudeca``."""
-    p = _Parser(prog="mudeca", description="Multi-radar relative-bias registration (mu-DECA).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    from mudeca import __version__
 
-    sub.add_parser("scenarios", help="list the built-in scenarios")
+    p = _Parser(prog="mudeca", epilog=EPILOG,
+                description="Multi-radar relative-bias registration: the mu-DECA closed loop "
+                            "(compensate, associate, re-estimate).")
+    p.add_argument("--version", action="version", version=f"mudeca {__version__}",
+                   help="print the version and exit")
+    sub = p.add_subparsers(dest="command", title="commands", metavar="COMMAND",
+                           parser_class=_Parser)
 
-    sp = sub.add_parser("simulate", help="simulate a scenario: plots.csv, sensors.toml, truth.json")
-    sp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
-    sp.add_argument("--out", required=True, help="output directory")
-    sp.add_argument("--seed", type=_seed, default=None, help="random seed (default: the file's)")
+    sub.add_parser("scenarios", help="list the built-in scenarios",
+                   description="List the built-in scenarios, one line each.")
+
+    sp = sub.add_parser("simulate", help="simulate a scenario: plots.csv, sensors.toml, truth.json",
+                        description="Simulate a scenario and write its plots (with truth "
+                                    "columns), sensors file and true relative biases.")
+    sp.add_argument("scenario", help=SCENARIO_HELP)
+    sp.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    sp.add_argument("--seed", type=_seed, default=None, help=SEED_HELP)
     _trajectories_arg(sp)
 
-    ep = sub.add_parser("estimate", help="estimate relative biases from plots")
+    ep = sub.add_parser("estimate", help="estimate relative biases from plots",
+                        description="Estimate relative biases from the plots of unlabelled, "
+                                    "non-cooperative targets through the closed loop, or from "
+                                    "plots already associated (--associate-by).")
     _plot_input_args(ep)
-    ep.add_argument("--estimator", default="gls", choices=ESTIMATORS)
+    ep.add_argument("--estimator", default="gls", choices=ESTIMATORS, help=ESTIMATOR_HELP)
     ep.add_argument("--associate-by", default=None, metavar="COLUMN",
-                    help="take plots as associated by this column (no association is run)")
-    ep.add_argument("--out", default="result.json", help="estimate JSON (default result.json)")
-    ep.add_argument("--history", default=None, help="estimate history CSV")
+                    help="take plots as associated by this column (e.g. a Mode S address); "
+                         "no association is run")
+    ep.add_argument("--out", default="result.json", metavar="FILE", help="estimate JSON")
+    ep.add_argument("--history", default=None, metavar="FILE",
+                    help="also write the estimate after every update to this CSV")
     ep.add_argument("--skip-invalid", action="store_true",
                     help="report unusable rows in 'rejected' instead of failing")
     ep.add_argument("--mode", default="joint", choices=("joint", "reference"),
-                    help="joint solve over all overlapping pairs, or each radar vs the reference")
-    ep.add_argument("--max-gap", type=_positive_float, default=None,
-                    help="segment length in s (default 3 x the slowest radar's plot interval); "
-                         "with --alignment interpolate the longest interpolation interval")
-    _loop_options(ep)
+                    help="with --associate-by: joint solve over all overlapping pairs, or each "
+                         "radar against the reference")
+    ep.add_argument("--max-gap", type=_positive_float, default=None, metavar="S",
+                    help="with --associate-by: segment length in s (default 3 x the slowest "
+                         "radar's plot interval); with --alignment interpolate the longest "
+                         "interpolation interval")
+    _loop_options(ep, "seconds of data between estimate updates: in the closed loop (default "
+                      "1 s); with --associate-by the length of each batch fed to the estimator "
+                      "(default: the data's duration / 200, at least 1 s)")
 
-    fp = sub.add_parser("fuse", help="closed loop: compensated, labelled plots and fused plots")
+    fp = sub.add_parser("fuse", help="closed loop: compensated, labelled plots and fused plots",
+                        description="Run the closed loop and write every input plot with its "
+                                    "compensated values and track label, then the fused plots.")
     _plot_input_args(fp)
-    fp.add_argument("--estimator", default="gls", choices=ESTIMATORS)
-    fp.add_argument("--out", required=True, help="output table (.csv or .parquet)")
+    fp.add_argument("--estimator", default="gls", choices=ESTIMATORS, help=ESTIMATOR_HELP)
+    fp.add_argument("--out", required=True, metavar="FILE",
+                    help="output table (.csv or .parquet)")
     fp.add_argument("--skip-invalid", action="store_true",
-                    help="report unusable rows instead of failing")
-    _loop_options(fp)
+                    help="leave unusable rows uncompensated (track -1) instead of failing")
+    _loop_options(fp, CLOSED_LOOP_INTERVAL)
 
-    rp = sub.add_parser("run", help="run a scenario end to end through the closed loop")
-    rp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
-    rp.add_argument("--seed", type=_seed, default=None, help="random seed (default: the file's)")
-    rp.add_argument("--estimator", default="gls", choices=ESTIMATORS)
-    rp.add_argument("--out", default=None, help="output directory (figures, metrics, history)")
+    rp = sub.add_parser("run", help="run a scenario end to end through the closed loop",
+                        description="Simulate a scenario, run the closed loop (and, to compare, "
+                                    "the open loop) and score it against the truth.")
+    rp.add_argument("scenario", help=SCENARIO_HELP)
+    rp.add_argument("--seed", type=_seed, default=None, help=SEED_HELP)
+    rp.add_argument("--estimator", default="gls", choices=ESTIMATORS, help=ESTIMATOR_HELP)
+    rp.add_argument("--out", default=None, metavar="DIR",
+                    help="output directory for figures, metrics.json, history.csv, result.json "
+                         "and truth.json (default: print the summary only)")
     rp.add_argument("--no-figures", action="store_true", help="skip the figures")
     _trajectories_arg(rp)
-    _loop_options(rp)
+    _loop_options(rp, CLOSED_LOOP_INTERVAL)
 
-    cp = sub.add_parser("compare", help="Monte Carlo of estimators in the closed loop vs the CRLB")
-    cp.add_argument("scenario", help="built-in scenario name or path to a scenario TOML")
+    cp = sub.add_parser("compare", help="Monte Carlo of estimators in the closed loop vs the CRLB",
+                        description="Seeded Monte Carlo runs of a scenario, each estimator in "
+                                    "the closed loop on the same plots, scored against the "
+                                    "truth and the Cramer-Rao bound.")
+    cp.add_argument("scenario", help=SCENARIO_HELP)
     cp.add_argument("--runs", type=_positive_int, required=True, help="number of seeded runs")
     cp.add_argument("--estimators", type=_estimator_list, default=["ls", "gls", "rls", "ekf"],
-                    help="comma-separated estimator names (default ls,gls,rls,ekf)")
-    cp.add_argument("--out", default=None, help="output directory (compare.csv, figures)")
+                    help=f"comma-separated estimator names from {', '.join(ESTIMATORS)} "
+                         "(default ls,gls,rls,ekf)")
+    cp.add_argument("--out", default=None, metavar="DIR",
+                    help="output directory for compare.csv and the figures "
+                         "(default: print the tables only)")
     cp.add_argument("--workers", type=_positive_int, default=1, help="local processes")
-    cp.add_argument("--first-seed", type=_seed, default=0, help="seed of the first run")
+    cp.add_argument("--first-seed", type=_seed, default=0,
+                    help="seed of the first run (run k uses first seed + k)")
     _trajectories_arg(cp)
-    _loop_options(cp)
+    _loop_options(cp, CLOSED_LOOP_INTERVAL)
     return p
 
 
@@ -186,8 +251,10 @@ def _probability(text: str) -> float:
 
 def _plot_input_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("plots", help="plots table (.csv or .parquet)")
-    p.add_argument("--sensors", required=True, help="sensors TOML")
-    p.add_argument("--reference", default=None, help="reference sensor id (overrides the file)")
+    p.add_argument("--sensors", required=True, metavar="FILE", help="sensors TOML")
+    p.add_argument("--reference", default=None, metavar="ID",
+                   help="reference sensor id (default: the sensor marked reference in the "
+                        "sensors file)")
 
 
 def _trajectories_arg(p: argparse.ArgumentParser) -> None:
@@ -195,10 +262,9 @@ def _trajectories_arg(p: argparse.ArgumentParser) -> None:
                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
 
 
-def _loop_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--update-interval", type=_positive_float, default=None,
-                   help="seconds of data between estimate updates (default 1 s in the closed "
-                        "loop; estimate --associate-by: duration / 200, at least 1 s)")
+def _loop_options(p: argparse.ArgumentParser, update_interval_help: str) -> None:
+    p.add_argument("--update-interval", type=_positive_float, default=None, metavar="S",
+                   help=update_interval_help)
     p.add_argument("--alignment", default="segment", choices=("segment", "interpolate"),
                    help="time alignment of the radars' plots: line fits over short segments, "
                         "every plot used once (default), or interpolation of the faster radar")
@@ -212,13 +278,13 @@ def _loop_options(p: argparse.ArgumentParser) -> None:
                         "deg/sqrt(s) (default 0: constant biases)")
     g = p.add_argument_group("closed loop")
     g.add_argument("--gate", type=_probability, default=0.99, metavar="P",
-                   help="chi-square gate probability (default 0.99)")
+                   help="chi-square gate probability")
     g.add_argument("--association", default="gnn", choices=("gnn", "nn"),
-                   help="global or greedy nearest neighbour (default gnn)")
+                   help="global (gnn) or greedy (nn) nearest-neighbour assignment")
     g.add_argument("--bias-prior", type=_triple, default=(1000.0, 1.5, 1.5), metavar="R,AZ,EL",
                    help="1-sigma prior of the relative bias, m,deg,deg (default 1000,1.5,1.5)")
     g.add_argument("--accel", type=_positive_float, default=20.0, metavar="M_S2",
-                   help="tracks' white-noise acceleration, m/s^2 (default 20)")
+                   help="tracks' white-noise acceleration, m/s^2")
 
 
 def _loop_config(args: argparse.Namespace):
@@ -242,6 +308,20 @@ def _print_estimate(est: RelativeBias, sensors: SensorSet) -> None:
             vs = "null" if v is None else f"{v:12.4f}"
             ss = "null" if sg is None else f"{sg:11.4f}"
             print(f"{s.id:<10}{c:<11}{vs:>12}{ss:>11}  {unit}")
+
+
+def _print_true_bias(truth: RelativeBias, absolute: dict[str, dict], sensors: SensorSet) -> None:
+    """The simulated (true) biases: relative to the reference and each radar's own."""
+    d = truth.to_dict(sensors)
+    print(f"true bias (measured minus true) at the end of the run; relative: against the "
+          f"reference {truth.reference}")
+    print(f"{'sensor':<10}{'component':<11}{'relative':>12}{'absolute':>12}  unit")
+    for s in sensors:
+        for c in s.components:
+            unit = "m" if c == "range" else "deg"
+            v, a = d[s.id][c], absolute[s.id][c]
+            vs = "null" if v is None else f"{v:12.4f}"
+            print(f"{s.id:<10}{c:<11}{vs:>12}{a:12.4f}  {unit}")
 
 
 def _report_warnings(caught: list[warnings.WarningMessage]) -> None:
@@ -286,7 +366,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         hist = [relative_truth(sim, t) for t in times]
         write_history_csv(out / "truth_history.csv", history_frame(hist, sim.sensors))
     print(f"{scen.name}: {len(sim.plots)} plots from {len(sim.sensors)} radars, seed {sim.seed}")
-    _print_estimate(truth, sim.sensors)
+    _print_true_bias(truth, absolute_bias_table(sim), sim.sensors)
     extra = f" and {out / 'truth_history.csv'}" if np.any(sim.time_varying) else ""
     print(f"wrote {out / 'plots.csv'}, {out / 'sensors.toml'}, {out / 'truth.json'}{extra}")
     return 0
@@ -310,9 +390,10 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     plots = table.arrays
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
-        est, history = run_batches(plots, labels, sensors, args.estimator,
-                                   args.update_interval, mode=args.mode, max_gap=args.max_gap,
-                                   scheme=args.alignment, **estimator_options(args))
+        est, history = estimate_labelled(plots, labels, sensors, args.estimator,
+                                         args.update_interval, mode=args.mode,
+                                         max_gap=args.max_gap, scheme=args.alignment,
+                                         **estimator_options(args))
         from mudeca.bias.solve import warn_undetermined
 
         warn_undetermined(sensors, est)
@@ -363,34 +444,17 @@ def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
 
 
 def cmd_fuse(args: argparse.Namespace) -> int:
-    import pandas as pd
-
     sensors = read_sensors(args.sensors, reference=args.reference)
     table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
     res = _closed_loop(args, sensors, table, fuse=True)
-    frame = table.frame.copy()
-    n = len(frame)
-    comp = np.full((n, 3), np.nan)
-    track = np.full(n, -1, dtype=np.int64)
-    valid = np.flatnonzero(table.valid)
-    comp[valid] = res.z_compensated
-    track[valid] = res.labels
-    is3 = sensors.is_3d[table.arrays.sensor]
-    comp[valid[~is3], 2] = np.nan
-    frame.insert(0, "kind", "plot")
-    frame["range_compensated"] = comp[:, 0]
-    frame["azimuth_compensated"] = np.where(np.isnan(comp[:, 1]), np.nan,
-                                            np.mod(np.degrees(comp[:, 1]), 360.0))
-    frame["elevation_compensated"] = np.degrees(comp[:, 2])
-    frame["track"] = track
-    fused = res.fused.to_frame()
-    fused.insert(0, "kind", "fused")
-    out = pd.concat([frame, fused], ignore_index=True, sort=False)
+    out = fused_table(table, res, sensors)
     write_plots(out, args.out)
     _print_estimate(res.estimate, sensors)
-    print(f"{len(frame)} plots ({int((track >= 0).sum())} associated, "
-          f"{np.unique(track[track >= 0]).size} tracks) and {len(fused)} fused plots; "
-          f"wrote {args.out}")
+    plot_rows = (out["kind"] == "plot").to_numpy()
+    track = out["track"].to_numpy()[plot_rows]
+    print(f"{int(plot_rows.sum())} plots ({int((track >= 0).sum())} associated, "
+          f"{np.unique(track[track >= 0]).size} tracks) and {int((~plot_rows).sum())} fused "
+          f"plots; wrote {args.out}")
     return 0
 
 
@@ -412,44 +476,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"wrote {out}/metrics.json, history.csv, result.json, truth.json"
               + ("" if args.no_figures else " and fig2-fig5 PNGs"))
     return 0
-
-
-def run_batches(plots, labels, sensors: SensorSet, estimator: str,
-                update_interval: float | None = None, **options):
-    """Feed associated plots to an estimator in time order, one batch per update interval.
-
-    Returns the final estimate and the estimate after every batch (the history).
-    """
-    est = make_estimator(estimator, sensors, **_estimator_options(estimator, options))
-    order = np.argsort(plots.time, kind="stable")
-    t = plots.time[order]
-    t0, t1 = float(t[0]), float(t[-1])
-    dt = update_interval or max(1.0, (t1 - t0) / 200.0)
-    edges = np.arange(t0 + dt, t1 + dt, dt)
-    cuts = np.searchsorted(t, edges, side="right")
-    history: list[RelativeBias] = []
-    start = 0
-    for cut in cuts:
-        if cut <= start:
-            continue
-        idx = order[start:cut]
-        est.update(AssociatedBatch.of(plots.take(idx), labels[idx]))
-        cur = est.estimate()
-        if cur.determined.any():
-            history.append(cur)
-        start = cut
-    if start < len(order):
-        idx = order[start:]
-        est.update(AssociatedBatch.of(plots.take(idx), labels[idx]))
-    final = est.finalize()
-    return final, history
-
-
-def _estimator_options(name: str, options: dict) -> dict:
-    allowed = {"ls": ("mode", "max_gap", "scheme"), "gls": ("mode", "max_gap", "scheme"),
-               "sliding": ("mode", "max_gap", "scheme", "window"),
-               "rls": ("max_gap", "scheme", "forgetting"), "ekf": ("bias_noise",)}[name]
-    return {k: v for k, v in options.items() if k in allowed and v is not None}
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -493,6 +519,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mudeca`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is None:  # a bare ``mudeca``: the usage and the list of commands
+        parser.print_help()
+        return EXIT_BAD_INPUT
     try:
         return COMMANDS[args.command](args)
     except InputError as err:

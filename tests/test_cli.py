@@ -284,3 +284,66 @@ def _assert_one_line_error(r, filename, needle):
     if filename:
         assert filename in lines[0], lines[0]
     assert needle in lines[0], lines[0]
+
+
+def test_bare_mudeca_prints_usage_and_commands():
+    r = mudeca()
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stdout.startswith("usage: mudeca")
+    for name in ("scenarios", "simulate", "estimate", "fuse", "run", "compare"):
+        assert f"    {name} " in r.stdout, name
+
+
+def test_version_prints_the_package_version():
+    import mudeca as pkg
+
+    r = mudeca("--version")
+    assert r.returncode == 0
+    assert r.stdout.strip() == f"mudeca {pkg.__version__}"
+
+
+def _subparsers():
+    import argparse
+
+    from mudeca.scenarios.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return parser, sub.choices
+
+
+def test_every_option_has_help_and_shows_its_default():
+    import argparse
+
+    parser, commands = _subparsers()
+    assert set(commands) == {"scenarios", "simulate", "estimate", "fuse", "run", "compare"}
+    for name, sp in [("mudeca", parser), *commands.items()]:
+        formatter = sp._get_formatter()
+        for action in sp._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                continue
+            what = f"{name} {'/'.join(action.option_strings) or action.dest}"
+            assert action.help and action.help.strip(), what
+            shown = formatter._expand_help(action)
+            assert "default: None" not in shown and "default: False" not in shown, what
+            if (action.option_strings and not action.required
+                    and action.default not in (None, False, argparse.SUPPRESS)):
+                assert "default" in shown, what
+
+
+def test_update_interval_help_fits_each_command():
+    _, commands = _subparsers()
+    for name in ("run", "fuse", "compare", "estimate"):
+        act = next(a for a in commands[name]._actions if "--update-interval" in a.option_strings)
+        assert "closed loop" in act.help, name
+        assert ("--associate-by" in act.help) == (name == "estimate"), name
+
+
+def test_simulate_prints_the_true_bias_with_units(sim_dir):
+    r = mudeca("simulate", "shipborne", "--out", sim_dir / "again", "--seed", 7)
+    assert r.returncode == 0, r.stderr
+    assert "true bias" in r.stdout and "estimate" not in r.stdout and "sigma" not in r.stdout
+    rows = [ln.split() for ln in r.stdout.splitlines() if ln.startswith("R1 ")]
+    assert [row[1] for row in rows] == ["range", "azimuth", "elevation"]
+    assert [row[-1] for row in rows] == ["m", "deg", "deg"]
+    assert abs(float(rows[0][2]) - 130.0) < 1.0 and float(rows[0][3]) == 150.0

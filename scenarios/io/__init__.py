@@ -1,12 +1,13 @@
 """mudeca.scenarios.io: the file formats, validated at the boundary (the contract's sections 3-5).
 
 ``sensors`` (the sensors TOML), ``plots`` (the plots table, CSV or Parquet), ``results``
-(the estimate JSON and the history CSV), ``checks`` (shared one-line-error checks) and
-``errors`` (:class:`InputError`).  What the readers return is in computation units
-(metres, radians) and trusted downstream.
+(the estimate JSON and the history CSV), ``fused`` (the ``fuse`` output table),
+``checks`` (shared one-line-error checks) and ``errors`` (:class:`InputError`).  What the
+readers return is in computation units (metres, radians) and trusted downstream.
 """
 
 from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.fused import fused_table
 from mudeca.scenarios.io.plots import (
     PLOT_COLUMNS_REQUIRED,
     PlotTable,
@@ -39,6 +40,7 @@ __all__ = [
     "InputError",
     "PlotTable",
     "column_labels",
+    "fused_table",
     "parse_frame",
     "parse_sensor_table",
     "read_history_csv",

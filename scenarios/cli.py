@@ -324,6 +324,16 @@ def _print_true_bias(truth: RelativeBias, absolute: dict[str, dict], sensors: Se
             print(f"{s.id:<10}{c:<11}{vs:>12}{a:12.4f}  {unit}")
 
 
+def _wrote(out: Path, files: Sequence[Path]) -> str:
+    """``wrote DIR/: a, b, c`` naming every file written into ``out``."""
+    import textwrap
+
+    names = [str(f.relative_to(out)) if f.is_relative_to(out) else str(f) for f in files]
+    return textwrap.fill(f"wrote {out}/: {', '.join(names)}", width=100,
+                         subsequent_indent="  ", break_on_hyphens=False,
+                         break_long_words=False)
+
+
 def _report_warnings(caught: list[warnings.WarningMessage]) -> None:
     seen = set()
     for w in caught:
@@ -473,8 +483,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                            scheme=args.alignment, estimator_options=estimator_options(args))
     print(summary_table(rep.metrics))
     if out is not None:
-        print(f"wrote {out}/metrics.json, history.csv, result.json, truth.json"
-              + ("" if args.no_figures else " and fig2-fig5 PNGs"))
+        print(_wrote(out, rep.files))
     return 0
 
 

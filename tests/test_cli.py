@@ -9,6 +9,7 @@ row or key, and no traceback.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -262,16 +263,34 @@ def test_run_writes_metrics_history_and_figures(tmp_path):
     r = mudeca("run", "short_baseline", "--out", out, "--seed", 2)
     assert r.returncode == 0, r.stderr
     assert "association accuracy" in r.stdout and "sqrtCRLB" in r.stdout
-    m = json.loads((out / "metrics.json").read_text())
+    text = (out / "metrics.json").read_text()
+    m = json.loads(text)
     assert m["scenario"] == "short_baseline" and m["seed"] == 2
     comp = m["sensors"]["S"]["components"]
     assert set(comp) == {"range", "azimuth", "elevation"}
     for c in comp.values():
         assert c["error_over_sqrt_crlb"] < 4.0
+    assert {"estimate_m", "truth_m", "error_m", "sigma_m", "sqrt_crlb_m"} <= set(comp["range"])
+    assert {"estimate_deg", "error_deg", "sqrt_crlb_deg"} <= set(comp["azimuth"])
+    conv = m["sensors"]["S"]["convergence_3sigma"]
+    assert conv["time_s"] == max(conv["component_time_s"].values())
     assert m["association"]["closed_after_convergence"]["accuracy"] > 0.98
-    for f in ("history.csv", "result.json", "truth.json", "fig2_measurement_errors.png",
-              "fig3_bias.png", "fig4_fused_error.png", "fig5_range_error_pdf.png"):
+    assert m["association"]["closed_after_convergence"]["targets"] > 0
+    assert len(m["fused_error"]["mu_deca"]["rms_enu_m"]) == 3
+    assert set(m["absolute_bias"]["S"]) == {"range_m", "azimuth_deg", "elevation_deg"}
+    # no float noise: every number has at most 6 significant digits
+    for tok in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", text):
+        digits = tok.lstrip("-").split("e")[0].replace(".", "").lstrip("0")
+        assert len(digits) <= 6, tok
+    # per-sensor values once per sensor, not on every component row
+    assert r.stdout.count("(all components)") == 1
+    assert "confirmed tracks for" in r.stdout and "duplicate" in r.stdout
+    files = ("metrics.json", "history.csv", "result.json", "truth.json",
+             "fig2_measurement_errors.png", "fig3_bias.png", "fig4_fused_error.png",
+             "fig5_range_error_pdf.png")
+    for f in files:
         assert (out / f).stat().st_size > 0, f
+        assert f in r.stdout, f
     read_history_csv(out / "history.csv")
     read_result_json(out / "result.json")
 

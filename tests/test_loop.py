@@ -126,10 +126,13 @@ def test_every_estimator_runs_in_the_same_loop(estimator):
 
 def test_convergence_on_shipborne_is_within_seconds():
     rep = run_scenario(load_scenario("shipborne"), seed=1, figures=False)
-    v = rep.metrics["sensors"]["R1"]
-    print(f"\nshipborne convergence: 3-sigma {v['convergence_time_3sigma']} s, 2-sigma "
-          f"{v['convergence_time_2sigma']} s")
-    assert v["convergence_time_3sigma"] is not None and v["convergence_time_3sigma"] <= 3.0
+    v = rep.metrics.sensors["R1"]
+    c2, c3 = v.convergence_2sigma, v.convergence_3sigma
+    print(f"\nshipborne convergence: 3-sigma {c3.time_s} s, 2-sigma {c2.time_s} s")
+    assert c3.time_s is not None and c3.time_s <= 3.0
+    # the sensor converges when its last component does
+    assert c3.time_s == max(c3.component_time_s.values())
+    assert set(c3.component_time_s) == {"range", "azimuth", "elevation"}
 
 
 def test_fusion_keeps_the_reference_bias_through_a_dropout():

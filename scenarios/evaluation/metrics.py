@@ -6,11 +6,16 @@ the true positions, which the loop must never see.
 - :func:`association_accuracy`: plot-to-fused-track association against truth.
 - :func:`crlb_history`: the Cramer-Rao bound ``(sum A^T W A)^-1`` of the
   truth-associated data up to each time.
-- :func:`convergence_time`: when the estimate stays within ``k sqrt(CRLB(t))``.
-- :func:`fused_bias`: mean error of fused plots.
+- :func:`convergence`: per sensor and component, when the estimate stays within
+  ``k sqrt(CRLB(t))`` (a :class:`Convergence` per sensor).
+- :func:`fused_error_stats`: mean, spread and RMS of fused-plot errors
+  (:class:`FusedErrorStats`).
 """
 
 from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -59,16 +64,21 @@ def association_accuracy(
     dict
         ``accuracy`` (correct / associable), ``purity`` (labelled plots whose
         track is attributed to their target), ``associable``, ``correct``,
-        ``tracks``, ``duplicates`` (tracks that never were a fused track).
+        ``tracks`` (distinct labels), ``duplicates`` (tracks that never were a
+        fused track), ``targets`` (true targets with plots) and
+        ``targets_tracked`` (targets that some track is attributed to).  A
+        target's fused track may change over the run (a track lost and a new
+        one started): ``tracks - duplicates - targets_tracked`` such successions.
     """
     labels = np.asarray(labels)
     truth = pd.factorize(np.asarray(truth))[0]
     time = np.asarray(time, dtype=float)
     df = pd.DataFrame({"lab": labels, "tru": truth, "t": time})
     lab = df[df.lab >= 0]
+    targets = int(np.unique(truth[truth >= 0]).size)
     if lab.empty:
         return {"accuracy": 0.0, "purity": float("nan"), "associable": 0, "correct": 0,
-                "tracks": 0, "duplicates": 0}
+                "tracks": 0, "duplicates": 0, "targets": targets, "targets_tracked": 0}
     owner = lab.groupby("lab").tru.agg(lambda x: x.value_counts().index[0])
     stats = lab.groupby("lab").t.agg(["min", "max", "count"])
     stats["tru"] = owner
@@ -97,6 +107,8 @@ def association_accuracy(
         "correct": int(correct.sum()),
         "tracks": int(stats.shape[0]),
         "duplicates": int(stats.shape[0] - len(ever_primary)),
+        "targets": targets,
+        "targets_tracked": int(np.unique(owner.to_numpy()).size),
     }
 
 
@@ -152,61 +164,139 @@ def estimate_errors(
     return pd.DataFrame(rows, columns=["time", "sensor", *COMPONENTS])
 
 
-def convergence_time(
-    errors: pd.DataFrame, bound: pd.DataFrame, k: float = 2.0, t0: float = 0.0
-) -> dict:
-    """Per sensor: the first update time after which ``|error| <= k sqrt(CRLB(t))`` always holds.
+@dataclass(frozen=True)
+class Convergence:
+    """When one sensor's estimate settles within ``k sqrt(CRLB(t))``.
 
-    ``errors`` from :func:`estimate_errors`, ``bound`` from :func:`crlb_history`
-    (matched on the nearest bound time at or before each update).  Returns
-    ``{sensor: seconds after t0 (the start of the data), or None if never}``,
-    plus the largest ``|error| / sqrt(CRLB)`` after convergence per sensor
-    under key ``"<sensor>:max_ratio_after"``.
+    Times are seconds after the start of the data; ``None`` where the
+    estimate never settles (it is outside the band at the last update).
+
+    Attributes
+    ----------
+    k : float
+        The band, in multiples of ``sqrt(CRLB(t))``.
+    time_s : float or None
+        The first update time after which every component stays in its band.
+    component_time_s : dict of str to float or None
+        The same, per component (components the sensor does not measure are absent).
+    max_ratio_after : float or None
+        The largest ``|error| / sqrt(CRLB(t))`` over the components from
+        ``time_s`` on (None when it never settles).
     """
-    out: dict[str, float | None] = {}
+
+    k: float
+    time_s: float | None
+    component_time_s: dict[str, float | None]
+    max_ratio_after: float | None
+
+
+def convergence(
+    errors: pd.DataFrame, bound: pd.DataFrame, k: float = 2.0, t0: float = 0.0
+) -> dict[str, Convergence]:
+    """Per sensor: when ``|error| <= k sqrt(CRLB(t))`` holds from then on, per component and all.
+
+    Parameters
+    ----------
+    errors : pandas.DataFrame
+        From :func:`estimate_errors` (estimate minus truth after every update).
+    bound : pandas.DataFrame
+        From :func:`crlb_history`, matched on the nearest bound time at or
+        before each update.
+    k : float
+        The band in multiples of ``sqrt(CRLB(t))``.
+    t0 : float
+        The start of the data; times are reported after it.
+
+    Returns
+    -------
+    dict of str to Convergence
+        One entry per sensor in ``errors``.
+    """
+    out: dict[str, Convergence] = {}
     for sid, e in errors.groupby("sensor"):
         b = bound[bound.sensor == sid].sort_values("time")
         e = e.sort_values("time")
         if b.empty or e.empty:
-            out[sid] = None
+            out[str(sid)] = Convergence(k, None, {}, None)
             continue
         j = np.clip(np.searchsorted(b.time.to_numpy(), e.time.to_numpy(), side="right") - 1,
                     0, len(b) - 1)
-        ok = np.ones(len(e), dtype=bool)
-        ratio = np.zeros(len(e))
+        t = e.time.to_numpy()
+        ratios: dict[str, np.ndarray] = {}
+        start: dict[str, int | None] = {}
         for c in COMPONENTS:
             ev = e[c].to_numpy()
             bv = b[c].to_numpy()[j]
             if np.all(np.isnan(bv)) and np.all(np.isnan(ev)):
-                continue
+                continue  # a component the sensor does not measure
             r = np.abs(ev) / bv
-            r = np.where(np.isnan(r), np.inf, r)
-            ratio = np.maximum(ratio, r)
-            ok &= r <= k
-        bad = np.flatnonzero(~ok)
-        t = e.time.to_numpy()
-        if bad.size == 0:
-            idx = 0
-        elif bad[-1] == len(e) - 1:
-            out[sid] = None
-            out[f"{sid}:max_ratio_after"] = None
+            ratios[c] = np.where(np.isnan(r), np.inf, r)
+            bad = np.flatnonzero(ratios[c] > k)
+            start[c] = 0 if bad.size == 0 else (None if bad[-1] == t.size - 1 else bad[-1] + 1)
+        comp_t = {c: None if i is None else float(t[i] - t0) for c, i in start.items()}
+        if not start or any(i is None for i in start.values()):
+            out[str(sid)] = Convergence(k, None, comp_t, None)
             continue
-        else:
-            idx = bad[-1] + 1
-        out[sid] = float(t[idx] - t0)
-        out[f"{sid}:max_ratio_after"] = float(ratio[idx:].max())
+        idx = max(i for i in start.values() if i is not None)
+        worst = max(float(r[idx:].max()) for r in ratios.values())
+        out[str(sid)] = Convergence(k, float(t[idx] - t0), comp_t, worst)
     return out
 
 
-def fused_bias(err: Array) -> dict[str, list[float]]:
+def convergence_time(
+    errors: pd.DataFrame, bound: pd.DataFrame, k: float = 2.0, t0: float = 0.0
+) -> dict[str, float | None]:
+    """Deprecated: :func:`convergence` in the former flat form.
+
+    Returns ``{sensor: time_s}`` plus ``{"<sensor>:max_ratio_after": ratio}``
+    for the sensors that converge.  Use :func:`convergence`, which returns a
+    :class:`Convergence` per sensor with the per-component times as well.
+    """
+    warnings.warn("convergence_time is deprecated; use convergence (a Convergence per sensor)",
+                  DeprecationWarning, stacklevel=2)
+    out: dict[str, float | None] = {}
+    for sid, c in convergence(errors, bound, k, t0).items():
+        out[sid] = c.time_s
+        if c.component_time_s:
+            out[f"{sid}:max_ratio_after"] = c.max_ratio_after
+    return out
+
+
+@dataclass(frozen=True)
+class FusedErrorStats:
+    """Fused-plot errors in the common frame: east, north, up components, metres.
+
+    Attributes
+    ----------
+    mean_m, std_m, rms_m, stderr_m : tuple of float
+        Mean, standard deviation, RMS and standard error of the mean (E, N, U).
+    n : int
+        Number of fused plots with a finite error.
+    """
+
+    mean_m: tuple[float, float, float]
+    std_m: tuple[float, float, float]
+    rms_m: tuple[float, float, float]
+    stderr_m: tuple[float, float, float]
+    n: int
+
+
+def fused_error_stats(err: Array) -> FusedErrorStats:
     """Mean, std, RMS and standard error of fused-plot errors ``(F, 3)`` (east, north, up; m).
 
-    The standard error assumes independent rows (consecutive fused plots of a
-    track are mildly correlated, so it is a little optimistic).
+    Rows with a non-finite error are left out.  The standard error assumes
+    independent rows (consecutive fused plots of a track are mildly
+    correlated, so it is a little optimistic).
     """
     err = np.asarray(err, dtype=float)
     err = err[np.all(np.isfinite(err), axis=1)]
     n = max(len(err), 1)
-    return {"mean": err.mean(axis=0).tolist(), "std": err.std(axis=0).tolist(),
-            "rms": np.sqrt((err**2).mean(axis=0)).tolist(),
-            "stderr": (err.std(axis=0) / np.sqrt(n)).tolist(), "n": int(len(err))}
+
+    def trio(v: np.ndarray) -> tuple[float, float, float]:
+        return (float(v[0]), float(v[1]), float(v[2]))
+
+    with warnings.catch_warnings():  # no finite rows: NaN statistics, not a warning
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return FusedErrorStats(trio(err.mean(axis=0)), trio(err.std(axis=0)),
+                               trio(np.sqrt((err**2).mean(axis=0))),
+                               trio(err.std(axis=0) / np.sqrt(n)), int(len(err)))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +22,19 @@ from mudeca.bias.fusion import dynamic_weighted_fusion, truth_at
 from mudeca.bias.loop import LoopConfig, LoopResult, loop_estimator, open_loop, run_loop
 from mudeca.bias.relative import RelativeBias, history_frame
 from mudeca.scenarios.evaluation.metrics import (
+    Convergence,
     association_accuracy,
-    convergence_time,
+    convergence,
     crlb_history,
     estimate_errors,
-    fused_bias,
+    fused_error_stats,
+)
+from mudeca.scenarios.evaluation.run_metrics import (
+    AssociationMetrics,
+    AssociationScore,
+    ComponentMetrics,
+    RunMetrics,
+    SensorMetrics,
 )
 from mudeca.scenarios.evaluation.truth import (
     absolute_bias_table,
@@ -52,8 +60,9 @@ class RunReport:
     closed: LoopResult
     open: LoopResult
     truth: RelativeBias
-    metrics: dict
+    metrics: RunMetrics
     tables: dict[str, pd.DataFrame]
+    files: list[Path] = field(default_factory=list)  # what write_run wrote, in order
 
 
 def _owner(labels: np.ndarray, truth: np.ndarray) -> dict[int, int]:
@@ -124,19 +133,24 @@ def run_scenario(
     bound = truth_crlb(sim)
     truth_t = truth_series(sim, hist_times)
     errors = estimate_errors(closed.history, truth_t)
-    conv = convergence_time(errors, bound_t, 2.0, t_start) if len(errors) else {}
-    conv3 = convergence_time(errors, bound_t, 3.0, t_start) if len(errors) else {}
+    conv2 = convergence(errors, bound_t, 2.0, t_start) if len(errors) else {}
+    conv3 = convergence(errors, bound_t, 3.0, t_start) if len(errors) else {}
     # association is scored after the estimate has settled within 3 sqrt(CRLB(t))
-    converged = [v for k, v in conv3.items() if ":" not in k]
-    after = max([v for v in converged if v is not None], default=0.0) + t_start
-    acc_closed = association_accuracy(closed.labels, tl, plots.time, after)
-    acc_open = association_accuracy(opened.labels, tl, plots.time, after)
-    acc_closed_all = association_accuracy(closed.labels, tl, plots.time)
+    after = max([c.time_s for c in conv3.values() if c.time_s is not None],
+                default=0.0) + t_start
+    association = AssociationMetrics(
+        scored_after_s=after - t_start,
+        closed_after_convergence=AssociationScore(
+            **association_accuracy(closed.labels, tl, plots.time, after)),
+        open_after_convergence=AssociationScore(
+            **association_accuracy(opened.labels, tl, plots.time, after)),
+        closed_all=AssociationScore(**association_accuracy(closed.labels, tl, plots.time)))
 
     f_mu, err_mu, f_dw, err_dw, ref_err = fused_errors(sim, closed)
 
-    per_sensor = {}
+    per_sensor: dict[str, SensorMetrics] = {}
     sd_bound = np.sqrt(np.clip(np.diag(bound), 0, None))
+    never = Convergence(2.0, None, {}, None)
     for k, s in enumerate(sensors):
         if s.reference:
             continue
@@ -147,37 +161,27 @@ def run_scenario(
             tru = truth.vector[3 * k + c]
             err = float(wrap_angle(est - tru)) if c else float(est - tru)
             sb = float(sd_bound[3 * k + c])
-            comp[name] = {
-                "estimate": None if np.isnan(est) else float(est * scale),
-                "truth": float(tru * scale),
-                "error": None if np.isnan(err) else err * scale,
-                "sigma": float(closed.estimate.sigma(s.id)[c] * scale),
-                "sqrt_crlb": sb * scale,
-                "error_over_sqrt_crlb": None if np.isnan(err) else abs(err) / sb,
-            }
-        per_sensor[s.id] = {
-            "components": comp,
-            "convergence_time_2sigma": conv.get(s.id),
-            "convergence_time_3sigma": conv3.get(s.id),
-            "max_error_over_sqrt_crlb_after_convergence": conv.get(f"{s.id}:max_ratio_after"),
-            "max_error_over_sqrt_crlb_after_3sigma_convergence":
-                conv3.get(f"{s.id}:max_ratio_after"),
-        }
-    metrics = {
-        "scenario": scenario.name,
-        "seed": sim.seed,
-        "estimator": estimator,
-        "reference": sensors.reference.id,
-        "plots": len(plots),
-        "loop_seconds": t_loop,
-        "plots_per_second": len(plots) / t_loop,
-        "sensors": per_sensor,
-        "association": {"closed_after_convergence": acc_closed, "open_after_convergence": acc_open,
-                        "closed_all": acc_closed_all, "scored_after": after - t_start},
-        "fused_bias": {"mu_deca": fused_bias(err_mu), "dynamic_weighted": fused_bias(err_dw),
-                       "reference_radar": fused_bias(ref_err)},
-        "absolute_bias": absolute_bias_table(sim),
-    }
+            comp[name] = ComponentMetrics(
+                component=name,
+                estimate=None if np.isnan(est) else float(est * scale),
+                truth=float(tru * scale),
+                error=None if np.isnan(err) else err * scale,
+                sigma=float(closed.estimate.sigma(s.id)[c] * scale),
+                sqrt_crlb=sb * scale,
+                error_over_sqrt_crlb=None if np.isnan(err) else abs(err) / sb,
+            )
+        per_sensor[s.id] = SensorMetrics(
+            comp, conv2.get(s.id, never),
+            conv3.get(s.id, Convergence(3.0, None, {}, None)))
+    metrics = RunMetrics(
+        scenario=scenario.name, seed=sim.seed, estimator=estimator,
+        reference=sensors.reference.id, plots=len(plots), loop_time_s=t_loop,
+        sensors=per_sensor, association=association,
+        fused_error={"mu_deca": fused_error_stats(err_mu),
+                     "dynamic_weighted": fused_error_stats(err_dw),
+                     "reference_radar": fused_error_stats(ref_err)},
+        absolute_bias=absolute_bias_table(sim),
+    )
     tables = {
         "history": history_frame(closed.history, sensors),
         "errors": errors,
@@ -222,30 +226,39 @@ def range_error_samples(sim: SimulationResult, closed: LoopResult, fused_err_xyz
     truth_xyz = f_mu.x[ok] - fused_err_xyz[ok]
     r_f = cart_to_polar(ref.to_sensor(f_mu.x[ok]))[:, 0]
     r_t = cart_to_polar(ref.to_sensor(truth_xyz))[:, 0]
-    out["fused (mu-DECA)"] = r_f - r_t
+    out["fused (μ-DECA)"] = r_f - r_t
     return out
 
 
-def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_mu, f_dw) -> None:
-    """Write metrics.json, history.csv, result.json, truth.json and the figures."""
+def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_mu,
+              f_dw) -> list[Path]:
+    """Write metrics.json, history.csv, result.json, truth.json and the figures.
+
+    Returns the files written, in order (also kept in ``report.files``).
+    """
     from mudeca.scenarios.io import write_history_csv, write_result_json
 
     out.mkdir(parents=True, exist_ok=True)
     sim, closed = report.sim, report.closed
     sensors = sim.sensors
-    (out / "metrics.json").write_text(json.dumps(_jsonable(report.metrics), indent=2) + "\n")
+    (out / "metrics.json").write_text(json.dumps(report.metrics.to_json(), indent=2) + "\n")
     write_history_csv(out / "history.csv", report.tables["history"])
-    write_result_json(out / "result.json", sensors.reference.id, report.metrics["estimator"],
+    write_result_json(out / "result.json", sensors.reference.id, report.metrics.estimator,
                       closed.estimate.to_dict(sensors), int((closed.labels >= 0).sum()), [])
     write_result_json(out / "truth.json", sensors.reference.id, "truth",
                       report.truth.to_dict(sensors), len(sim.plots), [])
+    files = report.files
+    files[:] = [out / f for f in ("metrics.json", "history.csv", "result.json", "truth.json")]
     if not figures:
-        return
+        return files
     from mudeca.scenarios import figures as F
 
-    name = report.metrics["scenario"]
-    F.fig_measurement_errors(measurement_errors(sim), title=f"{name}: measurement errors",
+    m = report.metrics
+    # each figure's title is "<what it shows> — <this run>"; the run is named once
+    name = f"{m.scenario} (seed {m.seed}, {m.estimator}, reference {m.reference})"
+    F.fig_measurement_errors(measurement_errors(sim), title=name,
                              path=out / "fig2_measurement_errors.png")
+    files.append(out / "fig2_measurement_errors.png")
     truth_d = {s.id: {c: report.truth.to_dict(sensors)[s.id][c] for c in COMPONENTS}
                for s in sensors if not s.reference}
     if np.any(sim.time_varying) and report.closed.history:
@@ -255,21 +268,23 @@ def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_
                                               np.zeros((v.size, v.size)),
                                               np.isfinite(v.reshape(-1, 3)), time=t)
                                  for v, t in zip(tv, t_h, strict=True)], sensors)
-    conv = {sid: v["convergence_time_2sigma"] for sid, v in report.metrics["sensors"].items()
-            if v["convergence_time_2sigma"] is not None}
+    conv = {sid: v.convergence_2sigma.time_s for sid, v in report.metrics.sensors.items()
+            if v.convergence_2sigma.time_s is not None}
     bound = report.tables["crlb_history"]
     if len(report.tables["history"]):
         F.fig_bias_estimates(report.tables["history"], truth_d,
                              sigma_bound=bound if len(bound) else None,
-                             title=f"{name}: relative bias estimate", path=out / "fig3_bias.png",
+                             title=name, path=out / "fig3_bias.png",
                              converged_at={k: v + float(sim.plots["time"].min())
                                            for k, v in conv.items()})
+        files.append(out / "fig3_bias.png")
     drop = _dropout_time(sim)
     F.fig_fused_errors(f_mu.time, err_mu, f_dw.time, err_dw, dropout_time=drop,
-                       title=f"{name}: fused-plot error", path=out / "fig4_fused_error.png")
-    F.fig_range_error_pdfs(range_error_samples(sim, closed, err_mu, f_mu),
-                           title=f"{name}: range-error densities",
+                       title=name, path=out / "fig4_fused_error.png")
+    F.fig_range_error_pdfs(range_error_samples(sim, closed, err_mu, f_mu), title=name,
                            path=out / "fig5_range_error_pdf.png")
+    files += [out / "fig4_fused_error.png", out / "fig5_range_error_pdf.png"]
+    return files
 
 
 def _dropout_time(sim: SimulationResult) -> float | None:
@@ -277,59 +292,71 @@ def _dropout_time(sim: SimulationResult) -> float | None:
     return float(min(stops)) if stops else None
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float | np.floating):
-        return None if not np.isfinite(x) else float(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
+def _num(v: float | None, fmt: str) -> str:
+    return "null" if v is None else format(v, fmt)
 
 
-def summary_table(metrics: dict) -> str:
-    """The printed summary of a run."""
-    lines = [f"scenario {metrics['scenario']} (seed {metrics['seed']}), estimator "
-             f"{metrics['estimator']}, reference {metrics['reference']}, {metrics['plots']} plots, "
-             f"loop {metrics['plots_per_second']:.0f} plots/s"]
-    hdr = (f"{'sensor':<8}{'component':<14}{'estimate':>11}{'truth':>11}{'error':>10}"
-           f"{'sqrtCRLB':>10}{'err/sqrtCRLB':>13}{'conv2 (s)':>10}{'conv3 (s)':>10}"
-           f"{'max after':>10}")
+def _secs(v: float | None) -> str:
+    return "never" if v is None else f"{v:.1f}"
+
+
+def _tracks_note(a: AssociationScore) -> str:
+    extra = []
+    if a.duplicates:
+        extra.append(f"{a.duplicates} duplicate{'s' if a.duplicates > 1 else ''}")
+    if a.successions > 0:
+        extra.append(f"{a.successions} re-started")
+    return f"{a.tracks}" + (f" ({', '.join(extra)})" if extra else "")
+
+
+def summary_table(metrics: RunMetrics) -> str:
+    """The printed summary of a run: the estimate per component, convergence per sensor,
+    association and fused-plot errors."""
+    m = metrics
+    lines = [f"scenario {m.scenario} (seed {m.seed}), estimator {m.estimator}, reference "
+             f"{m.reference}: {m.plots} plots, closed loop at {m.plots_per_second:.0f} plots/s",
+             "",
+             "relative bias at the end of the run against the truth"]
+    hdr = (f"{'sensor':<8}{'component':<11}{'unit':<5}{'estimate':>10}{'truth':>10}"
+           f"{'error':>9}{'sqrtCRLB':>9}{'err/sqrtCRLB':>13}{'conv2 (s)':>10}{'conv3 (s)':>10}")
     lines += [hdr, "-" * len(hdr)]
-    for sid, v in metrics["sensors"].items():
-        for c, d in v["components"].items():
-            unit_fmt = "{:11.3f}" if c == "range" else "{:11.4f}"
-            est = "null" if d["estimate"] is None else unit_fmt.format(d["estimate"])
-            err = "null" if d["error"] is None else (
-                f"{d['error']:10.3f}" if c == "range" else f"{d['error']:10.4f}")
-            r = d["error_over_sqrt_crlb"]
-            ratio = "null" if r is None else f"{r:13.2f}"
-            conv = v["convergence_time_2sigma"]
-            conv3 = v["convergence_time_3sigma"]
-            mx = v["max_error_over_sqrt_crlb_after_3sigma_convergence"]
+    for sid, v in m.sensors.items():
+        for c, d in v.components.items():
+            fmt = ".3f" if c == "range" else ".4f"
             lines.append(
-                f"{sid:<8}{c + (' m' if c == 'range' else ' deg'):<14}{est:>11}"
-                f"{unit_fmt.format(d['truth']):>11}{err:>10}"
-                f"{(d['sqrt_crlb']):10.4f}{ratio:>13}"
-                f"{'never' if conv is None else f'{conv:.1f}':>10}"
-                f"{'never' if conv3 is None else f'{conv3:.1f}':>10}"
-                f"{'-' if mx is None else f'{mx:.2f}':>10}")
-    lines.append("conv2/conv3: seconds after which |error| stays within 2/3 sqrt(CRLB(t)); "
-                 "max after: largest |error|/sqrt(CRLB(t)) after conv3")
-    a = metrics["association"]
-    lines.append(
-        f"association accuracy after {a['scored_after']:.1f} s: closed loop "
-        f"{100 * a['closed_after_convergence']['accuracy']:.2f} %, open loop "
-        f"{100 * a['open_after_convergence']['accuracy']:.2f} % "
-        f"(tracks closed/open: {a['closed_after_convergence']['tracks']}/"
-        f"{a['open_after_convergence']['tracks']})")
-    fb = metrics["fused_bias"]
-    fmt = lambda d, k: "(" + ", ".join(f"{v:.1f}" for v in d[k]) + ") m"  # noqa: E731
-    lines.append(f"fused-plot mean error E/N/U: mu-DECA {fmt(fb['mu_deca'], 'mean')}, dynamic "
-                 f"weighted {fmt(fb['dynamic_weighted'], 'mean')}, reference radar's own plots "
-                 f"{fmt(fb['reference_radar'], 'mean')}")
-    lines.append(f"fused-plot RMS error E/N/U: mu-DECA {fmt(fb['mu_deca'], 'rms')}, dynamic "
-                 f"weighted {fmt(fb['dynamic_weighted'], 'rms')}")
+                f"{sid:<8}{c:<11}{d.unit:<5}{_num(d.estimate, fmt):>10}"
+                f"{format(d.truth, fmt):>10}{_num(d.error, fmt):>9}"
+                f"{format(d.sqrt_crlb, fmt):>9}{_num(d.error_over_sqrt_crlb, '.2f'):>13}"
+                f"{_secs(v.convergence_2sigma.component_time_s.get(c)):>10}"
+                f"{_secs(v.convergence_3sigma.component_time_s.get(c)):>10}")
+    for sid, v in m.sensors.items():
+        c2, c3 = v.convergence_2sigma, v.convergence_3sigma
+        worst = ("" if c3.max_ratio_after is None else
+                 f", largest err/sqrtCRLB after conv3 {c3.max_ratio_after:.2f}")
+        lines.append(f"{sid} (all components): conv2 {_secs(c2.time_s)} s, "
+                     f"conv3 {_secs(c3.time_s)} s{worst}")
+    lines.append("conv2/conv3: seconds after which |error| stays within 2/3 sqrt(CRLB(t))")
+    a = m.association
+    c, o = a.closed_after_convergence, a.open_after_convergence
+    lines += [
+        "",
+        f"association accuracy after {a.scored_after_s:.1f} s (all estimates within 3 "
+        "sqrt(CRLB(t)))",
+        f"  plots on their target's main track: closed loop {100 * c.accuracy:.2f} %, "
+        f"open loop {100 * o.accuracy:.2f} %",
+        f"confirmed tracks for {c.targets} targets: closed loop {_tracks_note(c)}, "
+        f"open loop {_tracks_note(o)}",
+        "  duplicate: a second track on a target, never its main one; re-started: a track",
+        "  begun after the target's earlier track was lost",
+    ]
+    fb = m.fused_error
+
+    def enu(v: tuple[float, float, float]) -> str:
+        return ", ".join(f"{x:.1f}" for x in v)
+
+    lines += ["", "fused-plot error against the truth (the reference radar's own bias remains)",
+              f"{'':<30}{'mean E, N, U (m)':>22}{'RMS E, N, U (m)':>22}"]
+    for key, label in (("mu_deca", "mu-DECA"), ("dynamic_weighted", "dynamic weighted fusion"),
+                       ("reference_radar", "reference radar's own plots")):
+        lines.append(f"{label:<30}{enu(fb[key].mean_m):>22}{enu(fb[key].rms_m):>22}")
     return "\n".join(lines)

@@ -56,7 +56,7 @@ def fig_rmse_vs_bound(
     unit : str
         ``"m"`` or ``"deg"``.
     title : str, optional
-        Scenario name, shown in the figure title.
+        The run shown (e.g. scenario, seed, estimator), after the figure's own heading.
     path : path-like, optional
         Write the figure there as PNG.
 
@@ -120,7 +120,7 @@ def fig_estimate_spread(
     unit : str
         ``"m"`` or ``"deg"``.
     title : str, optional
-        Scenario name, shown in the figure title.
+        The run shown (e.g. scenario, seed, estimator), after the figure's own heading.
     path : path-like, optional
         Write the figure there as PNG.
 
@@ -195,7 +195,7 @@ def fig_nis_vs_time(
     estimator : str
         Whose track filters (e.g. ``"ekf"``).
     title : str, optional
-        Scenario name, shown in the figure title.
+        The run shown (e.g. scenario, seed, estimator), after the figure's own heading.
     path : path-like, optional
         Write the figure there as PNG.
 

@@ -63,7 +63,7 @@ def fig_measurement_errors(
         ``elevation`` (deg, NaN for 2-D radars): measured minus true.  Azimuth
         errors are wrapped to [-180, 180).
     title : str, optional
-        Scenario name, shown in the figure title.
+        The run shown (e.g. scenario, seed, estimator), after the figure's own heading.
     path : path-like, optional
         Write the figure there as PNG.
     colors : mapping, optional
@@ -231,7 +231,7 @@ def fig_bias_estimates(
         Columns ``time, sensor, range, azimuth, elevation`` holding sqrt(CRLB(t))
         (m, deg, deg).
     title : str, optional
-        Scenario name, shown in the figure title.
+        The run shown (e.g. scenario, seed, estimator), after the figure's own heading.
     path : path-like, optional
         Write the figure there as PNG.
     converged_at : dict, optional
@@ -275,7 +275,7 @@ def fig_bias_estimates(
         t = h["time"].to_numpy(dtype=float) - t0
         col_title = f"sensor {s}"
         if s in conv:
-            col_title += f" (converged at {conv[s]:.3g} s)"
+            col_title += f": within 2√CRLB from {conv[s]:.3g} s"
         grid[0, j].set_title(col_title, fontsize="medium")
         for i, comp in enumerate(comps):
             ax = grid[i, j]
@@ -406,7 +406,8 @@ def fig_fused_errors(
     err_a: ArrayLike,
     time_b: ArrayLike,
     err_b: ArrayLike,
-    labels: tuple[str, str] = ("μ-DECA (compensated, weighted)", "dynamic weighted fusion [30]"),
+    labels: tuple[str, str] = ("μ-DECA (compensated, weighted)",
+                               "dynamic weighted fusion (paper ref. 30)"),
     dropout_time: float | Sequence[float] | None = None,
     title: str | None = None,
     path: PathLike | None = None,
@@ -433,7 +434,7 @@ def fig_fused_errors(
     dropout_time : float or sequence of float, optional
         Time(s) (s) at which a radar drops out.
     title : str, optional
-        Scenario name, shown in the figure title.
+        The run shown (e.g. scenario, seed, estimator), after the figure's own heading.
     path : path-like, optional
         Write the figure there as PNG.
     window : float, optional
@@ -544,7 +545,7 @@ def fig_range_error_pdfs(
     samples : mapping of str to array_like
         Range errors (m) per series, in legend order.
     title : str, optional
-        Scenario name, shown in the figure title.
+        The run shown (e.g. scenario, seed, estimator), after the figure's own heading.
     path : path-like, optional
         Write the figure there as PNG.
     colors : mapping, optional

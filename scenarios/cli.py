@@ -488,7 +488,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from mudeca.scenarios.evaluation.compare import compare, write_compare
+    from mudeca.scenarios.evaluation.compare import compare, summary_tables, write_compare
     from mudeca.scenarios.simulation.library import load_scenario
 
     scen = load_scenario(args.scenario, args.trajectories)
@@ -499,18 +499,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     table, extra = compare(scen, args.runs, args.estimators, workers=args.workers,
                            first_seed=args.first_seed, config=_loop_config(args))
     elapsed = time.perf_counter() - t0
-    cols = ["estimator", "sensor", "component", "unit", "rmse", "sqrt_crlb",
-            "rmse_over_sqrt_crlb", "anees", "anees_lo", "anees_hi", "convergence_s",
-            "association", "nis", "nis_lo", "nis_hi", "nis_bins_inside", "seconds_per_run"]
-    import pandas as pd
-
-    with pd.option_context("display.width", 200, "display.max_columns", 20):
-        print(table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(summary_tables(table))
     print(f"{args.runs} runs x {len(args.estimators)} estimators in {elapsed:.1f} s "
           f"({args.workers} worker{'s' if args.workers > 1 else ''})")
     if out is not None:
-        write_compare(table, extra, out, scen.name)
-        print(f"wrote {out}/compare.csv and figures")
+        print(_wrote(out, write_compare(table, extra, out, scen.name)))
     return 0
 
 

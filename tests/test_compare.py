@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from mudeca.scenarios.evaluation.compare import compare
+from mudeca.scenarios.evaluation.compare import compare, summary_tables
 from mudeca.scenarios.evaluation.truth import truth_crlb
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
@@ -63,6 +63,10 @@ def test_cli_compare_writes_table_and_figures(tmp_path):
     assert len(pd.read_csv(tmp_path / "nis_time_ekf.csv")) > 0
     assert (tmp_path / "rmse_S_range.png").stat().st_size > 0
     assert (tmp_path / "spread_S_azimuth.png").stat().st_size > 0
+    # the printed tables fit 100 columns; "wrote" names every file written
+    assert max(len(line) for line in r.stdout.splitlines()) <= 100
+    written = sorted(p.name for p in tmp_path.iterdir())
+    assert all(name in r.stdout for name in written), written
     bad = subprocess.run([sys.executable, "-m", "mudeca.scenarios.cli", "compare", "short_baseline",
                           "--runs", "2", "--estimators", "gls,nope"],
                          capture_output=True, text=True, timeout=60)
@@ -82,3 +86,21 @@ def test_ekf_consistent_in_the_closed_loop():
     assert r.nis_lo <= r.nis <= r.nis_hi
     assert (table.rmse_over_sqrt_crlb < 1.4).all()
     assert r.nis_bins_inside > 0.7
+
+
+def test_summary_flags_values_outside_their_band(tables):
+    _, one, _, _ = tables
+    text = summary_tables(one)
+    assert "accuracy of the final estimate over 2 runs" in text
+    assert max(len(line) for line in text.splitlines()) <= 100
+    bad = one.copy()
+    ekf = bad.estimator == "ekf"
+    bad.loc[ekf, "nis"] = bad.loc[ekf, "nis_hi"] * 1.5
+    bad.loc[:, "anees"] = bad["anees_lo"] / 2.0
+    flagged = summary_tables(bad)
+    row = next(ln for ln in flagged.splitlines() if ln.startswith("ekf") and "%" in ln)
+    assert row.count(" !") == 2
+    assert "! outside its 95 % band: gls ANEES, ekf ANEES, ekf NIS" in flagged
+    outside = ((one.anees < one.anees_lo) | (one.anees > one.anees_hi)
+               | (one.nis < one.nis_lo) | (one.nis > one.nis_hi))
+    assert ("! outside" in text) == bool(outside.any())

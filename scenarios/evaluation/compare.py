@@ -249,13 +249,75 @@ def compare(
     return table, extra
 
 
-def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> None:
+def _g(v: float) -> str:
+    return "-" if not np.isfinite(v) else f"{v:.4g}"
+
+
+def _band(lo: float, hi: float) -> str:
+    return "-" if not (np.isfinite(lo) and np.isfinite(hi)) else f"{lo:.4g}-{hi:.4g}"
+
+
+def _flagged(v: float, lo: float, hi: float) -> tuple[str, bool]:
+    """``v`` formatted, with ``!`` when it lies outside ``[lo, hi]``."""
+    out = bool(np.isfinite(v) and np.isfinite(lo) and np.isfinite(hi) and not lo <= v <= hi)
+    return _g(v) + (" !" if out else "  "), out  # "-  " when there is no value
+
+
+def summary_tables(table: pd.DataFrame) -> str:
+    """The printed summary of :func:`compare`: accuracy per component, consistency per estimator.
+
+    The first table gives, per estimator and component, the RMSE of the final
+    estimate against sqrt(CRLB); the second, per estimator, the ANEES and the
+    track filters' NIS against their 95 % bands (``!`` marks a value outside
+    its band), the fraction of NIS time bins inside theirs, the median
+    convergence time, the association accuracy and the run time.  Both fit
+    100 columns; every column is in ``compare.csv``.
+    """
+    runs = int(table["runs"].max()) if len(table) else 0
+    lines = [f"accuracy of the final estimate over {runs} runs",
+             f"{'estimator':<10}{'sensor':<8}{'component':<11}{'unit':<6}{'rmse':>11}"
+             f"{'sqrtCRLB':>11}{'rmse/sqrtCRLB':>15}"]
+    for r in table.itertuples(index=False):
+        lines.append(f"{r.estimator:<10}{r.sensor:<8}{r.component:<11}{r.unit:<6}"
+                     f"{_g(r.rmse):>11}{_g(r.sqrt_crlb):>11}{_g(r.rmse_over_sqrt_crlb):>15}")
+    lines += ["", "consistency and cost per estimator",
+              f"{'estimator':<10}{'ANEES':>9}{'95 % band':>14}{'NIS':>9}{'95 % band':>14}"
+              f"{'NIS bins in':>12}{'conv.':>7}{'assoc.':>8}{'s/run':>8}",
+              f"{'':<10}{'':>9}{'':>14}{'':>9}{'':>14}{'band':>12}{'(s)':>7}{'(%)':>8}"]
+    flagged = []
+    for name, g in table.groupby("estimator", sort=False):
+        r = g.iloc[0]
+        anees, a_out = _flagged(r.anees, r.anees_lo, r.anees_hi)
+        nis, n_out = _flagged(r.nis, r.nis_lo, r.nis_hi)
+        flagged += [f"{name} ANEES"] * a_out + [f"{name} NIS"] * n_out
+        inside = "-" if not np.isfinite(r.nis_bins_inside) else f"{100 * r.nis_bins_inside:.1f} %"
+        lines.append(f"{name:<10}{anees:>9}{_band(r.anees_lo, r.anees_hi):>14}{nis:>9}"
+                     f"{_band(r.nis_lo, r.nis_hi):>14}{inside:>12}{_g(r.convergence_s):>7}"
+                     f"{100 * r.association:>8.2f}{_g(r.seconds_per_run):>8}")
+    lines += ["ANEES: mean normalised estimation error squared of the final estimates (their "
+              "own covariance)",
+              "NIS: the track filters' normalised innovations squared (ekf), pooled over runs; "
+              "NIS bins in",
+              "band: share of 1 s bins inside theirs (about 95 % when consistent); conv.: "
+              "median time to",
+              "within 3 sqrt(CRLB(t)); assoc.: plots on their target's main track"]
+    if flagged:
+        lines.append(f"! outside its 95 % band: {', '.join(flagged)} (the estimator's reported "
+                     "uncertainty does not match its errors)")
+    return "\n".join(lines)
+
+
+def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> list[Path]:
     """compare.csv and the figures: RMSE against time beside sqrt(CRLB(t)), estimate spread,
-    and for estimators with track filters (ekf) their NIS against time (figure and CSV)."""
+    and for estimators with track filters (ekf) their NIS against time (figure and CSV).
+
+    Returns the files written, in order.
+    """
     from mudeca.scenarios import figures as F
 
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "compare.csv", index=False)
+    files = [out / "compare.csv"]
     sensors = extra["sensors"]
     grid = extra["grid"]
     for j, slot in enumerate(extra["slots"]):
@@ -267,12 +329,16 @@ def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> Non
         F.fig_rmse_vs_bound(grid, {k: v[:, j] * scale for k, v in extra["rmse_t"].items()},
                             bound_t, comp, unit, title=name,
                             path=out / f"rmse_{sensors[s].id}_{COMPONENTS[c]}.png")
+        files.append(out / f"rmse_{sensors[s].id}_{COMPONENTS[c]}.png")
         F.fig_estimate_spread({k: (v[:, j] + extra["truth"][j]) * scale
                                for k, v in extra["finals"].items()},
                               extra["truth"][j] * scale, extra["sd"][j] * scale, comp, unit,
                               title=name,
                               path=out / f"spread_{sensors[s].id}_{COMPONENTS[c]}.png")
+        files.append(out / f"spread_{sensors[s].id}_{COMPONENTS[c]}.png")
     for est, bins in extra.get("nis_t", {}).items():
         if len(bins):
             bins.to_csv(out / f"nis_time_{est}.csv", index=False)
             F.fig_nis_vs_time(bins, est, title=name, path=out / f"nis_time_{est}.png")
+            files += [out / f"nis_time_{est}.csv", out / f"nis_time_{est}.png"]
+    return files

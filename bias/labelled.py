@@ -9,12 +9,14 @@ history.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import build_alignment
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 from numpy.typing import NDArray
@@ -34,6 +36,26 @@ def default_update_interval(duration: float) -> float:
     return max(1.0, duration / 200.0)
 
 
+@dataclass
+class LabelledEstimate:
+    """What :func:`estimate_labelled` produced.
+
+    Attributes
+    ----------
+    estimate : RelativeBias
+        The estimate from all the data (the estimator's ``finalize``).
+    history : list of RelativeBias
+        The estimate after every batch that determined at least one component.
+    plots_used : int
+        Plots in a time-aligned group of the solve (``mode``, ``max_gap``),
+        the count ``result.json`` reports.
+    """
+
+    estimate: RelativeBias
+    history: list[RelativeBias]
+    plots_used: int
+
+
 def estimate_labelled(
     plots: PlotArrays,
     labels: NDArray[np.int64],
@@ -41,7 +63,7 @@ def estimate_labelled(
     estimator: str,
     update_interval: float | None = None,
     **options: Any,
-) -> tuple[RelativeBias, list[RelativeBias]]:
+) -> LabelledEstimate:
     """Estimate relative biases from associated plots, batch by batch in time order.
 
     Parameters
@@ -64,10 +86,8 @@ def estimate_labelled(
 
     Returns
     -------
-    final : RelativeBias
-        The estimate from all the data (the estimator's ``finalize``).
-    history : list of RelativeBias
-        The estimate after every batch that determined at least one component.
+    LabelledEstimate
+        The final estimate, its history and the number of plots used.
     """
     allowed = ESTIMATOR_OPTIONS[estimator]
     est = make_estimator(estimator, sensors,
@@ -92,4 +112,7 @@ def estimate_labelled(
     if start < len(order):
         idx = order[start:]
         est.update(AssociatedBatch.of(plots.take(idx), labels[idx]))
-    return est.finalize(), history
+    final = est.finalize()
+    used = build_alignment(plots, labels, sensors, options.get("mode") or "joint",
+                           options.get("max_gap")).used_plots()
+    return LabelledEstimate(final, history, int(used.size))

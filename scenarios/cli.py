@@ -18,7 +18,6 @@ import numpy as np
 from mudeca.bias.labelled import estimate_labelled
 from mudeca.bias.registry import ESTIMATORS
 from mudeca.bias.relative import RankDeficientWarning, RelativeBias, history_frame
-from mudeca.bias.solve import build_alignment
 from mudeca.scenarios.io import (
     column_labels,
     fused_table,
@@ -27,7 +26,6 @@ from mudeca.scenarios.io import (
     write_history_csv,
     write_plots,
     write_result_json,
-    write_sensors,
 )
 from mudeca.scenarios.io.errors import InputError
 from mudeca.tracker.sensors import SensorSet
@@ -354,7 +352,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from mudeca.scenarios.evaluation.truth import absolute_bias_table, relative_truth
+    from mudeca.scenarios.evaluation.simulated import write_simulation
     from mudeca.scenarios.simulation.library import load_scenario
     from mudeca.scenarios.simulation.simulate import simulate
 
@@ -362,23 +360,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sim = simulate(scen, seed=args.seed)
     out = Path(args.out)
     _mkdir(out)
-    write_plots(sim.plots, out / "plots.csv")
-    write_sensors(sim.sensors, out / "sensors.toml")
-    truth = relative_truth(sim)
-    write_result_json(
-        out / "truth.json", sim.sensors.reference.id, "truth", truth.to_dict(sim.sensors),
-        len(sim.plots), [],
-        extra={"scenario": scen.name, "seed": sim.seed, "absolute": absolute_bias_table(sim)},
-    )
-    if np.any(sim.time_varying):
-        t0, t1 = float(sim.plots["time"].min()), float(sim.plots["time"].max())
-        times = np.linspace(t0, t1, 101)[1:]
-        hist = [relative_truth(sim, t) for t in times]
-        write_history_csv(out / "truth_history.csv", history_frame(hist, sim.sensors))
+    written = write_simulation(sim, out)
     print(f"{scen.name}: {len(sim.plots)} plots from {len(sim.sensors)} radars, seed {sim.seed}")
-    _print_true_bias(truth, absolute_bias_table(sim), sim.sensors)
-    extra = f" and {out / 'truth_history.csv'}" if np.any(sim.time_varying) else ""
-    print(f"wrote {out / 'plots.csv'}, {out / 'sensors.toml'}, {out / 'truth.json'}{extra}")
+    _print_true_bias(written.truth, written.absolute, sim.sensors)
+    names = [str(f) for f in written.files]  # plots, sensors, truth (and the truth history)
+    print(f"wrote {', '.join(names[:3])}" + (f" and {names[3]}" if len(names) > 3 else ""))
     return 0
 
 
@@ -400,23 +386,20 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     plots = table.arrays
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
-        est, history = estimate_labelled(plots, labels, sensors, args.estimator,
-                                         args.update_interval, mode=args.mode,
-                                         max_gap=args.max_gap, scheme=args.alignment,
-                                         **estimator_options(args))
+        res = estimate_labelled(plots, labels, sensors, args.estimator, args.update_interval,
+                                mode=args.mode, max_gap=args.max_gap, scheme=args.alignment,
+                                **estimator_options(args))
         from mudeca.bias.solve import warn_undetermined
 
-        warn_undetermined(sensors, est)
+        warn_undetermined(sensors, res.estimate)
     _report_warnings(caught)
-    al = build_alignment(plots, labels, sensors, args.mode, args.max_gap)
-    used = al.used_plots()
-    write_result_json(args.out, sensors.reference.id, args.estimator, est.to_dict(sensors),
-                      int(used.size), table.rejected)
+    write_result_json(args.out, sensors.reference.id, args.estimator,
+                      res.estimate.to_dict(sensors), res.plots_used, table.rejected)
     if args.history:
-        write_history_csv(args.history, history_frame(history, sensors))
-    _print_estimate(est, sensors)
+        write_history_csv(args.history, history_frame(res.history, sensors))
+    _print_estimate(res.estimate, sensors)
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
-    print(f"{used.size} plots used{extra}; wrote {args.out}"
+    print(f"{res.plots_used} plots used{extra}; wrote {args.out}"
           + (f" and {args.history}" if args.history else ""))
     return 0
 

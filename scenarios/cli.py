@@ -96,7 +96,7 @@ ESTIMATOR_HELP = ("relative-bias estimator: ls (batch least squares, the paper's
 SCENARIO_HELP = "built-in scenario name (see 'mudeca scenarios') or path to a scenario TOML"
 SEED_HELP = "random seed (default: the scenario file's)"
 CLOSED_LOOP_INTERVAL = ("seconds of data between estimate updates in the closed loop; each "
-                        "update's estimate compensates the plots that follow (default 1 s)")
+                        "update's estimate compensates the plots that follow (default: 1 s)")
 EPILOG = ("Run 'mudeca COMMAND --help' for a command's options. A first session: "
           "'mudeca scenarios', then 'mudeca run shipborne --out run1'.")
 
@@ -142,12 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --associate-by: joint solve over all overlapping pairs, or each "
                          "radar against the reference")
     ep.add_argument("--max-gap", type=_positive_float, default=None, metavar="S",
-                    help="with --associate-by: segment length in s (default 3 x the slowest "
+                    help="with --associate-by: segment length in s (default: 3 x the slowest "
                          "radar's plot interval); with --alignment interpolate the longest "
                          "interpolation interval")
-    _loop_options(ep, "seconds of data between estimate updates: in the closed loop (default "
+    _loop_options(ep, "seconds of data between estimate updates: in the closed loop (default: "
                       "1 s); with --associate-by the length of each batch fed to the estimator "
-                      "(default: the data's duration / 200, at least 1 s)")
+                      "(default: the data's duration / 200, at least 1 s)",
+                  loop_title="closed loop (not used with --associate-by)")
 
     fp = sub.add_parser("fuse", help="closed loop: compensated, labelled plots and fused plots",
                         description="Run the closed loop and write every input plot with its "
@@ -181,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--runs", type=_positive_int, required=True, help="number of seeded runs")
     cp.add_argument("--estimators", type=_estimator_list, default=["ls", "gls", "rls", "ekf"],
                     help=f"comma-separated estimator names from {', '.join(ESTIMATORS)} "
-                         "(default ls,gls,rls,ekf)")
+                         "(default: ls,gls,rls,ekf)")
     cp.add_argument("--out", default=None, metavar="DIR",
                     help="output directory for compare.csv and the figures "
                          "(default: print the tables only)")
@@ -260,7 +261,8 @@ def _trajectories_arg(p: argparse.ArgumentParser) -> None:
                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
 
 
-def _loop_options(p: argparse.ArgumentParser, update_interval_help: str) -> None:
+def _loop_options(p: argparse.ArgumentParser, update_interval_help: str,
+                  loop_title: str = "closed loop") -> None:
     p.add_argument("--update-interval", type=_positive_float, default=None, metavar="S",
                    help=update_interval_help)
     p.add_argument("--alignment", default="segment", choices=("segment", "interpolate"),
@@ -268,19 +270,19 @@ def _loop_options(p: argparse.ArgumentParser, update_interval_help: str) -> None
                         "every plot used once (default), or interpolation of the faster radar")
     e = p.add_argument_group("estimator options")
     e.add_argument("--forgetting", type=_positive_float, default=None, metavar="S",
-                   help="rls: exponential forgetting time constant, s (default 120)")
+                   help="rls: exponential forgetting time constant, s (default: 120)")
     e.add_argument("--window", type=_positive_float, default=None, metavar="S",
-                   help="sliding: window length, s (default 60)")
+                   help="sliding: window length, s (default: 60)")
     e.add_argument("--bias-noise", type=_triple_nonneg, default=None, metavar="R,AZ,EL",
                    help="ekf: random-walk intensity of the bias states, m/sqrt(s),deg/sqrt(s),"
-                        "deg/sqrt(s) (default 0: constant biases)")
-    g = p.add_argument_group("closed loop")
+                        "deg/sqrt(s) (default: 0, constant biases)")
+    g = p.add_argument_group(loop_title)
     g.add_argument("--gate", type=_probability, default=0.99, metavar="P",
                    help="chi-square gate probability")
     g.add_argument("--association", default="gnn", choices=("gnn", "nn"),
                    help="global (gnn) or greedy (nn) nearest-neighbour assignment")
     g.add_argument("--bias-prior", type=_triple, default=(1000.0, 1.5, 1.5), metavar="R,AZ,EL",
-                   help="1-sigma prior of the relative bias, m,deg,deg (default 1000,1.5,1.5)")
+                   help="1-sigma prior of the relative bias, m,deg,deg (default: 1000,1.5,1.5)")
     g.add_argument("--accel", type=_positive_float, default=20.0, metavar="M_S2",
                    help="tracks' white-noise acceleration, m/s^2")
 

@@ -5,8 +5,9 @@ for comparison, the same tracker with the loop open), then scores it with
 the simulator's truth: estimate against the true relative bias and the
 Cramer-Rao bound, convergence time, association accuracy, and the fused
 plots of μ-DECA against the dynamic weighted fusion baseline (the paper's
-ref. [30]).  Writes ``metrics.json``, the estimate history, ``result.json``,
-``truth.json`` and the paper's figure types.
+ref. [30]).  Writes ``metrics.json`` (schema in
+:mod:`mudeca.scenarios.evaluation.run_metrics`), the estimate history,
+``result.json``, ``truth.json`` and the paper's figure types.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ DEG = 180.0 / np.pi
 
 @dataclass
 class RunReport:
-    """Everything a run produced (see :func:`run_scenario`)."""
+    """Everything a run produced (see :func:`run_scenario`); ``files``: what was written."""
 
     sim: SimulationResult
     closed: LoopResult
@@ -113,7 +114,34 @@ def run_scenario(
     scheme: str = "segment",
     estimator_options: dict | None = None,
 ) -> RunReport:
-    """Run one scenario end to end; write results to ``out`` when given."""
+    """Run one scenario end to end; write results to ``out`` when given.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    seed : int, optional
+        Simulation seed (default: the scenario file's).
+    estimator : str
+        Estimator name (:data:`mudeca.bias.registry.ESTIMATORS`).
+    config : LoopConfig, optional
+        The closed loop's settings; the open loop uses the same with ``closed`` off.
+    out : Path, optional
+        Directory for ``metrics.json``, ``history.csv``, ``result.json``,
+        ``truth.json`` and (with ``figures``) the figures; see :func:`write_run`.
+    figures : bool
+        Draw the figures when writing.
+    scheme : str
+        Time alignment, ``"segment"`` or ``"interpolate"``.
+    estimator_options : dict, optional
+        Passed to the estimator.
+
+    Returns
+    -------
+    RunReport
+        The simulation, both loops' results, the truth, the typed
+        :class:`~mudeca.scenarios.evaluation.run_metrics.RunMetrics`, the tables
+        and the files written.
+    """
     sim = simulate(scenario, seed=seed)
     sensors = sim.sensors
     plots = sim.plot_arrays()

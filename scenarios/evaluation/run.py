@@ -328,6 +328,10 @@ def _secs(v: float | None) -> str:
     return "never" if v is None else f"{v:.1f}"
 
 
+def _at(v: float | None) -> str:
+    return "never" if v is None else f"{v:.1f} s"
+
+
 def _tracks_note(a: AssociationScore) -> str:
     extra = []
     if a.duplicates:
@@ -345,37 +349,45 @@ def summary_table(metrics: RunMetrics) -> str:
              f"{m.reference}: {m.plots} plots, closed loop at {m.plots_per_second:.0f} plots/s",
              "",
              "relative bias at the end of the run against the truth"]
-    hdr = (f"{'sensor':<8}{'component':<11}{'unit':<5}{'estimate':>10}{'truth':>10}"
-           f"{'error':>9}{'sqrtCRLB':>9}{'err/sqrtCRLB':>13}{'conv2 (s)':>10}{'conv3 (s)':>10}")
+    widths = ((7, "<"), (10, "<"), (4, "<"), (10, ">"), (10, ">"), (9, ">"), (8, ">"),
+              (12, ">"), (9, ">"), (9, ">"))
+
+    def row(*cells: str) -> str:
+        return " ".join(f"{c:{a}{w}}" for c, (w, a) in zip(cells, widths, strict=True))
+
+    hdr = row("sensor", "component", "unit", "estimate", "truth", "error", "sqrtCRLB",
+              "err/sqrtCRLB", "conv2 (s)", "conv3 (s)")
     lines += [hdr, "-" * len(hdr)]
     for sid, v in m.sensors.items():
         for c, d in v.components.items():
             fmt = ".3f" if c == "range" else ".4f"
-            lines.append(
-                f"{sid:<8}{c:<11}{d.unit:<5}{_num(d.estimate, fmt):>10}"
-                f"{format(d.truth, fmt):>10}{_num(d.error, fmt):>9}"
-                f"{format(d.sqrt_crlb, fmt):>9}{_num(d.error_over_sqrt_crlb, '.2f'):>13}"
-                f"{_secs(v.convergence_2sigma.component_time_s.get(c)):>10}"
-                f"{_secs(v.convergence_3sigma.component_time_s.get(c)):>10}")
+            lines.append(row(
+                sid, c, d.unit, _num(d.estimate, fmt), format(d.truth, fmt), _num(d.error, fmt),
+                format(d.sqrt_crlb, fmt), _num(d.error_over_sqrt_crlb, ".2f"),
+                _secs(v.convergence_2sigma.component_time_s.get(c)),
+                _secs(v.convergence_3sigma.component_time_s.get(c))))
     for sid, v in m.sensors.items():
         c2, c3 = v.convergence_2sigma, v.convergence_3sigma
         worst = ("" if c3.max_ratio_after is None else
                  f", largest err/sqrtCRLB after conv3 {c3.max_ratio_after:.2f}")
-        lines.append(f"{sid} (all components): conv2 {_secs(c2.time_s)} s, "
-                     f"conv3 {_secs(c3.time_s)} s{worst}")
+        lines.append(f"{sid} (all components): conv2 {_at(c2.time_s)}, conv3 {_at(c3.time_s)}"
+                     f"{worst}")
     lines.append("conv2/conv3: seconds after which |error| stays within 2/3 sqrt(CRLB(t))")
     a = m.association
     c, o = a.closed_after_convergence, a.open_after_convergence
+    all_converge = all(v.convergence_3sigma.time_s is not None for v in m.sensors.values())
+    when = ("all estimates within 3 sqrt(CRLB(t))" if all_converge else
+            "the latest conv3 of the sensors that converge")
     lines += [
         "",
-        f"association accuracy after {a.scored_after_s:.1f} s (all estimates within 3 "
-        "sqrt(CRLB(t)))",
+        f"association accuracy after {a.scored_after_s:.1f} s ({when})",
         f"  plots on their target's main track: closed loop {100 * c.accuracy:.2f} %, "
         f"open loop {100 * o.accuracy:.2f} %",
-        f"confirmed tracks for {c.targets} targets: closed loop {_tracks_note(c)}, "
-        f"open loop {_tracks_note(o)}",
-        "  duplicate: a second track on a target, never its main one; re-started: a track",
-        "  begun after the target's earlier track was lost",
+        f"confirmed tracks for {c.targets} targets (one each when association is perfect)",
+        f"  closed loop {_tracks_note(c)}, open loop {_tracks_note(o)}",
+        "  duplicate: a second track on a target, never its main one; re-started: a track "
+        "begun",
+        "  after the target's earlier track was lost",
     ]
     fb = m.fused_error
 
@@ -383,8 +395,8 @@ def summary_table(metrics: RunMetrics) -> str:
         return ", ".join(f"{x:.1f}" for x in v)
 
     lines += ["", "fused-plot error against the truth (the reference radar's own bias remains)",
-              f"{'':<30}{'mean E, N, U (m)':>22}{'RMS E, N, U (m)':>22}"]
+              f"{'':<28}  {'mean E, N, U (m)':<24}  RMS E, N, U (m)"]
     for key, label in (("mu_deca", "mu-DECA"), ("dynamic_weighted", "dynamic weighted fusion"),
                        ("reference_radar", "reference radar's own plots")):
-        lines.append(f"{label:<30}{enu(fb[key].mean_m):>22}{enu(fb[key].rms_m):>22}")
+        lines.append(f"{label:<28}  {enu(fb[key].mean_m):<24}  {enu(fb[key].rms_m)}")
     return "\n".join(lines)

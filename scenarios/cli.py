@@ -121,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "columns), sensors file and true relative biases.")
     sp.add_argument("scenario", help=SCENARIO_HELP)
     sp.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    sp.add_argument("--seed", type=_seed, default=None, help=SEED_HELP)
+    sp.add_argument("--seed", type=_seed, default=None, metavar="N", help=SEED_HELP)
     _trajectories_arg(sp)
 
     ep = sub.add_parser("estimate", help="estimate relative biases from plots",
@@ -165,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Simulate a scenario, run the closed loop (and, to compare, "
                                     "the open loop) and score it against the truth.")
     rp.add_argument("scenario", help=SCENARIO_HELP)
-    rp.add_argument("--seed", type=_seed, default=None, help=SEED_HELP)
+    rp.add_argument("--seed", type=_seed, default=None, metavar="N", help=SEED_HELP)
     rp.add_argument("--estimator", default="gls", choices=ESTIMATORS, help=ESTIMATOR_HELP)
     rp.add_argument("--out", default=None, metavar="DIR",
                     help="output directory for figures, metrics.json, history.csv, result.json "
@@ -179,15 +179,18 @@ def build_parser() -> argparse.ArgumentParser:
                                     "the closed loop on the same plots, scored against the "
                                     "truth and the Cramer-Rao bound.")
     cp.add_argument("scenario", help=SCENARIO_HELP)
-    cp.add_argument("--runs", type=_positive_int, required=True, help="number of seeded runs")
-    cp.add_argument("--estimators", type=_estimator_list, default=["ls", "gls", "rls", "ekf"],
+    cp.add_argument("--runs", type=_positive_int, required=True, metavar="N",
+                    help="number of seeded runs")
+    cp.add_argument("--estimators", type=_estimator_list, metavar="NAMES",
+                    default=["ls", "gls", "rls", "ekf"],
                     help=f"comma-separated estimator names from {', '.join(ESTIMATORS)} "
                          "(default: ls,gls,rls,ekf)")
     cp.add_argument("--out", default=None, metavar="DIR",
                     help="output directory for compare.csv and the figures "
                          "(default: print the tables only)")
-    cp.add_argument("--workers", type=_positive_int, default=1, help="local processes")
-    cp.add_argument("--first-seed", type=_seed, default=0,
+    cp.add_argument("--workers", type=_positive_int, default=1, metavar="N",
+                    help="local processes")
+    cp.add_argument("--first-seed", type=_seed, default=0, metavar="SEED",
                     help="seed of the first run (run k uses first seed + k)")
     _trajectories_arg(cp)
     _loop_options(cp, CLOSED_LOOP_INTERVAL)

@@ -9,6 +9,7 @@ row or key, and no traceback.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -262,16 +263,34 @@ def test_run_writes_metrics_history_and_figures(tmp_path):
     r = mudeca("run", "short_baseline", "--out", out, "--seed", 2)
     assert r.returncode == 0, r.stderr
     assert "association accuracy" in r.stdout and "sqrtCRLB" in r.stdout
-    m = json.loads((out / "metrics.json").read_text())
+    text = (out / "metrics.json").read_text()
+    m = json.loads(text)
     assert m["scenario"] == "short_baseline" and m["seed"] == 2
     comp = m["sensors"]["S"]["components"]
     assert set(comp) == {"range", "azimuth", "elevation"}
     for c in comp.values():
         assert c["error_over_sqrt_crlb"] < 4.0
+    assert {"estimate_m", "truth_m", "error_m", "sigma_m", "sqrt_crlb_m"} <= set(comp["range"])
+    assert {"estimate_deg", "error_deg", "sqrt_crlb_deg"} <= set(comp["azimuth"])
+    conv = m["sensors"]["S"]["convergence_3sigma"]
+    assert conv["time_s"] == max(conv["component_time_s"].values())
     assert m["association"]["closed_after_convergence"]["accuracy"] > 0.98
-    for f in ("history.csv", "result.json", "truth.json", "fig2_measurement_errors.png",
-              "fig3_bias.png", "fig4_fused_error.png", "fig5_range_error_pdf.png"):
+    assert m["association"]["closed_after_convergence"]["targets"] > 0
+    assert len(m["fused_error"]["mu_deca"]["rms_enu_m"]) == 3
+    assert set(m["absolute_bias"]["S"]) == {"range_m", "azimuth_deg", "elevation_deg"}
+    # no float noise: every number has at most 6 significant digits
+    for tok in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", text):
+        digits = tok.lstrip("-").split("e")[0].replace(".", "").lstrip("0")
+        assert len(digits) <= 6, tok
+    # per-sensor values once per sensor, not on every component row
+    assert r.stdout.count("(all components)") == 1
+    assert "confirmed tracks for" in r.stdout and "duplicate" in r.stdout
+    files = ("metrics.json", "history.csv", "result.json", "truth.json",
+             "fig2_measurement_errors.png", "fig3_bias.png", "fig4_fused_error.png",
+             "fig5_range_error_pdf.png")
+    for f in files:
         assert (out / f).stat().st_size > 0, f
+        assert f in r.stdout, f
     read_history_csv(out / "history.csv")
     read_result_json(out / "result.json")
 
@@ -284,3 +303,66 @@ def _assert_one_line_error(r, filename, needle):
     if filename:
         assert filename in lines[0], lines[0]
     assert needle in lines[0], lines[0]
+
+
+def test_bare_mudeca_prints_usage_and_commands():
+    r = mudeca()
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stdout.startswith("usage: mudeca")
+    for name in ("scenarios", "simulate", "estimate", "fuse", "run", "compare"):
+        assert f"    {name} " in r.stdout, name
+
+
+def test_version_prints_the_package_version():
+    import mudeca as pkg
+
+    r = mudeca("--version")
+    assert r.returncode == 0
+    assert r.stdout.strip() == f"mudeca {pkg.__version__}"
+
+
+def _subparsers():
+    import argparse
+
+    from mudeca.scenarios.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return parser, sub.choices
+
+
+def test_every_option_has_help_and_shows_its_default():
+    import argparse
+
+    parser, commands = _subparsers()
+    assert set(commands) == {"scenarios", "simulate", "estimate", "fuse", "run", "compare"}
+    for name, sp in [("mudeca", parser), *commands.items()]:
+        formatter = sp._get_formatter()
+        for action in sp._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                continue
+            what = f"{name} {'/'.join(action.option_strings) or action.dest}"
+            assert action.help and action.help.strip(), what
+            shown = formatter._expand_help(action)
+            assert "default: None" not in shown and "default: False" not in shown, what
+            if (action.option_strings and not action.required
+                    and action.default not in (None, False, argparse.SUPPRESS)):
+                assert "default" in shown, what
+
+
+def test_update_interval_help_fits_each_command():
+    _, commands = _subparsers()
+    for name in ("run", "fuse", "compare", "estimate"):
+        act = next(a for a in commands[name]._actions if "--update-interval" in a.option_strings)
+        assert "closed loop" in act.help, name
+        assert ("--associate-by" in act.help) == (name == "estimate"), name
+
+
+def test_simulate_prints_the_true_bias_with_units(sim_dir):
+    r = mudeca("simulate", "shipborne", "--out", sim_dir / "again", "--seed", 7)
+    assert r.returncode == 0, r.stderr
+    assert "true bias" in r.stdout and "estimate" not in r.stdout and "sigma" not in r.stdout
+    rows = [ln.split() for ln in r.stdout.splitlines() if ln.startswith("R1 ")]
+    assert [row[1] for row in rows] == ["range", "azimuth", "elevation"]
+    assert [row[-1] for row in rows] == ["m", "deg", "deg"]
+    assert abs(float(rows[0][2]) - 130.0) < 1.0 and float(rows[0][3]) == 150.0

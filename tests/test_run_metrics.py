@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from mudeca.scenarios.evaluation.metrics import convergence, convergence_time
+from mudeca.scenarios.evaluation.metrics import convergence
 from mudeca.scenarios.evaluation.run_metrics import rounded
 
 
@@ -34,14 +34,6 @@ def test_convergence_per_component_and_sensor():
     # a 2-D sensor has no elevation; it converges when its azimuth does
     assert b.component_time_s == {"range": 3.0, "azimuth": 6.0}
     assert b.time_s == 6.0 and b.max_ratio_after == pytest.approx(1.5)
-
-
-def test_former_flat_convergence_time_is_deprecated_but_equal():
-    errors, bound = _frames()
-    with pytest.warns(DeprecationWarning):
-        flat = convergence_time(errors, bound, 2.0, 1.0)
-    assert flat == {"A": None, "A:max_ratio_after": None, "B": 6.0,
-                    "B:max_ratio_after": pytest.approx(1.5)}
 
 
 def test_rounded_to_six_significant_digits():

@@ -243,25 +243,6 @@ def convergence(
     return out
 
 
-def convergence_time(
-    errors: pd.DataFrame, bound: pd.DataFrame, k: float = 2.0, t0: float = 0.0
-) -> dict[str, float | None]:
-    """Deprecated: :func:`convergence` in the former flat form.
-
-    Returns ``{sensor: time_s}`` plus ``{"<sensor>:max_ratio_after": ratio}``
-    for the sensors that converge.  Use :func:`convergence`, which returns a
-    :class:`Convergence` per sensor with the per-component times as well.
-    """
-    warnings.warn("convergence_time is deprecated; use convergence (a Convergence per sensor)",
-                  DeprecationWarning, stacklevel=2)
-    out: dict[str, float | None] = {}
-    for sid, c in convergence(errors, bound, k, t0).items():
-        out[sid] = c.time_s
-        if c.component_time_s:
-            out[f"{sid}:max_ratio_after"] = c.max_ratio_after
-    return out
-
-
 @dataclass(frozen=True)
 class FusedErrorStats:
     """Fused-plot errors in the common frame: east, north, up components, metres.

@@ -1,36 +1,30 @@
 """mudeca.association: chi-square gating and nearest-neighbour plot-to-track assignment.
 
-``gating``: innovations (angles wrapped), NIS ``d2 = nu^T S^-1 nu``, chi-square
-gate thresholds. ``assign``: greedy NN and global NN (``linear_sum_assignment``)
-returning an :class:`Assignment`; :func:`associate` chains them for one scan.
+The closed loop's association, one sensor scan at a time: ``gating`` gives
+the chi-square gate threshold and the NIS ``d2 = nu^T S^-1 nu`` of every
+track/plot pair that can be inside it (:func:`polar_nis_within`); ``assign``
+gives the associators (:class:`GlobalNearestNeighbour`,
+:class:`NearestNeighbour`, any :class:`Associator`) that turn the NIS and the
+gate into an :class:`Assignment`.
 """
 
 from mudeca.association.assign import (
     Assignment,
-    associate,
+    Associator,
+    GlobalNearestNeighbour,
+    NearestNeighbour,
     global_nearest_neighbour,
     nearest_neighbour,
 )
-from mudeca.association.gating import (
-    gate,
-    gate_threshold,
-    innovations,
-    log_det,
-    nis_matrix,
-    polar_nis_within,
-    wrap_inplace,
-)
+from mudeca.association.gating import gate_threshold, polar_nis_within
 
 __all__ = [
     "Assignment",
-    "associate",
-    "gate",
+    "Associator",
+    "GlobalNearestNeighbour",
+    "NearestNeighbour",
     "gate_threshold",
     "global_nearest_neighbour",
-    "innovations",
-    "log_det",
     "nearest_neighbour",
-    "nis_matrix",
     "polar_nis_within",
-    "wrap_inplace",
 ]

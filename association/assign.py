@@ -1,14 +1,21 @@
 """Plot-to-track assignment for one sensor scan: greedy NN and global NN (GNN).
 
+The closed loop holds an *associator*, passed in like its estimator: anything
+with the :class:`Associator` protocol, ``assign(cost, gated) -> Assignment``.
+Two are provided, :class:`GlobalNearestNeighbour` (the default) and
+:class:`NearestNeighbour`, over the functions :func:`global_nearest_neighbour`
+and :func:`nearest_neighbour`.
+
 Input is a cost matrix over ``T`` tracks (rows) and ``P`` plots (columns) --
-the NIS ``d2 = nu^T S^-1 nu`` or the likelihood cost ``d2 + log det S`` --
-and a gate mask. Both methods return a one-to-one assignment that uses only
+the NIS ``d2 = nu^T S^-1 nu`` of :func:`mudeca.association.gating.polar_nis_within`
+in the loop, or any other cost such as the likelihood cost ``d2 + log det S``
+-- and a gate mask. Both methods return a one-to-one assignment that uses only
 gated pairs: each plot goes to at most one track and each track takes at
 most one plot per scan (radars report asynchronously; a scan comes from one
 sensor).
 
-What each method guarantees (and ``tests/test_association.py`` checks
-against brute-force enumeration):
+What each method guarantees (and the tests check against brute-force
+enumeration):
 
 * :func:`nearest_neighbour` (greedy): repeatedly take the globally cheapest
   remaining gated pair and remove its track and plot. Ties are broken by
@@ -29,10 +36,9 @@ against brute-force enumeration):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Protocol, runtime_checkable
 
 import numpy as np
-from mudeca.association.gating import gate, gate_threshold, innovations, nis_matrix
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
@@ -40,7 +46,14 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 
-__all__ = ["Assignment", "associate", "global_nearest_neighbour", "nearest_neighbour"]
+__all__ = [
+    "Assignment",
+    "Associator",
+    "GlobalNearestNeighbour",
+    "NearestNeighbour",
+    "global_nearest_neighbour",
+    "nearest_neighbour",
+]
 
 
 def _readonly(a: ArrayLike, dtype: type) -> NDArray:
@@ -130,41 +143,18 @@ def _make_assignment(rows: ArrayLike, cols: ArrayLike, cost: Array, T: int, P: i
     )
 
 
-def _prepare(
-    d2: ArrayLike,
-    gated: ArrayLike,
-    cost: Literal["nis", "likelihood"] = "nis",
-    logdet: ArrayLike | None = None,
-) -> tuple[Array, BoolArray]:
+def _prepare(cost: ArrayLike, gated: ArrayLike) -> tuple[Array, BoolArray]:
     """Cost matrix ``C`` and the effective gate (gated and finite cost)."""
-    d2 = np.asarray(d2, dtype=float)
+    C = np.asarray(cost, dtype=float)
     gated = np.asarray(gated, dtype=bool)
-    if d2.ndim != 2:
-        raise ValueError(f"d2 must have shape (T, P), got {d2.shape}")
-    if gated.shape != d2.shape:
-        raise ValueError(f"gated has shape {gated.shape}, d2 has {d2.shape}")
-    if cost == "nis":
-        C = d2
-    elif cost == "likelihood":
-        if logdet is None:
-            raise ValueError("cost='likelihood' needs logdet (from nis_matrix(return_logdet=True))")
-        ld = np.asarray(logdet, dtype=float)
-        if ld.shape == (d2.shape[0],):
-            ld = ld[:, np.newaxis]
-        elif ld.shape != d2.shape:
-            raise ValueError(f"logdet must have shape (T,) or (T, P), got {ld.shape}")
-        C = d2 + ld  # -2 log N(nu; 0, S) - m log(2 pi)
-    else:
-        raise ValueError(f"cost must be 'nis' or 'likelihood', got {cost!r}")
+    if C.ndim != 2:
+        raise ValueError(f"cost must have shape (T, P), got {C.shape}")
+    if gated.shape != C.shape:
+        raise ValueError(f"gated has shape {gated.shape}, cost has {C.shape}")
     return C, gated & np.isfinite(C)
 
 
-def nearest_neighbour(
-    d2: ArrayLike,
-    gated: ArrayLike,
-    cost: Literal["nis", "likelihood"] = "nis",
-    logdet: ArrayLike | None = None,
-) -> Assignment:
+def nearest_neighbour(cost: ArrayLike, gated: ArrayLike) -> Assignment:
     """Greedy nearest-neighbour assignment.
 
     Repeatedly assign the globally cheapest remaining gated pair and remove
@@ -181,20 +171,16 @@ def nearest_neighbour(
 
     Parameters
     ----------
-    d2 : array_like, shape (T, P)
-        NIS matrix.
+    cost : array_like, shape (T, P)
+        Cost of each pair (the NIS, or e.g. ``d2 + log det S``).
     gated : array_like of bool, shape (T, P)
         Gate mask; only these pairs may be assigned.
-    cost : {"nis", "likelihood"}
-        ``"nis"`` ranks pairs by ``d2``; ``"likelihood"`` by ``d2 + log det S``.
-    logdet : array_like, shape (T,) or (T, P), optional
-        ``log det S``, required for the likelihood cost.
 
     Returns
     -------
     Assignment
     """
-    C, g = _prepare(d2, gated, cost, logdet)
+    C, g = _prepare(cost, gated)
     T, P = C.shape
     rows, cols = np.nonzero(g)
     order = np.lexsort((cols, rows, C[rows, cols]))  # by cost, then track, then plot
@@ -222,11 +208,7 @@ def nearest_neighbour(
 
 
 def global_nearest_neighbour(
-    d2: ArrayLike,
-    gated: ArrayLike,
-    cost: Literal["nis", "likelihood"] = "nis",
-    logdet: ArrayLike | None = None,
-    unassigned_cost: float | None = None,
+    cost: ArrayLike, gated: ArrayLike, unassigned_cost: float | None = None
 ) -> Assignment:
     """Global nearest-neighbour assignment (``scipy.optimize.linear_sum_assignment``).
 
@@ -252,16 +234,13 @@ def global_nearest_neighbour(
 
     Parameters
     ----------
-    d2 : array_like, shape (T, P)
-        NIS matrix (``T`` or ``P`` may be zero; rectangular is fine).
+    cost : array_like, shape (T, P)
+        Cost of each pair (``T`` or ``P`` may be zero; rectangular is fine):
+        the NIS, or the likelihood cost ``d2 + log det S`` (``-2 log`` of the
+        Gaussian likelihood up to a constant; it prefers, at equal NIS, the
+        track with the tighter covariance).
     gated : array_like of bool, shape (T, P)
         Gate mask; only these pairs may be assigned.
-    cost : {"nis", "likelihood"}
-        ``"nis"``: ``C = d2``. ``"likelihood"``: ``C = d2 + log det S``,
-        ``-2 log`` of the Gaussian likelihood up to a constant; it prefers,
-        at equal NIS, the track with the tighter covariance.
-    logdet : array_like, shape (T,) or (T, P), optional
-        ``log det S``, required for the likelihood cost.
     unassigned_cost : float, optional
         Cost ``u`` of leaving a track or a plot unassigned; see above.
 
@@ -269,7 +248,7 @@ def global_nearest_neighbour(
     -------
     Assignment
     """
-    C, g = _prepare(d2, gated, cost, logdet)
+    C, g = _prepare(cost, gated)
     T, P = C.shape
     if T == 0 or P == 0:
         return _make_assignment([], [], C, T, P)
@@ -317,54 +296,42 @@ def global_nearest_neighbour(
     return _make_assignment(ti[r], pi[c], C, T, P)
 
 
-def associate(
-    zhat: ArrayLike,
-    S: ArrayLike,
-    z: ArrayLike,
-    probability: float = 0.99,
-    method: Literal["gnn", "nn"] = "gnn",
-    angle_dims: tuple[int, ...] = (1, 2),
-    cost: Literal["nis", "likelihood"] = "nis",
-    unassigned_cost: float | None = None,
-) -> Assignment:
-    """Gate and assign one sensor scan: innovations -> NIS -> gate -> assign.
+@runtime_checkable
+class Associator(Protocol):
+    """What the closed loop needs of an associator: one scan's assignment.
 
-    ``nu[t, p] = z[p] - zhat[t]`` (angles wrapped), ``d2 = nu^T S^-1 nu``,
-    gate ``d2 <= chi2.ppf(probability, m)``, then GNN or greedy NN.
+    ``assign(cost, gated)`` takes the ``(T, P)`` cost matrix of the scan's
+    tracks and plots (the loop passes the NIS) and the gate mask, and returns
+    an :class:`Assignment` that uses only gated pairs, one-to-one.
+    """
+
+    def assign(self, cost: ArrayLike, gated: ArrayLike) -> Assignment:
+        """The scan's one-to-one assignment over gated pairs."""
+        ...
+
+
+@dataclass(frozen=True)
+class GlobalNearestNeighbour:
+    """Global nearest neighbour per scan (:func:`global_nearest_neighbour`).
 
     Parameters
     ----------
-    zhat : array_like, shape (T, m)
-        Predicted measurements of the tracks in this sensor's frame, at
-        this scan's time (metres, radians).
-    S : array_like, shape (T, m, m) or (T, P, m, m)
-        Innovation covariances ``H P H^T + R``.
-    z : array_like, shape (P, m)
-        The scan's plots (bias-compensated), same components as ``zhat``.
-    probability : float
-        Gate probability; the threshold uses ``m`` degrees of freedom.
-    method : {"gnn", "nn"}
-        :func:`global_nearest_neighbour` or :func:`nearest_neighbour`.
-    angle_dims : tuple of int
-        Angle components of the measurement (wrapped); indices ``>= m`` are
-        ignored.
-    cost : {"nis", "likelihood"}
-        Assignment cost, see :func:`global_nearest_neighbour`.
     unassigned_cost : float, optional
-        GNN only; see :func:`global_nearest_neighbour`.
-
-    Returns
-    -------
-    Assignment
+        Cost of leaving a track or a plot unassigned (default: none, the
+        assignment with the most gated pairs, then the least cost).
     """
-    nu = innovations(zhat, z, angle_dims)
-    m = nu.shape[-1]
-    d2, logdet = nis_matrix(nu, S, return_logdet=True)
-    g = gate(d2, gate_threshold(probability, m))
-    if method == "gnn":
-        return global_nearest_neighbour(d2, g, cost, logdet, unassigned_cost)
-    if method == "nn":
-        if unassigned_cost is not None:
-            raise ValueError("unassigned_cost applies to method='gnn' only")
-        return nearest_neighbour(d2, g, cost, logdet)
-    raise ValueError(f"method must be 'gnn' or 'nn', got {method!r}")
+
+    unassigned_cost: float | None = None
+
+    def assign(self, cost: ArrayLike, gated: ArrayLike) -> Assignment:
+        """:func:`global_nearest_neighbour` of ``cost`` over the ``gated`` pairs."""
+        return global_nearest_neighbour(cost, gated, self.unassigned_cost)
+
+
+@dataclass(frozen=True)
+class NearestNeighbour:
+    """Greedy nearest neighbour per scan (:func:`nearest_neighbour`)."""
+
+    def assign(self, cost: ArrayLike, gated: ArrayLike) -> Assignment:
+        """:func:`nearest_neighbour` of ``cost`` over the ``gated`` pairs."""
+        return nearest_neighbour(cost, gated)

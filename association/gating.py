@@ -1,4 +1,4 @@
-"""Chi-square gating: innovations, normalised innovation squared, gate thresholds.
+"""Chi-square gating: gate thresholds and the normalised innovation squared of a scan.
 
 For one sensor scan with ``T`` predicted tracks and ``P`` plots, every
 track/plot combination ``(t, p)`` gets the innovation
@@ -17,24 +17,23 @@ measurement dimension: 3 for range/azimuth/elevation, 2 for range/azimuth),
 so the gate ``d2 <= chi2.ppf(probability, m)`` keeps the true plot with
 probability ``probability``.
 
-All quantities are in computation units: metres and radians.
+:func:`polar_nis_within` computes ``d2`` for the pairs that can be inside a
+gate (the closed loop's hot path). All quantities are in computation units:
+metres and radians.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import lru_cache
-from typing import Literal, overload
 
 import numpy as np
-from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.measurement import wrap_angle_inplace
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
 
 Array = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
-__all__ = ["gate", "gate_threshold", "innovations", "log_det", "nis_matrix"]
+__all__ = ["gate_threshold", "polar_nis_within"]
 
 
 @lru_cache(maxsize=64)
@@ -67,189 +66,10 @@ def gate_threshold(probability: float = 0.99, dof: int = 3) -> float:
     return float(chi2.ppf(probability, int(dof)))
 
 
-def innovations(zhat: ArrayLike, z: ArrayLike, angle_dims: Sequence[int] = (1, 2)) -> Array:
-    """Innovations of every plot with respect to every predicted measurement.
-
-    ``nu[t, p] = z[p] - zhat[t]``, with the components listed in
-    ``angle_dims`` wrapped to ``(-pi, pi]`` (``mudeca.tracker.measurement.wrap_angle``),
-    so a plot at azimuth 359.9 deg and a prediction at 0.1 deg differ by
-    -0.2 deg, not 359.8 deg.
-
-    Parameters
-    ----------
-    zhat : array_like, shape (T, m)
-        Predicted measurements of ``T`` tracks (metres, radians).
-    z : array_like, shape (P, m)
-        ``P`` plots of one sensor scan, same components.
-    angle_dims : sequence of int
-        Indices of the angle components. The default ``(1, 2)`` is
-        azimuth and elevation; indices ``>= m`` are ignored, so the same
-        default serves a 2-D radar (``m = 2``: only azimuth is an angle).
-
-    Returns
-    -------
-    ndarray, shape (T, P, m)
-        ``nu``, a view of a component-major ``(m, T, P)`` buffer (each
-        component contiguous, which :func:`nis_matrix` exploits).
-    """
-    zhat = np.asarray(zhat, dtype=float)
-    z = np.asarray(z, dtype=float)
-    if zhat.ndim != 2 or z.ndim != 2:
-        raise ValueError(f"zhat and z must be 2-D (T, m) and (P, m), got {zhat.shape}, {z.shape}")
-    m = zhat.shape[1]
-    if z.shape[1] != m:
-        raise ValueError(f"zhat has {m} components per row but z has {z.shape[1]}")
-    if any(int(d) < 0 for d in angle_dims):
-        raise ValueError(f"angle_dims must be non-negative indices, got {tuple(angle_dims)}")
-    dims = sorted({int(d) for d in angle_dims if int(d) < m})
-    T, P = zhat.shape[0], z.shape[0]
-    # Component-major buffer: each component is a contiguous (T, P) block, so
-    # nis_matrix can work on whole blocks; the (T, P, m) result is a view.
-    buf = np.empty((m, T, P))
-    np.subtract(z.T[:, np.newaxis, :], zhat.T[:, :, np.newaxis], out=buf)  # nu = z - zhat
-    for d in dims:
-        wrap_inplace(buf[d])
-    return np.moveaxis(buf, 0, -1)
-
-
-def wrap_inplace(x: Array) -> None:
-    """Wrap angle differences in place to ``(-pi, pi]``, as ``wrap_angle`` does.
-
-    Differences of angles given in ``[0, 2 pi)`` (or any range of width
-    ``2 pi``) lie in ``(-2 pi, 2 pi)``; for them one exact shift by ``2 pi``
-    suffices (``x - 2 pi`` and ``x + 2 pi`` are exact there, Sterbenz), which is
-    several times cheaper than the general modulo. Anything still outside
-    ``(-pi, pi]`` goes through ``mudeca.tracker.measurement.wrap_angle``.
-
-    Parameters
-    ----------
-    x : ndarray
-        Angle differences (radians), modified in place (a view is fine).
-    """
-    two_pi = 2.0 * np.pi
-    x -= two_pi * (x > np.pi)  # (pi, 2 pi) -> (-pi, 0)
-    x += two_pi * (x <= -np.pi)  # (-2 pi, -pi] -> (0, pi]
-    bad = (x > np.pi) | (x <= -np.pi)
-    if bad.any():
-        x[bad] = wrap_angle(x[bad])
-
-
-def _cholesky(S: Array) -> Array:
-    """Lower Cholesky factors ``L`` (``S = L L^T``) of a stack of SPD matrices."""
-    try:
-        return np.linalg.cholesky(S)
-    except np.linalg.LinAlgError as exc:
-        raise np.linalg.LinAlgError(
-            "innovation covariance S is not symmetric positive definite"
-        ) from exc
-
-
-def _logdet_from_cholesky(L: Array) -> Array:
-    return 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(axis=-1)
-
-
-def _check_S(nu: Array, S: Array) -> None:
-    T, P, m = nu.shape
-    if S.shape not in ((T, m, m), (T, P, m, m)):
-        raise ValueError(
-            f"S must have shape (T, m, m) = {(T, m, m)} or (T, P, m, m) = {(T, P, m, m)}, "
-            f"got {S.shape}"
-        )
-
-
-def log_det(S: ArrayLike) -> Array:
-    """``log det S`` of a stack of symmetric positive definite matrices.
-
-    Parameters
-    ----------
-    S : array_like, shape (..., m, m)
-
-    Returns
-    -------
-    ndarray, shape (...)
-        ``log det S = 2 sum_i log L_ii`` with ``S = L L^T`` (Cholesky).
-    """
-    return _logdet_from_cholesky(_cholesky(np.asarray(S, dtype=float)))
-
-
-@overload
-def nis_matrix(nu: ArrayLike, S: ArrayLike, *, return_logdet: Literal[False] = ...) -> Array: ...
-
-
-@overload
-def nis_matrix(
-    nu: ArrayLike, S: ArrayLike, *, return_logdet: Literal[True]
-) -> tuple[Array, Array]: ...
-
-
-def nis_matrix(
-    nu: ArrayLike, S: ArrayLike, *, return_logdet: bool = False
-) -> Array | tuple[Array, Array]:
-    """Normalised innovation squared of every track/plot pair.
-
-    ``d2[t, p] = nu[t, p]^T S^-1 nu[t, p]``, computed without a Python loop
-    over tracks or plots through the Cholesky factor ``S = L L^T``:
-
-        L y = nu  (forward substitution),     d2 = y^T y   (>= 0 by construction).
-
-    The substitution runs over the ``m`` components, each step a whole
-    ``(T, P)`` array operation.
-
-    Parameters
-    ----------
-    nu : array_like, shape (T, P, m)
-        Innovations from :func:`innovations`.
-    S : array_like, shape (T, m, m) or (T, P, m, m)
-        Innovation covariance per track (the usual case, ``S = H P H^T + R``
-        does not depend on the plot) or per pair (e.g. plot-dependent
-        measurement noise). Must be symmetric positive definite; only the
-        lower triangle is read (Cholesky), so symmetrise ``S`` upstream.
-    return_logdet : bool
-        Also return ``log det S`` (shape ``(T,)`` or ``(T, P)``) for the
-        likelihood cost ``d2 + log det S`` (``-2 log N(nu; 0, S)`` up to the
-        constant ``m log 2 pi``).
-
-    Returns
-    -------
-    d2 : ndarray, shape (T, P)
-    logdet : ndarray, shape (T,) or (T, P)
-        Only if ``return_logdet``.
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If some ``S`` is not positive definite.
-    """
-    nu = np.asarray(nu, dtype=float)
-    S = np.asarray(S, dtype=float)
-    if nu.ndim != 3:
-        raise ValueError(f"nu must have shape (T, P, m), got {nu.shape}")
-    _check_S(nu, S)
-    T, P, m = nu.shape
-    L = _cholesky(S)
-    Lb = L[:, np.newaxis] if S.ndim == 3 else L  # (T, 1 or P, m, m), broadcasts over plots
-    inv_diag = 1.0 / np.diagonal(Lb, axis1=-2, axis2=-1)  # (T, 1 or P, m)
-    nuc = np.moveaxis(nu, -1, 0)  # (m, T, P); contiguous blocks for innovations() output
-    # Forward substitution L y = nu, vectorised over all pairs, one component at a time:
-    #   y_i = (nu_i - sum_{j<i} L_ij y_j) / L_ii,     d2 = sum_i y_i^2
-    d2 = np.zeros((T, P))
-    ys: list[Array] = []
-    for i in range(m):
-        y = np.array(nuc[i], dtype=float, copy=True)
-        for j in range(i):
-            y -= Lb[..., i, j] * ys[j]
-        y *= inv_diag[..., i]
-        ys.append(y)
-        d2 += y * y  # d2 = nu^T S^-1 nu = |L^-1 nu|^2
-    if return_logdet:
-        return d2, _logdet_from_cholesky(L)
-    return d2
-
-
 def polar_nis_within(
     zhat: ArrayLike, z: ArrayLike, S: ArrayLike, S_inv: ArrayLike, bound: float
 ) -> Array:
-    """:func:`nis_matrix` of polar plots where it can be at most ``bound``; ``inf`` elsewhere.
+    """The NIS ``nu^T S^-1 nu`` of polar plots where it can be at most ``bound``; ``inf`` elsewhere.
 
     A quadratic form is at least the square of any one normalised component,
     ``nu^T S^-1 nu >= nu_r^2 / S_rr``, so a pair whose range difference alone
@@ -293,26 +113,7 @@ def polar_nis_within(
     if t.size == 0:
         return d2
     nu = z[p] - zhat[t]
-    wrap_inplace(nu[:, 1])  # azimuth
+    wrap_angle_inplace(nu[:, 1])  # azimuth
     Ai = A[t]
     d2[t, p] = np.einsum("ki,kij,kj->k", nu, Ai, nu)
     return d2
-
-
-def gate(d2: ArrayLike, threshold: float) -> BoolArray:
-    """Gate mask ``d2 <= threshold``.
-
-    Parameters
-    ----------
-    d2 : array_like, shape (T, P)
-        NIS matrix from :func:`nis_matrix`.
-    threshold : float
-        Gate threshold, e.g. :func:`gate_threshold`.
-
-    Returns
-    -------
-    ndarray of bool, shape (T, P)
-        ``True`` where plot ``p`` may be assigned to track ``t``. NaN
-        distances (e.g. NaN in a plot) are outside every gate.
-    """
-    return np.asarray(d2, dtype=float) <= threshold

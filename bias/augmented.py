@@ -41,7 +41,7 @@ from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
-from mudeca.tracker.ekf import measurement_function, measurement_jacobian
+from mudeca.tracker.ekf import measurement_model
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.motion import cv_process_noise_batch
 from mudeca.tracker.plots import PlotArrays, plot_geometry
@@ -310,8 +310,7 @@ class AugmentedEKF:
         x, P = self.x[rows], self.P[rows]
         cols = self._cols[s]
         H = np.zeros((rows.size, m, self.dim))
-        H[:, :, :6] = measurement_jacobian(x[:, :6], sensor)
-        zhat = measurement_function(x[:, :6], sensor)
+        zhat, H[:, :, :3] = measurement_model(x[:, :6], sensor)
         if cols.size:
             H[:, np.arange(cols.size), 6 + cols] = 1.0  # z = h(p) + b_s
             zhat = zhat + x[:, 6 + cols]
@@ -509,112 +508,3 @@ class AugmentedEKF:
         if mom.size == 0:
             return 0.0, 0.0
         return float(counts @ mom[:, 0]), float(counts @ mom[:, 1])
-
-
-class TrackAugmentedEKF:
-    """One track's IMM of augmented-state filters on :class:`filterpy.kalman.ExtendedKalmanFilter`.
-
-    The readable reference of :class:`AugmentedEKF`'s batched path: the same
-    model, prior and Joseph-form update, one filterpy filter per mode, the
-    IMM's mixing, mode probabilities and mixture NIS written out mode by mode,
-    the transition probabilities from :func:`scipy.linalg.expm` of the chain's
-    generator and the likelihoods from :mod:`scipy.stats`.  Tests show both
-    give the same posterior.  ``x = [p, v, b]`` with ``b`` over
-    ``active_slots(sensors)``.
-    """
-
-    def __init__(self, owner: AugmentedEKF, track: int) -> None:
-        from filterpy.kalman import ExtendedKalmanFilter
-
-        self.owner = owner
-        M, n = owner.n_modes, owner.dim
-        self.filters = []
-        for j in range(M):
-            kf = ExtendedKalmanFilter(dim_x=n, dim_z=3)
-            kf.x = owner.x[track * M + j].copy()
-            kf.P = owner.P[track * M + j].copy()
-            self.filters.append(kf)
-        self.mu = owner.mu[track].copy()
-        self.t = float(owner.t[track * M])
-        self._c = self.mu.copy()
-        self.nis = float("nan")
-
-    def predict_to(self, t: float) -> None:
-        """Mix the modes' estimates, then predict each mode with its acceleration level."""
-        from scipy.linalg import expm
-
-        o = self.owner
-        dt = t - self.t
-        M, n = o.n_modes, o.dim
-        if M > 1:
-            lam = 1.0 / np.asarray(o.mode_sojourn)
-            G = np.array([[-lam[i] if i == j else lam[i] / (M - 1) for j in range(M)]
-                          for i in range(M)])
-            Pi = expm(G * abs(dt))
-            c = Pi.T @ self.mu  # c_j = sum_i Pi_ij mu_i
-            xs = [kf.x.copy() for kf in self.filters]
-            Ps = [kf.P.copy() for kf in self.filters]
-            for j, kf in enumerate(self.filters):
-                w = Pi[:, j] * self.mu / c[j]  # mu_{i|j}
-                x0 = sum(w[i] * xs[i] for i in range(M))
-                kf.x = x0
-                kf.P = sum(w[i] * (Ps[i] + np.outer(xs[i] - x0, xs[i] - x0)) for i in range(M))
-            self._c = c
-        F = np.eye(n)
-        F[:3, 3:6] = np.eye(3) * dt
-        for j, kf in enumerate(self.filters):
-            Q = np.zeros((n, n))
-            Q[:6, :6] = cv_process_noise_batch(np.array([dt]), o.accel_modes[j])[0]
-            Q[6:, 6:] = np.diag(abs(dt) * o._qb)
-            kf.F, kf.Q = F, Q
-            kf.predict()  # x = F x, P = F P F^T + Q
-        self.t = t
-
-    def update(self, z: Array, s: int) -> None:
-        """Update every mode; mode probabilities from the likelihoods; the mixture's NIS."""
-        from scipy.stats import multivariate_normal
-
-        o = self.owner
-        sensor = o.sensors[s]
-        m = sensor.n_components
-        cols = o._cols[s]
-
-        def hx(x):
-            zh = measurement_function(x[:6], sensor)
-            if cols.size:
-                zh = zh + x[6 + cols]
-            return zh
-
-        def HJ(x):
-            H = np.zeros((m, o.dim))
-            H[:, :6] = measurement_jacobian(x[:6], sensor)
-            if cols.size:
-                H[np.arange(cols.size), 6 + cols] = 1.0
-            return H
-
-        def residual(a, b):
-            d = np.asarray(a, float) - np.asarray(b, float)
-            d[1:] = wrap_angle(d[1:])
-            return d
-
-        ys, Ss, like = [], [], []
-        for kf in self.filters:
-            kf.dim_z = m
-            kf.update(np.asarray(z[:m], float), HJ, hx, R=np.diag(sensor.sigma[:m] ** 2),
-                      residual=residual)
-            kf.P = 0.5 * (kf.P + kf.P.T)
-            y = np.asarray(kf.y, float).reshape(-1)
-            ys.append(y)
-            Ss.append(np.asarray(kf.S, float))
-            like.append(multivariate_normal.pdf(y, mean=np.zeros(m), cov=kf.S))
-        c = self._c
-        post = c * np.asarray(like)
-        self.mu = post / post.sum()
-        y = sum(c[j] * ys[j] for j in range(len(ys)))
-        S = sum(c[j] * (Ss[j] + np.outer(ys[j] - y, ys[j] - y)) for j in range(len(ys)))
-        self.nis = float(y @ np.linalg.solve(S, y))
-
-    @property
-    def x(self) -> Array:
-        """The modes' combined mean."""
-        return sum(mu * kf.x for mu, kf in zip(self.mu, self.filters, strict=True))

@@ -34,12 +34,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from mudeca.association.assign import global_nearest_neighbour, nearest_neighbour
-from mudeca.association.gating import gate_threshold, polar_nis_within, wrap_inplace
+from mudeca.association.assign import Associator, GlobalNearestNeighbour
+from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, concat_plots
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import compensate
 from mudeca.tracker.ekf import measurement_noise
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
@@ -52,20 +53,24 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Settings of the closed loop.
+    """Settings of the closed loop, in computation units (metres, radians, seconds).
 
     Attributes
     ----------
     gate_probability : float
         Chi-square gate probability on the normalised innovation squared.
-    association : {"gnn", "nn"}
-        Global nearest neighbour per sensor scan, or greedy nearest neighbour.
+    association : Associator
+        Assigns each sensor scan's plots to the tracks
+        (:class:`~mudeca.association.assign.GlobalNearestNeighbour`, the
+        default, or :class:`~mudeca.association.assign.NearestNeighbour`, or
+        any :class:`~mudeca.association.assign.Associator`).
     update_interval : float
         Seconds of data between bias re-estimations.
     bias_prior_sigma : tuple of float
         1-sigma of the relative bias before any estimate: range (m), azimuth
-        (deg), elevation (deg).  It widens the gate of non-reference radars
-        until their bias is estimated; choose it to cover the biases you expect.
+        (rad), elevation (rad) (default 1000 m, 1.5 deg, 1.5 deg).  It widens
+        the gate of non-reference radars until their bias is estimated; choose
+        it to cover the biases you expect.
     closed : bool
         False runs the loop open: no compensation and no bias term (a
         bias-blind tracker), for comparison.
@@ -86,9 +91,10 @@ class LoopConfig:
     """
 
     gate_probability: float = 0.99
-    association: str = "gnn"
+    association: Associator = field(default_factory=GlobalNearestNeighbour)
     update_interval: float = 1.0
-    bias_prior_sigma: tuple[float, float, float] = (1000.0, 1.5, 1.5)
+    bias_prior_sigma: tuple[float, float, float] = (1000.0, float(np.radians(1.5)),
+                                                    float(np.radians(1.5)))
     closed: bool = True
     accel_std: float = 20.0
     converged_ratio: float = 1.0
@@ -197,8 +203,7 @@ class MuDecaLoop:
         self.tracks = TrackTable(c.accel_std, c.initiator, c.deleter)
         self.estimate = RelativeBias.zero(self.sensors)
         self.history: list[RelativeBias] = []
-        prior = np.array([c.bias_prior_sigma[0], np.radians(c.bias_prior_sigma[1]),
-                          np.radians(c.bias_prior_sigma[2])]) ** 2
+        prior = np.asarray(c.bias_prior_sigma, dtype=float) ** 2
         self._prior = prior
         self._X = np.zeros((S, 3))
         self._PX = np.zeros((S, 3, 3))
@@ -293,26 +298,18 @@ class MuDecaLoop:
         gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
         if len(tt):
             tt.predict(t)
-            zhat, Hp, S, S_inv = tt.ekf.gating_prediction(sensor, self._RX[s])
+            pred = tt.measurement_prediction(sensor, self._RX[s])
             zm = z[:, :m]
             # NIS of every pair that can be inside the widest gate used below (else inf)
-            d2 = polar_nis_within(zhat, zm, S, S_inv, gamma_init)
-            g = d2 <= gamma
-            if c.association == "gnn":
-                a = global_nearest_neighbour(d2, g)
-            else:
-                a = nearest_neighbour(d2, g)
+            d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
+            a = c.association.assign(d2, d2 <= gamma)
             r_a = a.track_rows
-            if r_a.size:
-                nu = zm[a.plot_cols] - zhat[r_a]
-                wrap_inplace(nu[:, 1])  # azimuth
-                tt.ekf.update_predicted(r_a, nu, Hp[r_a], S_inv[r_a])
-                out[a.plot_cols] = tt.track_id[r_a]
             missed = a.unassigned_tracks
             if missed.size:
                 # a miss counts only for tracks this sensor has updated before
                 missed = missed[(tt.seen_by[missed] >> s) & 1 == 1]
-            tt.record_scan(r_a, missed, s)
+            tt.update(r_a, zm[a.plot_cols], pred, missed=missed, sensor_index=s)
+            out[a.plot_cols] = tt.track_id[r_a]
             unassigned = a.unassigned_plots
             if unassigned.size:
                 far = d2[:, unassigned] > gate_threshold(c.init_exclusion_probability, m)
@@ -354,7 +351,6 @@ class MuDecaLoop:
         lab_s = np.empty(n, dtype=np.int64)
         z_s = ps.z.copy()
         used_s = np.zeros((n, 3))
-        two_pi = 2.0 * np.pi
         for k in range(len(bounds) - 1):
             a, b = bounds[k], bounds[k + 1]
             t_scan = float(t_mean[k])
@@ -367,12 +363,8 @@ class MuDecaLoop:
             si = int(s[a])
             z = z_s[a:b]
             if self.config.closed:
-                Xs = self._X[si]
-                used_s[a:b] = Xs
-                z -= Xs  # compensate: z - X_s
-                az = z[:, 1]
-                az[az < 0.0] += two_pi
-                az[az >= two_pi] -= two_pi
+                used_s[a:b] = self._X[si]
+                compensate(sub, self._X, out=z)  # z - X_s
             lab_s[a:b] = self._scan(sub, si, t_scan, z)
             self._pending.append((sub, lab_s[a:b]))
             self._t = t_scan

@@ -29,7 +29,7 @@ import numpy as np
 from mudeca.bias.alignment import Alignment, Segments, align, align_segments
 from mudeca.bias.model import Factors, active_slots, chi2_quantile, iter_factors
 from mudeca.bias.relative import RankDeficientWarning, RelativeBias
-from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.measurement import wrap_angle, wrap_azimuth_inplace
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import COMPONENTS, SensorSet
 from numpy.typing import NDArray
@@ -43,8 +43,11 @@ RANK_TOLERANCE = 1e-10
 MODES = ("joint", "reference")
 
 
-def compensate(plots: PlotArrays, matrix: Array) -> Array:
+def compensate(plots: PlotArrays, matrix: Array, *, out: Array | None = None) -> Array:
     """Compensated polar values ``z - X[sensor]`` (azimuth wrapped to ``[0, 2 pi)``).
+
+    The compensation of the paper's closed loop (Fig. 1): a bias is measured
+    minus true (eq. 3), so the compensated plot is ``z - mu``.
 
     Parameters
     ----------
@@ -52,11 +55,20 @@ def compensate(plots: PlotArrays, matrix: Array) -> Array:
         Raw plots.
     matrix : ndarray, shape (S, 3)
         Bias per sensor ``(m, rad, rad)``; NaN entries count as zero.
+    out : ndarray, shape (n, 3), optional
+        Where to write the result (the closed loop compensates each scan into
+        its own buffer); a new array by default.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``out`` when given.
     """
-    X = np.nan_to_num(np.asarray(matrix, dtype=float), nan=0.0)
-    z = plots.z - X[plots.sensor]
-    z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
-    z[:, 1] = np.where(z[:, 1] >= 2.0 * np.pi, 0.0, z[:, 1])
+    X = np.asarray(matrix, dtype=float)
+    if np.isnan(X).any():
+        X = np.nan_to_num(X, nan=0.0)
+    z = np.subtract(plots.z, X[plots.sensor], out=out)
+    wrap_azimuth_inplace(z[:, 1])
     return z
 
 

@@ -222,11 +222,15 @@ def _loop_options(p: argparse.ArgumentParser) -> None:
 
 
 def _loop_config(args: argparse.Namespace):
+    from mudeca.association.assign import GlobalNearestNeighbour, NearestNeighbour
     from mudeca.bias.loop import LoopConfig
 
-    return LoopConfig(gate_probability=args.gate, association=args.association,
+    associator = {"gnn": GlobalNearestNeighbour, "nn": NearestNeighbour}[args.association]()
+    r, az, el = args.bias_prior  # m, deg, deg at the boundary; the loop holds m, rad, rad
+    return LoopConfig(gate_probability=args.gate, association=associator,
                       update_interval=args.update_interval or 1.0,
-                      bias_prior_sigma=tuple(args.bias_prior), accel_std=args.accel)
+                      bias_prior_sigma=(r, float(np.radians(az)), float(np.radians(el))),
+                      accel_std=args.accel)
 
 
 def _print_estimate(est: RelativeBias, sensors: SensorSet) -> None:

@@ -1,4 +1,4 @@
-"""CV motion model and the EKFs: filterpy reference vs batched twin, and consistency."""
+"""CV motion model and the tracks' EKF: against the filterpy oracle, and consistency."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pytest
 from filterpy.common import Q_discrete_white_noise
 from mudeca.tracker.ekf import (
     BatchEKF,
-    TargetEKF,
     measurement_function,
     measurement_jacobian,
+    measurement_model,
     measurement_noise,
     measurement_residual,
 )
@@ -21,6 +21,8 @@ from mudeca.tracker.motion import (
 )
 from mudeca.tracker.sensors import make_sensor
 from scipy.stats import chi2
+
+from tests.oracles import TargetEKF
 
 S3 = make_sensor(
     "R3",
@@ -36,6 +38,23 @@ S2 = make_sensor(
     orientation=[-5.0, 0.0, 0.0],
     measures=["range", "azimuth"],
 )
+
+
+
+
+def _update(bat, idx, z, sensor, extra=None):
+    """The filter's one update path: predict the measurements, innovate, update; the NIS."""
+    m = sensor.n_components
+    rows = np.arange(len(bat)) if idx is None else np.asarray(idx, dtype=np.intp)
+    R = measurement_noise(sensor)
+    if extra is not None:
+        R = R + np.asarray(extra, dtype=float)[..., :m, :m]
+    pred = bat.measurement_prediction(sensor, R)
+    nu = measurement_residual(np.asarray(z, dtype=float).reshape(rows.size, -1)[:, :m],
+                              pred.zhat[rows])
+    bat.update(rows, nu, pred)
+    w = np.linalg.solve(pred.S[rows], nu[..., None])[..., 0]
+    return np.einsum("ki,ki->k", nu, w), nu, pred
 
 
 # ---------------------------------------------------------------------- motion
@@ -142,8 +161,8 @@ def test_filterpy_and_batched_paths_agree():
             m = sensor.n_components
             A = rng.normal(size=(m, m)) * sensor.sigma[:m]
             extra = A @ A.T
-        bat.predict_to(idx, t_new, accel)
-        nis_b = bat.update(idx, z, sensor, extra)
+        bat.predict(t_new, idx, accel_std=accel)
+        nis_b = _update(bat, idx, z, sensor, extra)[0]
         for j, k in enumerate(idx):
             ref[k].predict_to(t_new[j], accel)
             nis_f = ref[k].update(z[j], sensor, extra)
@@ -170,16 +189,15 @@ def test_azimuth_across_north_is_not_a_jump():
     z = measurement_function(x, S3)
     z[0, 1] = np.mod(z[0, 1] - np.radians(0.03), 2 * np.pi)  # crosses north
     assert z[0, 1] > np.pi
-    nu, S = bat.innovation([0], z, S3)
-    assert nu[0, 1] == pytest.approx(-np.radians(0.03), abs=1e-9)
     f = TargetEKF(x[0], bat.P[0])
     nis_f = f.update(z[0], S3)
-    nis_b = bat.update([0], z, S3)
+    nis_b, nu, _ = _update(bat, [0], z, S3)
+    assert nu[0, 1] == pytest.approx(-np.radians(0.03), abs=1e-9)
     assert nis_b[0] == pytest.approx(nis_f, rel=1e-9) and nis_f < 1.0
     np.testing.assert_allclose(bat.x[0], f.x, rtol=1e-12)
 
 
-def test_predict_measurement_does_not_mutate_and_matches_update():
+def test_measurement_prediction_does_not_mutate_and_matches_update():
     rng = np.random.default_rng(3)
     x = np.column_stack(
         (rng.uniform(-5e4, 5e4, 5), rng.uniform(3e4, 8e4, 5), rng.uniform(1e3, 9e3, 5))
@@ -190,36 +208,39 @@ def test_predict_measurement_does_not_mutate_and_matches_update():
     x_before, P_before = bat.x.copy(), bat.P.copy()
     for sensor in (S3, S2):
         m = sensor.n_components
-        zhat, H, S0 = bat.predict_measurement([1, 3], sensor)
-        assert zhat.shape == (2, m) and H.shape == (2, m, 6) and S0.shape == (2, m, m)
-        Hf = measurement_jacobian(x[[1, 3]], sensor)
-        S_ref = Hf @ P[[1, 3]] @ Hf.transpose(0, 2, 1) + np.diag(sensor.sigma[:m] ** 2)
+        zhat, Hp, S0, S0_inv = bat.measurement_prediction(sensor)
+        assert zhat.shape == (5, m) and Hp.shape == (5, m, 3) and S0.shape == (5, m, m)
+        Hf = measurement_jacobian(x, sensor)
+        np.testing.assert_array_equal(Hf[:, :, :3], Hp)
+        S_ref = Hf @ P @ Hf.transpose(0, 2, 1) + np.diag(sensor.sigma[:m] ** 2)
         sd = np.sqrt(np.einsum("nii->ni", S_ref))
         assert np.max(np.abs(S0 - S_ref) / (sd[:, :, None] * sd[:, None, :])) < 1e-12
+        np.testing.assert_allclose(S0_inv @ S0, np.broadcast_to(np.eye(m), S0.shape), atol=1e-8)
         np.testing.assert_array_equal(bat.x, x_before)
         np.testing.assert_array_equal(bat.P, P_before)
     # a 2-D radar's (n, 3) plot rows with NaN elevation are accepted
     z = np.column_stack((measurement_function(x[[0, 2]], S2) + 5.0, np.full(2, np.nan)))
-    nu, S = bat.innovation([0, 2], z, S2)
-    nis = bat.update([0, 2], z, S2)
-    np.testing.assert_allclose(nis, np.einsum("ni,nij,nj->n", nu, np.linalg.inv(S), nu))
+    nis, nu, pred = _update(bat, [0, 2], z, S2)
+    np.testing.assert_allclose(nis, np.einsum("ni,nij,nj->n", nu, np.linalg.inv(pred.S[[0, 2]]),
+                                              nu))
     assert np.all(np.isfinite(bat.x)) and np.all(bat.x[1] == x_before[1])
 
 
-def test_extra_cov_inflates_R_per_plot_or_shared():
+def test_noise_cov_inflates_R_per_track_or_shared():
     x = np.array([[1e3, 5e4, 5e3, 0, 0, 0], [-2e3, 6e4, 4e3, 0, 0, 0]], dtype=float)
     P = np.tile(np.eye(6) * 1e4, (2, 1, 1))
     E3 = np.diag([50.0**2, 1e-6, 2e-6])
     b = BatchEKF(x, P, [0, 0])
-    _, _, S_none = b.predict_measurement(None, S3)
-    _, _, S_sh = b.predict_measurement(None, S3, E3)
-    _, _, S_pp = b.predict_measurement(None, S3, np.stack((E3, 2 * E3)))
+    R3, R2 = measurement_noise(S3), measurement_noise(S2)
+    S_none = b.measurement_prediction(S3).S
+    S_sh = b.measurement_prediction(S3, R3 + E3).S
+    S_pp = b.measurement_prediction(S3, R3 + np.stack((E3, 2 * E3))).S
     np.testing.assert_allclose(S_sh - S_none, np.stack((E3, E3)), atol=1e-9)
     np.testing.assert_allclose(S_pp[1] - S_none[1], 2 * E3, atol=1e-9)
-    _, _, S2_sh = b.predict_measurement(None, S2, E3)  # 3x3 given to a 2-D sensor: leading block
-    _, _, S2_none = b.predict_measurement(None, S2)
+    S2_sh = b.measurement_prediction(S2, R2 + E3[:2, :2]).S
+    S2_none = b.measurement_prediction(S2).S
     np.testing.assert_allclose(S2_sh - S2_none, np.stack((E3[:2, :2],) * 2), atol=1e-9)
-    assert measurement_noise(S2).shape == (2, 2)
+    assert R2.shape == (2, 2)
 
 
 def test_add_remove_and_duplicate_rows():
@@ -232,7 +253,7 @@ def test_add_remove_and_duplicate_rows():
     np.testing.assert_array_equal(b.x[:, 0], [1, 3, 0])
     np.testing.assert_array_equal(b.t, [0, 2, 5])
     with pytest.raises(ValueError, match="at most one plot"):
-        b.update([0, 0], np.array([[5e4, 0.1, 0.1]] * 2), S3)
+        b.update([0, 0], np.array([[5e4, 0.1, 0.1]] * 2), b.measurement_prediction(S3))
 
 
 # -------------------------------------------------------------- consistency
@@ -250,9 +271,9 @@ def _simulate_consistency(sensor, x_mean, P0, accel, dt, K, M, seed):
     nis = np.zeros((K, M))
     for k in range(K):
         xt = xt @ F.T + rng.standard_normal((M, 6)) @ Qc.T  # same model as the filter
-        bat.predict_to(None, (k + 1) * dt, accel)
+        bat.predict((k + 1) * dt, accel_std=accel)
         z = _wrapped_measure(xt, sensor, rng)
-        nis[k] = bat.update(None, z, sensor)
+        nis[k] = _update(bat, None, z, sensor)[0]
         e = xt - bat.x
         nees[k] = np.einsum("ni,ni->n", e, np.linalg.solve(bat.P, e[..., None])[..., 0])
     return nees, nis
@@ -295,7 +316,7 @@ def test_ekf_is_consistent_nees_nis(case):
     assert nees_band[0] < nees.mean() < nees_band[1]
 
 
-# ---- the closed loop's fused hot-path kernels equal the general methods ----
+# ---- one predict kernel: a subset of rows predicts as the whole table does ----
 
 
 def _random_batch(seed: int, T: int = 12):
@@ -306,34 +327,29 @@ def _random_batch(seed: int, T: int = 12):
     return rng, BatchEKF(x, P, rng.uniform(-1.0, 0.0, T))
 
 
-@pytest.mark.parametrize("three_d", [True, False])
-def test_gating_prediction_predict_all_and_update_predicted_match_the_general_path(three_d):
-    from mudeca.tracker.sensors import make_sensor
-
-    sigma = {"range": 15.0, "azimuth": 0.1}
-    if three_d:
-        sigma["elevation"] = 0.1
-    s = make_sensor("S", sigma=sigma, position=[100.0, -50.0, 20.0], orientation=[30.0, 1.0, -2.0],
-                    measures=("range", "azimuth", "elevation")[: 3 if three_d else 2])
-    rng, a = _random_batch(3)
+def test_predict_of_rows_equals_predict_of_all_and_the_cv_model():
+    _, a = _random_batch(3)
     b = BatchEKF(a.x.copy(), a.P.copy(), a.t.copy())
-    a.predict_all(0.7, 12.0)
-    b.predict_to(None, 0.7, 12.0)
-    np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(a.P, b.P, rtol=1e-12, atol=1e-9)
-    m = s.n_components
-    extra = np.diag([400.0, 1e-6, 2e-6])[:m, :m]
-    zhat, Hp, S, S_inv = a.gating_prediction(s, measurement_noise(s) + extra)
-    zh2, H2, S2 = b.predict_measurement(None, s, extra)
-    np.testing.assert_allclose(zhat, zh2, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(Hp, H2[:, :, :3], rtol=1e-10, atol=1e-15)
-    np.testing.assert_allclose(H2[:, :, 3:], 0.0)
-    np.testing.assert_allclose(S, S2, rtol=1e-10)
-    np.testing.assert_allclose(S_inv @ S, np.broadcast_to(np.eye(m), S.shape), atol=1e-8)
-    rows = np.array([0, 3, 4, 9])
-    z = zh2[rows] + rng.normal(0, 1, (rows.size, m)) * s.sigma[:m]
-    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
-    a.update_predicted(rows, measurement_residual(z, zhat[rows]), Hp[rows], S_inv[rows])
-    b.update(rows, z, s, extra)
-    np.testing.assert_allclose(a.x, b.x, rtol=1e-10, atol=1e-8)
-    np.testing.assert_allclose(a.P, b.P, rtol=1e-8, atol=1e-8)
+    F = cv_transition_batch(0.7 - a.t)
+    Q = cv_process_noise_batch(0.7 - a.t, 12.0)
+    P_ref = F @ a.P @ np.swapaxes(F, 1, 2) + Q
+    x_ref = np.einsum("nij,nj->ni", F, a.x)
+    a.predict(0.7, accel_std=12.0)
+    b.predict(np.full(len(b), 0.7), np.arange(len(b)), accel_std=12.0)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.P, b.P)
+    np.testing.assert_allclose(a.x, x_ref, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(a.P, P_ref, rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(a.t, 0.7)
+
+
+@pytest.mark.parametrize("sensor", [S3, S2], ids=["3d", "2d"])
+def test_measurement_model_is_cart_to_polar_of_the_sensor_frame_vector(sensor):
+    from mudeca.tracker.measurement import cart_to_polar, cart_to_polar_jacobian
+
+    _, a = _random_batch(4)
+    u = sensor.to_sensor(a.x[:, :3])
+    m = sensor.n_components
+    zhat, Hp = measurement_model(a.x, sensor)
+    np.testing.assert_array_equal(zhat, cart_to_polar(u)[:, :m])
+    np.testing.assert_array_equal(Hp, cart_to_polar_jacobian(u)[:, :m] @ sensor.rotation.T)

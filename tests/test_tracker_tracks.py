@@ -139,7 +139,7 @@ def _one_target_table(**kw):
 def _hit(table, q, t):
     table.predict(t)
     z = _plots_of(q, 0, t).z
-    return table.update([0], z, R3)
+    return table.update([0], z, table.measurement_prediction(R3))
 
 
 def test_confirmed_after_m_of_n_hits():
@@ -223,7 +223,7 @@ def test_ids_never_reused_and_rows_of():
     pts = np.array([[10e3, 50e3, 6e3], [-10e3, 50e3, 6e3], [0.0, 70e3, 6e3]])
     np.testing.assert_array_equal(table.initiate(_plots_of(pts, 0, 0.0), SENSORS), [0, 1, 2])
     table.predict(4.0)
-    table.update([1], _plots_of(pts[1], 0, 4.0).z, R3)
+    table.update([1], _plots_of(pts[1], 0, 4.0).z, table.measurement_prediction(R3))
     table.miss([0, 2])
     table.predict(8.0)
     table.miss([0, 2])
@@ -238,15 +238,13 @@ def test_ids_never_reused_and_rows_of():
         table.rows_of([0])
 
 
-def test_measurement_prediction_and_rows_within():
+def test_measurement_prediction():
     table = TrackTable()
     pts = np.array([[10e3, 50e3, 6e3], [-10e3, 150e3, 6e3]])
     table.initiate(_plots_of(pts, 0, 0.0), SENSORS)
-    rows, zhat, H, S0 = table.measurement_prediction(R2)
-    np.testing.assert_array_equal(rows, [0, 1])
-    assert zhat.shape == (2, 2) and H.shape == (2, 2, 6) and S0.shape == (2, 2, 2)
+    zhat, H, S0, S0_inv = table.measurement_prediction(R2)
+    assert zhat.shape == (2, 2) and H.shape == (2, 2, 3) and S0.shape == (2, 2, 2)
     np.testing.assert_allclose(zhat, measurement_function(table.x, R2))
-    np.testing.assert_array_equal(table.rows_within(R3, 100e3), [0])
 
 
 # --------------------------------------------------------- multi-target run
@@ -273,7 +271,8 @@ def test_three_targets_one_radar_with_clutter():
                             t_scan + 2.0, rng=rng)
         if len(table):
             table.predict(t_scan)
-            rows, zhat, H, S0 = table.measurement_prediction(R3)  # what the loop would gate on
+            rows = np.arange(len(table))
+            zhat = table.measurement_prediction(R3).zhat  # what the loop would gate on
             assert zhat.shape == (len(table), 3)
             # association by truth (test only): track rows of the targets' tracks
             ids = table.ids
@@ -281,9 +280,9 @@ def test_three_targets_one_radar_with_clutter():
             rows_a = np.flatnonzero(tgt >= 0)
             plots_a = tgt[rows_a]
             table.predict(tp[plots_a], rows_a)  # to each plot's own time
-            nis = table.update(rows_a, plots.z[plots_a], R3)
+            nis = table.update(rows_a, plots.z[plots_a], table.measurement_prediction(R3),
+                               missed=np.setdiff1d(rows, rows_a))
             assert np.all(nis < chi2.ppf(0.9999, 3))
-            table.miss(np.setdiff1d(rows, rows_a))
             new_plots = clutter
         else:
             new_plots = PlotArrays.from_arrays(

@@ -1,9 +1,11 @@
-"""Per-target extended Kalman filters: a filterpy reference and a batched numpy twin.
+"""The tracks' extended Kalman filter: one batched EKF over many tracks.
 
 State ``x = [x, y, z, vx, vy, vz]`` in the common ENU frame (m, m/s), moving
 with the constant-velocity model of :mod:`mudeca.tracker.motion`.
 
-Measurement model of a track seen by sensor ``s`` (CONTRACT.md section 1)::
+Measurement model of a track seen by sensor ``s`` (CONTRACT.md section 1),
+:func:`measurement_model`, built on
+:func:`mudeca.tracker.measurement.polar_measurement`::
 
     u    = R_s^T (p - p_s)                       sensor-frame vector
     h(x) = cart_to_polar(u)[:m]                  (r, a, e) or (r, a) for 2-D
@@ -13,21 +15,20 @@ with ``m = 3`` for a 3-D radar and ``m = 2`` for a 2-D radar, whose slant range
 and azimuth update the full state through ``H`` (the height only through the
 slant range).  Residuals wrap the angle components to ``(-pi, pi]``.
 
-The update is the textbook EKF, Joseph form (as filterpy)::
+One scan with :class:`BatchEKF` (the path the closed loop runs, through
+:class:`mudeca.tracker.tracks.TrackTable`)::
 
-    S = H P H^T + R + R_extra
-    K = P H^T S^-1
-    x = x + K nu,            nu = wrap(z - h(x))
-    P = (I - K H) P (I - K H)^T + K (R + R_extra) K^T
+    ekf.predict(t)                         x = F x,  P = F P F^T + Q
+    pred = ekf.measurement_prediction(sensor, R + R_extra)
+                                           zhat = h(x),  H,  S = H P H^T + R + R_extra,  S^-1
+    ...gate and assign with (zhat, S^-1)...
+    ekf.update(rows, nu, pred)             K = P H^T S^-1,  x = x + K nu,  P = P - K H P
 
-``R = diag(sigma^2)[:m, :m]``; ``R_extra`` is the caller's additional
-measurement covariance (the closed loop inflates ``R`` by the relative-bias
-uncertainty).  ``P`` is symmetrised after every step.
-
-:class:`TargetEKF` wraps :class:`filterpy.kalman.ExtendedKalmanFilter` (one
-target; the readable reference).  :class:`BatchEKF` holds ``T`` tracks in
-arrays and predicts/updates any subset of them at once (the fast path used by
-:mod:`mudeca.tracker.tracks`).  Both give the same posterior to rounding.
+``R = diag(sigma^2)[:m, :m]`` (:func:`measurement_noise`); ``R_extra`` is the
+caller's additional measurement covariance (the closed loop inflates ``R`` by
+the relative-bias uncertainty); ``nu = wrap(z - h(x))``.  The optimal-gain
+covariance update equals filterpy's Joseph form to rounding (the tests check
+this filter against filterpy's ``ExtendedKalmanFilter`` track by track).
 
 The Jacobian is singular for a target straight above the sensor (``u`` on the
 sensor's z axis); radar geometry never gets there.
@@ -35,10 +36,11 @@ sensor's z axis); radar geometry never gets there.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
-from mudeca.tracker.measurement import cart_to_polar, cart_to_polar_jacobian, wrap_angle
-from mudeca.tracker.motion import DIM_X, cv_process_noise, cv_process_noise_batch, cv_transition
+from mudeca.tracker.measurement import polar_measurement, wrap_angle
+from mudeca.tracker.motion import DIM_X
 from mudeca.tracker.sensors import Sensor
 from numpy.typing import ArrayLike, NDArray
 
@@ -51,55 +53,58 @@ Index = NDArray[np.intp]
 # --------------------------------------------------------------------------
 
 
-def measurement_function(x: ArrayLike, sensor: Sensor) -> Array:
-    """``h(x)``: the polar measurement of track states by ``sensor``.
+def measurement_model(x: ArrayLike, sensor: Sensor) -> tuple[Array, Array]:
+    """``h(x)`` and the position columns of ``H = dh/dx``, from one sensor-frame transform.
 
     Parameters
     ----------
-    x : array_like, shape (..., 6)
+    x : array_like, shape (..., 6) or (..., 3)
         Track states (only the position ``x[..., :3]`` matters).
     sensor : Sensor
 
     Returns
     -------
-    ndarray, shape (..., m)
+    zhat : ndarray, shape (..., m)
         ``(r, a, e)`` for a 3-D radar, ``(r, a)`` for a 2-D radar (m, rad;
         azimuth in ``[0, 2 pi)``).
+    Hp : ndarray, shape (..., m, 3)
+        ``dh/dp = J_h(u) R_s^T`` (the velocity columns of ``H`` are zero).
     """
-    x = np.asarray(x, dtype=float)
-    u = sensor.to_sensor(x[..., :3])  # u = R^T (p - p_s)
-    return cart_to_polar(u)[..., : sensor.n_components]
+    u = sensor.to_sensor(np.asarray(x, dtype=float)[..., :3])  # u = R^T (p - p_s)
+    zhat, J = polar_measurement(u, sensor.n_components)
+    return zhat, J @ sensor.rotation.T  # du/dp = R^T
+
+
+def measurement_function(x: ArrayLike, sensor: Sensor) -> Array:
+    """``h(x)``: the polar measurement of track states by ``sensor`` (:func:`measurement_model`).
+
+    Returns
+    -------
+    ndarray, shape (..., m)
+    """
+    return measurement_model(x, sensor)[0]
 
 
 def measurement_jacobian(x: ArrayLike, sensor: Sensor) -> Array:
-    """``H = dh/dx`` of :func:`measurement_function`.
-
-    ``H = [J_h(u) R_s^T, 0]``: the polar Jacobian with respect to the sensor-
-    frame vector, rotated into the common frame, and zero velocity columns.
-
-    Parameters
-    ----------
-    x : array_like, shape (..., 6)
-    sensor : Sensor
+    """``H = dh/dx = [J_h(u) R_s^T, 0]`` of :func:`measurement_function`.
 
     Returns
     -------
     ndarray, shape (..., m, 6)
+        The position columns of :func:`measurement_model`, zero velocity columns.
     """
     x = np.asarray(x, dtype=float)
-    m = sensor.n_components
-    u = sensor.to_sensor(x[..., :3])
-    H = np.zeros(x.shape[:-1] + (m, DIM_X))
-    H[..., :3] = cart_to_polar_jacobian(u)[..., :m, :] @ sensor.rotation.T  # du/dp = R^T
+    Hp = measurement_model(x, sensor)[1]
+    H = np.zeros(Hp.shape[:-1] + (DIM_X,))
+    H[..., :3] = Hp
     return H
 
 
 def measurement_residual(z: ArrayLike, zhat: ArrayLike) -> Array:
     """``z - zhat`` with the angle components (azimuth, elevation) wrapped to ``(-pi, pi]``.
 
-    Broadcasts over leading axes; the last axis is ``(r, a[, e])``.  This is
-    the ``residual=`` passed to filterpy (without it an azimuth across north
-    goes wrong, DESIGN.md traps).
+    Broadcasts over leading axes; the last axis is ``(r, a[, e])``.  Without
+    the wrap an azimuth across north goes wrong (DESIGN.md traps).
     """
     d = np.asarray(z, dtype=float) - np.asarray(zhat, dtype=float)
     d[..., 1:] = wrap_angle(d[..., 1:])
@@ -111,29 +116,6 @@ def measurement_noise(sensor: Sensor) -> Array:
     m = sensor.n_components
     return np.diag(sensor.sigma[:m] ** 2)
 
-
-def _measurement_cov(sensor: Sensor, extra_cov: ArrayLike | None, n: int | None = None) -> Array:
-    """``R + R_extra``: ``(m, m)`` or, when ``extra_cov`` is per plot, ``(n, m, m)``.
-
-    ``extra_cov`` may be given as ``3 x 3`` for a 2-D sensor; its leading
-    ``m x m`` block is used.
-    """
-    R = measurement_noise(sensor)
-    if extra_cov is None:
-        return R
-    m = R.shape[0]
-    E = np.asarray(extra_cov, dtype=float)[..., :m, :m]
-    if E.ndim == 3 and n is not None and E.shape[0] != n:
-        raise ValueError(f"extra_cov has {E.shape[0]} matrices for {n} updates")
-    return R + E
-
-
-def _measurement_values(z: ArrayLike, m: int) -> Array:
-    """Measurements as ``(..., m)``: a ``(..., 3)`` row of a 2-D plot (NaN elevation) is cut."""
-    z = np.asarray(z, dtype=float)
-    if z.shape[-1] < m:
-        raise ValueError(f"measurement has {z.shape[-1]} components, the sensor needs {m}")
-    return z[..., :m]
 
 
 def _q_pattern() -> Array:
@@ -154,94 +136,29 @@ def _symmetrise(P: Array) -> Array:
 
 
 # --------------------------------------------------------------------------
-# filterpy reference: one target
+# The filter: T tracks
 # --------------------------------------------------------------------------
 
 
-class TargetEKF:
-    """One target's EKF, a thin wrapper of :class:`filterpy.kalman.ExtendedKalmanFilter`.
+class MeasurementPrediction(NamedTuple):
+    """Predicted measurements of every track by one sensor (:meth:`BatchEKF.measurement_prediction`).
 
-    Everything is kept 1-D (``x`` of shape ``(6,)``, ``z`` of shape ``(m,)``):
-    filterpy does not reshape ``z`` and mixing a column ``x`` with a 1-D ``z``
-    silently broadcasts to ``(n, n)`` (DESIGN.md traps).  ``F`` and ``Q`` are
-    set before every ``predict`` and ``R`` is passed to every ``update``, so a
-    2-D radar (``m = 2``) uses the same filter as a 3-D one.
-
-    Parameters
+    Attributes
     ----------
-    x0 : array_like, shape (6,)
-        Initial state ``[x, y, z, vx, vy, vz]``.
-    P0 : array_like, shape (6, 6)
-        Its covariance.
-    t0 : float
-        Time of the initial state, seconds.
+    zhat : ndarray, shape (T, m)
+        ``h(x)``.
+    Hp : ndarray, shape (T, m, 3)
+        The position columns of ``H = dh/dx`` (the velocity columns are zero).
+    S : ndarray, shape (T, m, m)
+        ``H P H^T + noise_cov``.
+    S_inv : ndarray, shape (T, m, m)
+        ``S^-1``.
     """
 
-    def __init__(self, x0: ArrayLike, P0: ArrayLike, t0: float = 0.0) -> None:
-        self.kf = ExtendedKalmanFilter(dim_x=DIM_X, dim_z=3)
-        self.kf.x = np.array(x0, dtype=float).reshape(DIM_X)
-        self.kf.P = _symmetrise(np.array(P0, dtype=float).reshape(DIM_X, DIM_X))
-        self.t = float(t0)
-        self.nis: float | None = None
-
-    @property
-    def x(self) -> Array:
-        """State ``(6,)``."""
-        return self.kf.x
-
-    @property
-    def P(self) -> Array:
-        """Covariance ``(6, 6)``."""
-        return self.kf.P
-
-    def predict(self, dt: float, accel_std: float) -> None:
-        """Predict ``dt`` seconds ahead: ``x = F x``, ``P = F P F^T + Q``."""
-        self.kf.F = cv_transition(dt)
-        self.kf.Q = cv_process_noise(dt, accel_std)
-        self.kf.predict()
-        self.kf.P = _symmetrise(self.kf.P)
-        self.t += float(dt)
-
-    def predict_to(self, t: float, accel_std: float) -> None:
-        """Predict to time ``t`` (seconds)."""
-        self.predict(float(t) - self.t, accel_std)
-
-    def update(self, z: ArrayLike, sensor: Sensor, extra_cov: ArrayLike | None = None) -> float:
-        """Update with one plot of ``sensor``.
-
-        Parameters
-        ----------
-        z : array_like, shape (m,) or (3,)
-            ``(r, a[, e])`` in metres and radians; the third entry of a 2-D
-            radar's row (NaN) is ignored.
-        sensor : Sensor
-        extra_cov : array_like, shape (m, m), optional
-            Added to ``R = diag(sigma^2)[:m, :m]``.
-
-        Returns
-        -------
-        float
-            The normalised innovation squared ``nu^T S^-1 nu`` (``m`` dof).
-        """
-        m = sensor.n_components
-        zz = _measurement_values(z, m).reshape(m)
-        R = _measurement_cov(sensor, extra_cov)
-        self.kf.update(
-            zz,
-            HJacobian=lambda x: measurement_jacobian(x, sensor),
-            Hx=lambda x: measurement_function(x, sensor),
-            R=R,
-            residual=measurement_residual,
-        )  # S = H P H^T + R; K = P H^T S^-1; x += K y; P Joseph form
-        self.kf.P = _symmetrise(self.kf.P)
-        y = np.asarray(self.kf.y, dtype=float).reshape(m)
-        self.nis = float(y @ np.linalg.solve(self.kf.S, y))
-        return self.nis
-
-
-# --------------------------------------------------------------------------
-# Batched numpy twin: T tracks
-# --------------------------------------------------------------------------
+    zhat: Array
+    Hp: Array
+    S: Array
+    S_inv: Array
 
 
 class BatchEKF:
@@ -326,237 +243,109 @@ class BatchEKF:
 
     # ---- predict -----------------------------------------------------------
 
-    def predict_to(self, idx: ArrayLike | None, t_new: ArrayLike, accel_std: float) -> None:
-        """Predict tracks ``idx`` to time ``t_new`` (scalar, or one time per track).
+    def predict(self, t_new: ArrayLike, idx: ArrayLike | None = None, *,
+                accel_std: float) -> None:
+        """Predict tracks ``idx`` (default all) to time ``t_new`` (scalar or one per track).
 
-        With ``dt = t_new - t[idx]`` per track, ``x = F x`` and
-        ``P = F P F^T + Q`` in block form (``F = [[I, dt I], [0, I]]``)::
+        With ``dt = t_new - t`` per track, ``x = F x`` and ``P = F P F^T + Q`` in
+        block form (``F = [[I, dt I], [0, I]]``, ``P`` symmetric)::
 
-            Ppp' = Ppp + dt (Ppv + Pvp) + dt^2 Pvv
-            Ppv' = Ppv + dt Pvv,    Pvv' = Pvv        (then + Q)
+            Ppp' = Ppp + dt (Ppv + Ppv^T) + dt^2 Pvv
+            Ppv' = Ppv + dt Pvv,    Pvv' = Pvv
+            + Q = var (dt^4/4 E_pp + dt^3/2 E_pv + dt^2 E_vv)   (cv_process_noise_batch)
+
+        All tracks are predicted on the stored arrays without copies (the
+        closed loop's hot path); a subset on a copy of its rows.
+
+        Parameters
+        ----------
+        t_new : float or array_like, shape (n,)
+            Target time(s), seconds.
+        idx : array_like of int, optional
+            Rows to predict (default all).
+        accel_std : float
+            White-noise acceleration std of the CV model, m/s^2.
         """
-        rows = self._rows(idx)
-        if rows.size == 0:
+        if idx is None:
+            x, P = self.x, self.P
+        else:
+            rows = self._rows(idx)
+            x, P = self.x[rows], self.P[rows]
+        if len(x) == 0:
             return
-        t_new = np.broadcast_to(np.asarray(t_new, dtype=float), rows.shape)
-        dt = t_new - self.t[rows]
-        d = dt[:, None, None]
-        x = self.x[rows]
+        t_old = self.t if idx is None else self.t[rows]
+        dt = np.asarray(t_new, dtype=float) - t_old
         x[:, :3] += dt[:, None] * x[:, 3:]  # p = p + dt v
-        P = self.P[rows]
-        Ppp, Ppv, Pvp, Pvv = P[:, :3, :3], P[:, :3, 3:], P[:, 3:, :3], P[:, 3:, 3:]
-        Pn = np.empty_like(P)
-        Pn[:, :3, :3] = Ppp + d * (Ppv + Pvp) + d * d * Pvv
-        Pn[:, :3, 3:] = Ppv + d * Pvv
-        Pn[:, 3:, :3] = Pvp + d * Pvv
-        Pn[:, 3:, 3:] = Pvv
-        Pn += cv_process_noise_batch(dt, accel_std)  # P = F P F^T + Q
-        self.x[rows] = x
-        self.P[rows] = _symmetrise(Pn)
-        self.t[rows] = t_new
-
-    def predict_all(self, t_new: float, accel_std: float) -> None:
-        """Predict every track to the scalar time ``t_new``, in place.
-
-        The same ``x = F x``, ``P = F P F^T + Q`` as :meth:`predict_to`, written
-        on the stored arrays without copies (the closed loop's hot path; a
-        test checks both give the same result).
-        """
-        if len(self) == 0:
-            return
-        dt = float(t_new) - self.t
-        self.x[:, :3] += dt[:, None] * self.x[:, 3:]  # p = p + dt v
-        P = self.P
         d = dt[:, None, None]
         Ppv = P[:, :3, 3:]
         Pvv = P[:, 3:, 3:]
-        # Ppp' = Ppp + dt (Ppv + Ppv^T) + dt^2 Pvv  (P symmetric: Pvp = Ppv^T)
         P[:, :3, :3] += d * (Ppv + np.swapaxes(Ppv, 1, 2)) + (d * d) * Pvv
         Ppv += d * Pvv  # Ppv' = Ppv + dt Pvv (a view: P is updated)
         P[:, 3:, :3] = np.swapaxes(Ppv, 1, 2)
         var = float(accel_std) ** 2
         dt2 = dt * dt
-        # + Q = var (dt^4/4 E_pp + dt^3/2 E_pv + dt^2 E_vv) (closed form of cv_process_noise_batch)
         q = np.stack((dt2 * dt2, dt2 * dt, dt2), axis=1)
         P += (q @ (var * _Q_PATTERN)).reshape(-1, DIM_X, DIM_X)
-        self.t[:] = t_new
+        if idx is None:
+            self.t[:] = t_new
+        else:
+            self.x[rows], self.P[rows], self.t[rows] = x, P, t_new
 
     # ---- measurement prediction and update ---------------------------------
 
-    def predict_measurement(
-        self, idx: ArrayLike | None, sensor: Sensor, extra_cov: ArrayLike | None = None
-    ) -> tuple[Array, Array, Array]:
-        """Predicted measurements of tracks ``idx`` by ``sensor`` (state not changed).
+    def measurement_prediction(
+        self, sensor: Sensor, noise_cov: ArrayLike | None = None
+    ) -> MeasurementPrediction:
+        """Predicted measurements of every track by ``sensor`` (state not changed).
 
-        Returns
-        -------
-        zhat : ndarray, shape (n, m)
-            ``h(x)``.
-        H : ndarray, shape (n, m, 6)
-            ``dh/dx``.
-        S0 : ndarray, shape (n, m, m)
-            ``H P H^T + R`` (plus ``extra_cov`` when given) -- the innovation
-            covariance to gate with.
-        """
-        rows = self._rows(idx)
-        x = self.x[rows]
-        zhat = measurement_function(x, sensor)
-        H = measurement_jacobian(x, sensor)
-        Hp = H[:, :, :3]
-        # S = H P H^T + R   (H has zero velocity columns)
-        S = Hp @ self.P[rows][:, :3, :3] @ np.swapaxes(Hp, 1, 2)
-        S = _symmetrise(S + _measurement_cov(sensor, extra_cov, rows.size))
-        return zhat, H, S
-
-    def gating_prediction(
-        self, sensor: Sensor, noise_cov: Array | None = None
-    ) -> tuple[Array, Array, Array, Array]:
-        """Predicted measurements of every track, with what an update needs again.
-
-        One pass for gating and updating a scan: the polar prediction, its
-        Jacobian and the innovation covariance and its inverse, all from one
-        sensor-frame transform (the closed loop's hot path; equal to
-        :meth:`predict_measurement`, test).
+        One pass serves the gate, the assignment and the update of a scan:
+        :func:`measurement_model`, the innovation covariance and its inverse.
 
         Parameters
         ----------
         sensor : Sensor
-        noise_cov : ndarray, shape (m, m), optional
+        noise_cov : array_like, shape (m, m) or (T, m, m), optional
             The plots' noise, ``R`` plus anything added to it (the loop adds
             the bias uncertainty ``P_X``); default :func:`measurement_noise`.
 
         Returns
         -------
-        zhat : ndarray, shape (T, m)
-            ``h(x)``.
-        Hp : ndarray, shape (T, m, 3)
-            The position columns of ``H = dh/dx`` (the velocity columns are zero).
-        S : ndarray, shape (T, m, m)
-            ``H P H^T + noise_cov``.
-        S_inv : ndarray, shape (T, m, m)
-            ``S^-1``.
+        MeasurementPrediction
+            ``(zhat, Hp, S, S_inv)``.
         """
-        m = sensor.n_components
-        u = (self.x[:, :3] - sensor.position) @ sensor.rotation  # u = R^T (p - p_s)
-        ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
-        rho2 = ux * ux + uy * uy
-        r2 = rho2 + uz * uz
-        rho, r = np.sqrt(rho2), np.sqrt(r2)
-        T = len(self)
-        zhat = np.empty((T, m))
-        zhat[:, 0] = r
-        a = np.arctan2(ux, uy)
-        a[a < 0.0] += 2.0 * np.pi
-        a[a >= 2.0 * np.pi] = 0.0  # a tiny negative angle rounds up to 2 pi: [0, 2 pi)
-        zhat[:, 1] = a
-        J = np.empty((T, m, 3))  # dh/du (cart_to_polar_jacobian)
-        J[:, 0] = u / r[:, None]
-        J[:, 1, 0] = uy / rho2
-        J[:, 1, 1] = -ux / rho2
-        J[:, 1, 2] = 0.0
-        if m == 3:
-            zhat[:, 2] = np.arctan2(uz, rho)
-            J[:, 2, :2] = u[:, :2] * (-uz / (r2 * rho))[:, None]
-            J[:, 2, 2] = rho / r2
-        Hp = J @ sensor.rotation.T  # du/dp = R^T
+        zhat, Hp = measurement_model(self.x, sensor)
         S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)  # symmetric up to rounding
         S += measurement_noise(sensor) if noise_cov is None else noise_cov
-        return zhat, Hp, S, np.linalg.inv(S)
+        # S^-1 of the equilibrated S (unit diagonal): range (m^2) and angle (rad^2)
+        # variances differ by ~1e10, which a plain inverse would pass into the gain
+        return MeasurementPrediction(zhat, Hp, S, np.linalg.inv(S))
 
-    def update_predicted(self, idx: ArrayLike, nu: ArrayLike, Hp: Array, S_inv: Array) -> None:
-        """Update rows ``idx`` with innovations ``nu`` against a :meth:`gating_prediction`.
+    def update(self, idx: ArrayLike, nu: ArrayLike, prediction: MeasurementPrediction) -> None:
+        """Update rows ``idx`` with innovations ``nu`` against a :meth:`measurement_prediction`.
 
         ``K = P H^T S^-1``, ``x = x + K nu``, ``P = P - K H P`` (the optimal-gain
-        form, equal to the Joseph form of :meth:`update` for this gain), with
-        ``Hp`` and ``S_inv`` the rows of the prediction made at the current
-        state (nothing may change the rows in between).
+        form, equal to the Joseph form for this gain), with ``H`` and ``S^-1``
+        the rows of the prediction made at the current state (nothing may
+        change the rows in between).
 
         Parameters
         ----------
         idx : array_like of int, shape (k,)
+            Rows to update, each at most once.
         nu : array_like, shape (k, m)
             Wrapped innovations ``z - h(x)``.
-        Hp : ndarray, shape (k, m, 3)
-        S_inv : ndarray, shape (k, m, m)
+        prediction : MeasurementPrediction
+            Of every track, made after the last prediction of rows ``idx``.
         """
         rows = self._rows(idx)
         if rows.size == 0:
             return
+        if rows.size > 1 and not np.all(np.diff(np.sort(rows))):
+            raise ValueError("a track can take at most one plot per update call")
+        Hp, S_inv = prediction.Hp[rows], prediction.S_inv[rows]
         P = self.P[rows]
         PHt = P[:, :, :3] @ np.swapaxes(Hp, 1, 2)  # P H^T, (k, 6, m)
         K = PHt @ S_inv
         self.x[rows] += np.einsum("kim,km->ki", K, np.asarray(nu, dtype=float))
         P -= K @ np.swapaxes(PHt, 1, 2)  # P - K H P
         self.P[rows] = _symmetrise(P)
-
-    def innovation(
-        self,
-        idx: ArrayLike | None,
-        z: ArrayLike,
-        sensor: Sensor,
-        extra_cov: ArrayLike | None = None,
-    ) -> tuple[Array, Array]:
-        """Innovations of plots ``z`` (one per track in ``idx``), state not changed.
-
-        Returns
-        -------
-        nu : ndarray, shape (n, m)
-            ``wrap(z - h(x))``.
-        S : ndarray, shape (n, m, m)
-            ``H P H^T + R (+ extra_cov)``; the NIS is ``nu^T S^-1 nu``.
-        """
-        zhat, _, S = self.predict_measurement(idx, sensor, extra_cov)
-        nu = measurement_residual(_measurement_values(z, sensor.n_components), zhat)
-        return nu, S
-
-    def update(
-        self,
-        idx: ArrayLike | None,
-        z: ArrayLike,
-        sensor: Sensor,
-        extra_cov: ArrayLike | None = None,
-    ) -> Array:
-        """Update tracks ``idx`` with one plot each, all from ``sensor``.
-
-        Parameters
-        ----------
-        idx : array_like of int, shape (n,)
-            Rows to update, each at most once.
-        z : array_like, shape (n, m) or (n, 3)
-            Plots ``(r, a[, e])`` in metres and radians, row ``j`` for track
-            ``idx[j]`` (a 2-D radar's NaN elevation column is ignored).
-        sensor : Sensor
-        extra_cov : array_like, shape (m, m) or (n, m, m), optional
-            Added to ``R``.
-
-        Returns
-        -------
-        ndarray, shape (n,)
-            NIS ``nu^T S^-1 nu`` of each update (``m`` dof).
-        """
-        rows = self._rows(idx)
-        m = sensor.n_components
-        zz = _measurement_values(z, m).reshape(rows.size, m)
-        if rows.size == 0:
-            return np.zeros(0)
-        if np.unique(rows).size != rows.size:
-            raise ValueError("a track can take at most one plot per update call")
-        x = self.x[rows]
-        P = self.P[rows]
-        zhat = measurement_function(x, sensor)
-        H = measurement_jacobian(x, sensor)
-        Rm = np.broadcast_to(_measurement_cov(sensor, extra_cov, rows.size), (rows.size, m, m))
-        Ht = np.swapaxes(H, 1, 2)
-        PHt = P @ Ht  # (n, 6, m)
-        S = _symmetrise(H @ PHt + Rm)  # S = H P H^T + R
-        nu = measurement_residual(zz, zhat)  # nu = wrap(z - h(x))
-        Kt = np.linalg.solve(S, np.swapaxes(PHt, 1, 2))  # K^T = S^-1 H P
-        K = np.swapaxes(Kt, 1, 2)  # K = P H^T S^-1, (n, 6, m)
-        x = x + np.einsum("nij,nj->ni", K, nu)  # x = x + K nu
-        I_KH = np.eye(DIM_X) - K @ H
-        # P = (I - K H) P (I - K H)^T + K R K^T   (Joseph form)
-        P = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ Rm @ Kt
-        self.x[rows] = x
-        self.P[rows] = _symmetrise(P)
-        w = np.linalg.solve(S, nu[..., None])[..., 0]
-        return np.einsum("ni,ni->n", nu, w)  # NIS = nu^T S^-1 nu

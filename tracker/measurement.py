@@ -28,6 +28,10 @@ EFFECTIVE_EARTH_RADIUS = 4.0 / 3.0 * 6_371_000.0
 Array = NDArray[np.float64]
 
 
+#: One turn, radians.
+TWO_PI = 2.0 * np.pi
+
+
 def wrap_angle(x: ArrayLike) -> Array:
     """Wrap angles in radians to ``(-pi, pi]``.
 
@@ -35,8 +39,60 @@ def wrap_angle(x: ArrayLike) -> Array:
     before use (CONTRACT.md section 1).
     """
     x = np.asarray(x, dtype=float)
-    w = np.mod(x + np.pi, 2.0 * np.pi) - np.pi  # in [-pi, pi)
+    w = np.mod(x + np.pi, TWO_PI) - np.pi  # in [-pi, pi)
     return np.where(w == -np.pi, np.pi, w)
+
+
+def wrap_angle_inplace(x: Array) -> None:
+    """Wrap angle differences in place to ``(-pi, pi]``, as :func:`wrap_angle` does.
+
+    Differences of angles given in ``[0, 2 pi)`` (or any range of width
+    ``2 pi``) lie in ``(-2 pi, 2 pi)``; for them one exact shift by ``2 pi``
+    suffices (``x - 2 pi`` and ``x + 2 pi`` are exact there, Sterbenz), which is
+    several times cheaper than the general modulo and leaves values already in
+    ``(-pi, pi]`` bit for bit.  Anything still outside goes through
+    :func:`wrap_angle`.
+
+    Parameters
+    ----------
+    x : ndarray
+        Angle differences (radians), modified in place (a view is fine).
+    """
+    x -= TWO_PI * (x > np.pi)  # (pi, 2 pi) -> (-pi, 0)
+    x += TWO_PI * (x <= -np.pi)  # (-2 pi, -pi] -> (0, pi]
+    bad = (x > np.pi) | (x <= -np.pi)
+    if bad.any():
+        x[bad] = wrap_angle(x[bad])
+
+
+def wrap_azimuth(x: ArrayLike) -> Array:
+    """Wrap azimuths in radians to ``[0, 2 pi)``.
+
+    ``x mod 2 pi`` of a tiny negative ``x`` rounds to exactly ``2 pi``; that
+    value is mapped to 0, so the result is always below ``2 pi``.
+    """
+    w = np.mod(np.asarray(x, dtype=float), TWO_PI)
+    return np.where(w >= TWO_PI, 0.0, w)
+
+
+def wrap_azimuth_inplace(a: Array) -> None:
+    """Wrap azimuths in radians to ``[0, 2 pi)`` in place (the hot-path :func:`wrap_azimuth`).
+
+    One shift by ``2 pi``: exact for ``a`` in ``[-2 pi, 4 pi)``, which covers
+    ``atan2`` output and an azimuth in ``[0, 2 pi)`` minus a bias of less than
+    a turn; a tiny negative that rounds up to ``2 pi`` ends at 0.  Values
+    outside that range go through :func:`wrap_azimuth`.
+
+    Parameters
+    ----------
+    a : ndarray
+        Azimuths (radians), modified in place (a view is fine).
+    """
+    a[a < 0.0] += TWO_PI
+    a[a >= TWO_PI] -= TWO_PI  # (also a tiny negative that rounded up to 2 pi)
+    bad = (a < 0.0) | (a >= TWO_PI)
+    if bad.any():
+        a[bad] = wrap_azimuth(a[bad])
 
 
 def wrap_deg(x: ArrayLike) -> Array:
@@ -72,8 +128,54 @@ def polar_to_cart(z: ArrayLike) -> Array:
     return np.stack((r * ce * np.sin(a), r * ce * np.cos(a), r * np.sin(e)), axis=-1)
 
 
+def polar_measurement(u: ArrayLike, m: int = 3) -> tuple[Array, Array]:
+    """The polar measurement ``h(u)`` and its Jacobian ``dh/du``: the one definition.
+
+    ``h(u) = (|u|, atan2(ux, uy), atan2(uz, hypot(ux, uy)))`` (CONTRACT.md
+    section 1), both from one pass over ``u`` (the closed loop's gating runs
+    on it).  :func:`cart_to_polar` and :func:`cart_to_polar_jacobian` are its
+    two halves.
+
+    Parameters
+    ----------
+    u : array_like, shape (..., 3)
+        Sensor-frame Cartesian vectors, metres (not on the z axis).
+    m : {3, 2}
+        Components wanted: ``(r, a, e)``, or ``(r, a)`` for a 2-D radar.
+
+    Returns
+    -------
+    z : ndarray, shape (..., m)
+        Range (m), azimuth in ``[0, 2 pi)`` and elevation in ``[-pi/2, pi/2]``
+        (radians).
+    H : ndarray, shape (..., m, 3)
+        Rows: d range, d azimuth (, d elevation) with respect to ``(ux, uy, uz)``.
+    """
+    u = np.asarray(u, dtype=float)
+    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+    rho2 = ux * ux + uy * uy
+    r2 = rho2 + uz * uz
+    rho, r = np.sqrt(rho2), np.sqrt(r2)
+    lead = u.shape[:-1]
+    z = np.empty(lead + (m,))
+    z[..., 0] = r
+    a = np.arctan2(ux, uy, out=np.empty(lead))
+    wrap_azimuth_inplace(a)
+    z[..., 1] = a
+    H = np.empty(lead + (m, 3))
+    H[..., 0, :] = u / r[..., None]
+    H[..., 1, 0] = uy / rho2
+    H[..., 1, 1] = -ux / rho2
+    H[..., 1, 2] = 0.0
+    if m == 3:
+        z[..., 2] = np.arctan2(uz, rho)
+        H[..., 2, :2] = u[..., :2] * (-uz / (r2 * rho))[..., None]
+        H[..., 2, 2] = rho / r2
+    return z, H
+
+
 def cart_to_polar(u: ArrayLike) -> Array:
-    """Polar measurement ``h(u) = (|u|, atan2(ux, uy), atan2(uz, hypot(ux, uy)))``.
+    """Polar measurement ``h(u)`` of sensor-frame vectors (:func:`polar_measurement`).
 
     Parameters
     ----------
@@ -86,14 +188,7 @@ def cart_to_polar(u: ArrayLike) -> Array:
         Range (m), azimuth in ``[0, 2 pi)`` and elevation in ``[-pi/2, pi/2]``
         (radians).
     """
-    u = np.asarray(u, dtype=float)
-    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
-    rho = np.hypot(ux, uy)
-    r = np.sqrt(rho * rho + uz * uz)
-    a = np.mod(np.arctan2(ux, uy), 2.0 * np.pi)
-    a = np.where(a >= 2.0 * np.pi, 0.0, a)  # mod of a tiny negative rounds up to 2 pi
-    e = np.arctan2(uz, rho)
-    return np.stack((r, a, e), axis=-1)
+    return polar_measurement(u)[0]
 
 
 def polar_jacobian(z: ArrayLike) -> Array:
@@ -131,7 +226,7 @@ def polar_jacobian(z: ArrayLike) -> Array:
 
 
 def cart_to_polar_jacobian(u: ArrayLike) -> Array:
-    """Jacobian ``H = dh/du`` of :func:`cart_to_polar` (the EKF's measurement matrix).
+    """Jacobian ``H = dh/du`` of :func:`cart_to_polar` (:func:`polar_measurement`).
 
     Parameters
     ----------
@@ -143,23 +238,7 @@ def cart_to_polar_jacobian(u: ArrayLike) -> Array:
     ndarray, shape (..., 3, 3)
         Rows: d range, d azimuth, d elevation with respect to ``(ux, uy, uz)``.
     """
-    u = np.asarray(u, dtype=float)
-    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
-    rho2 = ux * ux + uy * uy
-    rho = np.sqrt(rho2)
-    r2 = rho2 + uz * uz
-    r = np.sqrt(r2)
-    H = np.empty(u.shape[:-1] + (3, 3))
-    H[..., 0, 0] = ux / r
-    H[..., 0, 1] = uy / r
-    H[..., 0, 2] = uz / r
-    H[..., 1, 0] = uy / rho2
-    H[..., 1, 1] = -ux / rho2
-    H[..., 1, 2] = 0.0
-    H[..., 2, 0] = -ux * uz / (r2 * rho)
-    H[..., 2, 1] = -uy * uz / (r2 * rho)
-    H[..., 2, 2] = rho / r2
-    return H
+    return polar_measurement(u)[1]
 
 
 def elevation_from_altitude(

@@ -14,15 +14,24 @@ arrays):
   metadata arrays (stable ``track_id`` never reused, ``status``, ``hits``,
   ``misses``, ``last_update``, ``init_sensor``).
 
-One scan of sensor ``s`` in the closed loop (no per-plot Python loops)::
+The scan protocol: one scan of sensor ``s`` (the closed loop's
+:meth:`mudeca.bias.loop.MuDecaLoop` calls exactly these; no per-plot Python loops)::
 
-    table.predict(t_scan)                                  # all tracks to the scan time
-    rows, zhat, H, S0 = table.measurement_prediction(sensor)   # gate with (zhat, S0)
-    ...associate: assigned track rows <-> plot indices...
-    table.update(rows_a, z[plots_a], sensor, extra_cov)    # batched EKF update
-    table.miss(np.setdiff1d(rows, rows_a))                 # could have been seen, was not
-    table.initiate(plots.take(unassigned), sensors)        # tentative tracks
-    deleted_ids = table.prune()
+    table.predict(t_scan)                                    # all tracks to the scan time
+    pred = table.measurement_prediction(sensor, R + P_X)     # zhat, H, S, S^-1 of every track
+    ...gate and assign with (pred.zhat, pred.S, pred.S_inv): track rows <-> plots...
+    table.update(rows_a, z[plots_a], pred, missed=rows_m, sensor_index=s)
+                                                             # batched EKF update, hits and
+                                                             # misses booked, M-of-N confirmed
+    ids = table.initiate(plots.take(unassigned), sensors)    # tentative tracks
+    deleted_ids = table.prune(t_scan)
+
+plus the read-only views the loop uses between them: ``len(table)``,
+``track_id`` (the id of each row), ``seen_by`` (which sensors have updated
+each track) and :meth:`TrackTable.ever_confirmed` (confirmed tracks' labels).
+The filter (:class:`~mudeca.tracker.ekf.BatchEKF`, predictor and updater in
+one) is the table's own; its parameter ``accel_std``, the
+:class:`Initiator` and the :class:`Deleter` are injected.
 
 Rows (positions in the arrays) stay valid until the next :meth:`TrackTable.prune`,
 which compacts the table; :meth:`TrackTable.initiate` only appends.  Track ids
@@ -36,8 +45,12 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-from mudeca.tracker.ekf import BatchEKF, measurement_function
-from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, polar_jacobian
+from mudeca.tracker.ekf import BatchEKF, MeasurementPrediction
+from mudeca.tracker.measurement import (
+    EFFECTIVE_EARTH_RADIUS,
+    polar_jacobian,
+    wrap_angle_inplace,
+)
 from mudeca.tracker.motion import DIM_X
 from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
 from mudeca.tracker.sensors import Sensor, SensorSet
@@ -224,8 +237,9 @@ class TrackTable:
 
     Attributes
     ----------
-    ekf : BatchEKF
-        States ``x (T, 6)``, covariances ``P (T, 6, 6)``, state times ``t (T,)``.
+    x, P, t : ndarray
+        The filter's states ``(T, 6)``, covariances ``(T, 6, 6)`` and state
+        times ``(T,)`` (read-only views).
     track_id : ndarray of int64, shape (T,)
         Stable identity, increasing with the row, never reused.
     status : ndarray of int8, shape (T,)
@@ -258,7 +272,7 @@ class TrackTable:
         self.accel_std = float(accel_std)
         self.initiator = Initiator() if initiator is None else initiator
         self.deleter = Deleter() if deleter is None else deleter
-        self.ekf = BatchEKF()
+        self._ekf = BatchEKF()
         self.track_id = np.zeros(0, dtype=np.int64)
         self.status = np.zeros(0, dtype=np.int8)
         self.hits = np.zeros(0, dtype=np.int64)
@@ -287,7 +301,7 @@ class TrackTable:
     # ---- views -------------------------------------------------------------
 
     def __len__(self) -> int:
-        return len(self.ekf)
+        return len(self._ekf)
 
     @property
     def ids(self) -> NDArray[np.int64]:
@@ -297,17 +311,17 @@ class TrackTable:
     @property
     def x(self) -> Array:
         """States ``(T, 6)``."""
-        return self.ekf.x
+        return self._ekf.x
 
     @property
     def P(self) -> Array:
         """Covariances ``(T, 6, 6)``."""
-        return self.ekf.P
+        return self._ekf.P
 
     @property
     def t(self) -> Array:
         """State times ``(T,)``."""
-        return self.ekf.t
+        return self._ekf.t
 
     @property
     def confirmed(self) -> NDArray[np.bool_]:
@@ -341,75 +355,75 @@ class TrackTable:
         in the previous scan) is retrodicted with the same ``F`` and ``Q``
         (approximate: ``Q`` is added, not removed).
         """
-        if rows is None and isinstance(t, float | int):
-            self.ekf.predict_all(float(t), self.accel_std)
-            self.time = max(self.time, float(t))
-            return
-        self.ekf.predict_to(rows, t, self.accel_std)
+        self._ekf.predict(t, rows, accel_std=self.accel_std)
         if np.size(t):
             self.time = max(self.time, float(np.max(t)))
 
     def measurement_prediction(
-        self,
-        sensor: Sensor,
-        rows: ArrayLike | None = None,
-        extra_cov: ArrayLike | None = None,
-    ) -> tuple[Index, Array, Array, Array]:
-        """Predicted plots of tracks (default all) by ``sensor``, for gating.
+        self, sensor: Sensor, noise_cov: ArrayLike | None = None
+    ) -> MeasurementPrediction:
+        """Predicted plots of every track by ``sensor``: what a scan is gated, assigned
+        and updated with (:meth:`BatchEKF.measurement_prediction
+        <mudeca.tracker.ekf.BatchEKF.measurement_prediction>`).
+
+        Parameters
+        ----------
+        sensor : Sensor
+        noise_cov : array_like, shape (m, m), optional
+            The plots' noise covariance (default the sensor's ``R``; the loop
+            adds the bias uncertainty).
 
         Returns
         -------
-        rows : ndarray of int, shape (n,)
-        zhat : ndarray, shape (n, m)
-            ``h(x)``, ``m = sensor.n_components``.
-        H : ndarray, shape (n, m, 6)
-        S0 : ndarray, shape (n, m, m)
-            ``H P H^T + R (+ extra_cov)``.
+        MeasurementPrediction
+            ``zhat (T, m)``, ``Hp (T, m, 3)``, ``S`` and ``S_inv (T, m, m)``,
+            ``m = sensor.n_components``, row ``j`` for table row ``j``.
         """
-        r = self.rows if rows is None else self.ekf._rows(rows)
-        zhat, H, S0 = self.ekf.predict_measurement(r, sensor, extra_cov)
-        return r, zhat, H, S0
-
-    def innovation(
-        self,
-        rows: ArrayLike,
-        z: ArrayLike,
-        sensor: Sensor,
-        extra_cov: ArrayLike | None = None,
-    ) -> tuple[Array, Array]:
-        """``(nu, S)`` of plot ``z[j]`` against track ``rows[j]`` (:meth:`BatchEKF.innovation`)."""
-        return self.ekf.innovation(rows, z, sensor, extra_cov)
-
-    def rows_within(self, sensor: Sensor, max_range: float, rows: ArrayLike | None = None) -> Index:
-        """Rows whose predicted slant range from ``sensor`` is at most ``max_range`` metres."""
-        r = self.rows if rows is None else self.ekf._rows(rows)
-        rng = measurement_function(self.ekf.x[r], sensor)[:, 0]
-        return r[rng <= max_range]
+        return self._ekf.measurement_prediction(sensor, noise_cov)
 
     def update(
         self,
         rows: ArrayLike,
         z: ArrayLike,
-        sensor: Sensor,
-        extra_cov: ArrayLike | None = None,
+        prediction: MeasurementPrediction,
+        *,
+        missed: ArrayLike | None = None,
         sensor_index: int | None = None,
     ) -> Array:
-        """Update tracks ``rows`` with their assigned plots ``z`` (batched EKF update).
+        """One scan's update: tracks ``rows`` take their assigned plots ``z``.
 
-        Records a hit (``hits += 1``, ``misses = 0``, ``last_update`` = the
-        track's state time, the sensor in ``seen_by`` when ``sensor_index``
-        is given) and confirms tracks that pass M of N.  The tracks should
-        have been predicted to the plots' times first.
+        The batched EKF update against ``prediction`` (made after the tracks
+        were last predicted), with innovations ``nu = z - zhat`` (azimuth
+        wrapped; elevation differences need none), then :meth:`record_scan`
+        books the hits, the misses ``missed`` and confirms tracks that pass
+        M of N.
+
+        Parameters
+        ----------
+        rows : array_like of int, shape (k,)
+            Assigned track rows, each at most once.
+        z : array_like, shape (k, m) or (k, 3)
+            Their plots ``(r, a[, e])`` in metres and radians (a 2-D radar's NaN
+            elevation column is ignored).
+        prediction : MeasurementPrediction
+            :meth:`measurement_prediction` of this sensor.
+        missed : array_like of int, optional
+            Rows that could have been seen by this scan and were not.
+        sensor_index : int, optional
+            The sensor's index, recorded in ``seen_by`` for the hits.
 
         Returns
         -------
-        ndarray, shape (n,)
-            NIS of each update.
+        ndarray, shape (k,)
+            NIS ``nu^T S^-1 nu`` of each update (``m`` dof).
         """
-        r = self.ekf._rows(rows)
-        nis = self.ekf.update(r, z, sensor, extra_cov)
-        self.record_scan(r, _NO_ROWS, sensor_index)
-        return nis
+        r = np.asarray(rows, dtype=np.intp).reshape(-1)
+        m = prediction.zhat.shape[1]
+        nu = np.asarray(z, dtype=float).reshape(r.size, -1)[:, :m] - prediction.zhat[r]
+        wrap_angle_inplace(nu[:, 1])  # azimuth
+        self._ekf.update(r, nu, prediction)
+        self.record_scan(r, _NO_ROWS if missed is None else missed, sensor_index)
+        return np.einsum("ki,kij,kj->k", nu, prediction.S_inv[r], nu)
 
     def record_scan(
         self, hit_rows: ArrayLike, miss_rows: ArrayLike, sensor_index: int | None = None
@@ -420,8 +434,8 @@ class TrackTable:
         state time, the sensor's bit in ``seen_by`` when ``sensor_index`` is
         given; a miss: ``misses += 1``.  Both shift the M-of-N history and count
         an opportunity, and tracks that pass M of N are confirmed.  ``hit_rows``
-        and ``miss_rows`` are disjoint; the filter update is the caller's (the
-        loop books a whole scan in one call, as whole-table array operations).
+        and ``miss_rows`` are disjoint; no filter update (:meth:`update` books
+        a whole scan through this, as whole-table array operations).
         """
         T = len(self)
         hit = np.zeros(T, dtype=bool)
@@ -434,7 +448,7 @@ class TrackTable:
         self.misses = np.where(hit, 0, self.misses + missed)
         self.history = np.where(touched, ((self.history << 1) | hit) & mask, self.history)
         self.opportunities += touched
-        self.last_update = np.where(hit, self.ekf.t, self.last_update)
+        self.last_update = np.where(hit, self._ekf.t, self.last_update)
         if sensor_index is not None:
             self.seen_by |= hit.astype(np.int64) << int(sensor_index)
         if self.status.all():
@@ -443,7 +457,7 @@ class TrackTable:
 
     def miss(self, rows: ArrayLike) -> None:
         """Record a missed opportunity for tracks ``rows`` (could have been seen, were not)."""
-        self.record_scan(_NO_ROWS, self.ekf._rows(rows))
+        self.record_scan(_NO_ROWS, np.asarray(rows, dtype=np.intp).reshape(-1))
 
     def _confirm(self, r: Index) -> None:
         passed = np.bitwise_count(self.history[r]) >= self.initiator.confirm_m
@@ -468,7 +482,7 @@ class TrackTable:
         """Start one tentative track per plot (see :class:`Initiator`); return the new ids."""
         x0, P0, t0 = self.initiator.initial_state(plots, sensors, geometry)
         k = len(x0)
-        r = self.ekf.add(x0, P0, t0)
+        r = self._ekf.add(x0, P0, t0)
         new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
         self._next_id += k
         if self._next_id > self._ever.size:  # grow geometrically
@@ -514,7 +528,7 @@ class TrackTable:
         )
         deleted = self.track_id[kill]
         if deleted.size:
-            self.ekf.remove(np.flatnonzero(kill))
+            self._ekf.remove(np.flatnonzero(kill))
             keep = ~kill
             for name in self._META:
                 setattr(self, name, getattr(self, name)[keep])

@@ -1,12 +1,12 @@
-"""Association cost per sensor scan: innovations + NIS + gate + assignment.
+"""Association cost per sensor scan, as the closed loop runs it: NIS + gate + assignment.
 
 For T tracks and T plots per scan (each plot the noisy measurement of one
 track, shuffled), prints the best-of-repeats time in microseconds per scan of
 
-* ``nis``:  ``innovations`` + ``nis_matrix`` (with ``log det S``) + ``gate``,
-* ``gnn``:  ``global_nearest_neighbour`` on that gated matrix,
-* ``nn``:   ``nearest_neighbour`` on that gated matrix,
-* ``associate(gnn)`` / ``associate(nn)``: the whole chain as called per scan.
+* ``nis``:  ``polar_nis_within`` (up to the gate) + the gate mask,
+* ``gnn``:  ``GlobalNearestNeighbour().assign`` on that gated matrix,
+* ``nn``:   ``NearestNeighbour().assign`` on that gated matrix,
+* ``assoc(gnn)`` / ``assoc(nn)``: the whole chain per scan.
 
     python benchmarks/bench_association.py [--tracks 10 50 200] [--repeat 7]
 """
@@ -25,13 +25,10 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 from mudeca.association import (  # noqa: E402
-    associate,
-    gate,
+    GlobalNearestNeighbour,
+    NearestNeighbour,
     gate_threshold,
-    global_nearest_neighbour,
-    innovations,
-    nearest_neighbour,
-    nis_matrix,
+    polar_nis_within,
 )
 
 DEG = np.pi / 180.0
@@ -76,21 +73,25 @@ def main() -> None:
         f"{'T x P':>10} {'nis':>9} {'gnn':>9} {'nn':>9} {'assoc(gnn)':>11} {'assoc(nn)':>10}"
         "   (us per scan, best of repeats)"
     )
+    gnn, nn = GlobalNearestNeighbour(), NearestNeighbour()
     for n in args.tracks:
         zhat, S, z = make_scan(n)
+        S_inv = np.linalg.inv(S)
 
-        def nis(zhat=zhat, S=S, z=z):
-            d2, ld = nis_matrix(innovations(zhat, z), S, return_logdet=True)
-            return gate(d2, gamma)
+        def nis(zhat=zhat, S=S, S_inv=S_inv, z=z):
+            d2 = polar_nis_within(zhat, z, S, S_inv, gamma)
+            return d2, d2 <= gamma
 
-        d2 = nis_matrix(innovations(zhat, z), S)
-        g = gate(d2, gamma)
+        def chain(associator, zhat=zhat, S=S, S_inv=S_inv, z=z):
+            return associator.assign(*nis(zhat, S, S_inv, z))
+
+        d2, g = nis()
         row = [
             best_us(nis, args.repeat),
-            best_us(lambda d2=d2, g=g: global_nearest_neighbour(d2, g), args.repeat),
-            best_us(lambda d2=d2, g=g: nearest_neighbour(d2, g), args.repeat),
-            best_us(lambda zhat=zhat, S=S, z=z: associate(zhat, S, z), args.repeat),
-            best_us(lambda zhat=zhat, S=S, z=z: associate(zhat, S, z, method="nn"), args.repeat),
+            best_us(lambda d2=d2, g=g: gnn.assign(d2, g), args.repeat),
+            best_us(lambda d2=d2, g=g: nn.assign(d2, g), args.repeat),
+            best_us(lambda: chain(gnn), args.repeat),
+            best_us(lambda: chain(nn), args.repeat),
         ]
         print(
             f"{f'{n} x {n}':>10} {row[0]:9.1f} {row[1]:9.1f} {row[2]:9.1f} {row[3]:11.1f} "

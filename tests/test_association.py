@@ -16,18 +16,15 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 from mudeca.association import (
     Assignment,
-    associate,
-    gate,
+    Associator,
+    GlobalNearestNeighbour,
+    NearestNeighbour,
     gate_threshold,
     global_nearest_neighbour,
-    innovations,
-    log_det,
     nearest_neighbour,
-    nis_matrix,
+    polar_nis_within,
 )
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
 
@@ -35,6 +32,30 @@ DEG = math.pi / 180.0
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def innovations(zhat: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Reference innovations ``nu[t, p] = z[p] - zhat[t]``, angles wrapped by ``wrap_angle``."""
+    nu = np.asarray(z, float)[None, :, :] - np.asarray(zhat, float)[:, None, :]
+    nu[..., 1:] = wrap_angle(nu[..., 1:])
+    return nu
+
+
+def nis_reference(nu: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """``nu^T S^-1 nu`` pair by pair with ``np.linalg.solve``."""
+    T, P, _ = nu.shape
+    return np.array([[nu[t, p] @ np.linalg.solve(S[t], nu[t, p]) for p in range(P)]
+                     for t in range(T)]).reshape(T, P)
+
+
+def associate(zhat, S, z, probability: float = 0.99, method: str = "gnn") -> Assignment:
+    """One scan as the closed loop runs it: NIS, chi-square gate, the associator."""
+    zhat, z, S = np.asarray(zhat, float), np.asarray(z, float), np.asarray(S, float)
+    m = zhat.shape[1]
+    d2 = polar_nis_within(zhat, z, S, np.linalg.inv(S) if len(S) else S, np.inf)
+    associator = {"gnn": GlobalNearestNeighbour(), "nn": NearestNeighbour()}[method]
+    assert isinstance(associator, Associator)
+    return associator.assign(d2, d2 <= gate_threshold(probability, m))
 
 
 def random_spd(rng: np.random.Generator, shape: tuple[int, ...], m: int) -> np.ndarray:
@@ -103,95 +124,6 @@ def test_gate_threshold_defaults_and_validation() -> None:
             gate_threshold(bad, 3)
     with pytest.raises(ValueError):
         gate_threshold(0.99, 0)
-
-
-def test_innovation_wraps_across_north() -> None:
-    r = 40e3
-    track = np.array([[r, 0.1 * DEG, 1.0 * DEG]])
-    plot = np.array([[r + 7.0, 359.9 * DEG, 1.0 * DEG]])
-    nu = innovations(track, plot)
-    assert nu.shape == (1, 1, 3)
-    assert nu[0, 0, 0] == pytest.approx(7.0)  # range is not an angle: never wrapped
-    assert nu[0, 0, 1] / DEG == pytest.approx(-0.2, abs=1e-9)
-    nu_back = innovations(plot, track)  # predicted at 359.9, plot at 0.1
-    assert nu_back[0, 0, 1] / DEG == pytest.approx(+0.2, abs=1e-9)
-    # and it gates: 0.2 deg is 1 sigma here, 359.8 deg would be thousands
-    S = np.diag([20.0**2, (0.2 * DEG) ** 2, (0.2 * DEG) ** 2])[None]
-    assert gate(nis_matrix(nu, S), gate_threshold())[0, 0]
-
-
-def test_innovation_half_turn_goes_to_plus_pi() -> None:
-    zhat = np.array([[1e4, 0.0], [1e4, math.pi]])
-    z = np.array([[1e4, math.pi], [1e4, 0.0]])
-    nu = innovations(zhat, z)  # m = 2: default angle_dims (1, 2) -> only azimuth
-    assert nu[0, 0, 1] == math.pi  # +pi stays +pi
-    assert nu[1, 1, 1] == math.pi  # -pi becomes +pi, the (-pi, pi] convention
-    assert nu[0, 1, 1] == 0.0 and nu[1, 0, 1] == 0.0
-
-
-def test_innovations_2d_radar_and_angle_dims() -> None:
-    zhat = np.array([[1e4, 6.0], [2e4, 0.2]])
-    z = np.array([[1e4 + 10.0, 0.1], [2e4 - 5.0, 6.2], [5e3, 3.0]])
-    nu = innovations(zhat, z)
-    assert nu.shape == (2, 3, 2)
-    np.testing.assert_allclose(nu[..., 0], z[None, :, 0] - zhat[:, None, 0])
-    np.testing.assert_allclose(nu[..., 1], wrap_angle(z[None, :, 1] - zhat[:, None, 1]))
-    # no angle dims: plain differences
-    np.testing.assert_allclose(innovations(zhat, z, angle_dims=()), z[None] - zhat[:, None])
-    with pytest.raises(ValueError):
-        innovations(zhat, z[:, :1])
-    with pytest.raises(ValueError):
-        innovations(zhat, z, angle_dims=(-1,))
-
-
-@given(
-    st.lists(st.floats(-40.0, 40.0), min_size=1, max_size=6),
-    st.lists(st.floats(-40.0, 40.0), min_size=1, max_size=6),
-)
-def test_innovation_angles_equal_wrap_angle(a_track: list[float], a_plot: list[float]) -> None:
-    zhat = np.column_stack([np.full(len(a_track), 1e4), a_track, a_track])
-    z = np.column_stack([np.full(len(a_plot), 2e4), a_plot, np.zeros(len(a_plot))])
-    nu = innovations(zhat, z)
-    for d in (1, 2):
-        ref = wrap_angle(z[None, :, d] - zhat[:, None, d])
-        np.testing.assert_allclose(nu[..., d], ref, rtol=0, atol=1e-12)
-        assert np.all((nu[..., d] > -math.pi) & (nu[..., d] <= math.pi))
-
-
-@pytest.mark.parametrize("m", [2, 3])
-@pytest.mark.parametrize("per_pair", [False, True])
-def test_nis_matches_per_pair_solve(m: int, per_pair: bool) -> None:
-    rng = np.random.default_rng(10 + m + 2 * per_pair)
-    T, P = 7, 5
-    nu = rng.normal(size=(T, P, m)) * np.array([50.0, 3e-3, 3e-3])[:m]
-    S = random_spd(rng, (T, P) if per_pair else (T,), m)
-    d2, ld = nis_matrix(nu, S, return_logdet=True)
-    assert d2.shape == (T, P)
-    for t in range(T):
-        for p in range(P):
-            St = S[t, p] if per_pair else S[t]
-            ref = nu[t, p] @ np.linalg.solve(St, nu[t, p])
-            assert d2[t, p] == pytest.approx(ref, rel=1e-10)
-    sign, ref_ld = np.linalg.slogdet(S)
-    assert np.all(sign > 0)
-    np.testing.assert_allclose(ld, ref_ld, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(log_det(S), ref_ld, rtol=1e-12, atol=1e-9)
-    np.testing.assert_array_equal(nis_matrix(nu, S), d2)
-    # works on the component-major view innovations() returns and on C-order input alike
-    np.testing.assert_allclose(nis_matrix(np.ascontiguousarray(nu), S), d2, rtol=1e-14)
-
-
-def test_nis_rejects_bad_covariance() -> None:
-    nu = np.zeros((2, 3, 3))
-    with pytest.raises(np.linalg.LinAlgError):
-        nis_matrix(nu, np.stack([np.eye(3), -np.eye(3)]))
-    with pytest.raises(ValueError):
-        nis_matrix(nu, np.eye(3)[None])  # wrong number of tracks
-
-
-def test_gate_mask_and_nan() -> None:
-    d2 = np.array([[1.0, 11.34, 11.35, np.nan]])
-    np.testing.assert_array_equal(gate(d2, 11.34), [[True, True, False, False]])
 
 
 # --------------------------------------------------------------------------- assignment
@@ -308,13 +240,12 @@ def test_likelihood_cost_prefers_tighter_track() -> None:
     # covariance is 100x larger in each axis: -2 log N favours A.
     S = np.stack([np.eye(3), 100.0 * np.eye(3)])
     nu = np.array([[[1.2, 1.2, 1.2]], [[10.0, 10.0, 10.0]]])  # d2_A = 4.32, d2_B = 3.0
-    d2, ld = nis_matrix(nu, S, return_logdet=True)
-    g = gate(d2, gate_threshold())
+    d2 = nis_reference(nu, S)
+    ld = np.linalg.slogdet(S)[1][:, None]
+    g = d2 <= gate_threshold()
     assert global_nearest_neighbour(d2, g).track_rows.tolist() == [1]
-    assert global_nearest_neighbour(d2, g, "likelihood", ld).track_rows.tolist() == [0]
-    assert nearest_neighbour(d2, g, "likelihood", ld).track_rows.tolist() == [0]
-    with pytest.raises(ValueError):
-        global_nearest_neighbour(d2, g, "likelihood")
+    assert GlobalNearestNeighbour().assign(d2 + ld, g).track_rows.tolist() == [0]
+    assert NearestNeighbour().assign(d2 + ld, g).track_rows.tolist() == [0]
 
 
 # --------------------------------------------------------------------------- scenes
@@ -376,7 +307,7 @@ def score(bias: np.ndarray | None = None, probability: float = 0.99, method: str
         n += label.size
         correct += int(np.sum(got == label))
         assigned += len(a)
-        d2 = nis_matrix(innovations(zhat, z), S)[label, np.arange(label.size)]
+        d2 = nis_reference(innovations(zhat, z), S)[label, np.arange(label.size)]
         true_nis.append(d2)
         in_gate += int(np.sum(d2 <= gamma))
     return correct / n, correct / max(assigned, 1), in_gate / n, np.concatenate(true_nis)
@@ -411,25 +342,6 @@ def test_synthetic_scene_bias_breaks_association_and_compensation_restores_it() 
 def test_synthetic_scene_nn_also_good_when_targets_are_separated() -> None:
     accuracy, precision, _, _ = score(method="nn")
     assert precision >= 0.995 and accuracy >= 0.98
-
-
-def test_associate_per_pair_covariance_and_large_scan() -> None:
-    """200 x 200 runs (sanity, not timed) and (T, P, m, m) S gives the same answer."""
-    rng = np.random.default_rng(3)
-    T = 200
-    zhat = np.column_stack(
-        [rng.uniform(5e3, 150e3, T), rng.uniform(0, 2 * math.pi, T), rng.uniform(0, 0.3, T)]
-    )
-    S1 = SIG_R + SIG_P
-    z = zhat + rng.normal(size=zhat.shape) @ np.linalg.cholesky(S1).T
-    perm = rng.permutation(T)
-    z = z[perm]
-    a = associate(zhat, np.tile(S1, (T, 1, 1)), z)
-    b = associate(zhat, np.tile(S1, (T, T, 1, 1)), z)
-    np.testing.assert_array_equal(a.track_of_plot(), b.track_of_plot())
-    assert np.mean(a.track_of_plot() == perm) >= 0.97
-    with pytest.raises(ValueError):
-        associate(zhat, np.tile(S1, (T, 1, 1)), z, method="hungarian")  # type: ignore[arg-type]
 
 
 def test_all_assignments_enumerator_is_complete() -> None:

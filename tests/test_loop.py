@@ -17,9 +17,9 @@ import warnings
 
 import numpy as np
 import pytest
+from mudeca.association.assign import NearestNeighbour
 from mudeca.bias.loop import LoopConfig, loop_estimator, open_loop, run_loop
 from mudeca.bias.registry import ESTIMATORS
-from mudeca.association.assign import NearestNeighbour
 from mudeca.scenarios.evaluation.metrics import association_accuracy
 from mudeca.scenarios.evaluation.run import fused_errors, reference_errors, run_scenario
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
@@ -186,7 +186,8 @@ def test_fusion_keeps_the_reference_bias_through_a_dropout():
 
 
 def test_config_is_honoured():
-    sim, res = _run("short_baseline", 5, config=LoopConfig(association=NearestNeighbour(), update_interval=5.0),
+    sim, res = _run("short_baseline", 5,
+                    config=LoopConfig(association=NearestNeighbour(), update_interval=5.0),
                     fuse=False)
     times = np.array([h.time for h in res.history])
     # one estimate per 5 s update (the last entry: the final flush at the end of the data)

@@ -141,7 +141,9 @@ def _symmetrise(P: Array) -> Array:
 
 
 class MeasurementPrediction(NamedTuple):
-    """Predicted measurements of every track by one sensor (:meth:`BatchEKF.measurement_prediction`).
+    """Predicted measurements of every track by one sensor.
+
+    What :meth:`BatchEKF.measurement_prediction` returns.
 
     Attributes
     ----------

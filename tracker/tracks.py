@@ -419,7 +419,8 @@ class TrackTable:
         """
         r = np.asarray(rows, dtype=np.intp).reshape(-1)
         m = prediction.zhat.shape[1]
-        nu = np.asarray(z, dtype=float).reshape(r.size, -1)[:, :m] - prediction.zhat[r]
+        z = np.asarray(z, dtype=float).reshape(r.size, -1 if r.size else m)
+        nu = z[:, :m] - prediction.zhat[r]
         wrap_angle_inplace(nu[:, 1])  # azimuth
         self._ekf.update(r, nu, prediction)
         self.record_scan(r, _NO_ROWS if missed is None else missed, sensor_index)

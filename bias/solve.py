@@ -54,7 +54,8 @@ def compensate(plots: PlotArrays, matrix: Array, *, out: Array | None = None) ->
     plots : PlotArrays
         Raw plots.
     matrix : ndarray, shape (S, 3)
-        Bias per sensor ``(m, rad, rad)``; NaN entries count as zero.
+        Bias per sensor ``(m, rad, rad)``, angles of less than a turn; NaN
+        entries count as zero.
     out : ndarray, shape (n, 3), optional
         Where to write the result (the closed loop compensates each scan into
         its own buffer); a new array by default.

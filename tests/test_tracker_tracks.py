@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mudeca.tracker.ekf import measurement_function
+from mudeca.tracker.ekf import measurement_function, measurement_residual
 from mudeca.tracker.measurement import (
     altitude_from_elevation,
     cart_to_polar,
@@ -139,7 +139,7 @@ def _one_target_table(**kw):
 def _hit(table, q, t):
     table.predict(t)
     z = _plots_of(q, 0, t).z
-    return table.update([0], z, table.measurement_prediction(R3))
+    table.update([0], z, table.measurement_prediction(R3))
 
 
 def test_confirmed_after_m_of_n_hits():
@@ -280,8 +280,10 @@ def test_three_targets_one_radar_with_clutter():
             rows_a = np.flatnonzero(tgt >= 0)
             plots_a = tgt[rows_a]
             table.predict(tp[plots_a], rows_a)  # to each plot's own time
-            nis = table.update(rows_a, plots.z[plots_a], table.measurement_prediction(R3),
-                               missed=np.setdiff1d(rows, rows_a))
+            pred = table.measurement_prediction(R3)
+            nu = measurement_residual(plots.z[plots_a], pred.zhat[rows_a])
+            nis = np.einsum("ki,kij,kj->k", nu, pred.S_inv[rows_a], nu)
+            table.update(rows_a, plots.z[plots_a], pred, missed=np.setdiff1d(rows, rows_a))
             assert np.all(nis < chi2.ppf(0.9999, 3))
             new_plots = clutter
         else:

@@ -22,13 +22,14 @@ One scan with :class:`BatchEKF` (the path the closed loop runs, through
     pred = ekf.measurement_prediction(sensor, R + R_extra)
                                            zhat = h(x),  H,  S = H P H^T + R + R_extra,  S^-1
     ...gate and assign with (zhat, S^-1)...
-    ekf.update(rows, nu, pred)             K = P H^T S^-1,  x = x + K nu,  P = P - K H P
+    ekf.update(rows, nu, pred)             K = P H^T S^-1,  x = x + K nu,  P = P - K S K^T
 
 ``R = diag(sigma^2)[:m, :m]`` (:func:`measurement_noise`); ``R_extra`` is the
 caller's additional measurement covariance (the closed loop inflates ``R`` by
 the relative-bias uncertainty); ``nu = wrap(z - h(x))``.  The optimal-gain
-covariance update equals filterpy's Joseph form to rounding (the tests check
-this filter against filterpy's ``ExtendedKalmanFilter`` track by track).
+covariance update, in its symmetric form ``P - K S K^T``, equals filterpy's
+Joseph form to rounding (the tests check this filter against filterpy's
+``ExtendedKalmanFilter`` track by track).
 
 The Jacobian is singular for a target straight above the sensor (``u`` on the
 sensor's z axis); radar geometry never gets there.
@@ -316,19 +317,19 @@ class BatchEKF:
             ``(zhat, Hp, S, S_inv)``.
         """
         zhat, Hp = measurement_model(self.x, sensor)
-        S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)  # symmetric up to rounding
+        S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)
         S += measurement_noise(sensor) if noise_cov is None else noise_cov
-        # S^-1 of the equilibrated S (unit diagonal): range (m^2) and angle (rad^2)
-        # variances differ by ~1e10, which a plain inverse would pass into the gain
+        S = _symmetrise(S)  # symmetric up to rounding before: symmetric gains and NIS
         return MeasurementPrediction(zhat, Hp, S, np.linalg.inv(S))
 
     def update(self, idx: ArrayLike, nu: ArrayLike, prediction: MeasurementPrediction) -> None:
         """Update rows ``idx`` with innovations ``nu`` against a :meth:`measurement_prediction`.
 
-        ``K = P H^T S^-1``, ``x = x + K nu``, ``P = P - K H P`` (the optimal-gain
-        form, equal to the Joseph form for this gain), with ``H`` and ``S^-1``
-        the rows of the prediction made at the current state (nothing may
-        change the rows in between).
+        ``K = P H^T S^-1``, ``x = x + K nu``, ``P = P - K S K^T`` (the optimal-gain
+        update ``P - K H P`` in its symmetric form; equal to filterpy's Joseph
+        form for this gain), with ``H``, ``S`` and ``S^-1`` the rows of the
+        prediction made at the current state (nothing may change the rows in
+        between).
 
         Parameters
         ----------
@@ -342,12 +343,12 @@ class BatchEKF:
         rows = self._rows(idx)
         if rows.size == 0:
             return
-        if rows.size > 1 and not np.all(np.diff(np.sort(rows))):
+        if (rows[1:] <= rows[:-1]).any() and np.unique(rows).size != rows.size:
             raise ValueError("a track can take at most one plot per update call")
-        Hp, S_inv = prediction.Hp[rows], prediction.S_inv[rows]
+        Hp, S, S_inv = prediction.Hp[rows], prediction.S[rows], prediction.S_inv[rows]
         P = self.P[rows]
         PHt = P[:, :, :3] @ np.swapaxes(Hp, 1, 2)  # P H^T, (k, 6, m)
         K = PHt @ S_inv
         self.x[rows] += np.einsum("kim,km->ki", K, np.asarray(nu, dtype=float))
-        P -= K @ np.swapaxes(PHt, 1, 2)  # P - K H P
+        P -= K @ S @ np.swapaxes(K, 1, 2)  # P - K S K^T = P - K H P
         self.P[rows] = _symmetrise(P)

@@ -78,21 +78,18 @@ def wrap_azimuth(x: ArrayLike) -> Array:
 def wrap_azimuth_inplace(a: Array) -> None:
     """Wrap azimuths in radians to ``[0, 2 pi)`` in place (the hot-path :func:`wrap_azimuth`).
 
-    One shift by ``2 pi``: exact for ``a`` in ``[-2 pi, 4 pi)``, which covers
-    ``atan2`` output and an azimuth in ``[0, 2 pi)`` minus a bias of less than
-    a turn; a tiny negative that rounds up to ``2 pi`` ends at 0.  Values
-    outside that range go through :func:`wrap_azimuth`.
+    One exact shift by ``2 pi``, for ``a`` in ``[-2 pi, 4 pi)``: ``atan2``
+    output, or an azimuth in ``[0, 2 pi)`` minus a bias of less than a turn
+    (use :func:`wrap_azimuth` for anything else).  A tiny negative that
+    rounds up to exactly ``2 pi`` ends at 0.
 
     Parameters
     ----------
     a : ndarray
-        Azimuths (radians), modified in place (a view is fine).
+        Azimuths (radians) in ``[-2 pi, 4 pi)``, modified in place (a view is fine).
     """
     a[a < 0.0] += TWO_PI
     a[a >= TWO_PI] -= TWO_PI  # (also a tiny negative that rounded up to 2 pi)
-    bad = (a < 0.0) | (a >= TWO_PI)
-    if bad.any():
-        a[bad] = wrap_azimuth(a[bad])
 
 
 def wrap_deg(x: ArrayLike) -> Array:

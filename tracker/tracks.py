@@ -389,7 +389,7 @@ class TrackTable:
         *,
         missed: ArrayLike | None = None,
         sensor_index: int | None = None,
-    ) -> Array:
+    ) -> None:
         """One scan's update: tracks ``rows`` take their assigned plots ``z``.
 
         The batched EKF update against ``prediction`` (made after the tracks
@@ -411,11 +411,6 @@ class TrackTable:
             Rows that could have been seen by this scan and were not.
         sensor_index : int, optional
             The sensor's index, recorded in ``seen_by`` for the hits.
-
-        Returns
-        -------
-        ndarray, shape (k,)
-            NIS ``nu^T S^-1 nu`` of each update (``m`` dof).
         """
         r = np.asarray(rows, dtype=np.intp).reshape(-1)
         m = prediction.zhat.shape[1]
@@ -424,7 +419,6 @@ class TrackTable:
         wrap_angle_inplace(nu[:, 1])  # azimuth
         self._ekf.update(r, nu, prediction)
         self.record_scan(r, _NO_ROWS if missed is None else missed, sensor_index)
-        return np.einsum("ki,kij,kj->k", nu, prediction.S_inv[r], nu)
 
     def record_scan(
         self, hit_rows: ArrayLike, miss_rows: ArrayLike, sensor_index: int | None = None

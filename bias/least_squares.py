@@ -7,18 +7,79 @@ arrive, over everything so far or a sliding window.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 from mudeca.bias.alignment import segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.relative import RelativeBias
-from mudeca.bias.solve import SolveReport, solve_relative_bias
+from mudeca.bias.solve import NormalEquations, SolveReport, solve_relative_bias
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 from numpy.typing import NDArray
 
 IntArray = NDArray[np.int64]
+Array = NDArray[np.float64]
+
+
+@dataclass(slots=True)
+class FullSolveState:
+    """What :class:`BatchLeastSquares` keeps of its last full re-solve for the increments.
+
+    The normal equations of eq. 17 (``H = sum A^T W A``, ``b = sum A^T W B``
+    in absolute form, ``b = H x + g``) over the segments completed at the full
+    solve; later segments are linearised once and absorbed into :attr:`acc`.
+
+    Attributes
+    ----------
+    n : int
+        Plots stored at the full solve (the next full solve is due at
+        ``growth * n``; moved on when re-linearising would change nothing).
+    k_until : int
+        Segments with a lower index are in the estimate.
+    segment : float
+        Segment length, seconds.
+    H : ndarray, shape (q, q)
+        Normal matrix of the full solve, over :attr:`slots`.
+    b : ndarray, shape (q,)
+        Its right-hand side in absolute form.
+    K : ndarray or None
+        The ``ls`` weighting's sandwich term (None for ``gls``).
+    n_in : int
+        Plots in the estimate (the full solve's and those absorbed since).
+    X : ndarray, shape (S, 3)
+        The full solve's estimate, its linearisation point (m, rad, rad).
+    slots : ndarray of int
+        Active bias components (flat indices into ``X``).
+    r_max, r_min : float
+        Longest and shortest range of the full solve's plots, metres.
+    groups : int
+        Pair groups in the full solve.
+    t : float
+        Time of its last group, seconds.
+    acc : NormalEquations or None
+        The segments absorbed since, summed (absolute form).
+    lin : list of ndarray
+        The linearisation point of each absorbed batch of segments.
+    """
+
+    n: int
+    k_until: int
+    segment: float
+    H: Array
+    b: Array
+    K: Array | None
+    n_in: int
+    X: Array
+    slots: IntArray
+    r_max: float
+    r_min: float
+    groups: int
+    t: float
+    acc: NormalEquations | None = None
+    lin: list[Array] = field(default_factory=list)
 
 
 class BatchLeastSquares:
@@ -105,7 +166,7 @@ class BatchLeastSquares:
         self._current = RelativeBias.zero(self.sensors)
         self._dirty = False
         self._t = float("nan")
-        self._full: dict | None = None  # state of the last full re-solve
+        self._full: FullSolveState | None = None  # state of the last full re-solve
         self._n = 0
         self._until = float("inf")
 
@@ -143,11 +204,11 @@ class BatchLeastSquares:
         full = self._full
         if self.window is not None or full is None:
             self._current = self._full_solve()
-        elif self._n >= self.growth * full["n"] and not self._at_linearisation_point():
+        elif self._n >= self.growth * full.n and not self._at_linearisation_point():
             self._current = self._full_solve()
         else:
-            if self._n >= self.growth * full["n"]:
-                full["n"] = self._n  # re-linearising would change nothing: next check later
+            if self._n >= self.growth * full.n:
+                full.n = self._n  # re-linearising would change nothing: next check later
             self._current = self._incremental()
         self._dirty = False
         return self._current
@@ -167,23 +228,23 @@ class BatchLeastSquares:
         (early data, a changing association).
         """
         full, cur = self._full, self._current
-        if full is None or "X" not in full:
+        if full is None:
             return False
-        slots = full["slots"]
+        slots = full.slots
         # every point the stored equations were linearised at: the full solve's and each
         # absorbed segment's
-        pts = np.array([full["X"].reshape(-1)[slots], *full.get("lin", [])])
+        pts = np.array([full.X.reshape(-1)[slots], *full.lin])
         d = cur.matrix.reshape(-1)[slots][None, :] - pts
         ang = slots % 3 > 0
         d[:, ang] = wrap_angle(d[:, ang])
         sd = np.sqrt(np.diag(cur.covariance)[slots])
         if not np.all(np.isfinite(sd)) or not np.all(np.isfinite(d)):
             return False
-        r_max = full["r_max"]
+        r_max = full.r_max
         da = np.max(np.abs(d[:, ang]), axis=1) if ang.any() else np.zeros(len(d))
         dr = np.max(np.abs(d[:, ~ang]), axis=1) if (~ang).any() else np.zeros(len(d))
         change = float(np.max(r_max * da * da + da * dr))
-        scale = np.where(ang, sd * full["r_min"], sd).min()  # smallest sigma, in metres
+        scale = np.where(ang, sd * full.r_min, sd).min()  # smallest sigma, in metres
         return bool(change <= tol * scale)
 
     def finalize(self) -> RelativeBias:
@@ -250,13 +311,12 @@ class BatchLeastSquares:
             ne = r.normal
             x = est.matrix.reshape(-1)[ne.slots]
             # later increments take the plots from this segment boundary on
-            self._full = {"n": self._n, "k_until": k_cut, "segment": seg, "H": ne.H.copy(),
-                          "n_in": len(plots),
-                          "X": est.matrix.copy(), "slots": ne.slots.copy(),
-                          "r_max": float(np.nanmax(plots.z[:, 0])),
-                          "r_min": float(np.nanmin(plots.z[:, 0])),
-                          "b": ne.H @ x + ne.g, "groups": ne.n_groups,
-                          "t": ne.last_time, "K": None if ne.K is None else ne.K.copy()}
+            self._full = FullSolveState(
+                n=self._n, k_until=k_cut, segment=seg, H=ne.H.copy(), b=ne.H @ x + ne.g,
+                K=None if ne.K is None else ne.K.copy(), n_in=len(plots),
+                X=est.matrix.copy(), slots=ne.slots.copy(),
+                r_max=float(np.nanmax(plots.z[:, 0])), r_min=float(np.nanmin(plots.z[:, 0])),
+                groups=ne.n_groups, t=ne.last_time)
         return est
 
     def _incremental(self, final: bool = False) -> RelativeBias:
@@ -271,7 +331,6 @@ class BatchLeastSquares:
         absorb every remaining plot, the open segment included.
         """
         from mudeca.bias.solve import (
-            NormalEquations,
             build_alignment,
             compensate,
             normal_equations,
@@ -279,11 +338,11 @@ class BatchLeastSquares:
             solve_normal,
         )
         full = self._full
-        D = full["segment"]
-        k_until = full["k_until"]  # segments before this one are in the estimate
-        if "acc" not in full:  # segments completed since the full solve, absorbed
-            full["acc"] = NormalEquations.empty(active_slots(self.sensors),
-                                                with_K=self.weighting == "ls")
+        D = full.segment
+        k_until = full.k_until  # segments before this one are in the estimate
+        if full.acc is None:  # segments completed since the full solve, absorbed
+            full.acc = NormalEquations.empty(active_slots(self.sensors),
+                                             with_K=self.weighting == "ls")
         # parts arrive in time order: the recent ones are a suffix
         k = len(self._parts)
         while k > 0 and (len(self._parts[k - 1]) == 0 or int(
@@ -300,12 +359,12 @@ class BatchLeastSquares:
         idx = [segment_index(p.time, D) for p, _ in recent]
         sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]
         n_new = sum(int(np.count_nonzero(m_)) for m_ in sel)
-        if not final and 0 < n_new < self.absorb_fraction * full["n_in"]:
+        if not final and 0 < n_new < self.absorb_fraction * full.n_in:
             return self._current  # too little new information yet: wait for more segments
         sub = concat_plots([p for p, _ in recent])
         lab = np.concatenate([lab for _, lab in recent])
         m = np.concatenate(sel)
-        full["k_until"] = k_hi if k_hi is not None else k_until
+        full.k_until = k_hi if k_hi is not None else k_until
         self._until = float("inf") if k_hi is None else k_hi * D
         if not np.any(m):
             return self._current
@@ -315,14 +374,14 @@ class BatchLeastSquares:
                               outlier_probability=self.outlier_probability)
         x = X.reshape(-1)[ne.slots]
         ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
-        _add_into(full["acc"], ne)
-        full["n_in"] += len(ps)
-        full.setdefault("lin", []).append(x.copy())  # where these groups are linearised
-        tot = NormalEquations.empty(full["acc"].slots, with_K=self.weighting == "ls")
-        tot.H, tot.g = full["H"].copy(), full["b"].copy()
-        tot.K = None if full["K"] is None else full["K"].copy()
-        tot.n_groups, tot.last_time = full["groups"], full["t"]
-        _add_into(tot, full["acc"])
+        _add_into(full.acc, ne)
+        full.n_in += len(ps)
+        full.lin.append(x.copy())  # where these groups are linearised
+        tot = NormalEquations.empty(full.acc.slots, with_K=self.weighting == "ls")
+        tot.H, tot.g = full.H.copy(), full.b.copy()
+        tot.K = None if full.K is None else full.K.copy()
+        tot.n_groups, tot.last_time = full.groups, full.t
+        _add_into(tot, full.acc)
         sol, cov, det = solve_normal(tot)
         flat = np.zeros(3 * len(self.sensors))
         flat[tot.slots[det]] = sol[det]
@@ -331,7 +390,7 @@ class BatchLeastSquares:
         return relative_bias_from(self.sensors, Xn, tot, cov, det)
 
 
-def _add_into(acc, ne) -> None:
+def _add_into(acc: NormalEquations, ne: NormalEquations) -> None:
     """Add normal equations ``ne`` (absolute form) into ``acc``."""
     acc.H += ne.H
     acc.g += ne.g

@@ -116,7 +116,7 @@ def test_incremental_batch_matches_full_resolve_every_time(weighting):
         if k < 5:
             continue
         upto = (t < t0 + 3.0) & (t < a.data_until)
-        n_incremental += a._full["n"] < a._n  # no full solve at this step
+        n_incremental += a._full.n < a._n  # no full solve at this step
         b.reset()
         b.update(AssociatedBatch.of(plots.take(upto), lab[upto]))
         eb = b.finalize()  # a full solve of exactly those plots

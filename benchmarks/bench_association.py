@@ -30,6 +30,7 @@ from mudeca.association import (  # noqa: E402
     gate_threshold,
     polar_nis_within,
 )
+from mudeca.tracker.measurement import wrap_azimuth  # noqa: E402
 
 DEG = np.pi / 180.0
 
@@ -42,7 +43,7 @@ def make_scan(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray
     )
     S = np.tile(np.diag([36.0, 0.18 * DEG, 0.18 * DEG]) ** 2, (n, 1, 1))
     z = zhat + rng.normal(size=zhat.shape) @ np.linalg.cholesky(S[0]).T
-    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
+    z[:, 1] = wrap_azimuth(z[:, 1])
     return zhat, S, z[rng.permutation(n)]
 
 

@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 from mudeca.bias.alignment import align  # noqa: E402
 from mudeca.bias.model import solve_pairs  # noqa: E402
 from mudeca.bias.solve import normal_equations, solve_normal, solve_relative_bias  # noqa: E402
-from mudeca.tracker.measurement import cart_to_polar  # noqa: E402
+from mudeca.tracker.measurement import cart_to_polar, wrap_azimuth  # noqa: E402
 from mudeca.tracker.plots import PlotArrays, plot_geometry  # noqa: E402
 from mudeca.tracker.sensors import SensorSet, make_sensor  # noqa: E402
 
@@ -49,7 +49,7 @@ def make_pairs(n_pairs: int, seed: int = 0):
         z = cart_to_polar(s.to_sensor(q)) + (mu if k == 1 else 0.0)
         zs.append(z + rng.normal(size=z.shape) * s.sigma)
     z = np.concatenate(zs)
-    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
+    z[:, 1] = wrap_azimuth(z[:, 1])
     plots = PlotArrays.from_arrays(np.concatenate([t, t]), np.repeat([0, 1], t.size), z)
     return S, plots, np.concatenate([lab, lab])
 

@@ -43,8 +43,8 @@ contribute to two consecutive groups, with weights summing to at most one);
 else by its own single-radar fused plot.  Unlabelled plots (label < 0) are
 not fused.
 
-Truth is read only by the evaluation helpers :func:`truth_at` and
-:func:`fused_errors` (CONTRACT.md section 4: no fuser may read it).
+Nothing here reads truth (CONTRACT.md section 4: no fuser may read it); the
+fused plots are scored against truth in :mod:`mudeca.scenarios.evaluation.fused`.
 """
 
 from __future__ import annotations
@@ -417,73 +417,3 @@ def dynamic_weighted_fusion(
         x += np.where(pres[:, s, None], ws[:, None] * y, 0.0)
         cov += np.where(pres[:, s, None, None], (ws * ws)[:, None, None] * C, 0.0)
     return _finish(grid, sensors, x, cov, w)
-
-
-def truth_at(
-    times: NDArray[np.floating],
-    labels: NDArray[np.integer],
-    truth_time: NDArray[np.floating],
-    truth_label: NDArray[np.integer],
-    truth_xyz: Array,
-) -> Array:
-    """True target positions at given times, interpolated linearly per label.
-
-    **Evaluation only** (CONTRACT.md section 4): no estimator, associator or
-    fuser may call this.
-
-    Parameters
-    ----------
-    times, labels : ndarray, shape (F,)
-        Query times (s) and the target label of each query.
-    truth_time, truth_label : ndarray, shape (T,)
-        Times and labels of the truth samples (any order).
-    truth_xyz : ndarray, shape (T, 3)
-        True common-frame positions at those samples.
-
-    Returns
-    -------
-    ndarray, shape (F, 3)
-        Interpolated positions; NaN for a label without truth or a time
-        outside that label's truth span.
-    """
-    times = np.asarray(times, dtype=float)
-    labels = np.asarray(labels, dtype=np.int64)
-    tt = np.asarray(truth_time, dtype=float)
-    tl = np.asarray(truth_label, dtype=np.int64)
-    tx = np.asarray(truth_xyz, dtype=float).reshape(-1, 3)
-    out = np.full((times.size, 3), np.nan)
-    if tt.size == 0 or times.size == 0:
-        return out
-    o = np.lexsort((tt, tl))
-    tt, tl, tx = tt[o], tl[o], tx[o]
-    # One sortable key per (label, time): label blocks separated by more than the span.
-    t0 = min(float(tt.min()), float(np.nanmin(times)))
-    stride = max(float(tt.max()), float(np.nanmax(times))) - t0 + 1.0
-    ulab, lab_rank = np.unique(tl, return_inverse=True)
-    tk = lab_rank * stride + (tt - t0)
-    q_rank = np.searchsorted(ulab, labels)
-    known = (q_rank < ulab.size) & (ulab[np.clip(q_rank, 0, ulab.size - 1)] == labels)
-    qk = np.clip(q_rank, 0, ulab.size - 1) * stride + (times - t0)
-    hi = np.clip(np.searchsorted(tk, qk, side="left"), 0, tk.size - 1)
-    lo = np.clip(hi - 1, 0, tk.size - 1)
-    exact = tk[hi] == qk
-    lo = np.where(exact, hi, lo)
-    same = (tl[lo] == labels) & (tl[hi] == labels)
-    inside = known & same & (tt[lo] <= times) & (times <= tt[hi])
-    span = tt[hi] - tt[lo]
-    w = np.where(span > 0, (times - tt[lo]) / np.where(span > 0, span, 1.0), 0.0)
-    val = (1.0 - w)[:, None] * tx[lo] + w[:, None] * tx[hi]
-    out[inside] = val[inside]
-    return out
-
-
-def fused_errors(fused: FusedPlots, truth_xyz: Array) -> Array:
-    """Fused point minus the true position, ``x - truth`` (F, 3), metres.
-
-    ``truth_xyz`` is the true position at each fused row, e.g. from
-    :func:`truth_at` ``(fused.time, fused.label, ...)``.  Evaluation only.
-    """
-    truth = np.asarray(truth_xyz, dtype=float)
-    if truth.shape != fused.x.shape:
-        raise ValueError(f"truth_xyz must have shape {fused.x.shape}, got {truth.shape}")
-    return fused.x - truth

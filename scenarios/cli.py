@@ -368,6 +368,7 @@ def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
 
 def cmd_fuse(args: argparse.Namespace) -> int:
     import pandas as pd
+    from mudeca.tracker.measurement import wrap_azimuth_deg
 
     sensors = read_sensors(args.sensors, reference=args.reference)
     table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
@@ -384,7 +385,7 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     frame.insert(0, "kind", "plot")
     frame["range_compensated"] = comp[:, 0]
     frame["azimuth_compensated"] = np.where(np.isnan(comp[:, 1]), np.nan,
-                                            np.mod(np.degrees(comp[:, 1]), 360.0))
+                                            wrap_azimuth_deg(np.degrees(comp[:, 1])))
     frame["elevation_compensated"] = np.degrees(comp[:, 2])
     frame["track"] = track
     fused = res.fused.to_frame()

@@ -15,11 +15,10 @@ import pandas as pd
 from mudeca.bias.fusion import (
     FusedPlots,
     dynamic_weighted_fusion,
-    fused_errors,
-    truth_at,
     weighted_fusion,
 )
 from mudeca.bias.solve import compensate
+from mudeca.scenarios.evaluation.fused import truth_at
 from mudeca.tracker.measurement import cart_to_polar, polar_to_cart
 from mudeca.tracker.plots import PlotArrays, plot_geometry
 from mudeca.tracker.sensors import SensorSet, make_sensor
@@ -65,7 +64,7 @@ def observe(sensors, truth, spec, seed):
 
 
 def errors(fused: FusedPlots, truth: Truth) -> np.ndarray:
-    return fused_errors(fused, truth_at(fused.time, fused.label, truth.t, truth.lab, truth.xyz))
+    return fused.x - truth_at(fused.time, fused.label, truth.t, truth.lab, truth.xyz)
 
 
 def mean_se(e: np.ndarray, lab: np.ndarray, time: np.ndarray, block: int = 10):

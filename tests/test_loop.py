@@ -20,8 +20,9 @@ import pytest
 from mudeca.association.assign import NearestNeighbour
 from mudeca.bias.loop import LoopConfig, loop_estimator, open_loop, run_loop
 from mudeca.bias.registry import ESTIMATORS
+from mudeca.scenarios.evaluation.fused import fused_errors, reference_errors
 from mudeca.scenarios.evaluation.metrics import association_accuracy
-from mudeca.scenarios.evaluation.run import fused_errors, reference_errors, run_scenario
+from mudeca.scenarios.evaluation.run import run_scenario
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate

@@ -19,7 +19,7 @@ from mudeca.bias.solve import solve_relative_bias
 from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, truth_labels
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
-from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.measurement import wrap_angle, wrap_azimuth
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import COMPONENTS
 from numpy.typing import NDArray
@@ -80,7 +80,7 @@ def shift_bias(sim: SimulationResult, new_bias: Array) -> PlotArrays:
     """
     p = sim.plot_arrays()
     z = p.z - sim.bias_true + np.asarray(new_bias, float)[p.sensor]
-    z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
+    z[:, 1] = wrap_azimuth(z[:, 1])
     return PlotArrays(p.time, p.sensor, z, p.altitude, p.row)
 
 
@@ -125,7 +125,7 @@ def run_montecarlo(
         if bias is not None:
             p = sim.plot_arrays()
             z = sim.z_true + np.asarray(bias, float)[p.sensor]
-            z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
+            z[:, 1] = wrap_azimuth(z[:, 1])
             z[~sim.sensors.is_3d[p.sensor], 2] = np.nan
             nf = PlotArrays(p.time, p.sensor, z, p.altitude, p.row)
             truth = solve_relative_bias(nf, labels, sim.sensors, "gls", max_iter=30,

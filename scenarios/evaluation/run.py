@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from mudeca.bias.fusion import dynamic_weighted_fusion, truth_at
 from mudeca.bias.loop import LoopConfig, LoopResult, loop_estimator, open_loop, run_loop
 from mudeca.bias.relative import RelativeBias, history_frame
+from mudeca.scenarios.evaluation.fused import fused_errors
 from mudeca.scenarios.evaluation.metrics import (
     association_accuracy,
     convergence_time,
@@ -38,7 +38,6 @@ from mudeca.scenarios.evaluation.truth import (
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
-from mudeca.tracker.plots import plot_geometry
 from mudeca.tracker.sensors import COMPONENTS
 
 DEG = 180.0 / np.pi
@@ -54,43 +53,6 @@ class RunReport:
     truth: RelativeBias
     metrics: dict
     tables: dict[str, pd.DataFrame]
-
-
-def _owner(labels: np.ndarray, truth: np.ndarray) -> dict[int, int]:
-    """Evaluation only: the true target most of each track's plots come from."""
-    df = pd.DataFrame({"lab": labels, "tru": truth})
-    df = df[df.lab >= 0]
-    return df.groupby("lab").tru.agg(lambda x: x.value_counts().index[0]).to_dict()
-
-
-def _fused_truth(sim: SimulationResult, fused_time, fused_label, owner) -> np.ndarray:
-    tl = truth_labels(sim)
-    xyz = sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy(float)
-    lab = np.array([owner.get(int(k), -1) for k in fused_label], dtype=np.int64)
-    return truth_at(np.asarray(fused_time), lab, sim.plots["time"].to_numpy(float), tl, xyz)
-
-
-def reference_errors(sim: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
-    """The reference radar's own plot errors in the common frame, ``(mask, (n, 3))``."""
-    plots = sim.plot_arrays()
-    m = plots.sensor == sim.sensors.reference_index
-    q = plot_geometry(plots.take(m), sim.sensors).q
-    return m, q - sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy(float)[m]
-
-
-def fused_errors(sim: SimulationResult, closed: LoopResult):
-    """Evaluation: fused-plot errors of μ-DECA and of the dynamic weighted fusion baseline.
-
-    Both fuse the plots of the loop's tracks: μ-DECA its compensated plots
-    (weighted fusion), the baseline the raw plots (ref. [30]).  Returns
-    ``(fused_mu, err_mu, fused_dw, err_dw, reference_err)``, errors ``(F, 3)`` in metres.
-    """
-    owner = _owner(closed.labels, truth_labels(sim))
-    f_mu = closed.fused
-    err_mu = f_mu.x - _fused_truth(sim, f_mu.time, f_mu.label, owner)
-    f_dw = dynamic_weighted_fusion(sim.plot_arrays(), closed.labels, sim.sensors)
-    err_dw = f_dw.x - _fused_truth(sim, f_dw.time, f_dw.label, owner)
-    return f_mu, err_mu, f_dw, err_dw, reference_errors(sim)[1]
 
 
 def run_scenario(

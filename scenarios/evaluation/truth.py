@@ -19,6 +19,7 @@ from mudeca.bias.crlb import crlb
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import solve_relative_bias
 from mudeca.scenarios.simulation.simulate import SimulationResult
+from mudeca.tracker.measurement import wrap_azimuth
 from mudeca.tracker.plots import PlotArrays
 from numpy.typing import NDArray
 
@@ -45,7 +46,7 @@ def noise_free_plots(sim: SimulationResult, t: float | None = None) -> PlotArray
             if np.any(m):
                 z[m] = z[m] + model.evaluate(np.full(int(m.sum()), float(t)), sim.z_true[m],
                                              sim.z_rate[m])
-    z[:, 1] = np.mod(z[:, 1], 2.0 * np.pi)
+    z[:, 1] = wrap_azimuth(z[:, 1])
     is3 = sim.sensors.is_3d[sim.sensor_index]
     z[~is3, 2] = np.nan
     base = sim.plot_arrays()

@@ -22,7 +22,7 @@ from mudeca.scenarios.io.checks import (
     source_name,
 )
 from mudeca.scenarios.io.errors import InputError
-from mudeca.tracker.measurement import wrap_azimuth_deg
+from mudeca.tracker.measurement import wrap_azimuth, wrap_azimuth_deg
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 from numpy.typing import NDArray
@@ -440,8 +440,7 @@ def read_plots(
     valid = ~bad
 
     # -- arrays of the valid rows, in computation units
-    az = np.radians(wrap_azimuth_deg(a.values[valid]))
-    az[az >= 2.0 * np.pi] = 0.0
+    az = wrap_azimuth(np.radians(wrap_azimuth_deg(a.values[valid])))  # [0, 2 pi)
     el = np.full(int(valid.sum()), np.nan)
     if e is not None:
         v3 = row_3d[valid]

@@ -4,7 +4,8 @@ Per sensor scan, in time order::
 
     raw plots --> compensate with the current bias matrix X  (z - X_s)
               --> predict the fused tracks, gate (chi-square on the NIS) and
-                  assign (GNN or NN) the compensated plots
+                  assign the compensated plots (``LoopConfig.association``, an
+                  :class:`~mudeca.association.assign.Associator`: GNN by default)
               --> update the tracks; start tentative tracks from what is left
     every update interval:
               --> hand the associated plots (labels of confirmed tracks) to the
@@ -13,10 +14,16 @@ Per sensor scan, in time order::
     at the end (or on request):
               --> fuse the compensated plots of each track
 
-The loop works on unlabelled plots of non-cooperative targets; it never reads
-truth.  It does not know which estimator it holds: anything with the
-:class:`~mudeca.bias.protocol.BiasEstimator` interface plugs in (``ls``, ``gls``,
-``sliding``, ``rls``, and the augmented-state EKF).
+Each scan goes through the public scan protocol of
+:class:`~mudeca.tracker.tracks.TrackTable` (``predict``,
+``measurement_prediction``, ``update``, ``initiate``, ``prune``) and
+:func:`~mudeca.bias.solve.compensate`.  The loop works on unlabelled plots of
+non-cooperative targets; it never reads truth.  It does not know which
+estimator it holds: anything with the
+:class:`~mudeca.bias.protocol.BiasEstimator` interface plugs in (``ls``,
+``gls``, ``sliding``, ``rls``, and the augmented-state EKF); the associator,
+the track initiator and deleter are injected the same way
+(:class:`LoopConfig`).
 
 Bias uncertainty in the gate.  Until a radar's relative bias is known, its
 compensated plots may sit several noise widths from the fused track.  The

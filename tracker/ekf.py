@@ -287,7 +287,10 @@ class BatchEKF:
         P[:, 3:, :3] = np.swapaxes(Ppv, 1, 2)
         var = float(accel_std) ** 2
         dt2 = dt * dt
-        q = np.stack((dt2 * dt2, dt2 * dt, dt2), axis=1)
+        q = np.empty((dt.size, 3))
+        q[:, 0] = dt2 * dt2
+        q[:, 1] = dt2 * dt
+        q[:, 2] = dt2
         P += (q @ (var * _Q_PATTERN)).reshape(-1, DIM_X, DIM_X)
         if idx is None:
             self.t[:] = t_new

@@ -185,3 +185,18 @@ def test_sliding_window_tracks_a_step_change():
     assert np.abs(_err(allt, "B", mu2)[0]) > 10.0
     fg = solve_relative_bias(plots, lab, S, "gls", forgetting=5.0)
     assert np.abs(_err(fg, "B", mu2)[0]) < 1.0
+
+
+def test_compensate_into_a_buffer_is_the_same_compensation():
+    from mudeca.bias.solve import compensate
+    from mudeca.tracker.plots import PlotArrays
+
+    z = np.array([[1e4, 1e-4, 0.1], [2e4, 6.28, 0.2], [3e4, 3.0, np.nan]])
+    plots = PlotArrays(np.zeros(3), np.array([1, 1, 0]), z, np.full(3, np.nan), np.arange(3))
+    X = np.array([[5.0, -0.01, np.nan], [-20.0, 0.001, 0.002]])
+    out = np.empty((3, 3))
+    got = compensate(plots, X, out=out)
+    assert got is out
+    np.testing.assert_array_equal(out, compensate(plots, X))
+    np.testing.assert_allclose(out[0], [1e4 + 20.0, 2 * np.pi + 1e-4 - 0.001, 0.098])
+    assert 0.0 <= out[:, 1].min() and out[:, 1].max() < 2 * np.pi

@@ -211,3 +211,21 @@ def test_network_registers_a_radar_through_the_chain():
     print(f"\nnetwork error/sqrt(CRLB) (B, C, D x r, a, e): {np.round(z, 2)}")
     assert res.estimate.determined[c].all()
     assert np.all(np.abs(z) < 3.0)
+
+
+def test_loop_config_is_in_radians_and_the_cli_maps_its_units_and_associator():
+    import argparse
+
+    from mudeca.association.assign import Associator, GlobalNearestNeighbour
+    from mudeca.scenarios.cli import _loop_config
+
+    c = LoopConfig()
+    assert c.bias_prior_sigma == pytest.approx((1000.0, np.radians(1.5), np.radians(1.5)))
+    assert isinstance(c.association, GlobalNearestNeighbour)
+    args = argparse.Namespace(gate=0.95, association="nn", update_interval=None,
+                              bias_prior=(300.0, 0.5, 0.2), accel=10.0)
+    cli = _loop_config(args)  # degrees at the boundary, radians inside
+    assert cli.bias_prior_sigma == pytest.approx((300.0, np.radians(0.5), np.radians(0.2)))
+    assert isinstance(cli.association, NearestNeighbour) and isinstance(cli.association,
+                                                                          Associator)
+    assert cli.gate_probability == 0.95 and cli.accel_std == 10.0 and cli.update_interval == 1.0

@@ -295,3 +295,27 @@ def test_elevation_from_altitude_flat_earth_limit_and_clipping():
     assert e.shape == d.shape == (3,)
     assert np.all(np.diff(e) < 0)  # same altitude further away -> lower elevation
     assert np.all(d < 0)
+
+
+def test_azimuth_wraps_never_reach_a_full_turn():
+    from mudeca.tracker.measurement import (
+        wrap_angle_inplace,
+        wrap_azimuth,
+        wrap_azimuth_inplace,
+    )
+
+    tiny = -1e-17  # x mod 2 pi rounds to exactly 2 pi for this
+    assert np.mod(tiny, 2 * np.pi) == 2 * np.pi
+    a = np.array([tiny, -np.pi, 0.0, 2 * np.pi, 3 * np.pi, -2 * np.pi, 1.0])
+    w = wrap_azimuth(a)
+    assert np.all((w >= 0.0) & (w < 2 * np.pi))
+    np.testing.assert_allclose(w, [0.0, np.pi, 0.0, 0.0, np.pi, 0.0, 1.0], atol=1e-15)
+    b = a.copy()
+    wrap_azimuth_inplace(b)  # one shift: exact, the same values
+    np.testing.assert_array_equal(b, w)
+    assert wrap_azimuth(7 * np.pi) == pytest.approx(np.pi)  # any range out of place
+    d = np.array([np.pi, -np.pi, 1.5 * np.pi, -1.5 * np.pi, 0.3, 7.0, -9.5])
+    e = d.copy()
+    wrap_angle_inplace(e)
+    np.testing.assert_allclose(e, wrap_angle(d), atol=1e-15)
+    assert np.all((e > -np.pi) & (e <= np.pi))

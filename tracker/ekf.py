@@ -118,7 +118,6 @@ def measurement_noise(sensor: Sensor) -> Array:
     return np.diag(sensor.sigma[:m] ** 2)
 
 
-
 def _q_pattern() -> Array:
     """``(3, 36)``: how ``dt^4``, ``dt^3`` and ``dt^2`` (times the variance) enter ``Q``."""
     E = np.zeros((3, DIM_X, DIM_X))

@@ -135,6 +135,40 @@ def _symmetrise(P: Array) -> Array:
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
+def _inv_sym(S: Array) -> Array:
+    """Inverses of a stack of symmetric positive definite ``2 x 2`` or ``3 x 3`` matrices.
+
+    The adjugate over the determinant: a handful of array operations instead
+    of one LAPACK call per matrix (the closed loop inverts every track's
+    ``S`` at every scan), and an exactly symmetric result.  Each cofactor is
+    a minor of entries in consistent units, so the range/angle scale
+    difference costs no accuracy; only a near-singular ``S`` (correlation
+    near one) would.
+    """
+    out = np.empty_like(S)
+    if S.shape[-1] == 2:
+        a, b, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+        det = a * d - b * b
+        out[:, 0, 0] = d
+        out[:, 1, 1] = a
+        out[:, 0, 1] = out[:, 1, 0] = -b
+    else:
+        a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 0, 2]
+        d, e, f = S[:, 1, 1], S[:, 1, 2], S[:, 2, 2]
+        A = d * f - e * e
+        B = c * e - b * f
+        C = b * e - c * d
+        det = a * A + b * B + c * C
+        out[:, 0, 0] = A
+        out[:, 0, 1] = out[:, 1, 0] = B
+        out[:, 0, 2] = out[:, 2, 0] = C
+        out[:, 1, 1] = a * f - c * c
+        out[:, 1, 2] = out[:, 2, 1] = b * c - a * e
+        out[:, 2, 2] = a * d - b * b
+    out /= det[:, None, None]
+    return out
+
+
 # --------------------------------------------------------------------------
 # The filter: T tracks
 # --------------------------------------------------------------------------
@@ -304,7 +338,8 @@ class BatchEKF:
         """Predicted measurements of every track by ``sensor`` (state not changed).
 
         One pass serves the gate, the assignment and the update of a scan:
-        :func:`measurement_model`, the innovation covariance and its inverse.
+        :func:`measurement_model`, the innovation covariance (symmetrised) and
+        its inverse (closed form, exactly symmetric).
 
         Parameters
         ----------
@@ -322,7 +357,7 @@ class BatchEKF:
         S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)
         S += measurement_noise(sensor) if noise_cov is None else noise_cov
         S = _symmetrise(S)  # symmetric up to rounding before: symmetric gains and NIS
-        return MeasurementPrediction(zhat, Hp, S, np.linalg.inv(S))
+        return MeasurementPrediction(zhat, Hp, S, _inv_sym(S))
 
     def update(self, idx: ArrayLike, nu: ArrayLike, prediction: MeasurementPrediction) -> None:
         """Update rows ``idx`` with innovations ``nu`` against a :meth:`measurement_prediction`.

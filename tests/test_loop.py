@@ -17,10 +17,12 @@ import warnings
 
 import numpy as np
 import pytest
+from mudeca.association.assign import NearestNeighbour
 from mudeca.bias.loop import LoopConfig, loop_estimator, open_loop, run_loop
 from mudeca.bias.registry import ESTIMATORS
+from mudeca.scenarios.evaluation.fused import fused_errors, reference_errors
 from mudeca.scenarios.evaluation.metrics import association_accuracy
-from mudeca.scenarios.evaluation.run import fused_errors, reference_errors, run_scenario
+from mudeca.scenarios.evaluation.run import run_scenario
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
@@ -188,7 +190,8 @@ def test_fusion_keeps_the_reference_bias_through_a_dropout():
 
 
 def test_config_is_honoured():
-    sim, res = _run("short_baseline", 5, config=LoopConfig(association="nn", update_interval=5.0),
+    sim, res = _run("short_baseline", 5,
+                    config=LoopConfig(association=NearestNeighbour(), update_interval=5.0),
                     fuse=False)
     times = np.array([h.time for h in res.history])
     # one estimate per 5 s update (the last entry: the final flush at the end of the data)
@@ -211,3 +214,21 @@ def test_network_registers_a_radar_through_the_chain():
     print(f"\nnetwork error/sqrt(CRLB) (B, C, D x r, a, e): {np.round(z, 2)}")
     assert res.estimate.determined[c].all()
     assert np.all(np.abs(z) < 3.0)
+
+
+def test_loop_config_is_in_radians_and_the_cli_maps_its_units_and_associator():
+    import argparse
+
+    from mudeca.association.assign import Associator, GlobalNearestNeighbour
+    from mudeca.scenarios.cli import _loop_config
+
+    c = LoopConfig()
+    assert c.bias_prior_sigma == pytest.approx((1000.0, np.radians(1.5), np.radians(1.5)))
+    assert isinstance(c.association, GlobalNearestNeighbour)
+    args = argparse.Namespace(gate=0.95, association="nn", update_interval=None,
+                              bias_prior=(300.0, 0.5, 0.2), accel=10.0)
+    cli = _loop_config(args)  # degrees at the boundary, radians inside
+    assert cli.bias_prior_sigma == pytest.approx((300.0, np.radians(0.5), np.radians(0.2)))
+    assert isinstance(cli.association, NearestNeighbour) and isinstance(cli.association,
+                                                                          Associator)
+    assert cli.gate_probability == 0.95 and cli.accel_std == 10.0 and cli.update_interval == 1.0

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 from mudeca.scenarios.io.plots import PlotTable
+from mudeca.tracker.measurement import wrap_azimuth_deg
 from mudeca.tracker.sensors import SensorSet
 
 if TYPE_CHECKING:
@@ -53,7 +54,7 @@ def fused_table(table: PlotTable, result: LoopResult, sensors: SensorSet) -> pd.
     frame.insert(0, "kind", "plot")
     frame["range_compensated"] = comp[:, 0]
     frame["azimuth_compensated"] = np.where(np.isnan(comp[:, 1]), np.nan,
-                                            np.mod(np.degrees(comp[:, 1]), 360.0))
+                                            wrap_azimuth_deg(np.degrees(comp[:, 1])))
     frame["elevation_compensated"] = np.degrees(comp[:, 2])
     frame["track"] = track
     fused = result.fused.to_frame()

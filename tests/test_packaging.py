@@ -98,13 +98,20 @@ def test_the_four_folders_are_packages_under_one_namespace() -> None:
 
 
 def test_no_import_points_to_a_higher_layer() -> None:
+    # The root package ``mudeca`` imports its API lazily (on attribute access),
+    # so importing it (for ``__version__``) loads nothing of a higher layer.
     upward = [
         f"{m} imports {t}"
         for m, targets in GRAPH.items()
         for t in targets
-        if _layer(t) > _layer(m) and not (m == "mudeca" and t.startswith("mudeca."))
+        if _layer(t) > _layer(m) and t != "mudeca"
     ]
     assert upward == []
+    tree = ast.parse(SOURCES["mudeca"].read_text(encoding="utf-8"))
+    eager = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)
+             and any(a.name.startswith("mudeca") for a in n.names)
+             or isinstance(n, ast.ImportFrom) and (n.module or "").startswith("mudeca")]
+    assert eager == []
 
 
 def test_no_import_cycles() -> None:

@@ -125,7 +125,8 @@ def polar_to_cart(z: ArrayLike) -> Array:
     return np.stack((r * ce * np.sin(a), r * ce * np.cos(a), r * np.sin(e)), axis=-1)
 
 
-def polar_measurement(u: ArrayLike, m: int = 3) -> tuple[Array, Array]:
+def polar_measurement(u: ArrayLike, m: int = 3, jacobian: bool = True
+                      ) -> tuple[Array, Array | None]:
     """The polar measurement ``h(u)`` and its Jacobian ``dh/du``: the one definition.
 
     ``h(u) = (|u|, atan2(ux, uy), atan2(uz, hypot(ux, uy)))`` (CONTRACT.md
@@ -139,13 +140,16 @@ def polar_measurement(u: ArrayLike, m: int = 3) -> tuple[Array, Array]:
         Sensor-frame Cartesian vectors, metres (not on the z axis).
     m : {3, 2}
         Components wanted: ``(r, a, e)``, or ``(r, a)`` for a 2-D radar.
+    jacobian : bool
+        Also return ``dh/du`` (undefined on the z axis, where ``hypot(ux, uy) = 0``);
+        ``False`` returns ``None`` in its place.
 
     Returns
     -------
     z : ndarray, shape (..., m)
         Range (m), azimuth in ``[0, 2 pi)`` and elevation in ``[-pi/2, pi/2]``
         (radians).
-    H : ndarray, shape (..., m, 3)
+    H : ndarray, shape (..., m, 3), or None
         Rows: d range, d azimuth (, d elevation) with respect to ``(ux, uy, uz)``.
     """
     u = np.asarray(u, dtype=float)
@@ -159,13 +163,16 @@ def polar_measurement(u: ArrayLike, m: int = 3) -> tuple[Array, Array]:
     a = np.arctan2(ux, uy, out=np.empty(lead))
     wrap_azimuth_inplace(a)
     z[..., 1] = a
+    if m == 3:
+        z[..., 2] = np.arctan2(uz, rho)
+    if not jacobian:
+        return z, None
     H = np.empty(lead + (m, 3))
     H[..., 0, :] = u / r[..., None]
     H[..., 1, 0] = uy / rho2
     H[..., 1, 1] = -ux / rho2
     H[..., 1, 2] = 0.0
     if m == 3:
-        z[..., 2] = np.arctan2(uz, rho)
         H[..., 2, :2] = u[..., :2] * (-uz / (r2 * rho))[..., None]
         H[..., 2, 2] = rho / r2
     return z, H
@@ -185,7 +192,7 @@ def cart_to_polar(u: ArrayLike) -> Array:
         Range (m), azimuth in ``[0, 2 pi)`` and elevation in ``[-pi/2, pi/2]``
         (radians).
     """
-    return polar_measurement(u)[0]
+    return polar_measurement(u, jacobian=False)[0]
 
 
 def polar_jacobian(z: ArrayLike) -> Array:

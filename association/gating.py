@@ -27,9 +27,10 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from mudeca.tracker.measurement import wrap_angle_inplace
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
+
+from mudeca.tracker.measurement import wrap_angle_inplace
 
 Array = NDArray[np.float64]
 

@@ -24,6 +24,7 @@ import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
+
 from mudeca.association import (  # noqa: E402
     GlobalNearestNeighbour,
     NearestNeighbour,

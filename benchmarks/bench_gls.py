@@ -21,6 +21,7 @@ import argparse  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+
 from mudeca.bias.alignment import align  # noqa: E402
 from mudeca.bias.model import solve_pairs  # noqa: E402
 from mudeca.bias.solve import normal_equations, solve_normal, solve_relative_bias  # noqa: E402

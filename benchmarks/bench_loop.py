@@ -23,6 +23,7 @@ import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
+
 from mudeca.bias.loop import (
     loop_estimator,  # noqa: E402
     run_loop,  # noqa: E402

@@ -18,6 +18,9 @@ import warnings
 
 import numpy as np
 import pandas as pd
+from scipy import stats
+from tqdm import tqdm
+
 from mudeca.bias.loop import loop_estimator, run_loop
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
@@ -25,8 +28,6 @@ from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.sensors import COMPONENTS
-from scipy import stats
-from tqdm import tqdm
 
 
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",

@@ -37,6 +37,8 @@ tracks weigh less.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.bias.relative import RelativeBias
@@ -46,7 +48,6 @@ from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.motion import cv_process_noise_batch
 from mudeca.tracker.plots import PlotArrays, plot_geometry
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]

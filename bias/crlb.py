@@ -15,6 +15,9 @@ honest.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
 from mudeca.bias.solve import (
     build_alignment,
     compensate,
@@ -23,8 +26,6 @@ from mudeca.bias.solve import (
 )
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import NDArray
-from scipy import stats
 
 Array = NDArray[np.float64]
 

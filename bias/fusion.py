@@ -54,11 +54,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+
 from mudeca.bias.alignment import Alignment, align
 from mudeca.bias.solve import compensate
 from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]

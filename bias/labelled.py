@@ -13,13 +13,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import build_alignment
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import NDArray
 
 #: The keyword options each estimator takes here (others given are ignored).
 ESTIMATOR_OPTIONS: dict[str, tuple[str, ...]] = {

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.bias.alignment import segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
@@ -18,7 +20,6 @@ from mudeca.bias.solve import NormalEquations, SolveReport, solve_relative_bias
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import NDArray
 
 IntArray = NDArray[np.int64]
 Array = NDArray[np.float64]

@@ -41,6 +41,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.association.assign import Associator, GlobalNearestNeighbour
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
@@ -52,7 +54,6 @@ from mudeca.tracker.ekf import measurement_noise
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 from mudeca.tracker.tracks import Deleter, Initiator, TrackTable
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]

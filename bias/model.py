@@ -34,10 +34,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.bias.alignment import Alignment
 from mudeca.tracker.plots import PlotArrays, plot_geometry, sensor_geometry
 from mudeca.tracker.sensors import Sensor, SensorSet
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]

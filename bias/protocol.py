@@ -19,9 +19,10 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.bias.relative import RelativeBias
 from mudeca.tracker.plots import PlotArrays
-from numpy.typing import NDArray
 
 IntArray = NDArray[np.int64]
 

@@ -24,6 +24,8 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.bias.model import active_slots, iter_factors
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.relative import RelativeBias
@@ -37,7 +39,6 @@ from mudeca.bias.solve import (
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

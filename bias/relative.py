@@ -13,8 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from mudeca.tracker.sensors import COMPONENTS, SensorSet
 from numpy.typing import NDArray
+
+from mudeca.tracker.sensors import COMPONENTS, SensorSet
 
 Array = NDArray[np.float64]
 

@@ -26,13 +26,14 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.bias.alignment import Alignment, Segments, align, align_segments
 from mudeca.bias.model import Factors, active_slots, chi2_quantile, iter_factors
 from mudeca.bias.relative import RankDeficientWarning, RelativeBias
 from mudeca.tracker.measurement import wrap_angle, wrap_azimuth_inplace
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import COMPONENTS, SensorSet
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]

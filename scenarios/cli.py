@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
 from mudeca.bias.labelled import estimate_labelled
 from mudeca.bias.registry import ESTIMATORS
 from mudeca.bias.relative import RankDeficientWarning, RelativeBias, history_frame

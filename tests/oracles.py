@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from numpy.typing import ArrayLike, NDArray
+
 from mudeca.bias.augmented import AugmentedEKF
 from mudeca.tracker.ekf import (
     measurement_function,
@@ -23,7 +25,6 @@ from mudeca.tracker.ekf import (
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.motion import DIM_X, cv_process_noise, cv_process_noise_batch, cv_transition
 from mudeca.tracker.sensors import Sensor
-from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 

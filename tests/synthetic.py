@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from mudeca.scenarios.simulation.opensky import sample_path
 from mudeca.tracker.measurement import altitude_from_elevation, cart_to_polar, wrap_angle
 from mudeca.tracker.plots import PlotArrays

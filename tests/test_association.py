@@ -16,6 +16,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+
 from mudeca.association import (
     Assignment,
     Associator,

@@ -6,6 +6,7 @@ Truth: hand-built plot timetables whose correct groups are known.
 from __future__ import annotations
 
 import numpy as np
+
 from mudeca.bias.alignment import align, median_intervals
 
 

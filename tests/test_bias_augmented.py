@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mudeca.bias.augmented import AugmentedEKF
 from mudeca.bias.crlb import anees_band, nees
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
@@ -18,7 +19,6 @@ from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.sensors import SensorSet, make_sensor
-
 from tests.oracles import TrackAugmentedEKF
 from tests.synthetic import SIG3, _err, _paths, _plots, _two
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mudeca.scenarios.evaluation.montecarlo import run_montecarlo
 from mudeca.scenarios.simulation.library import load_scenario
 

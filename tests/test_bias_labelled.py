@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mudeca.bias.labelled import default_update_interval, estimate_labelled
 
+from mudeca.bias.labelled import default_update_interval, estimate_labelled
 from tests.synthetic import _err, _paths, _plots, _two
 
 BIAS = [(0.0, 0.0, 0.0), (120.0, np.radians(0.4), np.radians(-0.2))]

@@ -13,10 +13,10 @@ import warnings
 
 import numpy as np
 import pytest
+
 from mudeca.bias.relative import RankDeficientWarning
 from mudeca.bias.solve import SolveReport, solve_relative_bias
 from mudeca.tracker.sensors import SensorSet, make_sensor
-
 from tests.synthetic import SIG3, _err, _paths, _plots, _two
 
 

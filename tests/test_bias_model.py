@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mudeca.bias.alignment import align
 from mudeca.bias.model import cholesky3, group_factors, inv3, iter_factors, pair_factors
 from mudeca.bias.solve import normal_equations
 from mudeca.tracker.plots import plot_geometry
 from mudeca.tracker.sensors import SensorSet, make_sensor
-
 from tests.synthetic import _paths, _plots
 
 

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.solve import solve_relative_bias
 from mudeca.tracker.plots import PlotArrays
-
 from tests.synthetic import _err, _paths, _plots, _two
 
 

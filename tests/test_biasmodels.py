@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from mudeca.scenarios.simulation.error_models import (
     MODEL_KEYS,
     ConstantBias,

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+
 from mudeca.scenarios.io import read_history_csv, read_result_json
 
 CLI = [sys.executable, "-m", "mudeca.scenarios.cli"]

@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
+
 from mudeca.scenarios.evaluation.compare import compare, summary_tables
 from mudeca.scenarios.evaluation.truth import truth_crlb
 from mudeca.scenarios.simulation.library import load_scenario

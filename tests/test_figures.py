@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.figure import Figure
+
 from mudeca.scenarios import figures as F
 from mudeca.scenarios.figures import paper as paper_figures
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+
 from mudeca.bias.fusion import (
     FusedPlots,
     dynamic_weighted_fusion,

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+
 from mudeca.scenarios.io import PlotTable, column_labels, read_plots, write_plots
 from mudeca.scenarios.io.errors import InputError
 from mudeca.tracker.sensors import SensorSet, make_sensor

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+
 from mudeca.scenarios.io import (
     HISTORY_COLUMNS,
     read_history_csv,

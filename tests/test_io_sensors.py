@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 import tomli_w
+
 from mudeca.scenarios.io import (
     parse_sensor_table,
     read_sensors,

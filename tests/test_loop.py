@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 import pytest
+
 from mudeca.association.assign import NearestNeighbour
 from mudeca.bias.loop import LoopConfig, loop_estimator, open_loop, run_loop
 from mudeca.bias.registry import ESTIMATORS

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+
 from mudeca.bias.loop import loop_estimator, run_loop
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb
 from mudeca.scenarios.io.errors import InputError
@@ -31,7 +32,6 @@ from mudeca.scenarios.simulation.opensky import (
 from mudeca.scenarios.simulation.scenario import scenario_from_string
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
-
 from tests.synthetic import OPENSKY_DATA
 
 DATA = OPENSKY_DATA

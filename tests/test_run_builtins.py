@@ -11,6 +11,7 @@ import subprocess
 import sys
 
 import pytest
+
 from mudeca.scenarios.simulation.library import list_scenarios
 
 FIGURES = ("fig2_measurement_errors.png", "fig3_bias.png", "fig4_fused_error.png",

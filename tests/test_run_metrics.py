@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+
 from mudeca.scenarios.evaluation.metrics import convergence
 from mudeca.scenarios.evaluation.run_metrics import rounded
 

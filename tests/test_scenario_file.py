@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.simulation.library import list_scenarios, load_scenario
 from mudeca.scenarios.simulation.scenario import (

@@ -16,13 +16,13 @@ from functools import cache
 import numpy as np
 import pandas as pd
 import pytest
+
 from mudeca.scenarios.simulation.library import list_scenarios, load_scenario
 from mudeca.scenarios.simulation.scenario import Scenario, scenario_from_string
 from mudeca.scenarios.simulation.simulate import PLOT_COLUMNS, SimulationResult, simulate
 from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
 from mudeca.tracker.plots import plot_geometry
-
 from tests.synthetic import load_builtin
 
 BUILTINS = [name for name, _ in list_scenarios()]

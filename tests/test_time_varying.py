@@ -13,6 +13,7 @@ import warnings
 
 import numpy as np
 import pytest
+
 from mudeca.bias.loop import loop_estimator, run_loop
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate

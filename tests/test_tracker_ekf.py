@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from filterpy.common import Q_discrete_white_noise
+from scipy.stats import chi2
+
 from mudeca.tracker.ekf import (
     BatchEKF,
     measurement_function,
@@ -20,8 +22,6 @@ from mudeca.tracker.motion import (
     cv_transition_batch,
 )
 from mudeca.tracker.sensors import make_sensor
-from scipy.stats import chi2
-
 from tests.oracles import TargetEKF
 
 S3 = make_sensor(

@@ -17,6 +17,7 @@ import pymap3d
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
 from mudeca.tracker.frames import (
     common_to_geodetic,
     enu_rotation,

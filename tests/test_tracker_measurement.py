@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
+
 from mudeca.tracker.measurement import (
     EFFECTIVE_EARTH_RADIUS,
     altitude_from_elevation,

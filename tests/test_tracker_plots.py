@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
 from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, cart_to_polar, polar_to_cart
 from mudeca.tracker.plots import ALTITUDE_SIGMA, NO_ALTITUDE_SIGMA, PlotArrays, plot_geometry
 from mudeca.tracker.sensors import SensorSet, make_sensor

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
+
 from mudeca.tracker.ekf import measurement_function, measurement_residual
 from mudeca.tracker.measurement import (
     altitude_from_elevation,
@@ -14,7 +16,6 @@ from mudeca.tracker.measurement import (
 from mudeca.tracker.plots import PlotArrays, plot_geometry
 from mudeca.tracker.sensors import SensorSet, make_sensor
 from mudeca.tracker.tracks import Deleter, Initiator, TrackStatus, TrackTable
-from scipy.stats import chi2
 
 R3 = make_sensor(
     "R3",

@@ -40,10 +40,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from mudeca.tracker.measurement import polar_measurement, wrap_angle
 from mudeca.tracker.motion import DIM_X
 from mudeca.tracker.sensors import Sensor
-from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]

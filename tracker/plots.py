@@ -16,9 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, elevation_from_altitude
 from mudeca.tracker.sensors import Sensor, SensorSet
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

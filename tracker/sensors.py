@@ -13,8 +13,9 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from mudeca.tracker.frames import enu_rotation, geodetic_to_common, orientation_matrix
 from numpy.typing import ArrayLike, NDArray
+
+from mudeca.tracker.frames import enu_rotation, geodetic_to_common, orientation_matrix
 
 Array = NDArray[np.float64]
 

@@ -45,6 +45,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from mudeca.tracker.ekf import BatchEKF, MeasurementPrediction
 from mudeca.tracker.measurement import (
     EFFECTIVE_EARTH_RADIUS,
@@ -54,7 +56,6 @@ from mudeca.tracker.measurement import (
 from mudeca.tracker.motion import DIM_X
 from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
 from mudeca.tracker.sensors import Sensor, SensorSet
-from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
 from mudeca.bias.crlb import anees_band, nees
 from mudeca.bias.loop import LoopConfig, run_loop
 from mudeca.scenarios.evaluation.metrics import association_accuracy, crlb_history

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+
 from mudeca.bias.fusion import dynamic_weighted_fusion
 from mudeca.bias.loop import LoopResult
 from mudeca.scenarios.evaluation.truth import truth_labels
 from mudeca.scenarios.simulation.simulate import SimulationResult
 from mudeca.tracker.plots import plot_geometry
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+
 from mudeca.bias.model import active_slots
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import (
@@ -32,7 +34,6 @@ from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, 
 from mudeca.scenarios.simulation.simulate import SimulationResult
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.sensors import COMPONENTS
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

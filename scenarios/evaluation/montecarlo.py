@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+
 from mudeca.bias.crlb import anees_band, crlb, nees
 from mudeca.bias.model import active_slots
 from mudeca.bias.solve import solve_relative_bias
@@ -22,7 +24,6 @@ from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
 from mudeca.tracker.measurement import wrap_angle, wrap_azimuth
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import COMPONENTS
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

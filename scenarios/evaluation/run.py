@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
 from mudeca.bias.loop import LoopConfig, LoopResult, loop_estimator, open_loop, run_loop
 from mudeca.bias.relative import RelativeBias, history_frame
 from mudeca.scenarios.evaluation.fused import fused_errors

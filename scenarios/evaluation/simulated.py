@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from mudeca.bias.relative import RelativeBias, history_frame
 from mudeca.scenarios.evaluation.truth import absolute_bias_table, relative_truth
 from mudeca.scenarios.io import write_history_csv, write_plots, write_result_json, write_sensors

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+
 from mudeca.bias.crlb import crlb
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import solve_relative_bias
 from mudeca.scenarios.simulation.simulate import SimulationResult
 from mudeca.tracker.measurement import wrap_azimuth
 from mudeca.tracker.plots import PlotArrays
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

@@ -10,6 +10,8 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
+
 from mudeca.scenarios.figures.style import (
     TRUTH_COLOR,
     PathLike,
@@ -23,7 +25,6 @@ from mudeca.scenarios.figures.style import (
     time_label,
     time_origin,
 )
-from numpy.typing import ArrayLike
 
 # --------------------------------------------------------------------------- Monte Carlo
 

@@ -13,6 +13,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.legend_handler import HandlerTuple
+from numpy.typing import ArrayLike
+
 from mudeca.scenarios.figures.style import (
     BASELINE_COLOR,
     COMPONENTS,
@@ -36,7 +38,6 @@ from mudeca.scenarios.figures.style import (
     unique_handles,
 )
 from mudeca.tracker.measurement import wrap_deg
-from numpy.typing import ArrayLike
 
 # --------------------------------------------------------------------------- Fig. 2
 

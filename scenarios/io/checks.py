@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from mudeca.scenarios.io.errors import InputError
 
 PathArg = str | PathLike[str]

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+
 from mudeca.scenarios.io.plots import PlotTable
 from mudeca.tracker.measurement import wrap_azimuth_deg
 from mudeca.tracker.sensors import SensorSet

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+
 from mudeca.scenarios.io.checks import (
     PathArg,
     read_bytes,
@@ -25,7 +27,6 @@ from mudeca.scenarios.io.errors import InputError
 from mudeca.tracker.measurement import wrap_azimuth, wrap_azimuth_deg
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import NDArray
 
 #: Columns every plots table must have.
 PLOT_COLUMNS_REQUIRED: tuple[str, ...] = ("time", "sensor", "range", "azimuth")

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
 from mudeca.scenarios.io.checks import (
     PathArg,
     check_keys,

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import tomli_w
+
 from mudeca.scenarios.io.checks import (
     PathArg,
     check_keys,

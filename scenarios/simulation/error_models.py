@@ -36,9 +36,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from mudeca.scenarios.io.checks import Where, describe
 from mudeca.tracker.sensors import COMPONENTS
-from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 

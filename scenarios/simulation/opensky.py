@@ -25,10 +25,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from mudeca.scenarios.io.errors import InputError
-from mudeca.tracker.frames import geodetic_to_common
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
+
+from mudeca.scenarios.io.errors import InputError
+from mudeca.tracker.frames import geodetic_to_common
 
 Array = NDArray[np.float64]
 

@@ -76,6 +76,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from mudeca.scenarios.io import SENSOR_KEYS, sensors_from_dict
 from mudeca.scenarios.io.checks import Where, describe
 from mudeca.scenarios.io.errors import InputError

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+
 from mudeca.scenarios.simulation.error_models import SensorBias
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.tracker.measurement import (
@@ -39,7 +41,6 @@ from mudeca.tracker.measurement import (
 )
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
-from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 

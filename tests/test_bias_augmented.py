@@ -112,6 +112,7 @@ def test_two_d_and_chain_of_radars():
         assert np.all(np.abs(_err(e, sid, m) / e.sigma(sid)) < 4.0)
 
 
+@pytest.mark.slow
 def test_monte_carlo_consistency_on_two_site():
     """30 runs: bias ANEES inside its 95 % band, tracks' mean NIS at most its dof."""
     scen = load_scenario("two_site")
@@ -228,6 +229,7 @@ def test_nis_against_time_flags_a_conservative_filter():
     assert (good.lo < good.expected).all() and (good.expected == 3.0).all()
 
 
+@pytest.mark.slow
 def test_track_filters_consistent_against_time_where_the_model_holds():
     """two_site's straight flights, truth association, a near-zero acceleration level (the
     matched model: the trajectories are deterministic): the pooled NIS lies in its 95 % band

@@ -21,6 +21,10 @@ RUNS = 200
 LARGE = np.array([[0.0, 0.0, 0.0], [2000.0, np.radians(2.0), np.radians(1.0)]])
 
 
+#: Seeded Monte Carlo against the bound: seconds per test.
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def scenario():
     return load_scenario("two_site")

@@ -58,6 +58,7 @@ def test_simulate_writes_plots_sensors_truth(sim_dir):
     assert (sim_dir / "sensors.toml").exists()
 
 
+@pytest.mark.slow
 def test_simulate_time_varying_writes_truth_history(tmp_path):
     r = mudeca("simulate", "drift", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
@@ -259,6 +260,7 @@ def test_fuse_writes_plots_with_compensation_and_track_and_fused_rows(sim_dir, t
     assert len(fused) > 100 and fused[["x", "y", "z"]].notna().all().all()
 
 
+@pytest.mark.slow
 def test_run_writes_metrics_history_and_figures(tmp_path):
     out = tmp_path / "run"
     r = mudeca("run", "short_baseline", "--out", out, "--seed", 2)

@@ -28,12 +28,14 @@ def tables():
     return scen, one, two, extra
 
 
+@pytest.mark.slow
 def test_same_seeds_same_numbers_whatever_the_workers(tables):
     _, one, two, _ = tables
     num = [c for c in one.columns if c not in ("seconds_per_run",) and one[c].dtype.kind == "f"]
     np.testing.assert_array_equal(one[num].to_numpy(), two[num].to_numpy())
 
 
+@pytest.mark.slow
 def test_table_columns_and_bound(tables):
     scen, one, _, extra = tables
     assert set(one.estimator) == {"gls", "ekf"}
@@ -53,6 +55,7 @@ def test_table_columns_and_bound(tables):
     assert ekf.nis_bins_inside == pytest.approx(bins.inside.mean())
 
 
+@pytest.mark.slow
 def test_cli_compare_writes_table_and_figures(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mudeca.scenarios.cli", "compare", "short_baseline",
                         "--runs", "2", "--estimators", "gls,ekf", "--out", str(tmp_path)],
@@ -74,6 +77,7 @@ def test_cli_compare_writes_table_and_figures(tmp_path):
     assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow
 def test_ekf_consistent_in_the_closed_loop():
     """short_baseline, 30 runs of the closed loop: the ekf's bias ANEES and its track filters'
     pooled NIS (behind the loop's gate) inside their 95 % bands, RMSE near the bound."""

@@ -53,6 +53,7 @@ def _run(name, seed, estimator="gls", config=None, **kw):
     return sim, res
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["shipborne", "short_baseline", "atc"])
 def test_closed_loop_is_within_3_sqrt_crlb_over_20_seeds(name):
     zs = []

@@ -115,6 +115,7 @@ def test_notebook_silences_no_warning_wholesale(name):
     assert not found, f"{name}: {found}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebook_runs_top_to_bottom(name, kernel_path):
     nb = nbformat.read(NOTEBOOK_DIR / name, as_version=4)

@@ -152,6 +152,23 @@ def test_no_import_cycles() -> None:
     assert cycles == []
 
 
+def test_every_source_folder_is_a_regular_package() -> None:
+    missing = [str(d.relative_to(ROOT)) for _, folder in LAYERS
+               for d in [ROOT / folder, *(ROOT / folder).rglob("*")]
+               if d.is_dir() and any(d.glob("*.py")) and not (d / "__init__.py").is_file()]
+    assert missing == []
+
+
+def test_setup_cfg_lists_every_package() -> None:
+    import configparser
+
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    listed = set(cfg["options"]["packages"].split())
+    packages = {m for m, p in SOURCES.items() if p.name == "__init__.py"}
+    assert packages <= listed
+
+
 def test_modules_are_small_and_packages_say_their_job() -> None:
     long = {m: n for m, p in SOURCES.items() if (n := len(p.read_text().splitlines())) >
             MAX_MODULE_LINES}

@@ -84,6 +84,7 @@ def _mudeca(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_readme_python_block_runs(tmp_path):
     body = section(README.read_text(encoding="utf-8"), HEADING)
     (code,) = fenced(body, "python")

@@ -18,6 +18,7 @@ FIGURES = ("fig2_measurement_errors.png", "fig3_bias.png", "fig4_fused_error.png
            "fig5_range_error_pdf.png")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [n for n, _ in list_scenarios()])
 def test_run_every_builtin(name, tmp_path):
     args = [sys.executable, "-m", "mudeca.scenarios.cli", "run", name, "--out", str(tmp_path)]

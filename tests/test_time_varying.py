@@ -47,6 +47,7 @@ def _tracking_errors(name: str) -> tuple[dict[str, float], dict[str, float]]:
     return out, cover
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["drift", "periodic"])
 def test_drift_tracking_estimators_beat_the_constant_one(name):
     rms, cover = _tracking_errors(name)

@@ -14,16 +14,15 @@ discrete white-noise acceleration model, Bar-Shalom 2001, p. 274)::
     Q = accel_std^2 [[dt^4/4 I, dt^3/2 I],
                      [dt^3/2 I, dt^2   I]]
 
-The scalar functions build ``Q`` with filterpy's
-:func:`filterpy.common.Q_discrete_white_noise` (interleaved order,
-``order_by_dim=False``, which is exactly our state order); the ``*_batch``
-twins evaluate the same closed form for an array of steps at once.
+The ``*_batch`` functions evaluate ``F`` and ``Q`` for an array of steps at
+once; the scalar ones are their one-step views.  ``Q`` equals filterpy's
+``Q_discrete_white_noise(dim=2, block_size=3, order_by_dim=False)`` (the tests
+check it against filterpy).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
 from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
@@ -41,13 +40,11 @@ def cv_transition(dt: float) -> Array:
     -------
     ndarray, shape (6, 6)
     """
-    F = np.eye(DIM_X)
-    F[0, 3] = F[1, 4] = F[2, 5] = float(dt)
-    return F
+    return cv_transition_batch(np.array([float(dt)]))[0]
 
 
 def cv_process_noise(dt: float, accel_std: float) -> Array:
-    """Discrete white-noise-acceleration process noise ``Q`` (filterpy's).
+    """Discrete white-noise-acceleration process noise ``Q`` for one step.
 
     ``Q = accel_std^2 [[dt^4/4 I, dt^3/2 I], [dt^3/2 I, dt^2 I]]`` in the state
     order ``[x, y, z, vx, vy, vz]``.
@@ -64,12 +61,7 @@ def cv_process_noise(dt: float, accel_std: float) -> Array:
     -------
     ndarray, shape (6, 6)
     """
-    return np.asarray(
-        Q_discrete_white_noise(
-            dim=2, dt=float(dt), var=float(accel_std) ** 2, block_size=3, order_by_dim=False
-        ),
-        dtype=float,
-    )
+    return cv_process_noise_batch(np.array([float(dt)]), accel_std)[0]
 
 
 def cv_transition_batch(dt: ArrayLike) -> Array:

@@ -38,6 +38,7 @@ term) every radar starts its own tracks, as a bias-blind tracker would.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -50,7 +51,7 @@ from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, concat_plots
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
-from mudeca.tracker.ekf import measurement_noise
+from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 from mudeca.tracker.tracks import Deleter, Initiator, TrackTable
@@ -96,6 +97,17 @@ class LoopConfig:
         An unassigned plot starts a track only if it lies outside every track's
         gate at this (larger) probability, so that a plot that just missed a
         gate does not start a duplicate track.
+    initiator, deleter : Initiator, Deleter
+        Track initiation/confirmation and deletion rules
+        (:mod:`mudeca.tracker.tracks`).
+    track_filter : callable
+        Makes the (empty) track filter each time the loop starts (``reset``):
+        :class:`~mudeca.tracker.ekf.BatchEKF` or a factory of an object with
+        its interface (see :class:`~mudeca.tracker.tracks.TrackTable`).
+
+    The estimator is given to :class:`MuDecaLoop` beside the config; together
+    these are every component of the loop (Stone Soup's composition: filter,
+    associator, initiator, deleter, and here the bias estimator).
     """
 
     gate_probability: float = 0.99
@@ -110,6 +122,7 @@ class LoopConfig:
     init_exclusion_probability: float = 0.9999
     initiator: Initiator = field(default_factory=Initiator)
     deleter: Deleter = field(default_factory=Deleter)
+    track_filter: Callable[[], BatchEKF] = BatchEKF
 
 
 def loop_estimator(name: str, sensors: SensorSet, config: LoopConfig | None = None,
@@ -208,7 +221,7 @@ class MuDecaLoop:
         c = self.config
         S = len(self.sensors)
         self.estimator.reset()
-        self.tracks = TrackTable(c.accel_std, c.initiator, c.deleter)
+        self.tracks = TrackTable(c.accel_std, c.initiator, c.deleter, c.track_filter())
         self.estimate = RelativeBias.zero(self.sensors)
         self.history: list[RelativeBias] = []
         prior = np.asarray(c.bias_prior_sigma, dtype=float) ** 2

@@ -18,7 +18,7 @@ import warnings
 import numpy as np
 import pytest
 
-from mudeca.association.assign import NearestNeighbour
+from mudeca.association.assign import GlobalNearestNeighbour, NearestNeighbour
 from mudeca.bias.loop import LoopConfig, loop_estimator, open_loop, run_loop
 from mudeca.bias.registry import ESTIMATORS
 from mudeca.scenarios.evaluation.fused import fused_errors, reference_errors
@@ -27,6 +27,7 @@ from mudeca.scenarios.evaluation.run import run_scenario
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
+from mudeca.tracker.ekf import BatchEKF
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
 
@@ -200,6 +201,29 @@ def test_config_is_honoured():
     assert len(times) >= 17
     assert np.all(np.diff(times[:-1]) > 4.0)
     assert np.all(np.abs(_z_scores(sim, res.estimate)) < 4.0)
+
+
+def test_associator_and_track_filter_are_injected():
+    """The loop calls the associator and the track filter it is given (same answer as default)."""
+    calls = []
+
+    class CountingGNN:
+        def assign(self, cost, gated):
+            calls.append(np.shape(cost))
+            return GlobalNearestNeighbour().assign(cost, gated)
+
+    made = []
+
+    def track_filter():
+        made.append(BatchEKF())
+        return made[-1]
+
+    config = LoopConfig(association=CountingGNN(), track_filter=track_filter)
+    _, res = _run("short_baseline", 5, config=config, fuse=False)
+    _, ref = _run("short_baseline", 5, fuse=False)
+    assert calls and len(made) == 1 and len(made[0]) > 0
+    np.testing.assert_array_equal(res.labels, ref.labels)
+    np.testing.assert_array_equal(res.estimate.vector, ref.estimate.vector)
 
 
 def test_network_registers_a_radar_through_the_chain():

@@ -227,7 +227,7 @@ _NO_ROWS = np.zeros(0, dtype=np.intp)
 
 
 class TrackTable:
-    """All live tracks: a :class:`~mudeca.tracker.ekf.BatchEKF` plus metadata arrays.
+    """All live tracks: a track filter (a :class:`~mudeca.tracker.ekf.BatchEKF`) plus metadata.
 
     Parameters
     ----------
@@ -235,6 +235,11 @@ class TrackTable:
         White-noise acceleration std of the CV model, m/s^2.
     initiator : Initiator, optional
     deleter : Deleter, optional
+    track_filter : BatchEKF, optional
+        The (empty) filter that holds the tracks' states: a
+        :class:`~mudeca.tracker.ekf.BatchEKF` or any object with its interface
+        (``x``, ``P``, ``t``, ``len``, ``add``, ``remove``, ``predict``,
+        ``measurement_prediction``, ``update``).  Default: a new ``BatchEKF``.
 
     Attributes
     ----------
@@ -269,11 +274,14 @@ class TrackTable:
         accel_std: float = 5.0,
         initiator: Initiator | None = None,
         deleter: Deleter | None = None,
+        track_filter: BatchEKF | None = None,
     ) -> None:
         self.accel_std = float(accel_std)
         self.initiator = Initiator() if initiator is None else initiator
         self.deleter = Deleter() if deleter is None else deleter
-        self._ekf = BatchEKF()
+        self._ekf = BatchEKF() if track_filter is None else track_filter
+        if len(self._ekf):
+            raise ValueError("track_filter must be empty (the table adds the tracks)")
         self.track_id = np.zeros(0, dtype=np.int64)
         self.status = np.zeros(0, dtype=np.int8)
         self.hits = np.zeros(0, dtype=np.int64)

@@ -121,6 +121,11 @@ def nis_bin_sums(nis: ArrayLike, dof: ArrayLike, time: ArrayLike, width: float =
     return out
 
 
+#: Fused information of a bias slot below this fraction of its prior information
+#: is the rounding of removing the priors (``P_k^-1 - P0^-1``), not data.
+INFO_FLOOR = 1e-6
+
+
 class AugmentedEKF:
     """The ``ekf`` estimator: per-track augmented-state IMM filters fused by information.
 
@@ -465,6 +470,13 @@ class AugmentedEKF:
         ik = np.einsum("kij,kj->ki", Ipost, m) - np.einsum("kij,kj->ki", I0, self._b0)
         ne.H = 0.5 * (Ik.sum(0) + Ik.sum(0).T)
         ne.g = ik.sum(0)
+        # P_k^-1 - P0^-1 cancels to rounding where a track saw nothing of a slot:
+        # information below INFO_FLOOR of the prior's is that rounding, not data,
+        # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate).
+        weak = np.diag(ne.H) < INFO_FLOOR / self._p0
+        ne.H[weak, :] = 0.0
+        ne.H[:, weak] = 0.0
+        ne.g[weak] = 0.0
         ne.n_groups = int(self._labels.size)
         ne.last_time = now
         sol, cov, det = solve_normal(ne)

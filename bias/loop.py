@@ -263,7 +263,10 @@ class MuDecaLoop:
         for k, s in enumerate(self.sensors):
             if s.reference:
                 continue
-            det = est.determined[k]
+            # an estimate less certain than the prior says nothing the prior does not:
+            # keep the prior there (a wider gate than the prior's would take in anything)
+            det = est.determined[k] & (np.nan_to_num(np.diag(est.cov(s.id)), nan=np.inf)
+                                       < self._prior)
             P = np.nan_to_num(est.cov(s.id), nan=0.0)
             P[~det, :] = 0.0
             P[:, ~det] = 0.0

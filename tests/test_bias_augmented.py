@@ -112,6 +112,21 @@ def test_two_d_and_chain_of_radars():
         assert np.all(np.abs(_err(e, sid, m) / e.sigma(sid)) < 4.0)
 
 
+def test_a_radar_no_track_saw_stays_undetermined():
+    """No plot of C at all: removing the priors cancels to rounding, and C is null, not a number."""
+    a = make_sensor("A", sigma=SIG3, position=[0, 0, 0], reference=True)
+    b = make_sensor("B", sigma=SIG3, position=[30e3, 5e3, 0])
+    c = make_sensor("C", sigma=SIG3, position=[60e3, -5e3, 0])
+    S3 = SensorSet((a, b, c))
+    mus = [np.zeros(3), np.array([50.0, 0.004, 0.002]), np.zeros(3)]
+    plots, lab = _plots(S3, _paths(4), mus, noise=True, seed=5, coverage=[{0, 1}] * 4)
+    est = make_estimator("ekf", S3)
+    est.update(AssociatedBatch.of(plots, lab))
+    e = est.estimate()
+    assert e.determined[S3.index("B")].all() and not e.determined[S3.index("C")].any()
+    assert np.all(np.isnan(e.value("C"))) and np.all(np.isnan(e.sigma("C")))
+
+
 @pytest.mark.slow
 def test_monte_carlo_consistency_on_two_site():
     """30 runs: bias ANEES inside its 95 % band, tracks' mean NIS at most its dof."""

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from mudeca.association.assign import GlobalNearestNeighbour, NearestNeighbour
-from mudeca.bias.loop import LoopConfig, loop_estimator, open_loop, run_loop
+from mudeca.bias.loop import LoopConfig, MuDecaLoop, loop_estimator, open_loop, run_loop
 from mudeca.bias.registry import ESTIMATORS
 from mudeca.scenarios.evaluation.fused import fused_errors, reference_errors
 from mudeca.scenarios.evaluation.metrics import association_accuracy
@@ -226,12 +226,59 @@ def test_associator_and_track_filter_are_injected():
     np.testing.assert_array_equal(res.estimate.vector, ref.estimate.vector)
 
 
-def test_network_registers_a_radar_through_the_chain():
+def test_an_estimate_less_certain_than_the_prior_is_not_applied():
+    """The loop keeps its prior (compensation 0, prior gate) where the estimator is less sure."""
+    from mudeca.bias.relative import RelativeBias
+
+    sim = simulate(load_scenario("short_baseline"), seed=1)
+    sensors = sim.sensors
+    k = sensors.index("S")
+
+    class Vague:
+        name = "vague"
+
+        def __init__(self, sigma):
+            self.sigma, self.n = sigma, 0
+
+        def reset(self):
+            self.n = 0
+
+        def update(self, batch):
+            self.n += len(batch.plots)
+
+        def estimate(self):
+            S = len(sensors)
+            v = np.zeros(3 * S)
+            v[3 * k:3 * k + 3] = [5000.0, 0.5, 0.5]
+            cov = np.zeros((3 * S, 3 * S))
+            cov[3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.diag(np.square(self.sigma))
+            det = np.zeros((S, 3), dtype=bool)
+            det[k] = True
+            return RelativeBias(sensors.ids, sensors.reference.id, v, cov, det, 1.0, self.n)
+
+        finalize = estimate
+
+    plots = sim.plot_arrays()
+    first = plots.take(np.flatnonzero(plots.time < 5.0))
+    vague = MuDecaLoop(sensors, Vague([1e10, 1e3, 1e3]))  # far wider than the prior
+    vague.process(first)
+    assert np.all(vague.bias_matrix[k] == 0.0)
+    sure = MuDecaLoop(sensors, Vague([1.0, 1e-4, 1e-4]))
+    sure.process(first)
+    np.testing.assert_allclose(sure.bias_matrix[k], [5000.0, 0.5, 0.5])
+
+
+@pytest.mark.parametrize("estimator", ["gls", "ekf"])
+def test_network_registers_a_radar_through_the_chain(estimator):
     """network: C never sees a target at the same time as the reference A; the closed loop
-    registers it through B and D (joint solve), within 3 sqrt(CRLB)."""
+    registers it through B and D (joint solve), within 3 sqrt(CRLB).
+
+    With the ekf this seed once locked onto C = -49 km, 101 deg (sigma 22 m): the fused
+    information of C was rounding (sigma 8e10 m passed as an estimate) and widened C's gate
+    until any plot associated."""
     from mudeca.bias.alignment import align_segments
 
-    sim, res = _run("network", 41, fuse=False)
+    sim, res = _run("network", 41, estimator, fuse=False)
     sensors, plots = sim.sensors, sim.plot_arrays()
     a, c = sensors.index("A"), sensors.index("C")
     groups = align_segments(plots.time, plots.sensor, truth_labels(sim), len(sensors))

@@ -51,6 +51,7 @@ from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, concat_plots
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
+from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
@@ -100,6 +101,12 @@ class LoopConfig:
     initiator, deleter : Initiator, Deleter
         Track initiation/confirmation and deletion rules
         (:mod:`mudeca.tracker.tracks`).
+    sweep_margin : float
+        Rotating radars (detected from their plots, :mod:`mudeca.tracker.beams`):
+        a track's opportunity comes when the beam has swept this far (rad) past
+        its predicted azimuth; missed when the radar gave it no plot within
+        half a revolution of that crossing.  Other radars: every scan is an
+        opportunity for the tracks it has seen before.
     track_filter : callable
         Makes the (empty) track filter each time the loop starts (``reset``):
         :class:`~mudeca.tracker.ekf.BatchEKF` or a factory of an object with
@@ -123,6 +130,7 @@ class LoopConfig:
     initiator: Initiator = field(default_factory=Initiator)
     deleter: Deleter = field(default_factory=Deleter)
     track_filter: Callable[[], BatchEKF] = BatchEKF
+    sweep_margin: float = float(np.radians(10.0))
 
 
 def loop_estimator(name: str, sensors: SensorSet, config: LoopConfig | None = None,
@@ -221,7 +229,11 @@ class MuDecaLoop:
         c = self.config
         S = len(self.sensors)
         self.estimator.reset()
-        self.tracks = TrackTable(c.accel_std, c.initiator, c.deleter, c.track_filter())
+        self._period = np.array([np.nan if s.period is None else float(s.period)
+                                 for s in self.sensors])
+        self.tracks = TrackTable(c.accel_std, c.initiator, c.deleter, c.track_filter(),
+                                 revisit=self._period)
+        self.sweep = BeamSweep(self._period)
         self.estimate = RelativeBias.zero(self.sensors)
         self.history: list[RelativeBias] = []
         prior = np.asarray(c.bias_prior_sigma, dtype=float) ** 2
@@ -306,6 +318,28 @@ class MuDecaLoop:
 
     # ---- one scan ------------------------------------------------------------
 
+    def _missed(self, s: int, t: float, unassigned: IntArray, azimuth: Array) -> IntArray:
+        """Rows that sensor ``s``'s scan at ``t`` counts as missed (a miss counts only
+        for tracks the sensor has updated before).
+
+        A rotating radar: the tracks whose predicted ``azimuth`` the beam crossed
+        (``sweep_margin`` ago at the latest) since their last opportunity, with
+        no plot of ``s`` within half a revolution of that crossing.  Otherwise:
+        the scan's unassigned tracks.
+        """
+        tt = self.tracks
+        if not self.sweep.rotating(s):
+            return unassigned[(tt.seen_by[unassigned] >> s) & 1 == 1]
+        T = self._period[s]
+        crossed = self.sweep.last_crossing(s, azimuth, t - T * self.config.sweep_margin / TWO_PI)
+        # a crossing half a revolution after the last booked one is a new revolution's
+        # (the same crossing re-estimated later moves only as the target moves)
+        due = np.flatnonzero((crossed > tt.last_checked[:, s] + 0.5 * T)
+                             & ((tt.seen_by >> s) & 1 == 1))
+        tt.checked(due, s, crossed[due])
+        late = due[tt.last_seen[due, s] < crossed[due] - 0.5 * T]
+        return np.intersect1d(late, unassigned, assume_unique=True)
+
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array) -> IntArray:
         """Process one scan of sensor ``s`` (compensated values ``z``); return track ids.
 
@@ -328,10 +362,7 @@ class MuDecaLoop:
             d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
             a = c.association.assign(d2, d2 <= gamma)
             r_a = a.track_rows
-            missed = a.unassigned_tracks
-            if missed.size:
-                # a miss counts only for tracks this sensor has updated before
-                missed = missed[(tt.seen_by[missed] >> s) & 1 == 1]
+            missed = self._missed(s, t, a.unassigned_tracks, pred.zhat[:, 1])
             tt.update(r_a, zm[a.plot_cols], pred, missed=missed, sensor_index=s)
             out[a.plot_cols] = tt.track_id[r_a]
             unassigned = a.unassigned_plots
@@ -385,6 +416,7 @@ class MuDecaLoop:
                                      else self._next_update) + self.config.update_interval
             sub = PlotArrays(t[a:b], s[a:b], ps.z[a:b], ps.altitude[a:b], ps.row[a:b])
             si = int(s[a])
+            self.sweep.observe(si, sub.time, sub.z[:, 1])
             z = z_s[a:b]
             if self.config.closed:
                 used_s[a:b] = self._X[si]

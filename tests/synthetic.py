@@ -70,3 +70,42 @@ def load_builtin(name: str):
     from mudeca.scenarios.simulation.library import load_scenario
 
     return load_scenario(name)
+
+
+def _rotating_plots(sensors, starts, velocities, bias, periods, phases, duration, seed=0,
+                    pd=1.0, simultaneous=False):
+    """Straight-flying targets seen by rotating radars: each plot stamped when the beam,
+    turning clockwise from north at ``phases[s] + k periods[s]``, crosses the target.
+
+    The crossing time solves ``t = t_k + az(p(t)) T / 2 pi`` by fixed-point iteration
+    (the target moves a few hundred metres while the beam sweeps it: three iterations
+    reach 1e-9 s).  ``simultaneous=True`` stamps every plot of a revolution at the
+    revolution's middle instead (what a loop that assumes synchronous scans would
+    see), with the positions still at the true crossing times.
+    """
+    rng = np.random.default_rng(seed)
+    starts, velocities = np.asarray(starts, float), np.asarray(velocities, float)
+    rows = []
+    for s, sen in enumerate(sensors):
+        T = periods[s]
+        t_k = phases[s] + T * np.arange(int(duration / T))
+        tk, k = np.meshgrid(t_k, np.arange(len(starts)), indexing="ij")
+        tk, k = tk.ravel(), k.ravel()
+        t = tk.copy()
+        for _ in range(6):
+            az = cart_to_polar(sen.to_sensor(starts[k] + velocities[k] * t[:, None]))[:, 1]
+            t = tk + az / (2 * np.pi) * T
+        keep = rng.random(t.size) < pd
+        t, tk, k = t[keep], tk[keep], k[keep]
+        z = cart_to_polar(sen.to_sensor(starts[k] + velocities[k] * t[:, None]))
+        alt = np.full(t.size, np.nan)
+        if not sen.is_3d:
+            alt = altitude_from_elevation(z[:, 0], z[:, 2], sen.altitude)
+        z = z + np.asarray(bias[s]) + rng.normal(size=z.shape) * sen.sigma
+        if not sen.is_3d:
+            z[:, 2] = np.nan
+        stamp = tk + 0.5 * T if simultaneous else t
+        rows.append((stamp, np.full(t.size, s), z, alt, k))
+    t, s, z, alt, lab = (np.concatenate(x) for x in zip(*rows, strict=True))
+    z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
+    return PlotArrays.from_arrays(t, s, z, alt), lab

@@ -184,12 +184,25 @@ class Deleter:
         A confirmed track is deleted after this many consecutive missed
         opportunities ...
     max_coast : float
-        ... or when it has had no update for more than this many seconds.
+        ... or when it has had no update for more than this many seconds ...
+    max_coast_revolutions : float
+        ... where a track seen only by slow radars may coast this many of the
+        longest revisit period among the radars that have seen it (a 12 s
+        en-route radar: 36 s at the default).
     """
 
     tentative_max_misses: int = 2
     max_misses: int = 5
     max_coast: float = 10.0
+    max_coast_revolutions: float = 3.0
+
+    def coast_limit(self, revisit: Array) -> Array:
+        """Per track, the longest coast allowed (s): ``max(max_coast, revolutions x revisit)``.
+
+        ``revisit`` is each track's longest revisit period among the radars that
+        have seen it (NaN when none has a period).
+        """
+        return np.fmax(self.max_coast, self.max_coast_revolutions * revisit)
 
     def to_delete(
         self,
@@ -197,11 +210,16 @@ class Deleter:
         misses: NDArray[np.int64],
         last_update: Array,
         now: float,
+        coast_limit: Array | None = None,
     ) -> NDArray[np.bool_]:
-        """Boolean mask of the tracks to delete at time ``now``."""
+        """Boolean mask of the tracks to delete at time ``now``.
+
+        ``coast_limit`` (per track, s; default ``max_coast``) from :meth:`coast_limit`.
+        """
         tentative = status == TrackStatus.TENTATIVE
         limit = np.where(tentative, self.tentative_max_misses, self.max_misses)
-        return (misses >= limit) | (now - last_update > self.max_coast)
+        coast = self.max_coast if coast_limit is None else coast_limit
+        return (misses >= limit) | (now - last_update > coast)
 
     def none_to_delete(
         self,
@@ -213,9 +231,9 @@ class Deleter:
         """A cheap sufficient test that :meth:`to_delete` selects nothing.
 
         Every track confirmed, none at the confirmed miss limit, none coasting
-        too long: three reductions instead of the mask (the per-scan hot
-        path).  False for a subclass that redefines :meth:`to_delete` without
-        redefining this.
+        longer than ``max_coast`` (the shortest coast limit): three reductions
+        instead of the mask (the per-scan hot path).  False for a subclass that
+        redefines :meth:`to_delete` without redefining this.
         """
         if type(self).to_delete is not Deleter.to_delete:
             return False
@@ -224,6 +242,9 @@ class Deleter:
 
 
 _NO_ROWS = np.zeros(0, dtype=np.intp)
+
+#: Most sensors a table books (``seen_by`` is a 63-bit mask).
+MAX_SENSORS = 63
 
 
 class TrackTable:
@@ -240,6 +261,11 @@ class TrackTable:
         :class:`~mudeca.tracker.ekf.BatchEKF` or any object with its interface
         (``x``, ``P``, ``t``, ``len``, ``add``, ``remove``, ``predict``,
         ``measurement_prediction``, ``update``).  Default: a new ``BatchEKF``.
+    revisit : array_like of float, shape (S,), optional
+        Each sensor's revisit (revolution) period, s (NaN: unknown); sets the
+        number of sensors ``S`` of the per-sensor bookkeeping (default
+        :data:`MAX_SENSORS`, periods unknown) and the coast limits
+        (:meth:`Deleter.coast_limit`).
 
     Attributes
     ----------
@@ -265,6 +291,12 @@ class TrackTable:
     seen_by : ndarray of int64, shape (T,)
         Bit mask of the sensors whose plots the track has used (bit ``s``
         for sensor index ``s``; recorded by updates that give their index).
+    last_seen : ndarray, shape (T, S)
+        Time of the last plot of each sensor the track used (``-inf``: none).
+    last_checked : ndarray, shape (T, S)
+        Time of the last opportunity each sensor gave the track (:meth:`checked`;
+        the loop books the beam crossings of rotating radars here), initially
+        the track's start.
     time : float
         Latest time the table was predicted to (``-inf`` before any).
     """
@@ -275,6 +307,7 @@ class TrackTable:
         initiator: Initiator | None = None,
         deleter: Deleter | None = None,
         track_filter: BatchEKF | None = None,
+        revisit: ArrayLike | None = None,
     ) -> None:
         self.accel_std = float(accel_std)
         self.initiator = Initiator() if initiator is None else initiator
@@ -291,6 +324,11 @@ class TrackTable:
         self.last_update = np.zeros(0)
         self.init_sensor = np.zeros(0, dtype=np.int64)
         self.seen_by = np.zeros(0, dtype=np.int64)
+        self.revisit = (np.full(MAX_SENSORS, np.nan) if revisit is None
+                        else np.asarray(revisit, dtype=float).reshape(-1))
+        S = self.revisit.size
+        self.last_seen = np.zeros((0, S))
+        self.last_checked = np.zeros((0, S))
         self.time = -np.inf
         self._next_id = 0
         self._ever = np.zeros(64, dtype=bool)  # by track id: confirmed at some time
@@ -305,6 +343,8 @@ class TrackTable:
         "last_update",
         "init_sensor",
         "seen_by",
+        "last_seen",
+        "last_checked",
     )
 
     # ---- views -------------------------------------------------------------
@@ -455,9 +495,25 @@ class TrackTable:
         self.last_update = np.where(hit, self._ekf.t, self.last_update)
         if sensor_index is not None:
             self.seen_by |= hit.astype(np.int64) << int(sensor_index)
+            self.last_seen[hit, int(sensor_index)] = self._ekf.t[hit]
         if self.status.all():
             return  # every track already confirmed: nothing to confirm
         self._confirm(np.flatnonzero(touched))
+
+    def checked(self, rows: ArrayLike, sensor_index: int, t: ArrayLike) -> None:
+        """Record that sensor ``sensor_index`` gave tracks ``rows`` an opportunity at ``t``."""
+        self.last_checked[np.asarray(rows, dtype=np.intp), int(sensor_index)] = t
+
+    def coast_limits(self) -> Array:
+        """Each track's coast limit (s): :meth:`Deleter.coast_limit` of its longest
+        revisit period among the sensors that have seen it."""
+        seen = (self.seen_by[:, None] >> np.arange(self.revisit.size)) & 1 == 1
+        rev = np.where(seen, self.revisit, np.nan)
+        with np.errstate(all="ignore"):
+            longest = np.where(seen.any(axis=1) & ~np.isnan(rev).all(axis=1),
+                               np.nanmax(np.where(np.isnan(rev), -np.inf, rev), axis=1),
+                               np.nan)
+        return self.deleter.coast_limit(longest)
 
     def miss(self, rows: ArrayLike) -> None:
         """Record a missed opportunity for tracks ``rows`` (could have been seen, were not)."""
@@ -502,6 +558,11 @@ class TrackTable:
         init = np.asarray(plots.sensor, dtype=np.int64)
         self.init_sensor = np.concatenate((self.init_sensor, init))
         self.seen_by = np.concatenate((self.seen_by, np.left_shift(1, init)))
+        seen = np.full((k, self.revisit.size), -np.inf)
+        seen[np.arange(k), init] = t0
+        self.last_seen = np.concatenate((self.last_seen, seen))
+        self.last_checked = np.concatenate(
+            (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
         self._confirm(r)  # M = 1 confirms at once
         if k:
             self.time = max(self.time, float(np.max(t0)))
@@ -526,7 +587,8 @@ class TrackTable:
             # (every track is confirmed then: the tentative M-of-N rule below selects
             # nothing either)
             return np.zeros(0, dtype=np.int64)
-        kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now)
+        kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now,
+                                      self.coast_limits())
         kill |= (self.status == TrackStatus.TENTATIVE) & (
             self.opportunities >= self.initiator.confirm_n
         )

@@ -1,0 +1,111 @@
+"""The closed loop on rotating radars: every plot at its own time, misses by beam sweep.
+
+Truth: plots built here (tests.synthetic._rotating_plots) of straight-flying
+targets seen by radars whose beams turn at 4-12 s per revolution, each plot
+stamped when the beam crosses its target; known biases; the true labels.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from mudeca.bias.loop import loop_estimator, run_loop
+from mudeca.tracker.beams import BeamSweep
+from mudeca.tracker.sensors import SensorSet, make_sensor
+from tests.synthetic import SIG3, _err, _paths, _plots, _rotating_plots
+
+
+def _pair(periods):
+    a = make_sensor("A", sigma=SIG3, position=[0, 0, 20], reference=True, period=periods[0])
+    b = make_sensor("B", sigma=dict(range=25.0, azimuth=0.12, elevation=0.12),
+                    position=[40e3, 10e3, 30], period=periods[1])
+    return SensorSet((a, b))
+
+
+def _targets(n, seed=2, speed=(150.0, 300.0)):
+    rng = np.random.default_rng(seed)
+    start = rng.uniform([-40e3, 20e3, 3e3], [60e3, 90e3, 11e3], size=(n, 3))
+    sp = rng.uniform(*speed, size=n)
+    hd = rng.uniform(0, 2 * np.pi, size=n)
+    vel = np.c_[sp * np.sin(hd), sp * np.cos(hd), np.zeros(n)]
+    return start, vel
+
+
+MU = np.array([120.0, np.radians(0.3), np.radians(-0.2)])
+
+
+def _accuracy(labels, truth):
+    """Share of target plots on their target's most used confirmed track."""
+    good = 0
+    for k in np.unique(truth):
+        lab = labels[truth == k]
+        lab = lab[lab >= 0]
+        if lab.size:
+            good += np.bincount(lab).max()
+    return good / truth.size
+
+
+def test_beam_sweep_tells_rotating_from_synchronous_radars():
+    S = _pair((4.0, 5.0))
+    start, vel = _targets(8)
+    plots, _ = _rotating_plots(S, start, vel, [np.zeros(3), MU], (4.0, 5.0), (0.3, 1.7), 60.0)
+    sweep = BeamSweep([4.0, 5.0])
+    for s in range(2):
+        m = plots.sensor == s
+        sweep.observe(s, plots.time[m], plots.z[m, 1])
+        assert sweep.rotating(s) and sweep.phase_coherence(s) > 0.999
+        # every plot is stamped at the beam's crossing of its own azimuth
+        t = sweep.last_crossing(s, plots.z[m, 1], plots.time[m].max() + 1.0)
+        off = np.mod(t - plots.time[m] + 2.0, sweep.periods[s]) - 2.0
+        assert np.abs(off).max() < 0.01
+    sync, _ = _plots(S, _paths(8, t=np.arange(0.0, 60.0, 4.0)), [np.zeros(3), MU])
+    sweep = BeamSweep([4.0, 4.0])
+    for t in np.unique(sync.time[sync.sensor == 0]):
+        m = (sync.sensor == 0) & (sync.time == t)
+        sweep.observe(0, sync.time[m], sync.z[m, 1])
+    assert not sweep.rotating(0)
+    assert not BeamSweep([np.nan]).rotating(0)
+
+
+@pytest.mark.parametrize("periods", [(4.0, 5.0), (10.0, 12.0)])
+def test_closed_loop_registers_rotating_radars(periods):
+    S = _pair(periods)
+    start, vel = _targets(12)
+    plots, truth = _rotating_plots(S, start, vel, [np.zeros(3), MU], periods, (0.3, 1.7),
+                                   1200.0, seed=4, pd=0.9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_loop(plots, S, loop_estimator("gls", S), fuse=False)
+    acc = _accuracy(res.labels, truth)
+    e = res.estimate
+    z = _err(e, "B", MU) / e.sigma("B")
+    print(f"\nperiods {periods}: accuracy {acc:.4f}, error/sigma {np.round(z, 2)}, "
+          f"tracks {np.unique(res.labels[res.labels >= 0]).size} for 12 targets")
+    assert acc >= 0.97
+    assert np.all(np.abs(z) < 4.0)
+    # one track per target for the most part: a break is a new track on the same target
+    assert np.unique(res.labels[res.labels >= 0]).size <= 12 + 4
+
+
+def test_plots_taken_as_simultaneous_per_revolution_give_a_biased_estimate():
+    """The same radars and targets with every plot of a revolution stamped at its middle
+    (a synchronous-scan assumption): the loop itself is right, the data are wrong, and the
+    estimate is many sigma off -- the timing this loop respects is what registration needs."""
+    periods = (10.0, 12.0)
+    S = _pair(periods)
+    start, vel = _targets(12)
+    kw = dict(seed=4, pd=0.9)
+    own, _ = _rotating_plots(S, start, vel, [np.zeros(3), MU], periods, (0.3, 1.7), 1200.0, **kw)
+    mid, _ = _rotating_plots(S, start, vel, [np.zeros(3), MU], periods, (0.3, 1.7), 1200.0,
+                             simultaneous=True, **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        good = run_loop(own, S, loop_estimator("gls", S), fuse=False).estimate
+        bad = run_loop(mid, S, loop_estimator("gls", S), fuse=False).estimate
+    zg = np.abs(_err(good, "B", MU) / good.sigma("B"))
+    zb = np.abs(_err(bad, "B", MU) / bad.sigma("B"))
+    assert np.all(zg < 4.0)
+    assert np.nanmax(zb) > 10.0

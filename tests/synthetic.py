@@ -73,7 +73,7 @@ def load_builtin(name: str):
 
 
 def _rotating_plots(sensors, starts, velocities, bias, periods, phases, duration, seed=0,
-                    pd=1.0, simultaneous=False):
+                    pd=1.0, simultaneous=False, clutter=None):
     """Straight-flying targets seen by rotating radars: each plot stamped when the beam,
     turning clockwise from north at ``phases[s] + k periods[s]``, crosses the target.
 
@@ -81,7 +81,9 @@ def _rotating_plots(sensors, starts, velocities, bias, periods, phases, duration
     (the target moves a few hundred metres while the beam sweeps it: three iterations
     reach 1e-9 s).  ``simultaneous=True`` stamps every plot of a revolution at the
     revolution's middle instead (what a loop that assumes synchronous scans would
-    see), with the positions still at the true crossing times.
+    see), with the positions still at the true crossing times.  ``clutter[s]`` false
+    plots per revolution (Poisson) of sensor ``s``, uniform in azimuth, range 5-120 km
+    and elevation 0.5-20 deg, stamped at the beam time of their azimuth, label -1.
     """
     rng = np.random.default_rng(seed)
     starts, velocities = np.asarray(starts, float), np.asarray(velocities, float)
@@ -106,6 +108,16 @@ def _rotating_plots(sensors, starts, velocities, bias, periods, phases, duration
             z[:, 2] = np.nan
         stamp = tk + 0.5 * T if simultaneous else t
         rows.append((stamp, np.full(t.size, s), z, alt, k))
+        n_false = 0 if clutter is None else rng.poisson(clutter[s], size=t_k.size)
+        if np.sum(n_false):
+            tc = np.repeat(t_k, n_false)
+            zc = np.c_[rng.uniform(5e3, 120e3, tc.size), rng.uniform(0, 2 * np.pi, tc.size),
+                       np.radians(rng.uniform(0.5, 20.0, tc.size))]
+            altc = np.full(tc.size, np.nan)
+            if not sen.is_3d:
+                zc[:, 2] = np.nan
+            rows.append((tc + zc[:, 1] / (2 * np.pi) * T, np.full(tc.size, s), zc, altc,
+                         np.full(tc.size, -1)))
     t, s, z, alt, lab = (np.concatenate(x) for x in zip(*rows, strict=True))
     z[:, 1] = np.mod(z[:, 1], 2 * np.pi)
     return PlotArrays.from_arrays(t, s, z, alt), lab

@@ -109,3 +109,27 @@ def test_plots_taken_as_simultaneous_per_revolution_give_a_biased_estimate():
     zb = np.abs(_err(bad, "B", MU) / bad.sigma("B"))
     assert np.all(zg < 4.0)
     assert np.nanmax(zb) > 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("periods", "clutter"), [((4.0, 5.0), (20, 5)), ((10.0, 12.0), (20, 20))])
+def test_clutter_stays_off_confirmed_tracks(periods, clutter):
+    """20 false plots per revolution: false tracks may start, but their plots do not reach
+    confirmed tracks, and the target plots still go to their tracks."""
+    S = _pair(periods)
+    start, vel = _targets(12)
+    plots, truth = _rotating_plots(S, start, vel, [np.zeros(3), MU], periods, (0.3, 1.7),
+                                   900.0, seed=4, pd=0.9, clutter=clutter)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_loop(plots, S, loop_estimator("gls", S), fuse=False)
+    target = truth >= 0
+    late = target & (plots.time > 120.0)  # after the tracks' start-up (3 of 5 revolutions)
+    acc = _accuracy(res.labels[late], truth[late])
+    on_tracks = float(np.mean(res.labels[~target] >= 0))
+    z = _err(res.estimate, "B", MU) / res.estimate.sigma("B")
+    print(f"\n{periods} clutter {clutter}: target plots on their track after 2 min {acc:.4f}, "
+          f"clutter on confirmed tracks {on_tracks:.4f}, error/sigma {np.round(z, 2)}")
+    assert (~target).sum() > 0.5 * clutter[0] * 900.0 / periods[0]
+    assert acc >= 0.98 and on_tracks <= 0.01
+    assert np.all(np.abs(z) < 4.0)

@@ -95,9 +95,12 @@ def _fused_truth(sim: SimulationResult, fused_time, fused_label, owner) -> np.nd
 
 
 def reference_errors(sim: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
-    """The reference radar's own plot errors in the common frame, ``(mask, (n, 3))``."""
+    """The reference radar's own target-plot errors in the common frame, ``(mask, (n, 3))``.
+
+    Clutter plots (no true position) are left out.
+    """
     plots = sim.plot_arrays()
-    m = plots.sensor == sim.sensors.reference_index
+    m = (plots.sensor == sim.sensors.reference_index) & ~sim.clutter
     q = plot_geometry(plots.take(m), sim.sensors).q
     return m, q - sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy(float)[m]
 

@@ -3,7 +3,9 @@
 Nothing in the estimation loop imports this module: it reads ``truth_id`` and
 the true positions, which the loop must never see.
 
-- :func:`association_accuracy`: plot-to-fused-track association against truth.
+- :func:`association_accuracy`: target plots on their target's main track.
+- :func:`track_quality`: clutter plots on confirmed tracks, false tracks per
+  hour, track breaks per target-hour (:class:`TrackQuality`).
 - :func:`crlb_history`: the Cramer-Rao bound ``(sum A^T W A)^-1`` of the
   truth-associated data up to each time.
 - :func:`convergence`: per sensor and component, when the estimate stays within
@@ -38,24 +40,98 @@ from mudeca.tracker.sensors import COMPONENTS
 Array = NDArray[np.float64]
 
 
+def truth_classes(truth: NDArray) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Target codes of a truth column and its clutter mask (evaluation only).
+
+    Parameters
+    ----------
+    truth : ndarray, shape (N,)
+        True target per plot: integer codes (negative: clutter, as
+        :func:`~mudeca.scenarios.evaluation.truth.truth_labels` gives) or ids
+        (``None``, NaN or ``""``: clutter, as in a simulated ``truth_id``).
+
+    Returns
+    -------
+    codes : ndarray of int, shape (N,)
+        ``0, 1, ...`` per target in order of first appearance; -1 for clutter.
+    clutter : ndarray of bool, shape (N,)
+    """
+    truth = np.asarray(truth)
+    if truth.dtype.kind in "iu":
+        clutter = truth < 0
+    else:
+        clutter = np.asarray(pd.isna(truth) | (truth == ""), dtype=bool)
+    codes = np.full(truth.shape, -1, dtype=np.int64)
+    codes[~clutter] = pd.factorize(truth[~clutter])[0]
+    return codes, clutter
+
+
+@dataclass(frozen=True)
+class _Attribution:
+    """Which target each track belongs to, and each target's main track over time.
+
+    ``tracks``: per track label, its first and last plot time, plot count,
+    owner target (-1: none) and whether it is a false track.  ``primary``:
+    per plot, its target's main track at the plot's time (-1: none, and for
+    every clutter plot).  ``ever_primary``: labels that were a main track.
+    """
+
+    tracks: pd.DataFrame
+    primary: NDArray[np.int64]
+    ever_primary: frozenset[int]
+
+
+def _attribute(labels: NDArray, codes: NDArray[np.int64], time: NDArray) -> _Attribution:
+    """The track attribution that :func:`association_accuracy` documents."""
+    df = pd.DataFrame({"lab": labels, "tru": codes, "t": time})
+    lab = df[df.lab >= 0]
+    stats = lab.groupby("lab").t.agg(["min", "max", "count"])
+    on_target = lab[lab.tru >= 0]
+    owner = on_target.groupby("lab").tru.agg(lambda x: x.value_counts().index[0])
+    stats["tru"] = owner.reindex(stats.index).fillna(-1).astype(np.int64)
+    n_owner = (on_target.assign(own=stats["tru"].reindex(on_target.lab).to_numpy())
+               .query("tru == own").groupby("lab").size())
+    n_clutter = lab[lab.tru < 0].groupby("lab").size()
+    stats["false"] = (n_clutter.reindex(stats.index, fill_value=0)
+                      > n_owner.reindex(stats.index, fill_value=0))
+    stats.loc[stats["false"], "tru"] = -1
+    primary = np.full(len(df), -1, dtype=np.int64)
+    ever_primary: set[int] = set()
+    for tru, tr in stats[~stats["false"]].groupby("tru"):
+        m = codes == tru
+        t = time[m]
+        best = np.full(t.size, -1, dtype=np.int64)
+        for lab_id, row in tr.sort_values("count", ascending=False).iterrows():
+            alive = (t >= row["min"]) & (t <= row["max"]) & (best < 0)
+            best[alive] = lab_id
+            if alive.any():
+                ever_primary.add(int(lab_id))
+        primary[m] = best
+    return _Attribution(stats, primary, frozenset(ever_primary))
+
+
 def association_accuracy(
     labels: NDArray, truth: NDArray, time: NDArray, after: float = -np.inf
 ) -> dict[str, float]:
-    """Fraction of associable plots assigned to their target's fused track.
+    """Fraction of associable target plots assigned to their target's main track.
 
-    Each track is attributed to the target that most of its plots come from.
-    At any time a target's *fused track* is, among the tracks attributed to it
-    and alive then (between their first and last plot), the one with the most
-    plots; duplicates (e.g. a second track built from another radar's biased
-    plots) do not count as correct.  A plot is *associable* when its target
-    has a fused track at the plot's time.
+    Each track is attributed to the target that most of its target plots
+    come from, unless more of its plots are clutter than come from that
+    target: it is then a *false track*, attributed to no target (see
+    :func:`track_quality`).  At any time a target's *main* (fused) track is,
+    among the tracks attributed to it and alive then (between their first
+    and last plot), the one with the most plots; duplicates (e.g. a second
+    track built from another radar's biased plots) do not count as correct.
+    A target plot is *associable* when its target has a main track at the
+    plot's time.  Clutter plots are never associable (they are scored by
+    :func:`track_quality`); without clutter every plot is a target plot.
 
     Parameters
     ----------
     labels : ndarray of int, shape (N,)
         Track label per plot (-1: not associated).
     truth : ndarray, shape (N,)
-        True target per plot.
+        True target per plot; clutter as :func:`truth_classes` reads it.
     time : ndarray, shape (N,)
     after : float
         Score only plots later than this (e.g. after convergence).
@@ -63,54 +139,145 @@ def association_accuracy(
     Returns
     -------
     dict
-        ``accuracy`` (correct / associable), ``purity`` (labelled plots whose
-        track is attributed to their target), ``associable``, ``correct``,
-        ``tracks`` (distinct labels), ``duplicates`` (tracks that never were a
-        fused track), ``targets`` (true targets with plots) and
-        ``targets_tracked`` (targets that some track is attributed to).  A
-        target's fused track may change over the run (a track lost and a new
-        one started): ``tracks - duplicates - targets_tracked`` such successions.
+        ``accuracy`` (correct / associable), ``purity`` (labelled target
+        plots whose track is attributed to their target), ``associable``,
+        ``correct``, ``tracks`` (distinct labels), ``duplicates`` (tracks
+        attributed to a target that never were its main track),
+        ``false_tracks``, ``targets`` (true targets with plots) and
+        ``targets_tracked`` (targets that some track is attributed to).  The
+        track counts cover the whole run.  A target's main track may change
+        over the run (a track lost and a new one started):
+        ``tracks - duplicates - false_tracks - targets_tracked`` such successions.
     """
     labels = np.asarray(labels)
-    truth = pd.factorize(np.asarray(truth))[0]
+    codes, clutter = truth_classes(truth)
     time = np.asarray(time, dtype=float)
-    df = pd.DataFrame({"lab": labels, "tru": truth, "t": time})
-    lab = df[df.lab >= 0]
-    targets = int(np.unique(truth[truth >= 0]).size)
-    if lab.empty:
+    targets = int(np.unique(codes[codes >= 0]).size)
+    if not np.any(labels >= 0):
         return {"accuracy": 0.0, "purity": float("nan"), "associable": 0, "correct": 0,
-                "tracks": 0, "duplicates": 0, "targets": targets, "targets_tracked": 0}
-    owner = lab.groupby("lab").tru.agg(lambda x: x.value_counts().index[0])
-    stats = lab.groupby("lab").t.agg(["min", "max", "count"])
-    stats["tru"] = owner
-    primary = np.full(len(df), -1, dtype=np.int64)
-    ever_primary: set[int] = set()
-    for tru, tr in stats.groupby("tru"):
-        m = df.tru.to_numpy() == tru
-        t = time[m]
-        best = np.full(t.size, -1, dtype=np.int64)
-        best_n = np.zeros(t.size)
-        for lab_id, row in tr.sort_values("count", ascending=False).iterrows():
-            alive = (t >= row["min"]) & (t <= row["max"]) & (best < 0)
-            best[alive] = lab_id
-            best_n[alive] = row["count"]
-            if alive.any():
-                ever_primary.add(int(lab_id))
-        primary[m] = best
-    score = (time > after) & (primary >= 0)
-    correct = score & (labels == primary)
-    purity = float((owner[lab.lab].to_numpy() == lab.tru.to_numpy()).mean())
+                "tracks": 0, "duplicates": 0, "false_tracks": 0, "targets": targets,
+                "targets_tracked": 0}
+    att = _attribute(labels, codes, time)
+    stats = att.tracks
+    score = (time > after) & (att.primary >= 0)
+    correct = score & (labels == att.primary)
+    on_track = (labels >= 0) & ~clutter
+    purity = (float((stats["tru"].reindex(labels[on_track]).to_numpy() == codes[on_track]).mean())
+              if on_track.any() else float("nan"))
     n = int(score.sum())
+    n_false = int(stats["false"].sum())
     return {
         "accuracy": float(correct.sum() / n) if n else float("nan"),
         "purity": purity,
         "associable": n,
         "correct": int(correct.sum()),
         "tracks": int(stats.shape[0]),
-        "duplicates": int(stats.shape[0] - len(ever_primary)),
+        "duplicates": int(stats.shape[0] - n_false - len(att.ever_primary)),
+        "false_tracks": n_false,
         "targets": targets,
-        "targets_tracked": int(np.unique(owner.to_numpy()).size),
+        "targets_tracked": int(np.unique(stats["tru"][stats["tru"] >= 0]).size),
     }
+
+
+@dataclass(frozen=True)
+class TrackQuality:
+    """Clutter on tracks, false tracks and track breaks, scored after a time.
+
+    Scored are the plots later than ``after`` (:func:`track_quality`); track
+    attribution and main tracks are those of :func:`association_accuracy`.
+
+    Attributes
+    ----------
+    clutter_plots : int
+        Scored clutter plots.
+    clutter_on_tracks : int
+        Of them, those put on a confirmed track (labelled).
+    clutter_on_tracks_fraction : float
+        ``clutter_on_tracks / clutter_plots`` (NaN without clutter): the
+        clutter plots' association error rate.
+    false_tracks : int
+        Confirmed tracks with a scored plot whose plots are more often
+        clutter than their best target's (in particular, tracks of clutter
+        only).
+    scored_time_s : float
+        From ``max(after, first plot)`` to the last plot, seconds.
+    false_tracks_per_hour : float
+        ``false_tracks / scored_time_s * 3600`` (NaN for a zero time).
+    track_breaks : int
+        Summed over targets: how often the target's main track changes
+        between consecutive scored plots of the target that have one (a gap
+        without a main track followed by the same track is no break).
+    target_time_s : float
+        Summed over targets: the time from the target's first to its last
+        scored plot, seconds.
+    track_breaks_per_target_hour : float
+        ``track_breaks / target_time_s * 3600`` (NaN for a zero time).
+    """
+
+    clutter_plots: int
+    clutter_on_tracks: int
+    clutter_on_tracks_fraction: float
+    false_tracks: int
+    scored_time_s: float
+    false_tracks_per_hour: float
+    track_breaks: int
+    target_time_s: float
+    track_breaks_per_target_hour: float
+
+
+def _per_hour(count: int, seconds: float) -> float:
+    return count * 3600.0 / seconds if seconds > 0 else float("nan")
+
+
+def track_quality(
+    labels: NDArray, truth: NDArray, time: NDArray, after: float = -np.inf
+) -> TrackQuality:
+    """Clutter on confirmed tracks, false tracks per hour and track breaks per target-hour.
+
+    Parameters
+    ----------
+    labels : ndarray of int, shape (N,)
+        Track label per plot (-1: on no confirmed track).
+    truth : ndarray, shape (N,)
+        True target per plot; clutter as :func:`truth_classes` reads it.
+    time : ndarray, shape (N,)
+    after : float
+        Score only plots later than this.
+
+    Returns
+    -------
+    TrackQuality
+        Definitions in its attributes.
+    """
+    labels = np.asarray(labels)
+    codes, clutter = truth_classes(truth)
+    time = np.asarray(time, dtype=float)
+    scored = time > after
+    n_clutter = int((clutter & scored).sum())
+    on_tracks = int((clutter & scored & (labels >= 0)).sum())
+    span = float(time[scored].max() - max(after, time.min())) if scored.any() else 0.0
+    n_false, breaks = 0, 0
+    if np.any(labels >= 0):
+        att = _attribute(labels, codes, time)
+        false_ids = att.tracks.index[att.tracks["false"]].to_numpy()
+        n_false = int(np.unique(labels[scored & np.isin(labels, false_ids)]).size)
+        m = scored & (att.primary >= 0)
+        o = np.lexsort((time[m], codes[m]))
+        tru, prim = codes[m][o], att.primary[m][o]
+        breaks = int(np.sum((tru[1:] == tru[:-1]) & (prim[1:] != prim[:-1])))
+    tgt = pd.DataFrame({"tru": codes[scored & ~clutter], "t": time[scored & ~clutter]})
+    target_time = float((tgt.groupby("tru").t.max() - tgt.groupby("tru").t.min()).sum())
+    return TrackQuality(
+        clutter_plots=n_clutter,
+        clutter_on_tracks=on_tracks,
+        clutter_on_tracks_fraction=on_tracks / n_clutter if n_clutter else float("nan"),
+        false_tracks=n_false,
+        scored_time_s=span,
+        false_tracks_per_hour=_per_hour(n_false, span),
+        track_breaks=breaks,
+        target_time_s=target_time,
+        track_breaks_per_target_hour=_per_hour(breaks, target_time),
+    )
 
 
 def crlb_history(sim: SimulationResult, times: Array, mode: str = "joint") -> pd.DataFrame:

@@ -30,6 +30,7 @@ from mudeca.scenarios.evaluation.metrics import (
     crlb_history,
     estimate_errors,
     fused_error_stats,
+    track_quality,
 )
 from mudeca.scenarios.evaluation.run_metrics import (
     AssociationMetrics,
@@ -129,13 +130,16 @@ def run_scenario(
     # association is scored after the estimate has settled within 3 sqrt(CRLB(t))
     after = max([c.time_s for c in conv3.values() if c.time_s is not None],
                 default=0.0) + t_start
+
+    def score(labels: np.ndarray, after: float = -np.inf) -> AssociationScore:
+        return AssociationScore(**association_accuracy(labels, tl, plots.time, after),
+                                tracking=track_quality(labels, tl, plots.time, after))
+
     association = AssociationMetrics(
         scored_after_s=after - t_start,
-        closed_after_convergence=AssociationScore(
-            **association_accuracy(closed.labels, tl, plots.time, after)),
-        open_after_convergence=AssociationScore(
-            **association_accuracy(opened.labels, tl, plots.time, after)),
-        closed_all=AssociationScore(**association_accuracy(closed.labels, tl, plots.time)))
+        closed_after_convergence=score(closed.labels, after),
+        open_after_convergence=score(opened.labels, after),
+        closed_all=score(closed.labels))
 
     f_mu, err_mu, f_dw, err_dw, ref_err = fused_errors(sim, closed)
 
@@ -186,31 +190,37 @@ def run_scenario(
 
 
 def measurement_errors(sim: SimulationResult) -> pd.DataFrame:
-    """Measured minus true per plot (m, deg): the paper's Fig. 2 data (evaluation only)."""
+    """Measured minus true per target plot (m, deg): the paper's Fig. 2 data (evaluation only).
+
+    Clutter plots have no true measurement and are left out.
+    """
     p = sim.plot_arrays()
     e = p.z - sim.z_true
     e[:, 1:] = wrap_angle(e[:, 1:])
-    return pd.DataFrame({"time": p.time, "sensor": sim.plots["sensor"].to_numpy(),
-                         "range": e[:, 0], "azimuth": e[:, 1] * DEG,
-                         "elevation": e[:, 2] * DEG})
+    m = ~sim.clutter
+    return pd.DataFrame({"time": p.time[m], "sensor": sim.plots["sensor"].to_numpy()[m],
+                         "range": e[m, 0], "azimuth": e[m, 1] * DEG,
+                         "elevation": e[m, 2] * DEG})
 
 
 def range_error_samples(sim: SimulationResult, closed: LoopResult, fused_err_xyz, f_mu):
     """Range errors of each radar, the compensated non-reference radars and the fused plots.
 
     Fused plots are expressed as range from the reference radar (paper Fig. 5).
+    Clutter plots (no true range) are left out.
     """
     sensors = sim.sensors
     p = sim.plot_arrays()
     out: dict[str, np.ndarray] = {}
     for k, s in enumerate(sensors):
-        m = p.sensor == k
+        m = (p.sensor == k) & ~sim.clutter
         out[f"{s.id}{' (reference)' if s.reference else ''}"] = (p.z[m, 0] - sim.z_true[m, 0])
     for k, s in enumerate(sensors):
         if s.reference:
             continue
         # plots processed once an estimate was in force (the first ones are uncompensated)
-        m = (p.sensor == k) & (closed.labels >= 0) & np.any(closed.bias_used != 0, axis=1)
+        m = ((p.sensor == k) & (closed.labels >= 0) & np.any(closed.bias_used != 0, axis=1)
+             & ~sim.clutter)
         out[f"{s.id} compensated"] = closed.z_compensated[m, 0] - sim.z_true[m, 0]
     ref = sensors.reference
     ok = np.all(np.isfinite(fused_err_xyz), axis=1)
@@ -295,10 +305,20 @@ def _at(v: float | None) -> str:
     return "never" if v is None else f"{v:.1f} s"
 
 
+def _pct(v: float) -> str:
+    return "n/a" if np.isnan(v) else f"{100 * v:.2f} %"
+
+
+def _rate(v: float) -> str:
+    return "n/a" if np.isnan(v) else f"{v:.1f}"
+
+
 def _tracks_note(a: AssociationScore) -> str:
     extra = []
     if a.duplicates:
         extra.append(f"{a.duplicates} duplicate{'s' if a.duplicates > 1 else ''}")
+    if a.false_tracks:
+        extra.append(f"{a.false_tracks} false")
     if a.successions > 0:
         extra.append(f"{a.successions} re-started")
     return f"{a.tracks}" + (f" ({', '.join(extra)})" if extra else "")
@@ -341,16 +361,26 @@ def summary_table(metrics: RunMetrics) -> str:
     all_converge = all(v.convergence_3sigma.time_s is not None for v in m.sensors.values())
     when = ("all estimates within 3 sqrt(CRLB(t))" if all_converge else
             "the latest conv3 of the sensors that converge")
+    cq, oq = c.tracking, o.tracking
+    clutter = (f"  clutter plots on confirmed tracks ({cq.clutter_plots} plots): closed loop "
+               f"{_pct(cq.clutter_on_tracks_fraction)}, open loop "
+               f"{_pct(oq.clutter_on_tracks_fraction)}" if cq.clutter_plots else
+               "  clutter plots: none")
     lines += [
         "",
         f"association accuracy after {a.scored_after_s:.1f} s ({when})",
-        f"  plots on their target's main track: closed loop {100 * c.accuracy:.2f} %, "
-        f"open loop {100 * o.accuracy:.2f} %",
+        f"  target plots on their target's main track: closed loop {_pct(c.accuracy)}, "
+        f"open loop {_pct(o.accuracy)}",
+        clutter,
         f"confirmed tracks for {c.targets} targets (one each when association is perfect)",
         f"  closed loop {_tracks_note(c)}, open loop {_tracks_note(o)}",
         "  duplicate: a second track on a target, never its main one; re-started: a track "
         "begun",
-        "  after the target's earlier track was lost",
+        "  after the target's earlier track was lost; false: a track mostly of clutter",
+        f"  false tracks per hour: closed loop {_rate(cq.false_tracks_per_hour)}, "
+        f"open loop {_rate(oq.false_tracks_per_hour)}",
+        f"  track breaks per target-hour: closed loop {_rate(cq.track_breaks_per_target_hour)}, "
+        f"open loop {_rate(oq.track_breaks_per_target_hour)}",
     ]
     fb = m.fused_error
 

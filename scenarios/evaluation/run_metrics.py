@@ -7,8 +7,9 @@
 -----------------------
 Every key holding a physical quantity ends in its unit: ``_m`` metres,
 ``_deg`` degrees, ``_s`` seconds (``_enu_m``: a list of east, north, up
-components in metres).  Keys without a suffix are unitless (ratios,
-fractions, counts) or text.  Numbers are rounded to 6 significant digits;
+components in metres; ``_per_hour`` and ``_per_target_hour``: rates per
+hour of run and per hour of target time).  Keys without a suffix are
+unitless (ratios, fractions, counts) or text.  Numbers are rounded to 6 significant digits;
 a quantity that does not exist (never converged, undetermined) is ``null``.
 
 .. code-block:: text
@@ -25,8 +26,16 @@ a quantity that does not exist (never converged, undetermined) is ``null``.
         max_error_over_sqrt_crlb_after   largest ratio from time_s on
     association.scored_after_s         plots later than this are scored
     association.closed_after_convergence, .open_after_convergence, .closed_all
-        accuracy, purity                 fractions
-        associable, correct, tracks, duplicates, targets, targets_tracked   counts
+        accuracy, purity                 fractions, target plots only
+        associable, correct              counts of scored target plots
+        tracks, duplicates, false_tracks, targets, targets_tracked
+                                         counts over the whole run
+        tracking.clutter_plots, .clutter_on_tracks        scored clutter plots, those on tracks
+        tracking.clutter_on_tracks_fraction               their ratio (null without clutter)
+        tracking.false_tracks, .scored_time_s, .false_tracks_per_hour
+                                         confirmed false tracks with a scored plot, per hour
+        tracking.track_breaks, .target_time_s, .track_breaks_per_target_hour
+                                         main-track changes, per hour of target time
     fused_error.mu_deca, .dynamic_weighted, .reference_radar
         mean_enu_m, std_enu_m, rms_enu_m, stderr_enu_m, n
     absolute_bias.<id>                 range_m, azimuth_deg, elevation_deg
@@ -39,7 +48,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from mudeca.scenarios.evaluation.metrics import Convergence, FusedErrorStats
+from mudeca.scenarios.evaluation.metrics import Convergence, FusedErrorStats, TrackQuality
 
 SIGNIFICANT_DIGITS = 6
 
@@ -118,8 +127,10 @@ class SensorMetrics:
 
 @dataclass(frozen=True)
 class AssociationScore:
-    """Plot-to-track association against truth
-    (:func:`mudeca.scenarios.evaluation.metrics.association_accuracy`)."""
+    """Plot-to-track association against truth: target plots
+    (:func:`mudeca.scenarios.evaluation.metrics.association_accuracy`), and
+    clutter, false tracks and track breaks
+    (:func:`mudeca.scenarios.evaluation.metrics.track_quality`, ``tracking``)."""
 
     accuracy: float
     purity: float
@@ -127,19 +138,32 @@ class AssociationScore:
     correct: int
     tracks: int
     duplicates: int
+    false_tracks: int
     targets: int
     targets_tracked: int
+    tracking: TrackQuality
 
     @property
     def successions(self) -> int:
         """Tracks that took over a target from an earlier track (its track broke)."""
-        return self.tracks - self.duplicates - self.targets_tracked
+        return self.tracks - self.duplicates - self.false_tracks - self.targets_tracked
 
     def to_json(self) -> dict[str, Any]:
         return {"accuracy": self.accuracy, "purity": self.purity,
                 "associable": self.associable, "correct": self.correct,
                 "tracks": self.tracks, "duplicates": self.duplicates,
-                "targets": self.targets, "targets_tracked": self.targets_tracked}
+                "false_tracks": self.false_tracks,
+                "targets": self.targets, "targets_tracked": self.targets_tracked,
+                "tracking": _tracking_json(self.tracking)}
+
+
+def _tracking_json(q: TrackQuality) -> dict[str, Any]:
+    return {"clutter_plots": q.clutter_plots, "clutter_on_tracks": q.clutter_on_tracks,
+            "clutter_on_tracks_fraction": q.clutter_on_tracks_fraction,
+            "false_tracks": q.false_tracks, "scored_time_s": q.scored_time_s,
+            "false_tracks_per_hour": q.false_tracks_per_hour,
+            "track_breaks": q.track_breaks, "target_time_s": q.target_time_s,
+            "track_breaks_per_target_hour": q.track_breaks_per_target_hour}
 
 
 @dataclass(frozen=True)

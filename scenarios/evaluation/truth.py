@@ -28,7 +28,7 @@ Array = NDArray[np.float64]
 
 
 def truth_labels(sim: SimulationResult) -> NDArray[np.int64]:
-    """Integer codes of the simulator's ``truth_id`` (evaluation only)."""
+    """Integer codes of the simulator's ``truth_id`` (evaluation only); -1 for clutter."""
     codes, _ = pd.factorize(sim.plots["truth_id"])
     return codes.astype(np.int64)
 
@@ -92,13 +92,13 @@ def truth_crlb(sim: SimulationResult, t_end: float | None = None, **kwargs) -> A
 def absolute_bias_table(sim: SimulationResult, t: float | None = None) -> dict[str, dict]:
     """Each radar's absolute bias (measured minus true) at time ``t``, in metres and degrees.
 
-    Geometry-dependent factors (scan, lag) are averaged over the radar's plots.
+    Geometry-dependent factors (scan, lag) are averaged over the radar's target plots.
     """
     if t is None:
         t = float(sim.plots["time"].max())
     out: dict[str, dict] = {}
     for k, s in enumerate(sim.sensors):
-        m = sim.sensor_index == k
+        m = (sim.sensor_index == k) & ~sim.clutter
         if np.any(m):
             b = sim.bias_models[k].evaluate(np.full(int(m.sum()), float(t)), sim.z_true[m],
                                             sim.z_rate[m]).mean(axis=0)

@@ -232,6 +232,13 @@ class Where:
             raise self.error(f"{key} must be {what} (got {describe(v)})", key=key)
         return int(v)
 
+    def boolean(self, tbl: Mapping[str, Any], key: str, default: bool | None = None) -> bool:
+        """``tbl[key]`` as a TOML boolean (``true`` / ``false``, not a number or string)."""
+        v = self._get(tbl, key, default)
+        if not isinstance(v, bool):
+            raise self.error(f"{key} must be true or false (got {describe(v)})", key=key)
+        return v
+
     def string(self, tbl: Mapping[str, Any], key: str, default: str | None = None) -> str:
         """``tbl[key]`` as a non-empty string."""
         v = self._get(tbl, key, default)

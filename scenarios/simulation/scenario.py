@@ -24,6 +24,9 @@ be given several times as ``[[targets]]``)::
     max_range = 150000.0              # m, default unlimited
     min_range = 500.0                 # m, default 0
     stop_time = 120.0                 # s, the radar stops reporting (dropout); also start_time
+    rotating = true                   # a rotating antenna: period is the revolution, default false
+    clutter = 20.0                    # mean false plots per revolution (per period), default 0
+    clutter_elevation = [0.5, 20.0]   # deg, 3-D radars' clutter elevation band (this default)
     bias = { range = 150.0, azimuth = 0.4, elevation = -0.2 }   # constants
     [[sensor.bias_model]]             # any number, summed (eq. 1)
     type = "drift"                    # constant | drift | random_walk |
@@ -58,7 +61,21 @@ be given several times as ``[[targets]]``)::
     max_aircraft = 40                 # default: all
 
 Angles are degrees and turn rates deg/s (positive = clockwise seen from
-above).  The sensors' CONTRACT keys are validated by the sensors-file reader
+above).
+
+A ``rotating`` sensor's ``period`` is its antenna revolution: revolution ``k``
+starts at ``t0 + phase + k period`` with the beam at sensor-frame azimuth 0
+(north) and turns clockwise at ``360 / period`` deg/s, and each plot is
+stamped when the beam crosses the target (see
+:mod:`mudeca.scenarios.simulation.rotation`).  A non-rotating sensor reports
+every target at once at ``t0 + phase + k period``.  ``clutter = N`` adds
+Poisson(N) false plots per revolution (per report time when not rotating),
+uniform in azimuth over ``[0, 360)``, in range over ``[min_range, max_range]``
+(so ``max_range`` must be finite) and, for 3-D radars, in elevation over
+``clutter_elevation``; they carry no truth (see
+:mod:`mudeca.scenarios.simulation.clutter`).
+
+The sensors' CONTRACT keys are validated by the sensors-file reader
 (:func:`mudeca.scenarios.io.sensors_from_dict`), so a scenario's sensors obey
 exactly the sensors file's rules.  Every problem -- an unknown key anywhere,
 a missing key, a bad value -- raises :class:`ScenarioError` with one line
@@ -85,6 +102,10 @@ from mudeca.scenarios.simulation.error_models import SensorBias, bias_model_from
 from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
 from mudeca.tracker.frames import geodetic_to_common
 from mudeca.tracker.sensors import Sensor, SensorSet
+
+#: Default elevation band of a 3-D radar's clutter plots, degrees: low-angle
+#: ground, sea and weather returns up to a typical search radar's upper beam.
+DEFAULT_CLUTTER_ELEVATION: tuple[float, float] = (0.5, 20.0)
 
 
 class ScenarioError(InputError):
@@ -113,6 +134,15 @@ class SensorSimulation:
     bias_specs : tuple of dict
         Validated ``bias_model`` tables (user units), constants included as
         ``type = "constant"`` entries.
+    rotating : bool
+        The antenna rotates: ``period`` is its revolution and every plot is
+        stamped when the beam crosses its target (clockwise from north at
+        each revolution's start, ``t0 + phase + k period``).
+    clutter : float
+        Mean number of false plots per revolution (per report time when not
+        rotating), Poisson distributed; 0 for none.
+    clutter_elevation : tuple of float
+        The 3-D radars' clutter elevation band ``(lo, hi)``, degrees.
     """
 
     phase: float = 0.0
@@ -122,6 +152,9 @@ class SensorSimulation:
     bias_specs: tuple[Mapping[str, Any], ...] = ()
     start_time: float = -math.inf
     stop_time: float = math.inf
+    rotating: bool = False
+    clutter: float = 0.0
+    clutter_elevation: tuple[float, float] = DEFAULT_CLUTTER_ELEVATION
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,6 +216,7 @@ class Scenario:
 #: Simulation-only keys of a scenario's ``[[sensor]]`` table, beyond CONTRACT section 3.
 SENSOR_SIM_KEYS: tuple[str, ...] = (
     "phase", "pd", "max_range", "min_range", "start_time", "stop_time", "bias", "bias_model",
+    "rotating", "clutter", "clutter_elevation",
 )
 
 
@@ -232,6 +266,18 @@ def _parse_simulation(
     stop_time = where.number(tbl, "stop_time", math.inf, finite=False)
     if start_time >= stop_time:
         raise where.error(f"stop_time must be > start_time (got {stop_time:g})")
+    rotating = where.boolean(tbl, "rotating", False)
+    clutter = where.number(tbl, "clutter", 0.0, lo=0.0)
+    if clutter > 0.0 and not math.isfinite(max_range):
+        raise where.error("clutter needs a finite max_range (clutter is uniform in range "
+                          "over [min_range, max_range])", key="clutter")
+    if "clutter_elevation" in tbl and not sensor.is_3d:
+        raise where.error(f"clutter_elevation: sensor {sensor.id!r} is 2-D (no elevation)",
+                          key="clutter_elevation")
+    clutter_el = where.interval(tbl, "clutter_elevation", DEFAULT_CLUTTER_ELEVATION, lo=-90.0)
+    if clutter_el[1] > 90.0:
+        raise where.error(f"clutter_elevation must be within [-90, 90] deg (got "
+                          f"{list(clutter_el)})", key="clutter_elevation")
 
     specs: list[dict[str, Any]] = []
     if "bias" in tbl:
@@ -250,7 +296,8 @@ def _parse_simulation(
                 f"component: sensor {sensor.id!r} does not measure {spec['component']}"
             )
         specs.append(dict(spec))
-    return SensorSimulation(phase, pd, min_range, max_range, tuple(specs), start_time, stop_time)
+    return SensorSimulation(phase, pd, min_range, max_range, tuple(specs), start_time, stop_time,
+                            rotating, clutter, clutter_el)
 
 
 def _parse_target(

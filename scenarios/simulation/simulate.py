@@ -2,7 +2,10 @@
 
 Each sensor reports asynchronously, at ``t0 + phase + n * period`` inside
 the run, one plot per existing target within ``[min_range, max_range]``,
-each detected independently with probability ``pd``.  A plot is the paper's
+each detected independently with probability ``pd``.  A ``rotating`` sensor
+instead starts a revolution at each of those times and stamps each target's
+plot when its beam crosses the target (:mod:`mudeca.scenarios.simulation.rotation`),
+the target's state taken at that time.  A plot is the paper's
 eq. (3) measurement,
 
     z_i = z + mu_i(t, z, dz/dt) + noise,   noise ~ N(0, diag(sigma_i^2)),
@@ -21,6 +24,14 @@ earth) then reproduces the true sensor-frame geometry up to the range
 error, so a 2-D radar's only systematic error is its range and azimuth
 bias.  (It is therefore not the target's geometric height ``truth_z``.)
 3-D radars' plots have a NaN altitude.
+
+A sensor with ``clutter > 0`` adds false plots
+(:mod:`mudeca.scenarios.simulation.clutter`), drawn from their own random
+stream (seeded by the run seed and the sensor's index), so adding clutter
+to one sensor changes no other plot.  A clutter plot's ``truth_id`` and
+``mode_s`` are empty and its ``truth_x/y/z`` NaN (an empty ``truth_id`` is
+the evaluation's clutter label, :attr:`SimulationResult.clutter`); a 2-D
+radar's clutter has no ``altitude``.
 """
 
 from __future__ import annotations
@@ -31,8 +42,10 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from mudeca.scenarios.simulation.clutter import draw_clutter
 from mudeca.scenarios.simulation.error_models import SensorBias
-from mudeca.scenarios.simulation.scenario import Scenario
+from mudeca.scenarios.simulation.rotation import beam_crossings
+from mudeca.scenarios.simulation.scenario import Scenario, SensorSimulation
 from mudeca.tracker.measurement import (
     altitude_from_elevation,
     cart_to_polar,
@@ -40,7 +53,7 @@ from mudeca.tracker.measurement import (
     wrap_azimuth_deg,
 )
 from mudeca.tracker.plots import PlotArrays
-from mudeca.tracker.sensors import SensorSet
+from mudeca.tracker.sensors import Sensor, SensorSet
 
 Array = NDArray[np.float64]
 
@@ -77,12 +90,14 @@ class SimulationResult:
     sensors : SensorSet
     bias_true : ndarray, shape (N, 3)
         Absolute bias applied to each plot ``(m, rad, rad)``; elevation 0 for
-        2-D radars.
+        2-D radars; 0 for clutter.
     z_true : ndarray, shape (N, 3)
         Noise-free, unbiased polar measurement ``(m, rad, rad)`` (with the
-        true elevation also for 2-D radars).
+        true elevation also for 2-D radars).  A clutter plot has no truth:
+        its row holds the plot as reported (elevation 0 for a 2-D radar,
+        where the contract places a 2-D plot without altitude).
     z_rate : ndarray, shape (N, 3)
-        Its time derivative.
+        Its time derivative (0 for clutter).
     sensor_index : ndarray of int, shape (N,)
         Index of each plot's sensor in :attr:`sensors`.
     bias_models : list of SensorBias
@@ -92,6 +107,9 @@ class SimulationResult:
     scenario : Scenario
     seed : int
         The seed the run used.
+    clutter : ndarray of bool, shape (N,)
+        Which plots are clutter (the plots with an empty ``truth_id``);
+        evaluation only, like every ``truth_*`` column.
     """
 
     plots: pd.DataFrame
@@ -104,6 +122,7 @@ class SimulationResult:
     time_varying: NDArray[np.bool_]
     scenario: Scenario
     seed: int
+    clutter: NDArray[np.bool_]
 
     def plot_arrays(self) -> PlotArrays:
         """The plots in computation units, as the numerical core takes them."""
@@ -144,23 +163,28 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
     rng = np.random.default_rng([run_seed, 0])
     biases = scenario.sensor_biases(run_seed)
     targets = scenario.targets
-    target_ids = np.array([t.id for t in targets], dtype=object)
+    n_targets = len(targets)
+    t_window = (scenario.t0, scenario.t_end)
 
     parts = []
     for k, (sensor, sim) in enumerate(zip(scenario.sensors, scenario.simulation, strict=True)):
-        t = report_times(scenario.t0, scenario.duration, sim.phase, float(sensor.period))
-        t = t[(t >= sim.start_time) & (t <= sim.stop_time)]
-        # States of every target at every report time: (T, M, 3).
-        states = [trj.state(t) for trj in targets]
-        q = np.stack([s[0] for s in states], axis=1)
-        v = np.stack([s[1] for s in states], axis=1)
-        active = np.stack([trj.active(t) for trj in targets], axis=1)
-        u = sensor.to_sensor(q)
-        r = np.linalg.norm(u, axis=-1)
-        detected = rng.random(r.shape) < sim.pd
-        it, im = np.nonzero(active & (r >= sim.min_range) & (r <= sim.max_range) & detected)
+        starts = report_times(scenario.t0, scenario.duration, sim.phase, float(sensor.period))
+        if sim.rotating:
+            tt, im, q, v = _rotating_detections(sensor, sim, targets, starts, t_window, rng)
+            u = sensor.to_sensor(q)
+        else:
+            t = starts[(starts >= sim.start_time) & (starts <= sim.stop_time)]
+            # States of every target at every report time: (T, M, 3).
+            states = [trj.state(t) for trj in targets]
+            q = np.stack([s[0] for s in states], axis=1)
+            v = np.stack([s[1] for s in states], axis=1)
+            active = np.stack([trj.active(t) for trj in targets], axis=1)
+            u = sensor.to_sensor(q)
+            r = np.linalg.norm(u, axis=-1)
+            detected = rng.random(r.shape) < sim.pd
+            it, im = np.nonzero(active & (r >= sim.min_range) & (r <= sim.max_range) & detected)
+            u, q, v, tt = u[it, im], q[it, im], v[it, im], t[it]
 
-        u, q, v, tt = u[it, im], q[it, im], v[it, im], t[it]
         z = cart_to_polar(u)
         z_rate = np.einsum("nij,nj->ni", cart_to_polar_jacobian(u), v @ sensor.rotation)
         bias = biases[k].evaluate(tt, z, z_rate)  # mu_i (eq. 1)
@@ -173,10 +197,16 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
             meas[:, 2] = np.nan
             altitude = altitude_from_elevation(z[:, 0], z[:, 2], sensor.altitude)
         parts.append((tt, np.full(len(tt), k), im, meas, altitude, q, bias, z, z_rate))
+        if sim.clutter > 0.0:
+            parts.append(_clutter_part(k, sensor, sim, starts, t_window, n_targets,
+                                       np.random.default_rng([run_seed, 3, k])))
 
     cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
     order = np.lexsort((cols[2], cols[1], cols[0]))  # by time, then sensor, then target
     tt, ks, im, meas, altitude, q, bias, z, z_rate = (c[order] for c in cols)
+    clutter = im == n_targets  # clutter plots carry the index one past the last target
+    target_ids = np.array([t.id for t in targets] + [None], dtype=object)
+    mode_s = np.concatenate((mode_s_addresses(n_targets), np.array([None], dtype=object)))
 
     plots = pd.DataFrame(
         {
@@ -187,7 +217,7 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
             "elevation": np.degrees(meas[:, 2]),
             "altitude": altitude,
             "plot_id": np.arange(len(tt), dtype=np.int64),
-            "mode_s": mode_s_addresses(len(targets))[im],
+            "mode_s": mode_s[im],
             "truth_id": target_ids[im],
             "truth_x": q[:, 0],
             "truth_y": q[:, 1],
@@ -206,4 +236,64 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
         time_varying=np.array([b.time_varying for b in biases], dtype=bool),
         scenario=scenario,
         seed=run_seed,
+        clutter=clutter,
     )
+
+
+def _in_window(t: Array, sim: SensorSimulation, t_window: tuple[float, float]) -> NDArray:
+    """Plots inside the run and the sensor's ``[start_time, stop_time]``."""
+    return ((t >= t_window[0]) & (t <= t_window[1])
+            & (t >= sim.start_time) & (t <= sim.stop_time))
+
+
+def _rotating_detections(
+    sensor: Sensor,
+    sim: SensorSimulation,
+    targets,
+    starts: Array,
+    t_window: tuple[float, float],
+    rng: np.random.Generator,
+) -> tuple[Array, NDArray[np.int64], Array, Array]:
+    """A rotating sensor's detections: beam-crossing times, target index, position, velocity.
+
+    One crossing per target and revolution (two when the target passes
+    north in the revolution), kept when the target exists then, lies in the
+    range window and is detected (probability ``pd``), inside the run and
+    ``[start_time, stop_time]``.
+    """
+    found = [beam_crossings(trj.state, sensor, starts, float(sensor.period)) for trj in targets]
+    t = np.concatenate([f[0] for f in found])
+    im = np.concatenate([np.full(f[0].size, j, dtype=np.int64) for j, f in enumerate(found)])
+    q = np.concatenate([f[2] for f in found]).reshape(-1, 3)
+    v = np.concatenate([f[3] for f in found]).reshape(-1, 3)
+    active = np.concatenate([trj.active(f[0]) for trj, f in zip(targets, found, strict=True)])
+    r = np.linalg.norm(sensor.to_sensor(q), axis=-1)
+    detected = rng.random(t.size) < sim.pd
+    keep = (_in_window(t, sim, t_window) & active & (r >= sim.min_range) & (r <= sim.max_range)
+            & detected)
+    return t[keep], im[keep], q[keep], v[keep]
+
+
+def _clutter_part(
+    k: int,
+    sensor: Sensor,
+    sim: SensorSimulation,
+    starts: Array,
+    t_window: tuple[float, float],
+    n_targets: int,
+    rng: np.random.Generator,
+) -> tuple:
+    """Sensor ``k``'s clutter plots as one part of :func:`simulate`'s table (no truth)."""
+    band = np.radians(sim.clutter_elevation) if sensor.is_3d else None
+    c = draw_clutter(rng, starts, float(sensor.period), mean=sim.clutter,
+                     range_window=(sim.min_range, sim.max_range), elevation_band=band,
+                     rotating=sim.rotating)
+    keep = _in_window(c.time, sim, t_window)
+    n = int(keep.sum())
+    meas = c.z[keep]
+    z = meas.copy()
+    if not sensor.is_3d:
+        z[:, 2] = 0.0
+    return (c.time[keep], np.full(n, k), np.full(n, n_targets, dtype=np.int64), meas,
+            np.full(n, np.nan), np.full((n, 3), np.nan), np.zeros((n, 3)), z,
+            np.zeros((n, 3)))

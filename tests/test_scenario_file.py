@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import tomli_w
 
+from mudeca.scenarios.io import write_sensors
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.simulation.library import list_scenarios, load_scenario
 from mudeca.scenarios.simulation.scenario import (
@@ -136,6 +137,29 @@ def test_random_target_generator_is_seeded_by_the_file(tmp_path: Path) -> None:
     assert not np.allclose(sc3.targets[5].start, sc1.targets[5].start)
 
 
+def test_rotation_and_clutter_keys_and_their_defaults(tmp_path: Path) -> None:
+    doc = base()
+    doc["sensor"][0].update(rotating=True, max_range=80000.0, clutter=12.5,
+                            clutter_elevation=[1.0, 30.0])
+    doc["sensor"][1].update(rotating=False, clutter=3)
+    a, b = load_scenario_file(write(tmp_path, doc)).simulation
+    assert (a.rotating, a.clutter, a.clutter_elevation) == (True, 12.5, (1.0, 30.0))
+    assert (b.rotating, b.clutter) == (False, 3.0)
+    plain = load_scenario_file(write(tmp_path, base())).simulation[0]
+    assert (plain.rotating, plain.clutter, plain.clutter_elevation) == (False, 0.0, (0.5, 20.0))
+    # simulation keys, not sensors-file keys: the sensors file written out has none of them
+    write_sensors(load_scenario_file(write(tmp_path, doc)).sensors, tmp_path / "sensors.toml")
+    text = (tmp_path / "sensors.toml").read_text()
+    assert "period" in text and "rotating" not in text and "clutter" not in text
+
+
+def test_the_tests_rotating_scenario_loads() -> None:
+    sc = load_scenario_file(Path(__file__).parent / "scenarios" / "rotating.toml")
+    assert [s.rotating for s in sc.simulation] == [True, True]
+    assert [s.period for s in sc.sensors] == [4.8, 12.0]
+    assert [s.clutter for s in sc.simulation] == [25.0, 8.0]
+
+
 def _set(path: tuple, value: object) -> Callable[[dict], None]:
     def mutate(doc: dict) -> None:
         node = doc
@@ -169,6 +193,8 @@ UNKNOWN_KEYS = [
     (_set(("target", 0, "velocty"), [0, 0, 0]), "target[0]: unknown key 'velocty'"),
     (_set(("target", 1, "legs", 1, "turn"), 1.0), "target[1].legs[1]: unknown key 'turn'"),
     (_set(("targets",), {"count": 2, "radius": 1.0, "cnt": 1}), "targets: unknown key 'cnt'"),
+    (_set(("sensor", 1, "rotatin"), True), "sensor[1]: unknown key 'rotatin' (did you mean "
+     "'rotating'?)"),
     # A 2-D sensor has no elevation sigma or bias (CONTRACT section 3).
     (_set(("sensor", 1, "sigma", "elevation"), 0.1), "sensor[1] 'B': sigma.elevation given"),
     (_set(("sensor", 1, "bias", "elevation"), 0.1), "sensor[1].bias: unknown key 'elevation'"),
@@ -193,6 +219,21 @@ BAD_VALUES = [
      "bias_model[0]: component: sensor 'B' does not measure"),
     (_set(("sensor", 1, "bias_model", 0, "rate"), 1.0), "bias_model[0]: drift needs"),
     (_set(("sensor", 1, "bias_model", 0, "type"), "wobble"), "bias_model[0]: type must be one of"),
+    (_set(("sensor", 1, "rotating"), "yes"), "sensor[1]: rotating must be true or false"),
+    (_set(("sensor", 1, "rotating"), 1), "sensor[1]: rotating must be true or false"),
+    (_set(("sensor", 1, "clutter"), -1.0), "sensor[1]: clutter must be >= 0 (got -1.0)"),
+    (_set(("sensor", 1, "clutter"), "many"), "sensor[1]: clutter must be a number"),
+    (_set(("sensor", 0, "clutter"), 5.0), "sensor[0]: clutter needs a finite max_range"),
+    (_set(("sensor", 1, "clutter_elevation"), [1.0, 10.0]),
+     "sensor[1]: clutter_elevation: sensor 'B' is 2-D"),
+    (_set(("sensor", 0, "clutter_elevation"), [20.0, 5.0]),
+     "sensor[0]: clutter_elevation must be [lo, hi]"),
+    (_set(("sensor", 0, "clutter_elevation"), [-95.0, 5.0]),
+     "sensor[0]: clutter_elevation must be [lo, hi] with -90 <= lo"),
+    (_set(("sensor", 0, "clutter_elevation"), [0.0, 95.0]),
+     "sensor[0]: clutter_elevation must be within [-90, 90]"),
+    (_set(("sensor", 0, "clutter_elevation"), 3.0),
+     "sensor[0]: clutter_elevation must be an array of 2 numbers"),
     (_set(("scenario", "duration"), -5.0), "scenario: duration must be > 0"),
     (_set(("scenario", "seed"), 1.5), "scenario: seed must be an integer >= 0"),
     (_set(("scenario", "description"), "two\nlines"), "scenario: description must be one line"),

@@ -11,14 +11,18 @@ from __future__ import annotations
 
 import math
 import time
+import tomllib
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
+from mudeca.scenarios.evaluation.truth import truth_labels
 from mudeca.scenarios.simulation.library import list_scenarios, load_scenario
-from mudeca.scenarios.simulation.scenario import Scenario, scenario_from_string
+from mudeca.scenarios.simulation.scenario import Scenario, parse_scenario, scenario_from_string
 from mudeca.scenarios.simulation.simulate import PLOT_COLUMNS, SimulationResult, simulate
 from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
@@ -349,3 +353,200 @@ def test_random_crossing_targets_cross_the_region() -> None:
         cross_time=(50.0, 150.0),
     )
     np.testing.assert_array_equal(again[7].start, trjs[7].start)
+
+
+# --- rotating antennas and clutter ---------------------------------------------------
+
+ROTATING = Path(__file__).parent / "scenarios" / "rotating.toml"
+
+
+def rotating(**sensor_keys: object) -> Scenario:
+    """The tests' rotating scenario, with ``sensor_keys`` set on every sensor."""
+    doc = tomllib.loads(ROTATING.read_text(encoding="utf-8"))
+    for tbl in doc["sensor"]:
+        tbl.update(sensor_keys)
+    return parse_scenario(doc, "rotating.toml")
+
+
+def scan_start(t: np.ndarray, sc: Scenario, k: int) -> np.ndarray:
+    """Start of the revolution each time falls in: t0 + phase + n period."""
+    p, phase = sc.sensors[k].period, sc.simulation[k].phase
+    return sc.t0 + phase + np.floor((t - sc.t0 - phase) / p) * p
+
+
+def true_azimuth_deg(sensor, q: np.ndarray) -> np.ndarray:
+    """Sensor-frame azimuth clockwise from north, from the rotation matrix (CONTRACT section 1)."""
+    u = (q - sensor.position) @ sensor.rotation
+    return np.mod(np.degrees(np.arctan2(u[:, 0], u[:, 1])), 360.0)
+
+
+def test_rotating_plot_time_is_when_the_beam_crosses_the_target() -> None:
+    """(time - scan start) * 360 / period is the target's true azimuth at that time, and the
+    plot's truth is the trajectory's position at its stamped time."""
+    res = simulate(rotating())
+    sc, p = res.scenario, res.plots
+    by_id = {t.id: t for t in sc.targets}
+    for k, sensor in enumerate(sc.sensors):
+        m = (res.sensor_index == k) & ~res.clutter
+        t = p["time"].to_numpy()[m]
+        beam = (t - scan_start(t, sc, k)) * 360.0 / sensor.period
+        q = p[["truth_x", "truth_y", "truth_z"]].to_numpy()[m]
+        d = np.degrees(wrap_angle(np.radians(beam - true_azimuth_deg(sensor, q))))
+        assert np.abs(d).max() < 1e-7, sensor.id
+        for tid in ("NORTH", "CLOSE", "R3"):
+            mt = p["truth_id"].to_numpy()[m] == tid
+            np.testing.assert_allclose(q[mt], by_id[tid].position(t[mt]), atol=1e-6)
+        # measured azimuth: the true one plus bias and noise
+        e = np.degrees(wrap_angle(np.radians(p["azimuth"].to_numpy()[m] - beam)))
+        bias = math.degrees(res.bias_true[m, 1][0])
+        assert abs(e.mean() - bias) < 4 * math.degrees(sensor.sigma[1]) / math.sqrt(m.sum())
+
+
+def _crossings_brute_force(trj, sensor, sc: Scenario, k: int) -> np.ndarray:
+    """Beam crossings found on a fine grid: the beam's continuous angle minus the target's
+    unwrapped azimuth passes a multiple of 360 deg (independent of the simulator's solver)."""
+    period, phase = sensor.period, sc.simulation[k].phase
+    s0 = sc.t0 + phase
+    t = np.arange(s0, sc.t_end + period, period / 4000.0)
+    az = np.unwrap(np.radians(true_azimuth_deg(sensor, trj.position(t))))
+    d = (2 * np.pi * (t - s0) / period - az) / (2 * np.pi)
+    assert np.all(np.diff(d) > 0)  # the beam outruns the target's azimuth
+    j = np.flatnonzero(np.floor(d[1:]) > np.floor(d[:-1]))
+    n = np.floor(d[j + 1])
+    return t[j] + (n - d[j]) / (d[j + 1] - d[j]) * (t[j + 1] - t[j])
+
+
+def test_rotating_sensor_reports_every_beam_crossing_once() -> None:
+    """With pd = 1, a target's plots are exactly the crossings found by brute force
+    (in the run and the range window), also for targets that pass the radar's north."""
+    res = simulate(rotating(pd=1.0, clutter=0.0))
+    sc, p = res.scenario, res.plots
+    assert not res.clutter.any()
+    twice = 0
+    for k, sensor in enumerate(sc.sensors):
+        sim = sc.simulation[k]
+        for trj in sc.targets:
+            tc = _crossings_brute_force(trj, sensor, sc, k)
+            r = np.linalg.norm(sensor.to_sensor(trj.position(tc)), axis=1)
+            tc = tc[(tc >= sc.t0) & (tc <= sc.t_end) & (r >= sim.min_range)
+                    & (r <= sim.max_range)]
+            m = (res.sensor_index == k) & (p["truth_id"].to_numpy() == trj.id)
+            t = p["time"].to_numpy()[m]
+            assert t.size == tc.size, (sensor.id, trj.id)
+            np.testing.assert_allclose(t, tc, atol=1e-5)
+            twice += int(np.sum(np.diff(scan_start(t, sc, k)) == 0))
+    assert twice > 0  # some target crossed north and was seen twice in one revolution
+
+
+def test_rotating_detection_probability_is_honoured() -> None:
+    full = simulate(rotating(pd=1.0))
+    res = simulate(rotating())
+    for k, sim in enumerate(res.scenario.simulation):
+        n = int(((full.sensor_index == k) & ~full.clutter).sum())
+        got = int(((res.sensor_index == k) & ~res.clutter).sum())
+        assert sim.pd < 1.0
+        # Binomial(n, pd): 4 standard deviations
+        assert abs(got - sim.pd * n) < 4 * math.sqrt(n * sim.pd * (1 - sim.pd)), k
+
+
+def test_clutter_does_not_change_the_target_plots() -> None:
+    """Clutter has its own random stream: the target plots are those of the run without it."""
+    a, b = simulate(rotating()), simulate(rotating(clutter=0.0))
+    target = a.plots[~a.clutter].drop(columns="plot_id").reset_index(drop=True)
+    pd.testing.assert_frame_equal(target, b.plots.drop(columns="plot_id"))
+
+
+def test_clutter_plots_carry_no_truth() -> None:
+    res = simulate(rotating())
+    p, c = res.plots, res.clutter
+    assert 3000 < c.sum() < 4000
+    np.testing.assert_array_equal(c, p["truth_id"].isna().to_numpy())
+    assert p["mode_s"][c].isna().all() and p["mode_s"][~c].notna().all()
+    assert np.all(np.isnan(p.loc[c, ["truth_x", "truth_y", "truth_z"]].to_numpy()))
+    assert np.all(truth_labels(res)[c] == -1) and np.all(truth_labels(res)[~c] >= 0)
+    assert np.all(res.bias_true[c] == 0.0) and np.all(res.z_rate[c] == 0.0)
+    is3 = res.sensors.is_3d[res.sensor_index]
+    # a 2-D radar's clutter has neither elevation nor altitude (a PSR has no Mode C)
+    assert p.loc[c & ~is3, ["elevation", "altitude"]].isna().all().all()
+    assert p.loc[~c & ~is3, "altitude"].notna().all()
+    assert p.loc[c & is3, "elevation"].between(1.0, 15.0).all()  # ENR's clutter_elevation
+    assert np.all(np.diff(p["time"].to_numpy()) >= 0)
+    np.testing.assert_array_equal(p["plot_id"].to_numpy(), np.arange(len(p)))
+    # rotating: each clutter plot is stamped when the beam points at its azimuth
+    for k, sensor in enumerate(res.sensors):
+        m = c & (res.sensor_index == k)
+        t = p["time"].to_numpy()[m]
+        beam = (t - scan_start(t, res.scenario, k)) * 360.0 / sensor.period
+        np.testing.assert_allclose(beam, p["azimuth"].to_numpy()[m], atol=1e-6)
+
+
+CLUTTER_ONLY = """
+[scenario]
+name = "clutter"
+description = "test"
+duration = {duration}
+seed = 9
+t0 = 50.0
+
+[[sensor]]
+id = "A"
+position = [0.0, 0.0, 0.0]
+sigma = {{ range = 10.0, azimuth = 0.1, elevation = 0.1 }}
+reference = true
+period = {period}
+phase = 0.7
+rotating = {rotating}
+min_range = 2000.0
+max_range = 60000.0
+clutter = {clutter}
+
+[[target]]
+start = [1000000.0, 0.0, 1000.0]
+velocity = [0.0, 0.0, 0.0]
+"""
+
+
+def clutter_run(rotating: bool, clutter: float = 30.0, period: float = 4.0,
+                revolutions: int = 1500) -> tuple[SimulationResult, np.ndarray]:
+    """A sensor that sees only clutter; returns the run and each plot's revolution index."""
+    sc = scenario_from_string(CLUTTER_ONLY.format(
+        duration=period * revolutions, period=period, rotating=str(rotating).lower(),
+        clutter=clutter), "clutter.toml")
+    res = simulate(sc)
+    assert res.clutter.all()
+    t = res.plots["time"].to_numpy()
+    return res, np.floor((t - sc.t0 - 0.7) / period + 1e-9).astype(int)
+
+
+@pytest.mark.parametrize("rotating", [True, False])
+def test_clutter_count_per_revolution_is_poisson(rotating: bool) -> None:
+    res, rev = clutter_run(rotating)
+    n_rev = 1499  # complete revolutions (the run ends 0.7 s into the last one)
+    counts = np.bincount(rev, minlength=n_rev)[:n_rev]
+    mean, var = counts.mean(), counts.var(ddof=1)
+    # Poisson(30): sd of the mean sqrt(30 / n); of the sample variance sqrt((mu + 2 mu^2) / n)
+    assert abs(mean - 30.0) < 4 * math.sqrt(30.0 / n_rev)
+    assert abs(var - 30.0) < 4 * math.sqrt((30.0 + 2 * 30.0**2) / n_rev)
+    if not rotating:  # stamped at the report times
+        t = res.plots["time"].to_numpy()
+        np.testing.assert_allclose(t, 50.7 + 4.0 * rev, atol=1e-9)
+
+
+def test_clutter_is_uniform_in_azimuth_range_and_elevation() -> None:
+    res, _ = clutter_run(True)
+    p = res.plots
+    for col, lo, hi in (("azimuth", 0.0, 360.0), ("range", 2000.0, 60000.0),
+                        ("elevation", 0.5, 20.0)):
+        x = p[col].to_numpy()
+        assert x.min() >= lo and x.max() < hi
+        observed = np.histogram(x, bins=36, range=(lo, hi))[0]
+        # chi-square against the uniform, 35 degrees of freedom (fixed seed)
+        assert stats.chisquare(observed).pvalue > 1e-3, col
+
+
+def test_clutter_in_the_sensor_s_reporting_window_only() -> None:
+    doc = tomllib.loads(CLUTTER_ONLY.format(duration=400.0, period=4.0, rotating="true",
+                                            clutter=20.0))
+    doc["sensor"][0].update(start_time=100.0, stop_time=300.0)
+    t = simulate(parse_scenario(doc, "w.toml")).plots["time"].to_numpy()
+    assert t.min() >= 100.0 and t.max() <= 300.0 and t.size > 900

@@ -272,7 +272,9 @@ def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_
     conv = {sid: v.convergence_2sigma.time_s for sid, v in report.metrics.sensors.items()
             if v.convergence_2sigma.time_s is not None}
     bound = report.tables["crlb_history"]
-    if len(report.tables["history"]):
+    hist = report.tables["history"]
+    if len(hist) and np.isfinite(hist[list(COMPONENTS)].to_numpy(float)).any():
+        # (a loop that never determined a component has nothing to draw)
         F.fig_bias_estimates(report.tables["history"], truth_d,
                              sigma_bound=bound if len(bound) else None,
                              title=name, path=out / "fig3_bias.png",
@@ -328,10 +330,11 @@ def summary_table(metrics: RunMetrics) -> str:
     """The printed summary of a run: the estimate per component, convergence per sensor,
     association and fused-plot errors."""
     m = metrics
-    lines = [f"scenario {m.scenario} (seed {m.seed}), estimator {m.estimator}, reference "
-             f"{m.reference}: {m.plots} plots, closed loop at {m.plots_per_second:.0f} plots/s",
-             "",
-             "relative bias at the end of the run against the truth"]
+    head = (f"scenario {m.scenario} (seed {m.seed}), estimator {m.estimator}, reference "
+            f"{m.reference}: {m.plots} plots")
+    speed = f"closed loop at {m.plots_per_second:.0f} plots/s"
+    lines = [f"{head}, {speed}"] if len(head) + len(speed) < 99 else [f"{head},", f"  {speed}"]
+    lines += ["", "relative bias at the end of the run against the truth"]
     widths = ((7, "<"), (10, "<"), (4, "<"), (10, ">"), (10, ">"), (9, ">"), (8, ">"),
               (12, ">"), (9, ">"), (9, ">"))
 

@@ -22,6 +22,7 @@ from scipy import stats
 
 from mudeca.scenarios.evaluation.truth import truth_labels
 from mudeca.scenarios.simulation.library import list_scenarios, load_scenario
+from mudeca.scenarios.simulation.rotation import CROSSING_TOLERANCE
 from mudeca.scenarios.simulation.scenario import Scenario, parse_scenario, scenario_from_string
 from mudeca.scenarios.simulation.simulate import PLOT_COLUMNS, SimulationResult, simulate
 from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
@@ -392,7 +393,7 @@ def test_rotating_plot_time_is_when_the_beam_crosses_the_target() -> None:
         beam = (t - scan_start(t, sc, k)) * 360.0 / sensor.period
         q = p[["truth_x", "truth_y", "truth_z"]].to_numpy()[m]
         d = np.degrees(wrap_angle(np.radians(beam - true_azimuth_deg(sensor, q))))
-        assert np.abs(d).max() < 1e-7, sensor.id
+        assert np.abs(d).max() <= math.degrees(CROSSING_TOLERANCE), sensor.id  # 5.7e-8 deg
         for tid in ("NORTH", "CLOSE", "R3"):
             mt = p["truth_id"].to_numpy()[m] == tid
             np.testing.assert_allclose(q[mt], by_id[tid].position(t[mt]), atol=1e-6)

@@ -36,6 +36,7 @@ radar's clutter has no ``altitude``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +47,7 @@ from mudeca.scenarios.simulation.clutter import draw_clutter
 from mudeca.scenarios.simulation.error_models import SensorBias
 from mudeca.scenarios.simulation.rotation import beam_crossings
 from mudeca.scenarios.simulation.scenario import Scenario, SensorSimulation
+from mudeca.scenarios.simulation.trajectories import Trajectory
 from mudeca.tracker.measurement import (
     altitude_from_elevation,
     cart_to_polar,
@@ -249,7 +251,7 @@ def _in_window(t: Array, sim: SensorSimulation, t_window: tuple[float, float]) -
 def _rotating_detections(
     sensor: Sensor,
     sim: SensorSimulation,
-    targets,
+    targets: Sequence[Trajectory],
     starts: Array,
     t_window: tuple[float, float],
     rng: np.random.Generator,

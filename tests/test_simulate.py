@@ -439,6 +439,20 @@ def test_rotating_sensor_reports_every_beam_crossing_once() -> None:
     assert twice > 0  # some target crossed north and was seen twice in one revolution
 
 
+def test_rotating_crossings_at_unix_epoch_times() -> None:
+    """Times near 1.6e9 s resolve to 2.4e-7 s only: the same scenario shifted there reports
+    the same crossings (none dropped by the solver's tolerance), to that resolution."""
+    a = simulate(rotating(pd=1.0, clutter=0.0))
+    doc = tomllib.loads(ROTATING.read_text(encoding="utf-8"))
+    doc["scenario"]["t0"] = 1626098400.0
+    for tbl in doc["sensor"]:
+        tbl.update(pd=1.0, clutter=0.0)
+    b = simulate(parse_scenario(doc, "epoch.toml"))
+    assert len(b.plots) == len(a.plots)
+    np.testing.assert_allclose(b.plots["time"] - 1626098400.0, a.plots["time"] - 100.0,
+                               atol=1e-6)
+
+
 def test_rotating_detection_probability_is_honoured() -> None:
     full = simulate(rotating(pd=1.0))
     res = simulate(rotating())

@@ -234,6 +234,7 @@ class MuDecaLoop:
         self.tracks = TrackTable(c.accel_std, c.initiator, c.deleter, c.track_filter(),
                                  revisit=self._period)
         self.sweep = BeamSweep(self._period)
+        self._max_range = np.zeros(len(self.sensors))  # longest range each sensor reported
         self.estimate = RelativeBias.zero(self.sensors)
         self.history: list[RelativeBias] = []
         prior = np.asarray(c.bias_prior_sigma, dtype=float) ** 2
@@ -318,24 +319,28 @@ class MuDecaLoop:
 
     # ---- one scan ------------------------------------------------------------
 
-    def _missed(self, s: int, t: float, unassigned: IntArray, azimuth: Array) -> IntArray:
+    def _missed(self, s: int, t: float, unassigned: IntArray, zhat: Array) -> IntArray:
         """Rows that sensor ``s``'s scan at ``t`` counts as missed (a miss counts only
         for tracks the sensor has updated before).
 
-        A rotating radar: the tracks whose predicted ``azimuth`` the beam crossed
-        (``sweep_margin`` ago at the latest) since their last opportunity, with
-        no plot of ``s`` within half a revolution of that crossing.  Otherwise:
-        the scan's unassigned tracks.
+        A rotating radar: the tracks whose predicted azimuth (``zhat[:, 1]``) the
+        beam crossed (``sweep_margin`` ago at the latest) since their last
+        opportunity, inside the radar's coverage (predicted range ``zhat[:, 0]`` at
+        most the longest range it has reported), with no plot of ``s`` within
+        half a revolution of that crossing.  Otherwise: the scan's unassigned
+        tracks.
         """
         tt = self.tracks
         if not self.sweep.rotating(s):
             return unassigned[(tt.seen_by[unassigned] >> s) & 1 == 1]
         T = self._period[s]
-        crossed = self.sweep.last_crossing(s, azimuth, t - T * self.config.sweep_margin / TWO_PI)
+        crossed = self.sweep.last_crossing(s, zhat[:, 1],
+                                           t - T * self.config.sweep_margin / TWO_PI)
         # a crossing half a revolution after the last booked one is a new revolution's
         # (the same crossing re-estimated later moves only as the target moves)
         due = np.flatnonzero((crossed > tt.last_checked[:, s] + 0.5 * T)
-                             & ((tt.seen_by >> s) & 1 == 1))
+                             & ((tt.seen_by >> s) & 1 == 1)
+                             & (zhat[:, 0] <= self._max_range[s]))
         tt.checked(due, s, crossed[due])
         late = due[tt.last_seen[due, s] < crossed[due] - 0.5 * T]
         return np.intersect1d(late, unassigned, assume_unique=True)
@@ -362,7 +367,7 @@ class MuDecaLoop:
             d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
             a = c.association.assign(d2, d2 <= gamma)
             r_a = a.track_rows
-            missed = self._missed(s, t, a.unassigned_tracks, pred.zhat[:, 1])
+            missed = self._missed(s, t, a.unassigned_tracks, pred.zhat)
             tt.update(r_a, zm[a.plot_cols], pred, missed=missed, sensor_index=s)
             out[a.plot_cols] = tt.track_id[r_a]
             unassigned = a.unassigned_plots
@@ -417,6 +422,7 @@ class MuDecaLoop:
             sub = PlotArrays(t[a:b], s[a:b], ps.z[a:b], ps.altitude[a:b], ps.row[a:b])
             si = int(s[a])
             self.sweep.observe(si, sub.time, sub.z[:, 1])
+            self._max_range[si] = max(self._max_range[si], float(sub.z[:, 0].max()))
             z = z_s[a:b]
             if self.config.closed:
                 used_s[a:b] = self._X[si]

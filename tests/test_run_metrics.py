@@ -207,10 +207,14 @@ def test_run_scores_clutter_false_tracks_and_breaks(tmp_path):
 
 @pytest.mark.slow
 def test_run_on_the_rotating_test_scenario_writes_its_files(tmp_path):
-    """The loop does not track rotating radars yet; the evaluation and the files must
-    still come out (the clutter counted, no truth-less plot in the figures' data)."""
+    """Rotating radars with clutter end to end: registered, the clutter counted, no
+    truth-less plot in the figures' data."""
     sc = load_scenario_file(Path(__file__).parent / "scenarios" / "rotating.toml")
     rep = run_scenario(sc, out=tmp_path)
+    for c in rep.metrics.sensors["ENR"].components.values():
+        assert abs(c.error_over_sqrt_crlb) < 4.0
+    after = rep.metrics.association.closed_after_convergence
+    assert after.accuracy >= 0.97 and after.tracking.clutter_on_tracks_fraction <= 0.01
     assert rep.metrics.association.closed_all.targets == 11
     assert rep.metrics.association.closed_all.tracking.clutter_plots == rep.sim.clutter.sum()
     assert len(measurement_errors(rep.sim)) == int((~rep.sim.clutter).sum())

@@ -28,7 +28,7 @@ from mudeca.scenarios.io import (
     write_plots,
     write_result_json,
 )
-from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.errors import InputError, InputWarning
 from mudeca.tracker.sensors import SensorSet
 
 EXIT_BAD_INPUT = 2
@@ -389,11 +389,15 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     sensors = read_sensors(args.sensors, reference=args.reference)
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
-    table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid,
-                       label_column=args.associate_by)
+    table = _read_plots(args, sensors, label_column=args.associate_by)
     labels = table.labels if table.labels is not None else column_labels(table,
                                                                           args.associate_by)
     plots = table.arrays
+    t0 = float(plots.time.min())
+    if args.update_interval is not None and not t0 + args.update_interval > t0:
+        raise InputError(f"--update-interval {args.update_interval:g} s is below the resolution "
+                         f"of the plot times of {args.plots} (about {np.spacing(abs(t0)):.3g} s "
+                         f"at {t0:.6g} s)")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RankDeficientWarning)
         res = estimate_labelled(plots, labels, sensors, args.estimator, args.update_interval,
@@ -430,8 +434,18 @@ def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool
     return res
 
 
+def _read_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str | None = None):
+    """``read_plots`` of ``args.plots``; its warnings printed one line each on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", InputWarning)
+        table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid,
+                           label_column=label_column)
+    _report_warnings(caught)
+    return table
+
+
 def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
-    table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
+    table = _read_plots(args, sensors)
     res = _closed_loop(args, sensors, table, fuse=False)
     used = int((res.labels >= 0).sum())
     write_result_json(args.out, sensors.reference.id, args.estimator,
@@ -448,7 +462,7 @@ def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
 
 def cmd_fuse(args: argparse.Namespace) -> int:
     sensors = read_sensors(args.sensors, reference=args.reference)
-    table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
+    table = _read_plots(args, sensors)
     res = _closed_loop(args, sensors, table, fuse=True)
     out = fused_table(table, res, sensors)
     write_plots(out, args.out)

@@ -144,18 +144,40 @@ def toml_number(
     return x
 
 
-def toml_vector(v: Any, where: str, key: str, n: int = 3) -> tuple[float, ...]:
-    """An array of ``n`` finite numbers."""
+def toml_vector(
+    v: Any, where: str, key: str, n: int = 3, limit: float | None = None
+) -> tuple[float, ...]:
+    """An array of ``n`` finite numbers, each within ``[-limit, limit]`` when a limit is given."""
     if not isinstance(v, list | tuple) or len(v) != n:
         got = f"{len(v)} values" if isinstance(v, list | tuple) else describe(v)
         raise InputError(f"{where}: {key} must be an array of {n} numbers (got {got})", key=key)
-    return tuple(toml_number(c, where, f"{key}[{k}]") for k, c in enumerate(v))
+    lo = -limit if limit is not None else None
+    return tuple(toml_number(c, where, f"{key}[{k}]", lo=lo, hi=limit) for k, c in enumerate(v))
 
 
-def toml_vector3(v: Any, where: str, key: str) -> tuple[float, float, float]:
-    """An array of 3 finite numbers (a position, an orientation)."""
-    x, y, z = toml_vector(v, where, key, 3)
+def toml_vector3(
+    v: Any, where: str, key: str, limit: float | None = None
+) -> tuple[float, float, float]:
+    """An array of 3 finite numbers (a position, an orientation), optionally ``|x| <= limit``."""
+    x, y, z = toml_vector(v, where, key, 3, limit)
     return (x, y, z)
+
+
+def toml_text(raw: bytes, src: str) -> str:
+    """The text of a TOML file: UTF-8, a leading byte-order mark dropped.
+
+    Raises
+    ------
+    InputError
+        ``"{src}: line N: not UTF-8 text (byte 0x.. at column C)"``.
+    """
+    from mudeca.scenarios.io.table_text import strip_bom, utf8_problems
+
+    bad = utf8_problems(raw, src)
+    if bad:
+        ln = min(bad)
+        raise InputError(f"{src}: line {ln}: {bad[ln]}", path=src, line=ln)
+    return strip_bom(raw).decode("utf-8")
 
 
 def toml_table(v: Any, where: str, key: str) -> Mapping[str, Any]:

@@ -16,7 +16,7 @@ ordinary ``ValueError``/``TypeError`` and are allowed to show a traceback.
 
 from __future__ import annotations
 
-__all__ = ["InputError"]
+__all__ = ["InputError", "InputWarning"]
 
 
 class InputError(ValueError):
@@ -65,3 +65,10 @@ class InputError(ValueError):
 
     def __str__(self) -> str:
         return str(self.args[0]) if self.args else ""
+
+
+class InputWarning(UserWarning):
+    """Input that is usable but probably not what the user meant (one line, as InputError).
+
+    The command line prints it as ``mudeca: warning: <message>`` on stderr.
+    """

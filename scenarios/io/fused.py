@@ -2,7 +2,8 @@
 
 One table, written by :func:`mudeca.scenarios.io.plots.write_plots` (CSV or
 Parquet).  Rows of ``kind = "plot"`` are the input rows in file order with
-every input column carried through, plus ``range_compensated`` (m),
+every input column carried through (integer and text columns with their exact
+text, :func:`carried_columns`), plus ``range_compensated`` (m),
 ``azimuth_compensated`` (deg, in ``[0, 360)``), ``elevation_compensated``
 (deg; empty for 2-D radars and unusable rows) and ``track`` (the confirmed
 track's label, -1 when not associated or unusable).  Rows of
@@ -15,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from mudeca.scenarios.io.plots import PlotTable
 from mudeca.tracker.measurement import wrap_azimuth_deg
@@ -43,7 +45,7 @@ def fused_table(table: PlotTable, result: LoopResult, sensors: SensorSet) -> pd.
     """
     if result.fused is None:
         raise ValueError("the loop result has no fused plots (run the loop with fuse=True)")
-    frame = table.frame.copy()
+    frame = carried_columns(table)
     n = len(frame)
     comp = np.full((n, 3), np.nan)
     track = np.full(n, -1, dtype=np.int64)
@@ -60,4 +62,78 @@ def fused_table(table: PlotTable, result: LoopResult, sensors: SensorSet) -> pd.
     frame["track"] = track
     fused = result.fused.to_frame()
     fused.insert(0, "kind", "fused")
-    return pd.concat([frame, fused], ignore_index=True, sort=False)
+    out = pd.concat([_nullable_ints(frame), _nullable_ints(fused)], ignore_index=True,
+                    sort=False)
+    for c in out.columns:  # integer columns with no gap stay plain integers
+        dt = out[c].dtype
+        if str(dt) in ("Int64", "UInt64") and not out[c].isna().any():
+            out[c] = out[c].astype(str(dt).lower())
+    return out
+
+
+def _nullable_ints(frame: pd.DataFrame) -> pd.DataFrame:
+    """Integer columns as pandas' nullable integers, so that the concatenation keeps them whole.
+
+    (A plain ``int64`` column that is absent from the other part would become
+    ``float64``: ``297`` written as ``297.0``, ids above 2**53 rounded.)
+    """
+    out = frame.copy()
+    for c in out.columns:
+        dt = out[c].dtype
+        if pd.api.types.is_integer_dtype(dt) and isinstance(dt, np.dtype):
+            nullable = "UInt64" if pd.api.types.is_unsigned_integer_dtype(dt) else "Int64"
+            out[c] = out[c].astype(nullable)
+    return out
+
+
+def _written(series: pd.Series) -> NDArray[np.object_]:
+    """The text pandas writes to a CSV for each cell of ``series`` (``""`` when missing)."""
+    missing = series.isna().to_numpy()
+    out = series.astype(str).to_numpy(dtype=object)
+    out[missing] = ""
+    return out
+
+
+def carried_columns(table: PlotTable) -> pd.DataFrame:
+    """The input table's columns as ``fuse`` writes them back: integers and text exact.
+
+    A CSV column whose values, written back, give exactly the text of the file
+    keeps its type (an integer column as a nullable integer, so that the empty
+    cells of the fused rows do not turn it into floats).  A float column that
+    holds whole numbers written as such (``297``, with empty cells) becomes a
+    nullable integer.  Any other column -- text that contains ``NA`` or
+    ``null``, integers with leading zeros, ``4e5000`` read as a float -- is
+    carried as the file's text, cell by cell.  Parquet columns keep their
+    types (integers as nullable integers).
+
+    Parameters
+    ----------
+    table : PlotTable
+        As read by :func:`mudeca.scenarios.io.plots.read_plots`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Every row and column of ``table.frame``.
+    """
+    frame = table.frame.copy()
+    text = table.cells.text() if table.cells is not None else None
+    if text is None:
+        return _nullable_ints(frame)
+    for c in frame.columns:
+        s = frame[c]
+        raw = text[c].to_numpy(dtype=object)
+        if np.array_equal(_written(s), raw):
+            continue
+        if pd.api.types.is_float_dtype(s.dtype):
+            v = s.to_numpy(dtype=float, na_value=np.nan)
+            fin = v[np.isfinite(v)]
+            whole = (np.all(np.isfinite(v) | np.isnan(v)) and np.all(fin == np.round(fin))
+                     and np.all(np.abs(fin) <= 2.0**53))
+            if whole:
+                as_int = s.astype("Int64")
+                if np.array_equal(_written(as_int), raw):
+                    frame[c] = as_int
+                    continue
+        frame[c] = pd.Series(np.where(raw == "", None, raw), index=frame.index, dtype=object)
+    return frame

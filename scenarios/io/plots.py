@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,39 +24,20 @@ from mudeca.scenarios.io.checks import (
     source_name,
 )
 from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.plot_checks import (
+    beyond_limit,
+    check_epochs,
+    duplicate_rows,
+    elevation_on_2d,
+    limit_reason,
+)
+from mudeca.scenarios.io.table_text import SourceCells, read_csv_table
 from mudeca.tracker.measurement import wrap_azimuth, wrap_azimuth_deg
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
 #: Columns every plots table must have.
 PLOT_COLUMNS_REQUIRED: tuple[str, ...] = ("time", "sensor", "range", "azimuth")
-
-# pandas' default NA strings; the ``sensor`` column uses only "" so that a
-# sensor may be called "NA" or "None".
-_NA_STRINGS = [
-    "",
-    "#N/A",
-    "#N/A N/A",
-    "#NA",
-    "-1.#IND",
-    "-1.#QNAN",
-    "-NaN",
-    "-nan",
-    "1.#IND",
-    "1.#QNAN",
-    "<NA>",
-    "N/A",
-    "NA",
-    "NULL",
-    "NaN",
-    "None",
-    "n/a",
-    "nan",
-    "null",
-]
-_STRING_COLUMNS = ("sensor",)
-
-
 
 # --------------------------------------------------------------------------
 # plots table (CONTRACT.md section 4)
@@ -108,6 +89,10 @@ class PlotTable:
     labels : ndarray of int or None
         With ``label_column``: integer codes of that column for the valid
         rows (see :func:`column_labels`).
+    cells : SourceCells or None
+        The file's cells as written (a CSV's exact text), for messages and
+        for carrying columns through unchanged
+        (:func:`mudeca.scenarios.io.fused.fused_table`).
     """
 
     source: str
@@ -118,64 +103,38 @@ class PlotTable:
     rejected: list[dict[str, Any]]
     plot_id: NDArray[Any]
     labels: NDArray[np.int64] | None = None
+    cells: SourceCells | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         """Number of valid plots."""
         return len(self.arrays)
 
 
-def _csv_line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
-    """File line numbers (1-based) of the data rows of a CSV read by pandas.
-
-    pandas skips blank (whitespace-only) lines; the numbers here skip them
-    too so that messages point at the right line.  Multi-line quoted fields
-    are not tracked: if the count does not match, rows are numbered by
-    position (+2).
-    """
-    fallback = np.arange(n_rows, dtype=np.int64) + 2
-    n_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") or not raw else 1)
-    if n_lines == n_rows + 1 and raw.count(b"\r") == raw.count(b"\r\n"):
-        return fallback  # no blank lines: the common, fast case
-    nonblank = np.array(
-        [k + 1 for k, ln in enumerate(raw.splitlines()) if ln.strip()], dtype=np.int64
-    )
-    if len(nonblank) == n_rows + 1:
-        return nonblank[1:]
-    return fallback
+@dataclass(frozen=True, eq=False)
+class _Read:
+    frame: pd.DataFrame
+    line: NDArray[np.int64]
+    not_utf8: dict[int, str]
+    cells: SourceCells
 
 
-def read_csv_table(raw: bytes, src: str) -> tuple[pd.DataFrame, NDArray[np.int64]]:
-    """Read CSV bytes with string ``sensor`` ids; returns the frame and line numbers."""
-    try:
-        header = pd.read_csv(io.BytesIO(raw), nrows=0, skipinitialspace=True).columns
-        na = {c: ([""] if c in _STRING_COLUMNS else _NA_STRINGS) for c in header}
-        dtype = {c: str for c in _STRING_COLUMNS if c in header}
-        df = pd.read_csv(
-            io.BytesIO(raw),
-            dtype=dtype,
-            skipinitialspace=True,
-            keep_default_na=False,
-            na_values=na,
-        )
-    except pd.errors.EmptyDataError:
-        raise InputError(f"{src}: the file is empty (no header line)", path=src) from None
-    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
-        raise InputError(f"{src}: cannot parse CSV: {err}", path=src) from None
-    return df, _csv_line_numbers(raw, len(df))
-
-
-def _read_any_table(path: PathArg) -> tuple[pd.DataFrame, NDArray[np.int64]]:
+def _read_any_table(path: PathArg, text_columns: tuple[str, ...] = ()) -> _Read:
     src = source_name(path)
     fmt = _table_format(path)
     raw = read_bytes(path)
     if fmt == "csv":
-        return read_csv_table(raw, src)
+        r = read_csv_table(raw, src, text_columns)
+        return _Read(r.frame, r.line, r.not_utf8, r.cells)
     try:
         df = pd.read_parquet(io.BytesIO(raw))
     except Exception as err:  # pyarrow raises many types for a bad file
-        raise InputError(f"{src}: cannot read Parquet: {err}", path=src) from None
+        msg = " ".join(str(err).split())
+        raise InputError(f"{src}: cannot read Parquet: {msg}", path=src) from None
     df = df.reset_index(drop=True) if not isinstance(df.index, pd.RangeIndex) else df
-    return df, np.arange(len(df), dtype=np.int64) + 2
+    if not all(isinstance(c, str) for c in df.columns) or df.columns.duplicated().any():
+        raise InputError(f"{src}: column names must be distinct strings "
+                         f"(got {', '.join(map(repr, df.columns))})", path=src)
+    return _Read(df, np.arange(len(df), dtype=np.int64) + 2, {}, SourceCells("parquet", raw))
 
 
 def strings(series: pd.Series) -> tuple[NDArray[np.object_], NDArray[np.bool_]]:
@@ -207,15 +166,23 @@ class _NumCol:
     missing: NDArray[np.bool_]
     notnum: NDArray[np.bool_]
     raw: pd.Series
+    cells: SourceCells | None = None
 
     @property
     def finite(self) -> NDArray[np.bool_]:
         return np.isfinite(self.values)
 
     def problem(self, i: int, allow_missing: bool = False) -> str | None:
-        """Why row ``i`` is not a usable number (``None`` when it is)."""
+        """Why row ``i`` is not a usable number (``None`` when it is).
+
+        A missing cell "is empty", "is NaN" or "is 'NA' (a missing value)" as
+        the file spells it (:meth:`SourceCells.missing_word`).
+        """
         if self.missing[i]:
-            return None if allow_missing else f"{self.name} is empty"
+            if allow_missing:
+                return None
+            word = self.cells.missing_word(self.name, i) if self.cells is not None else "empty"
+            return f"{self.name} is {word}"
         if self.notnum[i]:
             return f"{self.name} is not a number ({show(self.raw.iloc[i])})"
         v = float(self.values[i])
@@ -224,12 +191,20 @@ class _NumCol:
         return None
 
 
-def num_col(df: pd.DataFrame, name: str, src: str) -> _NumCol:
+def num_col(df: pd.DataFrame, name: str, src: str, cells: SourceCells | None = None) -> _NumCol:
+    """Column ``name`` of ``df`` as floats, with its missing and not-a-number cells.
+
+    Raises
+    ------
+    InputError
+        The column holds booleans, dates, durations or complex numbers.
+    """
     s = df[name]
     if (
         pd.api.types.is_bool_dtype(s.dtype)
         or pd.api.types.is_datetime64_any_dtype(s.dtype)
-        or (pd.api.types.is_timedelta64_dtype(s.dtype))
+        or pd.api.types.is_timedelta64_dtype(s.dtype)
+        or pd.api.types.is_complex_dtype(s.dtype)
     ):
         raise InputError(
             f"{src}: column {name!r} must hold numbers (got {s.dtype})", path=src, key=name
@@ -239,10 +214,13 @@ def num_col(df: pd.DataFrame, name: str, src: str) -> _NumCol:
         vals = s.to_numpy(dtype=float, na_value=np.nan)
         notnum = np.zeros(len(s), dtype=bool)
     else:
-        conv = pd.to_numeric(s, errors="coerce")
+        try:
+            conv = pd.to_numeric(s, errors="coerce")
+        except (TypeError, ValueError):  # cells that are neither numbers nor text (Parquet)
+            conv = pd.to_numeric(s.astype(str), errors="coerce")
         vals = conv.to_numpy(dtype=float, na_value=np.nan)
         notnum = np.isnan(vals) & ~missing
-    return _NumCol(name, vals, missing, notnum, s)
+    return _NumCol(name, vals, missing, notnum, s, cells)
 
 
 def _check_label_column(frame: pd.DataFrame, column: str, src: str, allow_truth: bool) -> None:
@@ -255,7 +233,8 @@ def _check_label_column(frame: pd.DataFrame, column: str, src: str, allow_truth:
         )
     if column not in frame.columns:
         raise InputError(
-            f"{src}: no column {column!r} to associate by (columns: {', '.join(frame.columns)})",
+            f"{src}: no column {column!r} to associate by "
+            f"(columns: {', '.join(map(str, frame.columns))})",
             path=src,
             key=column,
         )
@@ -299,24 +278,42 @@ def read_plots(
     Raises
     ------
     InputError
-        Missing file, unknown extension, unreadable table, a required column
-        missing (``elevation`` only when some row belongs to a 3-D sensor),
-        no data rows, duplicate ``plot_id``, every row rejected, or -- without
-        ``skip_invalid`` -- the first unusable row: unknown or empty sensor;
-        empty, non-numeric or non-finite time, range, azimuth (or elevation
-        of a 3-D sensor); range <= 0; elevation outside [-90, 90]; altitude
-        non-numeric or infinite; empty ``plot_id`` or label.
+        Missing file, unknown extension, unreadable table (a CSV header that
+        is not UTF-8 or separated by ``;``, tabs or ``|``), a required column
+        missing (``elevation`` only when some row belongs to a 3-D sensor), no
+        data rows, duplicate ``plot_id``, every row rejected, times that mix
+        epochs (:func:`~mudeca.scenarios.io.plot_checks.check_epochs`), or --
+        without ``skip_invalid`` -- the first unusable row: a line that is not
+        UTF-8 text; unknown or empty sensor; empty, NaN, non-numeric or
+        non-finite time, range, azimuth (or elevation of a 3-D sensor); range
+        <= 0; elevation outside [-90, 90]; altitude non-numeric or infinite;
+        time, range, azimuth or altitude beyond its physical limit
+        (:data:`~mudeca.scenarios.io.plot_checks.PLOT_LIMITS`); empty
+        ``plot_id`` or label; a row equal in every column to an earlier row
+        (the message names both lines; with ``skip_invalid`` the later copy
+        is rejected).
+
+    Warns
+    -----
+    InputWarning
+        One per 2-D sensor whose plots carry elevations (they are ignored).
 
     Notes
     -----
     Azimuths in any range are wrapped to ``[0, 360)`` degrees.  The
     ``elevation`` of a 2-D sensor's row is ignored (stored as NaN), whatever
     it holds.  ``altitude`` may be empty (NaN).  CSV values may have spaces
-    after the commas.  Validation is vectorised; messages are built only for
-    rejected rows.
+    after the commas.  ``label_column`` is read as text: from a CSV as its
+    cells' exact text (``4e5000`` is an address, not a number); from Parquet,
+    a string column as is, an integer column (or a float column holding only
+    whole numbers) as decimal integers (``7`` -> ``"7"``) and any other
+    float as its shortest round-trip text (``2.5`` -> ``"2.5"``).
+    Validation is vectorised; messages are built only for rejected rows.
     """
     src = source_name(path)
-    df, line = _read_any_table(path)
+    text_columns = (label_column,) if label_column is not None else ()
+    read = _read_any_table(path, text_columns)
+    df, line, cells = read.frame, read.line, read.cells
 
     # -- file-level checks
     for col in PLOT_COLUMNS_REQUIRED:
@@ -367,49 +364,69 @@ def read_plots(
         pid_missing = np.zeros(len(df), dtype=bool)
 
     # -- row-level checks, vectorised
-    t = num_col(df, "time", src)
-    r = num_col(df, "range", src)
-    a = num_col(df, "azimuth", src)
-    e = num_col(df, "elevation", src) if "elevation" in df.columns else None
-    h = num_col(df, "altitude", src) if "altitude" in df.columns else None
-    lab_missing = (
-        df[label_column].isna().to_numpy()
-        if label_column is not None
-        else np.zeros(len(df), dtype=bool)
-    )
+    not_utf8 = np.isin(line, np.fromiter(read.not_utf8, dtype=np.int64))
+    lost = sorted(set(read.not_utf8) - set(line[not_utf8].tolist()))
+    if lost:  # a bad byte on a line that is no row of its own (inside a quoted field)
+        raise InputError(f"{src}: line {lost[0]}: {read.not_utf8[lost[0]]}", path=src,
+                         line=lost[0])
+    t = num_col(df, "time", src, cells)
+    r = num_col(df, "range", src, cells)
+    a = num_col(df, "azimuth", src, cells)
+    e = num_col(df, "elevation", src, cells) if "elevation" in df.columns else None
+    h = num_col(df, "altitude", src, cells) if "altitude" in df.columns else None
+    if label_column is not None:
+        lab_str, lab_missing = _label_text(df, label_column, src)
+    else:
+        lab_str, lab_missing = None, np.zeros(len(df), dtype=bool)
+    no_row = np.zeros(len(df), dtype=bool)
+    t_far = beyond_limit("time", t.values)
+    r_far = beyond_limit("range", r.values)
+    a_far = beyond_limit("azimuth", a.values)
+    h_far = beyond_limit("altitude", h.values) if h is not None else no_row
+    row_dup, first_copy = duplicate_rows(df)
 
     with np.errstate(invalid="ignore"):
         r_nonpos = r.finite & (r.values <= 0.0)
-        e_bad = np.zeros(len(df), dtype=bool)
-        e_out = np.zeros(len(df), dtype=bool)
+        e_bad = no_row
+        e_out = no_row
         if e is not None:
             e_bad = row_3d & ~e.finite
             e_out = row_3d & e.finite & (np.abs(e.values) > 90.0)
-        h_bad = (h.notnum | np.isinf(h.values)) if h is not None else np.zeros(len(df), dtype=bool)
+        h_bad = (h.notnum | np.isinf(h.values)) if h is not None else no_row
     bad = (
-        sensor_missing
+        not_utf8
+        | sensor_missing
         | sensor_unknown
         | ~t.finite
+        | t_far
         | ~r.finite
         | r_nonpos
+        | r_far
         | ~a.finite
+        | a_far
         | e_bad
         | e_out
         | h_bad
+        | h_far
         | pid_missing
         | lab_missing
+        | row_dup
     )
 
     def reasons(i: int) -> str:
+        if not_utf8[i]:  # the other cells of the line are not to be trusted
+            return read.not_utf8[int(line[i])]
         out: list[str] = []
         if sensor_missing[i]:
             out.append("sensor is empty")
         elif sensor_unknown[i]:
             out.append(f"unknown sensor {sensor_str[i]!r}")
-        for col in (t, r, a):
+        for col, far in ((t, t_far), (r, r_far), (a, a_far)):
             p = col.problem(i)
             if p:
                 out.append(p)
+            elif far[i]:
+                out.append(limit_reason(col.name, float(col.values[i])))
         if r_nonpos[i]:
             out.append(f"range must be > 0 (got {float(r.values[i])!r})")
         if e is not None and e_bad[i]:
@@ -418,10 +435,15 @@ def read_plots(
             out.append(f"elevation must be in [-90, 90] degrees (got {float(e.values[i])!r})")
         if h is not None and h_bad[i]:
             out.append(h.problem(i, allow_missing=True) or "altitude is invalid")
+        if h is not None and h_far[i]:
+            out.append(limit_reason("altitude", float(h.values[i])))
         if pid_missing[i]:
             out.append("plot_id is empty")
         if lab_missing[i]:
-            out.append(f"{label_column} is empty")
+            out.append(f"{label_column} is {_missing_label_word(df, cells, label_column, i)}")
+        if row_dup[i]:
+            out.append(f"duplicate of line {line[first_copy[i]]} (the same plot twice: "
+                       "every column equal)")
         return "; ".join(out)
 
     rejected: list[dict[str, Any]] = []
@@ -439,6 +461,10 @@ def read_plots(
                 path=src,
             )
     valid = ~bad
+    check_epochs(t.values[valid], line[valid], src)
+    if e is not None:
+        elevation_on_2d(src, sensors.ids, sidx_int[valid], (known & ~row_3d)[valid],
+                        ~e.missing[valid])
 
     # -- arrays of the valid rows, in computation units
     az = wrap_azimuth(np.radians(wrap_azimuth_deg(a.values[valid])))  # [0, 2 pi)
@@ -457,8 +483,8 @@ def read_plots(
     )
     plot_id = df["plot_id"].to_numpy()[valid] if "plot_id" in df.columns else line[valid].copy()
     labels = None
-    if label_column is not None:
-        labels = pd.factorize(df[label_column].to_numpy()[valid])[0].astype(np.int64)
+    if lab_str is not None:
+        labels = pd.factorize(lab_str[valid])[0].astype(np.int64)
     return PlotTable(
         source=src,
         frame=df,
@@ -468,14 +494,48 @@ def read_plots(
         rejected=rejected,
         plot_id=plot_id,
         labels=labels,
+        cells=cells,
     )
+
+
+def _label_text(
+    frame: pd.DataFrame, column: str, src: str, cells: SourceCells | None = None
+) -> tuple[NDArray[np.object_], NDArray[np.bool_]]:
+    """A label column as text and its missing mask (see :func:`read_plots`, Notes).
+
+    A CSV column read as anything but text is taken from ``cells`` (the
+    file's exact text, NA strings missing).
+    """
+    s = frame[column]
+    text = cells.text() if cells is not None else None
+    if text is not None and not pd.api.types.is_string_dtype(s.dtype):
+        from mudeca.scenarios.io.table_text import NA_STRINGS
+
+        raw = text[column].to_numpy(dtype=object)
+        missing = np.isin(raw, NA_STRINGS)
+        return np.where(missing, None, raw), missing
+    try:
+        return strings(s)
+    except (TypeError, ValueError):  # cells Parquet holds as lists or the like
+        raise InputError(f"{src}: column {column!r} cannot be read as labels "
+                         f"(it holds {s.dtype} values)", path=src, key=column) from None
+
+
+def _missing_label_word(frame: pd.DataFrame, cells: SourceCells | None, column: str,
+                        i: int) -> str:
+    if cells is not None and cells.text() is not None:
+        return cells.missing_word(column, i)
+    return "empty"
 
 
 def column_labels(table: PlotTable, column: str, allow_truth: bool = False) -> NDArray[np.int64]:
     """Integer codes of ``column`` for the valid plots (``--associate-by COLUMN``).
 
     Plots with equal values get equal codes (``0, 1, 2, ...`` in order of
-    first appearance); the codes line up with ``table.arrays``.
+    first appearance); the codes line up with ``table.arrays``.  Values are
+    compared as text, as :func:`read_plots` reads a ``label_column``: in a
+    CSV ``4e5000`` and ``5e5000`` are two addresses, and ``7`` and ``7.0``
+    are two labels.
 
     Parameters
     ----------
@@ -499,12 +559,15 @@ def column_labels(table: PlotTable, column: str, allow_truth: bool = False) -> N
         :func:`read_plots` with ``skip_invalid``).
     """
     _check_label_column(table.frame, column, table.source, allow_truth)
-    vals = table.frame[column].to_numpy()[table.valid]
-    missing = pd.isna(vals)
+    vals, missing = _label_text(table.frame, column, table.source, table.cells)
+    vals, missing = vals[table.valid], missing[table.valid]
     if np.any(missing):
-        ln = int(table.line[table.valid][np.argmax(missing)])
+        k = int(np.argmax(missing))
+        ln = int(table.line[table.valid][k])
+        word = _missing_label_word(table.frame, table.cells, column,
+                                   int(np.flatnonzero(table.valid)[k]))
         raise InputError(
-            f"{table.source}: line {ln}: {column} is empty (needed to associate by it)",
+            f"{table.source}: line {ln}: {column} is {word} (needed to associate by it)",
             path=table.source,
             line=ln,
             key=column,

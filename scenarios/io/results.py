@@ -25,7 +25,8 @@ from mudeca.scenarios.io.checks import (
     write_text,
 )
 from mudeca.scenarios.io.errors import InputError
-from mudeca.scenarios.io.plots import num_col, read_csv_table, strings
+from mudeca.scenarios.io.plots import num_col, strings
+from mudeca.scenarios.io.table_text import read_csv_table
 from mudeca.tracker.sensors import COMPONENTS
 
 #: Columns of the estimate history CSV, in order.
@@ -344,7 +345,11 @@ def read_history_csv(path: PathArg) -> pd.DataFrame:
     if Path(path).suffix.lower() != ".csv":
         raise InputError(f"{src}: a history file must be .csv", path=src)
     raw = read_bytes(path)
-    df, line = read_csv_table(raw, src)
+    read = read_csv_table(raw, src)
+    df, line = read.frame, read.line
+    if read.not_utf8:
+        ln = min(read.not_utf8)
+        raise InputError(f"{src}: line {ln}: {read.not_utf8[ln]}", path=src, line=ln)
     for c in HISTORY_COLUMNS:
         if c not in df.columns:
             raise InputError(f"{src}: missing required column {c!r}", path=src, key=c)

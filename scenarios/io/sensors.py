@@ -24,6 +24,7 @@ from mudeca.scenarios.io.checks import (
     source_name,
     toml_number,
     toml_table,
+    toml_text,
     toml_vector3,
     write_text,
 )
@@ -46,6 +47,20 @@ SENSOR_KEYS: tuple[str, ...] = (
 _TOP_KEYS = ("frame", "sensor")
 _FRAME_KEYS = ("origin",)
 _GEODETIC_KEYS = ("lat", "lon", "alt")
+#: Sane limits of the sensors file's numbers (a value beyond is a unit or typing
+#: mistake): ``|position[k]| <= 1e8`` m, ``|alt| <= 1e6`` m (``site`` and
+#: ``[frame] origin``), ``|orientation[k]| <= 360`` degrees, ``sigma.range <=
+#: 1e5`` m, ``sigma.azimuth`` and ``sigma.elevation <= 90`` degrees, ``period <=
+#: 1e5`` s.
+SENSOR_LIMITS: dict[str, float] = {
+    "position": 1e8,
+    "alt": 1e6,
+    "orientation": 360.0,
+    "sigma.range": 1e5,
+    "sigma.azimuth": 90.0,
+    "sigma.elevation": 90.0,
+    "period": 1e5,
+}
 _MEASURES_3D = frozenset(COMPONENTS)
 _MEASURES_2D = frozenset(COMPONENTS[:2])
 
@@ -53,6 +68,14 @@ _MEASURES_2D = frozenset(COMPONENTS[:2])
 # --------------------------------------------------------------------------
 # sensors file (CONTRACT.md section 3)
 # --------------------------------------------------------------------------
+
+
+def _at_most(x: float, where: str, key: str) -> float:
+    """``x`` checked against its :data:`SENSOR_LIMITS` upper limit."""
+    hi = SENSOR_LIMITS[key]
+    if x > hi:
+        raise InputError(f"{where}: {key} must be <= {hi:g} (got {x!r})", key=key)
+    return x
 
 
 def parse_geodetic(v: Any, where: str, key: str) -> Origin:
@@ -77,7 +100,8 @@ def parse_geodetic(v: Any, where: str, key: str) -> Origin:
             raise InputError(f"{where}: {key} needs '{k}'", key=f"{key}.{k}")
     lat = toml_number(tbl["lat"], where, f"{key}.lat", lo=-90.0, hi=90.0)
     lon = toml_number(tbl["lon"], where, f"{key}.lon", lo=-180.0, hi=180.0)
-    alt = toml_number(tbl.get("alt", 0.0), where, f"{key}.alt")
+    lim = SENSOR_LIMITS["alt"]
+    alt = toml_number(tbl.get("alt", 0.0), where, f"{key}.alt", lo=-lim, hi=lim)
     return (lat, lon, alt)
 
 
@@ -203,7 +227,10 @@ def parse_sensor_table(
         ``position``/``site``, non-finite or wrong-typed numbers, latitude or
         longitude out of range, ``measures`` not one of the two allowed sets,
         ``sigma`` components missing, extra (elevation for a 2-D sensor) or
-        not > 0, ``reference`` not a boolean, ``period`` not > 0.
+        not > 0, ``reference`` not a boolean, ``period`` not > 0, or a
+        number beyond its sane limit (:data:`SENSOR_LIMITS`; the message
+        names the key, e.g. ``sigma.range must be <= 100000 (got
+        1e+300)``).
 
     Examples
     --------
@@ -234,9 +261,11 @@ def parse_sensor_table(
         raise InputError(f"{w}: give either 'position' or 'site', not both", key="position")
     if not (has_pos or has_site):
         raise InputError(f"{w}: needs 'position' (metres, common frame) or 'site'", key="position")
-    position = toml_vector3(tbl["position"], w, "position") if has_pos else None
+    position = (toml_vector3(tbl["position"], w, "position", SENSOR_LIMITS["position"])
+                if has_pos else None)
     site = parse_geodetic(tbl["site"], w, "site") if has_site else None
-    orientation = toml_vector3(tbl.get("orientation", [0.0, 0.0, 0.0]), w, "orientation")
+    orientation = toml_vector3(tbl.get("orientation", [0.0, 0.0, 0.0]), w, "orientation",
+                               SENSOR_LIMITS["orientation"])
 
     # -- what it measures, and how noisily
     measures = tbl.get("measures", list(COMPONENTS))
@@ -266,7 +295,8 @@ def parse_sensor_table(
             f"{w}: sigma.elevation given but the sensor is 2-D (measures has no 'elevation')",
             key="sigma.elevation",
         )
-    sigma = {c: toml_number(sig_tbl[c], w, f"sigma.{c}", positive=True) for c in needed}
+    sigma = {c: _at_most(toml_number(sig_tbl[c], w, f"sigma.{c}", positive=True), w,
+                         f"sigma.{c}") for c in needed}
 
     # -- flags
     ref = tbl.get("reference", False)
@@ -276,7 +306,7 @@ def parse_sensor_table(
         )
     period = tbl.get("period")
     if period is not None:
-        period = toml_number(period, w, "period", positive=True)
+        period = _at_most(toml_number(period, w, "period", positive=True), w, "period")
 
     extras = {k: tbl[k] for k in extra_keys if k in tbl}
     try:
@@ -403,15 +433,13 @@ def read_sensors(path: PathArg, reference: str | None = None) -> SensorSet:
     Raises
     ------
     InputError
-        Missing/unreadable file, TOML syntax error (with its line and
+        Missing/unreadable file, a line that is not UTF-8 text (a leading
+        byte-order mark is allowed), TOML syntax error (with its line and
         column), or any validation rule (see :func:`sensors_from_dict`).
     """
     src = source_name(path)
     raw = read_bytes(path)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise InputError(f"{src}: not UTF-8 text (byte {err.start})", path=src) from None
+    text = toml_text(raw, src)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

@@ -1,0 +1,245 @@
+"""A CSV table as text: encoding, delimiter, parsing, and the exact text of its cells.
+
+:func:`read_csv_table` turns the bytes of a CSV file into a pandas frame (the
+types pandas infers; the ``sensor`` and label columns as strings), the file
+line number of every row, the lines that are not UTF-8 text, and a
+:class:`SourceCells` that gives back the exact text of any cell when a message
+or a carried-through column needs it.  :func:`utf8_problems` serves the TOML
+readers too.
+
+The problems found here are one-line :class:`~mudeca.scenarios.io.errors.InputError`
+messages naming the file and line, e.g.
+``plots.csv: line 1: fields are separated by ';', not commas`` or
+``plots.csv: line 7: not UTF-8 text (byte 0xe9 at column 12)``.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from mudeca.scenarios.io.errors import InputError
+
+__all__ = [
+    "NA_STRINGS",
+    "CsvRead",
+    "SourceCells",
+    "missing_word",
+    "read_csv_table",
+    "strip_bom",
+    "utf8_problems",
+]
+
+#: pandas' default NA strings: a numeric cell holding one of them is missing.
+#: The ``sensor`` column uses only ``""`` so that a sensor may be called "NA".
+NA_STRINGS: tuple[str, ...] = (
+    "", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND",
+    "1.#QNAN", "<NA>", "N/A", "NA", "NULL", "NaN", "None", "n/a", "nan", "null",
+)
+#: The NA strings that spell a floating-point NaN (reported as "is NaN").
+_NAN_STRINGS = frozenset({"-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND", "1.#QNAN", "NaN",
+                          "nan"})
+_STRING_COLUMNS = ("sensor",)
+_BOM = b"\xef\xbb\xbf"
+_DELIMITERS = {";": "';'", "\t": "tabs", "|": "'|'"}
+_SURROGATE = re.compile("[\udc80-\udcff]")
+
+
+def strip_bom(raw: bytes) -> bytes:
+    """The bytes without a leading UTF-8 byte-order mark."""
+    return raw[len(_BOM):] if raw.startswith(_BOM) else raw
+
+
+def missing_word(text: str) -> str:
+    """How a missing cell's text is described: ``empty``, ``NaN`` or ``'NA' (a missing value)``."""
+    if not text.strip():
+        return "empty"
+    if text.strip() in _NAN_STRINGS:
+        return "NaN"
+    return f"{text!r} (a missing value)"
+
+
+def utf8_problems(raw: bytes, src: str) -> dict[int, str]:
+    """The lines of ``raw`` that are not UTF-8 text: ``{line: reason}`` (empty when all are).
+
+    The reason names the first bad byte of the line and its column (in
+    characters, 1-based), e.g. ``not UTF-8 text (byte 0xe9 at column 12)``.
+
+    Raises
+    ------
+    InputError
+        The file starts with a UTF-16 byte-order mark (it is not UTF-8 at all).
+    """
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise InputError(f"{src}: the file is UTF-16 text, not UTF-8: save it as UTF-8",
+                         path=src)
+    try:
+        raw.decode("utf-8")
+        return {}
+    except UnicodeDecodeError:
+        pass
+    text = raw.decode("utf-8", "surrogateescape")
+    out: dict[int, str] = {}
+    line, pos = 1, 0
+    for m in _SURROGATE.finditer(text):  # error path: one step per bad byte
+        line += text.count("\n", pos, m.start())
+        pos = m.start()
+        if line not in out:
+            col = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
+            out[line] = f"not UTF-8 text (byte 0x{ord(m.group()) - 0xDC00:02x} at column {col})"
+    return out
+
+
+def _check_delimiter(raw: bytes, src: str) -> None:
+    """A header without commas but with ``;``, tabs or ``|`` is another dialect: say so."""
+    for k, ln in enumerate(raw.splitlines()):
+        if not ln.strip():
+            continue
+        header = ln.decode("utf-8", "replace")
+        if "," in header:
+            return
+        counts = {d: header.count(d) for d in _DELIMITERS}
+        d = max(counts, key=lambda c: counts[c])
+        if counts[d]:
+            raise InputError(
+                f"{src}: line {k + 1}: fields are separated by {_DELIMITERS[d]}, not commas",
+                path=src, line=k + 1)
+        return
+
+
+def _line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
+    """File line numbers (1-based) of the data rows of a CSV read by pandas.
+
+    pandas skips blank (whitespace-only) lines; the numbers here skip them
+    too so that messages point at the right line.  Multi-line quoted fields
+    are not tracked: if the count does not match, rows are numbered by
+    position (+2).
+    """
+    fallback = np.arange(n_rows, dtype=np.int64) + 2
+    n_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") or not raw else 1)
+    if n_lines == n_rows + 1 and raw.count(b"\r") == raw.count(b"\r\n"):
+        return fallback  # no blank lines: the common, fast case
+    nonblank = np.array(
+        [k + 1 for k, ln in enumerate(raw.splitlines()) if ln.strip()], dtype=np.int64
+    )
+    if len(nonblank) == n_rows + 1:
+        return nonblank[1:]
+    return fallback
+
+
+@dataclass(eq=False)
+class SourceCells:
+    """The cells of a table as the file holds them, read only when asked.
+
+    Parameters
+    ----------
+    fmt : str
+        ``"csv"`` or ``"parquet"``.
+    data : bytes
+        The file's bytes (for CSV, as given to pandas).
+    """
+
+    fmt: str
+    data: bytes = field(repr=False)
+    _text: pd.DataFrame | None = field(default=None, init=False, repr=False)
+
+    def text(self) -> pd.DataFrame | None:
+        """Every cell of a CSV as its exact text (``""`` when empty); ``None`` for Parquet."""
+        if self.fmt != "csv":
+            return None
+        if self._text is None:
+            df = pd.read_csv(io.BytesIO(self.data), dtype=str, keep_default_na=False,
+                             na_filter=False, skipinitialspace=True)
+            self._text = df.astype(object).fillna("")
+        return self._text
+
+    def missing_word(self, column: str, i: int) -> str:
+        """Why the missing cell of ``column`` at row position ``i`` is missing (see above).
+
+        Parquet cells are ``empty (null)`` or ``NaN``.
+        """
+        text = self.text()
+        if text is not None:
+            return missing_word(str(text[column].iloc[i]))
+        import pyarrow.parquet as pq
+
+        col = pq.read_table(io.BytesIO(self.data), columns=[column]).column(0)
+        return "empty (null)" if col[i].as_py() is None else "NaN"
+
+
+@dataclass(frozen=True, eq=False)
+class CsvRead:
+    """What :func:`read_csv_table` read.
+
+    Attributes
+    ----------
+    frame : pandas.DataFrame
+        The table, types as pandas infers them (``sensor`` and the text columns
+        as strings).
+    line : ndarray of int
+        Each row's file line number (header = line 1).
+    not_utf8 : dict of int to str
+        ``{line: reason}`` of the data lines that are not UTF-8 text (their bad
+        bytes read as U+FFFD); the header is never among them (it is an error).
+    cells : SourceCells
+        The exact text of the cells.
+    """
+
+    frame: pd.DataFrame
+    line: NDArray[np.int64]
+    not_utf8: dict[int, str]
+    cells: SourceCells
+
+
+def read_csv_table(raw: bytes, src: str, text_columns: Iterable[str] = ()) -> CsvRead:
+    """Read the bytes of a CSV plots table.
+
+    Parameters
+    ----------
+    raw : bytes
+        The file's content (a UTF-8 byte-order mark is allowed).
+    src : str
+        The file name, for messages.
+    text_columns : iterable of str
+        Columns to read as strings whatever they hold (``--associate-by``
+        labels: ``4e5000`` is an address, not a number); an NA string (empty,
+        ``NaN``, ``NA``...) is missing there.
+
+    Returns
+    -------
+    CsvRead
+
+    Raises
+    ------
+    InputError
+        Empty file, UTF-16 text, a header that is not UTF-8 or is separated by
+        ``;``, tabs or ``|``, or a line pandas cannot parse (ragged rows,
+        unbalanced quotes).
+    """
+    bad = utf8_problems(raw, src)
+    if bad:
+        first = min(bad)
+        header_line = next((k + 1 for k, ln in enumerate(raw.splitlines()) if ln.strip()), 1)
+        if first <= header_line:
+            raise InputError(f"{src}: line {first}: {bad[first]}", path=src, line=first)
+        raw = raw.decode("utf-8", "replace").encode("utf-8")
+    _check_delimiter(strip_bom(raw), src)
+    text_columns = tuple(text_columns)
+    try:
+        header = pd.read_csv(io.BytesIO(raw), nrows=0, skipinitialspace=True).columns
+        na = {c: ([""] if c in _STRING_COLUMNS else list(NA_STRINGS)) for c in header}
+        dtype = {c: str for c in (*_STRING_COLUMNS, *text_columns) if c in header}
+        df = pd.read_csv(io.BytesIO(raw), dtype=dtype, skipinitialspace=True,
+                         keep_default_na=False, na_values=na)
+    except pd.errors.EmptyDataError:
+        raise InputError(f"{src}: the file is empty (no header line)", path=src) from None
+    except (pd.errors.ParserError, ValueError, OverflowError) as err:
+        msg = " ".join(str(err).split())
+        raise InputError(f"{src}: cannot parse CSV: {msg}", path=src) from None
+    return CsvRead(df, _line_numbers(raw, len(df)), bad, SourceCells("csv", raw))

@@ -2,11 +2,14 @@
 
 ``sensors`` (the sensors TOML), ``plots`` (the plots table, CSV or Parquet), ``results``
 (the estimate JSON and the history CSV), ``fused`` (the ``fuse`` output table),
-``checks`` (shared one-line-error checks) and ``errors`` (:class:`InputError`).  What the
+``checks`` (shared one-line-error checks) and ``errors`` (:class:`InputError`,
+:class:`InputWarning`).  Under ``plots``: ``table_text`` (a CSV's bytes: encoding,
+delimiter, the exact text of its cells), ``table_columns`` (typed access to columns) and
+``plot_checks`` (physical limits, duplicate rows, epochs).  What the
 readers return is in computation units (metres, radians) and trusted downstream.
 """
 
-from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.errors import InputError, InputWarning
 from mudeca.scenarios.io.fused import fused_table
 from mudeca.scenarios.io.plots import (
     PLOT_COLUMNS_REQUIRED,
@@ -38,6 +41,7 @@ __all__ = [
     "PLOT_COLUMNS_REQUIRED",
     "SENSOR_KEYS",
     "InputError",
+    "InputWarning",
     "PlotTable",
     "column_labels",
     "fused_table",

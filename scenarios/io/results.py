@@ -25,7 +25,7 @@ from mudeca.scenarios.io.checks import (
     write_text,
 )
 from mudeca.scenarios.io.errors import InputError
-from mudeca.scenarios.io.plots import num_col, strings
+from mudeca.scenarios.io.table_columns import num_col, strings
 from mudeca.scenarios.io.table_text import read_csv_table
 from mudeca.tracker.sensors import COMPONENTS
 

@@ -446,3 +446,14 @@ def test_write_plots_round_trip_unchanged(tmp_path, sensors):
     write_plots(df, tmp_path / "p.csv")
     t = read_plots(tmp_path / "p.csv", sensors)
     np.testing.assert_array_equal(t.arrays.time, [0.0, 1.5]) and t.rejected == []
+
+
+def test_header_problems_are_named(tmp_path, sensors):
+    p = write_csv(tmp_path, ["1,R1,1000,10,1", "2,R1,1000,10,2"],
+                  "time,sensor,range,time,elevation")
+    assert str(error_of(p, sensors)).endswith("line 1: column 'time' appears twice in the header")
+    # one field too many on the first row: pandas would take the first column as an index
+    p = write_csv(tmp_path, ["1,R1,1000,10,1,9", "2,R1,1000,10,2"],
+                  "time,sensor,range,azimuth,elevation")
+    assert str(error_of(p, sensors)).endswith(
+        "line 2: more fields than the header's 5 (a comma too many?)")

@@ -15,6 +15,7 @@ messages naming the file and line, e.g.
 
 from __future__ import annotations
 
+import csv
 import io
 import re
 from collections.abc import Iterable
@@ -96,20 +97,29 @@ def utf8_problems(raw: bytes, src: str) -> dict[int, str]:
     return out
 
 
-def _check_delimiter(raw: bytes, src: str) -> None:
-    """A header without commas but with ``;``, tabs or ``|`` is another dialect: say so."""
+def _check_header(raw: bytes, src: str) -> None:
+    """The header line: separated by commas (not ``;``, tabs or ``|``), no name twice."""
     for k, ln in enumerate(raw.splitlines()):
         if not ln.strip():
             continue
         header = ln.decode("utf-8", "replace")
-        if "," in header:
-            return
-        counts = {d: header.count(d) for d in _DELIMITERS}
-        d = max(counts, key=lambda c: counts[c])
-        if counts[d]:
-            raise InputError(
-                f"{src}: line {k + 1}: fields are separated by {_DELIMITERS[d]}, not commas",
-                path=src, line=k + 1)
+        if "," not in header:
+            counts = {d: header.count(d) for d in _DELIMITERS}
+            d = max(counts, key=lambda c: counts[c])
+            if counts[d]:
+                raise InputError(
+                    f"{src}: line {k + 1}: fields are separated by {_DELIMITERS[d]}, not commas",
+                    path=src, line=k + 1)
+        try:
+            names = next(csv.reader([header], skipinitialspace=True))
+        except (csv.Error, StopIteration):
+            return  # pandas reports it
+        seen: set[str] = set()
+        for name in names:
+            if name in seen and name:
+                raise InputError(f"{src}: line {k + 1}: column {name!r} appears twice in the "
+                                 "header", path=src, line=k + 1, key=name)
+            seen.add(name)
         return
 
 
@@ -229,7 +239,7 @@ def read_csv_table(raw: bytes, src: str, text_columns: Iterable[str] = ()) -> Cs
         if first <= header_line:
             raise InputError(f"{src}: line {first}: {bad[first]}", path=src, line=first)
         raw = raw.decode("utf-8", "replace").encode("utf-8")
-    _check_delimiter(strip_bom(raw), src)
+    _check_header(strip_bom(raw), src)
     text_columns = tuple(text_columns)
     try:
         header = pd.read_csv(io.BytesIO(raw), nrows=0, skipinitialspace=True).columns
@@ -242,4 +252,8 @@ def read_csv_table(raw: bytes, src: str, text_columns: Iterable[str] = ()) -> Cs
     except (pd.errors.ParserError, ValueError, OverflowError) as err:
         msg = " ".join(str(err).split())
         raise InputError(f"{src}: cannot parse CSV: {msg}", path=src) from None
-    return CsvRead(df, _line_numbers(raw, len(df)), bad, SourceCells("csv", raw))
+    line = _line_numbers(raw, len(df))
+    if not df.index.equals(pd.RangeIndex(len(df))):  # pandas took column 1 as an index
+        raise InputError(f"{src}: line {line[0]}: more fields than the header's {len(header)} "
+                         "(a comma too many?)", path=src, line=int(line[0]))
+    return CsvRead(df, line, bad, SourceCells("csv", raw))

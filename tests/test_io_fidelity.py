@@ -457,3 +457,14 @@ def test_header_problems_are_named(tmp_path, sensors):
                   "time,sensor,range,azimuth,elevation")
     assert str(error_of(p, sensors)).endswith(
         "line 2: more fields than the header's 5 (a comma too many?)")
+
+
+def test_cli_update_interval_below_time_resolution_is_one_line(tmp_path):
+    (tmp_path / "s.toml").write_text(
+        SENSOR_TOML.format(r="10.0", a="0.1", where="position = [1000.0, 0, 0]"))
+    rows = [f"{1.7e9 + k},{s},{1e4 + k},{10 + k * 0.01},1,,{k % 2}" for k in range(20)
+            for s in ("A", "B")]
+    p = write_csv(tmp_path, rows)
+    r = mudeca("estimate", p, "--sensors", tmp_path / "s.toml", "--associate-by", "note",
+               "--update-interval", "1e-9", "--out", tmp_path / "r.json")
+    one_line_error(r, "--update-interval 1e-09 s is below the resolution of the plot times")

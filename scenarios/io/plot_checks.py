@@ -88,14 +88,18 @@ def duplicate_rows(frame: pd.DataFrame) -> tuple[NDArray[np.bool_], NDArray[np.i
         it is the first).
     """
     n = len(frame)
+    first = np.arange(n, dtype=np.int64)
     try:
-        dup = frame.duplicated(keep="first").to_numpy()
+        hashes = pd.util.hash_pandas_object(frame, index=False).to_numpy()
     except TypeError:  # unhashable cells (lists in a Parquet column): compare their text
         frame = frame.astype(str)
-        dup = frame.duplicated(keep="first").to_numpy()
-    first = np.arange(n, dtype=np.int64)
-    if dup.any():  # error path: rows with one 64-bit hash of their cells are one group
-        codes = pd.factorize(pd.util.hash_pandas_object(frame, index=False).to_numpy())[0]
+        hashes = pd.util.hash_pandas_object(frame, index=False).to_numpy()
+    if not pd.Series(hashes).duplicated().any():  # the common case: no two rows alike
+        return np.zeros(n, dtype=bool), first
+    dup = frame.duplicated(keep="first").to_numpy()  # exact, not by hash
+    if dup.any():
+        codes = frame.groupby([frame.iloc[:, k] for k in range(frame.shape[1])], dropna=False,
+                              sort=False).ngroup().to_numpy()
         _, first_of = np.unique(codes, return_index=True)
         first = first_of[codes].astype(np.int64)
     return dup, first

@@ -97,9 +97,19 @@ def utf8_problems(raw: bytes, src: str) -> dict[int, str]:
     return out
 
 
+def _first_lines(raw: bytes):
+    """The lines of ``raw`` one by one, without splitting the whole file."""
+    start = 0
+    while start < len(raw):
+        end = raw.find(b"\n", start)
+        end = len(raw) if end < 0 else end
+        yield raw[start:end].rstrip(b"\r")
+        start = end + 1
+
+
 def _check_header(raw: bytes, src: str) -> None:
     """The header line: separated by commas (not ``;``, tabs or ``|``), no name twice."""
-    for k, ln in enumerate(raw.splitlines()):
+    for k, ln in enumerate(_first_lines(raw)):
         if not ln.strip():
             continue
         header = ln.decode("utf-8", "replace")

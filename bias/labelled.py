@@ -47,6 +47,7 @@ def batch_cuts(t: NDArray[np.float64], dt: float) -> NDArray[np.int64]:
     The batch edges are ``t[0] + dt, t[0] + 2 dt, ...`` up to ``t[-1] + dt``
     (as ``np.arange`` lays them out); a batch holds the times ``<=`` its
     edge and ``>`` the previous one.  Only non-empty batches are returned,
+    and beyond ``_MAX_EDGES`` edges only those next to the data are computed,
     so that the work does not grow with the span of the times: a recording
     of a day cut into 1 ms batches costs no more than its plots.
 

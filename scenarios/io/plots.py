@@ -68,8 +68,8 @@ class PlotTable:
         The file name, for messages.
     frame : pandas.DataFrame
         The table as read: every row and column (extras carried through
-        untouched, original order).  The ``sensor`` column of a CSV is read
-        as strings.
+        untouched, original order).  The ``sensor`` column of a CSV, and
+        the ``label_column`` when given, are read as strings.
     arrays : tracker.plots.PlotArrays
         The *valid* rows only, in file order, in computation units: range
         (m), azimuth (rad, wrapped to ``[0, 2 pi)``), elevation (rad; NaN
@@ -112,6 +112,8 @@ class PlotTable:
 
 @dataclass(frozen=True, eq=False)
 class _Read:
+    """A table as read, before validation: frame, line numbers, non-UTF-8 lines, cells."""
+
     frame: pd.DataFrame
     line: NDArray[np.int64]
     not_utf8: dict[int, str]

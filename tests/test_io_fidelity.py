@@ -468,3 +468,12 @@ def test_cli_update_interval_below_time_resolution_is_one_line(tmp_path):
     r = mudeca("estimate", p, "--sensors", tmp_path / "s.toml", "--associate-by", "note",
                "--update-interval", "1e-9", "--out", tmp_path / "r.json")
     one_line_error(r, "--update-interval 1e-09 s is below the resolution of the plot times")
+
+
+def test_line_numbers_follow_quoted_fields_over_several_lines(tmp_path, sensors):
+    rows = ['5.0,R1,1000,10,1,,"two\nlines"', "", '2.0,R2,1000,10,1,,"x"',
+            "3.0,R1,-5,20,2,,c"]
+    p = write_csv(tmp_path, rows)
+    assert str(error_of(p, sensors)).endswith("line 6: range must be > 0 (got -5.0)")
+    t = read_plots(p, sensors, skip_invalid=True)
+    np.testing.assert_array_equal(t.arrays.row, [2, 5])

@@ -137,9 +137,9 @@ def _line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
     """File line numbers (1-based) of the data rows of a CSV read by pandas.
 
     pandas skips blank (whitespace-only) lines; the numbers here skip them
-    too so that messages point at the right line.  Multi-line quoted fields
-    are not tracked: if the count does not match, rows are numbered by
-    position (+2).
+    too so that messages point at the right line.  A row with a quoted field
+    that spans lines is numbered by the line it starts on.  If the count
+    still does not match, rows are numbered by position (+2).
     """
     fallback = np.arange(n_rows, dtype=np.int64) + 2
     n_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") or not raw else 1)
@@ -150,6 +150,19 @@ def _line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
     )
     if len(nonblank) == n_rows + 1:
         return nonblank[1:]
+    if b'"' in raw:  # quoted fields over several lines: follow the records
+        starts, prev = [], 0
+        try:
+            reader = csv.reader(io.StringIO(strip_bom(raw).decode("utf-8", "replace"),
+                                            newline=""), skipinitialspace=True)
+            for rec in reader:
+                if any(f.strip() for f in rec):
+                    starts.append(prev + 1)
+                prev = reader.line_num
+        except csv.Error:
+            return fallback
+        if len(starts) == n_rows + 1:
+            return np.array(starts[1:], dtype=np.int64)
     return fallback
 
 
@@ -168,6 +181,7 @@ class SourceCells:
     fmt: str
     data: bytes = field(repr=False)
     _text: pd.DataFrame | None = field(default=None, init=False, repr=False)
+    _null: dict[str, NDArray[np.bool_]] = field(default_factory=dict, init=False, repr=False)
 
     def text(self) -> pd.DataFrame | None:
         """Every cell of a CSV as its exact text (``""`` when empty); ``None`` for Parquet."""
@@ -187,10 +201,12 @@ class SourceCells:
         text = self.text()
         if text is not None:
             return missing_word(str(text[column].iloc[i]))
-        import pyarrow.parquet as pq
+        if column not in self._null:
+            import pyarrow.parquet as pq
 
-        col = pq.read_table(io.BytesIO(self.data), columns=[column]).column(0)
-        return "empty (null)" if col[i].as_py() is None else "NaN"
+            col = pq.read_table(io.BytesIO(self.data), columns=[column]).column(0)
+            self._null[column] = col.is_null().to_numpy(zero_copy_only=False)
+        return "empty (null)" if self._null[column][i] else "NaN"
 
 
 @dataclass(frozen=True, eq=False)

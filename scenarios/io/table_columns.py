@@ -110,7 +110,7 @@ def num_col(df: pd.DataFrame, name: str, src: str, cells: SourceCells | None = N
 def label_text(
     frame: pd.DataFrame, column: str, src: str, cells: SourceCells | None = None
 ) -> tuple[NDArray[np.object_], NDArray[np.bool_]]:
-    """A label column as text and its missing mask (see :func:`read_plots`, Notes).
+    """A label column as text and its missing mask (see ``read_plots``, Notes).
 
     A CSV column read as anything but text is taken from ``cells`` (the
     file's exact text, NA strings missing).

@@ -54,14 +54,19 @@ class BeamSweep:
     max_shared : float
         Largest fraction of a rotating sensor's plots that share their time
         with another of its plots.
+    settle : int
+        Plots after which a sensor's verdict and beam phase stay as they are
+        (the phase is then known to ``1/sqrt(settle)`` of the azimuth noise, and
+        observing costs nothing more).
     """
 
     def __init__(self, periods: ArrayLike, min_plots: int = 10, coherence: float = 0.9,
-                 max_shared: float = 0.2) -> None:
+                 max_shared: float = 0.2, settle: int = 2000) -> None:
         self.periods = np.asarray(periods, dtype=float).reshape(-1)
         self.min_plots = int(min_plots)
         self.coherence = float(coherence)
         self.max_shared = float(max_shared)
+        self.settle = int(settle)
         S = self.periods.size
         self._sum = np.zeros(S, dtype=complex)
         self._n = np.zeros(S, dtype=np.int64)
@@ -72,7 +77,7 @@ class BeamSweep:
     def observe(self, s: int, t: ArrayLike, azimuth: ArrayLike) -> None:
         """Add plots of sensor ``s``: times ``t`` (s), azimuths (rad)."""
         T = self.periods[s]
-        if not T > 0.0:
+        if not T > 0.0 or self._n[s] >= self.settle:
             return
         t = np.asarray(t, dtype=float)
         close = np.diff(np.sort(t)) <= SAME_TIME

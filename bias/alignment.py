@@ -257,6 +257,10 @@ def align(
 #: Default segment length, in units of the slowest radar's median plot interval.
 SEGMENT_FACTOR = 3.0
 
+#: Fraction of a segment within which a time below a boundary counts as on it:
+#: above the rounding of times near 1.7e9 s (2.4e-7 s) for segments down to 0.3 s.
+SEGMENT_TOLERANCE = 1e-6
+
 
 @dataclass(frozen=True, eq=False)
 class Segments:
@@ -352,24 +356,33 @@ def _patterns(pres: NDArray[np.bool_]) -> list[tuple[tuple[int, ...], IntArray]]
     return out
 
 
-def segment_index(time: ArrayLike, segment: float) -> IntArray:
-    """Index ``k`` of the segment ``[k segment, (k + 1) segment)`` each time falls in.
+def segment_index(time: ArrayLike, segment: float, origin: float = 0.0) -> IntArray:
+    """Index ``k`` of the segment ``[origin + k segment, origin + (k + 1) segment)`` of each time.
 
-    The one rounding rule (a plot exactly on a boundary, up to rounding,
-    belongs to the later segment) shared by :func:`align_segments` and the
-    streaming estimators that cut data at segment boundaries.
+    The grid is anchored to the data (``origin``: the first plot's time), so
+    that shifting every time by a constant changes nothing.  The one rounding
+    rule (a plot on a boundary, up to the rounding of epoch-sized times --
+    ``SEGMENT_TOLERANCE`` of a segment -- belongs to the later segment) shared
+    by :func:`align_segments` and the streaming estimators that cut data at
+    segment boundaries.
     """
-    return np.floor(np.asarray(time, dtype=float) / segment + 1e-9).astype(np.int64)
+    rel = (np.asarray(time, dtype=float) - origin) / segment
+    return np.floor(rel + SEGMENT_TOLERANCE).astype(np.int64)
 
 
 def default_segment(
     time: NDArray[np.float64], sensor: IntArray, labels: IntArray, n_sensors: int
 ) -> float | None:
-    """:data:`SEGMENT_FACTOR` times the largest median plot interval (None without data)."""
+    """:data:`SEGMENT_FACTOR` times the largest median plot interval (None without data).
+
+    Rounded to the microsecond: intervals taken between epoch-sized times
+    (1.7e9 s) carry their rounding (2.4e-7 s), which a segment grid of a few
+    hundred segments would add up across its boundaries.
+    """
     med = median_intervals(time, sensor, labels, n_sensors)
     if not np.any(np.isfinite(med)):
         return None
-    return SEGMENT_FACTOR * float(np.nanmax(med))
+    return round(SEGMENT_FACTOR * float(np.nanmax(med)), 6)
 
 
 def align_segments(
@@ -379,6 +392,7 @@ def align_segments(
     n_sensors: int,
     segment: float | None = None,
     sensors_allowed: NDArray[np.bool_] | None = None,
+    origin: float | None = None,
 ) -> Segments:
     """Cut each target's plots into segments and form one group per segment.
 
@@ -393,6 +407,10 @@ def align_segments(
         so the slowest radar has about three plots per segment.
     sensors_allowed : ndarray of bool, shape (S,), optional
         Use only these sensors.
+    origin : float, optional
+        Start of the segment grid (s); default the earliest of ``time``.  A
+        streaming caller passes the first time it saw, so that every subset of
+        its data is cut on the same grid.
 
     Returns
     -------
@@ -419,9 +437,11 @@ def align_segments(
             return empty
     t, s, lab = time[idx], sensor[idx], labels[idx]
     _, lab_r = np.unique(lab, return_inverse=True)
-    # absolute boundaries k * segment: the same plots fall in the same segment whatever
-    # subset of the data is aligned (streaming re-uses this)
-    seg = segment_index(t, segment)
+    # boundaries origin + k segment: the same plots fall in the same segment whatever
+    # subset of the data is aligned (streaming passes its origin)
+    t0 = float(time.min()) if origin is None else float(origin)
+    seg = segment_index(t, segment, t0)
+    t = t - t0  # centroids and line fits in time since the origin: exact for epoch times
     seg -= seg.min()
     # cells: (target, segment, sensor)
     cell_key = (lab_r * (seg.max() + 1) + seg) * S + s
@@ -464,4 +484,4 @@ def align_segments(
     inv[o] = np.arange(o.size)
     eg = inv[eg]
     order = np.lexsort((ep, es, eg))
-    return Segments(gt[o], present[o], eg[order], es[order], ep[order], coef[order])
+    return Segments(gt[o] + t0, present[o], eg[order], es[order], ep[order], coef[order])

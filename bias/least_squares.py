@@ -170,6 +170,7 @@ class BatchLeastSquares:
         self._full: FullSolveState | None = None  # state of the last full re-solve
         self._n = 0
         self._until = float("inf")
+        self._origin = float("nan")  # start of the segment grid: the first time seen
 
     @property
     def data_until(self) -> float:
@@ -182,6 +183,8 @@ class BatchLeastSquares:
         return self._until
 
     def update(self, batch: AssociatedBatch) -> None:
+        if np.isnan(self._origin) and len(batch.plots):
+            self._origin = float(batch.plots.time.min())
         keep = batch.labels >= 0
         if not np.any(keep):
             return
@@ -290,7 +293,7 @@ class BatchLeastSquares:
         keep_normal = self.window is None and seg is not None and self.scheme == "segment"
         t_cut, k_cut = float("inf"), None
         if keep_normal and not everything:
-            idx = segment_index(plots.time, seg)
+            idx = segment_index(plots.time, seg, self._origin)
             k_cut = int(idx.max())  # the open segment
             t_cut = k_cut * seg
             done = idx < k_cut
@@ -306,6 +309,7 @@ class BatchLeastSquares:
             initial=self._current.matrix, window=self.window,
             t_end=self._t if self.window is not None else None, warn=False,
             outlier_probability=self.outlier_probability, report=rep,
+            origin=self._origin,
         )
         r = rep[0]
         if keep_normal and not everything and r.normal is not None:
@@ -347,17 +351,18 @@ class BatchLeastSquares:
         # parts arrive in time order: the recent ones are a suffix
         k = len(self._parts)
         while k > 0 and (len(self._parts[k - 1]) == 0 or int(
-                segment_index(self._parts[k - 1].time.max(), D)) >= k_until):
+                segment_index(self._parts[k - 1].time.max(), D, self._origin)) >= k_until):
             k -= 1
         recent = [(p, lab) for p, lab in zip(self._parts[k:], self._labels[k:], strict=True)
                   if len(p)]
         if not recent:
             return self._current
         X = self._current.matrix
-        k_hi = None if final else int(max(segment_index(p.time.max(), D) for p, _ in recent))
+        k_hi = None if final else int(max(segment_index(p.time.max(), D, self._origin)
+                                          for p, _ in recent))
         if k_hi is not None and k_hi <= k_until:
             return self._current  # no segment completed since the last call
-        idx = [segment_index(p.time, D) for p, _ in recent]
+        idx = [segment_index(p.time, D, self._origin) for p, _ in recent]
         sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]
         n_new = sum(int(np.count_nonzero(m_)) for m_ in sel)
         if not final and 0 < n_new < self.absorb_fraction * full.n_in:
@@ -370,7 +375,7 @@ class BatchLeastSquares:
         if not np.any(m):
             return self._current
         ps, ls_ = sub.take(m), lab[m]
-        al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme)
+        al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme, self._origin)
         ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
                               outlier_probability=self.outlier_probability)
         x = X.reshape(-1)[ne.slots]

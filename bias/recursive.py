@@ -100,6 +100,7 @@ class RecursiveGLS:
         self._history: deque = deque()
         self._n = 0
         self._segment: float | None = None
+        self._origin = float("nan")
         self._current = RelativeBias.zero(self.sensors)
 
     def _decay_to(self, t: float) -> None:
@@ -113,6 +114,8 @@ class RecursiveGLS:
         self._t_ref = max(self._t_ref, t)
 
     def update(self, batch: AssociatedBatch) -> None:
+        if np.isnan(self._origin) and len(batch.plots):
+            self._origin = float(batch.plots.time.min())  # the segment grid's start
         keep = batch.labels >= 0
         new = batch.plots.take(keep)
         if len(new) == 0:
@@ -131,7 +134,7 @@ class RecursiveGLS:
             # fixed once, so that a segment is the same whatever the buffer holds
             self._segment = self.max_gap or default_segment(buf.time, buf.sensor, lab, S)
         gap = self._segment if self.scheme == "segment" else self.max_gap
-        al = build_alignment(buf, lab, self.sensors, "joint", gap, self.scheme)
+        al = build_alignment(buf, lab, self.sensors, "joint", gap, self.scheme, self._origin)
         lag = self.lag if self.lag is not None else max(1.0, 2.0 * float(np.nanmax(
             np.append(med, 0.0))))
         t_new = float(buf.time.max())

@@ -84,6 +84,7 @@ def build_alignment(
     mode: str = "joint",
     max_gap: float | None = None,
     scheme: str = "segment",
+    origin: float | None = None,
 ) -> Alignment | Segments:
     """Time-aligned groups for the solve.
 
@@ -96,7 +97,8 @@ def build_alignment(
     (:func:`mudeca.bias.alignment.align_segments`; ``max_gap`` is then the segment
     length).  ``scheme="interpolate"``: the faster radar interpolated to the
     slower one's plot times (:func:`mudeca.bias.alignment.align`), whose groups share
-    plots between asynchronous radars of equal rate.
+    plots between asynchronous radars of equal rate.  ``origin``: start of the
+    segment grid (default: the earliest plot).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -106,7 +108,8 @@ def build_alignment(
 
     def one(allowed=None):
         if scheme == "segment":
-            return align_segments(plots.time, plots.sensor, labels, S, max_gap, allowed)
+            return align_segments(plots.time, plots.sensor, labels, S, max_gap, allowed,
+                                  origin)
         return align(plots.time, plots.sensor, labels, S, max_gap, allowed)
 
     if mode == "joint":
@@ -388,6 +391,7 @@ def solve_relative_bias(
     outlier_probability: float | None = None,
     honest_covariance: bool = True,
     scheme: str = "segment",
+    origin: float | None = None,
 ) -> RelativeBias:
     """Iterated (Gauss-Newton) least-squares relative-bias estimate.
 
@@ -445,7 +449,7 @@ def solve_relative_bias(
     S = len(sensors)
     labels = np.asarray(labels, dtype=np.int64)
     al = alignment if alignment is not None else build_alignment(plots, labels, sensors, mode,
-                                                                 max_gap, scheme)
+                                                                 max_gap, scheme, origin)
     slots = active_slots(sensors)
     X = np.zeros((S, 3)) if initial is None else np.nan_to_num(np.array(initial, float), nan=0.0)
     X[sensors.reference_index] = 0.0

@@ -28,6 +28,7 @@ from mudeca.scenarios.io import (
     write_plots,
     write_result_json,
 )
+from mudeca.scenarios.io.checks import check_writable
 from mudeca.scenarios.io.errors import InputError, InputWarning
 from mudeca.tracker.sensors import SensorSet
 
@@ -386,6 +387,7 @@ def _mkdir(path: Path) -> None:
 
 
 def cmd_estimate(args: argparse.Namespace) -> int:
+    check_writable(args.out, args.history)  # before any work: a bad path changes no file
     sensors = read_sensors(args.sensors, reference=args.reference)
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
@@ -461,6 +463,7 @@ def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
 
 
 def cmd_fuse(args: argparse.Namespace) -> int:
+    check_writable(args.out)
     sensors = read_sensors(args.sensors, reference=args.reference)
     table = _read_plots(args, sensors)
     res = _closed_loop(args, sensors, table, fuse=True)

@@ -24,6 +24,7 @@ from mudeca.bias.crlb import anees_band, nees
 from mudeca.bias.loop import LoopConfig, run_loop
 from mudeca.scenarios.evaluation.metrics import association_accuracy, crlb_history
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
+from mudeca.scenarios.io.checks import write_text
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
@@ -317,7 +318,7 @@ def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> lis
     from mudeca.scenarios import figures as F
 
     out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "compare.csv", index=False)
+    write_text(out / "compare.csv", table.to_csv(index=False))
     files = [out / "compare.csv"]
     sensors = extra["sensors"]
     grid = extra["grid"]
@@ -339,7 +340,7 @@ def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> lis
         files.append(out / f"spread_{sensors[s].id}_{COMPONENTS[c]}.png")
     for est, bins in extra.get("nis_t", {}).items():
         if len(bins):
-            bins.to_csv(out / f"nis_time_{est}.csv", index=False)
+            write_text(out / f"nis_time_{est}.csv", bins.to_csv(index=False))
             F.fig_nis_vs_time(bins, est, title=name, path=out / f"nis_time_{est}.png")
             files += [out / f"nis_time_{est}.csv", out / f"nis_time_{est}.png"]
     return files

@@ -46,6 +46,7 @@ from mudeca.scenarios.evaluation.truth import (
     truth_labels,
     truth_series,
 )
+from mudeca.scenarios.io.checks import write_text
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
@@ -242,7 +243,7 @@ def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_
     out.mkdir(parents=True, exist_ok=True)
     sim, closed = report.sim, report.closed
     sensors = sim.sensors
-    (out / "metrics.json").write_text(json.dumps(report.metrics.to_json(), indent=2) + "\n")
+    write_text(out / "metrics.json", json.dumps(report.metrics.to_json(), indent=2) + "\n")
     write_history_csv(out / "history.csv", report.tables["history"])
     write_result_json(out / "result.json", sensors.reference.id, report.metrics.estimator,
                       closed.estimate.to_dict(sensors), int((closed.labels >= 0).sum()), [])

@@ -20,6 +20,8 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 from numpy.typing import ArrayLike, NDArray
 
+from mudeca.scenarios.io.checks import atomic_output
+
 Array = NDArray[np.float64]
 PathLike = str | os.PathLike[str]
 
@@ -109,10 +111,12 @@ def new_figure(width: float, height: float) -> Figure:
 
 
 def finish(fig: Figure, path: PathLike | None) -> Figure:
+    """Save ``fig`` as a PNG at ``path`` (atomically: complete or not there), return it."""
     if path is not None:
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(p, dpi=DPI, format="png")
+        with atomic_output(p) as tmp:
+            fig.savefig(tmp, dpi=DPI, format="png")
     return fig
 
 

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Iterable, Mapping
+import os
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -38,12 +40,55 @@ def read_bytes(path: PathArg) -> bytes:
         raise InputError(f"{src}: cannot read file ({err.strerror or err})", path=src) from None
 
 
-def write_text(path: PathArg, text: str) -> None:
+@contextmanager
+def atomic_output(path: PathArg) -> Iterator[Path]:
+    """Write a file so that it is either complete or not there at all.
+
+    Yields a temporary path in the same folder (``.<name>.<pid>.tmp``); when the
+    block ends normally the file is renamed over ``path`` (``os.replace``, atomic
+    on one file system), otherwise it is removed and ``path`` is left as it was.
+    A run killed while writing leaves only the hidden temporary file, never a
+    partial file under the real name.
+
+    Raises
+    ------
+    InputError
+        The folder does not exist or the file cannot be written (one line).
+    """
+    dest = Path(path)
+    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
     try:
-        Path(path).write_text(text, encoding="utf-8")
+        yield tmp
+        os.replace(tmp, dest)
     except OSError as err:
         src = source_name(path)
         raise InputError(f"{src}: cannot write file ({err.strerror or err})", path=src) from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def check_writable(*paths: PathArg | None) -> None:
+    """Fail before any work when an output cannot be written: its folder is missing,
+    is not a folder, or is not writable, or the path is a folder (one-line InputError)."""
+    for path in paths:
+        if path is None:
+            continue
+        dest = Path(path)
+        src = source_name(path)
+        folder = dest.parent if str(dest.parent) else Path(".")
+        if dest.is_dir():
+            raise InputError(f"{src}: is a folder, not a file", path=src)
+        if not folder.is_dir():
+            raise InputError(f"{src}: no such folder {str(folder)!r}", path=src)
+        if not os.access(folder, os.W_OK):
+            raise InputError(f"{src}: folder {str(folder)!r} is not writable", path=src)
+
+
+def write_text(path: PathArg, text: str) -> None:
+    """Write UTF-8 text atomically (:func:`atomic_output`)."""
+    with atomic_output(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 def show(v: Any) -> str:

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from mudeca.scenarios.io.checks import (
     PathArg,
+    atomic_output,
     read_bytes,
     show,
     source_name,
@@ -468,13 +469,10 @@ def write_plots(df: pd.DataFrame, path: PathArg) -> None:
     empty CSV cell.
     """
     fmt = _table_format(path)
-    try:
+    with atomic_output(path) as tmp:  # complete under its name, or not there
         if fmt == "csv":
-            df.to_csv(path, index=False)
+            df.to_csv(tmp, index=False)
         else:
-            df.to_parquet(path, index=False)
-    except OSError as err:
-        src = source_name(path)
-        raise InputError(f"{src}: cannot write file ({err.strerror or err})", path=src) from None
+            df.to_parquet(tmp, index=False)
 
 

@@ -17,6 +17,7 @@ import pandas as pd
 
 from mudeca.scenarios.io.checks import (
     PathArg,
+    atomic_output,
     check_keys,
     describe,
     is_number,
@@ -314,11 +315,8 @@ def write_history_csv(path: PathArg, rows: pd.DataFrame | Any) -> None:
         )
     out = df[list(HISTORY_COLUMNS)].copy()
     out["sensor"] = out["sensor"].astype(str)
-    try:
-        out.to_csv(path, index=False, na_rep="")
-    except OSError as err:
-        src = source_name(path)
-        raise InputError(f"{src}: cannot write file ({err.strerror or err})", path=src) from None
+    with atomic_output(path) as tmp:  # complete under its name, or not there
+        out.to_csv(tmp, index=False, na_rep="")
 
 
 def read_history_csv(path: PathArg) -> pd.DataFrame:

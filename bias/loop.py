@@ -107,6 +107,19 @@ class LoopConfig:
         its predicted azimuth; missed when the radar gave it no plot within
         half a revolution of that crossing.  Other radars: every scan is an
         opportunity for the tracks it has seen before.
+    accel_std_rotating : float
+        White-noise acceleration (m/s^2) with which the tracks are predicted to
+        a rotating radar's scan: its revisit (seconds) lets a turning aircraft
+        (3 deg/s at 230 m/s: 12 m/s^2) leave a gate sized by ``accel_std``
+        (on the rotating test scenario 50 keeps a 3 deg/s turn on one track;
+        30, 40 and 60 each let it break once).
+    rotating_extra_hits : int
+        A track started by a rotating radar's plot needs this many hits more
+        than ``initiator.confirm_m`` (at most ``confirm_n``) to be confirmed,
+        and a horizontal speed of at most ``initiator.max_speed``
+        (:meth:`~mudeca.tracker.tracks.TrackTable.initiate`): such radars
+        report clutter plots every revolution, which chain into tentative
+        tracks through the wide gates of one-point initiation.
     track_filter : callable
         Makes the (empty) track filter each time the loop starts (``reset``):
         :class:`~mudeca.tracker.ekf.BatchEKF` or a factory of an object with
@@ -131,6 +144,8 @@ class LoopConfig:
     deleter: Deleter = field(default_factory=Deleter)
     track_filter: Callable[[], BatchEKF] = BatchEKF
     sweep_margin: float = float(np.radians(10.0))
+    accel_std_rotating: float = 50.0
+    rotating_extra_hits: int = 1
 
 
 def loop_estimator(name: str, sensors: SensorSet, config: LoopConfig | None = None,
@@ -327,10 +342,15 @@ class MuDecaLoop:
         beam crossed (``sweep_margin`` ago at the latest) since their last
         opportunity, inside the radar's coverage (predicted range ``zhat[:, 0]`` at
         most the longest range it has reported), with no plot of ``s`` within
-        half a revolution of that crossing.  Otherwise: the scan's unassigned
-        tracks.
+        half a revolution of that crossing.  A radar with a period but fewer
+        plots than :class:`~mudeca.tracker.beams.BeamSweep` needs to decide:
+        none.  Otherwise: the scan's unassigned tracks.
         """
         tt = self.tracks
+        if self.sweep.undecided(s):
+            # a radar with a period whose plots cannot tell yet whether it rotates:
+            # its scans may be single plots of a sweep, no opportunity for the others
+            return unassigned[:0]
         if not self.sweep.rotating(s):
             return unassigned[(tt.seen_by[unassigned] >> s) & 1 == 1]
         T = self._period[s]
@@ -344,6 +364,45 @@ class MuDecaLoop:
         tt.checked(due, s, crossed[due])
         late = due[tt.last_seen[due, s] < crossed[due] - 0.5 * T]
         return np.intersect1d(late, unassigned, assume_unique=True)
+
+    def _assign_confirmed_first(
+        self, d2: Array, gamma: float
+    ) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+        """Assign a rotating radar's scan: confirmed tracks first, tentative tracks
+        from the plots left.
+
+        A tentative track's gate is wide (its velocity is barely known), so on
+        the NIS alone it would take a target's plot from the target's confirmed
+        track whenever a clutter plot started it nearby; here it only gets the
+        plots no confirmed track wanted.
+
+        Parameters
+        ----------
+        d2 : ndarray, shape (T, P)
+            NIS of every track-plot pair (inf outside the widest gate).
+        gamma : float
+            The gate on ``d2``.
+
+        Returns
+        -------
+        track_rows, plot_cols : ndarray of int
+            The assigned pairs, by ascending track row.
+        unassigned_tracks, unassigned_plots : ndarray of int
+            Ascending.
+        """
+        assign = self.config.association.assign
+        conf = np.flatnonzero(self.tracks.confirmed)
+        tent = np.flatnonzero(~self.tracks.confirmed)
+        a1 = assign(d2[conf], d2[conf] <= gamma)
+        left = a1.unassigned_plots
+        d2t = d2[np.ix_(tent, left)]
+        a2 = assign(d2t, d2t <= gamma)
+        rows = np.concatenate((conf[a1.track_rows], tent[a2.track_rows]))
+        cols = np.concatenate((a1.plot_cols, left[a2.plot_cols]))
+        order = np.argsort(rows, kind="stable")
+        free_t = np.sort(np.concatenate((conf[a1.unassigned_tracks],
+                                         tent[a2.unassigned_tracks])))
+        return rows[order], cols[order], free_t, left[a2.unassigned_plots]
 
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array) -> IntArray:
         """Process one scan of sensor ``s`` (compensated values ``z``); return track ids.
@@ -360,17 +419,23 @@ class MuDecaLoop:
         gamma = gate_threshold(c.gate_probability, m)
         gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
         if len(tt):
+            tt.accel_std = (c.accel_std_rotating if self.sweep.rotating(s)
+                            else c.accel_std)
             tt.predict(t)
             pred = tt.measurement_prediction(sensor, self._RX[s])
             zm = z[:, :m]
             # NIS of every pair that can be inside the widest gate used below (else inf)
             d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
-            a = c.association.assign(d2, d2 <= gamma)
-            r_a = a.track_rows
-            missed = self._missed(s, t, a.unassigned_tracks, pred.zhat)
-            tt.update(r_a, zm[a.plot_cols], pred, missed=missed, sensor_index=s)
-            out[a.plot_cols] = tt.track_id[r_a]
-            unassigned = a.unassigned_plots
+            if self.sweep.rotating(s):
+                r_a, p_a, unassigned_tracks, unassigned = self._assign_confirmed_first(
+                    d2, gamma)
+            else:
+                a = c.association.assign(d2, d2 <= gamma)
+                r_a, p_a = a.track_rows, a.plot_cols
+                unassigned_tracks, unassigned = a.unassigned_tracks, a.unassigned_plots
+            missed = self._missed(s, t, unassigned_tracks, pred.zhat)
+            tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s)
+            out[p_a] = tt.track_id[r_a]
             if unassigned.size:
                 far = d2[:, unassigned] > gate_threshold(c.init_exclusion_probability, m)
                 unassigned = unassigned[far.all(axis=0)]
@@ -379,7 +444,10 @@ class MuDecaLoop:
         if unassigned.size and self._can_start[s]:
             sub = plots.take(unassigned)
             sub = PlotArrays(sub.time, sub.sensor, z[unassigned], sub.altitude, sub.row)
-            out[unassigned] = tt.initiate(sub, self.sensors)
+            rot = self.sweep.rotating(s)
+            out[unassigned] = tt.initiate(
+                sub, self.sensors, speed_gate=rot,
+                confirm_m=c.initiator.confirm_m + (c.rotating_extra_hits if rot else 0))
         tt.prune(t)
         return out
 

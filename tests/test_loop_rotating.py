@@ -12,9 +12,11 @@ import warnings
 import numpy as np
 import pytest
 
-from mudeca.bias.loop import loop_estimator, run_loop
+from mudeca.association.assign import GlobalNearestNeighbour
+from mudeca.bias.loop import MuDecaLoop, loop_estimator, run_loop
 from mudeca.tracker.beams import BeamSweep
 from mudeca.tracker.sensors import SensorSet, make_sensor
+from mudeca.tracker.tracks import TrackStatus
 from tests.synthetic import SIG3, _err, _paths, _plots, _rotating_plots
 
 
@@ -133,3 +135,30 @@ def test_clutter_stays_off_confirmed_tracks(periods, clutter):
     assert (~target).sum() > 0.5 * clutter[0] * 900.0 / periods[0]
     assert acc >= 0.98 and on_tracks <= 0.01
     assert np.all(np.abs(z) < 4.0)
+
+
+def test_tentative_tracks_take_only_the_plots_confirmed_tracks_left():
+    """A rotating radar's scan is assigned to the confirmed tracks first: a tentative
+    track (wide gate, lower NIS) does not take a confirmed track's plot."""
+    S = _pair((4.0, 5.0))
+    loop = MuDecaLoop(S, "gls")
+    start, vel = _targets(2)
+    plots, _ = _rotating_plots(S, start, vel, [np.zeros(3), MU], (4.0, 5.0), (0.3, 1.7), 8.0)
+    loop.tracks.initiate(plots.take(np.flatnonzero(plots.sensor == 0)[:2]), S)
+    loop.tracks.status[0] = TrackStatus.CONFIRMED
+    d2 = np.array([[0.8, np.inf, np.inf], [0.5, np.inf, 2.0]])
+    plain = GlobalNearestNeighbour().assign(d2[:, :2], d2[:, :2] <= 9.21)
+    np.testing.assert_array_equal(plain.track_rows, [1])  # the NIS alone: the tentative one
+    rows, cols, free_t, free_p = loop._assign_confirmed_first(d2, 9.21)
+    np.testing.assert_array_equal(rows, [0, 1])
+    np.testing.assert_array_equal(cols, [0, 2])
+    assert free_t.size == 0
+    np.testing.assert_array_equal(free_p, [1])
+
+
+def test_sweep_undecided_until_enough_plots():
+    sweep = BeamSweep([4.0, np.nan], min_plots=10)
+    assert sweep.undecided(0) and not sweep.undecided(1)
+    t = np.linspace(0.0, 3.0, 12)
+    sweep.observe(0, t, np.mod(2 * np.pi * t / 4.0, 2 * np.pi))
+    assert not sweep.undecided(0) and sweep.rotating(0)

@@ -215,6 +215,13 @@ def test_run_on_the_rotating_test_scenario_writes_its_files(tmp_path):
         assert abs(c.error_over_sqrt_crlb) < 4.0
     after = rep.metrics.association.closed_after_convergence
     assert after.accuracy >= 0.97 and after.tracking.clutter_on_tracks_fraction <= 0.01
+    # tentative tracks never outbid confirmed ones, a rotating radar's tracks confirm on
+    # 4 of 5 at an aircraft's speed and are predicted for manoeuvres (measured: 99.7 %,
+    # no false track, no break; before, 97.4 %, 18.8 false tracks per hour, 4.1 breaks
+    # per target-hour)
+    assert after.accuracy >= 0.99
+    assert after.tracking.false_tracks_per_hour <= 1.0
+    assert after.tracking.track_breaks_per_target_hour <= 1.0
     assert rep.metrics.association.closed_all.targets == 11
     assert rep.metrics.association.closed_all.tracking.clutter_plots == rep.sim.clutter.sum()
     assert len(measurement_errors(rep.sim)) == int((~rep.sim.clutter).sum())

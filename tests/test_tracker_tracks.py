@@ -167,6 +167,36 @@ def test_m_of_n_with_a_miss_and_two_point():
     assert two_point.status[0] == TrackStatus.CONFIRMED
 
 
+def test_per_track_confirm_m_and_speed_gate():
+    """``initiate(confirm_m=...)`` asks more hits of its tracks; ``speed_gate`` confirms
+    a track only while its estimated horizontal speed is at most ``max_speed``."""
+    table = TrackTable()
+    q = np.array([[10e3, 50e3, 6e3]])
+    table.initiate(_plots_of(q, 0, 0.0), SENSORS, confirm_m=4)
+    table.initiate(_plots_of(q + [0.0, 0.0, 3e3], 0, 0.0), SENSORS)
+    np.testing.assert_array_equal(table.confirm_m, [4, 3])
+    for t in (4.0, 8.0):
+        table.predict(t)
+        pred = table.measurement_prediction(R3)
+        z = np.vstack([_plots_of(q, 0, t).z, _plots_of(q + [0.0, 0.0, 3e3], 0, t).z])
+        table.update([0, 1], z, pred)
+    np.testing.assert_array_equal(table.status, [TrackStatus.TENTATIVE, TrackStatus.CONFIRMED])
+    _hit(table, q, 12.0)
+    assert table.status[0] == TrackStatus.CONFIRMED  # 4 of 4
+    # a chain of plots 1 km/s apart: three hits, but too fast to be an aircraft
+    fast = TrackTable(initiator=Initiator(max_speed=700.0))
+    slow = TrackTable(initiator=Initiator(max_speed=700.0))
+    for tab, gate in ((fast, True), (slow, False)):
+        tab.initiate(_plots_of(q, 0, 0.0), SENSORS, speed_gate=gate)
+        for t in (4.0, 8.0):
+            tab.predict(t)
+            z = _plots_of(q + [1000.0 * t, 0.0, 0.0], 0, t).z
+            tab.update([0], z, tab.measurement_prediction(R3))
+        assert np.hypot(*tab.x[0, 3:5]) > 700.0
+    assert fast.status[0] == TrackStatus.TENTATIVE and fast.speed_gated[0]
+    assert slow.status[0] == TrackStatus.CONFIRMED and not slow.speed_gated[0]
+
+
 def test_tentative_deleted_after_two_misses():
     table, _ = _one_target_table()
     table.predict(4.0)

@@ -94,6 +94,11 @@ class BeamSweep:
         """Whether sensor ``s`` is (so far) a rotating radar."""
         return bool(self._rotating[s])
 
+    def undecided(self, s: int) -> bool:
+        """Whether sensor ``s`` has a period but too few plots (``min_plots``) to tell
+        whether it rotates."""
+        return bool(self.periods[s] > 0.0 and self._n[s] < self.min_plots)
+
     def phase_coherence(self, s: int) -> float:
         """Mean resultant length ``R`` of sensor ``s``'s beam phases (NaN before any plot)."""
         return float(abs(self._sum[s]) / self._n[s]) if self._n[s] else float("nan")

@@ -297,6 +297,12 @@ class TrackTable:
         Time of the last opportunity each sensor gave the track (:meth:`checked`;
         the loop books the beam crossings of rotating radars here), initially
         the track's start.
+    speed_gated : ndarray of bool, shape (T,)
+        Tracks that are confirmed only while their estimated horizontal speed
+        is at most the initiator's ``max_speed`` (:meth:`initiate`).
+    confirm_m : ndarray of int64, shape (T,)
+        Hits among the last ``Initiator.confirm_n`` opportunities that confirm
+        each track (``Initiator.confirm_m`` unless :meth:`initiate` was told more).
     time : float
         Latest time the table was predicted to (``-inf`` before any).
     """
@@ -329,6 +335,8 @@ class TrackTable:
         S = self.revisit.size
         self.last_seen = np.zeros((0, S))
         self.last_checked = np.zeros((0, S))
+        self.speed_gated = np.zeros(0, dtype=bool)
+        self.confirm_m = np.zeros(0, dtype=np.int64)
         self.time = -np.inf
         self._next_id = 0
         self._ever = np.zeros(64, dtype=bool)  # by track id: confirmed at some time
@@ -345,6 +353,8 @@ class TrackTable:
         "seen_by",
         "last_seen",
         "last_checked",
+        "speed_gated",
+        "confirm_m",
     )
 
     # ---- views -------------------------------------------------------------
@@ -520,7 +530,11 @@ class TrackTable:
         self.record_scan(_NO_ROWS, np.asarray(rows, dtype=np.intp).reshape(-1))
 
     def _confirm(self, r: Index) -> None:
-        passed = np.bitwise_count(self.history[r]) >= self.initiator.confirm_m
+        passed = np.bitwise_count(self.history[r]) >= self.confirm_m[r]
+        gated = self.speed_gated[r]
+        if gated.any():
+            v = self._ekf.x[r[gated], 3:5]
+            passed[gated] &= np.einsum("ij,ij->i", v, v) <= self.initiator.max_speed**2
         rp = r[passed]
         self.status[rp] = TrackStatus.CONFIRMED
         self._ever[self.track_id[rp]] = True
@@ -538,8 +552,30 @@ class TrackTable:
         plots: PlotArrays,
         sensors: SensorSet,
         geometry: PlotGeometry | None = None,
+        speed_gate: ArrayLike | bool = False,
+        confirm_m: ArrayLike | int | None = None,
     ) -> NDArray[np.int64]:
-        """Start one tentative track per plot (see :class:`Initiator`); return the new ids."""
+        """Start one tentative track per plot (see :class:`Initiator`); return the new ids.
+
+        Parameters
+        ----------
+        plots : PlotArrays
+            The plots, one track each.
+        sensors : SensorSet
+        geometry : PlotGeometry, optional
+            See :meth:`Initiator.initial_state`.
+        speed_gate : bool or array_like of bool, shape (k,)
+            Per plot (or for all): its track passes the M-of-N test only while its
+            estimated horizontal speed is at most ``Initiator.max_speed``
+            (:attr:`speed_gated`).  The one-point start's velocity prior
+            (std ``max_speed / sqrt(3)`` per axis) lets a tentative track chain
+            plots faster than any aircraft; clutter plots that happen to fall in
+            its gates then make a track that this test refuses to confirm.
+        confirm_m : int or array_like of int, shape (k,), optional
+            Per plot (or for all): the hits among the last ``Initiator.confirm_n``
+            opportunities that confirm its track (default ``Initiator.confirm_m``;
+            clamped to ``[1, confirm_n]``), e.g. more for a radar with clutter.
+        """
         x0, P0, t0 = self.initiator.initial_state(plots, sensors, geometry)
         k = len(x0)
         r = self._ekf.add(x0, P0, t0)
@@ -563,6 +599,13 @@ class TrackTable:
         self.last_seen = np.concatenate((self.last_seen, seen))
         self.last_checked = np.concatenate(
             (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
+        self.speed_gated = np.concatenate(
+            (self.speed_gated, np.broadcast_to(np.asarray(speed_gate, dtype=bool), (k,))))
+        ini = self.initiator
+        m = np.clip(np.broadcast_to(np.asarray(ini.confirm_m if confirm_m is None
+                                               else confirm_m, dtype=np.int64), (k,)),
+                    1, ini.confirm_n)
+        self.confirm_m = np.concatenate((self.confirm_m, m))
         self._confirm(r)  # M = 1 confirms at once
         if k:
             self.time = max(self.time, float(np.max(t0)))

@@ -297,12 +297,8 @@ class TrackTable:
         Time of the last opportunity each sensor gave the track (:meth:`checked`;
         the loop books the beam crossings of rotating radars here), initially
         the track's start.
-    speed_gated : ndarray of bool, shape (T,)
-        Tracks that are confirmed only while their estimated horizontal speed
-        is at most the initiator's ``max_speed`` (:meth:`initiate`).
-    confirm_m : ndarray of int64, shape (T,)
-        Hits among the last ``Initiator.confirm_n`` opportunities that confirm
-        each track (``Initiator.confirm_m`` unless :meth:`initiate` was told more).
+    speed_gated, confirm_m : ndarray of bool, of int64, shape (T,)
+        Per track, :meth:`initiate`'s ``speed_gate`` and ``confirm_m``.
     time : float
         Latest time the table was predicted to (``-inf`` before any).
     """
@@ -353,8 +349,7 @@ class TrackTable:
         "seen_by",
         "last_seen",
         "last_checked",
-        "speed_gated",
-        "confirm_m",
+        "speed_gated", "confirm_m",
     )
 
     # ---- views -------------------------------------------------------------
@@ -530,11 +525,9 @@ class TrackTable:
         self.record_scan(_NO_ROWS, np.asarray(rows, dtype=np.intp).reshape(-1))
 
     def _confirm(self, r: Index) -> None:
-        passed = np.bitwise_count(self.history[r]) >= self.confirm_m[r]
-        gated = self.speed_gated[r]
-        if gated.any():
-            v = self._ekf.x[r[gated], 3:5]
-            passed[gated] &= np.einsum("ij,ij->i", v, v) <= self.initiator.max_speed**2
+        v = self._ekf.x[r, 3:5]
+        passed = (np.bitwise_count(self.history[r]) >= self.confirm_m[r]) & (
+            ~self.speed_gated[r] | (np.einsum("ij,ij->i", v, v) <= self.initiator.max_speed**2))
         rp = r[passed]
         self.status[rp] = TrackStatus.CONFIRMED
         self._ever[self.track_id[rp]] = True
@@ -552,29 +545,14 @@ class TrackTable:
         plots: PlotArrays,
         sensors: SensorSet,
         geometry: PlotGeometry | None = None,
-        speed_gate: ArrayLike | bool = False,
-        confirm_m: ArrayLike | int | None = None,
+        speed_gate: ArrayLike | bool = False, confirm_m: ArrayLike | int | None = None,
     ) -> NDArray[np.int64]:
         """Start one tentative track per plot (see :class:`Initiator`); return the new ids.
 
-        Parameters
-        ----------
-        plots : PlotArrays
-            The plots, one track each.
-        sensors : SensorSet
-        geometry : PlotGeometry, optional
-            See :meth:`Initiator.initial_state`.
-        speed_gate : bool or array_like of bool, shape (k,)
-            Per plot (or for all): its track passes the M-of-N test only while its
-            estimated horizontal speed is at most ``Initiator.max_speed``
-            (:attr:`speed_gated`).  The one-point start's velocity prior
-            (std ``max_speed / sqrt(3)`` per axis) lets a tentative track chain
-            plots faster than any aircraft; clutter plots that happen to fall in
-            its gates then make a track that this test refuses to confirm.
-        confirm_m : int or array_like of int, shape (k,), optional
-            Per plot (or for all): the hits among the last ``Initiator.confirm_n``
-            opportunities that confirm its track (default ``Initiator.confirm_m``;
-            clamped to ``[1, confirm_n]``), e.g. more for a radar with clutter.
+        ``speed_gate`` (bool, per plot or for all): the track passes M of N only at a
+        horizontal speed of at most ``max_speed`` (clutter chained through one-point
+        gates moves faster); ``confirm_m`` (int, per plot or for all; default
+        ``Initiator.confirm_m``, clamped to ``[1, confirm_n]``): the M it needs.
         """
         x0, P0, t0 = self.initiator.initial_state(plots, sensors, geometry)
         k = len(x0)
@@ -601,10 +579,8 @@ class TrackTable:
             (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
         self.speed_gated = np.concatenate(
             (self.speed_gated, np.broadcast_to(np.asarray(speed_gate, dtype=bool), (k,))))
-        ini = self.initiator
-        m = np.clip(np.broadcast_to(np.asarray(ini.confirm_m if confirm_m is None
-                                               else confirm_m, dtype=np.int64), (k,)),
-                    1, ini.confirm_n)
+        m = np.asarray(self.initiator.confirm_m if confirm_m is None else confirm_m, np.int64)
+        m = np.clip(np.broadcast_to(m, (k,)), 1, self.initiator.confirm_n)
         self.confirm_m = np.concatenate((self.confirm_m, m))
         self._confirm(r)  # M = 1 confirms at once
         if k:

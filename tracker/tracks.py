@@ -297,6 +297,8 @@ class TrackTable:
         Time of the last opportunity each sensor gave the track (:meth:`checked`;
         the loop books the beam crossings of rotating radars here), initially
         the track's start.
+    speed_gated, confirm_m : ndarray of bool, of int64, shape (T,)
+        Per track, :meth:`initiate`'s ``speed_gate`` and ``confirm_m``.
     time : float
         Latest time the table was predicted to (``-inf`` before any).
     """
@@ -329,6 +331,8 @@ class TrackTable:
         S = self.revisit.size
         self.last_seen = np.zeros((0, S))
         self.last_checked = np.zeros((0, S))
+        self.speed_gated = np.zeros(0, dtype=bool)
+        self.confirm_m = np.zeros(0, dtype=np.int64)
         self.time = -np.inf
         self._next_id = 0
         self._ever = np.zeros(64, dtype=bool)  # by track id: confirmed at some time
@@ -345,6 +349,7 @@ class TrackTable:
         "seen_by",
         "last_seen",
         "last_checked",
+        "speed_gated", "confirm_m",
     )
 
     # ---- views -------------------------------------------------------------
@@ -520,7 +525,9 @@ class TrackTable:
         self.record_scan(_NO_ROWS, np.asarray(rows, dtype=np.intp).reshape(-1))
 
     def _confirm(self, r: Index) -> None:
-        passed = np.bitwise_count(self.history[r]) >= self.initiator.confirm_m
+        v = self._ekf.x[r, 3:5]
+        passed = (np.bitwise_count(self.history[r]) >= self.confirm_m[r]) & (
+            ~self.speed_gated[r] | (np.einsum("ij,ij->i", v, v) <= self.initiator.max_speed**2))
         rp = r[passed]
         self.status[rp] = TrackStatus.CONFIRMED
         self._ever[self.track_id[rp]] = True
@@ -538,8 +545,15 @@ class TrackTable:
         plots: PlotArrays,
         sensors: SensorSet,
         geometry: PlotGeometry | None = None,
+        speed_gate: ArrayLike | bool = False, confirm_m: ArrayLike | int | None = None,
     ) -> NDArray[np.int64]:
-        """Start one tentative track per plot (see :class:`Initiator`); return the new ids."""
+        """Start one tentative track per plot (see :class:`Initiator`); return the new ids.
+
+        ``speed_gate`` (bool, per plot or for all): the track passes M of N only at a
+        horizontal speed of at most ``max_speed`` (clutter chained through one-point
+        gates moves faster); ``confirm_m`` (int, per plot or for all; default
+        ``Initiator.confirm_m``, clamped to ``[1, confirm_n]``): the M it needs.
+        """
         x0, P0, t0 = self.initiator.initial_state(plots, sensors, geometry)
         k = len(x0)
         r = self._ekf.add(x0, P0, t0)
@@ -563,6 +577,11 @@ class TrackTable:
         self.last_seen = np.concatenate((self.last_seen, seen))
         self.last_checked = np.concatenate(
             (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
+        self.speed_gated = np.concatenate(
+            (self.speed_gated, np.broadcast_to(np.asarray(speed_gate, dtype=bool), (k,))))
+        m = np.asarray(self.initiator.confirm_m if confirm_m is None else confirm_m, np.int64)
+        m = np.clip(np.broadcast_to(m, (k,)), 1, self.initiator.confirm_n)
+        self.confirm_m = np.concatenate((self.confirm_m, m))
         self._confirm(r)  # M = 1 confirms at once
         if k:
             self.time = max(self.time, float(np.max(t0)))

@@ -8,7 +8,11 @@ and component: RMSE / sqrt(CRLB), the largest |error| / sqrt(CRLB), and the
 
     python benchmarks/closed_loop_crlb.py [--seeds 20] [--estimator gls] [scenario ...]
     python benchmarks/closed_loop_crlb.py shipborne --seeds 300 --first-seed 0 --truth-association
-    python benchmarks/closed_loop_crlb.py opensky --trajectories FILE --seeds 12 --first-seed 1
+    python benchmarks/closed_loop_crlb.py opensky --seeds 12 --first-seed 1
+    python benchmarks/closed_loop_crlb.py shipborne --truth-association --swap-labels 0.05
+
+``--swap-labels F``: with ``--truth-association``, a fraction ``F`` of the plots
+is labelled with another target (wrong associations the estimator must reject).
 """
 
 from __future__ import annotations
@@ -30,9 +34,24 @@ from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.sensors import COMPONENTS
 
 
+def swapped_labels(labels: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """``labels`` with a ``fraction`` of the labelled plots given another target's label."""
+    rng = np.random.default_rng([seed, 5])
+    out = labels.copy()
+    targets = np.unique(labels[labels >= 0])
+    if fraction <= 0.0 or targets.size < 2:
+        return out
+    idx = np.flatnonzero(labels >= 0)
+    pick = rng.choice(idx, size=int(round(fraction * idx.size)), replace=False)
+    shift = rng.integers(1, targets.size, size=pick.size)  # never the own target
+    pos = np.searchsorted(targets, labels[pick])
+    out[pick] = targets[(pos + shift) % targets.size]
+    return out
+
+
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",
                        trajectories: str | None = None,
-                       truth_association: bool = False) -> pd.DataFrame:
+                       truth_association: bool = False, swap: float = 0.0) -> pd.DataFrame:
     """One row per seed, sensor and component: error / sqrt(CRLB).
 
     ``truth_association``: instead of the loop, the batch estimator fed the
@@ -46,8 +65,9 @@ def closed_loop_errors(name: str, seeds, estimator: str = "gls",
             warnings.simplefilter("ignore")
             if truth_association:
                 est = loop_estimator(estimator, sim.sensors)
-                est.update(AssociatedBatch.of(sim.plot_arrays(), truth_labels(sim)))
-                final = est.finalize() if hasattr(est, "finalize") else est.estimate()
+                labels = swapped_labels(truth_labels(sim), swap, seed)
+                est.update(AssociatedBatch.of(sim.plot_arrays(), labels))
+                final = est.finalize()
             else:
                 final = run_loop(sim.plot_arrays(), sim.sensors,
                                  loop_estimator(estimator, sim.sensors), fuse=False).estimate
@@ -73,10 +93,14 @@ def main() -> None:
     ap.add_argument("--trajectories", help="OpenSky state-vector CSV for the opensky scenario")
     ap.add_argument("--truth-association", action="store_true",
                     help="batch estimator on the true association instead of the closed loop")
+    ap.add_argument("--swap-labels", type=float, default=0.0, metavar="F",
+                    help="with --truth-association: give this fraction of the plots another "
+                         "target's label (default: 0)")
     a = ap.parse_args()
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     df = pd.concat([closed_loop_errors(n, seeds, a.estimator, a.trajectories,
-                                       a.truth_association) for n in a.scenarios])
+                                       a.truth_association, a.swap_labels)
+                     for n in a.scenarios])
     g = df.groupby(["scenario", "sensor", "component"]).z
     out = pd.DataFrame({"runs": g.size(), "rmse_over_sqrt_crlb": g.apply(lambda z: np.sqrt(
         np.mean(z**2))), "mean_over_sqrt_crlb": g.mean(), "max_abs_over_sqrt_crlb":

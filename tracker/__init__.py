@@ -9,6 +9,8 @@ models, in computation units (metres, seconds, radians):
 - ``plots``: plots as arrays and their common-frame geometry;
 - ``motion``: the constant-velocity model and its process noise;
 - ``ekf``: the batched extended Kalman filter of the tracks;
-- ``tracks``: track initiation, confirmation and deletion around that filter (the scan
-  protocol the closed loop, :mod:`mudeca.bias.loop`, drives).
+- ``track_rules``: track initiation, M-of-N confirmation and deletion rules;
+- ``tracks``: the track table around that filter and those rules (the scan protocol the
+  closed loop, :mod:`mudeca.bias.loop`, drives);
+- ``beams``: rotating antennas -- whether a radar rotates, when its beam crossed an azimuth.
 """

@@ -419,9 +419,8 @@ class MuDecaLoop:
         gamma = gate_threshold(c.gate_probability, m)
         gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
         if len(tt):
-            tt.accel_std = (c.accel_std_rotating if self.sweep.rotating(s)
-                            else c.accel_std)
-            tt.predict(t)
+            tt.predict(t, accel_std=(c.accel_std_rotating if self.sweep.rotating(s)
+                                     else c.accel_std))
             pred = tt.measurement_prediction(sensor, self._RX[s])
             zm = z[:, :m]
             # NIS of every pair that can be inside the widest gate used below (else inf)

@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 from mudeca.association.assign import Associator, GlobalNearestNeighbour
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
-from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, concat_plots
+from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
@@ -549,9 +549,7 @@ def run_loop(
     if batch_seconds is None:
         chunks = [order]
     else:
-        t = plots.time[order]
-        edges = np.arange(t[0], t[-1] + batch_seconds, batch_seconds)[1:]
-        chunks = np.split(order, np.searchsorted(t, edges, side="left"))
+        chunks = np.split(order, batch_cuts(plots.time[order], batch_seconds))
     for idx in chunks:
         if idx.size == 0:
             continue

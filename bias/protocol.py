@@ -11,6 +11,8 @@ which estimator it holds.  Every estimator follows :class:`BiasEstimator`::
     est.reset()            # forget everything
 
 :func:`mudeca.bias.registry.make_estimator` builds one by name.
+:func:`batch_cuts` cuts a time-sorted table into the batches fed to the loop or an
+estimator (``--update-interval``, ``run_loop(batch_seconds=...)``).
 """
 
 from __future__ import annotations
@@ -84,3 +86,57 @@ def concat_plots(parts: list[PlotArrays]) -> PlotArrays:
         np.concatenate([p.altitude for p in parts]),
         np.concatenate([p.row for p in parts]),
     )
+
+
+#: Up to this many batch edges are laid out in full; beyond, only those at the data.
+_MAX_EDGES = 1_000_000
+
+
+def batch_cuts(t: NDArray[np.float64], dt: float) -> NDArray[np.int64]:
+    """Where the sorted times ``t`` are cut into batches of ``dt`` seconds.
+
+    The batch edges are ``t[0] + dt, t[0] + 2 dt, ...`` up to ``t[-1] + dt``
+    (as ``np.arange`` lays them out); a batch holds the times ``<=`` its
+    edge and ``>`` the previous one.  Only non-empty batches are returned,
+    and beyond ``_MAX_EDGES`` edges only those next to the data are computed,
+    so that the work does not grow with the span of the times: a recording
+    of a day cut into 1 ms batches costs no more than its plots.
+
+    Parameters
+    ----------
+    t : ndarray of float, shape (N,)
+        Sorted times (s), N >= 1.
+    dt : float
+        Batch length (s), > 0.
+
+    Returns
+    -------
+    ndarray of int
+        Increasing end positions (exclusive) of the non-empty batches; the
+        plots after the last one (beyond the last edge) are the remainder.
+
+    Raises
+    ------
+    ValueError
+        ``dt`` is not a positive number or is below the resolution of the
+        times (``t[0] + dt == t[0]``).
+    """
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"the update interval must be a positive number (got {dt!r})")
+    t0, t1 = float(t[0]), float(t[-1])
+    start = t0 + dt
+    if not start > t0:
+        raise ValueError(f"the update interval {dt:g} s is below the resolution of the "
+                         f"times (about {np.spacing(abs(t0)):.3g} s at {t0:.6g} s)")
+    n_edges = int(np.ceil(((t1 + dt) - start) / dt))
+    if n_edges <= _MAX_EDGES:
+        cuts = np.searchsorted(t, np.arange(start, t1 + dt, dt), side="right")
+    else:  # the same edges as arange lays them out, only those next to the data
+        step = (start + dt) - start  # arange: e0 = start, e1 = start + dt, ek = start + k step
+        k = np.ceil((t - start) / step).astype(np.int64)
+        k = np.unique(np.clip(np.concatenate((k - 1, k, k + 1)), 0, n_edges - 1))
+        edges = np.where(k == 0, start, np.where(k == 1, start + dt, start + k * step))
+        cuts = np.searchsorted(t, edges, side="right")
+    cuts = cuts[cuts > 0]
+    keep = np.concatenate(([True], np.diff(cuts) > 0)) if cuts.size else cuts.astype(bool)
+    return cuts[keep].astype(np.int64)

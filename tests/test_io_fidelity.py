@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mudeca.bias.labelled import batch_cuts
+from mudeca.bias.protocol import batch_cuts
 from mudeca.scenarios.io import column_labels, read_plots, read_sensors, write_plots
 from mudeca.scenarios.io.errors import InputError, InputWarning
 from mudeca.scenarios.io.plot_checks import MAX_TIME_GAP
@@ -111,13 +111,13 @@ def _reference_cuts(t: np.ndarray, dt: float) -> list[int]:
 
 
 def test_batch_cuts_equal_the_arange_batches_and_do_not_grow_with_the_span(monkeypatch):
-    import mudeca.bias.labelled as labelled
+    import mudeca.bias.protocol as protocol
 
     rng = np.random.default_rng(3)
     for dt in (1.0, 0.37, 2.5):
         t = np.sort(np.concatenate([rng.uniform(0, 300, 500), np.arange(0.0, 300.0, dt)]))
         assert batch_cuts(t, dt).tolist() == _reference_cuts(t, dt)
-        monkeypatch.setattr(labelled, "_MAX_EDGES", 10)  # the sparse path, same batches
+        monkeypatch.setattr(protocol, "_MAX_EDGES", 10)  # the sparse path, same batches
         assert batch_cuts(t, dt).tolist() == _reference_cuts(t, dt)
         monkeypatch.undo()
     # 1.7e9 s at 1 s batches: was a 12.7 GiB np.arange, now one cut per non-empty batch

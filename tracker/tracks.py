@@ -329,12 +329,10 @@ class TrackTable:
     def coast_limits(self) -> Array:
         """Each track's coast limit (s): :meth:`Deleter.coast_limit` of its longest
         revisit period among the sensors that have seen it."""
-        seen = (self.seen_by[:, None] >> np.arange(self.revisit.size)) & 1 == 1
-        rev = np.where(seen, self.revisit, np.nan)
-        with np.errstate(all="ignore"):
-            longest = np.where(seen.any(axis=1) & ~np.isnan(rev).all(axis=1),
-                               np.nanmax(np.where(np.isnan(rev), -np.inf, rev), axis=1),
-                               np.nan)
+        seen = ((self.seen_by[:, None] >> np.arange(self.revisit.size)) & 1 == 1) \
+            & ~np.isnan(self.revisit)
+        longest = np.where(seen, self.revisit, -np.inf).max(axis=1, initial=-np.inf)
+        longest[np.isneginf(longest)] = np.nan  # no sensor with a period has seen it
         return self.deleter.coast_limit(longest)
 
     def miss(self, rows: ArrayLike) -> None:

@@ -293,9 +293,9 @@ class MuDecaLoop:
                 continue
             # an estimate less certain than the prior says nothing the prior does not:
             # keep the prior there (a wider gate than the prior's would take in anything)
-            det = est.determined[k] & (np.nan_to_num(np.diag(est.cov(s.id)), nan=np.inf)
-                                       < self._prior)
-            P = np.nan_to_num(est.cov(s.id), nan=0.0)
+            C = est.cov(s.id)
+            det = est.determined[k] & (np.nan_to_num(np.diag(C), nan=np.inf) < self._prior)
+            P = np.nan_to_num(C, nan=0.0)
             P[~det, :] = 0.0
             P[:, ~det] = 0.0
             P[~det, ~det] = self._prior[~det]

@@ -20,7 +20,6 @@ import numpy as np
 from mudeca.scenarios.io.errors import InputError
 
 PathArg = str | PathLike[str]
-Origin = tuple[float, float, float]
 
 
 def source_name(path: PathArg) -> str:

@@ -1,5 +1,9 @@
 """Closed-loop throughput: plots per second at 10 and 50 targets with two radars.
 
+``--rotating``: the same radars rotating (4.8 s per revolution, the second half a
+revolution out of phase: each plot stamped when the beam crosses its target) with
+``--clutter`` false plots per revolution each (default 20), for 600 s.
+
 Two 3-D radars 1 km apart, asynchronous (the second half a period later),
 biases of a few gate widths; the whole μ-DECA loop (compensate, predict,
 gate, GNN, update, initiate/delete, GLS re-estimation every second) on one
@@ -9,6 +13,7 @@ target is 1e5 plots/s at 50 targets.
 
     python benchmarks/bench_loop.py [--duration 300] [--targets 10 50] [--periods 1.0 0.1]
                                     [--repeat 3] [--estimator gls]
+    python benchmarks/bench_loop.py --rotating [--clutter 20] [--targets 10 50]
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ sigma = {{ range = 15.0, azimuth = 0.1, elevation = 0.1 }}
 reference = true
 period = {period}
 pd = 0.98
+{rotation_a}
 
 [[sensor]]
 id = "B"
@@ -54,6 +60,7 @@ period = {period}
 phase = {phase}
 pd = 0.98
 bias = {{ range = 300.0, azimuth = 0.6, elevation = 0.4 }}
+{rotation_b}
 
 [targets]
 count = {targets}
@@ -72,11 +79,19 @@ def main() -> None:
     ap.add_argument("--periods", type=float, nargs="+", default=[1.0, 0.1])
     ap.add_argument("--estimator", default="gls")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--rotating", action="store_true",
+                    help="rotating radars (4.8 s) with clutter instead of synchronous scans")
+    ap.add_argument("--clutter", type=float, default=20.0,
+                    help="false plots per revolution and radar with --rotating (default 20)")
     a = ap.parse_args()
-    for period, n in [(p, n) for p in a.periods for n in a.targets]:
-        duration = a.duration * min(1.0, period / 0.5)  # ~30k plots at 50 targets
+    rot = (f"rotating = true\nclutter = {a.clutter}\nmax_range = 120000.0"
+           if a.rotating else "")
+    periods = [4.8] if a.rotating else a.periods
+    for period, n in [(p, n) for p in periods for n in a.targets]:
+        duration = 600.0 if a.rotating else a.duration * min(1.0, period / 0.5)
         scen = scenario_from_string(TEMPLATE.format(duration=duration, targets=n, period=period,
-                                                    phase=period / 2), "bench")
+                                                    phase=period / 2, rotation_a=rot,
+                                                    rotation_b=rot), "bench")
         sim = simulate(scen, seed=1)
         plots = sim.plot_arrays()
         dt = np.inf
@@ -87,7 +102,9 @@ def main() -> None:
                 res = run_loop(plots, sim.sensors, loop_estimator(a.estimator, sim.sensors),
                                fuse=False)
             dt = min(dt, time.perf_counter() - t0)
-        print(f"period {period:4.2f} s, {n:3d} targets: {len(plots):7d} plots in {dt:6.2f} s = "
+        kind = f"rotating, {a.clutter:g} clutter/rev" if a.rotating else "synchronous"
+        print(f"{kind}, period {period:4.2f} s, {n:3d} targets: {len(plots):7d} plots in "
+              f"{dt:6.2f} s = "
               f"{len(plots) / dt:9.0f} plots/s  ({(res.labels >= 0).mean():.1%} associated, "
               f"estimator {a.estimator})")
 

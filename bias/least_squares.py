@@ -235,6 +235,8 @@ class BatchLeastSquares:
         if full is None:
             return False
         slots = full.slots
+        if slots.size == 0:
+            return True  # only the reference radar: nothing is estimated
         # every point the stored equations were linearised at: the full solve's and each
         # absorbed segment's
         pts = np.array([full.X.reshape(-1)[slots], *full.lin])

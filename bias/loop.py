@@ -54,6 +54,7 @@ from mudeca.bias.solve import compensate
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sectors import pair_nis, sector_pairs
 from mudeca.tracker.sensors import SensorSet
 from mudeca.tracker.tracks import Deleter, Initiator, TrackTable
 
@@ -107,12 +108,23 @@ class LoopConfig:
         its predicted azimuth; missed when the radar gave it no plot within
         half a revolution of that crossing.  Other radars: every scan is an
         opportunity for the tracks it has seen before.
-    accel_std_rotating : float
-        White-noise acceleration (m/s^2) with which the tracks are predicted to
-        a rotating radar's scan: its revisit (seconds) lets a turning aircraft
-        (3 deg/s at 230 m/s: 12 m/s^2) leave a gate sized by ``accel_std``
-        (on the rotating test scenario 50 keeps a 3 deg/s turn on one track;
-        30, 40 and 60 each let it break once).
+    sector : float
+        Rotating radars: one radar's plots within this angle (rad) of beam travel
+        (default a quarter revolution) are gated and assigned together, each pair
+        with the track predicted to the plot's own time (:mod:`mudeca.tracker.sectors`).
+        The other radars' plots of that time span come after, so a track seen by
+        two radars within one sector may be updated out of time order: its state
+        is retrodicted (exact for the CV model) and its covariance takes that
+        interval's process noise once more than needed (conservative; at most the
+        sector's duration: 1.2 s at 4.8 s, 3 s at 12 s per revolution).
+    accel_psd_rotating : float
+        Square root of the acceleration spectral density (m/s^1.5, continuous
+        white noise) with which tracks are predicted to a rotating radar's
+        plots.  Over a revisit ``T`` it spreads a track by ``sqrt(q T^3 / 3)``
+        per axis: 600 m at 12 s, against the 860 m by which a 3 deg/s turn at
+        230 m/s leaves a straight prediction (on the rotating test scenario
+        15 lets the turn break its track once, 25 keeps it, 40 confirms a false
+        track).
     rotating_extra_hits : int
         A track started by a rotating radar's plot needs this many hits more
         than ``initiator.confirm_m`` (at most ``confirm_n``) to be confirmed,
@@ -144,7 +156,8 @@ class LoopConfig:
     deleter: Deleter = field(default_factory=Deleter)
     track_filter: Callable[[], BatchEKF] = BatchEKF
     sweep_margin: float = float(np.radians(10.0))
-    accel_std_rotating: float = 50.0
+    sector: float = float(np.radians(90.0))
+    accel_psd_rotating: float = 25.0
     rotating_extra_hits: int = 1
 
 
@@ -404,12 +417,18 @@ class MuDecaLoop:
                                          tent[a2.unassigned_tracks])))
         return rows[order], cols[order], free_t, left[a2.unassigned_plots]
 
-    def _scan(self, plots: PlotArrays, s: int, t: float, z: Array) -> IntArray:
+    def _scan(self, plots: PlotArrays, s: int, t: float, z: Array,
+              sector: bool = False) -> IntArray:
         """Process one scan of sensor ``s`` (compensated values ``z``); return track ids.
 
-        Predict every track to the scan time; one measurement prediction
-        (``h``, ``H``, ``S = H P H^T + R + P_X`` and ``S^-1``) serves the gate,
-        the assignment and the update of the assigned tracks.
+        Predict every track to the scan time ``t``; one measurement prediction
+        (``h``, ``H``, ``S = H P H^T + R + P_X``, ``S^-1``) serves the gate, the
+        assignment and the update.  A rotating radar's ``sector`` (its plots over
+        up to ``LoopConfig.sector`` of beam travel, the last at ``t``): each pair that may gate
+        (:func:`~mudeca.tracker.sectors.sector_pairs`) is gated with the track
+        predicted to the plot's own time (:func:`~mudeca.tracker.sectors.pair_nis`),
+        and each assigned track is
+        predicted to its plot's time and updated there.
         """
         c = self.config
         sensor = self.sensors[s]
@@ -419,12 +438,21 @@ class MuDecaLoop:
         gamma = gate_threshold(c.gate_probability, m)
         gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
         if len(tt):
-            tt.predict(t, accel_std=(c.accel_std_rotating if self.sweep.rotating(s)
-                                     else c.accel_std))
-            pred = tt.measurement_prediction(sensor, self._RX[s])
+            accel = c.accel_psd_rotating if sector else c.accel_std
             zm = z[:, :m]
             # NIS of every pair that can be inside the widest gate used below (else inf)
-            d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
+            if sector:
+                rows, cols, seen_as = sector_pairs(
+                    tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], t, gamma_init,
+                    accel, c.sweep_margin)
+                d2 = np.full((len(tt), len(plots)), np.inf)
+                d2[rows, cols] = pair_nis(c.track_filter(), tt, sensor, self._RX[s],
+                                          plots.time, zm, rows, cols, accel)
+            else:
+                tt.predict(t, accel_std=accel)
+                pred = tt.measurement_prediction(sensor, self._RX[s])
+                d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
+                seen_as = pred.zhat
             if self.sweep.rotating(s):
                 r_a, p_a, unassigned_tracks, unassigned = self._assign_confirmed_first(
                     d2, gamma)
@@ -432,8 +460,14 @@ class MuDecaLoop:
                 a = c.association.assign(d2, d2 <= gamma)
                 r_a, p_a = a.track_rows, a.plot_cols
                 unassigned_tracks, unassigned = a.unassigned_tracks, a.unassigned_plots
-            missed = self._missed(s, t, unassigned_tracks, pred.zhat)
-            tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s)
+            missed = self._missed(s, t, unassigned_tracks, seen_as)
+            if sector and r_a.size:
+                tt.predict(plots.time[p_a], rows=r_a, accel_std=accel, continuous=True)
+                pred = tt.measurement_prediction(sensor, self._RX[s])
+            if not sector or r_a.size:
+                tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s)
+            else:
+                tt.record_scan(r_a, missed, s)
             out[p_a] = tt.track_id[r_a]
             if unassigned.size:
                 far = d2[:, unassigned] > gate_threshold(c.init_exclusion_probability, m)
@@ -470,33 +504,50 @@ class MuDecaLoop:
         if n == 0:
             return labels, zc, used
         order = np.lexsort((plots.sensor, plots.time))
-        ps = plots.take(order)  # sorted once: every scan below is a slice
+        ps = plots.take(order)  # sorted once: every scan below is a slice (or a sector)
         t, s = ps.time, ps.sensor
         brk = np.flatnonzero((np.diff(s) != 0) | (np.diff(t) > self.config.scan_window)) + 1
         bounds = np.concatenate([[0], brk, [n]]).tolist()
-        t_mean = np.add.reduceat(t, bounds[:-1]) / np.diff(bounds)
         lab_s = np.empty(n, dtype=np.int64)
         z_s = ps.z.copy()
         used_s = np.zeros((n, 3))
-        for k in range(len(bounds) - 1):
-            a, b = bounds[k], bounds[k + 1]
-            t_scan = float(t_mean[k])
+        done = np.zeros(n, dtype=bool)  # taken by a rotating radar's sector already
+        k, a = 0, 0
+        while k < len(bounds) - 1:
+            b = bounds[k + 1]
+            a += int(np.argmax(~done[a:b])) if a < b else 0
+            if a >= b or done[a]:  # this slice is done: the next
+                k += 1
+                a = bounds[k] if k < len(bounds) - 1 else n
+                continue
+            si = int(s[a])
+            if self.sweep.rotating(si):
+                # the sector: this radar's plots over LoopConfig.sector of beam travel
+                end = int(np.searchsorted(
+                    t, t[a] + self._period[si] * self.config.sector / TWO_PI, "left"))
+                idx = a + np.flatnonzero((s[a:end] == si) & ~done[a:end])
+                sector = True
+            else:
+                idx = a + np.flatnonzero(~done[a:b])
+                sector = False
+            done[idx] = True
+            t_scan = float(t[idx[-1]]) if sector else float(t[idx].mean())
             if t_scan >= self._next_update:
                 if np.isfinite(self._next_update):
                     self._flush(t_scan)
                 self._next_update = (t_scan if not np.isfinite(self._next_update)
                                      else self._next_update) + self.config.update_interval
-            sub = PlotArrays(t[a:b], s[a:b], ps.z[a:b], ps.altitude[a:b], ps.row[a:b])
-            si = int(s[a])
+            sub = PlotArrays(t[idx], s[idx], ps.z[idx], ps.altitude[idx], ps.row[idx])
             self.sweep.observe(si, sub.time, sub.z[:, 1])
             self._max_range[si] = max(self._max_range[si], float(sub.z[:, 0].max()))
-            z = z_s[a:b]
+            z = z_s[idx]
             if self.config.closed:
-                used_s[a:b] = self._X[si]
+                used_s[idx] = self._X[si]
                 compensate(sub, self._X, out=z)  # z - X_s
-            lab_s[a:b] = self._scan(sub, si, t_scan, z)
-            self._pending.append((sub, lab_s[a:b]))
-            self._t = t_scan
+                z_s[idx] = z
+            lab_s[idx] = self._scan(sub, si, t_scan, z, sector=sector)
+            self._pending.append((sub, lab_s[idx]))
+            self._t = max(self._t, t_scan)
         labels[order], zc[order], used[order] = lab_s, z_s, used_s
         return labels, zc, used
 

@@ -162,3 +162,52 @@ def test_sweep_undecided_until_enough_plots():
     t = np.linspace(0.0, 3.0, 12)
     sweep.observe(0, t, np.mod(2 * np.pi * t / 4.0, 2 * np.pi))
     assert not sweep.undecided(0) and sweep.rotating(0)
+
+
+def _one_fast_radar():
+    a = make_sensor("A", sigma=dict(range=40.0, azimuth=0.08, elevation=0.1),
+                    position=[0, 0, 20], reference=True, period=12.0)
+    S = SensorSet((a,))
+    rng = np.random.default_rng(7)
+    n = 10
+    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)  # spread over the whole revolution
+    start = np.c_[60e3 * np.sin(ang), 60e3 * np.cos(ang), rng.uniform(5e3, 11e3, n)]
+    hd = ang + np.pi / 2  # crossing the radar's line of sight: the azimuth moves fastest
+    vel = 300.0 * np.c_[np.sin(hd), np.cos(hd), np.zeros(n)]
+    plots, truth = _rotating_plots(S, start, vel, [np.zeros(3)], (12.0,), (0.7,), 600.0,
+                                   seed=3)
+    order = np.argsort(plots.time, kind="stable")
+    return S, plots.take(order), truth[order]
+
+
+def _feed_by_revolution(S, plots, config):
+    loop = MuDecaLoop(S, "gls", config)
+    labels = np.full(len(plots), -1, dtype=np.int64)
+    rev = np.floor((plots.time - 0.7) / 12.0)
+    last_plot_time = []
+    for k in np.unique(rev):
+        idx = np.flatnonzero(rev == k)
+        labels[idx] = loop.process(plots.take(idx))[0]
+        on = labels[idx] >= 0
+        if on.any():  # each track's state is at the time of the plot it took last
+            rows = loop.tracks.rows_of(labels[idx][on])
+            last_plot_time.append(np.abs(loop.tracks.last_update[rows] - plots.time[idx][on]))
+    return loop.confirmed(labels), np.concatenate(last_plot_time)
+
+
+def test_each_plot_of_a_revolution_is_used_at_its_own_time():
+    """A 12 s radar, 300 m/s targets crossing its line of sight all around: a revolution's
+    plots span 12 s, 3.6 km of flight.  The loop predicts each track to its own plot's
+    time (the track's state is stamped with it: a loop that took a revolution, or a
+    sector of it, as simultaneous would stamp them up to 6 s away), and keeps every target
+    on one track.  (One radar alone would keep its tracks even then, each late by the
+    same time every revolution; two radars would disagree by 300 m/s x 6 s, see the test
+    above on the estimate.)"""
+    from mudeca.bias.loop import LoopConfig
+
+    S, plots, truth = _one_fast_radar()
+    labels, dt = _feed_by_revolution(S, plots, LoopConfig())
+    late = plots.time > 120.0
+    assert dt.max() < 1e-9
+    assert _accuracy(labels[late], truth[late]) >= 0.98
+    assert np.unique(labels[labels >= 0]).size == 10

@@ -282,7 +282,7 @@ class BatchEKF:
     # ---- predict -----------------------------------------------------------
 
     def predict(self, t_new: ArrayLike, idx: ArrayLike | None = None, *,
-                accel_std: float) -> None:
+                accel_std: float, continuous: bool = False) -> None:
         """Predict tracks ``idx`` (default all) to time ``t_new`` (scalar or one per track).
 
         With ``dt = t_new - t`` per track, ``x = F x`` and ``P = F P F^T + Q`` in
@@ -290,7 +290,15 @@ class BatchEKF:
 
             Ppp' = Ppp + dt (Ppv + Ppv^T) + dt^2 Pvv
             Ppv' = Ppv + dt Pvv,    Pvv' = Pvv
-            + Q = var (dt^4/4 E_pp + dt^3/2 E_pv + dt^2 E_vv)   (cv_process_noise_batch)
+            + Q = var (dt^4/4 E_pp + dt^3/2 E_pv + dt^2 E_vv)   (discrete white noise)
+            + Q = q (|dt|^3/3 E_pp + dt |dt|/2 E_pv + |dt| E_vv)  (continuous white noise)
+
+        The discrete white-noise acceleration (a constant acceleration of
+        variance ``var = accel_std^2`` over each step) suits regular scans; its
+        ``Q`` depends on how a time span is cut into steps.  The continuous one
+        (white acceleration of spectral density ``q = accel_std^2``, m^2/s^3)
+        adds up exactly over any cut of the span, for tracks predicted at
+        irregular times (a rotating radar's plots, each at its own time).
 
         All tracks are predicted on the stored arrays without copies (the
         closed loop's hot path); a subset on a copy of its rows.
@@ -302,7 +310,10 @@ class BatchEKF:
         idx : array_like of int, optional
             Rows to predict (default all).
         accel_std : float
-            White-noise acceleration std of the CV model, m/s^2.
+            White-noise acceleration std of the CV model, m/s^2 (``continuous``:
+            the square root of its spectral density, m/s^1.5).
+        continuous : bool
+            The continuous white-noise model instead of the discrete one.
         """
         if idx is None:
             x, P = self.x, self.P
@@ -323,9 +334,15 @@ class BatchEKF:
         var = float(accel_std) ** 2
         dt2 = dt * dt
         q = np.empty((dt.size, 3))
-        q[:, 0] = dt2 * dt2
-        q[:, 1] = dt2 * dt
-        q[:, 2] = dt2
+        if continuous:  # the pattern's 1/4, 1/2, 1 times (4/3 |dt|^3, dt |dt|, |dt|)
+            adt = np.abs(dt)
+            q[:, 0] = (4.0 / 3.0) * adt * dt2
+            q[:, 1] = dt * adt
+            q[:, 2] = adt
+        else:
+            q[:, 0] = dt2 * dt2
+            q[:, 1] = dt2 * dt
+            q[:, 2] = dt2
         P += (q @ (var * _Q_PATTERN)).reshape(-1, DIM_X, DIM_X)
         if idx is None:
             self.t[:] = t_new

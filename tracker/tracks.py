@@ -218,15 +218,18 @@ class TrackTable:
     # ---- per-scan steps ----------------------------------------------------
 
     def predict(self, t: ArrayLike, rows: ArrayLike | None = None,
-                accel_std: float | None = None) -> None:
+                accel_std: float | None = None, continuous: bool = False) -> None:
         """Predict tracks (default all) to time ``t`` (scalar or one per row), with the
-        table's ``accel_std`` or the one given (the loop's level for rotating radars).
+        table's ``accel_std`` or the one given (the loop's level for rotating radars),
+        discrete or ``continuous`` white noise (:meth:`BatchEKF.predict
+        <mudeca.tracker.ekf.BatchEKF.predict>`).
 
         A track whose state is later than ``t`` (e.g. started from a plot late
         in the previous scan) is retrodicted with the same ``F`` and ``Q``
         (approximate: ``Q`` is added, not removed).
         """
-        self._ekf.predict(t, rows, accel_std=self.accel_std if accel_std is None else accel_std)
+        self._ekf.predict(t, rows, accel_std=self.accel_std if accel_std is None else accel_std,
+                          continuous=continuous)
         if np.size(t):
             self.time = max(self.time, float(np.max(t)))
 

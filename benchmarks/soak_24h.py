@@ -71,22 +71,41 @@ max_range = 110000.0
 clutter = 2.0
 bias = {{ range = 60.0, azimuth = 0.15 }}
 
-[targets]
-count = {count}
-center = [0.0, 0.0]
-radius = 60000.0
-altitude = [1000.0, 9000.0]
-speed = [120.0, 260.0]
-cross_time = [{cross_lo}, {cross_hi}]
-seed = 11
-id_prefix = "A"
+{targets}
 """
 
 
-def hour(h: int, count: int, first_seed: int):
+def day_traffic(count: int, seed: int = 11) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The day's aircraft: straight flights through a 60 km disc about the radars.
+
+    Returns the time each crosses its point of the disc (s), that point (m) and the
+    velocity (m/s), uniform in the disc, the day, heading, speed 120-260 m/s and
+    altitude 1-9 km.
+    """
+    rng = np.random.default_rng(seed)
+    rho = 60e3 * np.sqrt(rng.random(count))
+    th = rng.uniform(0.0, 2 * np.pi, count)
+    p = np.c_[rho * np.sin(th), rho * np.cos(th), rng.uniform(1e3, 9e3, count)]
+    hd = rng.uniform(0.0, 2 * np.pi, count)
+    sp = rng.uniform(120.0, 260.0, count)
+    v = np.c_[sp * np.sin(hd), sp * np.cos(hd), np.zeros(count)]
+    return rng.uniform(0.0, DAY, count), p, v
+
+
+def hour(h: int, traffic, first_seed: int):
+    """Hour ``h`` of the day: only the aircraft within 120 km of the radars then."""
+    t_cross, p, v = traffic
     t0 = h * 3600.0
-    text = TEMPLATE.format(t0=t0, seed=first_seed + h, count=count,
-                           cross_lo=-t0, cross_hi=DAY - t0)  # the same aircraft every hour
+    # within 120 km (the coverage is 110 km) at some time of the hour: at most 60 km
+    # from the radars when crossing, so within 180 km / speed of the crossing time
+    span = 180e3 / np.hypot(v[:, 0], v[:, 1])
+    near = (t_cross + span >= t0) & (t_cross - span <= t0 + 3600.0)
+    lines = []
+    for k in np.flatnonzero(near):
+        start = p[k] + v[k] * (t0 - t_cross[k])
+        lines.append(f"[[target]]\nid = \"A{k}\"\nstart = [{start[0]:.3f}, {start[1]:.3f}, "
+                     f"{start[2]:.3f}]\nvelocity = [{v[k, 0]:.6f}, {v[k, 1]:.6f}, 0.0]\n")
+    text = TEMPLATE.format(t0=t0, seed=first_seed + h, targets="\n".join(lines))
     return simulate(scenario_from_string(text, "soak"))
 
 
@@ -105,6 +124,7 @@ def main() -> None:
     a = ap.parse_args()
     # ~15 min in coverage each (a 60 km disc crossed at ~190 m/s, plus the coverage margin)
     count = int(round(a.aircraft * DAY / 900.0))
+    traffic = day_traffic(count)
     loop = None
     info = None
     n_plots = 0
@@ -112,7 +132,7 @@ def main() -> None:
     print(f"{count} aircraft over the day; chunks of {a.chunk:g} s; estimator {a.estimator}")
     print(" hour    plots  plots/s  RSS (MB)  tracks  max id   err/sqrt(CRLB) range, azimuth")
     for h in range(a.hours):
-        sim = hour(h, count, a.seed)
+        sim = hour(h, traffic, a.seed)
         plots = sim.plot_arrays()
         if loop is None:
             loop = MuDecaLoop(sim.sensors, a.estimator)

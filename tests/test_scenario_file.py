@@ -300,3 +300,24 @@ def test_builtins_are_listed_and_load() -> None:
         assert sc.source == f"{name}.toml"
         # Loading by path gives the same scenario.
         assert load_scenario(LIBRARY / f"{name}.toml").sensors.ids == sc.sensors.ids
+
+
+def test_scenario_file_with_a_byte_order_mark_reads_as_without(tmp_path):
+    from mudeca.scenarios.simulation.scenario import load_scenario_file
+
+    body = (Path(__file__).parent / "scenarios" / "rotating.toml").read_bytes()
+    plain, marked = tmp_path / "plain.toml", tmp_path / "marked.toml"
+    plain.write_bytes(body)
+    marked.write_bytes(b"\xef\xbb\xbf" + body)
+    a, b = load_scenario_file(plain), load_scenario_file(marked)
+    assert a.name == b.name and a.duration == b.duration
+    assert [s.id for s in a.sensors] == [s.id for s in b.sensors]
+
+
+def test_scenario_file_that_is_not_utf8_names_the_line(tmp_path):
+    from mudeca.scenarios.simulation.scenario import ScenarioError, load_scenario_file
+
+    f = tmp_path / "latin1.toml"
+    f.write_bytes(b'[scenario]\nname = "caf\xe9"\nduration = 10.0\n')
+    with pytest.raises(ScenarioError, match=r"latin1.toml: line 2: not UTF-8 text \(byte 0xe9"):
+        load_scenario_file(f)

@@ -95,7 +95,7 @@ from typing import Any
 import numpy as np
 
 from mudeca.scenarios.io import SENSOR_KEYS, sensors_from_dict
-from mudeca.scenarios.io.checks import Where, describe
+from mudeca.scenarios.io.checks import Where, describe, toml_text
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.sensors import parse_geodetic
 from mudeca.scenarios.simulation.error_models import SensorBias, bias_model_from_spec
@@ -493,23 +493,29 @@ def load_scenario_file(path: str | Path, trajectories: str | Path | None = None)
     Raises
     ------
     ScenarioError
-        When the file cannot be read, is not valid TOML, or fails validation;
-        the one-line message starts with the file name.
+        When the file cannot be read, is not UTF-8 text (the message names the
+        line and column; a leading byte-order mark is allowed), is not valid
+        TOML, or fails validation; the one-line message starts with the file name.
     """
     source = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        raw = Path(path).read_bytes()
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = toml_text(raw, source)
+    except InputError as exc:
+        raise ScenarioError(str(exc)) from None
     return scenario_from_string(text, source, trajectories)
 
 
 def scenario_from_string(
     text: str, source: str = "<scenario>", trajectories: str | Path | None = None
 ) -> Scenario:
-    """Parse scenario TOML text; ``source`` names it in error messages."""
+    """Parse scenario TOML text; ``source`` names it in error messages (a leading
+    byte-order mark is dropped)."""
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
     return parse_scenario(data, source, trajectories)

@@ -244,3 +244,57 @@ def test_the_base_inputs_are_valid():
     q.write_text(tomli_w.dumps(BASE_DOC))
     s = read_sensors(q)
     assert s.ids == ("R1", "R2") and math.isclose(s[0].period, 4.0)
+
+
+SCENARIO_KEYS = ["scenario", "duration", "t0", "seed", "sensor", "period", "phase", "rotating",
+                 "clutter", "clutter_elevation", "pd", "max_range", "min_range", "bias",
+                 "target", "targets", "count", "radius", "legs", "turn_rate", "velocity",
+                 "start", "speed", "heading", "altitude", "cross_time", "frame", "origin"]
+
+
+def _scenario_doc() -> dict:
+    import tomllib
+
+    return tomllib.loads((Path(__file__).parent / "scenarios" / "rotating.toml").read_text())
+
+
+def _load_scenario_or_input_error(p: Path) -> None:
+    from mudeca.scenarios.simulation.scenario import load_scenario_file
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            load_scenario_file(p)
+        except InputError as err:
+            msg = str(err)
+            assert msg and "\n" not in msg and p.name in msg, msg
+    others = [w for w in caught if not issubclass(w.category, InputWarning)]
+    assert not others, [f"{w.category.__name__}: {w.message}" for w in others]
+
+
+@SETTINGS
+@given(st.binary(max_size=300))
+def test_any_bytes_give_a_scenario_or_one_line(data):
+    p = _DIR / "scenario.toml"
+    p.write_bytes(data)
+    _load_scenario_or_input_error(p)
+
+
+@SETTINGS
+@given(st.lists(st.tuples(st.lists(st.one_of(st.integers(0, 20),
+                                             st.sampled_from(SCENARIO_KEYS)),
+                                   min_size=1, max_size=4), TOML_VALUES),
+                min_size=1, max_size=3))
+def test_mutated_scenario_files_give_a_scenario_or_one_line(edits):
+    import copy
+
+    doc = copy.deepcopy(_scenario_doc())
+    for path, value in edits:
+        _set_somewhere(doc, path, value)
+    try:
+        text = tomli_w.dumps(doc)
+    except (TypeError, ValueError):
+        return  # not representable in TOML
+    p = _DIR / "mutated_scenario.toml"
+    p.write_text(text, encoding="utf-8", errors="surrogatepass")
+    _load_scenario_or_input_error(p)

@@ -191,7 +191,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output directory for compare.csv and the figures "
                          "(default: print the tables only)")
     cp.add_argument("--workers", type=_positive_int, default=1, metavar="N",
-                    help="local processes")
+                    help="local processes, or the local Dask cluster's with --scheduler local "
+                         "(default 1)")
+    cp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run on the Dask distributed scheduler at ADDRESS (e.g. "
+                         "tcp://10.0.0.5:8786), or 'local' for a local Dask cluster; the table "
+                         "is the same as with local processes (needs mudeca[dask]; "
+                         "default: no Dask)")
     cp.add_argument("--first-seed", type=_seed, default=0, metavar="SEED",
                     help="seed of the first run (run k uses first seed + k)")
     _trajectories_arg(cp)
@@ -505,13 +511,25 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:
         _mkdir(out)
+    client = None
+    if args.scheduler is not None:  # connect first: an unreachable scheduler fails at once
+        from mudeca.scenarios.evaluation.executors import close_client, dask_client
+
+        client = dask_client(args.scheduler, args.workers)
     t0 = time.perf_counter()
-    table, extra = compare(scen, args.runs, args.estimators, workers=args.workers,
-                           first_seed=args.first_seed, config=_loop_config(args))
+    try:
+        table, extra = compare(scen, args.runs, args.estimators, workers=args.workers,
+                               scheduler=client, first_seed=args.first_seed,
+                               config=_loop_config(args), progress=sys.stderr.isatty())
+    finally:
+        if client is not None:
+            close_client(client)
     elapsed = time.perf_counter() - t0
     print(summary_tables(table))
-    print(f"{args.runs} runs x {len(args.estimators)} estimators in {elapsed:.1f} s "
-          f"({args.workers} worker{'s' if args.workers > 1 else ''})")
+    where = (f"on {args.scheduler}" if args.scheduler and args.scheduler != "local" else
+             f"{args.workers} {'Dask ' if args.scheduler else ''}"
+             f"worker{'s' if args.workers > 1 else ''}")
+    print(f"{args.runs} runs x {len(args.estimators)} estimators in {elapsed:.1f} s ({where})")
     if out is not None:
         print(_wrote(out, write_compare(table, extra, out, scen.name)))
     return 0

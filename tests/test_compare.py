@@ -1,8 +1,8 @@
 """``mudeca compare``: the Monte Carlo table, figures, and seeds that fix the numbers.
 
 Truth: the same seeds must give identical numbers with one or two worker
-processes; the table's sqrt(CRLB) must equal the bound computed directly from
-truth-associated plots.
+processes, and on a (local) Dask cluster; the table's sqrt(CRLB) must equal the
+bound computed directly from truth-associated plots.
 """
 
 from __future__ import annotations
@@ -33,6 +33,31 @@ def test_same_seeds_same_numbers_whatever_the_workers(tables):
     _, one, two, _ = tables
     num = [c for c in one.columns if c not in ("seconds_per_run",) and one[c].dtype.kind == "f"]
     np.testing.assert_array_equal(one[num].to_numpy(), two[num].to_numpy())
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_same_table(tables):
+    """``--scheduler``: the runs on a Dask distributed cluster (here a LocalCluster of two
+    worker processes, so that the jobs are pickled as on a real cluster) give the table of
+    local processes, bit for bit."""
+    pytest.importorskip("distributed")
+    scen, one, _, _ = tables
+    dask_table, _ = compare(scen, 2, ["gls", "ekf"], workers=2, scheduler="local",
+                            progress=False)
+    num = [c for c in one.columns if c not in ("seconds_per_run",) and one[c].dtype.kind == "f"]
+    np.testing.assert_array_equal(one[num].to_numpy(), dask_table[num].to_numpy())
+    pd.testing.assert_frame_equal(one.drop(columns="seconds_per_run"),
+                                  dask_table.drop(columns="seconds_per_run"))
+
+
+def test_unreachable_scheduler_is_one_line(tmp_path):
+    pytest.importorskip("distributed")
+    r = subprocess.run([sys.executable, "-m", "mudeca.scenarios.cli", "compare", "short_baseline",
+                        "--runs", "1", "--estimators", "gls", "--scheduler",
+                        "tcp://127.0.0.1:9"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "--scheduler tcp://127.0.0.1:9" in r.stderr
 
 
 @pytest.mark.slow

@@ -6,22 +6,24 @@ estimator and component, the RMSE of the final estimate, sqrt(CRLB) (from
 truth-associated plots), their ratio, the ANEES of the reported covariance
 with its 95 % chi-square band, the median convergence time (to within
 3 sqrt(CRLB(t))), the association accuracy and the run time.  Runs spread
-over local processes; the seeds fix the numbers whatever the worker count.
+over local processes or a Dask cluster (:mod:`mudeca.scenarios.evaluation.executors`);
+the seeds fix the numbers whatever runs them.
 """
 
 from __future__ import annotations
 
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from mudeca.bias.crlb import anees_band, nees
 from mudeca.bias.loop import LoopConfig, run_loop
+from mudeca.scenarios.evaluation.executors import ordered_map
 from mudeca.scenarios.evaluation.metrics import association_accuracy, crlb_history
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
 from mudeca.scenarios.io.checks import write_text
@@ -134,11 +136,18 @@ def compare(
     estimators: list[str],
     *,
     workers: int = 1,
+    scheduler: Any = None,
     first_seed: int = 0,
     config: LoopConfig | None = None,
     progress: bool = True,
 ) -> tuple[pd.DataFrame, dict]:
     """Run the Monte Carlo; return the summary table and the raw material for figures.
+
+    Run ``k`` simulates with seed ``first_seed + k``; the runs go to ``workers``
+    local processes, or with ``scheduler`` (an address, ``"local"``, or a client
+    of :func:`~mudeca.scenarios.evaluation.executors.dask_client`) to a Dask
+    cluster (:func:`~mudeca.scenarios.evaluation.executors.ordered_map`): the
+    table is the same wherever they run.
 
     Returns
     -------
@@ -162,15 +171,9 @@ def compare(
     jobs = [(scenario, s, list(estimators), config) for s in seeds]
     results: list[RunResult] = []
     bar = tqdm(total=runs, desc=f"compare {scenario.name}", disable=not progress, unit="run")
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for r in pool.map(_one_seed, jobs):  # map keeps the seed order
-                results.extend(r)
-                bar.update()
-    else:
-        for job in jobs:
-            results.extend(_one_seed(job))
-            bar.update()
+    for r in ordered_map(_one_seed, jobs, workers=workers, scheduler=scheduler):
+        results.extend(r)
+        bar.update()
     bar.close()
     # the bound: geometry is fixed by the scenario file; detections vary a little per seed
     sim0 = simulate(scenario, seed=first_seed)

@@ -8,6 +8,8 @@ line naming the file, row or key at fault (never a traceback for bad input).
 from __future__ import annotations
 
 import argparse
+import datetime as dt
+import re
 import sys
 import time
 import warnings
@@ -81,6 +83,15 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _date(text: str) -> dt.date:
+    try:
+        if re.fullmatch(r"\d{4}-\d{2}-\d{2}", text):
+            return dt.date.fromisoformat(text)
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(f"expected a date YYYY-MM-DD, got {text!r}")
+
+
 def _seed(text: str) -> int:
     try:
         v = int(text)
@@ -124,7 +135,24 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scenario", help=SCENARIO_HELP)
     sp.add_argument("--out", required=True, metavar="DIR", help="output directory")
     sp.add_argument("--seed", type=_seed, default=None, metavar="N", help=SEED_HELP)
+    sp.add_argument("--format", default="csv", choices=("csv", "asterix"),
+                    help="asterix: also write the plots as plots.ast (CAT048, CAT034 north "
+                         "markers) and each sensor's sac/sic in sensors.toml")
     _trajectories_arg(sp)
+
+    vp = sub.add_parser("convert", help="ASTERIX recording (CAT048/034/021) to a plots table",
+                        description="Read raw ASTERIX data blocks (CAT048 target reports, "
+                                    "CAT034 north markers, CAT021 ADS-B) and write the plots "
+                                    "of the sensors file's data sources (sac, sic).")
+    vp.add_argument("recording", help="the recording: raw concatenated ASTERIX data blocks")
+    vp.add_argument("--sensors", required=True, metavar="FILE",
+                    help="sensors TOML; each sensor names its data source with sac, sic")
+    vp.add_argument("--date", required=True, type=_date, metavar="YYYY-MM-DD",
+                    help="UTC date of the recording's first record")
+    vp.add_argument("--out", required=True, metavar="FILE",
+                    help="plots table (.csv or .parquet)")
+    vp.add_argument("--skip-invalid", action="store_true",
+                    help="count and list malformed data blocks instead of failing")
 
     ep = sub.add_parser("estimate", help="estimate relative biases from plots",
                         description="Estimate relative biases from the plots of unlabelled, "
@@ -371,11 +399,34 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sim = simulate(scen, seed=args.seed)
     out = Path(args.out)
     _mkdir(out)
-    written = write_simulation(sim, out)
+    written = write_simulation(sim, out, asterix=args.format == "asterix")
     print(f"{scen.name}: {len(sim.plots)} plots from {len(sim.sensors)} radars, seed {sim.seed}")
     _print_true_bias(written.truth, written.absolute, sim.sensors)
-    names = [str(f) for f in written.files]  # plots, sensors, truth (and the truth history)
-    print(f"wrote {', '.join(names[:3])}" + (f" and {names[3]}" if len(names) > 3 else ""))
+    names = [str(f) for f in written.files]  # plots, sensors, truth (history, plots.ast)
+    print(f"wrote {', '.join(names[:3])}" + (f" and {', '.join(names[3:])}"
+                                             if len(names) > 3 else ""))
+    if written.date is not None:
+        print(f"convert it with: mudeca convert {out / 'plots.ast'} --sensors "
+              f"{out / 'sensors.toml'} --date {written.date.isoformat()} --out plots.csv")
+    return 0
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from mudeca.scenarios.io.asterix import read_recording, recording_to_plots, summary_lines
+    from mudeca.scenarios.io.checks import read_bytes
+    from mudeca.scenarios.io.plots import _table_format
+
+    _table_format(args.out)
+    check_writable(args.out)
+    sensors = read_sensors(args.sensors)
+    raw = read_bytes(args.recording)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", InputWarning)
+        rec = read_recording(raw, args.recording, skip_invalid=args.skip_invalid)
+        plots, summary = recording_to_plots(rec, sensors, args.date, args.sensors)
+    _report_warnings(caught)
+    write_plots(plots, args.out)
+    print("\n".join(summary_lines(rec, summary, args.out)))
     return 0
 
 
@@ -519,6 +570,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 COMMANDS = {
     "compare": cmd_compare,
+    "convert": cmd_convert,
     "scenarios": cmd_scenarios,
     "simulate": cmd_simulate,
     "estimate": cmd_estimate,

@@ -338,7 +338,8 @@ def test_every_option_has_help_and_shows_its_default():
     import argparse
 
     parser, commands = _subparsers()
-    assert set(commands) == {"scenarios", "simulate", "estimate", "fuse", "run", "compare"}
+    assert set(commands) == {"scenarios", "simulate", "convert", "estimate", "fuse", "run",
+                             "compare"}
     for name, sp in [("mudeca", parser), *commands.items()]:
         formatter = sp._get_formatter()
         for action in sp._actions:

@@ -9,7 +9,9 @@ biases at 100 times, in the history schema).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import datetime as dt
+import math
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,14 +37,56 @@ class WrittenSimulation:
         Each radar's absolute bias (:func:`~mudeca.scenarios.evaluation.truth.absolute_bias_table`).
     files : list of Path
         The files written, in order.
+    date : datetime.date or None
+        With ``plots.ast``: the UTC date of its first record (the simulated
+        times read as Unix seconds), for ``mudeca convert --date``.
     """
 
     truth: RelativeBias
     absolute: dict[str, dict]
     files: list[Path]
+    date: dt.date | None = None
 
 
-def write_simulation(sim: SimulationResult, out: Path) -> WrittenSimulation:
+def north_marker_times(sim: SimulationResult) -> dict[str, tuple[list[float], float]]:
+    """Each rotating radar's revolution starts (its beam at north) and its period.
+
+    Revolution ``k`` starts at ``t0 + phase + k period``
+    (:mod:`mudeca.scenarios.simulation.rotation`), inside the run and the radar's
+    ``[start_time, stop_time]``.
+    """
+    scen = sim.scenario
+    out = {}
+    for s, ss in zip(scen.sensors, scen.simulation, strict=True):
+        if not ss.rotating or s.period is None:
+            continue
+        lo, hi = max(scen.t0, ss.start_time), min(scen.t_end, ss.stop_time)
+        first = scen.t0 + ss.phase
+        k0 = max(0, math.ceil((lo - first) / s.period - 1e-9))
+        times = []
+        k = k0
+        while (t := first + k * s.period) <= hi:
+            times.append(t)
+            k += 1
+        out[s.id] = (times, float(s.period))
+    return out
+
+
+def write_simulation_asterix(sim: SimulationResult, path: Path) -> dt.date:
+    """Write a simulated run's plots as an ASTERIX recording; return its ``--date``.
+
+    The sensors need data sources (:func:`~mudeca.scenarios.io.asterix.assign_sources`).
+    """
+    from mudeca.scenarios.io.asterix import encode_plots, write_recording
+
+    write_recording(path, encode_plots(sim.plots, sim.sensors, north_marker_times(sim),
+                                       source=f"{sim.scenario.name} plots"))
+    first = float(sim.plots["time"].min()) if len(sim.plots) else sim.scenario.t0
+    return dt.date(1970, 1, 1) + dt.timedelta(days=math.floor(first / 86400.0))
+
+
+def write_simulation(sim: SimulationResult, out: Path, asterix: bool = False
+                     ) -> WrittenSimulation:
     """Write a simulated run's plots, sensors and truth into the directory ``out``.
 
     Parameters
@@ -50,11 +94,20 @@ def write_simulation(sim: SimulationResult, out: Path) -> WrittenSimulation:
     sim : SimulationResult
     out : Path
         An existing directory.
+    asterix : bool
+        Also write ``plots.ast`` (the same plots as ASTERIX, without the truth
+        columns), and the sensors' data sources in ``sensors.toml``.
 
     Returns
     -------
     WrittenSimulation
     """
+    date = None
+    if asterix:
+        from mudeca.scenarios.io.asterix import assign_sources
+
+        sim = replace(sim, sensors=assign_sources(sim.sensors))
+        date = write_simulation_asterix(sim, out / "plots.ast")
     files = [out / "plots.csv", out / "sensors.toml", out / "truth.json"]
     write_plots(sim.plots, files[0])
     write_sensors(sim.sensors, files[1])
@@ -71,4 +124,6 @@ def write_simulation(sim: SimulationResult, out: Path) -> WrittenSimulation:
         hist = [relative_truth(sim, t) for t in times]
         files.append(out / "truth_history.csv")
         write_history_csv(files[-1], history_frame(hist, sim.sensors))
-    return WrittenSimulation(truth, absolute, files)
+    if asterix:
+        files.append(out / "plots.ast")
+    return WrittenSimulation(truth, absolute, files, date)

@@ -43,7 +43,11 @@ SENSOR_KEYS: tuple[str, ...] = (
     "measures",
     "reference",
     "period",
+    "sac",
+    "sic",
 )
+#: The keys naming a sensor's ASTERIX data source (both or neither), 0-255 each.
+SOURCE_KEYS: tuple[str, str] = ("sac", "sic")
 _TOP_KEYS = ("frame", "sensor")
 _FRAME_KEYS = ("origin",)
 _GEODETIC_KEYS = ("lat", "lon", "alt")
@@ -227,7 +231,8 @@ def parse_sensor_table(
         ``position``/``site``, non-finite or wrong-typed numbers, latitude or
         longitude out of range, ``measures`` not one of the two allowed sets,
         ``sigma`` components missing, extra (elevation for a 2-D sensor) or
-        not > 0, ``reference`` not a boolean, ``period`` not > 0, or a
+        not > 0, ``reference`` not a boolean, ``period`` not > 0, only one
+        of ``sac``/``sic`` or either not a whole number in [0, 255], or a
         number beyond its sane limit (:data:`SENSOR_LIMITS`; the message
         names the key, e.g. ``sigma.range must be <= 100000 (got
         1e+300)``).
@@ -308,6 +313,7 @@ def parse_sensor_table(
     if period is not None:
         period = _at_most(toml_number(period, w, "period", positive=True), w, "period")
 
+    source = _data_source(tbl, w)
     extras = {k: tbl[k] for k in extra_keys if k in tbl}
     try:
         sensor = make_sensor(
@@ -323,7 +329,26 @@ def parse_sensor_table(
         )
     except (ValueError, ArithmeticError) as err:  # pragma: no cover - validated above
         raise InputError(f"{w}: {err}") from None
-    return replace(sensor, extra=dict(extras)), extras
+    return replace(sensor, extra={**extras, **source}), extras
+
+
+def _data_source(tbl: Mapping[str, Any], w: str) -> dict[str, int]:
+    """The ``sac``/``sic`` pair of a sensor table (``{}`` when neither is given)."""
+    given = [k for k in SOURCE_KEYS if k in tbl]
+    if not given:
+        return {}
+    if len(given) == 1:
+        other = SOURCE_KEYS[1 - SOURCE_KEYS.index(given[0])]
+        raise InputError(f"{w}: {given[0]} given without {other} (an ASTERIX data source "
+                         "needs both)", key=other)
+    out = {}
+    for k in SOURCE_KEYS:
+        v = tbl[k]
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 255:
+            raise InputError(f"{w}: {k} must be a whole number in [0, 255] (got {describe(v)})",
+                             key=k)
+        out[k] = int(v)
+    return out
 
 
 def sensors_from_dict(
@@ -378,6 +403,7 @@ def sensors_from_dict(
 
     sensors: list[Sensor] = []
     seen: dict[str, int] = {}
+    sources: dict[tuple[Any, Any], int] = {}
     for k, tbl in enumerate(tables):
         s, _ = parse_sensor_table(tbl, f"{source}: sensor[{k}]", origin)
         if s.id in seen:
@@ -386,6 +412,13 @@ def sensors_from_dict(
                 key="id",
             )
         seen[s.id] = k
+        src = (s.extra.get("sac"), s.extra.get("sic"))
+        if src[0] is not None:
+            if src in sources:
+                raise InputError(
+                    f"{source}: sensor[{k}] {s.id!r}: data source sac = {src[0]}, sic = {src[1]}"
+                    f" is also sensor[{sources[src]}]'s", key="sic")
+            sources[src] = k
         sensors.append(s)
 
     if reference is not None:
@@ -462,6 +495,9 @@ def _sensor_dict(s: Sensor) -> dict[str, Any]:
     d["reference"] = bool(s.reference)
     if s.period is not None:
         d["period"] = float(s.period)
+    for k in SOURCE_KEYS:
+        if s.extra.get(k) is not None:
+            d[k] = int(s.extra[k])  # type: ignore[call-overload]
     return d
 
 
@@ -470,7 +506,7 @@ def sensors_to_dict(sensors: SensorSet) -> dict[str, Any]:
 
     A sensor given geodetically is written with its ``site``, otherwise with
     its common-frame ``position``; ``[frame] origin`` is written when the set
-    has one.  ``Sensor.extra`` is not written.
+    has one.  Of ``Sensor.extra`` only the data source (``sac``, ``sic``) is written.
     """
     doc: dict[str, Any] = {}
     if sensors.origin is not None:

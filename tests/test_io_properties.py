@@ -298,3 +298,89 @@ def test_mutated_scenario_files_give_a_scenario_or_one_line(edits):
     p = _DIR / "mutated_scenario.toml"
     p.write_text(text, encoding="utf-8", errors="surrogatepass")
     _load_scenario_or_input_error(p)
+
+
+# --------------------------------------------------------------------------- ASTERIX
+
+
+AST_SENSORS_DOC = {"sensor": [
+    {"id": "P", "position": [0.0, 0.0, 20.0], "sigma": {"range": 30.0, "azimuth": 0.1},
+     "measures": ["range", "azimuth"], "reference": True, "sac": 1, "sic": 2, "period": 4.0},
+    {"id": "V", "position": [5e3, 0.0, 40.0],
+     "sigma": {"range": 30.0, "azimuth": 0.1, "elevation": 0.1}, "sac": 1, "sic": 3},
+]}
+
+
+def _asterix_bytes() -> bytes:
+    """A small valid recording: both radars, an unknown source, markers, ADS-B, CAT062."""
+    from mudeca.scenarios.io.asterix.cat021 import Cat021Report, encode_cat021
+    from mudeca.scenarios.io.asterix.cat034 import Cat034Message, encode_cat034
+    from mudeca.scenarios.io.asterix.cat048 import Cat048Report, encode_cat048
+    from mudeca.scenarios.io.asterix.specs import spec
+
+    def block(cat, recs):
+        return spec(cat).create(recs).unparse().to_bytes()
+
+    plots = [encode_cat048(Cat048Report(1, sic, 86398.0 + k, 10.0 + k, 30.0 * k, 5, 100.0,
+                                        8000.0 if sic == 3 else None, 0x4CA000 + k, "1234"))
+             for k in range(4) for sic in (2, 3, 9)]
+    marks = [encode_cat034(Cat034Message(1, 2, 1, 86396.0 + 4.0 * k, 4.0)) for k in range(2)]
+    adsb = [encode_cat021(Cat021Report(4, 4, 86399.5, 51.0, 0.5, 30000.0, 0x4CA001, 9))]
+    return (block(34, marks[:1]) + block(48, plots[:6]) + bytes.fromhex("3e0003")
+            + block(34, marks[1:]) + block(48, plots[6:]) + block(21, adsb))
+
+
+AST_BYTES = _asterix_bytes()
+
+
+def _convert_or_one_line(raw: bytes, skip: bool) -> None:
+    """``mudeca convert``: exit 0 with a readable plots table, or exit 2 with one line."""
+    import contextlib
+    import io
+
+    from mudeca.scenarios.cli import main
+
+    rec, sensors, out = _DIR / "rec.ast", _DIR / "ast_sensors.toml", _DIR / "rec.csv"
+    rec.write_bytes(raw)
+    sensors.write_text(tomli_w.dumps(AST_SENSORS_DOC))
+    out.unlink(missing_ok=True)
+    err, std = io.StringIO(), io.StringIO()
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stderr(err), \
+            contextlib.redirect_stdout(std):
+        warnings.simplefilter("always")
+        code = main(["convert", str(rec), "--sensors", str(sensors), "--date", "2024-01-01",
+                     "--out", str(out)] + (["--skip-invalid"] if skip else []))
+    stray = [w for w in caught if not issubclass(w.category, InputWarning)]
+    assert not stray, [str(w.message) for w in stray]
+    text = err.getvalue()
+    assert "Traceback" not in text
+    if code == 2:
+        lines = text.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("mudeca convert: error: "), text
+        assert not out.exists()
+    else:
+        assert code == 0, text
+        assert all(ln.startswith("mudeca: warning: ") for ln in text.strip().splitlines()
+                   if ln), text
+        read_plots(out, read_sensors(sensors))
+
+
+@SETTINGS
+@given(st.binary(max_size=300), st.booleans())
+def test_any_bytes_convert_or_give_one_line(data, skip):
+    _convert_or_one_line(data, skip)
+
+
+@SETTINGS
+@given(st.lists(st.tuples(st.integers(0, 10_000), st.binary(min_size=1, max_size=8)),
+                min_size=1, max_size=4), st.booleans(), st.integers(0, 10_000))
+def test_mutated_asterix_bytes_convert_or_give_one_line(edits, skip, cut):
+    data = _mutate_bytes(AST_BYTES, edits)
+    _convert_or_one_line(data[:len(data) - cut % 8], skip)
+
+
+def test_the_base_recording_converts():
+    _convert_or_one_line(AST_BYTES, False)
+    t = pd.read_csv(_DIR / "rec.csv", dtype={"address": str, "mode3a": str})
+    assert t["sensor"].tolist() == ["P", "V"] * 4
+    assert (t["time"] - 1704067200.0).tolist()[::2] == [86398.0, 86399.0, 86400.0, 86401.0]

@@ -177,7 +177,8 @@ def test_malformed_block_is_exit_2_naming_its_byte_or_skipped_and_listed(midnigh
     assert not (tmp_path / "out.csv").exists()
     code, out, err = _run(capsys, *args, "--skip-invalid")
     assert code == 0, err
-    assert f"invalid data blocks skipped (--skip-invalid): 1; first at byte {bad + 3}" in out
+    assert "invalid data blocks skipped (--skip-invalid): 1\n" in out
+    assert f"\n  byte {bad + 3}: CAT048 record 1 of the data block at byte {bad}: an item" in out
     n_conv = len(pd.read_csv(midnight / "conv.csv"))
     assert 0 < n_conv - len(pd.read_csv(tmp_path / "out.csv")) <= 64
 

@@ -37,14 +37,16 @@ from mudeca.scenarios.io.errors import InputError, InputWarning
 from mudeca.tracker.measurement import elevation_from_altitude
 from mudeca.tracker.sensors import SensorSet
 
-__all__ = ["ADSB_COLUMNS", "CONVERT_COLUMNS", "PERIOD_TOLERANCE", "ConvertSummary",
-           "recording_to_plots", "summary_lines", "unix_midnight"]
+__all__ = ["ADSB_COLUMNS", "CONVERT_COLUMNS", "LISTED_INVALID", "PERIOD_TOLERANCE",
+           "ConvertSummary", "recording_to_plots", "summary_lines", "unix_midnight"]
 
 #: Columns of ``convert``'s output, in order (``ADSB_COLUMNS`` follow ``mode3a`` when
 #: the output has CAT021 rows).
 CONVERT_COLUMNS: tuple[str, ...] = ("time", "sensor", "range", "azimuth", "elevation",
                                     "altitude", "address", "mode3a", "plot_type", "plot_id")
 ADSB_COLUMNS: tuple[str, ...] = ("lat", "lon", "alt", "nacp")
+#: Malformed data blocks listed one per line in the summary (the rest are counted).
+LISTED_INVALID = 20
 #: Relative difference between the north markers' period and the sensors file's
 #: ``period`` beyond which ``convert`` warns.
 PERIOD_TOLERANCE = 0.01
@@ -313,7 +315,8 @@ def summary_lines(rec: Recording, summary: ConvertSummary, out: str) -> list[str
     if skipped:
         lines.append(f"skipped: {skipped}")
     if rec.invalid:
-        first = rec.invalid[0]
-        lines.append(f"invalid data blocks skipped (--skip-invalid): {len(rec.invalid)}; first "
-                     f"at byte {first['offset']}: {first['reason']}")
+        lines.append(f"invalid data blocks skipped (--skip-invalid): {len(rec.invalid)}")
+        lines += [f"  byte {b['offset']}: {b['reason']}" for b in rec.invalid[:LISTED_INVALID]]
+        if len(rec.invalid) > LISTED_INVALID:
+            lines.append(f"  ... and {len(rec.invalid) - LISTED_INVALID} more")
     return lines

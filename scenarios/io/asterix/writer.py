@@ -43,14 +43,17 @@ BLOCK_RECORDS = 64
 _TYP_OF = {v: k for k, v in PLOT_TYPES.items()}
 
 
-def _cell(frame: pd.DataFrame, column: str, i: int) -> Any:
-    if column not in frame.columns:
+Columns = Mapping[str, np.ndarray]
+
+
+def _cell(frame: Columns, column: str, i: int) -> Any:
+    if column not in frame:
         return None
-    v = frame[column].iloc[i]
+    v = frame[column][i]
     return None if v is None or (not isinstance(v, str) and pd.isna(v)) else v
 
 
-def _address(frame: pd.DataFrame, i: int) -> int | None:
+def _address(frame: Columns, i: int) -> int | None:
     text = _cell(frame, "address", i)
     if text is None:
         text = _cell(frame, "mode_s", i)
@@ -66,12 +69,12 @@ def _finite(v: Any) -> float | None:
     return None if v is None or not np.isfinite(float(v)) else float(v)
 
 
-def _record(frame: pd.DataFrame, i: int, sensors: SensorSet, k: int) -> tuple[int, Any]:
+def _record(frame: Columns, i: int, sensors: SensorSet, k: int) -> tuple[int, Any]:
     s = sensors[k]
     src = sensor_source(s)
     if src is None:
         raise EncodeError(f"sensor {s.id!r} has no data source (sac, sic)")
-    t = float(frame["time"].iloc[i])
+    t = float(frame["time"][i])
     address = _address(frame, i)
     mode3a = _cell(frame, "mode3a", i)
     r = _finite(_cell(frame, "range", i))
@@ -99,7 +102,7 @@ def _record(frame: pd.DataFrame, i: int, sensors: SensorSet, k: int) -> tuple[in
     else:
         typ = (7 if s.is_3d else 5) if address is not None else 1
     return 48, encode_cat048(Cat048Report(
-        src[0], src[1], t, r / NM, float(frame["azimuth"].iloc[i]), typ,
+        src[0], src[1], t, r / NM, float(frame["azimuth"][i]), typ,
         None if alt is None else alt / FT / 100.0, height, address,
         None if mode3a is None else str(mode3a)))
 
@@ -141,15 +144,16 @@ def encode_plots(
         sensor without a data source, ...); the message names the row.
     """
     index_of = {sid: k for k, sid in enumerate(sensors.ids)}
+    columns = {str(c): plots[c].to_numpy() for c in plots.columns}
     order = np.argsort(plots["time"].to_numpy(dtype=float), kind="stable")
     events: list[tuple[float, int, int, Any]] = []  # (time, 0 marker / 1 plot, row, ...)
     for i in order:
-        sid = str(plots["sensor"].iloc[i])
+        sid = str(columns["sensor"][i])
         try:
             if sid not in index_of:
                 raise EncodeError(f"unknown sensor {sid!r}")
-            events.append((float(plots["time"].iloc[i]), 1, int(i),
-                           _record(plots, int(i), sensors, index_of[sid])))
+            events.append((float(columns["time"][i]), 1, int(i),
+                           _record(columns, int(i), sensors, index_of[sid])))
         except EncodeError as err:
             raise InputError(f"{source}: row {i}: {err}") from None
     for sid, (times, period) in (north_markers or {}).items():

@@ -188,6 +188,7 @@ def test_malformed_block_is_exit_2_naming_its_byte_or_skipped_and_listed(midnigh
     ({"--date": "24-1-1"}, "expected a date YYYY-MM-DD"),
     ({"--out": "x.txt"}, "unknown table format"),
     ({"recording": "missing.ast"}, "no such file"),
+    ({"--out": "/nonexistent-folder/o.csv"}, "no such folder"),
 ])
 def test_bad_arguments_exit_2_with_one_line(midnight, tmp_path, capsys, change, words) -> None:
     opts = {"recording": str(midnight / "plots.ast"), "--sensors": midnight / "sensors.toml",
@@ -206,3 +207,24 @@ def test_sensor_file_without_sources_is_exit_2(midnight, tmp_path, capsys) -> No
     code, _, err = _run(capsys, "convert", midnight / "plots.ast", "--sensors",
                         tmp_path / "s.toml", "--date", "1970-01-01", "--out", tmp_path / "o.csv")
     assert code == 2 and "no sensor names its ASTERIX data source" in err
+
+
+def test_records_built_from_the_specification_convert_exactly(tmp_path, capsys) -> None:
+    from tests.test_asterix_codec import HAND_CAT034, HAND_CAT048
+
+    (tmp_path / "hand.ast").write_bytes(HAND_CAT034 + HAND_CAT048)
+    (tmp_path / "s.toml").write_text(
+        '[[sensor]]\nid = "SSR"\nposition = [0.0, 0.0, 0.0]\nmeasures = ["range", "azimuth"]\n'
+        'sigma = { range = 30.0, azimuth = 0.06 }\nreference = true\nsac = 5\nsic = 17\n')
+    code, out, err = _run(capsys, "convert", tmp_path / "hand.ast", "--sensors",
+                          tmp_path / "s.toml", "--date", "2021-07-12", "--out",
+                          tmp_path / "hand.csv")
+    assert code == 0, err
+    t = pd.read_csv(tmp_path / "hand.csv", dtype={"address": str, "mode3a": str})
+    row = t.iloc[0]
+    assert row["time"] == 1626048000.0 + 45296.5  # 2021-07-12 12:34:56.5 UTC
+    assert row["range"] == 100.5 * 1852.0 and row["azimuth"] == 90.0
+    assert (row["address"], row["mode3a"], row["plot_type"]) == ("4ca2b1", "1234",
+                                                                 "modes_rollcall")
+    assert row["altitude"] == 350 * 100 * 0.3048 and row["plot_id"] == 1
+    assert "SSR: 1 north markers, revolution period n/a (one marker), I034/041 4.000 s" in out

@@ -195,6 +195,11 @@ def test_thousands_of_blocks_do_not_overflow_the_stack() -> None:
     assert rec.other_categories == {62: 5000} and len(rec.tables[48]) == 1
 
 
+def test_the_progress_bar_can_be_asked_for() -> None:
+    rec = read_recording(GOOD * 10, "rec.ast", progress=True)  # off anyway: not a terminal
+    assert len(rec.tables[48]) == 10
+
+
 def test_empty_input_has_no_records() -> None:
     rec = read_recording(b"", "empty.ast")
     assert rec.n_records == 0 and not rec.invalid

@@ -126,7 +126,7 @@ def _text(values, fmt) -> np.ndarray:
 def _radar_rows(rec: Recording, sensors: SensorSet, times: np.ndarray,
                 sources: dict, summary: ConvertSummary) -> pd.DataFrame:
     t = rec.tables[48]
-    radar = np.array([getattr(s, "kind", "radar") != "adsb" for s in sensors] + [False, False])
+    radar = np.array([getattr(s, "kind", "radar") != "adsb" for s in sensors])
     sidx = _source_index(t, sources)
     sidx = np.where((sidx >= 0) & ~radar[np.maximum(sidx, 0)], -2, sidx)
     _count_unknown(summary, 48, t, sidx == -2)
@@ -168,7 +168,7 @@ def _radar_rows(rec: Recording, sensors: SensorSet, times: np.ndarray,
 def _adsb_rows(rec: Recording, sensors: SensorSet, times: np.ndarray,
                sources: dict, summary: ConvertSummary) -> pd.DataFrame:
     t = rec.tables[21]
-    adsb = np.array([getattr(s, "kind", "radar") == "adsb" for s in sensors] + [False])
+    adsb = np.array([getattr(s, "kind", "radar") == "adsb" for s in sensors])
     sidx = _source_index(t, sources)
     sidx = np.where((sidx >= 0) & ~adsb[np.maximum(sidx, 0)], -2, sidx)
     _count_unknown(summary, 21, t, sidx == -2)
@@ -260,8 +260,9 @@ def recording_to_plots(rec: Recording, sensors: SensorSet, date: dt.date,
                          "add sac = N, sic = N to each [[sensor]]", path=sensors_source)
     for s in sensors:
         if s.extra.get("sac") is None:
-            warnings.warn(InputWarning(f"{sensors_source}: sensor {s.id!r} has no sac/sic: "
-                                       "no record can be its"), stacklevel=2)
+            warnings.warn(InputWarning(f"{sensors_source}: sensor {s.id!r} has no sac/sic: no "
+                                       "record of the recording can be assigned to it"),
+                          stacklevel=2)
     summary = ConvertSummary()
     times = _times(rec, unix_midnight(date))
     _north_markers(rec, sensors, times[34], sources, summary)

@@ -14,7 +14,7 @@ file order over the three categories (the ``record`` column, which
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import pandas as pd
@@ -111,7 +111,7 @@ def read_recording(raw: bytes, source: str, skip_invalid: bool = False,
         record that does not parse (its FSPEC or an item running past the
         block); the message names the byte offset.
     """
-    rows: dict[int, list[dict[str, Any]]] = {c: [] for c in _DECODERS}
+    rows: dict[int, list[tuple]] = {c: [] for c in _DECODERS}  # one tuple per record
     blocks: Counter = Counter()
     invalid: list[dict[str, Any]] = []
     n_record = 0
@@ -126,7 +126,7 @@ def read_recording(raw: bytes, source: str, skip_invalid: bool = False,
                     decode = _DECODERS[block.category][0]
                     for offset, rec in parse_records(block):
                         rows[block.category].append(
-                            {**asdict(decode(rec)), "record": n_record, "offset": offset})
+                            (*vars(decode(rec)).values(), n_record, offset))
                         n_record += 1
                 blocks[block.category] += 1
                 bar.update(block.length)

@@ -140,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also write the estimate after every update to this CSV")
     ep.add_argument("--skip-invalid", action="store_true",
                     help="report unusable rows in 'rejected' instead of failing")
+    _report_arg(ep)
     ep.add_argument("--mode", default="joint", choices=("joint", "reference"),
                     help="with --associate-by: joint solve over all overlapping pairs, or each "
                          "radar against the reference")
@@ -161,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output table (.csv or .parquet)")
     fp.add_argument("--skip-invalid", action="store_true",
                     help="leave unusable rows uncompensated (track -1) instead of failing")
+    _report_arg(fp)
     _loop_options(fp, CLOSED_LOOP_INTERVAL)
 
     rp = sub.add_parser("run", help="run a scenario end to end through the closed loop",
@@ -261,6 +263,12 @@ def _plot_input_args(p: argparse.ArgumentParser) -> None:
                         "sensors file)")
 
 
+def _report_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--report", default=None, metavar="DIR",
+                   help="also write DIR/index.html: a self-contained page (figures embedded) "
+                        "to judge the registration without truth")
+
+
 def _trajectories_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trajectories", default=None, metavar="FILE",
                    help="OpenSky state-vector CSV for scenarios of real aircraft (opensky)")
@@ -343,13 +351,36 @@ def _wrote(out: Path, files: Sequence[Path]) -> str:
                          break_long_words=False)
 
 
-def _report_warnings(caught: list[warnings.WarningMessage]) -> None:
+def _report_warnings(caught: list[warnings.WarningMessage],
+                     notes: list[str] | None = None) -> None:
+    """Print each distinct warning once on stderr (and append it to ``notes``)."""
     seen = set()
     for w in caught:
         msg = str(w.message)
         if msg not in seen:
             seen.add(msg)
             print(f"mudeca: warning: {msg}", file=sys.stderr)
+            if notes is not None:
+                notes.append(msg)
+
+
+def _and(names: Sequence[object]) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    items = [str(n) for n in names if n]
+    return ", ".join(items[:-1]) + " and " + items[-1] if len(items) > 1 else "".join(items)
+
+
+def _write_report(args: argparse.Namespace, table, sensors: SensorSet, labels, z, estimate,
+                  history, notes: list[str]) -> str | None:
+    """``--report DIR``: the report page (:mod:`mudeca.scenarios.report`); its path or None."""
+    if not args.report:
+        return None
+    from mudeca.scenarios.report import ReportInputs, build_report
+
+    inputs = ReportInputs(table, sensors, labels, z, estimate, history, args.estimator,
+                          command=getattr(args, "command_line", ""), warnings=notes,
+                          associated_by=getattr(args, "associate_by", None))
+    return str(build_report(args.report, inputs))
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -386,12 +417,22 @@ def _mkdir(path: Path) -> None:
         raise InputError(f"{path}: cannot create output directory ({err.strerror})") from None
 
 
+def _check_outputs(args: argparse.Namespace, *files: str | None) -> None:
+    """Before any work: a bad output path (file or ``--report`` folder) changes no file."""
+    check_writable(*files)
+    if args.report:
+        from mudeca.scenarios.report import check_report_dir
+
+        check_report_dir(args.report)
+
+
 def cmd_estimate(args: argparse.Namespace) -> int:
-    check_writable(args.out, args.history)  # before any work: a bad path changes no file
+    _check_outputs(args, args.out, args.history)
     sensors = read_sensors(args.sensors, reference=args.reference)
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
-    table = _read_plots(args, sensors, label_column=args.associate_by)
+    notes: list[str] = []
+    table = _read_plots(args, sensors, label_column=args.associate_by, notes=notes)
     labels = table.labels if table.labels is not None else column_labels(table,
                                                                           args.associate_by)
     plots = table.arrays
@@ -408,19 +449,23 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         from mudeca.bias.solve import warn_undetermined
 
         warn_undetermined(sensors, res.estimate)
-    _report_warnings(caught)
+    _report_warnings(caught, notes)
     write_result_json(args.out, sensors.reference.id, args.estimator,
                       res.estimate.to_dict(sensors), res.plots_used, table.rejected)
     if args.history:
         write_history_csv(args.history, history_frame(res.history, sensors))
+    from mudeca.bias.solve import compensate
+
+    page = _write_report(args, table, sensors, labels, compensate(plots, res.estimate.matrix),
+                         res.estimate, res.history, notes)
     _print_estimate(res.estimate, sensors)
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
-    print(f"{res.plots_used} plots used{extra}; wrote {args.out}"
-          + (f" and {args.history}" if args.history else ""))
+    print(f"{res.plots_used} plots used{extra}; wrote {_and([args.out, args.history, page])}")
     return 0
 
 
-def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool):
+def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool,
+                 notes: list[str] | None = None):
     from mudeca.bias.loop import loop_estimator, run_loop
 
     config = _loop_config(args)
@@ -432,49 +477,56 @@ def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool
         from mudeca.bias.solve import warn_undetermined
 
         warn_undetermined(sensors, res.estimate)
-    _report_warnings(caught)
+    _report_warnings(caught, notes)
     return res
 
 
-def _read_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str | None = None):
+def _read_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str | None = None,
+                notes: list[str] | None = None):
     """``read_plots`` of ``args.plots``; its warnings printed one line each on stderr."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", InputWarning)
         table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid,
                            label_column=label_column)
-    _report_warnings(caught)
+    _report_warnings(caught, notes)
     return table
 
 
 def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
-    table = _read_plots(args, sensors)
-    res = _closed_loop(args, sensors, table, fuse=False)
+    notes: list[str] = []
+    table = _read_plots(args, sensors, notes=notes)
+    res = _closed_loop(args, sensors, table, fuse=False, notes=notes)
     used = int((res.labels >= 0).sum())
     write_result_json(args.out, sensors.reference.id, args.estimator,
                       res.estimate.to_dict(sensors), used, table.rejected)
     if args.history:
         write_history_csv(args.history, history_frame(res.history, sensors))
+    page = _write_report(args, table, sensors, res.labels, res.z_compensated, res.estimate,
+                         res.history, notes)
     _print_estimate(res.estimate, sensors)
     n_tracks = np.unique(res.labels[res.labels >= 0]).size
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
     print(f"closed loop: {used} of {len(table.arrays)} plots associated with {n_tracks} tracks"
-          f"{extra}; wrote {args.out}" + (f" and {args.history}" if args.history else ""))
+          f"{extra}; wrote {_and([args.out, args.history, page])}")
     return 0
 
 
 def cmd_fuse(args: argparse.Namespace) -> int:
-    check_writable(args.out)
+    _check_outputs(args, args.out)
     sensors = read_sensors(args.sensors, reference=args.reference)
-    table = _read_plots(args, sensors)
-    res = _closed_loop(args, sensors, table, fuse=True)
+    notes: list[str] = []
+    table = _read_plots(args, sensors, notes=notes)
+    res = _closed_loop(args, sensors, table, fuse=True, notes=notes)
     out = fused_table(table, res, sensors)
     write_plots(out, args.out)
+    page = _write_report(args, table, sensors, res.labels, res.z_compensated, res.estimate,
+                         res.history, notes)
     _print_estimate(res.estimate, sensors)
     plot_rows = (out["kind"] == "plot").to_numpy()
     track = out["track"].to_numpy()[plot_rows]
     print(f"{int(plot_rows.sum())} plots ({int((track >= 0).sum())} associated, "
           f"{np.unique(track[track >= 0]).size} tracks) and {int((~plot_rows).sum())} fused "
-          f"plots; wrote {args.out}")
+          f"plots; wrote {_and([args.out, page])}")
     return 0
 
 
@@ -531,6 +583,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mudeca`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    import shlex
+
+    args.command_line = shlex.join(["mudeca", *map(str, sys.argv[1:] if argv is None else argv)])
     if args.command is None:  # a bare ``mudeca``: the usage and the list of commands
         parser.print_help()
         return EXIT_BAD_INPUT

@@ -218,3 +218,19 @@ def test_track_nis_without_tracks_is_empty():
     sensors = _two()
     plots, lab = _plots(sensors, _paths(1), [(0.0, 0.0, 0.0)] * 2)
     assert len(track_nis(plots, plots.z, np.full(len(plots), -1), sensors)) == 0
+
+
+def test_page_without_tracks_or_estimate_still_has_every_section(short_sim, tmp_path):
+    from mudeca.bias.relative import RelativeBias
+    from mudeca.scenarios.io import read_plots, read_sensors
+    from mudeca.scenarios.report import ReportInputs, build_report
+
+    sensors = read_sensors(short_sim / "sensors.toml")
+    table = read_plots(short_sim / "short.csv", sensors, skip_invalid=True)
+    p = table.arrays
+    inputs = ReportInputs(table, sensors, np.full(len(p), -1), p.z, RelativeBias.zero(sensors),
+                          [], "gls", warnings=["rank-deficient geometry: ..."])
+    page = _parse(build_report(tmp_path / "r", inputs))
+    assert page.sections == list(SECTIONS)
+    text = " ".join(page.text)
+    assert "shares a track" in text and "rank-deficient" in text

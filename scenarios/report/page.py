@@ -280,6 +280,8 @@ def _residual_table(before: Residuals, after: Residuals, sensors: SensorSet) -> 
         if s.reference:
             continue
         b, a = before.of(k), after.of(k)
+        if len(a) == 0:
+            continue
         mb, sb, _ = residual_summary(b)
         ma, sa, _ = residual_summary(a)
         for j, c in enumerate(s.components):

@@ -3,13 +3,21 @@
 For each scenario and seed: simulate, run the μ-DECA loop on the unlabelled
 plots, and compare the final estimate with the true relative bias in units
 of sqrt(CRLB) (the bound from truth-associated plots).  Prints per scenario
-and component: RMSE / sqrt(CRLB), the largest |error| / sqrt(CRLB), and the
-3-sigma convergence time.
+and component: RMSE / sqrt(CRLB), the largest |error| / sqrt(CRLB), the draws
+beyond 3 and 4 sqrt(CRLB), and the reported sigma / sqrt(CRLB) (its smallest
+and largest over the seeds).  On the closed loop it also scores the
+association after convergence, as ``mudeca run`` does
+(:func:`mudeca.scenarios.evaluation.run.settling` and
+:func:`~mudeca.scenarios.evaluation.run.association_score`): per scenario over
+the seeds, target plots on their main track, clutter plots on confirmed tracks,
+confirmed false tracks per hour and track breaks per target-hour (the worst
+seed beside the mean; ``--per-seed`` lists every seed).
 
     python benchmarks/closed_loop_crlb.py [--seeds 20] [--estimator gls] [scenario ...]
     python benchmarks/closed_loop_crlb.py shipborne --seeds 300 --first-seed 0 --truth-association
     python benchmarks/closed_loop_crlb.py opensky --seeds 12 --first-seed 1
     python benchmarks/closed_loop_crlb.py shipborne --truth-association --swap-labels 0.05
+    python benchmarks/closed_loop_crlb.py terminal enroute --seeds 20 --first-seed 0 --per-seed
 
 ``--swap-labels F``: with ``--truth-association``, a fraction ``F`` of the plots
 is labelled with another target (wrong associations the estimator must reject).
@@ -27,6 +35,7 @@ from tqdm import tqdm
 
 from mudeca.bias.loop import loop_estimator, run_loop
 from mudeca.bias.protocol import AssociatedBatch
+from mudeca.scenarios.evaluation.run import association_score, settling
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
@@ -51,13 +60,15 @@ def swapped_labels(labels: np.ndarray, fraction: float, seed: int) -> np.ndarray
 
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",
                        trajectories: str | None = None,
-                       truth_association: bool = False, swap: float = 0.0) -> pd.DataFrame:
-    """One row per seed, sensor and component: error / sqrt(CRLB).
+                       truth_association: bool = False, swap: float = 0.0,
+                       ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Per seed, sensor and component: error / sqrt(CRLB) and sigma / sqrt(CRLB); and
+    (closed loop only, else empty) per seed the association scored after convergence.
 
     ``truth_association``: instead of the loop, the batch estimator fed the
     simulator's true association of every plot (what the loop is up against).
     """
-    rows = []
+    rows, tracking = [], []
     scen = load_scenario(name, trajectories if name == "opensky" else None)
     for seed in tqdm(seeds, desc=name, leave=False):
         sim = simulate(scen, seed=seed)
@@ -69,19 +80,53 @@ def closed_loop_errors(name: str, seeds, estimator: str = "gls",
                 est.update(AssociatedBatch.of(sim.plot_arrays(), labels))
                 final = est.finalize()
             else:
-                final = run_loop(sim.plot_arrays(), sim.sensors,
-                                 loop_estimator(estimator, sim.sensors), fuse=False).estimate
+                closed = run_loop(sim.plot_arrays(), sim.sensors,
+                                  loop_estimator(estimator, sim.sensors), fuse=False)
+                final = closed.estimate
+                tracking.append(_tracking_row(name, seed, sim, closed))
         truth = relative_truth(sim)
         sd = np.sqrt(np.diag(truth_crlb(sim)))
         for k, s in enumerate(sim.sensors):
             if s.reference:
                 continue
+            sigma = final.sigma(s.id)
             for c in range(s.n_components):
                 e = final.vector[3 * k + c] - truth.vector[3 * k + c]
                 e = float(wrap_angle(e)) if c else float(e)
                 rows.append({"scenario": name, "seed": seed, "sensor": s.id,
-                             "component": COMPONENTS[c], "z": e / sd[3 * k + c]})
-    return pd.DataFrame(rows)
+                             "component": COMPONENTS[c], "z": e / sd[3 * k + c],
+                             "s": float(sigma[c]) / sd[3 * k + c]})
+    return pd.DataFrame(rows), pd.DataFrame(tracking)
+
+
+def _tracking_row(name: str, seed: int, sim, closed) -> dict:
+    """The closed loop's association after convergence, as ``mudeca run`` scores it."""
+    settled = settling(sim, closed)
+    t = sim.plot_arrays().time
+    a = association_score(closed.labels, truth_labels(sim), t, settled.after)
+    q = a.tracking
+    return {"scenario": name, "seed": seed, "plots": int(t.size),
+            "scored_after_s": settled.after - float(t.min()),
+            "accuracy": a.accuracy, "clutter_on_tracks": q.clutter_on_tracks_fraction,
+            "false_tracks": q.false_tracks, "false_tracks_per_hour": q.false_tracks_per_hour,
+            "breaks": q.track_breaks,
+            "breaks_per_10_target_hours": 10.0 * q.track_breaks_per_target_hour}
+
+
+def tracking_summary(tr: pd.DataFrame) -> pd.DataFrame:
+    """Per scenario over the seeds: the mean and the worst seed of every tracking figure."""
+    g = tr.groupby("scenario")
+    return pd.DataFrame({
+        "runs": g.size(),
+        "accuracy_mean": g.accuracy.mean(), "accuracy_min": g.accuracy.min(),
+        "clutter_on_tracks_mean": g.clutter_on_tracks.mean(),
+        "clutter_on_tracks_max": g.clutter_on_tracks.max(),
+        "false_tracks_per_hour_mean": g.false_tracks_per_hour.mean(),
+        "false_tracks_per_hour_max": g.false_tracks_per_hour.max(),
+        "breaks_per_10_target_h_mean": g.breaks_per_10_target_hours.mean(),
+        "breaks_per_10_target_h_max": g.breaks_per_10_target_hours.max(),
+        "scored_after_s_max": g.scored_after_s.max(),
+    })
 
 
 def main() -> None:
@@ -96,19 +141,39 @@ def main() -> None:
     ap.add_argument("--swap-labels", type=float, default=0.0, metavar="F",
                     help="with --truth-association: give this fraction of the plots another "
                          "target's label (default: 0)")
+    ap.add_argument("--per-seed", action="store_true",
+                    help="also list every seed's errors and (closed loop) association")
     a = ap.parse_args()
     seeds = range(a.first_seed, a.first_seed + a.seeds)
-    df = pd.concat([closed_loop_errors(n, seeds, a.estimator, a.trajectories,
-                                       a.truth_association, a.swap_labels)
-                     for n in a.scenarios])
-    g = df.groupby(["scenario", "sensor", "component"]).z
-    out = pd.DataFrame({"runs": g.size(), "rmse_over_sqrt_crlb": g.apply(lambda z: np.sqrt(
-        np.mean(z**2))), "mean_over_sqrt_crlb": g.mean(), "max_abs_over_sqrt_crlb":
-        g.apply(lambda z: np.abs(z).max()),
-        "beyond_3": g.apply(lambda z: int(np.sum(np.abs(z) > 3.0)))})
+    parts = [closed_loop_errors(n, seeds, a.estimator, a.trajectories,
+                                a.truth_association, a.swap_labels) for n in a.scenarios]
+    df = pd.concat([p[0] for p in parts])
+    g = df.groupby(["scenario", "sensor", "component"])
+    z = g.z
+    out = pd.DataFrame({"runs": z.size(), "rmse_over_sqrt_crlb": z.apply(lambda z: np.sqrt(
+        np.mean(z**2))), "mean_over_sqrt_crlb": z.mean(), "max_abs_over_sqrt_crlb":
+        z.apply(lambda z: np.abs(z).max()),
+        "beyond_3": z.apply(lambda z: int(np.sum(np.abs(z) > 3.0))),
+        "beyond_4": z.apply(lambda z: int(np.sum(np.abs(z) > 4.0))),
+        "sigma_over_sqrt_crlb_min": g.s.min(), "sigma_over_sqrt_crlb_max": g.s.max()})
     # an efficient estimator's error exceeds 3 sigma with probability 0.27 % per draw
     out["expected_beyond_3"] = (out.runs * 2.0 * stats.norm.sf(3.0)).round(2)
-    print(out.round(3).to_string())
+    with pd.option_context("display.width", 250, "display.max_columns", 30):
+        print(out.round(3).to_string())
+        print(f"\nall draws: {len(df)}, beyond 3 sqrt(CRLB): {int((df.z.abs() > 3).sum())}, "
+              f"beyond 4: {int((df.z.abs() > 4).sum())}")
+        tr = pd.concat([p[1] for p in parts if len(p[1])]) if any(len(p[1]) for p in parts) \
+            else pd.DataFrame()
+        if len(tr):
+            print("\nassociation after convergence (closed loop), over the seeds:")
+            print(tracking_summary(tr).round(4).to_string())
+        if a.per_seed:
+            print("\nper seed: error / sqrt(CRLB) and sigma / sqrt(CRLB)")
+            print(df.pivot_table(index=["scenario", "seed"], columns=["sensor", "component"],
+                                 values=["z", "s"]).round(2).to_string())
+            if len(tr):
+                print("\nper seed: association after convergence")
+                print(tr.set_index(["scenario", "seed"]).round(4).to_string())
 
 
 if __name__ == "__main__":

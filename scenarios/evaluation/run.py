@@ -121,20 +121,13 @@ def run_scenario(
                       loop_estimator(estimator, sensors, config, scheme=scheme, **opts),
                       open_loop(config), fuse=False)
     truth = relative_truth(sim)
-    hist_times = np.array([h.time for h in closed.history])
-    bound_t = crlb_history(sim, hist_times) if hist_times.size else pd.DataFrame()
+    settled = settling(sim, closed)
+    errors, bound_t, conv2, conv3 = settled.errors, settled.bound, settled.conv2, settled.conv3
     bound = truth_crlb(sim)
-    truth_t = truth_series(sim, hist_times)
-    errors = estimate_errors(closed.history, truth_t)
-    conv2 = convergence(errors, bound_t, 2.0, t_start) if len(errors) else {}
-    conv3 = convergence(errors, bound_t, 3.0, t_start) if len(errors) else {}
-    # association is scored after the estimate has settled within 3 sqrt(CRLB(t))
-    after = max([c.time_s for c in conv3.values() if c.time_s is not None],
-                default=0.0) + t_start
+    after = settled.after
 
     def score(labels: np.ndarray, after: float = -np.inf) -> AssociationScore:
-        return AssociationScore(**association_accuracy(labels, tl, plots.time, after),
-                                tracking=track_quality(labels, tl, plots.time, after))
+        return association_score(labels, tl, plots.time, after)
 
     association = AssociationMetrics(
         scored_after_s=after - t_start,
@@ -188,6 +181,55 @@ def run_scenario(
         write_run(report, Path(out), figures=figures, err_mu=err_mu, err_dw=err_dw,
                   f_mu=f_mu, f_dw=f_dw)
     return report
+
+
+@dataclass(frozen=True)
+class Settling:
+    """How a closed loop's estimate settled against the bound (see :func:`settling`).
+
+    Attributes
+    ----------
+    errors : pandas.DataFrame
+        Estimate minus truth after every update
+        (:func:`~mudeca.scenarios.evaluation.metrics.estimate_errors`).
+    bound : pandas.DataFrame
+        ``sqrt(CRLB(t))`` at the update times
+        (:func:`~mudeca.scenarios.evaluation.metrics.crlb_history`).
+    conv2, conv3 : dict of str to Convergence
+        Per non-reference sensor, the 2- and 3-``sqrt(CRLB(t))`` convergence.
+    after : float
+        The time (absolute, s) from which association is scored: when every
+        sensor's estimate has settled within ``3 sqrt(CRLB(t))`` (the data's
+        start when none settles).
+    """
+
+    errors: pd.DataFrame
+    bound: pd.DataFrame
+    conv2: dict[str, Convergence]
+    conv3: dict[str, Convergence]
+    after: float
+
+
+def settling(sim: SimulationResult, closed: LoopResult) -> Settling:
+    """The estimate history of ``closed`` against the truth and ``sqrt(CRLB(t))`` of ``sim``."""
+    t_start = float(np.min(sim.plot_arrays().time))
+    hist_times = np.array([h.time for h in closed.history])
+    bound_t = crlb_history(sim, hist_times) if hist_times.size else pd.DataFrame()
+    errors = estimate_errors(closed.history, truth_series(sim, hist_times))
+    conv2 = convergence(errors, bound_t, 2.0, t_start) if len(errors) else {}
+    conv3 = convergence(errors, bound_t, 3.0, t_start) if len(errors) else {}
+    # association is scored after the estimate has settled within 3 sqrt(CRLB(t))
+    after = max([c.time_s for c in conv3.values() if c.time_s is not None],
+                default=0.0) + t_start
+    return Settling(errors, bound_t, conv2, conv3, after)
+
+
+def association_score(labels: np.ndarray, truth: np.ndarray, time: np.ndarray,
+                      after: float = -np.inf) -> AssociationScore:
+    """Target plots on their main track, clutter on tracks, false tracks and breaks,
+    for the plots later than ``after`` (``truth``: :func:`truth_labels`)."""
+    return AssociationScore(**association_accuracy(labels, truth, time, after),
+                            tracking=track_quality(labels, truth, time, after))
 
 
 def measurement_errors(sim: SimulationResult) -> pd.DataFrame:

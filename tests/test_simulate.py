@@ -9,6 +9,7 @@ true positions from the ``altitude`` column.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import tomllib
@@ -54,7 +55,7 @@ def test_builtin_bias_and_noise_are_as_applied(name: str) -> None:
     res = run(name)
     d = residuals(res)
     for k, sensor in enumerate(res.sensors):
-        m = res.sensor_index == k
+        m = (res.sensor_index == k) & ~res.clutter  # clutter has no true position
         n = int(m.sum())
         assert n > 500
         for c in range(sensor.n_components):
@@ -81,10 +82,14 @@ def test_builtin_table_follows_the_contract(name: str) -> None:
     assert np.all((az >= 0.0) & (az < 360.0))
     assert np.all(p["range"] > 0.0)
     is3 = res.sensors.is_3d[res.sensor_index]
+    target = ~res.clutter  # a 2-D radar's clutter has no altitude (a PSR has no Mode C)
     assert np.all(np.isfinite(p["elevation"][is3])) and np.all(np.isnan(p["altitude"][is3]))
-    assert np.all(np.isnan(p["elevation"][~is3])) and np.all(np.isfinite(p["altitude"][~is3]))
+    assert np.all(np.isnan(p["elevation"][~is3]))
+    assert np.all(np.isfinite(p["altitude"][~is3 & target]))
+    assert np.all(np.isnan(p["altitude"][~is3 & ~target]))
     assert set(p["sensor"]) == set(res.sensors.ids)
-    seen, targets = set(p["truth_id"]), {t.id for t in res.scenario.targets}
+    np.testing.assert_array_equal(res.clutter, p["truth_id"].isna().to_numpy())
+    seen, targets = set(p["truth_id"][target]), {t.id for t in res.scenario.targets}
     # real traffic (opensky) includes aircraft that never come within range of the radars
     assert seen <= targets if name == "opensky" else seen == targets
     for arr in (res.bias_true, res.z_true, res.z_rate):
@@ -565,3 +570,81 @@ def test_clutter_in_the_sensor_s_reporting_window_only() -> None:
     doc["sensor"][0].update(start_time=100.0, stop_time=300.0)
     t = simulate(parse_scenario(doc, "w.toml")).plots["time"].to_numpy()
     assert t.min() >= 100.0 and t.max() <= 300.0 and t.size > 900
+
+
+# --- the built-ins with rotating radars ------------------------------------------------
+
+ROTATING_BUILTINS = ("terminal", "enroute", "opensky", "network")
+
+
+def shortened(name: str, duration: float) -> Scenario:
+    """A built-in cut to its first ``duration`` seconds (the tests stay fast)."""
+    return dataclasses.replace(load_builtin(name), duration=duration)
+
+
+@pytest.mark.parametrize("name", ROTATING_BUILTINS)
+def test_rotating_builtins_stamp_plots_over_the_revolution_and_add_clutter(name: str) -> None:
+    """Every radar rotates: its target plots' times fall all over the revolution (at the
+    beam's crossing of each target, not at one report time), its clutter plots carry no
+    truth, and the clutter comes at the file's rate per revolution."""
+    sc = shortened(name, 240.0)
+    res = simulate(sc)
+    p = res.plots
+    t = p["time"].to_numpy()
+    assert t.max() <= sc.t_end and np.all(np.diff(t) >= 0.0)
+    for k, (sensor, sim) in enumerate(zip(sc.sensors, sc.simulation, strict=True)):
+        assert sim.rotating and 4.0 <= sensor.period <= 12.0, sensor.id
+        m = (res.sensor_index == k) & ~res.clutter
+        phase = np.mod(t[m] - sc.t0 - sim.phase, sensor.period) / sensor.period
+        assert np.unique(np.round(t[m], 6)).size > 0.9 * m.sum(), sensor.id  # no shared times
+        # stamped when the beam points at the plot: its time in the revolution is its
+        # azimuth (measured: off by the bias and the noise), and the plots fill the turn
+        beam = np.degrees(wrap_angle(np.radians(phase * 360.0 - p["azimuth"].to_numpy()[m])))
+        assert np.abs(beam).max() < 2.0, sensor.id
+        assert np.sum(np.histogram(phase, bins=10, range=(0.0, 1.0))[0] > 0) >= 5, sensor.id
+        c = res.clutter & (res.sensor_index == k)
+        assert sim.clutter > 0.0, sensor.id
+        n_rev = sc.duration / sensor.period
+        expected = sim.clutter * n_rev
+        assert abs(c.sum() - expected) < 4 * math.sqrt(expected) + sim.clutter, sensor.id
+    c = res.clutter
+    assert p["truth_id"][c].isna().all() and p["truth_id"][~c].notna().all()
+    assert np.all(truth_labels(res)[c] == -1)
+
+
+def test_terminal_is_a_co_located_psr_and_ssr() -> None:
+    sc = load_builtin("terminal")
+    psr, ssr = sc.sensors[sc.sensors.index("PSR")], sc.sensors[sc.sensors.index("SSR")]
+    assert np.linalg.norm(psr.position - ssr.position) < 20.0
+    assert not psr.is_3d and not ssr.is_3d and ssr.reference
+    sims = dict(zip(sc.sensors.ids, sc.simulation, strict=True))
+    assert 4.0 <= psr.period <= 5.0 and 4.0 <= ssr.period <= 5.0
+    assert sims["PSR"].clutter >= 20.0 and sims["SSR"].clutter <= 5.0
+    assert sims["PSR"].pd == pytest.approx(0.85) and sims["SSR"].pd == pytest.approx(0.97)
+    assert len(sc.targets) >= 20 and sc.duration >= 900.0
+    # every aircraft stays within the PSR's coverage while it flies
+    t = np.arange(sc.t0, sc.t_end, 5.0)
+    for trj in sc.targets:
+        q = trj.position(t[trj.active(t)])
+        r = np.linalg.norm(psr.to_sensor(q), axis=1)
+        assert r.max() <= sims["PSR"].max_range, trj.id
+    assert any(leg.turn_rate != 0.0 for trj in sc.targets for leg in trj.legs)
+
+
+def test_enroute_radars_are_far_apart_and_share_the_traffic() -> None:
+    sc = load_builtin("enroute")
+    a, b = sc.sensors
+    assert a.is_3d and b.is_3d and {a.period, b.period} == {10.0, 12.0}
+    assert np.linalg.norm(a.position - b.position) > 100e3
+    assert sc.duration >= 1800.0
+    assert all(s.clutter > 0.0 for s in sc.simulation)
+    t = np.arange(sc.t0, sc.t_end, 10.0)
+    common = 0
+    for trj in sc.targets:
+        q = trj.position(t)
+        seen = [np.linalg.norm(s.to_sensor(q), axis=1) <= m.max_range
+                for s, m in zip(sc.sensors, sc.simulation, strict=True)]
+        common += bool(np.any(seen[0] & seen[1]))
+    assert common >= 20
+    assert any(abs(leg.turn_rate) == pytest.approx(math.radians(3.0))
+               for trj in sc.targets for leg in trj.legs)

@@ -17,6 +17,17 @@ contributions older than the window are subtracted instead of decayed.
 Groups are formed on a buffer of recent plots; a group is taken once the
 data bracketing it are complete (its time is more than ``lag`` seconds
 before the newest plot).
+
+Noticing a moving bias (:class:`DriftMonitor`).  The estimators of a
+time-varying bias (``rls``, ``sliding``, ``ekf``) hand the information of
+their new groups to a monitor that cuts it into blocks of 20 s, solves each
+block on its own and tests, per bias component, whether the block estimates
+scatter as a constant bias does or move as a random walk (a likelihood-ratio
+test, :func:`random_walk_test`); when they move it estimates the random-walk
+intensity ``q`` and the estimator widens accordingly: ``rls`` adds the process
+noise ``q dt`` to its information (:func:`random_walk_information`), ``ekf``
+reports the random-walk filter over the blocks, ``sliding`` adds to its
+covariance what a random walk of that intensity moves within its window.
 """
 
 from __future__ import annotations
@@ -24,7 +35,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.model import active_slots, iter_factors
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
@@ -41,6 +52,233 @@ from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def random_walk_information(H: Array, b: Array, q_dt: Array) -> tuple[Array, Array]:
+    """Information ``(H, b)`` after the state takes a random-walk step of covariance ``diag(q_dt)``.
+
+    The prediction step of the information filter: ``(H^-1 + Q)^-1`` by
+    Woodbury on the slots with ``q_dt > 0`` (``E`` selects them),
+    ``H' = H - H E (Q_E^-1 + E^T H E)^-1 E^T H`` and ``b' = b - H E (.)^-1 E^T b``
+    (the mean ``H^-1 b`` is unchanged), valid for a singular ``H`` (undetermined
+    slots) too.  ``q_dt`` all zero returns the input.
+    """
+    e = np.flatnonzero(np.asarray(q_dt) > 0)
+    if e.size == 0:
+        return H, b
+    M = np.diag(1.0 / q_dt[e]) + H[np.ix_(e, e)]
+    HE = H[:, e]
+    Hn = H - HE @ np.linalg.solve(M, HE.T)
+    bn = b - HE @ np.linalg.solve(M, b[e])
+    return 0.5 * (Hn + Hn.T), bn
+
+
+def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -> float:
+    """Random-walk intensity ``q`` of a sequence of independent estimates, or 0 if it stands still.
+
+    The model: ``x_k = theta(t_k) + e_k``, ``e_k ~ N(0, s c_k)``, ``theta`` a random walk
+    of intensity ``q`` (``Var(theta(t') - theta(t)) = q |t' - t|``, the random-walk factor of
+    the paper's eq. 1).  Two tests of ``q = 0`` (a constant bias), each at half the
+    false-alarm probability:
+
+    * the likelihood ratio of the random walk, ``2 (l(q, s) - l(0, s))`` maximised over a
+      grid of ``q`` (relative to ``median(c) / median(dt)``, 1e-3 to 1e3) and of the noise
+      scale ``s`` (0.5 to 3, so that a mis-scaled ``c`` is not taken for a moving bias:
+      only the random walk correlates successive errors), against its null distribution
+      (half chi-square with 1 dof, at the boundary); the likelihood is that of a scalar
+      Kalman filter's innovations from a diffuse start;
+    * the weighted least-squares slope of ``x`` against ``t`` in units of its standard
+      error (``c`` scaled up by the fit's residual chi-square per dof when above 1), the
+      most powerful test against a steady drift.
+
+    When either rejects, the maximum-likelihood ``q > 0`` is returned (a linear drift
+    of rate ``r`` over blocks ``dt`` apart gives about ``r^2 dt``).
+
+    Parameters
+    ----------
+    t, x, c : ndarray, shape (K,)
+        Times (s, increasing), estimates and their variances (> 0).
+    false_alarm : float
+        Probability that a sequence of constant-bias estimates is declared moving.
+
+    Returns
+    -------
+    float
+        ``q`` (units of ``x`` squared per second); 0 when no movement is detected or
+        ``K < 4``.
+    """
+    from scipy import stats
+
+    K = x.size
+    if K < 4:
+        return 0.0
+    dt = np.diff(t)
+    scale = float(np.median(c)) / max(float(np.median(dt)), 1e-9)
+    qs = np.concatenate(([0.0], scale * np.logspace(-3.0, 3.0, 31)))
+    ss = np.linspace(0.5, 3.0, 11)
+    Q, Sc = np.meshgrid(qs, ss, indexing="ij")  # (nq, ns)
+    m = np.full(Q.shape, x[0])
+    P = Sc * c[0]
+    ll = np.zeros(Q.shape)
+    for k in range(1, K):
+        Pp = P + Q * dt[k - 1]
+        S = Pp + Sc * c[k]
+        nu = x[k] - m
+        ll -= 0.5 * (np.log(S) + nu * nu / S)
+        G = Pp / S
+        m = m + G * nu
+        P = (1.0 - G) * Pp
+    lr = 2.0 * (ll[1:].max() - ll[0].max())
+    moving = lr > stats.chi2.isf(false_alarm, 1)
+    if not moving:  # the slope test
+        w = 1.0 / c
+        tm = np.sum(w * t) / w.sum()
+        xm = np.sum(w * x) / w.sum()
+        stt = np.sum(w * (t - tm) ** 2)
+        slope = np.sum(w * (t - tm) * (x - xm)) / stt
+        res = np.sum(w * (x - xm - slope * (t - tm)) ** 2) / (K - 2)
+        z = slope * np.sqrt(stt / max(1.0, res))
+        moving = abs(z) > stats.norm.isf(false_alarm / 4.0)
+    if not moving:
+        return 0.0
+    iq, _ = np.unravel_index(np.argmax(ll[1:]), ll[1:].shape)
+    return float(qs[1 + iq])
+
+
+class DriftMonitor:
+    """Detects a moving bias, and estimates how fast it moves, from independent block estimates.
+
+    The estimators feed the information of their new groups (absolute form,
+    ``H = sum A^T W A``, ``b = H X + g``, the terms of the paper's eqs. 16-17)
+    as it arrives; it is summed into blocks of ``block`` seconds, and each
+    block's GLS solution ``x_k = H_k^-1 b_k`` (marginal variance ``c_k``) is an
+    estimate of the bias at that time, independent of the other blocks.  Per
+    bias component, :func:`random_walk_test` over the blocks of the last
+    ``horizon`` seconds gives the random-walk intensity ``q`` that explains
+    their scatter, or 0 when a constant bias explains it (the test's false-alarm
+    probability ``false_alarm`` per block): :attr:`q`.  A linear drift of rate
+    ``r`` shows as ``q`` of about ``r^2 block``.
+
+    It also keeps the random-walk information filter over the blocks with the
+    current ``q`` (:meth:`tracked`): the blocks older than ``horizon`` folded into
+    a base state, the recent ones re-filtered whenever ``q`` changes.
+
+    Parameters
+    ----------
+    slots : ndarray of int
+        Active bias slots (:func:`mudeca.bias.model.active_slots`).
+    block : float
+        Block length, seconds of data.
+    horizon : float
+        The test looks at the blocks of the last ``horizon`` seconds.
+    false_alarm : float
+        False-alarm probability of the test (see :func:`random_walk_test`).
+    """
+
+    def __init__(self, slots: IntArray, block: float = 20.0, horizon: float = 600.0,
+                 false_alarm: float = 1e-3) -> None:
+        self.slots = np.asarray(slots)
+        self.block = float(block)
+        self.horizon = float(horizon)
+        self.false_alarm = float(false_alarm)
+        p = self.slots.size
+        self.q = np.zeros(p)
+        self._acc_H, self._acc_b = np.zeros((p, p)), np.zeros(p)
+        self._acc_k: int | None = None
+        self._acc_t = float("nan")
+        self.origin = float("nan")
+        self._blocks: list[tuple[float, Array, Array, Array, Array]] = []
+        self._base_H, self._base_b = np.zeros((p, p)), np.zeros(p)
+        self._base_t = float("nan")
+        self.detections = 0
+
+    @property
+    def moving(self) -> bool:
+        """Whether any component is currently detected moving (``q > 0``)."""
+        return bool(np.any(self.q > 0))
+
+    def block_of(self, t: ArrayLike) -> NDArray[np.int64]:
+        """Index of the block holding time ``t``: ``floor((t - origin) / block)``."""
+        o = 0.0 if np.isnan(self.origin) else self.origin
+        return np.floor((np.asarray(t, float) - o) / self.block).astype(np.int64)
+
+    def add(self, t: float, H: Array, b: Array) -> None:
+        """Add the information of new groups whose latest time is ``t`` (s).
+
+        Blocks lie on the grid ``origin + k block`` (``origin``: the first ``t`` unless
+        set); information of a later block closes the one accumulated so far, so a
+        caller splits its groups at the grid (:meth:`block_of`).
+        """
+        if not np.isfinite(t):
+            return
+        if np.isnan(self.origin):
+            self.origin = float(t)
+        k = int(self.block_of(t))
+        if self._acc_k is not None and k > self._acc_k:
+            self._close()
+        if self._acc_k is None or k > self._acc_k:
+            self._acc_k = k
+        self._acc_H = self._acc_H + H
+        self._acc_b = self._acc_b + b
+        self._acc_t = t if np.isnan(self._acc_t) else max(self._acc_t, t)
+
+    def _close(self) -> None:
+        H, b, t = self._acc_H, self._acc_b, self._acc_t
+        p = self.slots.size
+        self._acc_H, self._acc_b = np.zeros((p, p)), np.zeros(p)
+        self._acc_k, self._acc_t = None, float("nan")
+        d = np.diag(H)
+        ok = d > 0
+        x, c = np.zeros(p), np.full(p, np.inf)
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            Hr = H[np.ix_(idx, idx)]
+            if np.linalg.cond(Hr) < 1e12:
+                C = np.linalg.inv(Hr)
+                x[idx] = C @ b[idx]
+                c[idx] = np.diag(C)
+        self._blocks.append((t, H, b, x, c))
+        t_min = t - self.horizon
+        while len(self._blocks) > 1 and self._blocks[0][0] < t_min:
+            tb, Hb, bb, _, _ = self._blocks.pop(0)
+            self._base_H, self._base_b = self._propagate(self._base_H, self._base_b,
+                                                         self._base_t, tb)
+            self._base_H, self._base_b = self._base_H + Hb, self._base_b + bb
+            self._base_t = tb
+        before = self.moving
+        tt = np.array([blk[0] for blk in self._blocks])
+        xs = np.array([blk[3] for blk in self._blocks])
+        cs = np.array([blk[4] for blk in self._blocks])
+        for j in range(p):
+            m = np.isfinite(cs[:, j]) & (cs[:, j] > 0)
+            self.q[j] = random_walk_test(tt[m], xs[m, j], cs[m, j], self.false_alarm)
+        self.detections += int(self.moving and not before)
+
+    def _propagate(self, H: Array, b: Array, t0: float, t1: float) -> tuple[Array, Array]:
+        if np.isnan(t0) or not t1 > t0:
+            return H, b
+        return random_walk_information(H, b, self.q * (t1 - t0))
+
+    def tracked(self, t: float, H_extra: Array | None = None,
+                b_extra: Array | None = None) -> tuple[Array, Array]:
+        """Information ``(H, b)`` about the bias at ``t`` of the random-walk filter over the blocks.
+
+        The filter with the current :attr:`q`: ``H <- (H^-1 + q dt)^-1`` between blocks
+        (:func:`random_walk_information`), ``H <- H + H_k`` at each; the
+        groups of the still open block and ``H_extra``, ``b_extra`` (information not yet
+        given to :meth:`add`) are added at ``t``.  With ``q = 0`` it is the sum of all the
+        information.
+        """
+        H, b, tp = self._base_H.copy(), self._base_b.copy(), self._base_t
+        for tb, Hb, bb, _, _ in self._blocks:
+            H, b = self._propagate(H, b, tp, tb)
+            H, b, tp = H + Hb, b + bb, tb
+        H, b = self._propagate(H, b, tp, t)
+        H, b = H + self._acc_H, b + self._acc_b
+        if H_extra is not None:
+            H, b = H + H_extra, b + b_extra
+        return H, b
 
 
 class RecursiveGLS:
@@ -63,6 +301,18 @@ class RecursiveGLS:
         Gauss-Newton passes over each batch of new groups.
     scheme : {"segment", "interpolate"}
         Time alignment (:func:`mudeca.bias.solve.build_alignment`).
+    adaptive : bool
+        Notice a moving bias (default on): the new groups' information goes to a
+        :class:`DriftMonitor` (blocks of ``drift_block`` s); for the components it finds
+        moving, with random-walk intensity ``q``, the stored information takes the
+        random-walk prediction ``H <- (H^-1 + q dt)^-1`` (:func:`random_walk_information`)
+        between absorptions, on top of the forgetting, so that the estimate follows the
+        bias and its covariance covers what the bias moved.  A constant bias leaves
+        ``q = 0`` (up to the test's false-alarm probability ``drift_false_alarm``) and
+        the estimator as without.  Not with ``window`` (the subtraction of old
+        contributions assumes no prediction in between).
+    drift_block, drift_false_alarm : float
+        The monitor's block length (s) and false-alarm probability.
     """
 
     def __init__(
@@ -75,8 +325,14 @@ class RecursiveGLS:
         lag: float | None = None,
         relinearise: int = 3,
         scheme: str = "segment",
+        adaptive: bool = True,
+        drift_block: float = 20.0,
+        drift_false_alarm: float = 1e-3,
     ) -> None:
         self.sensors = sensors
+        self.adaptive = bool(adaptive) and window is None
+        self.drift_block = float(drift_block)
+        self.drift_false_alarm = float(drift_false_alarm)
         self.forgetting = forgetting
         self.window = window
         self.max_gap = max_gap
@@ -102,6 +358,9 @@ class RecursiveGLS:
         self._segment: float | None = None
         self._origin = float("nan")
         self._current = RelativeBias.zero(self.sensors)
+        self.monitor = (DriftMonitor(self._slots, self.drift_block,
+                                     false_alarm=self.drift_false_alarm)
+                        if self.adaptive else None)
 
     def _decay_to(self, t: float) -> None:
         if np.isnan(self._t_ref):
@@ -111,6 +370,9 @@ class RecursiveGLS:
             lam = np.exp(-(t - self._t_ref) / self.forgetting)
             self._H *= lam
             self._b *= lam
+        if self.monitor is not None and t > self._t_ref and self.monitor.moving:
+            self._H, self._b = random_walk_information(self._H, self._b,
+                                                       self.monitor.q * (t - self._t_ref))
         self._t_ref = max(self._t_ref, t)
 
     def update(self, batch: AssociatedBatch) -> None:
@@ -140,7 +402,15 @@ class RecursiveGLS:
         t_new = float(buf.time.max())
         ready = (al.time > self._done_until) & (al.time <= t_new - lag)
         if np.any(ready):
-            self._absorb(buf, al.restrict(ready), float(al.time[ready].max()))
+            if self.monitor is None:
+                self._absorb(buf, al.restrict(ready), float(al.time[ready].max()))
+            else:  # block by block, so that the monitor sees each block on its own
+                if np.isnan(self.monitor.origin):
+                    self.monitor.origin = self._origin
+                blk = self.monitor.block_of(al.time)
+                for k in np.unique(blk[ready]):
+                    m = ready & (blk == k)
+                    self._absorb(buf, al.restrict(m), float(al.time[m].max()))
             self._done_until = float(al.time[ready].max())
         # keep only what future groups can still need
         horizon = self._done_until - 4.0 * lag
@@ -152,7 +422,9 @@ class RecursiveGLS:
         slots = self._slots
         X = self._X.copy()
         n = 0
-        for _ in range(max(1, self.relinearise)):
+        passes = max(1, self.relinearise)
+        ne0 = NormalEquations.empty(slots)  # unweighted, for the monitor
+        for it in range(passes):
             ne = NormalEquations.empty(slots)
             z = compensate(buf, X)
             for f in iter_factors(buf, z, al, self.sensors, "gls"):
@@ -160,6 +432,8 @@ class RecursiveGLS:
                 if self.forgetting is not None and self.window is None:
                     w = np.exp(-(t_last - f.time) / self.forgetting)
                 ne.add(f, w)
+                if self.monitor is not None and it == passes - 1:
+                    ne0.add(f)
             xlin = X.reshape(-1)[slots]
             H_new = ne.H
             b_new = ne.H @ xlin + ne.g  # information about the absolute X
@@ -168,6 +442,8 @@ class RecursiveGLS:
         self._H += H_new
         self._b += b_new
         self._n += n
+        if self.monitor is not None and ne0.n_groups:
+            self.monitor.add(t_last, ne0.H, ne0.H @ xlin + ne0.g)
         if self.window is not None:
             self._history.append((t_last, H_new.copy(), b_new.copy()))
             while self._history and self._history[0][0] <= t_last - self.window:

@@ -32,6 +32,19 @@ removed, and no converged estimate is ever fed back as a prior.  With bias
 process noise ``q_b`` (drifting biases) each track's marginal is predicted to
 the estimate time first (``P_k + q_b dt``, and the prior likewise), so old
 tracks weigh less.
+
+Noticing a moving bias without tuning (``adaptive``, on by default with
+``bias_noise`` zero).  The fused information grows block by block; its
+increments over blocks of 20 s, ``(I(t_k) - I(t_{k-1}), i(t_k) - i(t_{k-1}))``,
+are the information of each block's plots alone, and a
+:class:`~mudeca.bias.recursive.DriftMonitor` tests whether the block estimates
+stand still or move.  For the components that move, with random-walk intensity
+``q``, the estimate reported is that of the random-walk information filter over
+the blocks (``I <- (I^-1 + q dt)^-1`` between blocks, ``I <- I + I_k`` at each),
+whose covariance covers what the bias moved; constant biases leave ``q = 0``
+and the estimate is the fusion above, unchanged.  (Adding ``q`` to every
+track's own bias states instead would count the one random walk the tracks
+share once per track.)
 """
 
 from __future__ import annotations
@@ -41,6 +54,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch
+from mudeca.bias.recursive import DriftMonitor
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
 from mudeca.tracker.ekf import measurement_model
@@ -163,6 +177,14 @@ class AugmentedEKF:
         probability (the closed loop's), so a consistent filter's NIS follows
         the truncated chi-square (:func:`gated_nis_moments`), the reference of
         :meth:`nis_reference`; None: ungated plots.
+    adaptive : bool
+        Notice a moving bias (default on; only with ``bias_noise`` zero): the fused
+        information's increments over blocks of ``drift_block`` s go to a
+        :class:`~mudeca.bias.recursive.DriftMonitor`, and for the components it finds
+        moving the estimate is the random-walk information filter over the blocks
+        with the intensity it estimates (see the module's docstring).
+    drift_block, drift_false_alarm : float
+        The monitor's block length (s) and false-alarm probability.
 
     Attributes
     ----------
@@ -199,6 +221,9 @@ class AugmentedEKF:
         mode_sojourn: tuple[float, ...] = (300.0, 10.0),
         max_speed: float = 700.0,
         gate_probability: float | None = None,
+        adaptive: bool = True,
+        drift_block: float = 20.0,
+        drift_false_alarm: float = 1e-3,
     ) -> None:
         self.sensors = sensors
         self.slots = active_slots(sensors)
@@ -206,6 +231,9 @@ class AugmentedEKF:
         scale = np.where(comp == 0, 1.0, np.pi / 180.0)
         self._p0 = (np.asarray(prior_sigma, float)[comp] * scale) ** 2
         self._qb = (np.asarray(bias_noise, float)[comp] * scale) ** 2
+        self.adaptive = bool(adaptive) and not np.any(self._qb > 0)
+        self.drift_block = float(drift_block)
+        self.drift_false_alarm = float(drift_false_alarm)
         self.accel_modes = tuple(float(a) for a in np.atleast_1d(accel_modes))
         M = len(self.accel_modes)
         if M == 0 or min(self.accel_modes) < 0:
@@ -251,6 +279,13 @@ class AugmentedEKF:
         self._nis_m: list[Array] = []
         self._nis_t: list[Array] = []
         self._t_last = float("nan")
+        p = self.slots.size
+        self.monitor = (DriftMonitor(self.slots, self.drift_block,
+                                     false_alarm=self.drift_false_alarm)
+                        if self.adaptive else None)
+        self._snap = (np.zeros((p, p)), np.zeros(p))  # fused information at the last block edge
+        self._snap_k: int | None = None
+        self._snap_t = self._block_t0 = float("nan")
 
     def _add(self, labels: IntArray, plots: PlotArrays) -> None:
         """New filters started at their first plot (bias prior ``N(b0, P0)``)."""
@@ -402,6 +437,8 @@ class AugmentedEKF:
         # steps: runs of one sensor at one time; a label appears once per step
         brk = np.flatnonzero((np.diff(t) != 0) | (np.diff(s) != 0) | (np.diff(lab) == 0)) + 1
         for idx in np.split(order, brk):
+            if self.monitor is not None:
+                self._block_edge(float(plots.time[idx[0]]))
             lab_i = labels[idx]
             new = ~np.isin(lab_i, self._labels)
             if np.any(new):
@@ -419,6 +456,7 @@ class AugmentedEKF:
                 self._nis.append(nis)
                 self._nis_m.append(np.full(nis.size, self.sensors[s_i].n_components))
                 self._nis_t.append(plots.time[ii])
+            self._snap_t = float(plots.time[idx[0]])
         self._t_last = float(plots.time.max()) if np.isnan(self._t_last) else max(
             self._t_last, float(plots.time.max()))
 
@@ -453,13 +491,9 @@ class AugmentedEKF:
         """The estimate at the end of the data: :meth:`estimate` (nothing is deferred)."""
         return self.estimate()
 
-    def estimate(self) -> RelativeBias:
-        """Information fusion of the tracks' bias marginals, priors removed."""
+    def _fused_information(self, now: float) -> tuple[Array, Array]:
+        """``(sum_k I_k, sum_k i_k)`` at ``now``: the tracks' bias information, priors removed."""
         p = self.slots.size
-        ne = NormalEquations.empty(self.slots)
-        if self.x.shape[0] == 0:
-            return RelativeBias.zero(self.sensors)
-        now = self._t_last
         m, Pb, t = self.bias_marginals()
         Pb = Pb + (np.abs(now - t)[:, None] * self._qb)[:, :, None] * np.eye(p)
         P0 = np.diag(self._p0)[None] + (np.abs(now - self._t0)[:, None] * self._qb)[:, :, None] \
@@ -468,8 +502,34 @@ class AugmentedEKF:
         I0 = np.linalg.inv(P0)
         Ik = Ipost - I0  # I_k = P_k^-1 - P0^-1
         ik = np.einsum("kij,kj->ki", Ipost, m) - np.einsum("kij,kj->ki", I0, self._b0)
-        ne.H = 0.5 * (Ik.sum(0) + Ik.sum(0).T)
-        ne.g = ik.sum(0)
+        return 0.5 * (Ik.sum(0) + Ik.sum(0).T), ik.sum(0)
+
+    def _block_edge(self, t: float) -> None:
+        """Before a plot at ``t``: on entering a new block, hand the last one's information on."""
+        mon = self.monitor
+        if np.isnan(mon.origin):
+            mon.origin = t
+        k = int(mon.block_of(t))
+        if self._snap_k is None:
+            self._snap_k, self._block_t0 = k, t
+        elif k > self._snap_k and self.x.shape[0]:
+            H, g = self._fused_information(self._snap_t)
+            mon.add(self._snap_t, H - self._snap[0], g - self._snap[1], self._block_t0)
+            self._snap, self._snap_k, self._block_t0 = (H, g), k, t
+
+    def estimate(self) -> RelativeBias:
+        """Information fusion of the tracks' bias marginals, priors removed.
+
+        When the :class:`~mudeca.bias.recursive.DriftMonitor` finds the bias moving
+        (``adaptive``), the random-walk information filter over the blocks instead.
+        """
+        ne = NormalEquations.empty(self.slots)
+        if self.x.shape[0] == 0:
+            return RelativeBias.zero(self.sensors)
+        now = self._t_last
+        ne.H, ne.g = self._fused_information(now)
+        if self.monitor is not None and self.monitor.moving:
+            ne.H, ne.g = self.monitor.tracked(now, ne.H - self._snap[0], ne.g - self._snap[1])
         # P_k^-1 - P0^-1 cancels to rounding where a track saw nothing of a slot:
         # information below INFO_FLOOR of the prior's is that rounding, not data,
         # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate).

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from mudeca.bias.alignment import segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
+from mudeca.bias.recursive import DriftMonitor
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, SolveReport, solve_relative_bias
 from mudeca.tracker.measurement import wrap_angle
@@ -125,6 +126,17 @@ class BatchLeastSquares:
         fraction); until then the estimate stands.  ``0`` absorbs every
         completed segment at once.  The cadence of a long run's estimates so
         slows as the estimate matures; :meth:`finalize` uses everything.
+    adaptive : bool
+        With ``window`` (``sliding``): make the reported covariance honest when the
+        bias moves (default on).  Each completed block of ``drift_block`` s of groups,
+        linearised at the estimate, goes to a :class:`~mudeca.bias.recursive.DriftMonitor`;
+        for the components it finds moving, with random-walk intensity ``q``, the
+        covariance is increased by ``q window / 3``, the variance by which a random walk
+        of that intensity moves away from the window's mean by the window's end
+        (``q / W^2 int int min(s, u) ds du`` over the window).  A constant bias leaves
+        ``q = 0`` and the estimate as without.  Ignored without a window.
+    drift_block, drift_false_alarm : float
+        The monitor's block length (s) and false-alarm probability.
 
     Notes
     -----
@@ -147,8 +159,14 @@ class BatchLeastSquares:
         growth: float = 2.0,
         scheme: str = "segment",
         absorb_fraction: float = 0.05,
+        adaptive: bool = True,
+        drift_block: float = 20.0,
+        drift_false_alarm: float = 1e-3,
     ) -> None:
         self.sensors = sensors
+        self.adaptive = bool(adaptive) and window is not None
+        self.drift_block = float(drift_block)
+        self.drift_false_alarm = float(drift_false_alarm)
         self.outlier_probability = outlier_probability
         self.growth = float(growth)
         self.absorb_fraction = float(absorb_fraction)
@@ -171,6 +189,10 @@ class BatchLeastSquares:
         self._n = 0
         self._until = float("inf")
         self._origin = float("nan")  # start of the segment grid: the first time seen
+        self.monitor = (DriftMonitor(active_slots(self.sensors), self.drift_block,
+                                     false_alarm=self.drift_false_alarm)
+                        if self.adaptive else None)
+        self._fed_block = -1  # blocks up to this one have gone to the monitor
 
     @property
     def data_until(self) -> float:
@@ -312,6 +334,8 @@ class BatchLeastSquares:
             origin=self._origin,
         )
         r = rep[0]
+        if self.monitor is not None and r.alignment is not None:
+            est = self._monitor_drift(plots, est, r.alignment, everything)
         if keep_normal and not everything and r.normal is not None:
             ne = r.normal
             x = est.matrix.reshape(-1)[ne.slots]
@@ -323,6 +347,38 @@ class BatchLeastSquares:
                 r_max=float(np.nanmax(plots.z[:, 0])), r_min=float(np.nanmin(plots.z[:, 0])),
                 groups=ne.n_groups, t=ne.last_time)
         return est
+
+    def _monitor_drift(self, plots: PlotArrays, est: RelativeBias, al, everything: bool
+                       ) -> RelativeBias:
+        """Hand the newly completed blocks to the monitor; widen ``est`` for a moving bias."""
+        from mudeca.bias.solve import compensate, normal_equations
+
+        mon = self.monitor
+        if np.isnan(mon.origin):
+            mon.origin = self._origin
+        if len(al):
+            blk = mon.block_of(al.time)
+            k_open = int(mon.block_of(self._t)) + (1 if everything else 0)
+            new = np.unique(blk[(blk > self._fed_block) & (blk < k_open)])
+            if new.size:
+                X = np.nan_to_num(est.matrix)
+                z = compensate(plots, X)
+                for k in new:
+                    ab = al.restrict(blk == k)
+                    ne = normal_equations(plots, z, ab, self.sensors, self.weighting,
+                                          outlier_probability=self.outlier_probability)
+                    if ne.n_groups:
+                        x = X.reshape(-1)[ne.slots]
+                        mon.add(float(ab.time.max()), ne.H, ne.H @ x + ne.g,
+                                float(ab.time.min()))
+                self._fed_block = int(new.max())
+        if not mon.moving:
+            return est
+        cov = est.covariance.copy()
+        d = mon.slots
+        cov[d, d] += mon.q * self.window / 3.0
+        return RelativeBias(est.sensor_ids, est.reference, est.vector, cov, est.determined,
+                            time=est.time, n_pairs=est.n_pairs)
 
     def _incremental(self, final: bool = False) -> RelativeBias:
         """Full-solve normal equations + the segments completed since, each linearised once.

@@ -186,7 +186,7 @@ class DriftMonitor:
         self.q = np.zeros(p)
         self._acc_H, self._acc_b = np.zeros((p, p)), np.zeros(p)
         self._acc_k: int | None = None
-        self._acc_t = float("nan")
+        self._acc_t = self._acc_t0 = float("nan")
         self.origin = float("nan")
         self._blocks: list[tuple[float, Array, Array, Array, Array]] = []
         self._base_H, self._base_b = np.zeros((p, p)), np.zeros(p)
@@ -203,8 +203,10 @@ class DriftMonitor:
         o = 0.0 if np.isnan(self.origin) else self.origin
         return np.floor((np.asarray(t, float) - o) / self.block).astype(np.int64)
 
-    def add(self, t: float, H: Array, b: Array) -> None:
-        """Add the information of new groups whose latest time is ``t`` (s).
+    def add(self, t: float, H: Array, b: Array, t_first: float | None = None) -> None:
+        """Add the information of new groups whose latest time is ``t`` (earliest ``t_first``), s.
+
+        A block's estimate is dated at the middle of its groups' times.
 
         Blocks lie on the grid ``origin + k block`` (``origin``: the first ``t`` unless
         set); information of a later block closes the one accumulated so far, so a
@@ -222,12 +224,14 @@ class DriftMonitor:
         self._acc_H = self._acc_H + H
         self._acc_b = self._acc_b + b
         self._acc_t = t if np.isnan(self._acc_t) else max(self._acc_t, t)
+        t0 = t if t_first is None else min(float(t_first), t)
+        self._acc_t0 = t0 if np.isnan(self._acc_t0) else min(self._acc_t0, t0)
 
     def _close(self) -> None:
-        H, b, t = self._acc_H, self._acc_b, self._acc_t
+        H, b, t = self._acc_H, self._acc_b, 0.5 * (self._acc_t0 + self._acc_t)
         p = self.slots.size
         self._acc_H, self._acc_b = np.zeros((p, p)), np.zeros(p)
-        self._acc_k, self._acc_t = None, float("nan")
+        self._acc_k, self._acc_t, self._acc_t0 = None, float("nan"), float("nan")
         d = np.diag(H)
         ok = d > 0
         x, c = np.zeros(p), np.full(p, np.inf)
@@ -274,8 +278,11 @@ class DriftMonitor:
         for tb, Hb, bb, _, _ in self._blocks:
             H, b = self._propagate(H, b, tp, tb)
             H, b, tp = H + Hb, b + bb, tb
+        if self._acc_k is not None:
+            ta = 0.5 * (self._acc_t0 + self._acc_t)
+            H, b = self._propagate(H, b, tp, ta)
+            H, b, tp = H + self._acc_H, b + self._acc_b, ta
         H, b = self._propagate(H, b, tp, t)
-        H, b = H + self._acc_H, b + self._acc_b
         if H_extra is not None:
             H, b = H + H_extra, b + b_extra
         return H, b
@@ -443,7 +450,7 @@ class RecursiveGLS:
         self._b += b_new
         self._n += n
         if self.monitor is not None and ne0.n_groups:
-            self.monitor.add(t_last, ne0.H, ne0.H @ xlin + ne0.g)
+            self.monitor.add(t_last, ne0.H, ne0.H @ xlin + ne0.g, float(al.time.min()))
         if self.window is not None:
             self._history.append((t_last, H_new.copy(), b_new.copy()))
             while self._history and self._history[0][0] <= t_last - self.window:

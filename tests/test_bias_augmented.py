@@ -160,7 +160,7 @@ def test_bias_process_noise_tracks_a_drift(rate):
     S = _two()
     plots, lab = _drifting(S, rate)
     truth_end = np.radians(0.5 + rate * 590)
-    const = make_estimator("ekf", S)
+    const = make_estimator("ekf", S, adaptive=False)  # the constant-bias model
     drift = make_estimator("ekf", S, bias_noise=(0.0, 0.01, 0.0))
     for est in (const, drift):
         est.update(AssociatedBatch.of(plots, lab))

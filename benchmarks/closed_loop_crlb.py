@@ -10,6 +10,7 @@ and component: RMSE / sqrt(CRLB), the largest |error| / sqrt(CRLB), and the
     python benchmarks/closed_loop_crlb.py shipborne --seeds 300 --first-seed 0 --truth-association
     python benchmarks/closed_loop_crlb.py opensky --seeds 12 --first-seed 1
     python benchmarks/closed_loop_crlb.py shipborne --truth-association --swap-labels 0.05
+    python benchmarks/closed_loop_crlb.py drift --estimator ekf --no-adaptive
 
 ``--swap-labels F``: with ``--truth-association``, a fraction ``F`` of the plots
 is labelled with another target (wrong associations the estimator must reject).
@@ -51,7 +52,8 @@ def swapped_labels(labels: np.ndarray, fraction: float, seed: int) -> np.ndarray
 
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",
                        trajectories: str | None = None,
-                       truth_association: bool = False, swap: float = 0.0) -> pd.DataFrame:
+                       truth_association: bool = False, swap: float = 0.0,
+                       **options) -> pd.DataFrame:
     """One row per seed, sensor and component: error / sqrt(CRLB).
 
     ``truth_association``: instead of the loop, the batch estimator fed the
@@ -64,13 +66,14 @@ def closed_loop_errors(name: str, seeds, estimator: str = "gls",
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             if truth_association:
-                est = loop_estimator(estimator, sim.sensors)
+                est = loop_estimator(estimator, sim.sensors, **options)
                 labels = swapped_labels(truth_labels(sim), swap, seed)
                 est.update(AssociatedBatch.of(sim.plot_arrays(), labels))
                 final = est.finalize()
             else:
                 final = run_loop(sim.plot_arrays(), sim.sensors,
-                                 loop_estimator(estimator, sim.sensors), fuse=False).estimate
+                                 loop_estimator(estimator, sim.sensors, **options),
+                                 fuse=False).estimate
         truth = relative_truth(sim)
         sd = np.sqrt(np.diag(truth_crlb(sim)))
         for k, s in enumerate(sim.sensors):
@@ -96,10 +99,13 @@ def main() -> None:
     ap.add_argument("--swap-labels", type=float, default=0.0, metavar="F",
                     help="with --truth-association: give this fraction of the plots another "
                          "target's label (default: 0)")
+    ap.add_argument("--no-adaptive", action="store_true",
+                    help="rls/sliding/ekf: without the drift monitor (adaptive=False)")
     a = ap.parse_args()
+    opts = {"adaptive": False} if a.no_adaptive else {}
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     df = pd.concat([closed_loop_errors(n, seeds, a.estimator, a.trajectories,
-                                       a.truth_association, a.swap_labels)
+                                       a.truth_association, a.swap_labels, **opts)
                      for n in a.scenarios])
     g = df.groupby(["scenario", "sensor", "component"]).z
     out = pd.DataFrame({"runs": g.size(), "rmse_over_sqrt_crlb": g.apply(lambda z: np.sqrt(

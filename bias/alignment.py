@@ -485,3 +485,110 @@ def align_segments(
     eg = inv[eg]
     order = np.lexsort((ep, es, eg))
     return Segments(gt[o] + t0, present[o], eg[order], es[order], ep[order], coef[order])
+
+
+#: Along-track acceleration allowed for in :func:`screen_labels` (m/s^2): a manoeuvre,
+#: or the curvature of a straight flight seen in polar coordinates close to a radar.
+SCREEN_ACCELERATION = 30.0
+
+
+def screen_labels(
+    time: NDArray[np.float64],
+    sensor: IntArray,
+    z: NDArray[np.float64],
+    labels: IntArray,
+    sigma: NDArray[np.float64],
+    probability: float = 0.999,
+    acceleration: float = SCREEN_ACCELERATION,
+) -> IntArray:
+    """Labels with the plots that do not fit their own track in their radar removed (-1).
+
+    A wrong association (a plot of another aircraft, or clutter, given this
+    target's label) spoils the whole segment it falls in, and with it the
+    group, which the chi-square rejection of the solve then leaves out with
+    all its good plots.  Checked here instead, plot by plot: each plot of a
+    target in one radar is predicted from its neighbours in time on the same
+    track, by the straight lines through ``(i-2, i-1)``, ``(i-1, i+1)`` and
+    ``(i+1, i+2)`` (those that exist), and left out when *no* prediction
+    comes within the chi-square quantile ``probability`` (2 or 3 dof) of the
+    residual's variance: the noise of the three plots
+    (``sigma^2 (1 + c_a^2 + c_b^2)`` for the line's coefficients) and the
+    prediction error of an ``acceleration`` over the interval,
+    ``(a |t - t_a| |t - t_b| / 2)^2`` in metres (angles times the range).  A
+    good plot is predicted by a line through two good neighbours unless both
+    its direct neighbours are wrong; a wrong one by none.  Tracks of fewer
+    than three plots are not checked, and a track more than a third of whose
+    plots fail (revisits too sparse for straight lines, say) is left as it is.
+
+    Parameters
+    ----------
+    time, sensor : ndarray, shape (N,)
+        Plot times (s) and sensor indices.
+    z : ndarray, shape (N, 3)
+        Polar plots (m, rad, rad); NaN elevation for 2-D radars.
+    labels : ndarray of int, shape (N,)
+        Target labels (negative: unused).
+    sigma : ndarray, shape (S, 3)
+        Each radar's noise standard deviations (m, rad, rad).
+    probability : float
+        Quantile of the test.
+    acceleration : float
+        Allowed acceleration, m/s^2.
+
+    Returns
+    -------
+    ndarray of int
+        A copy of ``labels`` with the plots that fail set to -1.
+    """
+    from scipy import stats
+
+    labels = np.asarray(labels, dtype=np.int64)
+    out = labels.copy()
+    idx = np.flatnonzero(labels >= 0)
+    if idx.size < 3:
+        return out
+    order = idx[np.lexsort((time[idx], sensor[idx], labels[idx]))]
+    t, s, lab = time[order], sensor[order], labels[order]
+    zz = z[order]
+    sig = np.asarray(sigma, float)[s]
+    m3 = np.isfinite(zz[:, 2]) & (sig[:, 2] > 0)
+    n = order.size
+    same = np.zeros((n, 5), dtype=bool)  # neighbour at offset -2..2 on the same track
+    for j, off in enumerate(range(-2, 3)):
+        k = np.arange(n) + off
+        ok = (k >= 0) & (k < n)
+        kk = np.clip(k, 0, n - 1)
+        same[:, j] = ok & (lab[kk] == lab) & (s[kk] == s)
+    best = np.full(n, np.inf)
+    scale_r = np.maximum(np.abs(zz[:, 0]), 1.0)  # range, for angles in metres
+    for a, b in ((-2, -1), (-1, 1), (1, 2)):
+        ok = same[:, a + 2] & same[:, b + 2]
+        ia = np.clip(np.arange(n) + a, 0, n - 1)
+        ib = np.clip(np.arange(n) + b, 0, n - 1)
+        dt = t[ib] - t[ia]
+        ok &= np.abs(dt) > TIME_TOLERANCE
+        lam = np.where(ok, (t - t[ia]) / np.where(ok, dt, 1.0), 0.0)
+        d = zz[ib] - zz[ia]
+        d[:, 1] = np.remainder(d[:, 1] + np.pi, 2.0 * np.pi) - np.pi
+        pred = zz[ia] + lam[:, None] * d
+        r = zz - pred
+        r[:, 1] = np.remainder(r[:, 1] + np.pi, 2.0 * np.pi) - np.pi
+        var = sig**2 * (1.0 + (1.0 - lam) ** 2 + lam**2)[:, None]
+        mot = (0.5 * acceleration * np.abs(t - t[ia]) * np.abs(t - t[ib])) ** 2
+        var = var + mot[:, None] / np.stack([np.ones(n), scale_r**2, scale_r**2], axis=1)
+        c2 = r[:, 0] ** 2 / var[:, 0] + r[:, 1] ** 2 / var[:, 1]
+        c2 = c2 + np.where(m3, np.nan_to_num(r[:, 2]) ** 2 / var[:, 2], 0.0)
+        best = np.where(ok, np.minimum(best, c2), best)
+    thr = np.where(m3, stats.chi2.ppf(probability, 3), stats.chi2.ppf(probability, 2))
+    checked = np.isfinite(best)
+    bad = checked & (best > thr)
+    if not bad.any():
+        return out
+    # tracks where the straight lines do not fit (too many fail) are left alone
+    key = lab * (int(s.max()) + 1) + s
+    _, tr = np.unique(key, return_inverse=True)
+    n_chk = np.bincount(tr, weights=checked.astype(float))
+    n_bad = np.bincount(tr, weights=bad.astype(float))
+    bad &= (n_bad <= n_chk / 3.0)[tr]
+    out[order[bad]] = -1
+    return out

@@ -431,7 +431,8 @@ class BatchLeastSquares:
         if not np.any(m):
             return self._current
         ps, ls_ = sub.take(m), lab[m]
-        al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme, self._origin)
+        al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme, self._origin,
+                             screen_probability=self.outlier_probability)
         ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
                               outlier_probability=self.outlier_probability)
         x = X.reshape(-1)[ne.slots]

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.bias.alignment import Alignment, Segments, align, align_segments
+from mudeca.bias.alignment import Alignment, Segments, align, align_segments, screen_labels
 from mudeca.bias.model import Factors, active_slots, chi2_quantile, iter_factors
 from mudeca.bias.relative import RankDeficientWarning, RelativeBias
 from mudeca.tracker.measurement import wrap_angle, wrap_azimuth_inplace
@@ -85,6 +85,7 @@ def build_alignment(
     max_gap: float | None = None,
     scheme: str = "segment",
     origin: float | None = None,
+    screen_probability: float | None = None,
 ) -> Alignment | Segments:
     """Time-aligned groups for the solve.
 
@@ -98,8 +99,14 @@ def build_alignment(
     length).  ``scheme="interpolate"``: the faster radar interpolated to the
     slower one's plot times (:func:`mudeca.bias.alignment.align`), whose groups share
     plots between asynchronous radars of equal rate.  ``origin``: start of the
-    segment grid (default: the earliest plot).
+    segment grid (default: the earliest plot).  ``screen_probability``: first
+    leave out the plots that do not fit their own track in their radar
+    (:func:`mudeca.bias.alignment.screen_labels` at that quantile), wrong
+    associations that would spoil their segment's group.
     """
+    if screen_probability is not None:
+        labels = screen_labels(plots.time, plots.sensor, plots.z, labels,
+                               np.array([s.sigma for s in sensors]), screen_probability)
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if scheme not in SCHEMES:
@@ -196,6 +203,7 @@ def normal_equations(
     window: float | None = None,
     forgetting: float | None = None,
     outlier_probability: float | None = None,
+    outlier_scale: float = 1.0,
 ) -> NormalEquations:
     """Sum the normal equations of all groups (the paper's eq. 16 stacked, eq. 17's terms).
 
@@ -213,7 +221,13 @@ def normal_equations(
         Leave out groups whose weighted residual ``B^T W B`` at the current
         linearisation exceeds the chi-square quantile of this probability
         (3 dof per pair, ``3 (k - 1)`` for a group of ``k``): protection against
-        occasional wrong associations.  Their number is ``meta["rejected"]``.
+        occasional wrong associations.  Their number is ``meta["rejected"]``, and
+        ``meta["scale"]`` is the robust scale of the residuals at this
+        linearisation (:func:`_robust_scale`, over all groups, before rejection).
+    outlier_scale : float
+        The rejection threshold is the quantile times this (>= 1): the robust
+        start of :func:`solve_relative_bias` widens it while the estimate is far
+        from the solution.
     """
     slots = active_slots(sensors)
     ne = NormalEquations.empty(slots, with_K=weighting == "ls")
@@ -224,17 +238,48 @@ def normal_equations(
         if window is not None:
             al = al.restrict(al.time > t_end - window)
     rejected = 0
+    u: list[Array] = []
     for f in iter_factors(plots, z, al, sensors, weighting):
         w = None if forgetting is None else group_weights(f.time, t_end, None, forgetting)
         if outlier_probability is not None:
-            dof = 3 if f.L.shape[0] == 3 else f.L.shape[0] - 3
-            bad = f.chi2 > chi2_quantile(outlier_probability, dof)
+            dof = _chi2_dof(f)
+            u.append(f.chi2 / chi2_quantile(0.5, dof))
+            bad = f.chi2 > outlier_scale * chi2_quantile(outlier_probability, dof)
             if np.any(bad):
                 rejected += int(bad.sum())
                 w = (np.ones(f.time.size) if w is None else w) * ~bad
         ne.add(f, w)
     ne.meta["rejected"] = rejected
+    if outlier_probability is not None:
+        ne.meta["scale"] = _robust_scale(u)
     return ne
+
+
+def _chi2_dof(f: Factors) -> int:
+    """Degrees of freedom of a chunk's group residuals: 3 per pair, ``3 (k - 1)`` for ``k``."""
+    return 3 if f.L.shape[0] == 3 else f.L.shape[0] - 3
+
+
+def _robust_scale(u: list[Array]) -> float:
+    """``median(chi2_g / median(chi2_dof_g))`` over the groups: about 1 at the solution.
+
+    The median of each group's residual chi-square over its own null median:
+    a variance ratio that half of the groups (the good ones, while they are
+    the majority) do not exceed, whatever the other half does; 1 for a clean
+    solution, large while the estimate is far off.  NaN without groups.
+    """
+    if not u:
+        return float("nan")
+    a = np.concatenate(u)
+    return float(np.median(a)) if a.size else float("nan")
+
+
+def robust_scale(
+    plots: PlotArrays, z: Array, al: Alignment, sensors: SensorSet, weighting: str = "gls"
+) -> float:
+    """The robust residual scale of :func:`_robust_scale` at the linearisation ``z``."""
+    return _robust_scale([f.chi2 / chi2_quantile(0.5, _chi2_dof(f))
+                          for f in iter_factors(plots, z, al, sensors, weighting)])
 
 
 def binned_normal_equations(
@@ -431,9 +476,19 @@ def solve_relative_bias(
     scheme : {"segment", "interpolate"}
         Time alignment, see :func:`build_alignment`.
     outlier_probability : float, optional
-        Once converged, leave out groups whose residual exceeds this chi-square
-        quantile and re-solve, until the set left out is stable (robustness to
-        wrong associations; see :func:`normal_equations`).
+        Leave out groups whose residual exceeds this chi-square quantile and
+        re-solve, until the set left out is stable (robustness to wrong
+        associations; see :func:`normal_equations`).  From a cold start (no
+        ``initial``) the rejection starts robustly: the threshold is the quantile
+        times the residuals' robust scale ``s`` (the median over the groups of
+        ``chi2_g / median(chi2_dof)``, :func:`robust_scale`, recomputed at every
+        linearisation), so that far from the solution only the groups far beyond
+        the typical one are left out, and it tightens to the plain quantile as
+        the estimate converges (``s -> 1``); then the plain rounds.  The median
+        makes the start high-breakdown: up to half the groups can be wrong
+        (wrong associations among them) without moving it, where the plain
+        first solve over every group is pulled anywhere by a few percent of
+        kilometre-sized residuals.
     honest_covariance : bool
         Report the sandwich covariance ``H^-1 K H^-1`` with ``K`` counting the
         plots that serve two groups (asynchronous radars,
@@ -448,8 +503,9 @@ def solve_relative_bias(
     """
     S = len(sensors)
     labels = np.asarray(labels, dtype=np.int64)
-    al = alignment if alignment is not None else build_alignment(plots, labels, sensors, mode,
-                                                                 max_gap, scheme, origin)
+    al = alignment if alignment is not None else build_alignment(
+        plots, labels, sensors, mode, max_gap, scheme, origin,
+        screen_probability=outlier_probability)
     slots = active_slots(sensors)
     X = np.zeros((S, 3)) if initial is None else np.nan_to_num(np.array(initial, float), nan=0.0)
     X[sensors.reference_index] = 0.0
@@ -459,15 +515,23 @@ def solve_relative_bias(
     ne = NormalEquations.empty(slots)
     cov = np.full((slots.size, slots.size), np.nan)
     det = np.zeros(slots.size, dtype=bool)
-    # outlier rejection starts once the full solve has converged, or at once from a warm start
+    # outlier rejection at once: from a warm start at the chi-square quantile, from a
+    # cold one with the quantile widened by the robust scale of the residuals (the
+    # robust start: the median group sets the scale, so that up to half the groups
+    # can be wrong), until the estimate has converged with the scale near 1
     warm = initial is not None and bool(np.any(X != 0))
-    p_out = outlier_probability if warm else None
+    p_out = outlier_probability
+    robust = outlier_probability is not None and not warm
+    scale = 1.0
+    if robust:
+        scale = robust_scale(plots, compensate(plots, X), al, sensors, weighting)
     last_rejected = -1
     rounds = 0
     for _ in range(max(1, max_iter) + (3 * max_iter if outlier_probability else 0)):
         ne = normal_equations(plots, compensate(plots, X), al, sensors, weighting,
                               t_end=t_end, window=window, forgetting=forgetting,
-                              outlier_probability=p_out)
+                              outlier_probability=p_out,
+                              outlier_scale=max(1.0, scale) if robust else 1.0)
         step, cov, det = solve_normal(ne)
         flat = X.reshape(-1)
         d = slots[det]
@@ -477,17 +541,22 @@ def solve_relative_bias(
         sd = np.sqrt(np.clip(np.diag(cov)[det], 1e-300, None))
         rel = float(np.max(np.abs(step[det]) / sd)) if det.any() else 0.0
         steps.append(rel)
+        if robust:
+            # the scale at the linearisation just used (the next one is closer)
+            scale = ne.meta.get("scale", 1.0)
+            if rel < tol:
+                robust = False  # converged: the plain quantile from here on
+            continue
         if rel < tol:
             if outlier_probability is None or rounds >= 4 or (warm and len(steps) == 1):
                 # (a warm start that needs no step: its outlier set was decided
                 # at the solution already)
                 converged = True
                 break
-            if p_out is not None and ne.meta["rejected"] == last_rejected:
+            if ne.meta["rejected"] == last_rejected:
                 converged = True
                 break
-            last_rejected = ne.meta["rejected"] if p_out is not None else -1
-            p_out = outlier_probability
+            last_rejected = ne.meta["rejected"]
             rounds += 1
     K = None
     shared = not isinstance(al, Segments)  # segments use every plot once: K = H exactly

@@ -52,7 +52,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mudeca.bias.model import active_slots
+from mudeca.bias.alignment import screen_labels
+from mudeca.bias.model import active_slots, chi2_quantile
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.bias.recursive import DriftMonitor
 from mudeca.bias.relative import RelativeBias
@@ -185,6 +186,12 @@ class AugmentedEKF:
         with the intensity it estimates (see the module's docstring).
     drift_block, drift_false_alarm : float
         The monitor's block length (s) and false-alarm probability.
+    outlier_probability : float, optional
+        Robustness to wrong associations (default 0.999; None: off): the plots that
+        do not fit their own track in their radar are left out first
+        (:func:`mudeca.bias.alignment.screen_labels`, :attr:`screened` counts them),
+        and a track's update whose NIS exceeds this chi-square quantile is not made
+        (the track stays as it was; :attr:`rejected` counts them).
 
     Attributes
     ----------
@@ -224,8 +231,11 @@ class AugmentedEKF:
         adaptive: bool = True,
         drift_block: float = 20.0,
         drift_false_alarm: float = 1e-3,
+        outlier_probability: float | None = 0.999,
     ) -> None:
         self.sensors = sensors
+        self.outlier_probability = outlier_probability
+        self._sigma = np.array([s_.sigma for s_ in sensors])
         self.slots = active_slots(sensors)
         comp = self.slots % 3
         scale = np.where(comp == 0, 1.0, np.pi / 180.0)
@@ -279,6 +289,8 @@ class AugmentedEKF:
         self._nis_m: list[Array] = []
         self._nis_t: list[Array] = []
         self._t_last = float("nan")
+        self.rejected = 0  # updates gated out (NIS beyond the outlier quantile)
+        self.screened = 0  # plots left out by screen_labels
         p = self.slots.size
         self.monitor = (DriftMonitor(self.slots, self.drift_block,
                                      false_alarm=self.drift_false_alarm)
@@ -427,11 +439,16 @@ class AugmentedEKF:
 
     def update(self, batch: AssociatedBatch) -> None:
         """Run every track's filter over its new plots, scan by scan (vectorised over tracks)."""
-        keep = batch.labels >= 0
+        labels = batch.labels
+        if self.outlier_probability is not None:  # wrong associations, plot by plot
+            labels = screen_labels(batch.plots.time, batch.plots.sensor, batch.plots.z,
+                                   labels, self._sigma, self.outlier_probability)
+            self.screened += int(np.count_nonzero((labels < 0) & (batch.labels >= 0)))
+        keep = labels >= 0
         if not np.any(keep):
             return
         plots = batch.plots.take(keep)
-        labels = batch.labels[keep]
+        labels = labels[keep]
         order = np.lexsort((labels, plots.sensor, plots.time))
         t, s, lab = plots.time[order], plots.sensor[order], labels[order]
         # steps: runs of one sensor at one time; a label appears once per step
@@ -448,14 +465,26 @@ class AugmentedEKF:
             if np.any(upd):
                 r, ii = tracks[upd], idx[upd]
                 s_i = int(plots.sensor[ii[0]])
+                M = self.n_modes
+                rows = (r[:, None] * M + np.arange(M)).ravel()
+                saved = (self.x[rows], self.P[rows], self.t[rows], self.mu[r])
                 if self.n_modes > 1:
                     nis = self._imm_step(r, plots.time[ii], plots.z[ii], s_i)
                 else:
                     self._predict(r, plots.time[ii])
                     nis = self._update(r, plots.z[ii], s_i)[0]
-                self._nis.append(nis)
-                self._nis_m.append(np.full(nis.size, self.sensors[s_i].n_components))
-                self._nis_t.append(plots.time[ii])
+                m_s = self.sensors[s_i].n_components
+                ok = np.ones(nis.size, dtype=bool)
+                if self.outlier_probability is not None:
+                    ok = nis <= chi2_quantile(self.outlier_probability, m_s)
+                    if not ok.all():  # gated out: the track stays as it was
+                        bad = np.repeat(~ok, M)
+                        self.x[rows[bad]], self.P[rows[bad]] = saved[0][bad], saved[1][bad]
+                        self.t[rows[bad]], self.mu[r[~ok]] = saved[2][bad], saved[3][~ok]
+                        self.rejected += int(np.count_nonzero(~ok))
+                self._nis.append(nis[ok])
+                self._nis_m.append(np.full(int(ok.sum()), m_s))
+                self._nis_t.append(plots.time[ii][ok])
             self._snap_t = float(plots.time[idx[0]])
         self._t_last = float(plots.time.max()) if np.isnan(self._t_last) else max(
             self._t_last, float(plots.time.max()))

@@ -37,14 +37,17 @@ from collections import deque
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mudeca.bias.model import active_slots, iter_factors
+from mudeca.bias.model import active_slots, chi2_quantile, iter_factors
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import (
     NormalEquations,
+    _chi2_dof,
+    _robust_scale,
     build_alignment,
     compensate,
     relative_bias_from,
+    robust_scale,
     solve_normal,
 )
 from mudeca.tracker.measurement import wrap_angle
@@ -53,6 +56,9 @@ from mudeca.tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+#: Gauss-Newton passes at most of the robust (cold) start of :class:`RecursiveGLS`.
+ROBUST_PASSES = 20
 
 
 def random_walk_information(H: Array, b: Array, q_dt: Array) -> tuple[Array, Array]:
@@ -320,6 +326,11 @@ class RecursiveGLS:
         contributions assumes no prediction in between).
     drift_block, drift_false_alarm : float
         The monitor's block length (s) and false-alarm probability.
+    outlier_probability : float, optional
+        Leave out groups whose residual chi-square exceeds this quantile (wrong
+        associations), the first ones absorbed from a robust start (:meth:`_absorb`);
+        before the alignment, plots that do not fit their own track are left out
+        (:func:`mudeca.bias.alignment.screen_labels`).  None: every group counts.
     """
 
     def __init__(
@@ -335,8 +346,10 @@ class RecursiveGLS:
         adaptive: bool = True,
         drift_block: float = 20.0,
         drift_false_alarm: float = 1e-3,
+        outlier_probability: float | None = None,
     ) -> None:
         self.sensors = sensors
+        self.outlier_probability = outlier_probability
         self.adaptive = bool(adaptive) and window is None
         self.drift_block = float(drift_block)
         self.drift_false_alarm = float(drift_false_alarm)
@@ -365,6 +378,7 @@ class RecursiveGLS:
         self._segment: float | None = None
         self._origin = float("nan")
         self._current = RelativeBias.zero(self.sensors)
+        self.rejected = 0  # groups left out as outliers
         self.monitor = (DriftMonitor(self._slots, self.drift_block,
                                      false_alarm=self.drift_false_alarm)
                         if self.adaptive else None)
@@ -403,7 +417,8 @@ class RecursiveGLS:
             # fixed once, so that a segment is the same whatever the buffer holds
             self._segment = self.max_gap or default_segment(buf.time, buf.sensor, lab, S)
         gap = self._segment if self.scheme == "segment" else self.max_gap
-        al = build_alignment(buf, lab, self.sensors, "joint", gap, self.scheme, self._origin)
+        al = build_alignment(buf, lab, self.sensors, "joint", gap, self.scheme, self._origin,
+                             screen_probability=self.outlier_probability)
         lag = self.lag if self.lag is not None else max(1.0, 2.0 * float(np.nanmax(
             np.append(med, 0.0))))
         t_new = float(buf.time.max())
@@ -425,27 +440,63 @@ class RecursiveGLS:
         self._buffer, self._blabels = buf.take(m), lab[m]
 
     def _absorb(self, buf: PlotArrays, al, t_last: float) -> None:
+        """Absorb the groups ``al`` (Gauss-Newton passes on them, outliers rejected).
+
+        With ``outlier_probability`` the groups whose residual chi-square exceeds
+        its quantile are left out (:attr:`rejected` counts them).  The first
+        absorption starts cold, from zero: its threshold is widened by the
+        residuals' robust scale (:func:`mudeca.bias.solve.robust_scale`), recomputed
+        at each pass until the passes converge, as in the batch solve's robust start.
+        """
         self._decay_to(t_last)
         slots = self._slots
         X = self._X.copy()
         n = 0
-        passes = max(1, self.relinearise)
+        p_out = self.outlier_probability
+        cold = self._n == 0 and p_out is not None
+        scale = robust_scale(buf, compensate(buf, X), al, self.sensors, "gls") if cold else 1.0
+        plain = max(1, self.relinearise)
         ne0 = NormalEquations.empty(slots)  # unweighted, for the monitor
-        for it in range(passes):
+        robust, n_robust, n_plain = cold, 0, 0
+        while True:
             ne = NormalEquations.empty(slots)
+            ne0 = NormalEquations.empty(slots)
             z = compensate(buf, X)
+            u, rejected = [], 0
+            factor = max(1.0, scale) if robust else 1.0
             for f in iter_factors(buf, z, al, self.sensors, "gls"):
                 w = None
                 if self.forgetting is not None and self.window is None:
                     w = np.exp(-(t_last - f.time) / self.forgetting)
+                ok = None
+                if p_out is not None:
+                    dof = _chi2_dof(f)
+                    u.append(f.chi2 / chi2_quantile(0.5, dof))
+                    ok = f.chi2 <= factor * chi2_quantile(p_out, dof)
+                    rejected += int(ok.size - ok.sum())
+                    w = ok.astype(float) if w is None else w * ok
                 ne.add(f, w)
-                if self.monitor is not None and it == passes - 1:
-                    ne0.add(f)
+                if self.monitor is not None:
+                    ne0.add(f, None if ok is None else ok.astype(float))
             xlin = X.reshape(-1)[slots]
             H_new = ne.H
             b_new = ne.H @ xlin + ne.g  # information about the absolute X
             n = ne.n_groups
+            X_old = X
             X = self._solve_into(self._H + H_new, self._b + b_new, X)
+            if robust:
+                n_robust += 1
+                scale = _robust_scale(u)
+                sd = np.sqrt(np.clip(np.diag(self._cov)[self._det], 1e-300, None))
+                step = (X - X_old).reshape(-1)[slots][self._det]
+                if (not np.isfinite(scale) or n_robust >= ROBUST_PASSES
+                        or np.all(np.abs(step) < 1e-3 * sd)):
+                    robust = False  # converged from the cold start: the plain passes follow
+            else:
+                n_plain += 1
+                if n_plain >= plain:
+                    break
+        self.rejected += rejected
         self._H += H_new
         self._b += b_new
         self._n += n

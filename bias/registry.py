@@ -33,8 +33,14 @@ def make_estimator(name: str, sensors: SensorSet, **options) -> BiasEstimator:
         each track's EKF, fused by information (:mod:`mudeca.bias.augmented`).
     sensors : SensorSet
     **options
-        Passed to the estimator's constructor.
+        Passed to the estimator's constructor.  ``ls``, ``gls``, ``sliding`` and
+        ``rls`` reject outliers at the chi-square quantile 0.999 unless told
+        otherwise (``outlier_probability``; None: every group counts), robustly
+        started (:func:`mudeca.bias.solve.solve_relative_bias`); the ``ekf`` gates
+        each track's plots at the same quantile.
     """
+    if name in ("ls", "gls", "sliding", "rls"):
+        options.setdefault("outlier_probability", OUTLIER_PROBABILITY)
     if name in ("ls", "gls"):
         return BatchLeastSquares(sensors, name, **options)
     if name == "sliding":
@@ -47,6 +53,9 @@ def make_estimator(name: str, sensors: SensorSet, **options) -> BiasEstimator:
         return AugmentedEKF(sensors, **options)
     raise ValueError(f"unknown estimator {name!r}; choose from {ESTIMATORS}")
 
+
+#: Default chi-square quantile of the outlier rejection (wrong associations).
+OUTLIER_PROBABILITY = 0.999
 
 #: Estimator names accepted by :func:`make_estimator` and the command line.
 ESTIMATORS = ("ls", "gls", "sliding", "rls", "ekf")

@@ -14,6 +14,12 @@ and component: RMSE / sqrt(CRLB), the largest |error| / sqrt(CRLB), and the
 
 ``--swap-labels F``: with ``--truth-association``, a fraction ``F`` of the plots
 is labelled with another target (wrong associations the estimator must reject).
+``--associate-by``: with ``--truth-association``, the labels go through the
+``mudeca estimate --associate-by`` path (:func:`mudeca.bias.labelled.estimate_labelled`,
+batches of its default update interval) instead of one batch.
+
+    python benchmarks/closed_loop_crlb.py shipborne short_baseline --seeds 20 --first-seed 0 \
+        --truth-association --associate-by --swap-labels 0.05 --estimator gls
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import pandas as pd
 from scipy import stats
 from tqdm import tqdm
 
+from mudeca.bias.labelled import estimate_labelled
 from mudeca.bias.loop import loop_estimator, run_loop
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
@@ -53,7 +60,7 @@ def swapped_labels(labels: np.ndarray, fraction: float, seed: int) -> np.ndarray
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",
                        trajectories: str | None = None,
                        truth_association: bool = False, swap: float = 0.0,
-                       **options) -> pd.DataFrame:
+                       associate_by: bool = False, **options) -> pd.DataFrame:
     """One row per seed, sensor and component: error / sqrt(CRLB).
 
     ``truth_association``: instead of the loop, the batch estimator fed the
@@ -65,7 +72,11 @@ def closed_loop_errors(name: str, seeds, estimator: str = "gls",
         sim = simulate(scen, seed=seed)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            if truth_association:
+            if truth_association and associate_by:
+                labels = swapped_labels(truth_labels(sim), swap, seed)
+                final = estimate_labelled(sim.plot_arrays(), labels, sim.sensors, estimator,
+                                          **options).estimate
+            elif truth_association:
                 est = loop_estimator(estimator, sim.sensors, **options)
                 labels = swapped_labels(truth_labels(sim), swap, seed)
                 est.update(AssociatedBatch.of(sim.plot_arrays(), labels))
@@ -99,13 +110,17 @@ def main() -> None:
     ap.add_argument("--swap-labels", type=float, default=0.0, metavar="F",
                     help="with --truth-association: give this fraction of the plots another "
                          "target's label (default: 0)")
+    ap.add_argument("--associate-by", action="store_true",
+                    help="with --truth-association: through estimate_labelled, the "
+                         "`estimate --associate-by` path, in batches")
     ap.add_argument("--no-adaptive", action="store_true",
                     help="rls/sliding/ekf: without the drift monitor (adaptive=False)")
     a = ap.parse_args()
     opts = {"adaptive": False} if a.no_adaptive else {}
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     df = pd.concat([closed_loop_errors(n, seeds, a.estimator, a.trajectories,
-                                       a.truth_association, a.swap_labels, **opts)
+                                       a.truth_association, a.swap_labels, a.associate_by,
+                                       **opts)
                      for n in a.scenarios])
     g = df.groupby(["scenario", "sensor", "component"]).z
     out = pd.DataFrame({"runs": g.size(), "rmse_over_sqrt_crlb": g.apply(lambda z: np.sqrt(

@@ -500,6 +500,7 @@ def screen_labels(
     sigma: NDArray[np.float64],
     probability: float = 0.999,
     acceleration: float = SCREEN_ACCELERATION,
+    causal: bool = False,
 ) -> IntArray:
     """Labels with the plots that do not fit their own track in their radar removed (-1).
 
@@ -519,6 +520,12 @@ def screen_labels(
     its direct neighbours are wrong; a wrong one by none.  Tracks of fewer
     than three plots are not checked, and a track more than a third of whose
     plots fail (revisits too sparse for straight lines, say) is left as it is.
+
+    ``causal``: each plot is judged by its predecessors only, the lines through
+    ``(i-2, i-1)``, ``(i-3, i-1)`` and ``(i-3, i-2)`` (one wrong predecessor
+    leaves one good line), and the third-of-a-track rule is not applied, so
+    that a streaming caller that keeps the last three plots of every track as
+    context gets the same decisions whatever the batches (the ``ekf``).
 
     Parameters
     ----------
@@ -553,16 +560,17 @@ def screen_labels(
     sig = np.asarray(sigma, float)[s]
     m3 = np.isfinite(zz[:, 2]) & (sig[:, 2] > 0)
     n = order.size
-    same = np.zeros((n, 5), dtype=bool)  # neighbour at offset -2..2 on the same track
-    for j, off in enumerate(range(-2, 3)):
+    same = np.zeros((n, 7), dtype=bool)  # neighbour at offset -3..3 on the same track
+    for j, off in enumerate(range(-3, 4)):
         k = np.arange(n) + off
         ok = (k >= 0) & (k < n)
         kk = np.clip(k, 0, n - 1)
         same[:, j] = ok & (lab[kk] == lab) & (s[kk] == s)
     best = np.full(n, np.inf)
     scale_r = np.maximum(np.abs(zz[:, 0]), 1.0)  # range, for angles in metres
-    for a, b in ((-2, -1), (-1, 1), (1, 2)):
-        ok = same[:, a + 2] & same[:, b + 2]
+    pairs = ((-2, -1), (-3, -1), (-3, -2)) if causal else ((-2, -1), (-1, 1), (1, 2))
+    for a, b in pairs:
+        ok = same[:, a + 3] & same[:, b + 3]
         ia = np.clip(np.arange(n) + a, 0, n - 1)
         ib = np.clip(np.arange(n) + b, 0, n - 1)
         dt = t[ib] - t[ia]
@@ -577,12 +585,13 @@ def screen_labels(
         mot = (0.5 * acceleration * np.abs(t - t[ia]) * np.abs(t - t[ib])) ** 2
         var = var + mot[:, None] / np.stack([np.ones(n), scale_r**2, scale_r**2], axis=1)
         c2 = r[:, 0] ** 2 / var[:, 0] + r[:, 1] ** 2 / var[:, 1]
-        c2 = c2 + np.where(m3, np.nan_to_num(r[:, 2]) ** 2 / var[:, 2], 0.0)
+        c2 = c2 + np.where(m3, np.nan_to_num(r[:, 2]) ** 2 / np.where(m3, var[:, 2], 1.0), 0.0)
         best = np.where(ok, np.minimum(best, c2), best)
     thr = np.where(m3, stats.chi2.ppf(probability, 3), stats.chi2.ppf(probability, 2))
     checked = np.isfinite(best)
     bad = checked & (best > thr)
-    if not bad.any():
+    if not bad.any() or causal:
+        out[order[bad]] = -1
         return out
     # tracks where the straight lines do not fit (too many fail) are left alone
     key = lab * (int(s.max()) + 1) + s

@@ -229,7 +229,7 @@ class AugmentedEKF:
         max_speed: float = 700.0,
         gate_probability: float | None = None,
         adaptive: bool = True,
-        drift_block: float = 20.0,
+        drift_block: float = 10.0,
         drift_false_alarm: float = 1e-3,
         outlier_probability: float | None = 0.999,
     ) -> None:
@@ -291,6 +291,8 @@ class AugmentedEKF:
         self._t_last = float("nan")
         self.rejected = 0  # updates gated out (NIS beyond the outlier quantile)
         self.screened = 0  # plots left out by screen_labels
+        self._context = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)),
+                         np.zeros(0, np.int64))  # last plots per track for the screen
         p = self.slots.size
         self.monitor = (DriftMonitor(self.slots, self.drift_block,
                                      false_alarm=self.drift_false_alarm)
@@ -441,9 +443,7 @@ class AugmentedEKF:
         """Run every track's filter over its new plots, scan by scan (vectorised over tracks)."""
         labels = batch.labels
         if self.outlier_probability is not None:  # wrong associations, plot by plot
-            labels = screen_labels(batch.plots.time, batch.plots.sensor, batch.plots.z,
-                                   labels, self._sigma, self.outlier_probability)
-            self.screened += int(np.count_nonzero((labels < 0) & (batch.labels >= 0)))
+            labels = self._screen(batch.plots, labels)
         keep = labels >= 0
         if not np.any(keep):
             return
@@ -488,6 +488,35 @@ class AugmentedEKF:
             self._snap_t = float(plots.time[idx[0]])
         self._t_last = float(plots.time.max()) if np.isnan(self._t_last) else max(
             self._t_last, float(plots.time.max()))
+
+    def _screen(self, plots: PlotArrays, labels: IntArray) -> IntArray:
+        """``labels`` with the plots that do not follow their track set to -1.
+
+        :func:`~mudeca.bias.alignment.screen_labels` in its causal form, with the
+        last three plots of every track and radar from earlier batches as context,
+        so that the decisions do not depend on how the plots are cut into batches.
+        """
+        ctx_t, ctx_s, ctx_z, ctx_l = self._context
+        n0 = ctx_t.size
+        t = np.concatenate([ctx_t, plots.time])
+        s = np.concatenate([ctx_s, plots.sensor])
+        z = np.concatenate([ctx_z, plots.z])
+        lab = np.concatenate([ctx_l, labels])
+        out = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
+                            causal=True)[n0:]
+        self.screened += int(np.count_nonzero((out < 0) & (labels >= 0)))
+        # the new context: the last three plots of each (track, radar)
+        m = lab >= 0
+        o = np.flatnonzero(m)[np.lexsort((t[m], s[m], lab[m]))]
+        key = lab[o] * (int(s.max()) + 1) + s[o]
+        # keep the plots with fewer than three later plots of the same key
+        later = np.zeros(o.size, dtype=np.int64)
+        for k in (1, 2, 3):
+            if o.size > k:
+                later[:-k] += key[:-k] == key[k:]
+        keep = o[later < 3]
+        self._context = (t[keep], s[keep], z[keep], lab[keep])
+        return out
 
     @property
     def accel_levels(self) -> Array:

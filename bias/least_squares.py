@@ -160,7 +160,7 @@ class BatchLeastSquares:
         scheme: str = "segment",
         absorb_fraction: float = 0.05,
         adaptive: bool = True,
-        drift_block: float = 20.0,
+        drift_block: float = 10.0,
         drift_false_alarm: float = 1e-3,
     ) -> None:
         self.sensors = sensors

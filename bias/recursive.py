@@ -162,8 +162,10 @@ class DriftMonitor:
     estimate of the bias at that time, independent of the other blocks.  Per
     bias component, :func:`random_walk_test` over the blocks of the last
     ``horizon`` seconds gives the random-walk intensity ``q`` that explains
-    their scatter, or 0 when a constant bias explains it (the test's false-alarm
-    probability ``false_alarm`` per block): :attr:`q`.  A linear drift of rate
+    their scatter, or 0 when a constant bias explains it: :attr:`q`.  The test runs at
+    every block, at the false-alarm probability ``false_alarm`` split over the
+    components (Bonferroni), so that a constant bias is declared moving in about
+    ``false_alarm`` of the blocks whatever the number of radars.  A linear drift of rate
     ``r`` shows as ``q`` of about ``r^2 block``.
 
     It also keeps the random-walk information filter over the blocks with the
@@ -179,10 +181,11 @@ class DriftMonitor:
     horizon : float
         The test looks at the blocks of the last ``horizon`` seconds.
     false_alarm : float
-        False-alarm probability of the test (see :func:`random_walk_test`).
+        False-alarm probability per block, all components together (see
+        :func:`random_walk_test`).
     """
 
-    def __init__(self, slots: IntArray, block: float = 20.0, horizon: float = 600.0,
+    def __init__(self, slots: IntArray, block: float = 10.0, horizon: float = 600.0,
                  false_alarm: float = 1e-3) -> None:
         self.slots = np.asarray(slots)
         self.block = float(block)
@@ -197,7 +200,8 @@ class DriftMonitor:
         self._blocks: list[tuple[float, Array, Array, Array, Array]] = []
         self._base_H, self._base_b = np.zeros((p, p)), np.zeros(p)
         self._base_t = float("nan")
-        self.detections = 0
+        self.detections = 0  # times the monitor went from still to moving
+        self.events: list[tuple[float, Array]] = []  # (block time, q) at each of them
 
     @property
     def moving(self) -> bool:
@@ -260,10 +264,13 @@ class DriftMonitor:
         tt = np.array([blk[0] for blk in self._blocks])
         xs = np.array([blk[3] for blk in self._blocks])
         cs = np.array([blk[4] for blk in self._blocks])
+        fa = self.false_alarm / max(1, p)  # split over the components (Bonferroni)
         for j in range(p):
             m = np.isfinite(cs[:, j]) & (cs[:, j] > 0)
-            self.q[j] = random_walk_test(tt[m], xs[m, j], cs[m, j], self.false_alarm)
-        self.detections += int(self.moving and not before)
+            self.q[j] = random_walk_test(tt[m], xs[m, j], cs[m, j], fa)
+        if self.moving and not before:
+            self.detections += 1
+            self.events.append((t, self.q.copy()))
 
     def _propagate(self, H: Array, b: Array, t0: float, t1: float) -> tuple[Array, Array]:
         if np.isnan(t0) or not t1 > t0:
@@ -344,7 +351,7 @@ class RecursiveGLS:
         relinearise: int = 3,
         scheme: str = "segment",
         adaptive: bool = True,
-        drift_block: float = 20.0,
+        drift_block: float = 10.0,
         drift_false_alarm: float = 1e-3,
         outlier_probability: float | None = None,
     ) -> None:

@@ -71,8 +71,8 @@ def test_a_drifting_bias_is_tracked_and_covered_with_default_settings(name):
     est = make_estimator(name, S)
     hist = _stream(est, plots, lab, dt=10.0)
     assert est.monitor.moving
-    # the drift moves 0.9 block sigmas per 20-s block here: detected after 6-9 blocks
-    # (the built-in drift scenario's 1.3: 2 min; benchmarks/drift_tracking.py)
+    # fewer targets than the built-in drift scenario: the drift is seen after 2.5 min
+    # here (there after about 2 min; benchmarks/drift_tracking.py)
     assert _coverage(hist) >= 0.9
     off = make_estimator(name, S, adaptive=False)
     assert _coverage(_stream(off, plots, lab, dt=10.0)) < 0.5  # what the rule fixes

@@ -35,7 +35,7 @@ tracks weigh less.
 
 Noticing a moving bias without tuning (``adaptive``, on by default with
 ``bias_noise`` zero).  The fused information grows block by block; its
-increments over blocks of 20 s, ``(I(t_k) - I(t_{k-1}), i(t_k) - i(t_{k-1}))``,
+increments over blocks of 10 s, ``(I(t_k) - I(t_{k-1}), i(t_k) - i(t_{k-1}))``,
 are the information of each block's plots alone, and a
 :class:`~mudeca.bias.recursive.DriftMonitor` tests whether the block estimates
 stand still or move.  For the components that move, with random-walk intensity

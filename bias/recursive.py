@@ -20,10 +20,10 @@ before the newest plot).
 
 Noticing a moving bias (:class:`DriftMonitor`).  The estimators of a
 time-varying bias (``rls``, ``sliding``, ``ekf``) hand the information of
-their new groups to a monitor that cuts it into blocks of 20 s, solves each
+their new groups to a monitor that cuts it into blocks of 10 s, solves each
 block on its own and tests, per bias component, whether the block estimates
-scatter as a constant bias does or move as a random walk (a likelihood-ratio
-test, :func:`random_walk_test`); when they move it estimates the random-walk
+scatter as a constant bias does or move (a random-walk likelihood-ratio test
+and a slope test, :func:`random_walk_test`); when they move it estimates the random-walk
 intensity ``q`` and the estimator widens accordingly: ``rls`` adds the process
 noise ``q dt`` to its information (:func:`random_walk_information`), ``ekf``
 reports the random-walk filter over the blocks, ``sliding`` adds to its

@@ -277,7 +277,29 @@ def _robust_scale(u: list[Array]) -> float:
 def robust_scale(
     plots: PlotArrays, z: Array, al: Alignment, sensors: SensorSet, weighting: str = "gls"
 ) -> float:
-    """The robust residual scale of :func:`_robust_scale` at the linearisation ``z``."""
+    """The groups' robust residual scale at the linearisation ``z``: ``median(chi2_g / m_g)``.
+
+    ``chi2_g = B^T W B`` is group ``g``'s residual of the paper's eq. (16) at
+    the compensated plots ``z`` and ``m_g`` the median of the chi-square
+    distribution of its degrees of freedom, so the scale is about 1 at the
+    solution and grows with the squared distance from it; as a median it
+    ignores the largest half of the residuals (see :func:`_robust_scale`).
+
+    Parameters
+    ----------
+    plots : PlotArrays
+    z : ndarray, shape (N, 3)
+        Compensated polar plots (:func:`compensate`).
+    al : Alignment or Segments
+        The groups (:func:`build_alignment`).
+    sensors : SensorSet
+    weighting : {"gls", "ls"}
+
+    Returns
+    -------
+    float
+        The scale; NaN without groups.
+    """
     return _robust_scale([f.chi2 / chi2_quantile(0.5, _chi2_dof(f))
                           for f in iter_factors(plots, z, al, sensors, weighting)])
 
@@ -484,11 +506,12 @@ def solve_relative_bias(
         ``chi2_g / median(chi2_dof)``, :func:`robust_scale`, recomputed at every
         linearisation), so that far from the solution only the groups far beyond
         the typical one are left out, and it tightens to the plain quantile as
-        the estimate converges (``s -> 1``); then the plain rounds.  The median
-        makes the start high-breakdown: up to half the groups can be wrong
-        (wrong associations among them) without moving it, where the plain
-        first solve over every group is pulled anywhere by a few percent of
-        kilometre-sized residuals.
+        the estimate converges (``s -> 1``); then the plain rounds.  The scale is
+        a median, so it holds (breakdown point 50 %) while fewer than half the
+        groups are wrong: the wrong ones far beyond the typical residual are
+        left out from the first pass on, where a plain first solve over every
+        group is pulled anywhere by a few percent of kilometre-sized residuals
+        (and then every group fails the test).
     honest_covariance : bool
         Report the sandwich covariance ``H^-1 K H^-1`` with ``K`` counting the
         plots that serve two groups (asynchronous radars,

@@ -33,18 +33,12 @@ process noise ``q_b`` (drifting biases) each track's marginal is predicted to
 the estimate time first (``P_k + q_b dt``, and the prior likewise), so old
 tracks weigh less.
 
-Noticing a moving bias without tuning (``adaptive``, on by default with
-``bias_noise`` zero).  The fused information grows block by block; its
-increments over blocks of 10 s, ``(I(t_k) - I(t_{k-1}), i(t_k) - i(t_{k-1}))``,
-are the information of each block's plots alone, and a
-:class:`~mudeca.bias.recursive.DriftMonitor` tests whether the block estimates
-stand still or move.  For the components that move, with random-walk intensity
-``q``, the estimate reported is that of the random-walk information filter over
-the blocks (``I <- (I^-1 + q dt)^-1`` between blocks, ``I <- I + I_k`` at each),
-whose covariance covers what the bias moved; constant biases leave ``q = 0``
-and the estimate is the fusion above, unchanged.  (Adding ``q`` to every
-track's own bias states instead would count the one random walk the tracks
-share once per track.)
+A moving bias, without tuning (``adaptive``): the increments of ``(I, i)`` over
+10-s blocks, each block's information alone, go to a
+:class:`~mudeca.bias.recursive.DriftMonitor`; for the components it finds moving
+(random-walk intensity ``q``) the estimate is the random-walk information filter
+over the blocks (``I <- (I^-1 + q dt)^-1`` between them), not ``q`` added to every
+track's bias states (which would count the one walk the tracks share once per track).
 """
 
 from __future__ import annotations
@@ -179,19 +173,14 @@ class AugmentedEKF:
         the truncated chi-square (:func:`gated_nis_moments`), the reference of
         :meth:`nis_reference`; None: ungated plots.
     adaptive : bool
-        Notice a moving bias (default on; only with ``bias_noise`` zero): the fused
-        information's increments over blocks of ``drift_block`` s go to a
-        :class:`~mudeca.bias.recursive.DriftMonitor`, and for the components it finds
-        moving the estimate is the random-walk information filter over the blocks
-        with the intensity it estimates (see the module's docstring).
+        Notice a moving bias (default on; only with ``bias_noise`` zero), see the
+        module's docstring.
     drift_block, drift_false_alarm : float
         The monitor's block length (s) and false-alarm probability.
     outlier_probability : float, optional
-        Robustness to wrong associations (default 0.999; None: off): the plots that
-        do not fit their own track in their radar are left out first
-        (:func:`mudeca.bias.alignment.screen_labels`, :attr:`screened` counts them),
-        and a track's update whose NIS exceeds this chi-square quantile is not made
-        (the track stays as it was; :attr:`rejected` counts them).
+        Against wrong associations (None: off): plots that do not fit their own track
+        are left out (:meth:`_screen`, counted in :attr:`screened`), and a track update
+        whose NIS exceeds this quantile is not made (counted in :attr:`rejected`).
 
     Attributes
     ----------
@@ -496,25 +485,16 @@ class AugmentedEKF:
         last three plots of every track and radar from earlier batches as context,
         so that the decisions do not depend on how the plots are cut into batches.
         """
-        ctx_t, ctx_s, ctx_z, ctx_l = self._context
-        n0 = ctx_t.size
-        t = np.concatenate([ctx_t, plots.time])
-        s = np.concatenate([ctx_s, plots.sensor])
-        z = np.concatenate([ctx_z, plots.z])
-        lab = np.concatenate([ctx_l, labels])
+        n0 = self._context[0].size
+        new = (plots.time, plots.sensor, plots.z, labels)
+        t, s, z, lab = (np.concatenate([c, x]) for c, x in zip(self._context, new, strict=True))
         out = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
                             causal=True)[n0:]
         self.screened += int(np.count_nonzero((out < 0) & (labels >= 0)))
-        # the new context: the last three plots of each (track, radar)
-        m = lab >= 0
-        o = np.flatnonzero(m)[np.lexsort((t[m], s[m], lab[m]))]
+        m = np.flatnonzero(lab >= 0)  # the new context: the last 3 plots of each track, radar
+        o = m[np.lexsort((t[m], s[m], lab[m]))]
         key = lab[o] * (int(s.max()) + 1) + s[o]
-        # keep the plots with fewer than three later plots of the same key
-        later = np.zeros(o.size, dtype=np.int64)
-        for k in (1, 2, 3):
-            if o.size > k:
-                later[:-k] += key[:-k] == key[k:]
-        keep = o[later < 3]
+        keep = o[np.append(key[3:] != key[:-3], np.ones(min(3, o.size), dtype=bool))]
         self._context = (t[keep], s[keep], z[keep], lab[keep])
         return out
 
@@ -576,11 +556,7 @@ class AugmentedEKF:
             self._snap, self._snap_k, self._block_t0 = (H, g), k, t
 
     def estimate(self) -> RelativeBias:
-        """Information fusion of the tracks' bias marginals, priors removed.
-
-        When the :class:`~mudeca.bias.recursive.DriftMonitor` finds the bias moving
-        (``adaptive``), the random-walk information filter over the blocks instead.
-        """
+        """Information fusion of the tracks' bias marginals, priors removed (moving: see above)."""
         ne = NormalEquations.empty(self.slots)
         if self.x.shape[0] == 0:
             return RelativeBias.zero(self.sensors)

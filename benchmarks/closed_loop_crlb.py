@@ -18,9 +18,16 @@ seed beside the mean; ``--per-seed`` lists every seed).
     python benchmarks/closed_loop_crlb.py opensky --seeds 12 --first-seed 1
     python benchmarks/closed_loop_crlb.py shipborne --truth-association --swap-labels 0.05
     python benchmarks/closed_loop_crlb.py terminal enroute --seeds 20 --first-seed 0 --per-seed
+    python benchmarks/closed_loop_crlb.py drift --estimator ekf --no-adaptive
 
 ``--swap-labels F``: with ``--truth-association``, a fraction ``F`` of the plots
 is labelled with another target (wrong associations the estimator must reject).
+``--associate-by``: with ``--truth-association``, the labels go through the
+``mudeca estimate --associate-by`` path (:func:`mudeca.bias.labelled.estimate_labelled`,
+batches of its default update interval) instead of one batch.
+
+    python benchmarks/closed_loop_crlb.py shipborne short_baseline --seeds 20 --first-seed 0 \
+        --truth-association --associate-by --swap-labels 0.05 --estimator gls
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ import pandas as pd
 from scipy import stats
 from tqdm import tqdm
 
+from mudeca.bias.labelled import estimate_labelled
 from mudeca.bias.loop import loop_estimator, run_loop
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.scenarios.evaluation.run import association_score, settling
@@ -61,6 +69,7 @@ def swapped_labels(labels: np.ndarray, fraction: float, seed: int) -> np.ndarray
 def closed_loop_errors(name: str, seeds, estimator: str = "gls",
                        trajectories: str | None = None,
                        truth_association: bool = False, swap: float = 0.0,
+                       associate_by: bool = False, **options
                        ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Per seed, sensor and component: error / sqrt(CRLB) and sigma / sqrt(CRLB); and
     (closed loop only, else empty) per seed the association scored after convergence.
@@ -74,14 +83,19 @@ def closed_loop_errors(name: str, seeds, estimator: str = "gls",
         sim = simulate(scen, seed=seed)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            if truth_association:
-                est = loop_estimator(estimator, sim.sensors)
+            if truth_association and associate_by:
+                labels = swapped_labels(truth_labels(sim), swap, seed)
+                final = estimate_labelled(sim.plot_arrays(), labels, sim.sensors, estimator,
+                                          **options).estimate
+            elif truth_association:
+                est = loop_estimator(estimator, sim.sensors, **options)
                 labels = swapped_labels(truth_labels(sim), swap, seed)
                 est.update(AssociatedBatch.of(sim.plot_arrays(), labels))
                 final = est.finalize()
             else:
                 closed = run_loop(sim.plot_arrays(), sim.sensors,
-                                  loop_estimator(estimator, sim.sensors), fuse=False)
+                                  loop_estimator(estimator, sim.sensors, **options),
+                                  fuse=False)
                 final = closed.estimate
                 tracking.append(_tracking_row(name, seed, sim, closed))
         truth = relative_truth(sim)
@@ -143,10 +157,17 @@ def main() -> None:
                          "target's label (default: 0)")
     ap.add_argument("--per-seed", action="store_true",
                     help="also list every seed's errors and (closed loop) association")
+    ap.add_argument("--associate-by", action="store_true",
+                    help="with --truth-association: through estimate_labelled, the "
+                         "`estimate --associate-by` path, in batches")
+    ap.add_argument("--no-adaptive", action="store_true",
+                    help="rls/sliding/ekf: without the drift monitor (adaptive=False)")
     a = ap.parse_args()
+    opts = {"adaptive": False} if a.no_adaptive else {}
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     parts = [closed_loop_errors(n, seeds, a.estimator, a.trajectories,
-                                a.truth_association, a.swap_labels) for n in a.scenarios]
+                                a.truth_association, a.swap_labels, a.associate_by, **opts)
+             for n in a.scenarios]
     df = pd.concat([p[0] for p in parts])
     g = df.groupby(["scenario", "sensor", "component"])
     z = g.z

@@ -32,6 +32,13 @@ removed, and no converged estimate is ever fed back as a prior.  With bias
 process noise ``q_b`` (drifting biases) each track's marginal is predicted to
 the estimate time first (``P_k + q_b dt``, and the prior likewise), so old
 tracks weigh less.
+
+A moving bias, without tuning (``adaptive``): the increments of ``(I, i)`` over
+10-s blocks, each block's information alone, go to a
+:class:`~mudeca.bias.recursive.DriftMonitor`; for the components it finds moving
+(random-walk intensity ``q``) the estimate is the random-walk information filter
+over the blocks (``I <- (I^-1 + q dt)^-1`` between them), not ``q`` added to every
+track's bias states (which would count the one walk the tracks share once per track).
 """
 
 from __future__ import annotations
@@ -39,8 +46,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mudeca.bias.model import active_slots
+from mudeca.bias.alignment import screen_labels
+from mudeca.bias.model import active_slots, chi2_quantile
 from mudeca.bias.protocol import AssociatedBatch
+from mudeca.bias.recursive import DriftMonitor
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
 from mudeca.tracker.ekf import measurement_model
@@ -163,6 +172,15 @@ class AugmentedEKF:
         probability (the closed loop's), so a consistent filter's NIS follows
         the truncated chi-square (:func:`gated_nis_moments`), the reference of
         :meth:`nis_reference`; None: ungated plots.
+    adaptive : bool
+        Notice a moving bias (default on; only with ``bias_noise`` zero), see the
+        module's docstring.
+    drift_block, drift_false_alarm : float
+        The monitor's block length (s) and false-alarm probability.
+    outlier_probability : float, optional
+        Against wrong associations (None: off): plots that do not fit their own track
+        are left out (:meth:`_screen`, counted in :attr:`screened`), and a track update
+        whose NIS exceeds this quantile is not made (counted in :attr:`rejected`).
 
     Attributes
     ----------
@@ -199,13 +217,22 @@ class AugmentedEKF:
         mode_sojourn: tuple[float, ...] = (300.0, 10.0),
         max_speed: float = 700.0,
         gate_probability: float | None = None,
+        adaptive: bool = True,
+        drift_block: float = 10.0,
+        drift_false_alarm: float = 1e-3,
+        outlier_probability: float | None = 0.999,
     ) -> None:
         self.sensors = sensors
+        self.outlier_probability = outlier_probability
+        self._sigma = np.array([s_.sigma for s_ in sensors])
         self.slots = active_slots(sensors)
         comp = self.slots % 3
         scale = np.where(comp == 0, 1.0, np.pi / 180.0)
         self._p0 = (np.asarray(prior_sigma, float)[comp] * scale) ** 2
         self._qb = (np.asarray(bias_noise, float)[comp] * scale) ** 2
+        self.adaptive = bool(adaptive) and not np.any(self._qb > 0)
+        self.drift_block = float(drift_block)
+        self.drift_false_alarm = float(drift_false_alarm)
         self.accel_modes = tuple(float(a) for a in np.atleast_1d(accel_modes))
         M = len(self.accel_modes)
         if M == 0 or min(self.accel_modes) < 0:
@@ -251,6 +278,17 @@ class AugmentedEKF:
         self._nis_m: list[Array] = []
         self._nis_t: list[Array] = []
         self._t_last = float("nan")
+        self.rejected = 0  # updates gated out (NIS beyond the outlier quantile)
+        self.screened = 0  # plots left out by screen_labels
+        self._context = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)),
+                         np.zeros(0, np.int64))  # last plots per track for the screen
+        p = self.slots.size
+        self.monitor = (DriftMonitor(self.slots, self.drift_block,
+                                     false_alarm=self.drift_false_alarm)
+                        if self.adaptive else None)
+        self._snap = (np.zeros((p, p)), np.zeros(p))  # fused information at the last block edge
+        self._snap_k: int | None = None
+        self._snap_t = self._block_t0 = float("nan")
 
     def _add(self, labels: IntArray, plots: PlotArrays) -> None:
         """New filters started at their first plot (bias prior ``N(b0, P0)``)."""
@@ -392,16 +430,21 @@ class AugmentedEKF:
 
     def update(self, batch: AssociatedBatch) -> None:
         """Run every track's filter over its new plots, scan by scan (vectorised over tracks)."""
-        keep = batch.labels >= 0
+        labels = batch.labels
+        if self.outlier_probability is not None:  # wrong associations, plot by plot
+            labels = self._screen(batch.plots, labels)
+        keep = labels >= 0
         if not np.any(keep):
             return
         plots = batch.plots.take(keep)
-        labels = batch.labels[keep]
+        labels = labels[keep]
         order = np.lexsort((labels, plots.sensor, plots.time))
         t, s, lab = plots.time[order], plots.sensor[order], labels[order]
         # steps: runs of one sensor at one time; a label appears once per step
         brk = np.flatnonzero((np.diff(t) != 0) | (np.diff(s) != 0) | (np.diff(lab) == 0)) + 1
         for idx in np.split(order, brk):
+            if self.monitor is not None:
+                self._block_edge(float(plots.time[idx[0]]))
             lab_i = labels[idx]
             new = ~np.isin(lab_i, self._labels)
             if np.any(new):
@@ -411,16 +454,49 @@ class AugmentedEKF:
             if np.any(upd):
                 r, ii = tracks[upd], idx[upd]
                 s_i = int(plots.sensor[ii[0]])
+                M = self.n_modes
+                rows = (r[:, None] * M + np.arange(M)).ravel()
+                saved = (self.x[rows], self.P[rows], self.t[rows], self.mu[r])
                 if self.n_modes > 1:
                     nis = self._imm_step(r, plots.time[ii], plots.z[ii], s_i)
                 else:
                     self._predict(r, plots.time[ii])
                     nis = self._update(r, plots.z[ii], s_i)[0]
-                self._nis.append(nis)
-                self._nis_m.append(np.full(nis.size, self.sensors[s_i].n_components))
-                self._nis_t.append(plots.time[ii])
+                m_s = self.sensors[s_i].n_components
+                ok = np.ones(nis.size, dtype=bool)
+                if self.outlier_probability is not None:
+                    ok = nis <= chi2_quantile(self.outlier_probability, m_s)
+                    if not ok.all():  # gated out: the track stays as it was
+                        bad = np.repeat(~ok, M)
+                        self.x[rows[bad]], self.P[rows[bad]] = saved[0][bad], saved[1][bad]
+                        self.t[rows[bad]], self.mu[r[~ok]] = saved[2][bad], saved[3][~ok]
+                        self.rejected += int(np.count_nonzero(~ok))
+                self._nis.append(nis[ok])
+                self._nis_m.append(np.full(int(ok.sum()), m_s))
+                self._nis_t.append(plots.time[ii][ok])
+            self._snap_t = float(plots.time[idx[0]])
         self._t_last = float(plots.time.max()) if np.isnan(self._t_last) else max(
             self._t_last, float(plots.time.max()))
+
+    def _screen(self, plots: PlotArrays, labels: IntArray) -> IntArray:
+        """``labels`` with the plots that do not follow their track set to -1.
+
+        :func:`~mudeca.bias.alignment.screen_labels` in its causal form, with the
+        last three plots of every track and radar from earlier batches as context,
+        so that the decisions do not depend on how the plots are cut into batches.
+        """
+        n0 = self._context[0].size
+        new = (plots.time, plots.sensor, plots.z, labels)
+        t, s, z, lab = (np.concatenate([c, x]) for c, x in zip(self._context, new, strict=True))
+        out = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
+                            causal=True)[n0:]
+        self.screened += int(np.count_nonzero((out < 0) & (labels >= 0)))
+        m = np.flatnonzero(lab >= 0)  # the new context: the last 3 plots of each track, radar
+        o = m[np.lexsort((t[m], s[m], lab[m]))]
+        key = lab[o] * (int(s.max()) + 1) + s[o]
+        keep = o[np.append(key[3:] != key[:-3], np.ones(min(3, o.size), dtype=bool))]
+        self._context = (t[keep], s[keep], z[keep], lab[keep])
+        return out
 
     @property
     def accel_levels(self) -> Array:
@@ -453,13 +529,9 @@ class AugmentedEKF:
         """The estimate at the end of the data: :meth:`estimate` (nothing is deferred)."""
         return self.estimate()
 
-    def estimate(self) -> RelativeBias:
-        """Information fusion of the tracks' bias marginals, priors removed."""
+    def _fused_information(self, now: float) -> tuple[Array, Array]:
+        """``(sum_k I_k, sum_k i_k)`` at ``now``: the tracks' bias information, priors removed."""
         p = self.slots.size
-        ne = NormalEquations.empty(self.slots)
-        if self.x.shape[0] == 0:
-            return RelativeBias.zero(self.sensors)
-        now = self._t_last
         m, Pb, t = self.bias_marginals()
         Pb = Pb + (np.abs(now - t)[:, None] * self._qb)[:, :, None] * np.eye(p)
         P0 = np.diag(self._p0)[None] + (np.abs(now - self._t0)[:, None] * self._qb)[:, :, None] \
@@ -468,8 +540,30 @@ class AugmentedEKF:
         I0 = np.linalg.inv(P0)
         Ik = Ipost - I0  # I_k = P_k^-1 - P0^-1
         ik = np.einsum("kij,kj->ki", Ipost, m) - np.einsum("kij,kj->ki", I0, self._b0)
-        ne.H = 0.5 * (Ik.sum(0) + Ik.sum(0).T)
-        ne.g = ik.sum(0)
+        return 0.5 * (Ik.sum(0) + Ik.sum(0).T), ik.sum(0)
+
+    def _block_edge(self, t: float) -> None:
+        """Before a plot at ``t``: on entering a new block, hand the last one's information on."""
+        mon = self.monitor
+        if np.isnan(mon.origin):
+            mon.origin = t
+        k = int(mon.block_of(t))
+        if self._snap_k is None:
+            self._snap_k, self._block_t0 = k, t
+        elif k > self._snap_k and self.x.shape[0]:
+            H, g = self._fused_information(self._snap_t)
+            mon.add(self._snap_t, H - self._snap[0], g - self._snap[1], self._block_t0)
+            self._snap, self._snap_k, self._block_t0 = (H, g), k, t
+
+    def estimate(self) -> RelativeBias:
+        """Information fusion of the tracks' bias marginals, priors removed (moving: see above)."""
+        ne = NormalEquations.empty(self.slots)
+        if self.x.shape[0] == 0:
+            return RelativeBias.zero(self.sensors)
+        now = self._t_last
+        ne.H, ne.g = self._fused_information(now)
+        if self.monitor is not None and self.monitor.moving:
+            ne.H, ne.g = self.monitor.tracked(now, ne.H - self._snap[0], ne.g - self._snap[1])
         # P_k^-1 - P0^-1 cancels to rounding where a track saw nothing of a slot:
         # information below INFO_FLOOR of the prior's is that rounding, not data,
         # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate).

@@ -137,6 +137,13 @@ class BatchLeastSquares:
         ``q = 0`` and the estimate as without.  Ignored without a window.
     drift_block, drift_false_alarm : float
         The monitor's block length (s) and false-alarm probability.
+    max_stored : int or None
+        Without a window: once more than this many plots are stored (and the
+        estimate sits at its linearisation point), the plots already in the
+        estimate are dropped and only their normal equations kept, so that a
+        long recording runs in bounded memory (:meth:`_retire`; about 64 bytes
+        a plot, 16 MB at the default).  None keeps every plot for the full
+        re-solves.
 
     Notes
     -----
@@ -162,8 +169,10 @@ class BatchLeastSquares:
         adaptive: bool = True,
         drift_block: float = 10.0,
         drift_false_alarm: float = 1e-3,
+        max_stored: int | None = 250_000,
     ) -> None:
         self.sensors = sensors
+        self.max_stored = None if max_stored is None else int(max_stored)
         self.adaptive = bool(adaptive) and window is not None
         self.drift_block = float(drift_block)
         self.drift_false_alarm = float(drift_false_alarm)
@@ -193,6 +202,8 @@ class BatchLeastSquares:
                                      false_alarm=self.drift_false_alarm)
                         if self.adaptive else None)
         self._fed_block = -1  # blocks up to this one have gone to the monitor
+        self._retired = False  # absorbed plots dropped: no full re-solve from here on
+        self.retired_plots = 0
 
     @property
     def data_until(self) -> float:
@@ -230,14 +241,44 @@ class BatchLeastSquares:
         full = self._full
         if self.window is not None or full is None:
             self._current = self._full_solve()
-        elif self._n >= self.growth * full.n and not self._at_linearisation_point():
+        elif (self._n >= self.growth * full.n and not self._retired
+              and not self._at_linearisation_point()):
             self._current = self._full_solve()
         else:
             if self._n >= self.growth * full.n:
                 full.n = self._n  # re-linearising would change nothing: next check later
             self._current = self._incremental()
+            self._retire()
         self._dirty = False
         return self._current
+
+    def _retire(self) -> None:
+        """Bounded memory: drop the stored plots already in the estimate, keeping their
+        normal equations, once more than ``max_stored`` are stored and the estimate sits
+        at its linearisation point (:meth:`_at_linearisation_point`).
+
+        From then on the full re-solve (which re-linearises every stored plot) no
+        longer runs: each later segment is linearised once at the estimate in force
+        when it is absorbed, and the dropped ones stay linearised where they were --
+        which, by the test above, changes the compensated plots by less than a tenth
+        of the estimate's sigma.  A long recording then costs memory for the plots
+        of the recent segments only.
+        """
+        full = self._full
+        if (self.max_stored is None or full is None or self.window is not None
+                or self._n - self.retired_plots <= self.max_stored  # the plots stored
+                or not self._at_linearisation_point()):
+            return
+        D, k_until = full.segment, full.k_until
+        k = 0
+        while k < len(self._parts) and (len(self._parts[k]) == 0 or int(
+                segment_index(self._parts[k].time.max(), D, self._origin)) < k_until):
+            k += 1
+        if k == 0:
+            return
+        self.retired_plots += sum(len(p) for p in self._parts[:k])
+        self._parts, self._labels = self._parts[k:], self._labels[k:]
+        self._retired = True
 
     def _at_linearisation_point(self, tol: float = 0.1) -> bool:
         """Whether re-linearising at the current estimate would change nothing that matters.
@@ -285,7 +326,7 @@ class BatchLeastSquares:
         """
         if self._parts:
             if (self._full is not None and self.window is None
-                    and self._at_linearisation_point()):
+                    and (self._retired or self._at_linearisation_point())):
                 self._current = self._incremental(final=True)
                 self._full = None  # everything is in: more data start from a full solve
             else:
@@ -324,7 +365,10 @@ class BatchLeastSquares:
             if not np.any(done):
                 return self._current  # no segment complete yet
             if not np.all(done):
-                plots, labels = plots.take(done), labels[done]
+                # stored as two parts, so that the increments look at the open one only
+                self._parts = [plots.take(done), plots.take(~done)]
+                self._labels = [labels[done], labels[~done]]
+                plots, labels = self._parts[0], self._labels[0]
         rep: list[SolveReport] = []
         self._until = t_cut
         est = solve_relative_bias(

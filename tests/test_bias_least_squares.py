@@ -200,3 +200,34 @@ def test_compensate_into_a_buffer_is_the_same_compensation():
     np.testing.assert_array_equal(out, compensate(plots, X))
     np.testing.assert_allclose(out[0], [1e4 + 20.0, 2 * np.pi + 1e-4 - 0.001, 0.098])
     assert 0.0 <= out[:, 1].min() and out[:, 1].max() < 2 * np.pi
+
+
+def test_a_long_stream_runs_in_bounded_memory_with_the_same_estimate():
+    """``max_stored``: a streamed GLS that drops the plots already in its estimate (keeping
+    their normal equations) ends where the one that keeps every plot does, while storing
+    a bounded number of plots."""
+    from mudeca.bias.least_squares import BatchLeastSquares
+    from mudeca.bias.protocol import AssociatedBatch
+
+    S = _two()
+    mu = np.array([300.0, np.radians(0.5), np.radians(-0.3)])
+    plots, lab = _plots(S, _paths(6, t=np.arange(0.0, 1800.0, 2.0)), [np.zeros(3), mu],
+                        noise=True, seed=5, phase=[0.0, 0.7])
+    order = np.argsort(plots.time, kind="stable")
+    plots, lab = plots.take(order), lab[order]
+    ests = {}
+    for cap in (None, 2000):
+        est = BatchLeastSquares(S, "gls", max_stored=cap, outlier_probability=0.999)
+        most = 0
+        edges = np.searchsorted(plots.time, np.arange(10.0, 1800.0, 10.0))
+        for idx in np.split(np.arange(len(plots)), edges):
+            est.update(AssociatedBatch(plots.take(idx), lab[idx], float(plots.time[idx].max())))
+            est.estimate()
+            most = max(most, sum(len(p) for p in est._parts))
+        ests[cap] = (est.finalize(), most, est.retired_plots)
+    full, capped = ests[None], ests[2000]
+    assert full[2] == 0 and capped[2] > 0.6 * len(plots)  # dropped most of them
+    assert capped[1] <= 2 * 2000 < full[1]  # the stored plots stay bounded
+    diff = (capped[0].value("B") - full[0].value("B")) / full[0].sigma("B")
+    assert np.all(np.abs(diff) < 0.1), diff
+    assert np.all(np.abs(_err(capped[0], "B", mu) / capped[0].sigma("B")) < 4.0)

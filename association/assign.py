@@ -49,6 +49,7 @@ BoolArray = NDArray[np.bool_]
 __all__ = [
     "Assignment",
     "Associator",
+    "assign_confirmed_first",
     "GlobalNearestNeighbour",
     "NearestNeighbour",
     "global_nearest_neighbour",
@@ -335,3 +336,46 @@ class NearestNeighbour:
     def assign(self, cost: ArrayLike, gated: ArrayLike) -> Assignment:
         """:func:`nearest_neighbour` of ``cost`` over the ``gated`` pairs."""
         return nearest_neighbour(cost, gated)
+
+
+def assign_confirmed_first(
+    associator: Associator, cost: ArrayLike, gamma: float, confirmed: ArrayLike
+) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """Assign a scan to the confirmed tracks first, then the plots left to the tentative ones.
+
+    A tentative track's gate is wide (its velocity is barely known), so on the
+    NIS alone it would take a target's plot from the target's confirmed track
+    whenever a clutter plot started it nearby; here it only gets the plots no
+    confirmed track wanted (the closed loop does this for rotating radars,
+    whose clutter starts tentative tracks every revolution).
+
+    Parameters
+    ----------
+    associator : Associator
+        Assigns each of the two stages.
+    cost : array_like, shape (T, P)
+        NIS of every track-plot pair (inf outside the widest gate).
+    gamma : float
+        The gate on ``cost``.
+    confirmed : array_like of bool, shape (T,)
+        Which tracks are confirmed.
+
+    Returns
+    -------
+    track_rows, plot_cols : ndarray of int
+        The assigned pairs, by ascending track row.
+    unassigned_tracks, unassigned_plots : ndarray of int
+        Ascending.
+    """
+    d2 = np.asarray(cost, dtype=float)
+    confirmed = np.asarray(confirmed, dtype=bool)
+    conf, tent = np.flatnonzero(confirmed), np.flatnonzero(~confirmed)
+    a1 = associator.assign(d2[conf], d2[conf] <= gamma)
+    left = a1.unassigned_plots
+    d2t = d2[np.ix_(tent, left)]
+    a2 = associator.assign(d2t, d2t <= gamma)
+    rows = np.concatenate((conf[a1.track_rows], tent[a2.track_rows]))
+    cols = np.concatenate((a1.plot_cols, left[a2.plot_cols]))
+    order = np.argsort(rows, kind="stable")
+    free_t = np.sort(np.concatenate((conf[a1.unassigned_tracks], tent[a2.unassigned_tracks])))
+    return rows[order], cols[order], free_t, left[a2.unassigned_plots]

@@ -38,13 +38,18 @@ term) every radar starts its own tracks, as a bias-blind tracker would.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.association.assign import Associator, GlobalNearestNeighbour
+from mudeca.association.assign import (
+    Associator,
+    GlobalNearestNeighbour,
+    assign_confirmed_first,
+)
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
@@ -60,6 +65,9 @@ from mudeca.tracker.tracks import Deleter, Initiator, TrackTable
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+#: An estimated component beyond this many sigmas (prior and estimate) of zero is not applied.
+PRIOR_SIGMAS = 5.0
 
 
 @dataclass(frozen=True)
@@ -273,6 +281,7 @@ class MuDecaLoop:
             if not s.reference and c.closed:
                 self._PX[k] = np.diag(prior)
         self._can_start = np.array([s.reference or not c.closed for s in self.sensors])
+        self._warned_far: set[tuple[int, int]] = set()
         self._update_noise()
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []
@@ -304,10 +313,22 @@ class MuDecaLoop:
         for k, s in enumerate(self.sensors):
             if s.reference:
                 continue
-            # an estimate less certain than the prior says nothing the prior does not:
-            # keep the prior there (a wider gate than the prior's would take in anything)
+            # keep the prior where the estimate is less certain (it says nothing more) or
+            # beyond PRIOR_SIGMAS of it (a wrong early solution of a few mis-associations)
             C = est.cov(s.id)
-            det = est.determined[k] & (np.nan_to_num(np.diag(C), nan=np.inf) < self._prior)
+            var, x = np.nan_to_num(np.diag(C), nan=np.inf), np.nan_to_num(est.matrix[k])
+            det = est.determined[k] & (var < self._prior)
+            far = det & (x * x > PRIOR_SIGMAS**2 * (self._prior + var))
+            det &= ~far
+            for comp in np.flatnonzero(far[: s.n_components]):
+                if (k, comp) not in self._warned_far:
+                    self._warned_far.add((k, comp))
+                    u, f = ("m", 1.0) if comp == 0 else ("deg", float(np.degrees(1.0)))
+                    warnings.warn(
+                        f"{s.id} {('range', 'azimuth', 'elevation')[comp]}: an estimate of "
+                        f"{x[comp] * f:.4g} {u} lies beyond {PRIOR_SIGMAS:g} sigma of the bias "
+                        f"prior ({np.sqrt(self._prior[comp]) * f:.4g} {u}); not applied to the "
+                        "compensation (widen the bias prior if it is real)", stacklevel=2)
             P = np.nan_to_num(C, nan=0.0)
             P[~det, :] = 0.0
             P[:, ~det] = 0.0
@@ -378,44 +399,6 @@ class MuDecaLoop:
         late = due[tt.last_seen[due, s] < crossed[due] - 0.5 * T]
         return np.intersect1d(late, unassigned, assume_unique=True)
 
-    def _assign_confirmed_first(
-        self, d2: Array, gamma: float
-    ) -> tuple[IntArray, IntArray, IntArray, IntArray]:
-        """Assign a rotating radar's scan: confirmed tracks first, tentative tracks
-        from the plots left.
-
-        A tentative track's gate is wide (its velocity is barely known), so on
-        the NIS alone it would take a target's plot from the target's confirmed
-        track whenever a clutter plot started it nearby; here it only gets the
-        plots no confirmed track wanted.
-
-        Parameters
-        ----------
-        d2 : ndarray, shape (T, P)
-            NIS of every track-plot pair (inf outside the widest gate).
-        gamma : float
-            The gate on ``d2``.
-
-        Returns
-        -------
-        track_rows, plot_cols : ndarray of int
-            The assigned pairs, by ascending track row.
-        unassigned_tracks, unassigned_plots : ndarray of int
-            Ascending.
-        """
-        assign = self.config.association.assign
-        conf = np.flatnonzero(self.tracks.confirmed)
-        tent = np.flatnonzero(~self.tracks.confirmed)
-        a1 = assign(d2[conf], d2[conf] <= gamma)
-        left = a1.unassigned_plots
-        d2t = d2[np.ix_(tent, left)]
-        a2 = assign(d2t, d2t <= gamma)
-        rows = np.concatenate((conf[a1.track_rows], tent[a2.track_rows]))
-        cols = np.concatenate((a1.plot_cols, left[a2.plot_cols]))
-        order = np.argsort(rows, kind="stable")
-        free_t = np.sort(np.concatenate((conf[a1.unassigned_tracks],
-                                         tent[a2.unassigned_tracks])))
-        return rows[order], cols[order], free_t, left[a2.unassigned_plots]
 
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array,
               sector: bool = False) -> IntArray:
@@ -454,8 +437,8 @@ class MuDecaLoop:
                 d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
                 seen_as = pred.zhat
             if self.sweep.rotating(s):
-                r_a, p_a, unassigned_tracks, unassigned = self._assign_confirmed_first(
-                    d2, gamma)
+                r_a, p_a, unassigned_tracks, unassigned = assign_confirmed_first(
+                    c.association, d2, gamma, tt.confirmed)
             else:
                 a = c.association.assign(d2, d2 <= gamma)
                 r_a, p_a = a.track_rows, a.plot_cols

@@ -237,8 +237,8 @@ def test_an_estimate_less_certain_than_the_prior_is_not_applied():
     class Vague:
         name = "vague"
 
-        def __init__(self, sigma):
-            self.sigma, self.n = sigma, 0
+        def __init__(self, sigma, value=(3000.0, 0.05, 0.05)):
+            self.sigma, self.value, self.n = sigma, value, 0
 
         def reset(self):
             self.n = 0
@@ -249,7 +249,7 @@ def test_an_estimate_less_certain_than_the_prior_is_not_applied():
         def estimate(self):
             S = len(sensors)
             v = np.zeros(3 * S)
-            v[3 * k:3 * k + 3] = [5000.0, 0.5, 0.5]
+            v[3 * k:3 * k + 3] = self.value
             cov = np.zeros((3 * S, 3 * S))
             cov[3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.diag(np.square(self.sigma))
             det = np.zeros((S, 3), dtype=bool)
@@ -265,7 +265,14 @@ def test_an_estimate_less_certain_than_the_prior_is_not_applied():
     assert np.all(vague.bias_matrix[k] == 0.0)
     sure = MuDecaLoop(sensors, Vague([1.0, 1e-4, 1e-4]))
     sure.process(first)
-    np.testing.assert_allclose(sure.bias_matrix[k], [5000.0, 0.5, 0.5])
+    np.testing.assert_allclose(sure.bias_matrix[k], [3000.0, 0.05, 0.05])
+    # sure of a value far beyond the prior (1000 m, 1.5 deg): a wrong early solution, or a
+    # prior too narrow -- not applied, with a warning that says which
+    far = MuDecaLoop(sensors, Vague([1.0, 1e-4, 1e-4], value=(3000.0, 0.5, 0.05)))
+    with pytest.warns(UserWarning, match=r"S azimuth: an estimate of 28.65 deg lies beyond 5 "
+                                         r"sigma of the bias prior \(1.5 deg\)"):
+        far.process(first)
+    np.testing.assert_allclose(far.bias_matrix[k], [3000.0, 0.0, 0.05])
 
 
 @pytest.mark.parametrize("estimator", ["gls", "ekf"])

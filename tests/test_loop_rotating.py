@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
-from mudeca.association.assign import GlobalNearestNeighbour
+from mudeca.association.assign import GlobalNearestNeighbour, assign_confirmed_first
 from mudeca.bias.loop import MuDecaLoop, loop_estimator, run_loop
 from mudeca.tracker.beams import BeamSweep
 from mudeca.tracker.sensors import SensorSet, make_sensor
@@ -149,7 +149,8 @@ def test_tentative_tracks_take_only_the_plots_confirmed_tracks_left():
     d2 = np.array([[0.8, np.inf, np.inf], [0.5, np.inf, 2.0]])
     plain = GlobalNearestNeighbour().assign(d2[:, :2], d2[:, :2] <= 9.21)
     np.testing.assert_array_equal(plain.track_rows, [1])  # the NIS alone: the tentative one
-    rows, cols, free_t, free_p = loop._assign_confirmed_first(d2, 9.21)
+    rows, cols, free_t, free_p = assign_confirmed_first(GlobalNearestNeighbour(), d2, 9.21,
+                                                        loop.tracks.confirmed)
     np.testing.assert_array_equal(rows, [0, 1])
     np.testing.assert_array_equal(cols, [0, 2])
     assert free_t.size == 0

@@ -45,7 +45,7 @@ def dask_client(scheduler: str, workers: int = 1) -> Any:
         client._mudeca_cluster = cluster  # closed with the client (see ordered_map)
         return client
     try:
-        return Client(scheduler, timeout=10)
+        return Client(scheduler, timeout=5)
     except (OSError, TimeoutError, ValueError) as err:
         raise InputError(f"--scheduler {scheduler}: cannot connect ({err})") from None
 

@@ -455,6 +455,9 @@ class BatchLeastSquares:
         while k > 0 and (len(self._parts[k - 1]) == 0 or int(
                 segment_index(self._parts[k - 1].time.max(), D, self._origin)) >= k_until):
             k -= 1
+        if len(self._parts) - k > 16:  # many small batches waiting: one part, scanned once
+            self._parts[k:] = [concat_plots(self._parts[k:])]
+            self._labels[k:] = [np.concatenate(self._labels[k:])]
         recent = [(p, lab) for p, lab in zip(self._parts[k:], self._labels[k:], strict=True)
                   if len(p)]
         if not recent:
@@ -474,6 +477,10 @@ class BatchLeastSquares:
         m = np.concatenate(sel)
         full.k_until = k_hi if k_hi is not None else k_until
         self._until = float("inf") if k_hi is None else k_hi * D
+        if k_hi is not None:  # stored as what is now in the estimate and what is not
+            later = np.concatenate(idx) >= k_hi
+            self._parts[k:] = [sub.take(~later), sub.take(later)]
+            self._labels[k:] = [lab[~later], lab[later]]
         if not np.any(m):
             return self._current
         ps, ls_ = sub.take(m), lab[m]

@@ -374,7 +374,7 @@ class BatchLeastSquares:
         est = solve_relative_bias(
             plots, labels, self.sensors, self.weighting,
             max_iter=self.max_iter, mode=self.mode, max_gap=seg, scheme=self.scheme,
-            initial=self._current.matrix, window=self.window,
+            initial=self._current.vector.reshape(-1, 3), window=self.window,
             t_end=self._t if self.window is not None else None, warn=False,
             outlier_probability=self.outlier_probability, report=rep,
             origin=self._origin,
@@ -486,8 +486,10 @@ class BatchLeastSquares:
         ps, ls_ = sub.take(m), lab[m]
         al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme, self._origin,
                              screen_probability=self.outlier_probability)
+        unfitted = full.acc.slots[np.isnan(self._current.vector[full.acc.slots])]
         ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
-                              outlier_probability=self.outlier_probability)
+                              outlier_probability=self.outlier_probability,
+                              exempt_slots=unfitted if unfitted.size else None)
         x = X.reshape(-1)[ne.slots]
         ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
         _add_into(full.acc, ne)

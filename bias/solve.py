@@ -204,6 +204,7 @@ def normal_equations(
     forgetting: float | None = None,
     outlier_probability: float | None = None,
     outlier_scale: float = 1.0,
+    exempt_slots: IntArray | None = None,
 ) -> NormalEquations:
     """Sum the normal equations of all groups (the paper's eq. 16 stacked, eq. 17's terms).
 
@@ -228,6 +229,10 @@ def normal_equations(
         The rejection threshold is the quantile times this (>= 1): the robust
         start of :func:`solve_relative_bias` widens it while the estimate is far
         from the solution.
+    exempt_slots : ndarray of int, optional
+        Groups that involve one of these bias slots are never left out: a radar
+        whose bias has not been fitted yet has every group far from the
+        linearisation, outlier or not.
     """
     slots = active_slots(sensors)
     ne = NormalEquations.empty(slots, with_K=weighting == "ls")
@@ -241,7 +246,8 @@ def normal_equations(
     u: list[Array] = []
     for f in iter_factors(plots, z, al, sensors, weighting):
         w = None if forgetting is None else group_weights(f.time, t_end, None, forgetting)
-        if outlier_probability is not None:
+        if outlier_probability is not None and not (
+                exempt_slots is not None and np.isin(f.slots, exempt_slots).any()):
             dof = _chi2_dof(f)
             u.append(f.chi2 / chi2_quantile(0.5, dof))
             bad = f.chi2 > outlier_scale * chi2_quantile(outlier_probability, dof)
@@ -484,7 +490,9 @@ def solve_relative_bias(
     mode : {"joint", "reference"}
         One joint solve over every overlapping pair, or each radar against the reference only.
     initial : ndarray, shape (S, 3), optional
-        Starting bias matrix (m, rad, rad).
+        Starting bias matrix (m, rad, rad).  NaN components are not determined
+        yet (a radar that joins a running estimate): the groups that involve
+        them are kept out of the outlier rejection until they are fitted.
     window, forgetting : float, optional
         Sliding window length or forgetting time constant (s) ending at ``t_end``.
     t_end : float, optional
@@ -530,6 +538,10 @@ def solve_relative_bias(
         plots, labels, sensors, mode, max_gap, scheme, origin,
         screen_probability=outlier_probability)
     slots = active_slots(sensors)
+    # components of the start that are NaN (not yet determined): not fitted yet
+    fresh = None if initial is None else slots[np.isnan(
+        np.asarray(initial, float).reshape(-1)[slots])]
+    fresh = None if fresh is None or fresh.size == 0 else fresh
     X = np.zeros((S, 3)) if initial is None else np.nan_to_num(np.array(initial, float), nan=0.0)
     X[sensors.reference_index] = 0.0
     X[~sensors.is_3d, 2] = 0.0
@@ -554,7 +566,8 @@ def solve_relative_bias(
         ne = normal_equations(plots, compensate(plots, X), al, sensors, weighting,
                               t_end=t_end, window=window, forgetting=forgetting,
                               outlier_probability=p_out,
-                              outlier_scale=max(1.0, scale) if robust else 1.0)
+                              outlier_scale=max(1.0, scale) if robust else 1.0,
+                              exempt_slots=fresh)
         step, cov, det = solve_normal(ne)
         flat = X.reshape(-1)
         d = slots[det]
@@ -564,6 +577,12 @@ def solve_relative_bias(
         sd = np.sqrt(np.clip(np.diag(cov)[det], 1e-300, None))
         rel = float(np.max(np.abs(step[det]) / sd)) if det.any() else 0.0
         steps.append(rel)
+        if fresh is not None:
+            # a radar joining a warm start: its groups are all far from X = 0, so they
+            # are kept until its bias is fitted; rejection applies to them from then on
+            if rel < tol or len(steps) >= max_iter:
+                fresh = None
+            continue
         if robust:
             # the scale at the linearisation just used (the next one is closer)
             scale = ne.meta.get("scale", 1.0)

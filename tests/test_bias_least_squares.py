@@ -231,3 +231,29 @@ def test_a_long_stream_runs_in_bounded_memory_with_the_same_estimate():
     diff = (capped[0].value("B") - full[0].value("B")) / full[0].sigma("B")
     assert np.all(np.abs(diff) < 0.1), diff
     assert np.all(np.abs(_err(capped[0], "B", mu) / capped[0].sigma("B")) < 4.0)
+
+
+def test_a_radar_joining_a_warm_start_is_fitted_not_rejected():
+    """A warm start (B known) where C's bias is not determined yet (NaN): C's groups are
+    all far from X_C = 0, several noise widths; rejected as outliers there, C would never be
+    fitted.  They are kept until C is fitted, and rejection applies from then on."""
+    a = make_sensor("A", sigma=SIG3, position=[0, 0, 20], reference=True)
+    b = make_sensor("B", sigma=dict(range=25.0, azimuth=0.15, elevation=0.15),
+                    position=[45e3, 8e3, 40])
+    c = make_sensor("C", sigma=dict(range=25.0, azimuth=0.15, elevation=0.15),
+                    position=[-30e3, 20e3, 40])
+    S = SensorSet((a, b, c))
+    mu_b = np.array([200.0, np.radians(0.4), np.radians(0.2)])
+    mu_c = np.array([-400.0, np.radians(-0.8), np.radians(0.5)])
+    plots, lab = _plots(S, _paths(6), [np.zeros(3), mu_b, mu_c], noise=True, seed=2)
+    warm = np.vstack([np.zeros(3), mu_b, np.full(3, np.nan)])
+    est = solve_relative_bias(plots, lab, S, "gls", initial=warm, outlier_probability=0.999,
+                              warn=False)
+    assert est.determined[2].all()
+    assert np.all(np.abs(_err(est, "C", mu_c) / est.sigma("C")) < 4.0)
+    # the same start with C taken as known to be 0: its groups are all rejected
+    zero = np.vstack([np.zeros(3), mu_b, np.zeros(3)])
+    rep: list[SolveReport] = []
+    solve_relative_bias(plots, lab, S, "gls", initial=zero, outlier_probability=0.999,
+                        warn=False, report=rep)
+    assert rep[0].normal.meta["rejected"] > 0.3 * rep[0].normal.n_groups

@@ -472,6 +472,11 @@ class MuDecaLoop:
     def process(self, plots: PlotArrays) -> tuple[IntArray, Array, Array]:
         """Run a batch of plots (any order within the batch; batches in time order).
 
+        A rotating radar's sector (``LoopConfig.sector``) ends with the batch, so
+        the batching can move a few associations where a batch ends: on
+        ``enroute``, 60 s batches move the final estimate by up to 0.17 sigma
+        against one batch, 600 s batches by 0.02 sigma.
+
         Returns
         -------
         labels : ndarray of int, shape (n,)
@@ -571,8 +576,9 @@ def run_loop(
     fuse : bool
         Also fuse the compensated plots (weighted fusion per track).
     batch_seconds : float, optional
-        Feed the loop in batches of this many seconds (default: all at once;
-        the result is the same, batches only exercise the streaming path).
+        Feed the loop in batches of this many seconds (default: all at once).
+        Synchronous radars give the same result; for rotating ones a batch's
+        end also ends each radar's sector in force (:meth:`MuDecaLoop.process`).
     """
     loop = MuDecaLoop(sensors, estimator, config)
     n = len(plots)

@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 from mudeca.bias.alignment import screen_labels
 from mudeca.bias.model import active_slots, chi2_quantile
 from mudeca.bias.protocol import AssociatedBatch
-from mudeca.bias.recursive import DriftMonitor
+from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
 from mudeca.tracker.ekf import measurement_model
@@ -283,7 +283,7 @@ class AugmentedEKF:
         self._context = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)),
                          np.zeros(0, np.int64))  # last plots per track for the screen
         p = self.slots.size
-        self.monitor = (DriftMonitor(self.slots, self.drift_block,
+        self.monitor = (DriftMonitor(self.slots, monitor_block(self.sensors, self.drift_block),
                                      false_alarm=self.drift_false_alarm)
                         if self.adaptive else None)
         self._snap = (np.zeros((p, p)), np.zeros(p))  # fused information at the last block edge

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from mudeca.bias.alignment import segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
-from mudeca.bias.recursive import DriftMonitor
+from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, SolveReport, solve_relative_bias
 from mudeca.tracker.measurement import wrap_angle
@@ -198,7 +198,8 @@ class BatchLeastSquares:
         self._n = 0
         self._until = float("inf")
         self._origin = float("nan")  # start of the segment grid: the first time seen
-        self.monitor = (DriftMonitor(active_slots(self.sensors), self.drift_block,
+        self.monitor = (DriftMonitor(active_slots(self.sensors),
+                                     monitor_block(self.sensors, self.drift_block),
                                      false_alarm=self.drift_false_alarm)
                         if self.adaptive else None)
         self._fed_block = -1  # blocks up to this one have gone to the monitor

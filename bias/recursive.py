@@ -152,6 +152,16 @@ def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) ->
     return float(qs[1 + iq])
 
 
+def monitor_block(sensors, drift_block: float) -> float:
+    """The drift monitor's block length (s): ``drift_block``, and at least five revisits
+    of the slowest radar (its ``period``), so that every block holds several looks at
+    each target (with one look per 10 s block of a 12 s radar the block estimates are
+    not the independent ones the tests assume, and constant biases read as moving).
+    """
+    periods = [float(s.period) for s in sensors if getattr(s, "period", None)]
+    return max(float(drift_block), 5.0 * max(periods, default=0.0))
+
+
 class DriftMonitor:
     """Detects a moving bias, and estimates how fast it moves, from independent block estimates.
 
@@ -386,7 +396,7 @@ class RecursiveGLS:
         self._origin = float("nan")
         self._current = RelativeBias.zero(self.sensors)
         self.rejected = 0  # groups left out as outliers
-        self.monitor = (DriftMonitor(self._slots, self.drift_block,
+        self.monitor = (DriftMonitor(self._slots, monitor_block(self.sensors, self.drift_block),
                                      false_alarm=self.drift_false_alarm)
                         if self.adaptive else None)
 

@@ -94,3 +94,39 @@ def test_a_constant_bias_is_not_widened(name):
 def test_rls_with_a_window_has_no_monitor():
     est = make_estimator("rls", _two(), window=60.0)
     assert est.monitor is None
+
+
+def test_the_monitor_blocks_hold_several_revisits_of_the_slowest_radar():
+    from mudeca.bias.recursive import monitor_block
+    from mudeca.tracker.sensors import SensorSet, make_sensor
+
+    sig = dict(range=20.0, azimuth=0.1, elevation=0.1)
+    fast = SensorSet((make_sensor("A", sigma=sig, position=[0, 0, 0], reference=True, period=1.0),
+                      make_sensor("B", sigma=sig, position=[1e4, 0, 0], period=0.2)))
+    slow = SensorSet((make_sensor("A", sigma=sig, position=[0, 0, 0], reference=True, period=10.0),
+                      make_sensor("B", sigma=sig, position=[1e4, 0, 0], period=12.0)))
+    assert monitor_block(fast, 10.0) == 10.0
+    assert monitor_block(slow, 10.0) == 60.0
+
+
+@pytest.mark.slow
+def test_a_constant_bias_seen_at_12_s_revolutions_is_not_read_as_moving():
+    """``enroute`` (10 s and 12 s radars), constant biases, the true association: with
+    10 s blocks (one look per block) the ekf's monitor fired on range on this seed and the
+    estimate ended 14.5 sqrt(CRLB) off; blocks of five revisits keep it constant."""
+    from mudeca.bias.protocol import AssociatedBatch
+    from mudeca.bias.registry import make_estimator
+    from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
+    from mudeca.scenarios.simulation.library import load_scenario
+    from mudeca.scenarios.simulation.simulate import simulate
+
+    sim = simulate(load_scenario("enroute"), seed=0)
+    S = sim.sensors
+    k = [s.reference for s in S].index(False)
+    est = make_estimator("ekf", S)
+    est.update(AssociatedBatch.of(sim.plot_arrays(), truth_labels(sim)))
+    e = est.finalize()
+    sd = np.sqrt(np.diag(truth_crlb(sim)))[3 * k:3 * k + 3]
+    z = (e.matrix[k] - relative_truth(sim).matrix[k]) / sd
+    assert not est.monitor.moving
+    assert np.all(np.abs(z) < 3.0), z

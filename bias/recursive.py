@@ -158,7 +158,7 @@ def monitor_block(sensors, drift_block: float) -> float:
     each target (with one look per 10 s block of a 12 s radar the block estimates are
     not the independent ones the tests assume, and constant biases read as moving).
     """
-    periods = [float(s.period) for s in sensors if getattr(s, "period", None)]
+    periods = [float(s.period) for s in sensors if s.period]
     return max(float(drift_block), 5.0 * max(periods, default=0.0))
 
 

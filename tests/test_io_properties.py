@@ -148,19 +148,29 @@ def test_mutated_tables_give_a_table_or_one_line(mutations, skip, label):
 # ----------------------------------------------------------------------------- sensors TOML
 
 
-def _read_sensors_or_input_error(path: Path) -> None:
+def _result_or_one_line(read, path: Path, allowed_warning: type | None = None):
+    """``read(path)``, or None after a one-line InputError naming the file; no warning
+    but ``allowed_warning``."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            s = read_sensors(path)
+            out = read(path)
         except InputError as err:
             msg = str(err)
             assert msg and "\n" not in msg and path.name in msg, msg
-        else:
-            assert len(s) >= 1 and sum(x.reference for x in s) == 1
-            for x in s:
-                assert np.isfinite(x.position).all() and np.isfinite(x.sigma).all()
-    assert not caught, [f"{w.category.__name__}: {w.message}" for w in caught]
+            out = None
+    others = [w for w in caught
+              if allowed_warning is None or not issubclass(w.category, allowed_warning)]
+    assert not others, [f"{w.category.__name__}: {w.message}" for w in others]
+    return out
+
+
+def _read_sensors_or_input_error(path: Path) -> None:
+    s = _result_or_one_line(read_sensors, path)
+    if s is not None:
+        assert len(s) >= 1 and sum(x.reference for x in s) == 1
+        for x in s:
+            assert np.isfinite(x.position).all() and np.isfinite(x.sigma).all()
 
 
 BASE_DOC = {
@@ -261,15 +271,7 @@ def _scenario_doc() -> dict:
 def _load_scenario_or_input_error(p: Path) -> None:
     from mudeca.scenarios.simulation.scenario import load_scenario_file
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            load_scenario_file(p)
-        except InputError as err:
-            msg = str(err)
-            assert msg and "\n" not in msg and p.name in msg, msg
-    others = [w for w in caught if not issubclass(w.category, InputWarning)]
-    assert not others, [f"{w.category.__name__}: {w.message}" for w in others]
+    _result_or_one_line(load_scenario_file, p, InputWarning)
 
 
 @SETTINGS

@@ -41,9 +41,7 @@ def dask_client(scheduler: str, workers: int = 1) -> Any:
     if scheduler == "local":
         cluster = LocalCluster(n_workers=max(1, int(workers)), threads_per_worker=1,
                                processes=True, dashboard_address=None)
-        client = Client(cluster)
-        client._mudeca_cluster = cluster  # closed with the client (see ordered_map)
-        return client
+        return Client(cluster)  # client.cluster: closed with it (close_client)
     try:
         return Client(scheduler, timeout=5)
     except (OSError, TimeoutError, ValueError) as err:
@@ -51,8 +49,9 @@ def dask_client(scheduler: str, workers: int = 1) -> Any:
 
 
 def close_client(client: Any) -> None:
-    """Close a client of :func:`dask_client` (and its local cluster)."""
-    cluster = getattr(client, "_mudeca_cluster", None)
+    """Close a client of :func:`dask_client` (and the local cluster it was made with;
+    a scheduler's client has none)."""
+    cluster = client.cluster
     client.close()
     if cluster is not None:
         cluster.close()

@@ -48,7 +48,7 @@ from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
-from mudeca.tracker.sensors import COMPONENTS
+from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE
 
 
 def swapped_labels(labels: np.ndarray, fraction: float, seed: int) -> np.ndarray:
@@ -103,13 +103,14 @@ def closed_loop_errors(name: str, seeds, estimator: str = "gls",
         for k, s in enumerate(sim.sensors):
             if s.reference:
                 continue
-            sigma = final.sigma(s.id)
-            for c in range(s.n_components):
-                e = final.vector[3 * k + c] - truth.vector[3 * k + c]
-                e = float(wrap_angle(e)) if c else float(e)
+            sigma = final.sigma(s.id, full=True)
+            for c in s.bias_index:
+                j = STRIDE * k + c
+                e = final.vector[j] - truth.vector[j]
+                e = float(wrap_angle(e)) if c in (1, 2) else float(e)
                 rows.append({"scenario": name, "seed": seed, "sensor": s.id,
-                             "component": COMPONENTS[c], "z": e / sd[3 * k + c],
-                             "s": float(sigma[c]) / sd[3 * k + c]})
+                             "component": BIAS_COMPONENTS[c], "z": e / sd[j],
+                             "s": float(sigma[c]) / sd[j]})
     return pd.DataFrame(rows), pd.DataFrame(tracking)
 
 

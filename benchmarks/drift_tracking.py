@@ -32,7 +32,7 @@ from mudeca.scenarios.evaluation.truth import truth_labels, truth_series
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
-from mudeca.tracker.sensors import COMPONENTS
+from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE, bias_scale
 
 
 def labelled_history(sim, estimator: str, batch: float, **options) -> list:
@@ -65,16 +65,16 @@ def coverage_rows(sim, hist, after: float, name: str, seed: int) -> list[dict]:
     for k, s in enumerate(sim.sensors):
         if s.reference:
             continue
-        for c in range(s.n_components):
-            j = 3 * k + c
+        for c in s.bias_index:
+            j = STRIDE * k + c
             e = np.array([h.vector[j] for h in hist]) - truth[:, j]
-            if c:
+            if c in (1, 2):
                 e = wrap_angle(e)
             sd = np.sqrt(np.array([h.covariance[j, j] for h in hist]))
-            scale = 1.0 if c == 0 else 180.0 / np.pi
+            scale = bias_scale(c)
             ok = np.isfinite(e) & np.isfinite(sd)
             rows.append({"estimator": name, "seed": seed, "sensor": s.id,
-                         "component": COMPONENTS[c], "n": int(ok.sum()),
+                         "component": BIAS_COMPONENTS[c], "n": int(ok.sum()),
                          "covered": float(np.mean(np.abs(e[ok]) <= 2.0 * sd[ok]))
                          if ok.any() else np.nan,
                          "rms": float(np.sqrt(np.mean(e[ok] ** 2))) * scale,

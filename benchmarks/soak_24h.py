@@ -32,6 +32,7 @@ from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, 
 from mudeca.scenarios.simulation.scenario import scenario_from_string
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.sensors import STRIDE
 
 DAY = 86400.0
 
@@ -153,7 +154,7 @@ def main() -> None:
         crlb = np.linalg.inv(info)
         est = loop.estimate
         err = (est.matrix - truth.matrix).reshape(-1)[slots]
-        ang = slots % 3 > 0
+        ang = np.isin(slots % STRIDE, (1, 2))
         err[ang] = wrap_angle(err[ang])
         z = err / np.sqrt(np.diag(crlb))
         tt = loop.tracks

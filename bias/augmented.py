@@ -5,7 +5,10 @@ position and velocity *augmented* with the relative biases of every
 non-reference radar (the active slots of :func:`mudeca.bias.model.active_slots`)::
 
     x = [p (3), v (3), b (p)]        CV motion for (p, v), random walk for b
-    z_s = h_s(p) + E_s b + n_s       E_s picks radar s's slots (none for the reference)
+    z_s = h_s(p - v tau_s) + E_s b + r g_s 1e-6 e_r + n_s
+                                     E_s picks radar s's polar offsets (none for the
+                                     reference); a clock offset tau_s and a range gain
+                                     g_s (ppm) when the radar estimates them
 
 The track filter is an interacting multiple model (IMM) of such extended
 Kalman filters that differ only in the targets' white-noise acceleration
@@ -48,6 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.alignment import screen_labels
 from mudeca.bias.model import active_slots, chi2_quantile
+from mudeca.bias.nis import gated_nis_moments, nis_bin_sums
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
@@ -56,78 +60,10 @@ from mudeca.tracker.ekf import measurement_model
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.motion import cv_process_noise_batch
 from mudeca.tracker.plots import PlotArrays, plot_geometry
-from mudeca.tracker.sensors import SensorSet
+from mudeca.tracker.sensors import RANGE_GAIN, STRIDE, TIME, SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-
-def gated_nis_moments(m: int, gate_probability: float | None = None) -> tuple[float, float]:
-    """Mean and variance of a consistent filter's NIS (``m`` dof) behind a chi-square gate.
-
-    Ungated, ``NIS ~ chi2(m)``: mean ``m``, variance ``2 m``.  Only plots with
-    ``NIS <= gamma = chi2.ppf(P_G, m)`` pass a gate of probability ``P_G``;
-    with ``F_k`` the chi-square cdf of ``k`` dof, ``E[X 1(X <= gamma)] = m F_{m+2}(gamma)``
-    and ``E[X^2 1(X <= gamma)] = m (m + 2) F_{m+4}(gamma)``, so the truncated
-    moments are those divided by ``F_m(gamma) = P_G``.
-
-    Examples
-    --------
-    >>> round(gated_nis_moments(3, 0.99)[0], 3)
-    2.894
-    """
-    if gate_probability is None:
-        return float(m), 2.0 * m
-    from scipy.stats import chi2
-
-    g = chi2.ppf(gate_probability, m)
-    pg = chi2.cdf(g, m)
-    mean = m * chi2.cdf(g, m + 2) / pg
-    second = m * (m + 2) * chi2.cdf(g, m + 4) / pg
-    return float(mean), float(second - mean**2)
-
-
-def nis_bin_sums(nis: ArrayLike, dof: ArrayLike, time: ArrayLike, width: float = 1.0,
-                 gate_probability: float | None = None, origin: float = 0.0) -> Array:
-    """Sums per time bin ``[t0 + k w, t0 + (k + 1) w)`` for the time-resolved NIS test.
-
-    Bar-Shalom's Monte Carlo consistency test looks at the NIS averaged over
-    runs *at each time*: ``mean_k = sum NIS / n_k`` against a consistent filter's
-    ``E_k = sum E[NIS]`` and ``Var_k = sum Var[NIS]`` (the gated chi-square moments
-    of :func:`gated_nis_moments` per update, the updates independent), so that
-    ``mean_k`` lies within ``(E_k +- 1.96 sqrt(Var_k)) / n_k`` in about 95 % of the
-    bins.  Runs add these sums; a pooled mean over all times hides where (and
-    which way) a filter is inconsistent.
-
-    Returns
-    -------
-    ndarray, shape (4, K)
-        Rows: NIS sum, update count, expected sum, variance sum; column ``k`` is
-        the bin ``[t0 + k w, t0 + (k + 1) w)`` (``t0 = origin``, e.g. the scenario's
-        start, so that runs line up), ``K = floor((max t - t0) / w) + 1``.
-    """
-    nis = np.asarray(nis, float)
-    dof = np.asarray(dof, np.int64)
-    time = np.asarray(time, float)
-    if nis.size == 0:
-        return np.zeros((4, 0))
-    rel = (time - float(origin)) / float(width)
-    if rel.min() < 0:
-        raise ValueError(f"nis_bin_sums: times must be >= origin {origin}")
-    if rel.max() > 1e7:
-        raise ValueError(f"nis_bin_sums: times reach {rel.max():.3g} bins past origin {origin}"
-                         " (give the data's start as origin)")
-    k = np.floor(rel).astype(np.int64)
-    K = int(k.max()) + 1
-    out = np.zeros((4, K))
-    out[0] = np.bincount(k, nis, K)
-    out[1] = np.bincount(k, minlength=K)
-    for m in np.unique(dof):
-        mean, var = gated_nis_moments(int(m), gate_probability)
-        c = np.bincount(k[dof == m], minlength=K)
-        out[2] += c * mean
-        out[3] += c * var
-    return out
 
 
 #: Fused information of a bias slot below this fraction of its prior information
@@ -152,7 +88,8 @@ class AugmentedEKF:
     ----------
     sensors : SensorSet
     prior_sigma : tuple of float
-        1-sigma of each track's bias prior: range (m), azimuth (deg), elevation (deg).
+        1-sigma of each track's bias prior: range (m), azimuth (deg), elevation (deg),
+        and, for radars that estimate them, range gain (ppm) and clock offset (s).
         It must be wide compared with what one track learns, and its information
         is removed again when the tracks are combined.
     bias_noise : tuple of float
@@ -211,7 +148,7 @@ class AugmentedEKF:
         self,
         sensors: SensorSet,
         *,
-        prior_sigma: tuple[float, float, float] = (2000.0, 3.0, 3.0),
+        prior_sigma: tuple[float, ...] = (2000.0, 3.0, 3.0, 1000.0, 2.0),
         bias_noise: tuple[float, float, float] = (0.0, 0.0, 0.0),
         accel_modes: tuple[float, ...] = (0.02, 60.0),
         mode_sojourn: tuple[float, ...] = (300.0, 10.0),
@@ -226,10 +163,13 @@ class AugmentedEKF:
         self.outlier_probability = outlier_probability
         self._sigma = np.array([s_.sigma for s_ in sensors])
         self.slots = active_slots(sensors)
-        comp = self.slots % 3
-        scale = np.where(comp == 0, 1.0, np.pi / 180.0)
-        self._p0 = (np.asarray(prior_sigma, float)[comp] * scale) ** 2
-        self._qb = (np.asarray(bias_noise, float)[comp] * scale) ** 2
+        comp = self.slots % STRIDE
+        scale = np.where((comp == 1) | (comp == 2), np.pi / 180.0, 1.0)
+        prior = np.asarray(tuple(prior_sigma) + (1000.0, 2.0)[len(prior_sigma) - 3:], float)
+        noise = np.zeros(STRIDE)
+        noise[: len(bias_noise)] = bias_noise
+        self._p0 = (prior[comp] * scale) ** 2
+        self._qb = (noise[comp] * scale) ** 2
         self.adaptive = bool(adaptive) and not np.any(self._qb > 0)
         self.drift_block = float(drift_block)
         self.drift_false_alarm = float(drift_false_alarm)
@@ -255,7 +195,8 @@ class AugmentedEKF:
         self.max_speed = float(max_speed)
         self.gate_probability = gate_probability
         # columns of each sensor's bias slots in the bias block
-        self._cols = {k: np.flatnonzero(self.slots // 3 == k) for k in range(len(sensors))}
+        self._cols = {k: np.flatnonzero(self.slots // STRIDE == k) for k in range(len(sensors))}
+        self._comp = comp
         self.reset()
 
     # ---- state -------------------------------------------------------------
@@ -353,11 +294,27 @@ class AugmentedEKF:
         m = sensor.n_components
         x, P = self.x[rows], self.P[rows]
         cols = self._cols[s]
+        comp = self._comp[cols]
         H = np.zeros((rows.size, m, self.dim))
-        zhat, H[:, :, :3] = measurement_model(x[:, :6], sensor)
-        if cols.size:
-            H[:, np.arange(cols.size), 6 + cols] = 1.0  # z = h(p) + b_s
-            zhat = zhat + x[:, 6 + cols]
+        seen = x[:, :6]
+        clock = cols[comp == TIME]
+        if clock.size:  # where the target was tau before the stamp: p - v tau
+            seen = seen.copy()
+            seen[:, :3] -= x[:, 3:6] * x[:, 6 + clock]
+        zhat, Hp = measurement_model(seen, sensor)
+        H[:, :, :3] = Hp
+        polar = cols[comp < 3]
+        if polar.size:
+            H[:, comp[comp < 3], 6 + polar] = 1.0  # z = h(p) + b_s
+            zhat = zhat + x[:, 6 + polar]
+        if clock.size:
+            H[:, :, 3:6] = -Hp * x[:, 6 + clock][:, :, None]  # d/dv of h(p - v tau)
+            H[:, :, 6 + clock[0]] = -np.einsum("kmi,ki->km", Hp, x[:, 3:6])  # d/dtau
+        gain = cols[comp == RANGE_GAIN]
+        if gain.size:  # r (1 + g 1e-6)
+            H[:, 0, 6 + gain[0]] = zhat[:, 0] * 1e-6
+            zhat = zhat.copy()
+            zhat[:, 0] += zhat[:, 0] * x[:, 6 + gain[0]] * 1e-6
         nu = z[:, :m] - zhat
         nu[:, 1:] = wrap_angle(nu[:, 1:])  # nu = wrap(z - h(x))
         R = np.diag(sensor.sigma[:m] ** 2)
@@ -574,10 +531,10 @@ class AugmentedEKF:
         ne.n_groups = int(self._labels.size)
         ne.last_time = now
         sol, cov, det = solve_normal(ne)
-        flat = np.zeros(3 * len(self.sensors))
+        flat = np.zeros(STRIDE * len(self.sensors))
         flat[self.slots[det]] = sol[det]
-        X = flat.reshape(-1, 3)
-        X[:, 1:] = wrap_angle(X[:, 1:])
+        X = flat.reshape(-1, STRIDE)
+        X[:, 1:3] = wrap_angle(X[:, 1:3])
         return relative_bias_from(self.sensors, X, ne, cov, det)
 
     @property

@@ -21,11 +21,13 @@ from scipy import stats
 from mudeca.bias.solve import (
     build_alignment,
     compensate,
+    full_matrix,
     normal_equations,
     solve_normal,
 )
+from mudeca.bias.velocity import with_label_velocity
 from mudeca.tracker.plots import PlotArrays
-from mudeca.tracker.sensors import SensorSet
+from mudeca.tracker.sensors import STRIDE, SensorSet
 
 Array = NDArray[np.float64]
 
@@ -49,23 +51,27 @@ def fisher_information(
     labels : ndarray of int
         True target labels.
     sensors : SensorSet
-    bias_matrix : ndarray, shape (S, 3), optional
+    bias_matrix : ndarray, shape (S, STRIDE) or (S, 3), optional
         Bias at which to linearise (the plots are compensated by it first).
+        The clock columns use ``plots.velocity`` (give the true velocities),
+        else :func:`mudeca.bias.velocity.label_velocity`.
     t_end : float, optional
         Use only groups up to this time.
 
     Returns
     -------
     slots : ndarray of int
-        Global slots ``3 s + c`` of the rows/columns.
+        Global slots ``STRIDE s + c`` of the rows/columns.
     info : ndarray, shape (p, p)
     """
     S = len(sensors)
-    X = np.zeros((S, 3)) if bias_matrix is None else np.asarray(bias_matrix, float)
+    X = np.zeros((S, STRIDE)) if bias_matrix is None else np.nan_to_num(
+        full_matrix(bias_matrix, S))
+    plots = with_label_velocity(plots, labels, sensors)
     al = build_alignment(plots, np.asarray(labels, np.int64), sensors, mode, max_gap)
     if t_end is not None:
         al = al.restrict(al.time <= t_end)
-    ne = normal_equations(plots, compensate(plots, X), al, sensors, "gls")
+    ne = normal_equations(plots, compensate(plots, X, sensors=sensors), al, sensors, "gls")
     return ne.slots, ne.H
 
 
@@ -76,7 +82,7 @@ def crlb(
     bias_matrix: Array | None = None,
     **kwargs,
 ) -> Array:
-    """The bound ``(sum A^T W A)^-1`` as a full ``(3 S, 3 S)`` covariance.
+    """The bound ``(sum A^T W A)^-1`` as a full ``(STRIDE S, STRIDE S)`` covariance.
 
     Slots of the reference are zero; of 2-D elevations and undetermined
     directions NaN.  Keyword arguments as :func:`fisher_information`.
@@ -87,10 +93,10 @@ def crlb(
     S = len(sensors)
     ne = NormalEquations(slots, H, np.zeros(slots.size), None, 0, 0.0)
     _, cov_loc, det = solve_normal(ne)
-    out = np.full((3 * S, 3 * S), np.nan)
+    out = np.full((STRIDE * S, STRIDE * S), np.nan)
     ref = sensors.reference_index
-    out[3 * ref : 3 * ref + 3, :] = 0.0
-    out[:, 3 * ref : 3 * ref + 3] = 0.0
+    out[STRIDE * ref : STRIDE * ref + STRIDE, :] = 0.0
+    out[:, STRIDE * ref : STRIDE * ref + STRIDE] = 0.0
     d = slots[det]
     out[np.ix_(d, d)] = cov_loc[np.ix_(det, det)]
     return out

@@ -315,7 +315,8 @@ def weighted_fusion(
     points (the fused covariance is then zero along it).
     """
     S = len(sensors)
-    z = plots.z if bias_matrix is None else compensate(plots, np.asarray(bias_matrix, float))
+    z = plots.z if bias_matrix is None else compensate(
+        plots, np.asarray(bias_matrix, float), sensors=sensors)
     geom = plot_geometry(plots, sensors, z)
     grid = _grid(plots, np.asarray(labels), S, max_gap)
     F = grid.time.size

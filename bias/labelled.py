@@ -19,6 +19,7 @@ from mudeca.bias.protocol import AssociatedBatch, batch_cuts
 from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import build_alignment
+from mudeca.bias.velocity import with_label_velocity
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
@@ -93,6 +94,9 @@ def estimate_labelled(
     allowed = ESTIMATOR_OPTIONS[estimator]
     est = make_estimator(estimator, sensors,
                          **{k: v for k, v in options.items() if k in allowed and v is not None})
+    # the clock model's velocities, from all the labelled plots at once (the fit is
+    # centred on each plot, which a batch-by-batch fit could not be at a batch's end)
+    plots = with_label_velocity(plots, labels, sensors)
     order = np.argsort(plots.time, kind="stable")
     t = plots.time[order]
     t0, t1 = float(t[0]), float(t[-1])

@@ -18,9 +18,14 @@ from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, SolveReport, solve_relative_bias
+from mudeca.bias.velocity import needs_velocity, with_label_velocity
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
-from mudeca.tracker.sensors import SensorSet
+from mudeca.tracker.sensors import RANGE_GAIN, STRIDE, TIME, SensorSet
+
+#: Speed (m/s) at which a change of the clock offset is converted to metres when
+#: deciding whether the stored equations are still linearised closely enough.
+FAST_TARGET_SPEED = 300.0
 
 IntArray = NDArray[np.int64]
 Array = NDArray[np.float64]
@@ -51,8 +56,8 @@ class FullSolveState:
         The ``ls`` weighting's sandwich term (None for ``gls``).
     n_in : int
         Plots in the estimate (the full solve's and those absorbed since).
-    X : ndarray, shape (S, 3)
-        The full solve's estimate, its linearisation point (m, rad, rad).
+    X : ndarray, shape (S, STRIDE)
+        The full solve's estimate, its linearisation point (m, rad, rad, ppm, s).
     slots : ndarray of int
         Active bias components (flat indices into ``X``).
     r_max, r_min : float
@@ -305,12 +310,19 @@ class BatchLeastSquares:
         # absorbed segment's
         pts = np.array([full.X.reshape(-1)[slots], *full.lin])
         d = cur.matrix.reshape(-1)[slots][None, :] - pts
-        ang = slots % 3 > 0
+        comp = slots % STRIDE
+        ang = (comp == 1) | (comp == 2)
         d[:, ang] = wrap_angle(d[:, ang])
         sd = np.sqrt(np.diag(cur.covariance)[slots])
         if not np.all(np.isfinite(sd)) or not np.all(np.isfinite(d)):
             return False
         r_max = full.r_max
+        # the range gain and clock offset as the metres they move a plot by (at the
+        # longest range, and at a fast aircraft's speed)
+        metres = np.where(comp == RANGE_GAIN, r_max * 1e-6,
+                          np.where(comp == TIME, FAST_TARGET_SPEED, 1.0))
+        d = d * metres
+        sd = sd * metres
         da = np.max(np.abs(d[:, ang]), axis=1) if ang.any() else np.zeros(len(d))
         dr = np.max(np.abs(d[:, ~ang]), axis=1) if (~ang).any() else np.zeros(len(d))
         change = float(np.max(r_max * da * da + da * dr))
@@ -375,14 +387,14 @@ class BatchLeastSquares:
         est = solve_relative_bias(
             plots, labels, self.sensors, self.weighting,
             max_iter=self.max_iter, mode=self.mode, max_gap=seg, scheme=self.scheme,
-            initial=self._current.vector.reshape(-1, 3), window=self.window,
+            initial=self._current.vector.reshape(-1, STRIDE), window=self.window,
             t_end=self._t if self.window is not None else None, warn=False,
             outlier_probability=self.outlier_probability, report=rep,
             origin=self._origin,
         )
         r = rep[0]
         if self.monitor is not None and r.alignment is not None:
-            est = self._monitor_drift(plots, est, r.alignment, everything)
+            est = self._monitor_drift(r.plots, est, r.alignment, everything)
         if keep_normal and not everything and r.normal is not None:
             ne = r.normal
             x = est.matrix.reshape(-1)[ne.slots]
@@ -409,7 +421,7 @@ class BatchLeastSquares:
             new = np.unique(blk[(blk > self._fed_block) & (blk < k_open)])
             if new.size:
                 X = np.nan_to_num(est.matrix)
-                z = compensate(plots, X)
+                z = compensate(plots, X, sensors=self.sensors)
                 for k in new:
                     ab = al.restrict(blk == k)
                     ne = normal_equations(plots, z, ab, self.sensors, self.weighting,
@@ -485,10 +497,19 @@ class BatchLeastSquares:
         if not np.any(m):
             return self._current
         ps, ls_ = sub.take(m), lab[m]
+        if needs_velocity(self.sensors):  # the clock model's velocities, with the part
+            ctx = self._parts[k - 1] if k > 0 else None  # before as context for the fit
+            if ctx is not None and len(ctx):
+                both = with_label_velocity(concat_plots([ctx, ps]), np.concatenate(
+                    [self._labels[k - 1], ls_]), self.sensors, X)
+                ps = ps.with_velocity(both.velocity[len(ctx):])
+            else:
+                ps = with_label_velocity(ps, ls_, self.sensors, X)
         al = build_alignment(ps, ls_, self.sensors, self.mode, D, self.scheme, self._origin,
                              screen_probability=self.outlier_probability)
         unfitted = full.acc.slots[np.isnan(self._current.vector[full.acc.slots])]
-        ne = normal_equations(ps, compensate(ps, X), al, self.sensors, self.weighting,
+        zc = compensate(ps, X, sensors=self.sensors)
+        ne = normal_equations(ps, zc, al, self.sensors, self.weighting,
                               outlier_probability=self.outlier_probability,
                               exempt_slots=unfitted if unfitted.size else None)
         x = X.reshape(-1)[ne.slots]
@@ -502,10 +523,10 @@ class BatchLeastSquares:
         tot.n_groups, tot.last_time = full.groups, full.t
         _add_into(tot, full.acc)
         sol, cov, det = solve_normal(tot)
-        flat = np.zeros(3 * len(self.sensors))
+        flat = np.zeros(STRIDE * len(self.sensors))
         flat[tot.slots[det]] = sol[det]
-        Xn = flat.reshape(-1, 3)
-        Xn[:, 1:] = wrap_angle(Xn[:, 1:])
+        Xn = flat.reshape(-1, STRIDE)
+        Xn[:, 1:3] = wrap_angle(Xn[:, 1:3])
         return relative_bias_from(self.sensors, Xn, tot, cov, det)
 
 

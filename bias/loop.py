@@ -39,165 +39,34 @@ term) every radar starts its own tracks, as a bias-blind tracker would.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.association.assign import (
-    Associator,
-    GlobalNearestNeighbour,
     assign_confirmed_first,
 )
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
+from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
-from mudeca.bias.registry import make_estimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
 from mudeca.tracker.beams import TWO_PI, BeamSweep
-from mudeca.tracker.ekf import BatchEKF, measurement_noise
+from mudeca.tracker.ekf import measurement_noise
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sectors import pair_nis, sector_pairs
-from mudeca.tracker.sensors import SensorSet
-from mudeca.tracker.tracks import Deleter, Initiator, TrackTable
+from mudeca.tracker.sensors import STRIDE, TIME, SensorSet
+from mudeca.tracker.tracks import TrackTable
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+__all__ = ["LoopConfig", "LoopResult", "MuDecaLoop", "loop_estimator", "open_loop", "run_loop"]
+
 #: An estimated component beyond this many sigmas (prior and estimate) of zero is not applied.
 PRIOR_SIGMAS = 5.0
-
-
-@dataclass(frozen=True)
-class LoopConfig:
-    """Settings of the closed loop, in computation units (metres, radians, seconds).
-
-    Attributes
-    ----------
-    gate_probability : float
-        Chi-square gate probability on the normalised innovation squared.
-    association : Associator
-        Assigns each sensor scan's plots to the tracks
-        (:class:`~mudeca.association.assign.GlobalNearestNeighbour`, the
-        default, or :class:`~mudeca.association.assign.NearestNeighbour`, or
-        any :class:`~mudeca.association.assign.Associator`).
-    update_interval : float
-        Seconds of data between bias re-estimations.
-    bias_prior_sigma : tuple of float
-        1-sigma of the relative bias before any estimate: range (m), azimuth
-        (rad), elevation (rad) (default 1000 m, 1.5 deg, 1.5 deg).  It widens
-        the gate of non-reference radars until their bias is estimated; choose
-        it to cover the biases you expect.
-    closed : bool
-        False runs the loop open: no compensation and no bias term (a
-        bias-blind tracker), for comparison.
-    accel_std : float
-        White-noise acceleration of the tracks' CV model, m/s^2.
-    converged_ratio : float
-        A radar may start tracks once the 1-sigma of each of its bias
-        components is below this fraction of its noise sigma.
-    scan_window : float
-        Consecutive plots of one sensor less than this apart (s) form one scan,
-        assigned together (GNN) with the tracks predicted to their mean time;
-        the prediction error, at most speed x window / 2, stays well inside
-        the gates at the default 0.05 s.
-    init_exclusion_probability : float
-        An unassigned plot starts a track only if it lies outside every track's
-        gate at this (larger) probability, so that a plot that just missed a
-        gate does not start a duplicate track.
-    initiator, deleter : Initiator, Deleter
-        Track initiation/confirmation and deletion rules
-        (:mod:`mudeca.tracker.tracks`).
-    sweep_margin : float
-        Rotating radars (detected from their plots, :mod:`mudeca.tracker.beams`):
-        a track's opportunity comes when the beam has swept this far (rad) past
-        its predicted azimuth; missed when the radar gave it no plot within
-        half a revolution of that crossing.  Other radars: every scan is an
-        opportunity for the tracks it has seen before.
-    sector : float
-        Rotating radars: one radar's plots within this angle (rad) of beam travel
-        (default a quarter revolution) are gated and assigned together, each pair
-        with the track predicted to the plot's own time (:mod:`mudeca.tracker.sectors`).
-        The other radars' plots of that time span come after, so a track seen by
-        two radars within one sector may be updated out of time order: its state
-        is retrodicted (exact for the CV model) and its covariance takes that
-        interval's process noise once more than needed (conservative; at most the
-        sector's duration: 1.2 s at 4.8 s, 3 s at 12 s per revolution).
-    accel_psd_rotating : float
-        Square root of the acceleration spectral density (m/s^1.5, continuous
-        white noise) with which tracks are predicted to a rotating radar's
-        plots.  Over a revisit ``T`` it spreads a track by ``sqrt(q T^3 / 3)``
-        per axis: 600 m at 12 s, against the 860 m by which a 3 deg/s turn at
-        230 m/s leaves a straight prediction (on the rotating test scenario
-        15 lets the turn break its track once, 25 keeps it, 40 confirms a false
-        track).
-    rotating_extra_hits : int
-        A track started by a rotating radar's plot needs this many hits more
-        than ``initiator.confirm_m`` (at most ``confirm_n``) to be confirmed,
-        and a horizontal speed of at most ``initiator.max_speed``
-        (:meth:`~mudeca.tracker.tracks.TrackTable.initiate`): such radars
-        report clutter plots every revolution, which chain into tentative
-        tracks through the wide gates of one-point initiation.
-    track_filter : callable
-        Makes the (empty) track filter each time the loop starts (``reset``):
-        :class:`~mudeca.tracker.ekf.BatchEKF` or a factory of an object with
-        its interface (see :class:`~mudeca.tracker.tracks.TrackTable`).
-
-    The estimator is given to :class:`MuDecaLoop` beside the config; together
-    these are every component of the loop (Stone Soup's composition: filter,
-    associator, initiator, deleter, and here the bias estimator).
-    """
-
-    gate_probability: float = 0.99
-    association: Associator = field(default_factory=GlobalNearestNeighbour)
-    update_interval: float = 1.0
-    bias_prior_sigma: tuple[float, float, float] = (1000.0, float(np.radians(1.5)),
-                                                    float(np.radians(1.5)))
-    closed: bool = True
-    accel_std: float = 20.0
-    converged_ratio: float = 1.0
-    scan_window: float = 0.05
-    init_exclusion_probability: float = 0.9999
-    initiator: Initiator = field(default_factory=Initiator)
-    deleter: Deleter = field(default_factory=Deleter)
-    track_filter: Callable[[], BatchEKF] = BatchEKF
-    sweep_margin: float = float(np.radians(10.0))
-    sector: float = float(np.radians(90.0))
-    accel_psd_rotating: float = 25.0
-    rotating_extra_hits: int = 1
-
-
-def loop_estimator(name: str, sensors: SensorSet, config: LoopConfig | None = None,
-                   **options) -> BiasEstimator:
-    """The estimator the closed loop uses by name, with the loop's settings.
-
-    :func:`~mudeca.bias.registry.make_estimator` with the defaults that make an
-    estimator robust inside the loop: batch ``ls``/``gls``/``sliding`` reject
-    chi-square outliers at 0.999 (occasional mis-associations), and the
-    ``ekf``'s track filters are told the loop's gate probability (they only see
-    gated plots, so their NIS reference is the truncated chi-square).  The
-    command line, :func:`run_loop` and :class:`MuDecaLoop` given a name all use it.
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`~mudeca.bias.registry.ESTIMATORS`.
-    sensors : SensorSet
-    config : LoopConfig, optional
-        The loop's settings (default :class:`LoopConfig`).
-    **options
-        Passed on; they override the defaults above.
-    """
-    if name in ("ls", "gls", "sliding"):
-        options.setdefault("outlier_probability", 0.999)
-    if name == "ekf":
-        options.pop("scheme", None)  # the EKF runs on the plots themselves, no alignment
-        options.setdefault("gate_probability",
-                           (LoopConfig() if config is None else config).gate_probability)
-    return make_estimator(name, sensors, **options)
-
 
 
 @dataclass
@@ -275,7 +144,7 @@ class MuDecaLoop:
         self.history: list[RelativeBias] = []
         prior = np.asarray(c.bias_prior_sigma, dtype=float) ** 2
         self._prior = prior
-        self._X = np.zeros((S, 3))
+        self._X = np.zeros((S, STRIDE))  # m, rad, rad, ppm, s
         self._PX = np.zeros((S, 3, 3))
         for k, s in enumerate(self.sensors):
             if not s.reference and c.closed:
@@ -290,7 +159,12 @@ class MuDecaLoop:
 
     @property
     def bias_matrix(self) -> Array:
-        """The current compensation ``X`` (S, 3): m, rad, rad."""
+        """The current polar compensation ``X`` (S, 3): m, rad, rad (see :attr:`bias_full`)."""
+        return self._X[:, :3].copy()
+
+    @property
+    def bias_full(self) -> Array:
+        """The current compensation of every component (S, STRIDE): m, rad, rad, ppm, s."""
         return self._X.copy()
 
     # ---- bias bookkeeping ----------------------------------------------------
@@ -316,8 +190,8 @@ class MuDecaLoop:
             # keep the prior where the estimate is less certain (it says nothing more) or
             # beyond PRIOR_SIGMAS of it (a wrong early solution of a few mis-associations)
             C = est.cov(s.id)
-            var, x = np.nan_to_num(np.diag(C), nan=np.inf), np.nan_to_num(est.matrix[k])
-            det = est.determined[k] & (var < self._prior)
+            var, x = np.nan_to_num(np.diag(C), nan=np.inf), np.nan_to_num(est.matrix[k, :3])
+            det = est.determined[k, :3] & (var < self._prior)
             far = det & (x * x > PRIOR_SIGMAS**2 * (self._prior + var))
             det &= ~far
             for comp in np.flatnonzero(far[: s.n_components]):
@@ -335,7 +209,7 @@ class MuDecaLoop:
             P[~det, ~det] = self._prior[~det]
             P[2, 2] = P[2, 2] if s.is_3d else 0.0
             PX[k] = P
-            X[k, ~det] = 0.0
+            X[k, :3][~det] = 0.0
             sd = np.sqrt(np.diag(P)[: s.n_components])
             if det[: s.n_components].all() and np.all(
                 sd <= c.converged_ratio * s.sigma[: s.n_components]
@@ -402,7 +276,9 @@ class MuDecaLoop:
 
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array,
               sector: bool = False) -> IntArray:
-        """Process one scan of sensor ``s`` (compensated values ``z``); return track ids.
+        """Process one scan of sensor ``s`` (compensated values ``z``).
+
+        Returns the track id per plot.
 
         Predict every track to the scan time ``t``; one measurement prediction
         (``h``, ``H``, ``S = H P H^T + R + P_X``, ``S^-1``) serves the gate, the
@@ -529,11 +405,17 @@ class MuDecaLoop:
             self.sweep.observe(si, sub.time, sub.z[:, 1])
             self._max_range[si] = max(self._max_range[si], float(sub.z[:, 0].max()))
             z = z_s[idx]
+            tracked = sub
             if self.config.closed:
-                used_s[idx] = self._X[si]
-                compensate(sub, self._X, out=z)  # z - X_s
+                used_s[idx] = self._X[si, :3]
+                compensate(sub, self._X, out=z)  # z - X_s (and the range gain)
                 z_s[idx] = z
-            lab_s[idx] = self._scan(sub, si, t_scan, z, sector=sector)
+                tau = self._X[si, TIME]
+                if tau:  # the clock offset: the target was there tau s before the stamp
+                    tracked = PlotArrays(sub.time - tau, sub.sensor, sub.z, sub.altitude,
+                                         sub.row)
+                    t_scan -= tau
+            lab_s[idx] = self._scan(tracked, si, t_scan, z, sector=sector)
             self._pending.append((sub, lab_s[idx]))
             self._t = max(self._t, t_scan)
         labels[order], zc[order], used[order] = lab_s, z_s, used_s
@@ -599,11 +481,8 @@ def run_loop(
     labels = loop.confirmed(labels)
     fused = None
     if fuse:
-        comp = PlotArrays(plots.time, plots.sensor, zc, plots.altitude, plots.row)
+        # (a clock offset: each plot at the time its target was there)
+        t_c = plots.time - loop.bias_full[plots.sensor, TIME]
+        comp = PlotArrays(t_c, plots.sensor, zc, plots.altitude, plots.row)
         fused = weighted_fusion(comp, labels, sensors, None)
     return LoopResult(labels, zc, used, est, loop.history, fused)
-
-
-def open_loop(config: LoopConfig | None = None) -> LoopConfig:
-    """The same settings with the loop open (no compensation, bias-blind gating)."""
-    return replace(LoopConfig() if config is None else config, closed=False)

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from mudeca.bias.alignment import Alignment
 from mudeca.tracker.plots import PlotArrays, plot_geometry, sensor_geometry
-from mudeca.tracker.sensors import Sensor, SensorSet
+from mudeca.tracker.sensors import RANGE_GAIN, STRIDE, Sensor, SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -126,10 +126,15 @@ def _mm(M: Array, X: Array) -> Array:
     return np.stack([M[i, 0] * X[0] + M[i, 1] * X[1] + M[i, 2] * X[2] for i in range(3)])
 
 
+def sensor_slots(k: int, sensor: Sensor) -> list[int]:
+    """Global slots ``STRIDE k + c`` of sensor ``k``'s estimated components."""
+    return [STRIDE * k + c for c in sensor.bias_index]
+
+
 def active_slots(sensors: SensorSet) -> IntArray:
-    """Global slots ``3 s + c`` that are unknowns: non-reference sensors, measured components."""
-    slots = [3 * k + c for k, s in enumerate(sensors) if not s.reference
-             for c in range(s.n_components)]
+    """Global slots ``STRIDE s + c`` that are unknowns: non-reference sensors, estimated
+    components."""
+    slots = [j for k, s in enumerate(sensors) if not s.reference for j in sensor_slots(k, s)]
     return np.asarray(slots, dtype=np.int64)
 
 
@@ -246,6 +251,31 @@ def group_factors(y, A, C, gls: bool):
     return L, R, r, Kf, chi2
 
 
+def member_jacobian(A: Array, z: Array, velocity: Array | None, sensor: Sensor) -> Array:
+    """Columns of the sensor's estimated bias components, component-major ``(3, p, n)``.
+
+    ``A`` is ``R J`` (the polar columns, :func:`mudeca.tracker.plots.sensor_geometry`);
+    the range gain moves the point along the range column by ``r 1e-6`` per ppm
+    (``r_meas = r (1 + g 1e-6) + ...``), and a clock offset ``time`` (a plot
+    stamped ``t`` shows the target at ``t - time``) moves it by ``-v`` per second,
+    ``v`` the target's common-frame velocity (CONTRACT.md section 6; zero where
+    unknown, so such a plot carries no clock information).
+    """
+    idx = sensor.bias_index
+    if idx == (0, 1, 2) or idx == (0, 1):
+        return A[:, : len(idx)]
+    n = A.shape[-1]
+    out = np.empty((3, len(idx), n))
+    for j, c in enumerate(idx):
+        if c < 3:
+            out[:, j] = A[:, c]
+        elif c == RANGE_GAIN:
+            out[:, j] = A[:, 0] * (z[:, 0] * 1e-6)
+        else:
+            out[:, j] = 0.0 if velocity is None else -np.nan_to_num(velocity.T)
+    return out
+
+
 def _member(
     plots: PlotArrays, z: Array, sensor: Sensor, plot: IntArray, coef: Array, pos: IntArray,
     G: int,
@@ -261,19 +291,23 @@ def _member(
     """
     jac = not sensor.reference
     _, _, q, A, C = sensor_geometry(z[plot], plots.altitude[plot], sensor, jac)
+    if A is not None:
+        vel = None if plots.velocity is None else plots.velocity[plot]
+        A = member_jacobian(A, z[plot], vel, sensor)
+    p = 0 if A is None else A.shape[1]
     n = plot.size
     if n == G and np.array_equal(pos, np.arange(G)) and np.all(coef == 1.0):
         return q, A, C
     starts = np.flatnonzero(np.diff(pos, prepend=-1)) if n else pos
     if n and starts.size == G and pos[0] == 0 and np.all(pos[starts] == np.arange(G)):
-        # plots sorted by group, every group present: one reduceat for all 21 sums
-        F = np.empty((12 if A is None else 21, n))
+        # plots sorted by group, every group present: one reduceat for all the sums
+        F = np.empty((12 + 3 * p, n))
         np.multiply(q, coef, out=F[0:3])
         np.multiply(C.reshape(9, n), coef * coef, out=F[3:12])
         if A is not None:
-            np.multiply(A.reshape(9, n), coef, out=F[12:21])
+            np.multiply(A.reshape(3 * p, n), coef, out=F[12:])
         out = np.add.reduceat(F, starts, axis=1)
-        return (out[0:3], None if A is None else out[12:21].reshape(3, 3, G),
+        return (out[0:3], None if A is None else out[12:].reshape(3, p, G),
                 out[3:12].reshape(3, 3, G))
     y = np.stack([np.bincount(pos, weights=coef * q[i], minlength=G) for i in range(3)])
     c2 = coef * coef
@@ -282,7 +316,7 @@ def _member(
     Ag = None
     if A is not None:
         Ag = np.stack([np.stack([np.bincount(pos, weights=coef * A[i, j], minlength=G)
-                                 for j in range(3)]) for i in range(3)])
+                                 for j in range(p)]) for i in range(3)])
     return y, Ag, Cg
 
 
@@ -294,10 +328,10 @@ def _members(plots, z, sensors, al, members, g, p, entries=None):
     for s in members:
         ent = al.entries(g, s) if entries is None else entries[s]
         y, A, C = _member(plots, z, sensors[s], *ent, g.size)
-        if A is not None and not (p == sensors[s].n_components == 3):
-            n = sensors[s].n_components
+        if A is not None and A.shape[1] != p:
+            n = A.shape[1]
             Aloc = np.zeros((3, p, g.size))
-            Aloc[:, col : col + n] = A[:, :n]
+            Aloc[:, col : col + n] = A
             col += n
             A = Aloc
         ys.append(y)
@@ -309,13 +343,13 @@ def _members(plots, z, sensors, al, members, g, p, entries=None):
 def _pattern_chunks(al: Alignment, sensors: SensorSet, chunk: int):
     """``(members, slots, groups)`` for every chunk of every pattern with an unknown.
 
-    ``slots`` are the global slots (``3 s + c``) of the pattern's local parameters.
+    ``slots`` are the global slots (``STRIDE s + c``) of the pattern's local parameters.
     """
     for members, gidx in al.patterns():
         unknown = [s for s in members if not sensors[s].reference]
         if not unknown:
             continue
-        slots = np.asarray([3 * s + c for s in unknown for c in range(sensors[s].n_components)],
+        slots = np.asarray([j for s in unknown for j in sensor_slots(s, sensors[s])],
                            dtype=np.int64)
         for start in range(0, gidx.size, chunk):
             yield members, slots, gidx[start : start + chunk]
@@ -334,7 +368,8 @@ def iter_factors(
     Parameters
     ----------
     plots : PlotArrays
-        The plots the alignment indexes.
+        The plots the alignment indexes (their ``velocity`` feeds the clock
+        columns of sensors that estimate ``time``).
     z : ndarray, shape (N, 3)
         Their (compensated) polar values.
     al : Alignment

@@ -78,13 +78,18 @@ class BiasEstimator(Protocol):
 
 
 def concat_plots(parts: list[PlotArrays]) -> PlotArrays:
-    """Concatenate plot arrays."""
+    """Concatenate plot arrays (velocities kept when any part has them, NaN elsewhere)."""
+    vel = None
+    if any(p.velocity is not None for p in parts):
+        vel = np.concatenate([np.full((len(p), 3), np.nan) if p.velocity is None
+                              else p.velocity for p in parts])
     return PlotArrays(
         np.concatenate([p.time for p in parts]),
         np.concatenate([p.sensor for p in parts]),
         np.concatenate([p.z for p in parts]),
         np.concatenate([p.altitude for p in parts]),
         np.concatenate([p.row for p in parts]),
+        vel,
     )
 
 

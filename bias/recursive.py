@@ -50,9 +50,10 @@ from mudeca.bias.solve import (
     robust_scale,
     solve_normal,
 )
+from mudeca.bias.velocity import with_label_velocity
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
-from mudeca.tracker.sensors import SensorSet
+from mudeca.tracker.sensors import STRIDE, SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -386,7 +387,7 @@ class RecursiveGLS:
         self._H = np.zeros((p, p))
         self._b = np.zeros(p)
         self._t_ref = float("nan")
-        self._X = np.zeros((S, 3))
+        self._X = np.zeros((S, STRIDE))
         self._buffer: PlotArrays | None = None
         self._blabels = np.zeros(0, np.int64)
         self._done_until = -np.inf
@@ -426,6 +427,7 @@ class RecursiveGLS:
             self._buffer = concat_plots([self._buffer, new])
             self._blabels = np.concatenate([self._blabels, batch.labels[keep]])
         buf, lab = self._buffer, self._blabels
+        buf = with_label_velocity(buf, lab, self.sensors)  # the clock model's velocities
         S = len(self.sensors)
         from mudeca.bias.alignment import default_segment, median_intervals
 
@@ -471,14 +473,15 @@ class RecursiveGLS:
         n = 0
         p_out = self.outlier_probability
         cold = self._n == 0 and p_out is not None
-        scale = robust_scale(buf, compensate(buf, X), al, self.sensors, "gls") if cold else 1.0
+        scale = (robust_scale(buf, compensate(buf, X, sensors=self.sensors), al, self.sensors,
+                              "gls") if cold else 1.0)
         plain = max(1, self.relinearise)
         ne0 = NormalEquations.empty(slots)  # unweighted, for the monitor
         robust, n_robust, n_plain = cold, 0, 0
         while True:
             ne = NormalEquations.empty(slots)
             ne0 = NormalEquations.empty(slots)
-            z = compensate(buf, X)
+            z = compensate(buf, X, sensors=self.sensors)
             u, rejected = [], 0
             factor = max(1.0, scale) if robust else 1.0
             for f in iter_factors(buf, z, al, self.sensors, "gls"):
@@ -535,7 +538,7 @@ class RecursiveGLS:
         d = self._slots[det]
         flat[d] = sol[det]
         Xn = flat.reshape(X.shape)
-        Xn[:, 1:] = wrap_angle(Xn[:, 1:])
+        Xn[:, 1:3] = wrap_angle(Xn[:, 1:3])
         self._cov, self._det = cov, det
         return Xn
 

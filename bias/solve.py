@@ -29,11 +29,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.alignment import Alignment, Segments, align, align_segments, screen_labels
+from mudeca.bias.compensation import compensate, full_matrix
 from mudeca.bias.model import Factors, active_slots, chi2_quantile, iter_factors
 from mudeca.bias.relative import RankDeficientWarning, RelativeBias
-from mudeca.tracker.measurement import wrap_angle, wrap_azimuth_inplace
+from mudeca.bias.velocity import with_label_velocity
+from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
-from mudeca.tracker.sensors import COMPONENTS, SensorSet
+from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE, SensorSet
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -43,35 +45,9 @@ RANK_TOLERANCE = 1e-10
 
 MODES = ("joint", "reference")
 
-
-def compensate(plots: PlotArrays, matrix: Array, *, out: Array | None = None) -> Array:
-    """Compensated polar values ``z - X[sensor]`` (azimuth wrapped to ``[0, 2 pi)``).
-
-    The compensation of the paper's closed loop (Fig. 1): a bias is measured
-    minus true (eq. 3), so the compensated plot is ``z - mu``.
-
-    Parameters
-    ----------
-    plots : PlotArrays
-        Raw plots.
-    matrix : ndarray, shape (S, 3)
-        Bias per sensor ``(m, rad, rad)``, angles of less than a turn; NaN
-        entries count as zero.
-    out : ndarray, shape (n, 3), optional
-        Where to write the result (the closed loop compensates each scan into
-        its own buffer); a new array by default.
-
-    Returns
-    -------
-    ndarray, shape (n, 3)
-        ``out`` when given.
-    """
-    X = np.asarray(matrix, dtype=float)
-    if np.isnan(X).any():
-        X = np.nan_to_num(X, nan=0.0)
-    z = np.subtract(plots.z, X[plots.sensor], out=out)
-    wrap_azimuth_inplace(z[:, 1])
-    return z
+#: Linearisations after which the fitted target velocities (the clock model's) are
+#: re-fitted to the plots compensated by the estimate so far.
+VELOCITY_REFITS = 2
 
 
 SCHEMES = ("segment", "interpolate")
@@ -381,13 +357,13 @@ def relative_bias_from(
     sensors: SensorSet, X: Array, ne: NormalEquations, cov_loc: Array, det_loc: NDArray
 ) -> RelativeBias:
     S = len(sensors)
-    vec = np.full(3 * S, np.nan)
-    cov = np.full((3 * S, 3 * S), np.nan)
-    determined = np.zeros((S, 3), dtype=bool)
+    vec = np.full(STRIDE * S, np.nan)
+    cov = np.full((STRIDE * S, STRIDE * S), np.nan)
+    determined = np.zeros((S, STRIDE), dtype=bool)
     ref = sensors.reference_index
-    vec[3 * ref : 3 * ref + 3] = 0.0
-    cov[3 * ref : 3 * ref + 3, :] = 0.0
-    cov[:, 3 * ref : 3 * ref + 3] = 0.0
+    vec[STRIDE * ref : STRIDE * ref + STRIDE] = 0.0
+    cov[STRIDE * ref : STRIDE * ref + STRIDE, :] = 0.0
+    cov[:, STRIDE * ref : STRIDE * ref + STRIDE] = 0.0
     slots = ne.slots
     d = slots[det_loc]
     flat = X.reshape(-1)
@@ -402,8 +378,8 @@ def _sandwich(plots, X, al, sensors, weighting, ne, det, p_out) -> tuple[Array, 
     """``(H^-1 K H^-1, K)`` on the determined slots, ``K`` with shared plots counted."""
     from mudeca.bias.model import shared_noise_covariance
 
-    K = shared_noise_covariance(plots, compensate(plots, X), al, sensors, weighting,
-                                outlier_probability=p_out)
+    K = shared_noise_covariance(plots, compensate(plots, X, sensors=sensors), al, sensors,
+                                weighting, outlier_probability=p_out)
     return sandwich_covariance(ne.H, K, det), K
 
 
@@ -418,9 +394,10 @@ def sandwich_covariance(H: Array, K: Array, det: NDArray[np.bool_]) -> Array:
 
 
 def warn_undetermined(sensors: SensorSet, est: RelativeBias) -> None:
-    """Warn (once per call) about measured components that the data do not determine."""
+    """Warn (once per call) about estimated components that the data do not determine."""
     missing = [f"{s.id}.{c}" for k, s in enumerate(sensors) if not s.reference
-               for j, c in enumerate(COMPONENTS[: s.n_components]) if not est.determined[k, j]]
+               for c in s.bias_components
+               if not est.determined[k, BIAS_COMPONENTS.index(c)]]
     if missing:
         warnings.warn(
             "rank-deficient geometry: the data do not determine " + ", ".join(missing)
@@ -442,6 +419,7 @@ class SolveReport:
     normal: NormalEquations | None = None
     K: Array | None = None
     alignment: Alignment | None = None
+    plots: PlotArrays | None = None  # as solved: with the clock model's velocities
 
 
 def solve_relative_bias(
@@ -489,8 +467,9 @@ def solve_relative_bias(
         interval (s); see :func:`build_alignment`.
     mode : {"joint", "reference"}
         One joint solve over every overlapping pair, or each radar against the reference only.
-    initial : ndarray, shape (S, 3), optional
-        Starting bias matrix (m, rad, rad).  NaN components are not determined
+    initial : ndarray, shape (S, STRIDE) or (S, 3), optional
+        Starting bias matrix (m, rad, rad, ppm, s; a 3-column start leaves the
+        range gain and clock offset not yet determined).  NaN components are not determined
         yet (a radar that joins a running estimate): the groups that involve
         them are kept out of the outlier rejection until they are fitted.
     window, forgetting : float, optional
@@ -534,15 +513,17 @@ def solve_relative_bias(
     """
     S = len(sensors)
     labels = np.asarray(labels, dtype=np.int64)
+    given = plots  # the clock model's velocities: the caller's, else fitted (and re-fitted
+    plots = with_label_velocity(given, labels, sensors)  # on compensated plots below)
     al = alignment if alignment is not None else build_alignment(
         plots, labels, sensors, mode, max_gap, scheme, origin,
         screen_probability=outlier_probability)
     slots = active_slots(sensors)
     # components of the start that are NaN (not yet determined): not fitted yet
-    fresh = None if initial is None else slots[np.isnan(
-        np.asarray(initial, float).reshape(-1)[slots])]
+    initial = None if initial is None else full_matrix(initial, S)
+    fresh = None if initial is None else slots[np.isnan(initial.reshape(-1)[slots])]
     fresh = None if fresh is None or fresh.size == 0 else fresh
-    X = np.zeros((S, 3)) if initial is None else np.nan_to_num(np.array(initial, float), nan=0.0)
+    X = np.zeros((S, STRIDE)) if initial is None else np.nan_to_num(initial, nan=0.0)
     X[sensors.reference_index] = 0.0
     X[~sensors.is_3d, 2] = 0.0
     steps: list[float] = []
@@ -559,11 +540,13 @@ def solve_relative_bias(
     robust = outlier_probability is not None and not warm
     scale = 1.0
     if robust:
-        scale = robust_scale(plots, compensate(plots, X), al, sensors, weighting)
+        scale = robust_scale(plots, compensate(plots, X, sensors=sensors), al, sensors, weighting)
     last_rejected = -1
     rounds = 0
-    for _ in range(max(1, max_iter) + (3 * max_iter if outlier_probability else 0)):
-        ne = normal_equations(plots, compensate(plots, X), al, sensors, weighting,
+    for it in range(max(1, max_iter) + (3 * max_iter if outlier_probability else 0)):
+        if 0 < it <= VELOCITY_REFITS and plots is not given:
+            plots = with_label_velocity(given, labels, sensors, X)
+        ne = normal_equations(plots, compensate(plots, X, sensors=sensors), al, sensors, weighting,
                               t_end=t_end, window=window, forgetting=forgetting,
                               outlier_probability=p_out,
                               outlier_scale=max(1.0, scale) if robust else 1.0,
@@ -572,8 +555,8 @@ def solve_relative_bias(
         flat = X.reshape(-1)
         d = slots[det]
         flat[d] += step[det]
-        X = flat.reshape(S, 3)
-        X[:, 1:] = wrap_angle(X[:, 1:])
+        X = flat.reshape(S, STRIDE)
+        X[:, 1:3] = wrap_angle(X[:, 1:3])
         sd = np.sqrt(np.clip(np.diag(cov)[det], 1e-300, None))
         rel = float(np.max(np.abs(step[det]) / sd)) if det.any() else 0.0
         steps.append(rel)
@@ -606,7 +589,8 @@ def solve_relative_bias(
         cov, K = _sandwich(plots, X, al, sensors, weighting, ne, det, p_out)
     est = relative_bias_from(sensors, X, ne, cov, det)
     if report is not None:
-        report.append(SolveReport(len(steps), steps, converged, ne.chi2, ne.n_groups, ne, K, al))
+        report.append(SolveReport(len(steps), steps, converged, ne.chi2, ne.n_groups, ne, K, al,
+                                  plots))
     if warn:
         warn_undetermined(sensors, est)
     return est

@@ -35,7 +35,7 @@ from mudeca.scenarios.io import (
 )
 from mudeca.scenarios.io.checks import check_writable
 from mudeca.scenarios.io.errors import InputError, InputWarning
-from mudeca.tracker.sensors import SensorSet
+from mudeca.tracker.sensors import BIAS_UNITS, SensorSet
 
 
 def _print_estimate(est: RelativeBias, sensors: SensorSet) -> None:
@@ -45,8 +45,8 @@ def _print_estimate(est: RelativeBias, sensors: SensorSet) -> None:
     for s in sensors:
         if s.reference:
             continue
-        for c in s.components:
-            unit = "m" if c == "range" else "deg"
+        for c in s.bias_components:
+            unit = BIAS_UNITS[c]
             v, sg = d[s.id][c], d[s.id]["sigma"][c]
             vs = "null" if v is None else f"{v:12.4f}"
             ss = "null" if sg is None else f"{sg:11.4f}"
@@ -60,11 +60,12 @@ def _print_true_bias(truth: RelativeBias, absolute: dict[str, dict], sensors: Se
           f"reference {truth.reference}")
     print(f"{'sensor':<10}{'component':<11}{'relative':>12}{'absolute':>12}  unit")
     for s in sensors:
-        for c in s.components:
-            unit = "m" if c == "range" else "deg"
-            v, a = d[s.id][c], absolute[s.id][c]
+        for c in (s.components if s.reference else s.bias_components):
+            unit = BIAS_UNITS[c]
+            v, a = d[s.id].get(c), absolute[s.id].get(c)
             vs = "null" if v is None else f"{v:12.4f}"
-            print(f"{s.id:<10}{c:<11}{vs:>12}{a:12.4f}  {unit}")
+            ab = "" if a is None else f"{a:12.4f}"
+            print(f"{s.id:<10}{c:<11}{vs:>12}{ab:>12}  {unit}")
 
 
 def _wrote(out: Path, files: Sequence[Path]) -> str:

@@ -18,7 +18,7 @@ from mudeca.scenarios.evaluation.truth import relative_truth, truth_labels
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
-from mudeca.tracker.sensors import SensorSet, make_sensor
+from mudeca.tracker.sensors import STRIDE, SensorSet, make_sensor
 from tests.oracles import TrackAugmentedEKF
 from tests.synthetic import SIG3, _err, _paths, _plots, _two
 
@@ -108,7 +108,7 @@ def test_two_d_and_chain_of_radars():
     est.update(AssociatedBatch.of(plots, lab))
     e = est.estimate()
     for sid, m in (("B", mus[1]), ("C", mus[2])):
-        assert e.determined[S3.index(sid)].all()
+        assert e.determined[S3.index(sid), :3].all()
         assert np.all(np.abs(_err(e, sid, m) / e.sigma(sid)) < 4.0)
 
 
@@ -123,7 +123,7 @@ def test_a_radar_no_track_saw_stays_undetermined():
     est = make_estimator("ekf", S3)
     est.update(AssociatedBatch.of(plots, lab))
     e = est.estimate()
-    assert e.determined[S3.index("B")].all() and not e.determined[S3.index("C")].any()
+    assert e.determined[S3.index("B"), :3].all() and not e.determined[S3.index("C")].any()
     assert np.all(np.isnan(e.value("C"))) and np.all(np.isnan(e.sigma("C")))
 
 
@@ -140,7 +140,7 @@ def test_monte_carlo_consistency_on_two_site():
         tr = relative_truth(sim)
         sl = est.slots
         err = (e.vector - tr.vector)[sl]
-        err[sl % 3 > 0] = wrap_angle(err[sl % 3 > 0])
+        err[np.isin(sl % STRIDE, (1, 2))] = wrap_angle(err[np.isin(sl % STRIDE, (1, 2))])
         nees_v.append(nees(err, e.covariance[np.ix_(sl, sl)]))
         nis_v.append(est.nis)
     lo, hi = anees_band(30, 3)

@@ -12,6 +12,7 @@ import pytest
 
 from mudeca.bias.recursive import random_walk_information, random_walk_test
 from mudeca.bias.registry import make_estimator
+from mudeca.tracker.sensors import STRIDE
 from tests.synthetic import _two
 from tests.test_bias_recursive import _drifting, _stream
 
@@ -87,7 +88,9 @@ def test_a_constant_bias_is_not_widened(name):
     assert not on.monitor.moving and on.monitor.detections == 0
     # the same up to the linearisation points (rls absorbs block by block)
     sd = np.sqrt(np.diag(b.covariance))
-    assert np.all(np.abs(a.vector - b.vector) <= 1e-3 * sd)
+    est = np.isfinite(b.vector)  # (the components not estimated are NaN in both)
+    assert np.array_equal(est, np.isfinite(a.vector))
+    assert np.all(np.abs(a.vector - b.vector)[est] <= 1e-3 * sd[est])
     np.testing.assert_allclose(np.sqrt(np.diag(a.covariance)), sd, rtol=1e-3)
 
 
@@ -126,7 +129,7 @@ def test_a_constant_bias_seen_at_12_s_revolutions_is_not_read_as_moving():
     est = make_estimator("ekf", S)
     est.update(AssociatedBatch.of(sim.plot_arrays(), truth_labels(sim)))
     e = est.finalize()
-    sd = np.sqrt(np.diag(truth_crlb(sim)))[3 * k:3 * k + 3]
-    z = (e.matrix[k] - relative_truth(sim).matrix[k]) / sd
+    sd = np.sqrt(np.diag(truth_crlb(sim)))[STRIDE * k:STRIDE * k + 3]
+    z = (e.matrix[k, :3] - relative_truth(sim).matrix[k, :3]) / sd
     assert not est.monitor.moving
     assert np.all(np.abs(z) < 3.0), z

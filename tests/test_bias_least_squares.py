@@ -16,7 +16,7 @@ import pytest
 
 from mudeca.bias.relative import RankDeficientWarning
 from mudeca.bias.solve import SolveReport, solve_relative_bias
-from mudeca.tracker.sensors import SensorSet, make_sensor
+from mudeca.tracker.sensors import STRIDE, SensorSet, make_sensor
 from tests.synthetic import SIG3, _err, _paths, _plots, _two
 
 
@@ -27,7 +27,7 @@ def test_noise_free_recovers_small_bias_exactly(weighting):
     plots, lab = _plots(S, _paths(5), [np.zeros(3), mu])
     est = solve_relative_bias(plots, lab, S, weighting)
     np.testing.assert_allclose(_err(est, "B", mu), 0.0, atol=1e-6)
-    assert est.determined[1].all() and not est.determined[0].any()
+    assert est.determined[1, :3].all() and not est.determined[0].any()
 
 
 def test_large_bias_needs_iterations_single_pass_does_not_suffice():
@@ -160,7 +160,8 @@ def test_chain_noisy_consistency():
         plots, lab = _plots(S, _paths(4), mu, noise=True, seed=seed)
         est = solve_relative_bias(plots, lab, S, "gls")
         e = np.concatenate([_err(est, "B", mu[1]), _err(est, "C", mu[2])])
-        P = est.covariance[3:, 3:]
+        idx = np.r_[STRIDE : STRIDE + 3, 2 * STRIDE : 2 * STRIDE + 3]
+        P = est.covariance[np.ix_(idx, idx)]
         nees.append(e @ np.linalg.solve(P, e))
     from mudeca.bias.crlb import anees_band
 
@@ -249,7 +250,7 @@ def test_a_radar_joining_a_warm_start_is_fitted_not_rejected():
     warm = np.vstack([np.zeros(3), mu_b, np.full(3, np.nan)])
     est = solve_relative_bias(plots, lab, S, "gls", initial=warm, outlier_probability=0.999,
                               warn=False)
-    assert est.determined[2].all()
+    assert est.determined[2, :3].all()
     assert np.all(np.abs(_err(est, "C", mu_c) / est.sigma("C")) < 4.0)
     # the same start with C taken as known to be 0: its groups are all rejected
     zero = np.vstack([np.zeros(3), mu_b, np.zeros(3)])

@@ -197,4 +197,5 @@ def test_spec_errors_name_the_key(spec: dict, fragment: str) -> None:
 
 
 def test_model_keys_cover_every_type() -> None:
-    assert set(MODEL_KEYS) == {"constant", "drift", "random_walk", "periodic", "scan", "lag"}
+    assert set(MODEL_KEYS) == {"constant", "drift", "random_walk", "periodic", "scan", "lag",
+                               "range_gain", "clock"}

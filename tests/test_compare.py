@@ -18,6 +18,7 @@ from mudeca.scenarios.evaluation.compare import compare, summary_tables
 from mudeca.scenarios.evaluation.truth import truth_crlb
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
+from mudeca.tracker.sensors import STRIDE
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +69,7 @@ def test_table_columns_and_bound(tables):
     sd = np.sqrt(np.diag(truth_crlb(simulate(scen, seed=0))))
     s = [k for k, x in enumerate(extra["sensors"]) if not x.reference][0]
     row = one[(one.estimator == "gls") & (one.component == "range")].iloc[0]
-    assert row.sqrt_crlb == pytest.approx(sd[3 * s])
+    assert row.sqrt_crlb == pytest.approx(sd[STRIDE * s])
     assert (one.anees_lo < one.anees_hi).all()
     assert one.association.between(0.9, 1.0).all()
     # the ekf's track filters: NIS pooled and against time; nothing for the batch estimator

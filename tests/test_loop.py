@@ -30,6 +30,7 @@ from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.ekf import BatchEKF
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import STRIDE
 
 
 def _z_scores(sim, est):
@@ -40,8 +41,8 @@ def _z_scores(sim, est):
         if s.reference:
             continue
         for c in range(s.n_components):
-            e = est.vector[3 * k + c] - truth.vector[3 * k + c]
-            z.append((float(wrap_angle(e)) if c else float(e)) / sd[3 * k + c])
+            e = est.vector[STRIDE * k + c] - truth.vector[STRIDE * k + c]
+            z.append((float(wrap_angle(e)) if c else float(e)) / sd[STRIDE * k + c])
     return np.array(z)
 
 
@@ -111,7 +112,8 @@ def test_the_loop_reads_no_truth():
     """The loop takes only PlotArrays; permuting truth changes nothing (nothing to read)."""
     sim = simulate(load_scenario("short_baseline"), seed=2)
     p = sim.plot_arrays()
-    assert set(vars(p)) == {"time", "sensor", "z", "altitude", "row"}
+    assert set(vars(p)) == {"time", "sensor", "z", "altitude", "row", "velocity"}
+    assert p.velocity is None  # (the loop fills it from its own tracks, never from truth)
     shuffled = PlotArrays(p.time, p.sensor, p.z, p.altitude, np.random.default_rng(0).permutation(
         p.row))
     _, a = _run("short_baseline", 2, fuse=False)
@@ -248,12 +250,13 @@ def test_an_estimate_less_certain_than_the_prior_is_not_applied():
 
         def estimate(self):
             S = len(sensors)
-            v = np.zeros(3 * S)
-            v[3 * k:3 * k + 3] = self.value
-            cov = np.zeros((3 * S, 3 * S))
-            cov[3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.diag(np.square(self.sigma))
-            det = np.zeros((S, 3), dtype=bool)
-            det[k] = True
+            v = np.zeros(STRIDE * S)
+            v[STRIDE * k:STRIDE * k + 3] = self.value
+            cov = np.zeros((STRIDE * S, STRIDE * S))
+            blk = slice(STRIDE * k, STRIDE * k + 3)
+            cov[blk, blk] = np.diag(np.square(self.sigma))
+            det = np.zeros((S, STRIDE), dtype=bool)
+            det[k, :3] = True
             return RelativeBias(sensors.ids, sensors.reference.id, v, cov, det, 1.0, self.n)
 
         finalize = estimate
@@ -292,7 +295,7 @@ def test_network_registers_a_radar_through_the_chain(estimator):
     assert not np.any(groups.present[:, a] & groups.present[:, c])  # no common coverage
     z = _z_scores(sim, res.estimate)
     print(f"\nnetwork error/sqrt(CRLB) (B, C, D x r, a, e): {np.round(z, 2)}")
-    assert res.estimate.determined[c].all()
+    assert res.estimate.determined[c, :3].all()
     assert np.all(np.abs(z) < 3.0)
 
 

@@ -32,6 +32,7 @@ from mudeca.scenarios.simulation.opensky import (
 from mudeca.scenarios.simulation.scenario import scenario_from_string
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
+from mudeca.tracker.sensors import STRIDE
 from tests.synthetic import OPENSKY_DATA
 
 DATA = OPENSKY_DATA
@@ -146,8 +147,8 @@ def test_closed_loop_on_real_traffic_is_within_4_sqrt_crlb(seed):
     truth = relative_truth(sim)
     sd = np.sqrt(np.diag(truth_crlb(sim)))
     k = sim.sensors.index("LGW")
-    e = res.estimate.vector[3 * k : 3 * k + 3] - truth.vector[3 * k : 3 * k + 3]
+    e = res.estimate.vector[STRIDE * k : STRIDE * k + 3] - truth.vector[STRIDE * k : STRIDE * k + 3]
     e[1:] = wrap_angle(e[1:])
-    z = e / sd[3 * k : 3 * k + 3]
+    z = e / sd[STRIDE * k : STRIDE * k + 3]
     print(f"\nopensky seed {seed}: error/sqrt(CRLB) {np.round(z, 2)}")
     assert np.all(np.abs(z) < 4.0)

@@ -41,6 +41,12 @@ class PlotArrays:
         Target altitude in metres (e.g. Mode C), NaN when absent.
     row : ndarray of int, shape (N,)
         The plot's line number in its file (header = line 1), or its position.
+    velocity : ndarray, shape (N, 3), or None
+        An estimate of the plot's target velocity in the common frame (m/s),
+        NaN where unknown; only the clock-offset (``time``) bias model reads it.
+        The estimators fit it to the labelled plots when it is not given
+        (:func:`mudeca.bias.velocity.label_velocity`); the evaluation gives the
+        true velocities to the noise-free fit and the bound.
     """
 
     time: Array
@@ -48,6 +54,7 @@ class PlotArrays:
     z: Array
     altitude: Array
     row: NDArray[np.int64]
+    velocity: Array | None = None
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
@@ -55,8 +62,14 @@ class PlotArrays:
     def take(self, idx: NDArray) -> PlotArrays:
         """The plots at ``idx`` (integer indices or a boolean mask)."""
         return PlotArrays(
-            self.time[idx], self.sensor[idx], self.z[idx], self.altitude[idx], self.row[idx]
+            self.time[idx], self.sensor[idx], self.z[idx], self.altitude[idx], self.row[idx],
+            None if self.velocity is None else self.velocity[idx],
         )
+
+    def with_velocity(self, velocity: Array | None) -> PlotArrays:
+        """The same plots with ``velocity`` set (``(N, 3)`` m/s, or None)."""
+        v = None if velocity is None else np.asarray(velocity, dtype=float).reshape(-1, 3)
+        return PlotArrays(self.time, self.sensor, self.z, self.altitude, self.row, v)
 
     @classmethod
     def from_arrays(

@@ -21,6 +21,31 @@ Array = NDArray[np.float64]
 
 COMPONENTS: tuple[str, str, str] = ("range", "azimuth", "elevation")
 
+#: Every bias component a sensor may estimate (CONTRACT.md section 6, "More bias
+#: components"), in slot order: the polar offsets, then the range gain and the
+#: clock offset.
+BIAS_COMPONENTS: tuple[str, ...] = ("range", "azimuth", "elevation", "range_gain", "time")
+
+#: Bias slots per sensor: sensor ``k``'s component ``c`` is global slot ``STRIDE k + c``.
+STRIDE: int = len(BIAS_COMPONENTS)
+
+#: File units of the bias components (CONTRACT.md sections 1 and 6).
+BIAS_UNITS: dict[str, str] = {"range": "m", "azimuth": "deg", "elevation": "deg",
+                              "range_gain": "ppm", "time": "s"}
+
+
+def bias_scale(component: int | str) -> float:
+    """Factor from computation units (rad for the angles) to file units of a component."""
+    c = BIAS_COMPONENTS.index(component) if isinstance(component, str) else int(component)
+    return float(np.degrees(1.0)) if c in (1, 2) else 1.0
+
+
+#: Slot of the range gain (ppm: ``r_meas = r_true (1 + g 1e-6) + ...``).
+RANGE_GAIN: int = 3
+
+#: Slot of the clock offset (s: a plot stamped ``t`` shows the target at ``t - time``).
+TIME: int = 4
+
 
 @dataclass(frozen=True, eq=False)
 class Sensor:
@@ -49,6 +74,11 @@ class Sensor:
         ``(lat, lon, alt)`` when the site was given geodetically.
     altitude : float
         Antenna altitude used by the 4/3-earth elevation of 2-D plots, metres.
+    extra : mapping
+        File keys carried along (ASTERIX ``sac``/``sic``, scenario extras).
+    estimate : tuple of str or None
+        The bias components to estimate, a subset of :data:`BIAS_COMPONENTS`
+        (the sensors file's ``estimate`` key); None: the measured ones.
     """
 
     id: str
@@ -62,6 +92,7 @@ class Sensor:
     site: tuple[float, float, float] | None = None
     altitude: float = 0.0
     extra: Mapping[str, object] = field(default_factory=dict)
+    estimate: tuple[str, ...] | None = None
 
     @property
     def n_components(self) -> int:
@@ -72,6 +103,23 @@ class Sensor:
     def components(self) -> tuple[str, ...]:
         """Names of the measured components."""
         return COMPONENTS[: self.n_components]
+
+    @property
+    def bias_components(self) -> tuple[str, ...]:
+        """Names of the estimated bias components, in slot order."""
+        if self.estimate is None:
+            return self.components
+        return tuple(c for c in BIAS_COMPONENTS if c in self.estimate)
+
+    @property
+    def bias_index(self) -> tuple[int, ...]:
+        """Slot offsets (``0..STRIDE-1``) of the estimated bias components."""
+        return tuple(BIAS_COMPONENTS.index(c) for c in self.bias_components)
+
+    @property
+    def n_bias(self) -> int:
+        """Number of estimated bias components."""
+        return len(self.bias_components)
 
     @property
     def noise_cov(self) -> Array:
@@ -98,6 +146,7 @@ def make_sensor(
     measures: Sequence[str] = COMPONENTS,
     reference: bool = False,
     period: float | None = None,
+    estimate: Sequence[str] | None = None,
 ) -> Sensor:
     """Build a :class:`Sensor` from its description in user units (metres, degrees).
 
@@ -124,6 +173,9 @@ def make_sensor(
         Whether this is the reference radar.
     period : float, optional
         Nominal data period, seconds.
+    estimate : sequence of str, optional
+        Bias components to estimate (subset of :data:`BIAS_COMPONENTS`;
+        ``elevation`` only for a 3-D radar); default: the measured ones.
     """
     is_3d = "elevation" in measures
     sig = np.array(
@@ -162,7 +214,25 @@ def make_sensor(
         orientation_deg=tuple(float(v) for v in orientation),  # type: ignore[arg-type]
         site=site_t,
         altitude=float(altitude),
+        estimate=_estimate_list(estimate, is_3d, id),
     )
+
+
+def _estimate_list(estimate: Sequence[str] | None, is_3d: bool, sid: str
+                   ) -> tuple[str, ...] | None:
+    """Validate an ``estimate`` list (None stays None: the measured components)."""
+    if estimate is None:
+        return None
+    est = tuple(str(c) for c in estimate)
+    bad = [c for c in est if c not in BIAS_COMPONENTS]
+    if bad:
+        raise ValueError(f"sensor {sid!r}: unknown bias component {bad[0]!r} "
+                         f"(known: {', '.join(BIAS_COMPONENTS)})")
+    if len(set(est)) != len(est):
+        raise ValueError(f"sensor {sid!r}: a bias component is listed twice in estimate")
+    if "elevation" in est and not is_3d:
+        raise ValueError(f"sensor {sid!r}: a 2-D radar cannot estimate an elevation bias")
+    return tuple(c for c in BIAS_COMPONENTS if c in est)
 
 
 @dataclass(frozen=True, eq=False)

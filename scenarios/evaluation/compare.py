@@ -30,7 +30,7 @@ from mudeca.scenarios.io.checks import write_text
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
-from mudeca.tracker.sensors import COMPONENTS
+from mudeca.tracker.sensors import BIAS_COMPONENTS, BIAS_UNITS, STRIDE, bias_scale
 
 DEG = 180.0 / np.pi
 
@@ -61,8 +61,8 @@ def _one_seed(args) -> list[RunResult]:
     truth = relative_truth(sim)
     tl = truth_labels(sim)
     slots = np.flatnonzero(np.isfinite(truth.vector) & ~np.isin(
-        np.arange(truth.vector.size) // 3, [sensors.reference_index]))
-    ang = slots % 3 > 0
+        np.arange(truth.vector.size) // STRIDE, [sensors.reference_index]))
+    ang = np.isin(slots % STRIDE, (1, 2))
 
     def err_of(e):
         d = e.vector[slots] - truth.vector[slots]
@@ -181,7 +181,7 @@ def compare(
     bound = truth_crlb(sim0)
     truth = relative_truth(sim0)
     slots = np.flatnonzero(np.isfinite(truth.vector) & ~np.isin(
-        np.arange(truth.vector.size) // 3, [sensors.reference_index]))
+        np.arange(truth.vector.size) // STRIDE, [sensors.reference_index]))
     sd = np.sqrt(np.diag(bound)[slots])
     rows = []
     grid_end = min(float(r.history_t.max()) for r in results if r.history_t.size)
@@ -191,9 +191,9 @@ def compare(
     bt = crlb_history(sim0, grid)
     bound_t = np.full((grid.size, slots.size), np.nan)
     for j, slot in enumerate(slots):
-        s_, c_ = divmod(int(slot), 3)
-        col = bt[bt.sensor == sensors[s_].id][COMPONENTS[c_]].to_numpy()
-        bound_t[:, j] = col / (1.0 if c_ == 0 else DEG)
+        s_, c_ = divmod(int(slot), STRIDE)
+        col = bt[bt.sensor == sensors[s_].id][BIAS_COMPONENTS[c_]].to_numpy()
+        bound_t[:, j] = col / bias_scale(c_)
     rmse_t: dict[str, np.ndarray] = {}
     nis_t: dict[str, pd.DataFrame] = {}
     finals: dict[str, np.ndarray] = {}
@@ -232,12 +232,12 @@ def compare(
             half = 1.96 * np.sqrt(var) / n_nis
             nis_lo, nis_hi = nis_ref - half, nis_ref + half
         for j, slot in enumerate(slots):
-            s, c = divmod(int(slot), 3)
-            scale = 1.0 if c == 0 else DEG
+            s, c = divmod(int(slot), STRIDE)
+            scale = bias_scale(c)
             rmse = float(np.sqrt(np.nanmean(E[:, j] ** 2)))
             rows.append({
-                "estimator": name, "sensor": sensors[s].id, "component": COMPONENTS[c],
-                "unit": "m" if c == 0 else "deg", "rmse": rmse * scale,
+                "estimator": name, "sensor": sensors[s].id, "component": BIAS_COMPONENTS[c],
+                "unit": BIAS_UNITS[BIAS_COMPONENTS[c]], "rmse": rmse * scale,
                 "sqrt_crlb": sd[j] * scale, "rmse_over_sqrt_crlb": rmse / sd[j],
                 "anees": anees, "anees_lo": lo, "anees_hi": hi,
                 "convergence_s": float(np.nanmedian(conv)) if conv else np.nan,
@@ -326,21 +326,21 @@ def write_compare(table: pd.DataFrame, extra: dict, out: Path, name: str) -> lis
     sensors = extra["sensors"]
     grid = extra["grid"]
     for j, slot in enumerate(extra["slots"]):
-        s, c = divmod(int(slot), 3)
-        scale = 1.0 if c == 0 else DEG
-        unit = "m" if c == 0 else "deg"
-        comp = f"{sensors[s].id} {COMPONENTS[c]}"
+        s, c = divmod(int(slot), STRIDE)
+        scale = bias_scale(c)
+        unit = BIAS_UNITS[BIAS_COMPONENTS[c]]
+        comp = f"{sensors[s].id} {BIAS_COMPONENTS[c]}"
         bound_t = extra["bound_t"][:, j] * scale
         F.fig_rmse_vs_bound(grid, {k: v[:, j] * scale for k, v in extra["rmse_t"].items()},
                             bound_t, comp, unit, title=name,
-                            path=out / f"rmse_{sensors[s].id}_{COMPONENTS[c]}.png")
-        files.append(out / f"rmse_{sensors[s].id}_{COMPONENTS[c]}.png")
+                            path=out / f"rmse_{sensors[s].id}_{BIAS_COMPONENTS[c]}.png")
+        files.append(out / f"rmse_{sensors[s].id}_{BIAS_COMPONENTS[c]}.png")
         F.fig_estimate_spread({k: (v[:, j] + extra["truth"][j]) * scale
                                for k, v in extra["finals"].items()},
                               extra["truth"][j] * scale, extra["sd"][j] * scale, comp, unit,
                               title=name,
-                              path=out / f"spread_{sensors[s].id}_{COMPONENTS[c]}.png")
-        files.append(out / f"spread_{sensors[s].id}_{COMPONENTS[c]}.png")
+                              path=out / f"spread_{sensors[s].id}_{BIAS_COMPONENTS[c]}.png")
+        files.append(out / f"spread_{sensors[s].id}_{BIAS_COMPONENTS[c]}.png")
     for est, bins in extra.get("nis_t", {}).items():
         if len(bins):
             write_text(out / f"nis_time_{est}.csv", bins.to_csv(index=False))

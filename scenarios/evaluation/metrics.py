@@ -24,7 +24,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from mudeca.bias.model import active_slots
-from mudeca.bias.relative import RelativeBias
+from mudeca.bias.relative import HISTORY_COLUMN, RelativeBias
 from mudeca.bias.solve import (
     NormalEquations,
     binned_normal_equations,
@@ -35,9 +35,12 @@ from mudeca.bias.solve import (
 from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, truth_labels
 from mudeca.scenarios.simulation.simulate import SimulationResult
 from mudeca.tracker.measurement import wrap_angle
-from mudeca.tracker.sensors import COMPONENTS
+from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE, bias_scale
 
 Array = NDArray[np.float64]
+
+#: Column of each bias component in the tables here (the history's names).
+COLUMN: dict[str, str] = {c: HISTORY_COLUMN.get(c, c) for c in BIAS_COMPONENTS}
 
 
 def truth_classes(truth: NDArray) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
@@ -283,37 +286,43 @@ def track_quality(
 def crlb_history(sim: SimulationResult, times: Array, mode: str = "joint") -> pd.DataFrame:
     """``sqrt(CRLB(t))`` of every non-reference component from truth-associated data up to ``t``.
 
-    Returns a DataFrame ``time, sensor, range, azimuth, elevation`` (m, deg; NaN
-    where undetermined).
+    Returns a DataFrame ``time, sensor`` and every bias component (m, deg, ppm, s;
+    NaN where undetermined or not estimated; the clock offset's column is
+    ``time_bias``, as in the history).
     """
     truth = relative_truth(sim)
     plots = noise_free_plots(sim)
     labels = truth_labels(sim)
     al = build_alignment(plots, labels, sim.sensors, mode)
     times = np.asarray(times, dtype=float)
-    bins = binned_normal_equations(plots, compensate(plots, truth.matrix), al, sim.sensors,
-                                   times, "gls")
+    bins = binned_normal_equations(plots, compensate(plots, truth.matrix, sensors=sim.sensors),
+                                   al, sim.sensors, times, "gls")
     slots = active_slots(sim.sensors)
     acc = NormalEquations.empty(slots)
     rows = []
     for t, b in zip(times, bins, strict=True):
         acc.H += b.H
         _, cov, det = solve_normal(acc)
-        sd = np.full(3 * len(sim.sensors), np.nan)
+        sd = np.full(STRIDE * len(sim.sensors), np.nan)
         sd[slots[det]] = np.sqrt(np.diag(cov)[det])
         for k, s in enumerate(sim.sensors):
             if s.reference:
                 continue
-            v = sd[3 * k : 3 * k + 3] * np.array([1.0, 180 / np.pi, 180 / np.pi])
-            rows.append({"time": t, "sensor": s.id, "range": v[0], "azimuth": v[1],
-                         "elevation": v[2] if s.is_3d else np.nan})
-    return pd.DataFrame(rows, columns=["time", "sensor", *COMPONENTS])
+            row = {"time": t, "sensor": s.id}
+            for c, name in enumerate(BIAS_COMPONENTS):
+                row[COLUMN[name]] = (sd[STRIDE * k + c] * bias_scale(c)
+                                     if name in s.bias_components else np.nan)
+            rows.append(row)
+    return pd.DataFrame(rows, columns=["time", "sensor", *COLUMN.values()])
 
 
 def estimate_errors(
     history: list[RelativeBias], truth: RelativeBias | np.ndarray
 ) -> pd.DataFrame:
-    """Estimate minus truth after every update: ``time, sensor, range, azimuth, elevation``.
+    """Estimate minus truth after every update: ``time, sensor``, every bias component.
+
+    Metres, degrees, ppm and seconds; NaN for the components not estimated (the
+    clock offset's column is ``time_bias``, as in the history).
 
     ``truth`` is one :class:`RelativeBias` (constant biases) or an array of
     truth vectors, one row per history entry (time-varying biases).
@@ -324,12 +333,12 @@ def estimate_errors(
         for k, sid in enumerate(est.sensor_ids):
             if sid == est.reference:
                 continue
-            e = est.vector[3 * k : 3 * k + 3] - tv[3 * k : 3 * k + 3]
-            e[1:] = wrap_angle(e[1:])
-            e = e * np.array([1.0, 180 / np.pi, 180 / np.pi])
-            rows.append({"time": est.time, "sensor": sid, "range": e[0], "azimuth": e[1],
-                         "elevation": e[2]})
-    return pd.DataFrame(rows, columns=["time", "sensor", *COMPONENTS])
+            e = est.vector[STRIDE * k : STRIDE * (k + 1)] - tv[STRIDE * k : STRIDE * (k + 1)]
+            e[1:3] = wrap_angle(e[1:3])
+            row = {"time": est.time, "sensor": sid}
+            row.update({COLUMN[c]: e[j] * bias_scale(j) for j, c in enumerate(BIAS_COMPONENTS)})
+            rows.append(row)
+    return pd.DataFrame(rows, columns=["time", "sensor", *COLUMN.values()])
 
 
 @dataclass(frozen=True)
@@ -392,7 +401,9 @@ def convergence(
         t = e.time.to_numpy()
         ratios: dict[str, np.ndarray] = {}
         start: dict[str, int | None] = {}
-        for c in COMPONENTS:
+        for c in COLUMN.values():
+            if c not in e.columns or c not in b.columns:
+                continue
             ev = e[c].to_numpy()
             bv = b[c].to_numpy()[j]
             if np.all(np.isnan(bv)) and np.all(np.isnan(ev)):

@@ -18,12 +18,17 @@ from numpy.typing import NDArray
 from mudeca.bias.crlb import anees_band, crlb, nees
 from mudeca.bias.model import active_slots
 from mudeca.bias.solve import solve_relative_bias
-from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, truth_labels
+from mudeca.scenarios.evaluation.truth import (
+    noise_free_plots,
+    relative_truth,
+    true_velocity,
+    truth_labels,
+)
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
 from mudeca.tracker.measurement import wrap_angle, wrap_azimuth
 from mudeca.tracker.plots import PlotArrays
-from mudeca.tracker.sensors import COMPONENTS
+from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE
 
 Array = NDArray[np.float64]
 
@@ -34,11 +39,11 @@ class MonteCarloResult:
 
     Attributes
     ----------
-    errors : ndarray, shape (runs, 3 S)
-        Estimate minus truth (m, rad, rad).
-    covariances : ndarray, shape (runs, 3 S, 3 S)
+    errors : ndarray, shape (runs, STRIDE S)
+        Estimate minus truth (m, rad, rad, ppm, s).
+    covariances : ndarray, shape (runs, STRIDE S, STRIDE S)
         Reported covariances.
-    bound : ndarray, shape (3 S, 3 S)
+    bound : ndarray, shape (STRIDE S, STRIDE S)
         CRLB from truth-associated noise-free plots.
     sensor_ids : tuple of str
     slots : ndarray of int
@@ -56,12 +61,12 @@ class MonteCarloResult:
         rows = []
         runs = self.errors.shape[0]
         for k in self.slots:
-            s, c = divmod(int(k), 3)
-            scale = 1.0 if c == 0 else 180.0 / np.pi
+            s, c = divmod(int(k), STRIDE)
+            scale = 180.0 / np.pi if c in (1, 2) else 1.0
             e = self.errors[:, k]
             rmse = float(np.sqrt(np.nanmean(e**2)))
             sb = float(np.sqrt(self.bound[k, k]))
-            rows.append({"sensor": self.sensor_ids[s], "component": COMPONENTS[c],
+            rows.append({"sensor": self.sensor_ids[s], "component": BIAS_COMPONENTS[c],
                          "rmse": rmse * scale, "sqrt_crlb": sb * scale, "ratio": rmse / sb,
                          "runs": runs})
         return pd.DataFrame(rows)
@@ -128,7 +133,7 @@ def run_montecarlo(
             z = sim.z_true + np.asarray(bias, float)[p.sensor]
             z[:, 1] = wrap_azimuth(z[:, 1])
             z[~sim.sensors.is_3d[p.sensor], 2] = np.nan
-            nf = PlotArrays(p.time, p.sensor, z, p.altitude, p.row)
+            nf = PlotArrays(p.time, p.sensor, z, p.altitude, p.row, true_velocity(sim))
             truth = solve_relative_bias(nf, labels, sim.sensors, "gls", max_iter=30,
                                         tol=1e-9, warn=False)
         else:
@@ -142,8 +147,8 @@ def run_montecarlo(
         est = solve_relative_bias(plots, labels, sim.sensors, weighting, max_iter=max_iter,
                                   warn=False)
         e = est.vector - truth_vec
-        e3 = e.reshape(-1, 3)
-        e3[:, 1:] = wrap_angle(e3[:, 1:])
+        e3 = e.reshape(-1, STRIDE)
+        e3[:, 1:3] = wrap_angle(e3[:, 1:3])
         errors.append(e3.reshape(-1))
         covs.append(est.covariance)
     return MonteCarloResult(np.array(errors), np.array(covs), bound, sim.sensors.ids, slots)

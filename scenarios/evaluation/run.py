@@ -50,7 +50,7 @@ from mudeca.scenarios.io.checks import write_text
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
-from mudeca.tracker.sensors import COMPONENTS
+from mudeca.tracker.sensors import BIAS_COMPONENTS, COMPONENTS, STRIDE
 
 DEG = 180.0 / np.pi
 
@@ -144,18 +144,20 @@ def run_scenario(
         if s.reference:
             continue
         comp = {}
-        for c, name in enumerate(s.components):
-            scale = 1.0 if c == 0 else DEG
-            est = closed.estimate.vector[3 * k + c]
-            tru = truth.vector[3 * k + c]
-            err = float(wrap_angle(est - tru)) if c else float(est - tru)
-            sb = float(sd_bound[3 * k + c])
+        for name in s.bias_components:
+            c = BIAS_COMPONENTS.index(name)
+            ang = c in (1, 2)
+            scale = DEG if ang else 1.0
+            est = closed.estimate.vector[STRIDE * k + c]
+            tru = truth.vector[STRIDE * k + c]
+            err = float(wrap_angle(est - tru)) if ang else float(est - tru)
+            sb = float(sd_bound[STRIDE * k + c])
             comp[name] = ComponentMetrics(
                 component=name,
                 estimate=None if np.isnan(est) else float(est * scale),
                 truth=float(tru * scale),
                 error=None if np.isnan(err) else err * scale,
-                sigma=float(closed.estimate.sigma(s.id)[c] * scale),
+                sigma=float(closed.estimate.sigma(s.id, full=True)[c] * scale),
                 sqrt_crlb=sb * scale,
                 error_over_sqrt_crlb=None if np.isnan(err) else abs(err) / sb,
             )
@@ -303,14 +305,14 @@ def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_
     F.fig_measurement_errors(measurement_errors(sim), title=name,
                              path=out / "fig2_measurement_errors.png")
     files.append(out / "fig2_measurement_errors.png")
-    truth_d = {s.id: {c: report.truth.to_dict(sensors)[s.id][c] for c in COMPONENTS}
+    truth_d = {s.id: {c: report.truth.to_dict(sensors)[s.id].get(c) for c in BIAS_COMPONENTS}
                for s in sensors if not s.reference}
     if np.any(sim.time_varying) and report.closed.history:
         t_h = np.array([h.time for h in report.closed.history])
         tv = truth_series(sim, t_h)
         truth_d = history_frame([RelativeBias(sensors.ids, sensors.reference.id, v,
                                               np.zeros((v.size, v.size)),
-                                              np.isfinite(v.reshape(-1, 3)), time=t)
+                                              np.isfinite(v.reshape(-1, STRIDE)), time=t)
                                  for v, t in zip(tv, t_h, strict=True)], sensors)
     conv = {sid: v.convergence_2sigma.time_s for sid, v in report.metrics.sensors.items()
             if v.convergence_2sigma.time_s is not None}

@@ -49,13 +49,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from mudeca.scenarios.evaluation.metrics import Convergence, FusedErrorStats, TrackQuality
+from mudeca.tracker.sensors import BIAS_UNITS
 
 SIGNIFICANT_DIGITS = 6
 
 
 def unit_of(component: str) -> str:
-    """The file unit of a bias component: ``m`` for range, ``deg`` for the angles."""
-    return "m" if component == "range" else "deg"
+    """The file unit of a bias component: m, deg, ppm (range gain) or s (clock)."""
+    return BIAS_UNITS[component]
 
 
 def rounded(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:

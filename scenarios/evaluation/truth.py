@@ -36,7 +36,9 @@ def truth_labels(sim: SimulationResult) -> NDArray[np.int64]:
 def noise_free_plots(sim: SimulationResult, t: float | None = None) -> PlotArrays:
     """Plots with the true bias and no noise; the bias frozen at time ``t`` if given.
 
-    2-D radars' elevations are NaN (placed by altitude, as real plots are).
+    2-D radars' elevations are NaN (placed by altitude, as real plots are).  Their
+    ``velocity`` is the targets' true velocity (:func:`true_velocity`), which the
+    clock-offset model of the fit and of the bound uses.
     """
     z = sim.z_true.copy()
     if t is None:
@@ -51,7 +53,25 @@ def noise_free_plots(sim: SimulationResult, t: float | None = None) -> PlotArray
     is3 = sim.sensors.is_3d[sim.sensor_index]
     z[~is3, 2] = np.nan
     base = sim.plot_arrays()
-    return PlotArrays(base.time, base.sensor, z, base.altitude, base.row)
+    return PlotArrays(base.time, base.sensor, z, base.altitude, base.row, true_velocity(sim))
+
+
+def true_velocity(sim: SimulationResult) -> Array:
+    """Each plot's true target velocity in the common frame ``(N, 3)``, m/s (0 for clutter).
+
+    ``v = R_i J(z) dz/dt`` with ``J`` the polar-to-Cartesian Jacobian at the true
+    measurement (the simulator's ``z_true``, ``z_rate``).
+    """
+    r, a, e = sim.z_true.T
+    rd, ad, ed = sim.z_rate.T
+    sa, ca, se, ce = np.sin(a), np.cos(a), np.sin(e), np.cos(e)
+    u = np.column_stack([
+        ce * sa * rd + r * ce * ca * ad - r * se * sa * ed,
+        ce * ca * rd - r * ce * sa * ad - r * se * ca * ed,
+        se * rd + r * ce * ed,
+    ])
+    rot = sim.sensors.rotations[sim.sensor_index]
+    return np.einsum("nij,nj->ni", rot, u)
 
 
 def relative_truth(sim: SimulationResult, t: float | None = None) -> RelativeBias:

@@ -157,6 +157,7 @@ def _truth_series(
             return None, None
         return t["time"].to_numpy(dtype=float), vals
     entry = truth.get(sensor)
+    comp = "time" if comp == "time_bias" else comp  # (a JSON entry names it "time")
     if entry is None:
         return None, None
     v = entry.get(comp) if isinstance(entry, Mapping) else None
@@ -194,6 +195,10 @@ def _bias_ylim(
     return lo - half, hi + half
 
 
+#: Axis names of the history columns that are not plain component names.
+LABELS = {"range_gain": "range gain", "time_bias": "clock"}
+
+
 def fig_bias_estimates(
     history: pd.DataFrame,
     truth: Mapping[str, Mapping[str, float | None]] | pd.DataFrame,
@@ -204,8 +209,9 @@ def fig_bias_estimates(
 ) -> Figure:
     """Relative-bias estimate against truth over time (paper Figs. 3, 6, 7).
 
-    A grid with one row per component (range in m, azimuth in deg, and
-    elevation in deg when any sensor has it) and one column per non-reference
+    A grid with one row per component (range in m, azimuth in deg,
+    elevation in deg when any sensor has it, range gain in ppm and clock offset
+    in s when a sensor estimates them) and one column per non-reference
     sensor.  As in the paper the estimate is blue and the truth red; the
     estimate's ±2σ band (from the history's ``sigma_*``) is shaded; with
     ``sigma_bound`` the dashed red lines are truth ± 2·sqrt(CRLB(t)); with
@@ -254,7 +260,8 @@ def fig_bias_estimates(
             np.isfinite(pd.to_numeric(frame[comp], errors="coerce")).any()
         )
 
-    comps = [c for c in COMPONENTS if has(c, hist)]
+    # the polar offsets, then range gain and clock offset where estimated (history names)
+    comps = [c for c in (*COMPONENTS, "range_gain", "time_bias") if has(c, hist)]
     ncol = len(sensors)
     fig = new_figure(max(7.5, 4.6 * ncol), 2.4 * len(comps) + 1.3)
     grid = fig.subplots(len(comps), ncol, squeeze=False, sharex="col")
@@ -294,7 +301,7 @@ def fig_bias_estimates(
                     color="0.4",
                 )
                 ax.set_xlabel("time (s)")
-                ax.set_ylabel(f"{comp} bias ({unit})")
+                ax.set_ylabel(f"{LABELS.get(comp, comp)} bias ({unit})")
                 continue
             sig_col = f"sigma_{comp}"
             sig = (
@@ -360,7 +367,7 @@ def fig_bias_estimates(
             if lim is not None:
                 ax.set_ylim(*lim)
                 _mark_off_scale(ax, t, est, lim)
-            ax.set_ylabel(f"{comp} bias ({unit})")
+            ax.set_ylabel(f"{LABELS.get(comp, comp)} bias ({unit})")
             ax.grid(True, alpha=0.3)
             plain_time_axis(ax)
         label_time(grid[:, j], time_label(t0))

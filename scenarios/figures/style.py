@@ -52,7 +52,8 @@ BASELINE_COLOR = "#1f77b4"
 MUDECA_COLOR = "#d62728"
 
 COMPONENTS = ("range", "azimuth", "elevation")
-UNITS = {"range": "m", "azimuth": "deg", "elevation": "deg"}
+UNITS = {"range": "m", "azimuth": "deg", "elevation": "deg", "range_gain": "ppm",
+         "time_bias": "s"}
 TRAILING_INT = re.compile(r"^\D*?(\d+)$")
 
 

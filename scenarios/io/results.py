@@ -28,7 +28,14 @@ from mudeca.scenarios.io.checks import (
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.table_columns import num_col, strings
 from mudeca.scenarios.io.table_text import read_csv_table
-from mudeca.tracker.sensors import COMPONENTS
+from mudeca.tracker.sensors import BIAS_COMPONENTS, COMPONENTS
+
+#: Bias components beyond the polar three, present only where estimated (section 6).
+EXTRA_COMPONENTS: tuple[str, ...] = BIAS_COMPONENTS[3:]
+
+#: Their history columns (``time_bias``: ``time`` is the estimate's time).
+EXTRA_HISTORY_COLUMNS: tuple[str, ...] = ("range_gain", "time_bias", "sigma_range_gain",
+                                          "sigma_time_bias")
 
 #: Columns of the estimate history CSV, in order.
 HISTORY_COLUMNS: tuple[str, ...] = (
@@ -82,7 +89,7 @@ def _jsonable(obj: Any, what: str) -> Any:
 def _clean_bias(sid: str, b: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(b, Mapping):
         raise TypeError(f"biases[{sid!r}] must be a mapping")
-    unknown = set(b) - {*COMPONENTS, "sigma"}
+    unknown = set(b) - {*BIAS_COMPONENTS, "sigma"}
     if unknown:
         raise ValueError(f"biases[{sid!r}]: unknown keys {sorted(unknown)}")
     for k in ("range", "azimuth", "sigma"):
@@ -91,13 +98,15 @@ def _clean_bias(sid: str, b: Mapping[str, Any]) -> dict[str, Any]:
     sig = b["sigma"]
     if not isinstance(sig, Mapping):
         raise TypeError(f"biases[{sid!r}]['sigma'] must be a mapping")
-    if set(sig) - set(COMPONENTS) or not {"range", "azimuth"} <= set(sig):
+    if set(sig) - set(BIAS_COMPONENTS) or not {"range", "azimuth"} <= set(sig):
         raise ValueError(f"biases[{sid!r}]['sigma'] needs keys range, azimuth[, elevation]")
+    extra = [c for c in EXTRA_COMPONENTS if c in b]  # only when estimated (section 6)
     out: dict[str, Any] = {
-        c: _clean_number(b.get(c), f"biases[{sid!r}][{c!r}]") for c in COMPONENTS
+        c: _clean_number(b.get(c), f"biases[{sid!r}][{c!r}]") for c in (*COMPONENTS, *extra)
     }
     out["sigma"] = {
-        c: _clean_number(sig.get(c), f"biases[{sid!r}]['sigma'][{c!r}]") for c in COMPONENTS
+        c: _clean_number(sig.get(c), f"biases[{sid!r}]['sigma'][{c!r}]")
+        for c in (*COMPONENTS, *extra)
     }
     return out
 
@@ -244,19 +253,25 @@ def read_result_json(path: PathArg) -> dict[str, Any]:
             if c not in b:
                 raise InputError(f"{src}: {key} is missing {c!r}", path=src, key=f"{key}.{c}")
         entry = dict(b)
-        for c in COMPONENTS:
+        unknown = set(b) - {*BIAS_COMPONENTS, "sigma"}
+        if unknown:
+            raise InputError(f"{src}: {key} has unknown key {sorted(unknown)[0]!r}",
+                             path=src, key=f"{key}.{sorted(unknown)[0]}")
+        extra = [c for c in EXTRA_COMPONENTS if c in b]
+        for c in (*COMPONENTS, *extra):
             entry[c] = _json_number(b[c], src, f"{key}.{c}")
         sig = b["sigma"]
         if not isinstance(sig, dict):
             raise InputError(
                 f"{src}: {key}.sigma must be an object (got {describe(sig)})", key=f"{key}.sigma"
             )
-        check_keys(sig, COMPONENTS, src, prefix=f"{key}.sigma.")
-        for c in COMPONENTS:
+        check_keys(sig, (*COMPONENTS, *extra), src, prefix=f"{key}.sigma.")
+        for c in (*COMPONENTS, *extra):
             if c not in sig:
                 raise InputError(f"{src}: {key}.sigma is missing {c!r}", key=f"{key}.sigma.{c}")
         entry["sigma"] = {
-            c: _json_number(sig[c], src, f"{key}.sigma.{c}", nonneg=True) for c in COMPONENTS
+            c: _json_number(sig[c], src, f"{key}.sigma.{c}", nonneg=True)
+            for c in (*COMPONENTS, *extra)
         }
         out_b[sid] = entry
     if doc["reference"] not in out_b:
@@ -308,12 +323,15 @@ def write_history_csv(path: PathArg, rows: pd.DataFrame | Any) -> None:
     """
     df = rows if isinstance(rows, pd.DataFrame) else pd.DataFrame(rows)
     missing = [c for c in HISTORY_COLUMNS if c not in df.columns]
-    extra = [c for c in df.columns if c not in HISTORY_COLUMNS]
+    extra = [c for c in df.columns if c not in HISTORY_COLUMNS + EXTRA_HISTORY_COLUMNS]
     if missing or extra:
         raise ValueError(
             f"history columns must be {list(HISTORY_COLUMNS)}: missing {missing}, extra {extra}"
         )
-    out = df[list(HISTORY_COLUMNS)].copy()
+    # range gain and clock offset (section 6) only when some sensor estimates them
+    order = [*HISTORY_COLUMNS[:5], *(c for c in EXTRA_HISTORY_COLUMNS[:2] if c in df.columns),
+             *HISTORY_COLUMNS[5:], *(c for c in EXTRA_HISTORY_COLUMNS[2:] if c in df.columns)]
+    out = df[order].copy()
     out["sensor"] = out["sensor"].astype(str)
     with atomic_output(path) as tmp:  # complete under its name, or not there
         out.to_csv(tmp, index=False, na_rep="")

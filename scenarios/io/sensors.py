@@ -29,7 +29,7 @@ from mudeca.scenarios.io.checks import (
     write_text,
 )
 from mudeca.scenarios.io.errors import InputError
-from mudeca.tracker.sensors import COMPONENTS, Sensor, SensorSet, make_sensor
+from mudeca.tracker.sensors import BIAS_COMPONENTS, COMPONENTS, Sensor, SensorSet, make_sensor
 
 Origin = tuple[float, float, float]
 
@@ -45,6 +45,7 @@ SENSOR_KEYS: tuple[str, ...] = (
     "period",
     "sac",
     "sic",
+    "estimate",
 )
 #: The keys naming a sensor's ASTERIX data source (both or neither), 0-255 each.
 SOURCE_KEYS: tuple[str, str] = ("sac", "sic")
@@ -313,6 +314,7 @@ def parse_sensor_table(
     if period is not None:
         period = _at_most(toml_number(period, w, "period", positive=True), w, "period")
 
+    estimate = _estimate_key(tbl, w, is_3d)
     source = _data_source(tbl, w)
     extras = {k: tbl[k] for k in extra_keys if k in tbl}
     try:
@@ -326,10 +328,32 @@ def parse_sensor_table(
             measures=COMPONENTS if is_3d else COMPONENTS[:2],
             reference=ref,
             period=period,
+            estimate=estimate,
         )
     except (ValueError, ArithmeticError) as err:  # pragma: no cover - validated above
         raise InputError(f"{w}: {err}") from None
     return replace(sensor, extra={**extras, **source}), extras
+
+
+def _estimate_key(tbl: Mapping[str, Any], w: str, is_3d: bool) -> list[str] | None:
+    """The optional ``estimate`` list (CONTRACT.md section 6, "More bias components")."""
+    if "estimate" not in tbl:
+        return None
+    est = tbl["estimate"]
+    if not isinstance(est, list | tuple) or not all(isinstance(c, str) for c in est):
+        raise InputError(f"{w}: estimate must be an array of strings (got {describe(est)})",
+                         key="estimate")
+    for c in est:
+        if c not in BIAS_COMPONENTS:
+            raise InputError(f"{w}: estimate: unknown bias component {c!r} (known: "
+                             f"{', '.join(BIAS_COMPONENTS)})", key="estimate")
+    if len(set(est)) != len(est):
+        raise InputError(f"{w}: estimate lists a component twice ({list(est)!r})",
+                         key="estimate")
+    if "elevation" in est and not is_3d:
+        raise InputError(f"{w}: estimate has 'elevation' but the sensor is 2-D",
+                         key="estimate")
+    return list(est)
 
 
 def _data_source(tbl: Mapping[str, Any], w: str) -> dict[str, int]:
@@ -492,6 +516,8 @@ def _sensor_dict(s: Sensor) -> dict[str, Any]:
         sigma["elevation"] = float(np.degrees(s.sigma[2]))
     d["sigma"] = sigma
     d["measures"] = list(s.components)
+    if s.estimate is not None:
+        d["estimate"] = list(s.estimate)
     d["reference"] = bool(s.reference)
     if s.period is not None:
         d["period"] = float(s.period)

@@ -28,7 +28,10 @@ from mudeca.scenarios.io.plots import PlotTable
 from mudeca.scenarios.report import figures as F
 from mudeca.scenarios.report.nis import BURN_IN, TrackNIS, chi2_band, track_nis
 from mudeca.scenarios.report.residuals import Residuals, between_radars, residual_summary
-from mudeca.tracker.sensors import COMPONENTS, SensorSet
+from mudeca.tracker.sensors import BIAS_COMPONENTS, BIAS_UNITS, COMPONENTS, SensorSet
+
+#: Summary-table headings of the components beyond the polar three.
+EXTRA_HEAD = {"range_gain": "range gain", "time": "clock offset"}
 
 PAGE_NAME = "index.html"
 
@@ -229,6 +232,8 @@ def _summary(inp: ReportInputs) -> str:
     d = est.to_dict(sensors)
     p, lab = inp.table.arrays, inp.labels
     rej = _rejected_by_sensor(inp.table)
+    extra = [c for c in BIAS_COMPONENTS[3:]  # range gain, clock offset: where estimated
+             if any(c in s.bias_components for s in sensors if not s.reference)]
     rows = []
     for k, s in enumerate(sensors):
         mine = p.sensor == k
@@ -238,22 +243,23 @@ def _summary(inp: ReportInputs) -> str:
             notes.append("reference: zero by definition")
         if not s.is_3d:
             notes.append("2-D radar: no elevation")
-        und = [c for j, c in enumerate(s.components)
+        und = [c for c, j in zip(s.bias_components, s.bias_index, strict=True)
                if not s.reference and not est.determined[k, j]]
         if und:
             notes.append("not determined by the data (rank-deficient geometry): "
                          + ", ".join(und))
         cells = [_e(s.id), str(int(mine.sum())), str(int(assoc.sum())),
                  str(np.unique(lab[assoc]).size), str(rej.pop(s.id, 0))]
-        for c in COMPONENTS:
-            unit = "m" if c == "range" else "deg"
-            cells.append("—" if c not in s.components else "0 (reference)" if s.reference
+        for c in (*COMPONENTS, *extra):
+            unit = BIAS_UNITS[c]
+            shown = s.components if s.reference else s.bias_components
+            cells.append("—" if c not in shown else "0 (reference)" if s.reference
                          else _e(_value(d[s.id][c], d[s.id]["sigma"][c], unit)))
         cells.append(_e("; ".join(notes)))
         rows.append(cells)
     other = sum(rej.values())
     head = ["radar", "plots", "associated", "tracks", "rejected rows", "range",
-            "azimuth", "elevation", "notes"]
+            "azimuth", "elevation", *(EXTRA_HEAD[c] for c in extra), "notes"]
     out = _table(head, rows)
     n_tracks = np.unique(lab[lab >= 0]).size
     out += (f"<p>Reference {_e(sensors.reference.id)}; estimator {_e(inp.estimator)}; "

@@ -18,6 +18,9 @@ azimuth or elevation (radians inside; degrees only in scenario files):
 :class:`ScanBias`         ``sum_k a_k cos(k a) + b_k sin(k a)``, ``a`` the
                           true azimuth
 :class:`LagBias`          ``k dz/dt`` of the same component (``k`` seconds)
+:class:`RangeGainBias`    ``g 1e-6 r`` on range (``g`` ppm; CONTRACT.md section 6)
+:class:`ClockBias`        ``-tau dz/dt``: a clock offset ``tau`` (s), the plot
+                          stamped ``tau`` after the target was there
 ========================  ====================================================
 
 :class:`SensorBias` sums a sensor's factors into ``(N, 3)``.  Every model is
@@ -254,6 +257,46 @@ class LagBias(BiasModel):
 
 
 @dataclass(frozen=True)
+class RangeGainBias(BiasModel):
+    """Range gain: ``mu_r = g 1e-6 r`` (``g`` in ppm), so ``r_meas = r (1 + g 1e-6) + ...``.
+
+    A constant parameter (``time_varying`` False); the estimators take it as the
+    ``range_gain`` component (CONTRACT.md section 6, "More bias components").
+    """
+
+    component: int
+    ppm: float
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        return self.ppm * 1e-6 * np.asarray(z_true, dtype=float)[:, 0]
+
+    @property
+    def time_varying(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
+class ClockBias(BiasModel):
+    """Clock offset ``tau`` (s): the plot stamped ``t`` shows the target at ``t - tau``.
+
+    ``z(t - tau) ~ z(t) - tau dz/dt`` (to first order: the second-order term is
+    ``tau^2 / 2`` times the acceleration, about 2 m for a 3 deg/s turn at
+    250 m/s and ``tau = 0.5 s``).  One model per component; the estimators take
+    ``tau`` as the ``time`` component (CONTRACT.md section 6).
+    """
+
+    component: int
+    offset: float
+
+    def evaluate(self, t: ArrayLike, z_true: ArrayLike, z_rate: ArrayLike) -> Array:
+        return -self.offset * np.asarray(z_rate, dtype=float)[:, self.component]
+
+    @property
+    def time_varying(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
 class SensorBias:
     """A sensor's total bias ``mu_i = sum_j mu_mi`` (eq. 1), per component.
 
@@ -300,6 +343,8 @@ MODEL_KEYS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "periodic": (frozenset({"amplitude", "period"}), frozenset({"phase"})),
     "scan": (frozenset(), frozenset({"cos", "sin"})),
     "lag": (frozenset({"k"}), frozenset()),
+    "range_gain": (frozenset({"value"}), frozenset()),
+    "clock": (frozenset({"offset"}), frozenset()),
 }
 
 
@@ -397,5 +442,11 @@ def bias_model_from_spec(
             tuple(scale * c for c in w.numbers(spec, "cos")),
             tuple(scale * s for s in w.numbers(spec, "sin")),
         )
+    if kind == "range_gain":
+        if comp != 0:
+            raise w.error("a range_gain model acts on component 'range'", key="component")
+        return RangeGainBias(comp, w.number(spec, "value"))
+    if kind == "clock":
+        return ClockBias(comp, w.number(spec, "offset"))
     # lag: k is in seconds, the rate already in m/s or rad/s: no scaling.
     return LagBias(comp, w.number(spec, "k"))

@@ -28,6 +28,7 @@ be given several times as ``[[targets]]``)::
     clutter = 20.0                    # mean false plots per revolution (per period), default 0
     clutter_elevation = [0.5, 20.0]   # deg, 3-D radars' clutter elevation band (this default)
     bias = { range = 150.0, azimuth = 0.4, elevation = -0.2 }   # constants
+                                      # (also range_gain = ppm, time = s: a clock offset)
     [[sensor.bias_model]]             # any number, summed (eq. 1)
     type = "drift"                    # constant | drift | random_walk |
     component = "azimuth"             #   periodic | scan | lag
@@ -282,10 +283,16 @@ def _parse_simulation(
     specs: list[dict[str, Any]] = []
     if "bias" in tbl:
         bw = where.sub("bias")
-        btbl = bw.table(tbl["bias"], comps)
+        btbl = bw.table(tbl["bias"], (*comps, "range_gain", "time"))
         for c in comps:
             if c in btbl:
                 specs.append({"type": "constant", "component": c, "value": bw.number(btbl, c)})
+        if "range_gain" in btbl:  # ppm
+            specs.append({"type": "range_gain", "component": "range",
+                          "value": bw.number(btbl, "range_gain")})
+        if "time" in btbl:  # a clock offset (s) moves every measured component
+            tau = bw.number(btbl, "time")
+            specs.extend({"type": "clock", "component": c, "offset": tau} for c in comps)
     for j, spec in enumerate(where.array_of_tables(tbl, "bias_model")):
         mw = where.sub(f"bias_model[{j}]")
         if not isinstance(spec, Mapping):

@@ -137,6 +137,9 @@ class BatchLeastSquares:
         ``q = 0`` and the estimate as without.  Ignored without a window.
     drift_block, drift_false_alarm : float
         The monitor's block length (s) and false-alarm probability.
+    origin : float, optional
+        Start of the segment grid, s (default: the first time seen), so that
+        estimators of consecutive spans of one recording share one grid.
     max_stored : int or None
         Without a window: once more than this many plots are stored (and the
         estimate sits at its linearisation point), the plots already in the
@@ -170,8 +173,10 @@ class BatchLeastSquares:
         drift_block: float = 10.0,
         drift_false_alarm: float = 1e-3,
         max_stored: int | None = 250_000,
+        origin: float | None = None,
     ) -> None:
         self.sensors = sensors
+        self.origin = None if origin is None else float(origin)
         self.max_stored = None if max_stored is None else int(max_stored)
         self.adaptive = bool(adaptive) and window is not None
         self.drift_block = float(drift_block)
@@ -197,7 +202,8 @@ class BatchLeastSquares:
         self._full: FullSolveState | None = None  # state of the last full re-solve
         self._n = 0
         self._until = float("inf")
-        self._origin = float("nan")  # start of the segment grid: the first time seen
+        # start of the segment grid: given, or the first time seen
+        self._origin = float("nan") if self.origin is None else self.origin
         self.monitor = (DriftMonitor(active_slots(self.sensors),
                                      monitor_block(self.sensors, self.drift_block),
                                      false_alarm=self.drift_false_alarm)
@@ -205,6 +211,32 @@ class BatchLeastSquares:
         self._fed_block = -1  # blocks up to this one have gone to the monitor
         self._retired = False  # absorbed plots dropped: no full re-solve from here on
         self.retired_plots = 0
+        self._info: NormalEquations | None = None  # the equations behind the estimate
+
+    def information(self) -> NormalEquations:
+        """The normal equations behind the current estimate, in absolute form.
+
+        ``H`` (and ``K`` for ``ls``) summed over the groups in the estimate, and
+        ``g = H X`` at the estimate ``X`` (undetermined slots: no rows, no
+        columns), so that the equations of disjoint data add and
+        ``X = (sum H)^-1 sum g`` combines their estimates
+        (:mod:`mudeca.scenarios.evaluation.chunked`).  Empty before any estimate.
+
+        Returns
+        -------
+        NormalEquations
+            A copy over :func:`~mudeca.bias.model.active_slots`.
+        """
+        ls = self.weighting == "ls"
+        ne = self._info
+        if ne is None:
+            return NormalEquations.empty(active_slots(self.sensors), with_K=ls)
+        x = self._current.vector[ne.slots]
+        known = np.isfinite(x)
+        H = np.where(np.outer(known, known), ne.H, 0.0)
+        K = None if ne.K is None else np.where(np.outer(known, known), ne.K, 0.0)
+        return NormalEquations(ne.slots.copy(), H, H @ np.where(known, x, 0.0), K,
+                               ne.n_groups, ne.chi2, ne.last_time)
 
     @property
     def data_until(self) -> float:
@@ -381,6 +413,7 @@ class BatchLeastSquares:
             origin=self._origin,
         )
         r = rep[0]
+        self._info = r.normal
         if self.monitor is not None and r.alignment is not None:
             est = self._monitor_drift(plots, est, r.alignment, everything)
         if keep_normal and not everything and r.normal is not None:
@@ -501,6 +534,7 @@ class BatchLeastSquares:
         tot.K = None if full.K is None else full.K.copy()
         tot.n_groups, tot.last_time = full.groups, full.t
         _add_into(tot, full.acc)
+        self._info = tot
         sol, cov, det = solve_normal(tot)
         flat = np.zeros(3 * len(self.sensors))
         flat[tot.slots[det]] = sol[det]

@@ -178,6 +178,9 @@ def _check_outputs(args: argparse.Namespace, *files: str | None) -> None:
 def cmd_estimate(args: argparse.Namespace) -> int:
     _check_outputs(args, args.out, args.history)
     sensors = read_sensors(args.sensors, reference=args.reference)
+    files, args.plots = list(args.plots), args.plots[0]
+    if len(files) > 1 or any(v is not None for v in (args.chunk, args.workers, args.scheduler)):
+        return _estimate_scaled(args, sensors, files)
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
     notes: list[str] = []
@@ -257,6 +260,74 @@ def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
     print(f"closed loop: {used} of {len(table.arrays)} plots associated with {n_tracks} tracks"
           f"{extra}; wrote {_and([args.out, args.history, page])}")
+    return 0
+
+
+def _estimate_scaled(args: argparse.Namespace, sensors: SensorSet, files: list[str]) -> int:
+    """``estimate`` over several FILES and/or in time chunks (``--chunk``, on Dask with
+    ``--scheduler``; :mod:`mudeca.scenarios.evaluation.chunked`)."""
+    from types import SimpleNamespace
+
+    from mudeca.scenarios.evaluation.chunked import (
+        check_estimator,
+        chunked_estimate,
+        read_recordings,
+    )
+
+    where = "--chunk" if len(files) == 1 else "several plots files or --chunk"
+    for flag, given in (("--associate-by", args.associate_by), ("--report", args.report)):
+        if given is not None:
+            raise InputError(f"{flag} takes one plots file without --chunk (not {where})")
+    if args.chunk is None and (args.scheduler is not None or args.workers is not None):
+        raise InputError("--scheduler and --workers run the chunks of --chunk DURATION; "
+                         "give --chunk")
+    if args.chunk is not None:
+        check_estimator(args.estimator)
+    notes: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", InputWarning)
+        plots, rejected = read_recordings(files, sensors, skip_invalid=args.skip_invalid)
+    _report_warnings(caught, notes)
+    if args.chunk is None:
+        res = _closed_loop(args, sensors, SimpleNamespace(arrays=plots), fuse=False, notes=notes)
+        est, history, used = res.estimate, res.history, int((res.labels >= 0).sum())
+        how = f"closed loop over {len(files)} files"
+    else:
+        from mudeca.bias.solve import warn_undetermined
+
+        client = None
+        if args.scheduler is not None:  # connect first: an unreachable scheduler fails at once
+            from mudeca.scenarios.evaluation.executors import close_client, dask_client
+
+            client = dask_client(args.scheduler, args.workers or 1)
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", RankDeficientWarning)
+                ch = chunked_estimate(plots, sensors, args.estimator, chunk=args.chunk,
+                                      config=_loop_config(args), workers=args.workers or 1,
+                                      options=dict(scheme=args.alignment,
+                                                   **estimator_options(args)),
+                                      scheduler=client)
+                warn_undetermined(sensors, ch.estimate)
+        finally:
+            if client is not None:
+                close_client(client)
+        _report_warnings(caught, notes)
+        est, history, used = ch.estimate, ch.history, ch.plots_used
+        on = (f"on {args.scheduler}" if args.scheduler not in (None, "local") else
+              f"on {args.workers} {'Dask ' if args.scheduler else ''}workers" if args.workers
+              else "in this process")
+        how = (f"{len(ch.chunks)} chunks of {args.chunk:g} s (lead-in {ch.lead_in:g} s) "
+               f"{on} in {time.perf_counter() - t0:.1f} s")
+    write_result_json(args.out, sensors.reference.id, args.estimator, est.to_dict(sensors),
+                      used, rejected)
+    if args.history:
+        write_history_csv(args.history, history_frame(history, sensors))
+    _print_estimate(est, sensors)
+    extra = f", {len(rejected)} rejected" if rejected else ""
+    print(f"{how}: {used} of {len(plots)} plots associated{extra}; "
+          f"wrote {_and([args.out, args.history])}")
     return 0
 
 

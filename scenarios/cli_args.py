@@ -73,6 +73,28 @@ def _date(text: str) -> dt.date:
     raise argparse.ArgumentTypeError(f"expected a date YYYY-MM-DD, got {text!r}")
 
 
+_UNITS = {"": 1.0, "s": 1.0, "min": 60.0, "m": 60.0, "h": 3600.0, "d": 86400.0}
+
+
+def parse_duration(text: str) -> float:
+    """Seconds of a duration: ``900``, ``900s``, ``30min`` (or ``30m``), ``1h``, ``1.5h``, ``2d``.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Not a positive number with one of those units (argparse's one-line error).
+    """
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([a-zA-Z]*)\s*", text)
+    unit = m.group(2).lower() if m else ""
+    if m is None or unit not in _UNITS:
+        raise argparse.ArgumentTypeError(
+            f"expected a duration such as 900, 900s, 30min or 1h, got {text!r}")
+    v = float(m.group(1)) * _UNITS[unit]
+    if not np.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive duration, got {text!r}")
+    return v
+
+
 def _seed(text: str) -> int:
     try:
         v = int(text)
@@ -139,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Estimate relative biases from the plots of unlabelled, "
                                     "non-cooperative targets through the closed loop, or from "
                                     "plots already associated (--associate-by).")
-    _plot_input_args(ep)
+    _plot_input_args(ep, several=True)
     ep.add_argument("--estimator", default="gls", choices=ESTIMATORS, help=ESTIMATOR_HELP)
     ep.add_argument("--associate-by", default=None, metavar="COLUMN",
                     help="take plots as associated by this column (e.g. a Mode S address); "
@@ -161,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
                       "1 s); with --associate-by the length of each batch fed to the estimator "
                       "(default: the data's duration / 200, at least 1 s)",
                   loop_title="closed loop (not used with --associate-by)")
+    _scale_out_args(ep)
 
     fp = sub.add_parser("fuse", help="closed loop: compensated, labelled plots and fused plots",
                         description="Run the closed loop and write every input plot with its "
@@ -270,12 +293,31 @@ def _probability(text: str) -> float:
     return v
 
 
-def _plot_input_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("plots", help="plots table (.csv or .parquet)")
+def _plot_input_args(p: argparse.ArgumentParser, several: bool = False) -> None:
+    if several:
+        p.add_argument("plots", nargs="+", metavar="PLOTS",
+                       help="plots tables (.csv or .parquet); several are concatenated in "
+                            "time (they may overlap)")
+    else:
+        p.add_argument("plots", help="plots table (.csv or .parquet)")
     p.add_argument("--sensors", required=True, metavar="FILE", help="sensors TOML")
     p.add_argument("--reference", default=None, metavar="ID",
                    help="reference sensor id (default: the sensor marked reference in the "
                         "sensors file)")
+
+
+def _scale_out_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("scale-out (closed loop, gls/ls/ekf)")
+    g.add_argument("--chunk", type=parse_duration, default=None, metavar="DURATION",
+                   help="register in time chunks of DURATION (900, 900s, 30min, 1h): the first "
+                        "chunk's closed loop gives a common start, each other chunk runs its "
+                        "own loop from it, and the chunks' information is combined")
+    g.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                   help="with --chunk: run the chunks on N local processes, or on the local "
+                        "Dask cluster's with --scheduler local (default: this process)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="with --chunk: run the chunks on the Dask distributed scheduler at "
+                        "ADDRESS (e.g. tcp://10.0.0.5:8786), or 'local' (needs mudeca[dask])")
 
 
 def _report_arg(p: argparse.ArgumentParser) -> None:

@@ -1,0 +1,426 @@
+"""Chunked registration: many recordings or one long recording, in time chunks, anywhere.
+
+``mudeca estimate FILES... --chunk DURATION [--scheduler ADDRESS | --workers N]``
+(CONTRACT.md section 6, "Scale-out") registers the plots in four steps:
+
+1. **Common start.**  The closed loop runs once over the first ``pilot``
+   seconds (default: 300 s, or the first chunk if shorter), a short pass
+   whose estimate ``X0`` is every chunk's starting registration.
+2. **Chunks.**  The plots are cut by time into chunks of ``DURATION``
+   (edges ``t0 + k DURATION``, ``t0`` the first plot).  Each chunk runs its
+   own closed loop (:func:`~mudeca.bias.loop.run_loop`, its own tracks and
+   estimator) from ``X0``: the loop compensates with ``X0`` until the chunk's
+   own estimate is at least as certain in every component, then with the
+   chunk's own (:class:`_OwnSpan`).  The chunks run in this process one after
+   the other, or on ``workers`` local processes, or on a Dask distributed
+   scheduler (:func:`~mudeca.scenarios.evaluation.executors.ordered_map`);
+   each chunk depends on ``X0`` and its own plots only, so where it runs
+   changes nothing (the same numbers to the bit).
+3. **Information.**  Each chunk hands back the information of its own plots
+   about the bias, as normal equations in absolute form (``H``, ``g = H X``):
+   for ``gls``/``ls`` the estimator's summed GLS (LS: and ``K``) normal equations
+   at its final estimate
+   (:meth:`~mudeca.bias.least_squares.BatchLeastSquares.information`); for the
+   ``ekf`` the information-form sum over the chunk's tracks of each track's bias
+   posterior minus its prior, which is exactly what the ekf's estimate is made of
+   (:class:`~mudeca.bias.augmented.AugmentedEKF`: estimate ``I^-1 sum i_k``,
+   covariance ``I^-1``, ``I = sum_k I_k``), read back as the inverse of the
+   estimate's covariance and that times the estimate
+   (:func:`estimate_information`).  (When the ekf's drift monitor finds a moving
+   bias the estimate is its random-walk filter, and this is that filter's
+   information: a constant-bias combination of chunks is then an approximation.)
+4. **Combination.**  The chunks' equations add: ``X = (sum H)^-1 sum g``, with
+   covariance ``(sum H)^-1`` (``ls``: the sandwich with ``sum K``).  Each
+   plot's information enters once.  A component that a chunk does not
+   determine takes nothing from that chunk.  ``sliding`` and ``rls`` weigh
+   data by age and do not combine this way (:func:`check_estimator`).
+
+What chunk boundaries cost.  Each chunk starts its tracks afresh: without
+more, the plots of a chunk's first track-initiation period (a few revisits
+per target until its tracks confirm, ``lead_in`` below) would reach no
+estimator.  So each chunk's loop also runs over the ``lead_in`` seconds
+before the chunk (default ``max(60 s, 10`` revolutions of the slowest
+radar), 120 s at enroute's 12 s) to start its tracks, but gives its
+estimator the chunk's own plots only: the cost of a boundary is that lead-in's
+work done twice (``lead_in / DURATION`` more loop time), not lost data.
+What remains: a time-aligned segment that a boundary cuts becomes two
+shorter ones, and a track's association near the boundary may differ from a
+single run's.  For the ``ekf`` each chunk's track filters also start afresh
+(from one plot, with a wide velocity prior), so a track cut by a boundary gives
+a little less information than uncut.
+
+``--history`` with chunks writes the combined estimate as it stood at the end
+of each chunk (the chunks' information summed up to that chunk), one row per
+radar per chunk; the last is the final estimate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mudeca.bias.alignment import default_segment, segment_index
+from mudeca.bias.loop import LoopConfig, loop_estimator, run_loop
+from mudeca.bias.model import active_slots
+from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
+from mudeca.bias.relative import RelativeBias
+from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
+from mudeca.scenarios.evaluation.executors import ordered_map
+from mudeca.scenarios.io.errors import InputError
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet
+
+__all__ = ["COMBINABLE", "ChunkResult", "ChunkedResult", "check_estimator", "chunked_estimate",
+           "combine", "estimate_information", "read_recordings", "run_chunk"]
+
+#: Estimators whose information adds over disjoint data (the others weigh data by age).
+COMBINABLE = ("ls", "gls", "ekf")
+
+def chunk_cuts(t: NDArray[np.float64], chunk: float, segment: float | None = None
+               ) -> NDArray[np.int64]:
+    """Where the sorted times ``t`` are cut into chunks: ``[0, ..., len(t)]``.
+
+    Chunk ``k`` holds ``t0 + k chunk <= t < t0 + (k + 1) chunk`` (``t0 = t[0]``).
+    With a ``segment`` length the chunk is a whole number of segments
+    (``round(chunk / segment)``, at least one) and the cuts follow the segment
+    grid's own rounding (:func:`~mudeca.bias.alignment.segment_index`), so that
+    no time-aligned segment is cut.
+    """
+    if segment is None:
+        k = np.floor((t - t[0]) / chunk).astype(np.int64)
+    else:
+        k = segment_index(t, segment, float(t[0])) // max(1, round(chunk / segment))
+    brk = np.flatnonzero(np.diff(k) != 0) + 1
+    return np.concatenate(([0], brk, [len(t)])).astype(np.int64)
+
+
+def check_estimator(name: str) -> None:
+    """Raise :class:`InputError` unless ``name``'s information combines over chunks."""
+    if name not in COMBINABLE:
+        raise InputError(f"--chunk combines the information of {', '.join(COMBINABLE)}; "
+                         f"{name} weighs data by age and cannot be chunked")
+
+
+def default_lead_in(sensors: SensorSet) -> float:
+    """Seconds before each chunk its loop runs to start tracks: ``max(60, 10 x slowest period)``.
+
+    Long enough for the tracks to confirm and, for the ``ekf``, for its track
+    filters' velocities to settle (on ``atc``'s 60-s chunks a 30-s lead-in left
+    the ekf up to 0.3 sqrt(CRLB) from a single run, 60 s within 0.09).
+    """
+    periods = [float(s.period) for s in sensors if s.period is not None]
+    return max(60.0, 10.0 * max(periods, default=0.0))
+
+
+def read_recordings(paths: Sequence[str], sensors: SensorSet, skip_invalid: bool = False
+                    ) -> tuple[PlotArrays, list[dict[str, Any]]]:
+    """Read several plots tables and concatenate them in time (stable: file order at ties).
+
+    Each file is read and validated on its own
+    (:func:`~mudeca.scenarios.io.read_plots`: a bad row is an error naming that
+    file and line), so files may overlap in time.  ``row`` of the result is
+    the line number in its own file.  With one file the plots keep file order.
+
+    Returns
+    -------
+    plots : PlotArrays
+    rejected : list of dict
+        ``{"row": line, "reason": "FILE: ..."}`` per rejected row (with
+        ``skip_invalid``); with one file the reason is as ``read_plots`` gives it.
+    """
+    from mudeca.scenarios.io import read_plots
+
+    parts, rejected = [], []
+    for path in paths:
+        table = read_plots(path, sensors, skip_invalid=skip_invalid)
+        parts.append(table.arrays)
+        prefix = f"{table.source}: " if len(paths) > 1 else ""
+        rejected += [{**r, "reason": prefix + str(r["reason"])} for r in table.rejected]
+    if len(parts) == 1:
+        return parts[0], rejected
+    from mudeca.bias.protocol import concat_plots
+
+    plots = concat_plots(parts)
+    return plots.take(np.argsort(plots.time, kind="stable")), rejected
+
+
+class _OwnSpan:
+    """A chunk's estimator as its loop sees it: the chunk's own information, from a common start.
+
+    The loop associates the plots before ``start`` (the lead-in) too.  An
+    estimator whose information adds over data (it has ``information()``, the
+    batch ``gls``/``ls``) is given the chunk's own plots only.  One that carries
+    a state through the data (the ``ekf``'s track filters) is given the lead-in
+    too, so that its filters are under way when the chunk begins, and the
+    information it held at ``start`` is subtracted from its final one: what
+    remains is the chunk's own plots' information given the lead-in
+    (:meth:`information`).  The loop compensates with ``start_estimate``
+    (None: no common start, chunk 0) and ``inner``'s estimate fused by
+    information (data counted twice there, for the compensation only, which
+    steers the association, never in :meth:`information`).
+    """
+
+    def __init__(self, inner: BiasEstimator, start: float,
+                 start_estimate: RelativeBias | None) -> None:
+        self.inner, self.start, self.start_estimate = inner, float(start), start_estimate
+        self.name = inner.name
+        self._slots = active_slots(inner.sensors)
+        self._additive = callable(getattr(inner, "information", None))
+        self._start_info = (None if start_estimate is None
+                            else estimate_information(start_estimate, self._slots))
+        self._before: NormalEquations | None = None  # a filter's information at ``start``
+        self._seen: RelativeBias | None = None
+        self._fused = start_estimate
+
+    def update(self, batch: AssociatedBatch) -> None:
+        lead = batch.plots.time < self.start
+        if self._additive or self._before is not None or lead.all():
+            m = ~lead if self._additive else np.ones(lead.size, dtype=bool)
+            if np.any(m):
+                self.inner.update(AssociatedBatch(batch.plots.take(m), batch.labels[m],
+                                                  batch.time))
+            return
+        if lead.any():
+            self.inner.update(AssociatedBatch(batch.plots.take(lead), batch.labels[lead],
+                                              float(batch.plots.time[lead].max())))
+        self._before = estimate_information(self.inner.estimate(), self._slots)
+        self.inner.update(AssociatedBatch(batch.plots.take(~lead), batch.labels[~lead],
+                                          batch.time))
+
+    def estimate(self) -> RelativeBias:
+        est = self.inner.estimate()
+        if self._start_info is None:
+            return est
+        if est is not self._seen:  # the compensation: the start and the chunk's own, fused
+            self._seen = est
+            self._fused = (combine([self._start_info, estimate_information(est, self._slots)],
+                                   self.inner.sensors) if est.n_pairs else self.start_estimate)
+        return self._fused
+
+    def finalize(self) -> RelativeBias:
+        return self.inner.finalize()
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._before, self._seen, self._fused = None, None, self.start_estimate
+
+    def information(self) -> NormalEquations:
+        """The chunk's own information, absolute form (call after :meth:`finalize`)."""
+        if self._additive:
+            return self.inner.information()  # type: ignore[attr-defined]
+        ne = estimate_information(self.inner.finalize(), self._slots)
+        if self._before is not None:
+            ne.H = ne.H - self._before.H
+            ne.g = ne.g - self._before.g
+            ne.n_groups -= self._before.n_groups
+        return ne
+
+
+def estimate_information(est: RelativeBias, slots: NDArray[np.int64]) -> NormalEquations:
+    """An estimate as normal equations in absolute form: ``H = cov^-1``, ``g = H X``.
+
+    Over the determined ones of ``slots`` (the others get no rows, no columns).
+    For an estimate made as ``X = I^-1 sum i_k`` with covariance ``I^-1`` (the
+    ekf's fusion of its tracks) this gives back ``I`` and ``sum i_k``.
+    """
+    ne = NormalEquations.empty(slots)
+    det = est.determined.reshape(-1)[slots] & np.isfinite(est.vector[slots])
+    idx = np.flatnonzero(det)
+    if idx.size:
+        C = est.covariance[np.ix_(slots[idx], slots[idx])]
+        H = np.linalg.inv(C)
+        H = 0.5 * (H + H.T)
+        ne.H[np.ix_(idx, idx)] = H
+        ne.g[idx] = H @ est.vector[slots[idx]]
+    ne.n_groups, ne.last_time = int(est.n_pairs), float(est.time)
+    return ne
+
+
+@dataclass(frozen=True)
+class ChunkJob:
+    """Everything one chunk needs (pickled to the worker that runs it)."""
+
+    index: int
+    plots: PlotArrays  # the lead-in and the chunk, time-sorted
+    start: float  # the chunk's first time: earlier plots are lead-in
+    sensors: SensorSet
+    estimator: str
+    options: dict
+    config: LoopConfig
+    start_estimate: RelativeBias
+
+
+@dataclass(frozen=True)
+class ChunkResult:
+    """What one chunk hands back: its information and a few counts.
+
+    Attributes
+    ----------
+    index : int
+    start, end : float
+        Times of the chunk's first and last own plot, s.
+    information : NormalEquations
+        Its own plots' information, absolute form (see the module docstring).
+    estimate : RelativeBias
+        The chunk's own final estimate.
+    plots : int
+        Own plots (the lead-in not counted).
+    plots_used : int
+        Own plots associated with a confirmed track.
+    tracks : int
+        Tracks those plots belong to.
+    segment : float or None
+        The default segment length of its associated plots, s
+        (:func:`~mudeca.bias.alignment.default_segment`).
+    """
+
+    index: int
+    start: float
+    end: float
+    information: NormalEquations
+    estimate: RelativeBias
+    plots: int
+    plots_used: int
+    tracks: int
+    segment: float | None
+
+
+def run_chunk(job: ChunkJob) -> ChunkResult:
+    """Run one chunk's closed loop (from the common start, if any); return its information."""
+    est = loop_estimator(job.estimator, job.sensors, job.config, **job.options)
+    own = _OwnSpan(est, job.start, job.start_estimate)
+    res = run_loop(job.plots, job.sensors, own, job.config, fuse=False)
+    mine = job.plots.time >= job.start
+    lab = res.labels[mine]
+    t = job.plots.time[mine]
+    segment = default_segment(t, job.plots.sensor[mine], lab, len(job.sensors))
+    return ChunkResult(job.index, float(t.min()), float(t.max()), own.information(),
+                       res.estimate, int(mine.sum()), int((lab >= 0).sum()),
+                       int(np.unique(lab[lab >= 0]).size), segment)
+
+
+def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:
+    """The estimate of summed normal equations (absolute form): ``X = (sum H)^-1 sum g``."""
+    slots = active_slots(sensors)
+    with_k = any(ne.K is not None for ne in infos)
+    tot = NormalEquations.empty(slots, with_K=with_k)
+    for ne in infos:
+        if not np.array_equal(ne.slots, slots):
+            raise ValueError("combine: normal equations over different slots")
+        tot.H += ne.H
+        tot.g += ne.g
+        if ne.K is not None:
+            tot.K += ne.K
+        tot.n_groups += ne.n_groups
+        tot.chi2 += ne.chi2
+        tot.last_time = max(tot.last_time, ne.last_time)
+    sol, cov, det = solve_normal(tot)
+    flat = np.zeros(RelativeBias.zero(sensors).vector.size)
+    flat[slots[det]] = sol[det]
+    return relative_bias_from(sensors, flat.reshape(len(sensors), -1), tot, cov, det)
+
+
+@dataclass(frozen=True)
+class ChunkedResult:
+    """The combined registration (see :func:`chunked_estimate`).
+
+    Attributes
+    ----------
+    estimate : RelativeBias
+        The combined estimate.
+    history : list of RelativeBias
+        The combined estimate at the end of each chunk (chunks 0..k summed).
+    chunks : list of ChunkResult
+    start : RelativeBias
+        The common starting registration (chunk 0's estimate).
+    lead_in, chunk : float
+        Seconds of each chunk's lead-in, of a chunk.
+    """
+
+    estimate: RelativeBias
+    history: list[RelativeBias]
+    chunks: list[ChunkResult]
+    start: RelativeBias
+    lead_in: float
+    chunk: float
+
+    @property
+    def plots_used(self) -> int:
+        """Plots associated with a confirmed track, over the chunks."""
+        return sum(c.plots_used for c in self.chunks)
+
+
+def chunked_estimate(
+    plots: PlotArrays,
+    sensors: SensorSet,
+    estimator: str = "gls",
+    *,
+    chunk: float,
+    config: LoopConfig | None = None,
+    options: dict | None = None,
+    lead_in: float | None = None,
+    workers: int = 1,
+    scheduler: Any = None,
+) -> ChunkedResult:
+    """Register ``plots`` in time chunks from a common start and combine the chunks.
+
+    See the module docstring for the method and what a boundary costs.
+
+    Parameters
+    ----------
+    plots : PlotArrays
+        Raw plots, any order.
+    sensors : SensorSet
+    estimator : {"gls", "ls", "ekf"}
+    chunk : float
+        Chunk length, s.
+    config : LoopConfig, optional
+    options : dict, optional
+        Estimator options (:func:`~mudeca.bias.loop.loop_estimator`; e.g. ``scheme``).
+    lead_in : float, optional
+        Seconds each chunk's loop runs before the chunk (default :func:`default_lead_in`).
+    workers : int
+        Local processes (without ``scheduler``; 1: this process, one chunk
+        after the other), or the ``"local"`` Dask cluster's.
+    scheduler : str or distributed.Client, optional
+        Run the chunks on Dask (:func:`~mudeca.scenarios.evaluation.executors.ordered_map`).
+
+    Returns
+    -------
+    ChunkedResult
+    """
+    check_estimator(estimator)
+    config = LoopConfig() if config is None else config
+    options = dict(options or {})
+    order = np.argsort(plots.time, kind="stable")
+    ps = plots.take(order)
+    t = ps.time
+    lead_in = default_lead_in(sensors) if lead_in is None else float(lead_in)
+    cuts = chunk_cuts(t, chunk)
+    # chunk 0 is the common start: its closed loop runs cold, as a single run starts
+    first = run_chunk(ChunkJob(0, ps.take(np.arange(cuts[1])), float(t[0]), sensors, estimator,
+                               options, config, None))
+    segment = None
+    if estimator != "ekf" and options.get("scheme", "segment") == "segment":
+        # one segment grid for every chunk, chunk 0's (a single run's): origin, length
+        segment = options.get("max_gap") or first.segment
+        if segment is not None:
+            options.update(max_gap=segment, origin=float(t[0]))
+            cuts = chunk_cuts(t, chunk, segment)
+    jobs = []
+    for k, (a, b) in enumerate(zip(cuts[1:-1], cuts[2:], strict=True), start=1):
+        lo = int(np.searchsorted(t, t[a] - lead_in, side="left"))
+        jobs.append(ChunkJob(k, ps.take(np.arange(lo, b)), float(t[a]), sensors, estimator,
+                             options, config, first.estimate))
+    results = [first, *ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler)]
+    history = []
+    for k, r in enumerate(results):  # a chunk that adds no information adds no row
+        if k == 0 or r.information.n_groups:
+            history.append(combine([c.information for c in results[: k + 1]], sensors))
+    if len(history) < len(results):
+        history[-1] = combine([c.information for c in results], sensors)
+    return ChunkedResult(history[-1], history, results, first.estimate, lead_in, chunk)

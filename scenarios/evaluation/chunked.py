@@ -419,7 +419,7 @@ def chunked_estimate(
     results = [first, *ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler)]
     history = []
     for k, r in enumerate(results):  # a chunk that adds no information adds no row
-        if k == 0 or r.information.n_groups:
+        if k == 0 or np.any(r.information.H):
             history.append(combine([c.information for c in results[: k + 1]], sensors))
     if len(history) < len(results):
         history[-1] = combine([c.information for c in results], sensors)

@@ -86,7 +86,7 @@ def test_dask_and_local_processes_give_the_in_process_numbers_bit_for_bit(atc):
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         on_dask = chunked_estimate(plots, sensors, "gls", chunk=60.0, scheduler=client)
-    assert len(here.chunks) >= 4
+    assert len(here.chunks) == 4
     for other in (procs, on_dask):
         np.testing.assert_array_equal(other.estimate.vector, here.estimate.vector)
         np.testing.assert_array_equal(other.estimate.covariance, here.estimate.covariance)
@@ -165,9 +165,9 @@ def test_several_files_give_what_one_concatenated_file_gives(files, tmp_path, ca
     h1, h2 = read_history_csv(tmp_path / "one.csv"), read_history_csv(tmp_path / "two.csv")
     pd.testing.assert_frame_equal(h1, h2)
     if chunk is not None:
-        # --history with chunks: the combined estimate at the end of each chunk; the fifth
-        # chunk (atc's last instant, 240 s) adds no group and no row
-        assert "5 chunks of 60 s" in out
+        # --history with chunks: the combined estimate at the end of each chunk (atc's last
+        # instant, 240 s, joins the fourth chunk)
+        assert "4 chunks of 60 s" in out
         assert len(h2) == 4 and h2["time"].is_monotonic_increasing
         last = read_result_json(tmp_path / "two.json")["biases"]["PSR"]
         assert h2["range"].iloc[-1] == pytest.approx(last["range"], rel=1e-12)

@@ -77,6 +77,9 @@ from mudeca.tracker.sensors import SensorSet
 __all__ = ["COMBINABLE", "ChunkResult", "ChunkedResult", "check_estimator", "chunked_estimate",
            "combine", "estimate_information", "read_recordings", "run_chunk"]
 
+#: Default length of the common start's pass, seconds.
+PILOT_SECONDS = 300.0
+
 #: Estimators whose information adds over disjoint data (the others weigh data by age).
 COMBINABLE = ("ls", "gls", "ekf")
 
@@ -88,13 +91,16 @@ def chunk_cuts(t: NDArray[np.float64], chunk: float, segment: float | None = Non
     With a ``segment`` length the chunk is a whole number of segments
     (``round(chunk / segment)``, at least one) and the cuts follow the segment
     grid's own rounding (:func:`~mudeca.bias.alignment.segment_index`), so that
-    no time-aligned segment is cut.
+    no time-aligned segment is cut.  A last chunk shorter than a tenth of
+    ``chunk`` joins the one before.
     """
     if segment is None:
         k = np.floor((t - t[0]) / chunk).astype(np.int64)
     else:
         k = segment_index(t, segment, float(t[0])) // max(1, round(chunk / segment))
     brk = np.flatnonzero(np.diff(k) != 0) + 1
+    if brk.size and t[-1] - t[brk[-1]] < 0.1 * chunk:
+        brk = brk[:-1]  # a last chunk of a few plots would cost a lead-in for nothing
     return np.concatenate(([0], brk, [len(t)])).astype(np.int64)
 
 
@@ -336,15 +342,16 @@ class ChunkedResult:
         The combined estimate at the end of each chunk (chunks 0..k summed).
     chunks : list of ChunkResult
     start : RelativeBias
-        The common starting registration (chunk 0's estimate).
-    lead_in, chunk : float
-        Seconds of each chunk's lead-in, of a chunk.
+        The common starting registration (the pilot pass's estimate).
+    pilot, lead_in, chunk : float
+        Seconds of the pilot pass, of each chunk's lead-in, of a chunk.
     """
 
     estimate: RelativeBias
     history: list[RelativeBias]
     chunks: list[ChunkResult]
     start: RelativeBias
+    pilot: float
     lead_in: float
     chunk: float
 
@@ -362,6 +369,7 @@ def chunked_estimate(
     chunk: float,
     config: LoopConfig | None = None,
     options: dict | None = None,
+    pilot: float | None = None,
     lead_in: float | None = None,
     workers: int = 1,
     scheduler: Any = None,
@@ -381,6 +389,8 @@ def chunked_estimate(
     config : LoopConfig, optional
     options : dict, optional
         Estimator options (:func:`~mudeca.bias.loop.loop_estimator`; e.g. ``scheme``).
+    pilot : float, optional
+        Seconds of the common start's pass (default ``min(300, chunk)``).
     lead_in : float, optional
         Seconds each chunk's loop runs before the chunk (default :func:`default_lead_in`).
     workers : int
@@ -400,27 +410,30 @@ def chunked_estimate(
     ps = plots.take(order)
     t = ps.time
     lead_in = default_lead_in(sensors) if lead_in is None else float(lead_in)
-    cuts = chunk_cuts(t, chunk)
-    # chunk 0 is the common start: its closed loop runs cold, as a single run starts
-    first = run_chunk(ChunkJob(0, ps.take(np.arange(cuts[1])), float(t[0]), sensors, estimator,
-                               options, config, None))
+    pilot = min(PILOT_SECONDS, chunk) if pilot is None else float(pilot)
+    first = ps.take(np.flatnonzero(t <= t[0] + pilot))
+    res = run_loop(first, sensors, loop_estimator(estimator, sensors, config, **options),
+                   config, fuse=False)
     segment = None
     if estimator != "ekf" and options.get("scheme", "segment") == "segment":
-        # one segment grid for every chunk, chunk 0's (a single run's): origin, length
-        segment = options.get("max_gap") or first.segment
+        # one segment grid for every chunk, a single run's: its origin, its length
+        segment = options.get("max_gap") or default_segment(first.time, first.sensor,
+                                                            res.labels, len(sensors))
         if segment is not None:
             options.update(max_gap=segment, origin=float(t[0]))
-            cuts = chunk_cuts(t, chunk, segment)
+    cuts = chunk_cuts(t, chunk, segment)
     jobs = []
-    for k, (a, b) in enumerate(zip(cuts[1:-1], cuts[2:], strict=True), start=1):
+    for k, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
+        # chunk 0 starts cold, as a single run does; the others from the pilot's estimate
         lo = int(np.searchsorted(t, t[a] - lead_in, side="left"))
         jobs.append(ChunkJob(k, ps.take(np.arange(lo, b)), float(t[a]), sensors, estimator,
-                             options, config, first.estimate))
-    results = [first, *ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler)]
+                             options, config, None if k == 0 else res.estimate))
+    results = list(ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler))
     history = []
     for k, r in enumerate(results):  # a chunk that adds no information adds no row
         if k == 0 or np.any(r.information.H):
             history.append(combine([c.information for c in results[: k + 1]], sensors))
     if len(history) < len(results):
         history[-1] = combine([c.information for c in results], sensors)
-    return ChunkedResult(history[-1], history, results, first.estimate, lead_in, chunk)
+    return ChunkedResult(history[-1], history, results, res.estimate, pilot, lead_in,
+                         chunk)

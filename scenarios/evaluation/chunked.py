@@ -4,31 +4,36 @@
 (CONTRACT.md section 6, "Scale-out") registers the plots in four steps:
 
 1. **Common start.**  The closed loop runs once over the first ``pilot``
-   seconds (default: 300 s, or the first chunk if shorter), a short pass
-   whose estimate ``X0`` is every chunk's starting registration.
-2. **Chunks.**  The plots are cut by time into chunks of ``DURATION``
-   (edges ``t0 + k DURATION``, ``t0`` the first plot).  Each chunk runs its
-   own closed loop (:func:`~mudeca.bias.loop.run_loop`, its own tracks and
-   estimator) from ``X0``: the loop compensates with ``X0`` until the chunk's
-   own estimate is at least as certain in every component, then with the
-   chunk's own (:class:`_OwnSpan`).  The chunks run in this process one after
-   the other, or on ``workers`` local processes, or on a Dask distributed
-   scheduler (:func:`~mudeca.scenarios.evaluation.executors.ordered_map`);
-   each chunk depends on ``X0`` and its own plots only, so where it runs
-   changes nothing (the same numbers to the bit).
+   seconds (default: 300 s, or one chunk if shorter), a short pass whose
+   estimate ``X0`` is the chunks' common starting registration and whose
+   associations fix one segment grid for all chunks (origin: the first plot;
+   length: :func:`~mudeca.bias.alignment.default_segment`), as a single run
+   lays it out.  Only this pass runs before the chunks.
+2. **Chunks.**  The plots are cut by time into chunks of ``DURATION``, rounded
+   to whole segments (:func:`chunk_cuts`), so that no segment is cut.  Each
+   chunk runs its own closed loop (:func:`~mudeca.bias.loop.run_loop`: its own
+   tracks, its own estimator on the common grid).  Chunk 0 starts cold, as a
+   single run does; every other chunk starts from ``X0``, its loop compensating
+   with ``X0`` fused with its own estimate (:class:`_OwnSpan`).  The chunks run
+   in this process one after the other, on ``workers`` local processes, or on
+   a Dask distributed scheduler
+   (:func:`~mudeca.scenarios.evaluation.executors.ordered_map`); a chunk depends
+   on ``X0`` and its own plots only, so where it runs changes nothing (the same
+   numbers to the bit).
 3. **Information.**  Each chunk hands back the information of its own plots
    about the bias, as normal equations in absolute form (``H``, ``g = H X``):
    for ``gls``/``ls`` the estimator's summed GLS (LS: and ``K``) normal equations
    at its final estimate
    (:meth:`~mudeca.bias.least_squares.BatchLeastSquares.information`); for the
    ``ekf`` the information-form sum over the chunk's tracks of each track's bias
-   posterior minus its prior, which is exactly what the ekf's estimate is made of
+   posterior minus its prior, which is what the ekf's estimate is made of
    (:class:`~mudeca.bias.augmented.AugmentedEKF`: estimate ``I^-1 sum i_k``,
    covariance ``I^-1``, ``I = sum_k I_k``), read back as the inverse of the
    estimate's covariance and that times the estimate
-   (:func:`estimate_information`).  (When the ekf's drift monitor finds a moving
-   bias the estimate is its random-walk filter, and this is that filter's
-   information: a constant-bias combination of chunks is then an approximation.)
+   (:func:`estimate_information`), minus the same at the chunk's start (below).
+   (When the ekf's drift monitor finds a moving bias the estimate is its
+   random-walk filter, and this is that filter's information: a constant-bias
+   combination of chunks is then an approximation.)
 4. **Combination.**  The chunks' equations add: ``X = (sum H)^-1 sum g``, with
    covariance ``(sum H)^-1`` (``ls``: the sandwich with ``sum K``).  Each
    plot's information enters once.  A component that a chunk does not
@@ -36,26 +41,27 @@
    data by age and do not combine this way (:func:`check_estimator`).
 
 What chunk boundaries cost.  Each chunk starts its tracks afresh: without
-more, the plots of a chunk's first track-initiation period (a few revisits
-per target until its tracks confirm, ``lead_in`` below) would reach no
-estimator.  So each chunk's loop also runs over the ``lead_in`` seconds
-before the chunk (default ``max(60 s, 10`` revolutions of the slowest
-radar), 120 s at enroute's 12 s) to start its tracks, but gives its
-estimator the chunk's own plots only: the cost of a boundary is that lead-in's
-work done twice (``lead_in / DURATION`` more loop time), not lost data.
-What remains: a time-aligned segment that a boundary cuts becomes two
-shorter ones, and a track's association near the boundary may differ from a
-single run's.  For the ``ekf`` each chunk's track filters also start afresh
-(from one plot, with a wide velocity prior), so a track cut by a boundary gives
-a little less information than uncut.
+more, the plots of a chunk's first track-initiation time (a few revisits per
+target until its tracks confirm) would reach no estimator.  So each chunk's
+loop also runs over the ``lead_in`` seconds before the chunk (default
+:func:`default_lead_in`: ``max(60 s, 10`` revolutions of the slowest radar),
+120 s at enroute's 12 s) to start its tracks; ``gls``/``ls`` are given the
+chunk's own plots only, and the ``ekf``'s track filters run over the lead-in
+too (so that their velocities have settled) and the information they held at
+the chunk's start is subtracted.  A boundary so costs that lead-in's work
+done twice (``lead_in / DURATION`` more loop time: 7 % at 15-min chunks), not
+lost data.  What remains: associations near a boundary may differ from a
+single run's, and for the ``ekf`` a track's information after the boundary is
+conditioned on the lead-in only, not on the track's whole past.
 
 ``--history`` with chunks writes the combined estimate as it stood at the end
 of each chunk (the chunks' information summed up to that chunk), one row per
-radar per chunk; the last is the final estimate.
+radar per chunk that added information; the last is the final estimate.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -282,6 +288,8 @@ class ChunkResult:
     segment : float or None
         The default segment length of its associated plots, s
         (:func:`~mudeca.bias.alignment.default_segment`).
+    seconds : float
+        Wall time of its loop where it ran (the only field that depends on where).
     """
 
     index: int
@@ -293,10 +301,12 @@ class ChunkResult:
     plots_used: int
     tracks: int
     segment: float | None
+    seconds: float = float("nan")
 
 
 def run_chunk(job: ChunkJob) -> ChunkResult:
     """Run one chunk's closed loop (from the common start, if any); return its information."""
+    t0 = time.perf_counter()
     est = loop_estimator(job.estimator, job.sensors, job.config, **job.options)
     own = _OwnSpan(est, job.start, job.start_estimate)
     res = run_loop(job.plots, job.sensors, own, job.config, fuse=False)
@@ -306,7 +316,8 @@ def run_chunk(job: ChunkJob) -> ChunkResult:
     segment = default_segment(t, job.plots.sensor[mine], lab, len(job.sensors))
     return ChunkResult(job.index, float(t.min()), float(t.max()), own.information(),
                        res.estimate, int(mine.sum()), int((lab >= 0).sum()),
-                       int(np.unique(lab[lab >= 0]).size), segment)
+                       int(np.unique(lab[lab >= 0]).size), segment,
+                       time.perf_counter() - t0)
 
 
 def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:
@@ -345,6 +356,9 @@ class ChunkedResult:
         The common starting registration (the pilot pass's estimate).
     pilot, lead_in, chunk : float
         Seconds of the pilot pass, of each chunk's lead-in, of a chunk.
+    pilot_seconds : float
+        Wall time of the pilot pass (with the chunks' :attr:`ChunkResult.seconds`, the
+        critical path: ``pilot_seconds + max(seconds)`` on as many free workers as chunks).
     """
 
     estimate: RelativeBias
@@ -354,6 +368,7 @@ class ChunkedResult:
     pilot: float
     lead_in: float
     chunk: float
+    pilot_seconds: float = float("nan")
 
     @property
     def plots_used(self) -> int:
@@ -412,8 +427,10 @@ def chunked_estimate(
     lead_in = default_lead_in(sensors) if lead_in is None else float(lead_in)
     pilot = min(PILOT_SECONDS, chunk) if pilot is None else float(pilot)
     first = ps.take(np.flatnonzero(t <= t[0] + pilot))
+    t_pilot = time.perf_counter()
     res = run_loop(first, sensors, loop_estimator(estimator, sensors, config, **options),
                    config, fuse=False)
+    t_pilot = time.perf_counter() - t_pilot
     segment = None
     if estimator != "ekf" and options.get("scheme", "segment") == "segment":
         # one segment grid for every chunk, a single run's: its origin, its length
@@ -436,4 +453,4 @@ def chunked_estimate(
     if len(history) < len(results):
         history[-1] = combine([c.information for c in results], sensors)
     return ChunkedResult(history[-1], history, results, res.estimate, pilot, lead_in,
-                         chunk)
+                         chunk, t_pilot)

@@ -54,6 +54,18 @@ lost data.  What remains: associations near a boundary may differ from a
 single run's, and for the ``ekf`` a track's information after the boundary is
 conditioned on the lead-in only, not on the track's whole past.
 
+Agreement with a single run (measured, ``tests/test_chunked.py`` and
+``benchmarks/bench_chunked.py``): on the synchronous built-ins (``dense``,
+``shipborne``, ``atc``, ``two_site``; 4 chunks; ``gls`` and ``ekf``; seeds 0-2)
+within 0.096 sqrt(CRLB) per component; with rotating radars 0.11-0.20 (the
+soak's terminal hour at 30- and 15-min chunks, ``enroute`` at 7.5 min).  There
+the single run's own answer moves as much with its segment grid: its streaming
+estimator takes the segment length from the data of its last full solve, and
+the revisit intervals of rotating radars differ by milliseconds between spans
+of data (``enroute``: 36.0072 s against the pilot's 36.0107 s); pinning the
+single run to the pilot's length moves it by up to 0.12 sqrt(CRLB), with the
+associations of the chunked and the single run identical.
+
 ``--history`` with chunks writes the combined estimate as it stood at the end
 of each chunk (the chunks' information summed up to that chunk), one row per
 radar per chunk that added information; the last is the final estimate.

@@ -220,3 +220,22 @@ def test_without_a_scheduler_nothing_imports_dask(files, tmp_path):
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert "DASK []" in r.stdout, r.stdout
+
+
+@pytest.mark.slow
+def test_cli_on_a_local_dask_cluster_of_processes_writes_the_in_process_result(files, tmp_path):
+    """``--scheduler local --workers 2``: worker processes (the jobs pickled as to a real
+    cluster) write the result.json and history of the chunks run in this process, byte for
+    byte."""
+    pytest.importorskip("distributed")
+    d = files
+    base = [*CLI, "estimate", str(d / "plots.csv"), "--sensors", str(d / "sensors.toml"),
+            "--chunk", "1min"]
+    for name, extra in (("here", []), ("dask", ["--scheduler", "local", "--workers", "2"])):
+        r = subprocess.run([*base, "--out", str(tmp_path / f"{name}.json"), "--history",
+                            str(tmp_path / f"{name}.csv"), *extra],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+    assert "on 2 Dask workers" in r.stdout
+    for ext in ("json", "csv"):
+        assert (tmp_path / f"here.{ext}").read_bytes() == (tmp_path / f"dask.{ext}").read_bytes()

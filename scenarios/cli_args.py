@@ -309,9 +309,10 @@ def _plot_input_args(p: argparse.ArgumentParser, several: bool = False) -> None:
 def _scale_out_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scale-out (closed loop, gls/ls/ekf)")
     g.add_argument("--chunk", type=parse_duration, default=None, metavar="DURATION",
-                   help="register in time chunks of DURATION (900, 900s, 30min, 1h): the first "
-                        "chunk's closed loop gives a common start, each other chunk runs its "
-                        "own loop from it, and the chunks' information is combined")
+                   help="register in time chunks of DURATION (900, 900s, 30min, 1h): a closed-"
+                        "loop pass over the first min(5 min, DURATION) gives a common start, "
+                        "each chunk runs its own loop from it, and the chunks' information is "
+                        "combined")
     g.add_argument("--workers", type=_positive_int, default=None, metavar="N",
                    help="with --chunk: run the chunks on N local processes, or on the local "
                         "Dask cluster's with --scheduler local (default: this process)")

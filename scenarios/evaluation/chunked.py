@@ -93,14 +93,16 @@ from mudeca.scenarios.io.errors import InputError
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
-__all__ = ["COMBINABLE", "ChunkResult", "ChunkedResult", "check_estimator", "chunked_estimate",
-           "combine", "estimate_information", "read_recordings", "run_chunk"]
+__all__ = ["COMBINABLE", "ChunkJob", "ChunkResult", "ChunkedResult", "check_estimator",
+           "chunk_cuts", "chunked_estimate", "combine", "default_lead_in", "estimate_information",
+           "read_recordings", "run_chunk"]
 
 #: Default length of the common start's pass, seconds.
 PILOT_SECONDS = 300.0
 
 #: Estimators whose information adds over disjoint data (the others weigh data by age).
 COMBINABLE = ("ls", "gls", "ekf")
+
 
 def chunk_cuts(t: NDArray[np.float64], chunk: float, segment: float | None = None
                ) -> NDArray[np.int64]:

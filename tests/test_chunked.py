@@ -239,3 +239,36 @@ def test_cli_on_a_local_dask_cluster_of_processes_writes_the_in_process_result(f
     assert "on 2 Dask workers" in r.stdout
     for ext in ("json", "csv"):
         assert (tmp_path / f"here.{ext}").read_bytes() == (tmp_path / f"dask.{ext}").read_bytes()
+
+
+@pytest.mark.parametrize("weighting", ["gls", "ls"])
+def test_the_information_of_two_halves_adds_up_to_the_whole(atc, weighting):
+    """The combination itself: two estimators on the two halves of the truth-labelled plots
+    (one segment grid, cut at a segment boundary), their ``information()`` added, give the
+    estimator on all of them (to linearisation, 1e-3 sigma), covariance included (ls: the
+    sandwich with the summed ``K``)."""
+    from mudeca.scenarios.evaluation.chunked import combine
+
+    sim, plots, sensors = atc
+    lab = truth_labels(sim)
+    order = np.argsort(plots.time, kind="stable")
+    ps, lab = plots.take(order), lab[order]
+    seg = default_segment(ps.time, ps.sensor, lab, len(sensors))
+    t0 = float(ps.time[0])
+    cut = int(np.searchsorted(ps.time, t0 + 40 * seg - 1e-9))
+
+    def fed(idx):
+        est = BatchLeastSquares(sensors, weighting, max_gap=seg, origin=t0)
+        est.update(AssociatedBatch.of(ps.take(idx), lab[idx]))
+        return est
+
+    whole = fed(np.arange(len(ps)))
+    want = whole.finalize()
+    halves = [fed(np.arange(cut)), fed(np.arange(cut, len(ps)))]
+    for h in halves:
+        h.finalize()
+    got = combine([h.information() for h in halves], sensors)
+    slots = active_slots(sensors)
+    sd = np.sqrt(np.diag(want.covariance)[slots])
+    np.testing.assert_allclose((got.vector[slots] - want.vector[slots]) / sd, 0.0, atol=1e-3)
+    np.testing.assert_allclose(np.sqrt(np.diag(got.covariance)[slots]), sd, rtol=1e-3)

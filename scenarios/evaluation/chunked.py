@@ -57,7 +57,8 @@ conditioned on the lead-in only, not on the track's whole past.
 Agreement with a single run (measured, ``tests/test_chunked.py`` and
 ``benchmarks/bench_chunked.py``): on the synchronous built-ins (``dense``,
 ``shipborne``, ``atc``, ``two_site``; 4 chunks; ``gls`` and ``ekf``; seeds 0-2)
-within 0.096 sqrt(CRLB) per component; with rotating radars the ``ekf`` 0.06
+within 0.096 sqrt(CRLB) per component (``ls``, less efficient, on ``dense`` and
+``atc``, seeds 0-1: 0.08-0.15); with rotating radars the ``ekf`` 0.06
 (``enroute``, 7.5-min chunks) and ``gls`` 0.11-0.20 (the soak's terminal hour at
 30- and 15-min chunks, ``enroute`` at 7.5 min).  There
 the single run's own answer moves as much with its segment grid: its streaming

@@ -253,11 +253,7 @@ def read_result_json(path: PathArg) -> dict[str, Any]:
             if c not in b:
                 raise InputError(f"{src}: {key} is missing {c!r}", path=src, key=f"{key}.{c}")
         entry = dict(b)
-        unknown = set(b) - {*BIAS_COMPONENTS, "sigma"}
-        if unknown:
-            raise InputError(f"{src}: {key} has unknown key {sorted(unknown)[0]!r}",
-                             path=src, key=f"{key}.{sorted(unknown)[0]}")
-        extra = [c for c in EXTRA_COMPONENTS if c in b]
+        extra = [c for c in EXTRA_COMPONENTS if c in b]  # (other additions are kept)
         for c in (*COMPONENTS, *extra):
             entry[c] = _json_number(b[c], src, f"{key}.{c}")
         sig = b["sigma"]

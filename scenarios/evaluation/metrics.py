@@ -401,11 +401,11 @@ def convergence(
         t = e.time.to_numpy()
         ratios: dict[str, np.ndarray] = {}
         start: dict[str, int | None] = {}
-        for c in COLUMN.values():
-            if c not in e.columns or c not in b.columns:
+        for c, col in COLUMN.items():  # (keyed by component name; columns as the history's)
+            if col not in e.columns or col not in b.columns:
                 continue
-            ev = e[c].to_numpy()
-            bv = b[c].to_numpy()[j]
+            ev = e[col].to_numpy()
+            bv = b[col].to_numpy()[j]
             if np.all(np.isnan(bv)) and np.all(np.isnan(ev)):
                 continue  # a component the sensor does not measure
             r = np.abs(ev) / bv

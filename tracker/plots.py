@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, elevation_from_altitude
-from mudeca.tracker.sensors import Sensor, SensorSet
+from mudeca.tracker.sensors import Sensor, SensorSet, require_radar
 
 Array = NDArray[np.float64]
 
@@ -41,6 +41,16 @@ class PlotArrays:
         Target altitude in metres (e.g. Mode C), NaN when absent.
     row : ndarray of int, shape (N,)
         The plot's line number in its file (header = line 1), or its position.
+    lat, lon, alt : ndarray, shape (N,), or None
+        ADS-B plots (CONTRACT.md section 6, "Plots table, more columns"):
+        WGS-84 latitude and longitude (degrees) and geometric height (m);
+        NaN for radar plots, ``None`` when the plots hold no ADS-B row.  A
+        radar plot's ``z`` holds its measurement; an ADS-B plot's ``z`` is NaN.
+    nacp : ndarray, shape (N,), or None
+        ADS-B NACp (0-11) as floats, NaN where not reported (and for radar plots).
+    address : ndarray of int, shape (N,), or None
+        Mode S / ICAO 24-bit address as an integer, -1 where absent; ``None``
+        when the table has no ``address`` column.
     """
 
     time: Array
@@ -48,15 +58,29 @@ class PlotArrays:
     z: Array
     altitude: Array
     row: NDArray[np.int64]
+    lat: Array | None = None
+    lon: Array | None = None
+    alt: Array | None = None
+    nacp: Array | None = None
+    address: NDArray[np.int64] | None = None
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
 
     def take(self, idx: NDArray) -> PlotArrays:
         """The plots at ``idx`` (integer indices or a boolean mask)."""
+        def opt(a):
+            return None if a is None else a[idx]
+
         return PlotArrays(
-            self.time[idx], self.sensor[idx], self.z[idx], self.altitude[idx], self.row[idx]
+            self.time[idx], self.sensor[idx], self.z[idx], self.altitude[idx], self.row[idx],
+            opt(self.lat), opt(self.lon), opt(self.alt), opt(self.nacp), opt(self.address),
         )
+
+    @property
+    def has_adsb(self) -> bool:
+        """Whether ADS-B columns are present (``lat``/``lon``/``alt`` not ``None``)."""
+        return self.lat is not None
 
     @classmethod
     def from_arrays(
@@ -66,15 +90,26 @@ class PlotArrays:
         z: NDArray,
         altitude: NDArray | None = None,
         row: NDArray | None = None,
+        *,
+        lat: NDArray | None = None,
+        lon: NDArray | None = None,
+        alt: NDArray | None = None,
+        nacp: NDArray | None = None,
+        address: NDArray | None = None,
     ) -> PlotArrays:
-        """Build from plain arrays (``z`` in metres and radians)."""
+        """Build from plain arrays (``z`` in metres and radians; ADS-B columns optional)."""
         n = len(time)
+
+        def opt(a, dtype=float):
+            return None if a is None else np.asarray(a, dtype=dtype).reshape(n)
+
         return cls(
             np.asarray(time, dtype=float),
             np.asarray(sensor, dtype=np.int64),
             np.asarray(z, dtype=float).reshape(n, 3),
             np.full(n, np.nan) if altitude is None else np.asarray(altitude, dtype=float),
             np.arange(n, dtype=np.int64) + 2 if row is None else np.asarray(row, dtype=np.int64),
+            opt(lat), opt(lon), opt(alt), opt(nacp), opt(address, np.int64),
         )
 
 
@@ -212,7 +247,13 @@ def sensor_geometry(
         ``R J``.
     C : ndarray, shape (3, 3, n)
         ``R J S J^T R^T`` (plus the vertical placement term for 2-D plots).
+
+    Raises
+    ------
+    ValueError
+        ``sensor`` is an ADS-B source (no polar geometry).
     """
+    require_radar(sensor)
     n = len(z)
     if sensor.is_3d:
         z3 = z

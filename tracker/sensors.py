@@ -20,6 +20,9 @@ from mudeca.tracker.frames import enu_rotation, geodetic_to_common, orientation_
 Array = NDArray[np.float64]
 
 COMPONENTS: tuple[str, str, str] = ("range", "azimuth", "elevation")
+#: The sensor kinds of the sensors file (``kind = ...``): radars, and ADS-B sources.
+RADAR, ADSB = "radar", "adsb"
+SENSOR_KINDS: tuple[str, str] = (RADAR, ADSB)
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +52,15 @@ class Sensor:
         ``(lat, lon, alt)`` when the site was given geodetically.
     altitude : float
         Antenna altitude used by the 4/3-earth elevation of 2-D plots, metres.
+    kind : str
+        ``"radar"`` (default) or ``"adsb"``: an ADS-B source, whose plots are
+        WGS-84 positions, not polar measurements (:mod:`mudeca.tracker.adsb`).
+        An ADS-B sensor has no site, orientation or polar noise: its
+        ``position`` is zero, ``rotation`` the identity and ``sigma`` NaN, and
+        every polar computation rejects it (:func:`require_radar`).
+    adsb_sigma : tuple of float or None
+        ADS-B sensors: the file's ``sigma = {horizontal, vertical}``, 1-sigma
+        metres (the horizontal one is used when a report has no NACp).
     """
 
     id: str
@@ -62,6 +74,13 @@ class Sensor:
     site: tuple[float, float, float] | None = None
     altitude: float = 0.0
     extra: Mapping[str, object] = field(default_factory=dict)
+    kind: str = "radar"
+    adsb_sigma: tuple[float, float] | None = None
+
+    @property
+    def is_adsb(self) -> bool:
+        """Whether this is an ADS-B source (``kind = "adsb"``), not a radar."""
+        return self.kind == ADSB
 
     @property
     def n_components(self) -> int:
@@ -165,6 +184,53 @@ def make_sensor(
     )
 
 
+def make_adsb_sensor(
+    id: str,
+    *,
+    horizontal: float,
+    vertical: float,
+    reference: bool = False,
+    period: float | None = None,
+) -> Sensor:
+    """An ADS-B source (``kind = "adsb"``): a :class:`Sensor` with no polar geometry.
+
+    Parameters
+    ----------
+    id : str
+        Sensor name.
+    horizontal, vertical : float
+        1-sigma position noise, metres: horizontal (used for reports without
+        NACp) and vertical (geometric height).
+    reference : bool
+        Whether the ADS-B source is the reference (absolute registration).
+    period : float, optional
+        Nominal update interval, seconds.
+    """
+    if not (horizontal > 0.0 and vertical > 0.0):
+        raise ValueError(f"sensor {id!r}: ADS-B sigma must be > 0")
+    return Sensor(
+        id=str(id),
+        position=np.zeros(3),
+        rotation=np.eye(3),
+        sigma=np.full(3, np.nan),
+        reference=bool(reference),
+        period=None if period is None else float(period),
+        kind=ADSB,
+        adsb_sigma=(float(horizontal), float(vertical)),
+    )
+
+
+def require_radar(sensor: Sensor, what: str = "a polar measurement model") -> None:
+    """Raise ``ValueError`` when ``sensor`` is an ADS-B source (it has no polar geometry).
+
+    For code that iterates sensors for polar geometry (``g(z)``, ``R_i J_i``):
+    an ADS-B source must be filtered out first (:func:`mudeca.tracker.adsb.radar_subset`).
+    """
+    if sensor.is_adsb:
+        raise ValueError(f"sensor {sensor.id!r} is an ADS-B source (kind = 'adsb'): it has no "
+                         f"{what}; use mudeca.tracker.adsb for its plots")
+
+
 @dataclass(frozen=True, eq=False)
 class SensorSet:
     """An ordered set of sensors with exactly one reference.
@@ -245,3 +311,8 @@ class SensorSet:
     @property
     def altitudes(self) -> Array:
         return np.array([s.altitude for s in self.sensors])
+
+    @property
+    def is_adsb(self) -> NDArray[np.bool_]:
+        """Which sensors are ADS-B sources (``kind = "adsb"``)."""
+        return np.array([s.is_adsb for s in self.sensors], dtype=bool)

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from mudeca.scenarios.io.adsb_rows import adsb_columns
 from mudeca.scenarios.io.checks import (
     PathArg,
     atomic_output,
@@ -208,7 +209,11 @@ def read_plots(
         (:data:`~mudeca.scenarios.io.plot_checks.PLOT_LIMITS`); empty
         ``plot_id`` or label; a row equal in every column to an earlier row
         (the message names both lines; with ``skip_invalid`` the later copy
-        is rejected).
+        is rejected); for a row of an ADS-B sensor (``kind = "adsb"``) instead
+        of range/azimuth/elevation: ``lat``, ``lon``, ``alt`` empty or out of
+        range, ``nacp`` not a whole number in [0, 11], ``address`` not six hex
+        digits (:mod:`~mudeca.scenarios.io.adsb_rows`; a missing ``lat``,
+        ``lon`` or ``alt`` column is a file-level error).
 
     Warns
     -----
@@ -252,7 +257,9 @@ def read_plots(
     sensor_unknown = np.isnan(sidx) & ~sensor_missing
     known = ~np.isnan(sidx)
     sidx_int = np.where(known, sidx, 0).astype(np.int64)
-    row_3d = known & sensors.is_3d[sidx_int]
+    row_adsb = known & sensors.is_adsb[sidx_int]  # ADS-B rows: scenarios/io/adsb_rows.py
+    radar = ~row_adsb
+    row_3d = known & sensors.is_3d[sidx_int] & radar
 
     if "elevation" not in df.columns and row_3d.any():
         names = sorted({sensors.ids[k] for k in np.unique(sidx_int[row_3d])})
@@ -301,9 +308,13 @@ def read_plots(
     a_far = beyond_limit("azimuth", a.values)
     h_far = beyond_limit("altitude", h.values) if h is not None else no_row
     row_dup, first_copy = duplicate_rows(df)
+    adsb = adsb_columns(df, src, cells, row_adsb,
+                        [i for i, b in zip(sensors.ids, sensors.is_adsb, strict=True) if b])
+    r_far &= radar
+    a_far &= radar
 
     with np.errstate(invalid="ignore"):
-        r_nonpos = r.finite & (r.values <= 0.0)
+        r_nonpos = r.finite & (r.values <= 0.0) & radar
         e_bad = no_row
         e_out = no_row
         if e is not None:
@@ -316,11 +327,12 @@ def read_plots(
         | sensor_unknown
         | ~t.finite
         | t_far
-        | ~r.finite
+        | (~r.finite & radar)
         | r_nonpos
         | r_far
-        | ~a.finite
+        | (~a.finite & radar)
         | a_far
+        | adsb.bad
         | e_bad
         | e_out
         | h_bad
@@ -339,6 +351,8 @@ def read_plots(
         elif sensor_unknown[i]:
             out.append(f"unknown sensor {sensor_str[i]!r}")
         for col, far in ((t, t_far), (r, r_far), (a, a_far)):
+            if row_adsb[i] and col is not t:  # an ADS-B row has no range or azimuth
+                continue
             p = col.problem(i)
             if p:
                 out.append(p)
@@ -346,6 +360,7 @@ def read_plots(
                 out.append(limit_reason(col.name, float(col.values[i])))
         if r_nonpos[i]:
             out.append(f"range must be > 0 (got {float(r.values[i])!r})")
+        out.extend(adsb.reasons(i))
         if e is not None and e_bad[i]:
             out.append(e.problem(i) or "elevation is empty")
         if e is not None and e_out[i]:
@@ -380,7 +395,7 @@ def read_plots(
     valid = ~bad
     check_epochs(t.values[valid], line[valid], src)
     if e is not None:
-        elevation_on_2d(src, sensors.ids, sidx_int[valid], (known & ~row_3d)[valid],
+        elevation_on_2d(src, sensors.ids, sidx_int[valid], (known & ~row_3d & radar)[valid],
                         ~e.missing[valid])
 
     # -- arrays of the valid rows, in computation units
@@ -391,12 +406,19 @@ def read_plots(
         el[v3] = np.radians(e.values[valid][v3])
     z = np.column_stack((r.values[valid], az, el))
     alt = h.values[valid] if h is not None else np.full(len(z), np.nan)
+    z[row_adsb[valid]] = np.nan
+    has_adsb = bool(row_adsb[valid].any())
     arrays = PlotArrays(
         time=t.values[valid].copy(),
         sensor=sidx_int[valid],
         z=z,
         altitude=np.asarray(alt, dtype=float).copy(),
         row=line[valid].copy(),
+        lat=adsb.lat[valid] if has_adsb else None,
+        lon=adsb.lon[valid] if has_adsb else None,
+        alt=adsb.alt[valid] if has_adsb else None,
+        nacp=adsb.nacp[valid] if has_adsb else None,
+        address=adsb.address[valid] if adsb.address is not None else None,
     )
     plot_id = df["plot_id"].to_numpy()[valid] if "plot_id" in df.columns else line[valid].copy()
     labels = None

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from mudeca.scenarios.io.adsb_sensors import adsb_sensor_dict, parse_adsb_table, sensor_kind
 from mudeca.scenarios.io.checks import (
     PathArg,
     check_keys,
@@ -45,6 +46,7 @@ SENSOR_KEYS: tuple[str, ...] = (
     "period",
     "sac",
     "sic",
+    "kind",
 )
 #: The keys naming a sensor's ASTERIX data source (both or neither), 0-255 each.
 SOURCE_KEYS: tuple[str, str] = ("sac", "sic")
@@ -258,6 +260,10 @@ def parse_sensor_table(
     if sid != sid.strip():
         raise InputError(f"{where}: id {sid!r} must not start or end with whitespace", key="id")
     w = f"{where} {sid!r}"
+    if sensor_kind(tbl, w) == "adsb":  # an ADS-B source: scenarios/io/adsb_sensors.py
+        extras = {k: tbl[k] for k in extra_keys if k in tbl}
+        adsb = parse_adsb_table(tbl, w, extra_keys)
+        return replace(adsb, extra={**extras, **_data_source(tbl, w)}), extras
     check_keys(tbl, SENSOR_KEYS + extra_keys, w)
 
     # -- where it is
@@ -401,6 +407,13 @@ def sensors_from_dict(
             parse_sensor_table(tbl, f"{source}: sensor[{k}]", (0.0, 0.0, 0.0))
         raise
 
+    if origin is None:
+        adsb = [k for k, t in enumerate(tables)
+                if isinstance(t, Mapping) and t.get("kind") == "adsb"]
+        if adsb:
+            raise InputError(f"{source}: sensor[{adsb[0]}]: an ADS-B source reports WGS-84 "
+                             "positions: add [frame] origin = {lat, lon, alt} (or give the radars "
+                             "geodetic sites)", key="frame.origin")
     sensors: list[Sensor] = []
     seen: dict[str, int] = {}
     sources: dict[tuple[Any, Any], int] = {}
@@ -481,7 +494,10 @@ def read_sensors(path: PathArg, reference: str | None = None) -> SensorSet:
 
 
 def _sensor_dict(s: Sensor) -> dict[str, Any]:
-    d: dict[str, Any] = {"id": s.id}
+    d: dict[str, Any] = adsb_sensor_dict(s) if s.is_adsb else {"id": s.id}
+    if s.is_adsb:
+        _source_keys(s, d)
+        return d
     if s.site is not None:
         d["site"] = {"lat": float(s.site[0]), "lon": float(s.site[1]), "alt": float(s.site[2])}
     else:
@@ -495,10 +511,14 @@ def _sensor_dict(s: Sensor) -> dict[str, Any]:
     d["reference"] = bool(s.reference)
     if s.period is not None:
         d["period"] = float(s.period)
+    _source_keys(s, d)
+    return d
+
+
+def _source_keys(s: Sensor, d: dict[str, Any]) -> None:
     for k in SOURCE_KEYS:
         if s.extra.get(k) is not None:
             d[k] = int(s.extra[k])  # type: ignore[call-overload]
-    return d
 
 
 def sensors_to_dict(sensors: SensorSet) -> dict[str, Any]:

@@ -129,8 +129,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _mkdir(out)
     written = write_simulation(sim, out, asterix=args.format == "asterix")
-    print(f"{scen.name}: {len(sim.plots)} plots from {len(sim.sensors)} radars, seed {sim.seed}")
-    _print_true_bias(written.truth, written.absolute, sim.sensors)
+    n_adsb = int(sim.sensors.is_adsb.sum())
+    adsb = (f" and {n_adsb} ADS-B source{'s' if n_adsb > 1 else ''}" if n_adsb else "")
+    print(f"{scen.name}: {len(sim.plots)} plots from {len(sim.sensors) - n_adsb} radars{adsb}, "
+          f"seed {sim.seed}")
+    from mudeca.scenarios.simulation.radar_view import radar_only
+
+    _print_true_bias(written.truth, written.absolute, radar_only(sim)[0].sensors)
     names = [str(f) for f in written.files]  # plots, sensors, truth (history, plots.ast)
     print(f"wrote {', '.join(names[:3])}" + (f" and {', '.join(names[3:])}"
                                              if len(names) > 3 else ""))
@@ -181,7 +186,8 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
     notes: list[str] = []
-    table = _read_plots(args, sensors, label_column=args.associate_by, notes=notes)
+    table, sensors, n_adsb = _radar_plots(args, sensors, label_column=args.associate_by,
+                                          notes=notes)
     labels = table.labels if table.labels is not None else column_labels(table,
                                                                           args.associate_by)
     plots = table.arrays
@@ -200,7 +206,8 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         warn_undetermined(sensors, res.estimate)
     _report_warnings(caught, notes)
     write_result_json(args.out, sensors.reference.id, args.estimator,
-                      res.estimate.to_dict(sensors), res.plots_used, table.rejected)
+                      res.estimate.to_dict(sensors), res.plots_used, table.rejected,
+                      extra=_adsb_extra(n_adsb))
     if args.history:
         write_history_csv(args.history, history_frame(res.history, sensors))
     from mudeca.bias.solve import compensate
@@ -209,6 +216,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
                          res.estimate, res.history, notes)
     _print_estimate(res.estimate, sensors)
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
+    extra += f", {n_adsb} ADS-B plots ignored" if n_adsb else ""
     print(f"{res.plots_used} plots used{extra}; wrote {_and([args.out, args.history, page])}")
     return 0
 
@@ -241,13 +249,43 @@ def _read_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str 
     return table
 
 
+def _radar_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str | None = None,
+                 notes: list[str] | None = None):
+    """``_read_plots``, then the radar rows only (the estimators do not use ADS-B plots yet).
+
+    Returns the table, the radar sensors and the number of ADS-B plots left
+    out (said on stderr, and in the summary).
+    """
+    from mudeca.scenarios.io.radar_table import radar_table
+
+    table = _read_plots(args, sensors, label_column=label_column, notes=notes)
+    try:
+        table, radars, n_adsb, note = radar_table(table, sensors)
+    except ValueError as err:
+        raise InputError(f"{args.sensors}: {err}") from None
+    if note is not None:
+        print(f"mudeca: note: {note}", file=sys.stderr)
+        if notes is not None:
+            notes.append(note)
+    if len(table.arrays) == 0:
+        raise InputError(f"{args.plots}: no radar plots (only ADS-B rows, which the "
+                         "estimators do not use yet)", path=str(args.plots))
+    return table, radars, n_adsb
+
+
+def _adsb_extra(n_adsb: int) -> dict[str, int] | None:
+    """``result.json``'s count of the ADS-B plots left out (when there were any)."""
+    return {"adsb_plots_ignored": n_adsb} if n_adsb else None
+
+
 def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
     notes: list[str] = []
-    table = _read_plots(args, sensors, notes=notes)
+    table, sensors, n_adsb = _radar_plots(args, sensors, notes=notes)
     res = _closed_loop(args, sensors, table, fuse=False, notes=notes)
     used = int((res.labels >= 0).sum())
     write_result_json(args.out, sensors.reference.id, args.estimator,
-                      res.estimate.to_dict(sensors), used, table.rejected)
+                      res.estimate.to_dict(sensors), used, table.rejected,
+                      extra=_adsb_extra(n_adsb))
     if args.history:
         write_history_csv(args.history, history_frame(res.history, sensors))
     page = _write_report(args, table, sensors, res.labels, res.z_compensated, res.estimate,
@@ -255,6 +293,7 @@ def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
     _print_estimate(res.estimate, sensors)
     n_tracks = np.unique(res.labels[res.labels >= 0]).size
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
+    extra += f", {n_adsb} ADS-B plots ignored" if n_adsb else ""
     print(f"closed loop: {used} of {len(table.arrays)} plots associated with {n_tracks} tracks"
           f"{extra}; wrote {_and([args.out, args.history, page])}")
     return 0
@@ -264,7 +303,7 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     _check_outputs(args, args.out)
     sensors = read_sensors(args.sensors, reference=args.reference)
     notes: list[str] = []
-    table = _read_plots(args, sensors, notes=notes)
+    table, sensors, n_adsb = _radar_plots(args, sensors, notes=notes)
     res = _closed_loop(args, sensors, table, fuse=True, notes=notes)
     out = fused_table(table, res, sensors)
     write_plots(out, args.out)
@@ -275,7 +314,8 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     track = out["track"].to_numpy()[plot_rows]
     print(f"{int(plot_rows.sum())} plots ({int((track >= 0).sum())} associated, "
           f"{np.unique(track[track >= 0]).size} tracks) and {int((~plot_rows).sum())} fused "
-          f"plots; wrote {_and([args.out, page])}")
+          f"plots{f', {n_adsb} ADS-B plots ignored' if n_adsb else ''}; wrote "
+          f"{_and([args.out, page])}")
     return 0
 
 
@@ -292,7 +332,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         rep = run_scenario(scen, seed=args.seed, estimator=args.estimator,
                            config=_loop_config(args), out=out, figures=not args.no_figures,
                            scheme=args.alignment, estimator_options=estimator_options(args))
+    for note in rep.notes:
+        print(f"mudeca: note: {note}", file=sys.stderr)
     print(summary_table(rep.metrics))
+    if rep.notes:
+        print("; ".join(rep.notes))
     if out is not None:
         print(_wrote(out, rep.files))
     return 0
@@ -306,6 +350,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:
         _mkdir(out)
+    adsb = [s.id for s in scen.sensors if s.is_adsb]
+    if adsb:
+        print(f"mudeca: note: the ADS-B plots of {_and(adsb)} are ignored in every run: the "
+              "estimators do not use ADS-B plots yet (radar plots only)", file=sys.stderr)
     client = None
     if args.scheduler is not None:  # connect first: an unreachable scheduler fails at once
         from mudeca.scenarios.evaluation.executors import close_client, dask_client

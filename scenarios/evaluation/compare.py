@@ -27,6 +27,7 @@ from mudeca.scenarios.evaluation.executors import ordered_map
 from mudeca.scenarios.evaluation.metrics import association_accuracy, crlb_history
 from mudeca.scenarios.evaluation.truth import relative_truth, truth_crlb, truth_labels
 from mudeca.scenarios.io.checks import write_text
+from mudeca.scenarios.simulation.radar_view import radar_only
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
@@ -56,7 +57,7 @@ def _one_seed(args) -> list[RunResult]:
     scenario, seed, estimators, config = args
     from mudeca.bias.loop import loop_estimator
 
-    sim = simulate(scenario, seed=seed)
+    sim = radar_only(simulate(scenario, seed=seed))[0]  # radars only
     plots, sensors = sim.plot_arrays(), sim.sensors
     truth = relative_truth(sim)
     tl = truth_labels(sim)
@@ -176,7 +177,7 @@ def compare(
         bar.update()
     bar.close()
     # the bound: geometry is fixed by the scenario file; detections vary a little per seed
-    sim0 = simulate(scenario, seed=first_seed)
+    sim0 = radar_only(simulate(scenario, seed=first_seed))[0]  # radars only
     sensors = sim0.sensors
     bound = truth_crlb(sim0)
     truth = relative_truth(sim0)

@@ -19,6 +19,7 @@ from mudeca.bias.crlb import anees_band, crlb, nees
 from mudeca.bias.model import active_slots
 from mudeca.bias.solve import solve_relative_bias
 from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, truth_labels
+from mudeca.scenarios.simulation.radar_view import radar_only
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
 from mudeca.tracker.measurement import wrap_angle, wrap_azimuth
@@ -119,7 +120,7 @@ def run_montecarlo(
     slots = None
     it = range(first_seed, first_seed + runs)
     for seed in tqdm(it, disable=not progress, desc=f"{weighting} x{max_iter}"):
-        sim = simulate(scenario, seed=seed)
+        sim = radar_only(simulate(scenario, seed=seed))[0]  # radars only
         labels = truth_labels(sim)
         # the truth is the noise-free fit to this run's plots (with missed detections the
         # plots, and so a geometry-dependent relative bias, differ from run to run)

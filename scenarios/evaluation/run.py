@@ -47,6 +47,7 @@ from mudeca.scenarios.evaluation.truth import (
     truth_series,
 )
 from mudeca.scenarios.io.checks import write_text
+from mudeca.scenarios.simulation.radar_view import radar_only
 from mudeca.scenarios.simulation.scenario import Scenario
 from mudeca.scenarios.simulation.simulate import SimulationResult, simulate
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
@@ -66,6 +67,8 @@ class RunReport:
     metrics: RunMetrics
     tables: dict[str, pd.DataFrame]
     files: list[Path] = field(default_factory=list)  # what write_run wrote, in order
+    #: What the run left out, one line each (the ADS-B plots: the estimators use radars only)
+    notes: list[str] = field(default_factory=list)
 
 
 def run_scenario(
@@ -107,7 +110,7 @@ def run_scenario(
         :class:`~mudeca.scenarios.evaluation.run_metrics.RunMetrics`, the tables
         and the files written.
     """
-    sim = simulate(scenario, seed=seed)
+    sim, note = radar_only(simulate(scenario, seed=seed))  # radars only, said in ``notes``
     sensors = sim.sensors
     plots = sim.plot_arrays()
     tl = truth_labels(sim)
@@ -176,7 +179,8 @@ def run_scenario(
         "errors": errors,
         "crlb_history": bound_t,
     }
-    report = RunReport(sim, closed, opened, truth, metrics, tables)
+    report = RunReport(sim, closed, opened, truth, metrics, tables,
+                       notes=[note] if note is not None else [])
     if out is not None:
         write_run(report, Path(out), figures=figures, err_mu=err_mu, err_dw=err_dw,
                   f_mu=f_mu, f_dw=f_dw)

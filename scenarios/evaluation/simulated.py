@@ -19,6 +19,7 @@ import numpy as np
 from mudeca.bias.relative import RelativeBias, history_frame
 from mudeca.scenarios.evaluation.truth import absolute_bias_table, relative_truth
 from mudeca.scenarios.io import write_history_csv, write_plots, write_result_json, write_sensors
+from mudeca.scenarios.simulation.radar_view import radar_only
 from mudeca.scenarios.simulation.simulate import SimulationResult
 
 #: Times of the truth history: this many, evenly spread after the first plot.
@@ -32,7 +33,8 @@ class WrittenSimulation:
     Attributes
     ----------
     truth : RelativeBias
-        The true relative biases at the end of the run.
+        The true relative biases at the end of the run, between the radars
+        (against the first radar when the reference is an ADS-B source).
     absolute : dict
         Each radar's absolute bias (:func:`~mudeca.scenarios.evaluation.truth.absolute_bias_table`).
     files : list of Path
@@ -85,6 +87,20 @@ def write_simulation_asterix(sim: SimulationResult, path: Path) -> dt.date:
     return dt.date(1970, 1, 1) + dt.timedelta(days=math.floor(first / 86400.0))
 
 
+def adsb_reference_truth(absolute: dict[str, dict], reference: str) -> dict[str, dict]:
+    """``truth.json``'s biases when the reference is an ADS-B source: each radar's absolute bias.
+
+    Relative to an unbiased reference, a radar's relative bias is its absolute
+    bias (CONTRACT.md section 1); the ADS-B reference itself is all zeros.
+    """
+    zero = {"range": 0.0, "azimuth": 0.0, "elevation": 0.0}
+    out: dict[str, dict] = {reference: {**zero, "sigma": dict(zero)}}
+    for sid, b in absolute.items():
+        sig = {c: (None if v is None else 0.0) for c, v in b.items()}
+        out[sid] = {**b, "sigma": sig}
+    return out
+
+
 def write_simulation(sim: SimulationResult, out: Path, asterix: bool = False
                      ) -> WrittenSimulation:
     """Write a simulated run's plots, sensors and truth into the directory ``out``.
@@ -111,19 +127,23 @@ def write_simulation(sim: SimulationResult, out: Path, asterix: bool = False
     files = [out / "plots.csv", out / "sensors.toml", out / "truth.json"]
     write_plots(sim.plots, files[0])
     write_sensors(sim.sensors, files[1])
-    truth = relative_truth(sim)
+    radars, _ = radar_only(sim)  # ADS-B sources have no polar bias
+    truth = relative_truth(radars)
     absolute = absolute_bias_table(sim)
-    write_result_json(
-        files[2], sim.sensors.reference.id, "truth", truth.to_dict(sim.sensors),
-        len(sim.plots), [],
-        extra={"scenario": sim.scenario.name, "seed": sim.seed, "absolute": absolute},
-    )
-    if np.any(sim.time_varying):
+    extra = {"scenario": sim.scenario.name, "seed": sim.seed, "absolute": absolute}
+    biases = truth.to_dict(radars.sensors)
+    if sim.sensors.is_adsb.any():
+        extra["truth_faulty_adsb"] = list(sim.faulty_adsb)
+    if sim.sensors.reference.is_adsb:  # against an unbiased reference: the absolute biases
+        biases = adsb_reference_truth(absolute, sim.sensors.reference.id)
+    write_result_json(files[2], sim.sensors.reference.id, "truth", biases, len(sim.plots), [],
+                      extra=extra)
+    if np.any(radars.time_varying):
         t0, t1 = float(sim.plots["time"].min()), float(sim.plots["time"].max())
         times = np.linspace(t0, t1, TRUTH_HISTORY_POINTS + 1)[1:]
-        hist = [relative_truth(sim, t) for t in times]
+        hist = [relative_truth(radars, t) for t in times]
         files.append(out / "truth_history.csv")
-        write_history_csv(files[-1], history_frame(hist, sim.sensors))
+        write_history_csv(files[-1], history_frame(hist, radars.sensors))
     if asterix:
         files.append(out / "plots.ast")
     return WrittenSimulation(truth, absolute, files, date)

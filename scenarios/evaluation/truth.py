@@ -92,12 +92,16 @@ def truth_crlb(sim: SimulationResult, t_end: float | None = None, **kwargs) -> A
 def absolute_bias_table(sim: SimulationResult, t: float | None = None) -> dict[str, dict]:
     """Each radar's absolute bias (measured minus true) at time ``t``, in metres and degrees.
 
+    ADS-B sources (no polar bias) are not in the table.
+
     Geometry-dependent factors (scan, lag) are averaged over the radar's target plots.
     """
     if t is None:
         t = float(sim.plots["time"].max())
     out: dict[str, dict] = {}
     for k, s in enumerate(sim.sensors):
+        if s.is_adsb:  # an ADS-B source has no polar bias
+            continue
         m = (sim.sensor_index == k) & ~sim.clutter
         if np.any(m):
             b = sim.bias_models[k].evaluate(np.full(int(m.sum()), float(t)), sim.z_true[m],

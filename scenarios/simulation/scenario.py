@@ -98,6 +98,11 @@ from mudeca.scenarios.io import SENSOR_KEYS, sensors_from_dict
 from mudeca.scenarios.io.checks import Where, describe, toml_text
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.sensors import parse_geodetic
+from mudeca.scenarios.simulation.adsb_source import (
+    ADSB_SIM_KEYS,
+    AdsbSimulation,
+    parse_adsb_simulation,
+)
 from mudeca.scenarios.simulation.error_models import SensorBias, bias_model_from_spec
 from mudeca.scenarios.simulation.trajectories import Leg, Trajectory, random_crossing_targets
 from mudeca.tracker.frames import geodetic_to_common
@@ -143,6 +148,12 @@ class SensorSimulation:
         rotating), Poisson distributed; 0 for none.
     clutter_elevation : tuple of float
         The 3-D radars' clutter elevation band ``(lo, hi)``, degrees.
+    mode_s : bool
+        A Mode S (SSR) radar: its target plots carry the aircraft's
+        ``address`` (scenario key ``mode_s = true``; default false).
+    adsb : AdsbSimulation or None
+        An ADS-B source's simulation (:mod:`~mudeca.scenarios.simulation.adsb_source`);
+        ``None`` for a radar.
     """
 
     phase: float = 0.0
@@ -155,6 +166,8 @@ class SensorSimulation:
     rotating: bool = False
     clutter: float = 0.0
     clutter_elevation: tuple[float, float] = DEFAULT_CLUTTER_ELEVATION
+    mode_s: bool = False
+    adsb: AdsbSimulation | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -216,7 +229,7 @@ class Scenario:
 #: Simulation-only keys of a scenario's ``[[sensor]]`` table, beyond CONTRACT section 3.
 SENSOR_SIM_KEYS: tuple[str, ...] = (
     "phase", "pd", "max_range", "min_range", "start_time", "stop_time", "bias", "bias_model",
-    "rotating", "clutter", "clutter_elevation",
+    "rotating", "clutter", "clutter_elevation", "mode_s", *ADSB_SIM_KEYS,
 )
 
 
@@ -255,8 +268,16 @@ def _parse_simulation(
     """A sensor's simulation keys: reporting, detection and true bias."""
     if sensor.period is None:
         raise where.error("missing key 'period' (the simulator needs each sensor's period)")
-    comps = sensor.components
     phase = where.number(tbl, "phase", 0.0, lo=0.0)
+    if sensor.is_adsb:  # scenarios/simulation/adsb_source.py
+        start, stop = (where.number(tbl, k, d, finite=False)
+                       for k, d in (("start_time", -math.inf), ("stop_time", math.inf)))
+        return SensorSimulation(phase, start_time=start, stop_time=stop,
+                                adsb=parse_adsb_simulation(where, tbl))
+    for key in ADSB_SIM_KEYS:
+        if key in tbl:
+            raise where.error(f"key {key!r} is for ADS-B sources (kind = \"adsb\")", key=key)
+    comps = sensor.components
     pd = where.number(tbl, "pd", 1.0, lo=0.0, lo_open=True, hi=1.0)
     max_range = where.number(tbl, "max_range", math.inf, lo=0.0, lo_open=True, finite=False)
     min_range = where.number(tbl, "min_range", 0.0, lo=0.0)
@@ -297,7 +318,7 @@ def _parse_simulation(
             )
         specs.append(dict(spec))
     return SensorSimulation(phase, pd, min_range, max_range, tuple(specs), start_time, stop_time,
-                            rotating, clutter, clutter_el)
+                            rotating, clutter, clutter_el, where.boolean(tbl, "mode_s", False))
 
 
 def _parse_target(

@@ -43,6 +43,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from mudeca.scenarios.simulation.adsb_source import AdsbReports, simulate_adsb
 from mudeca.scenarios.simulation.clutter import draw_clutter
 from mudeca.scenarios.simulation.error_models import SensorBias
 from mudeca.scenarios.simulation.rotation import beam_crossings
@@ -112,6 +113,9 @@ class SimulationResult:
     clutter : ndarray of bool, shape (N,)
         Which plots are clutter (the plots with an empty ``truth_id``);
         evaluation only, like every ``truth_*`` column.
+    faulty_adsb : tuple of str
+        Addresses of the aircraft whose ADS-B position is faulty (evaluation
+        only, :mod:`~mudeca.scenarios.simulation.adsb_source`).
     """
 
     plots: pd.DataFrame
@@ -125,16 +129,27 @@ class SimulationResult:
     scenario: Scenario
     seed: int
     clutter: NDArray[np.bool_]
+    faulty_adsb: tuple[str, ...] = ()
 
     def plot_arrays(self) -> PlotArrays:
-        """The plots in computation units, as the numerical core takes them."""
+        """The plots in computation units, as the numerical core takes them.
+
+        With ADS-B sources also ``lat, lon, alt, nacp``; with an ``address``
+        column the addresses as integers (-1 where empty).
+        """
         p = self.plots
         z = np.column_stack(
             (p["range"], np.radians(p["azimuth"]), np.radians(p["elevation"]))
         ).astype(float)
+        geo = {c: p[c].to_numpy(dtype=float) for c in ("lat", "lon", "alt") if c in p}
+        if "nacp" in p:
+            geo["nacp"] = p["nacp"].to_numpy(dtype=float, na_value=np.nan)
+        if "address" in p:
+            geo["address"] = np.array([int(a, 16) if isinstance(a, str) else -1
+                                       for a in p["address"]], dtype=np.int64)
         return PlotArrays.from_arrays(
-            p["time"].to_numpy(dtype=float), self.sensor_index, z, p["altitude"].to_numpy(float)
-        )
+            p["time"].to_numpy(dtype=float), self.sensor_index, z, p["altitude"].to_numpy(float),
+            **geo)
 
 
 def report_times(t0: float, duration: float, phase: float, period: float) -> Array:
@@ -169,7 +184,12 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
     t_window = (scenario.t0, scenario.t_end)
 
     parts = []
+    adsb: dict[int, AdsbReports] = {}
     for k, (sensor, sim) in enumerate(zip(scenario.sensors, scenario.simulation, strict=True)):
+        if sim.adsb is not None:  # an ADS-B source: scenarios/simulation/adsb_source.py
+            adsb[k] = _adsb_reports(scenario, k, run_seed)
+            parts.append(_adsb_part(k, adsb[k]))
+            continue
         starts = report_times(scenario.t0, scenario.duration, sim.phase, float(sensor.period))
         if sim.rotating:
             tt, im, q, v = _rotating_detections(sensor, sim, targets, starts, t_window, rng)
@@ -227,6 +247,7 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
         },
         columns=list(PLOT_COLUMNS),
     )
+    faulty = _adsb_columns(plots, scenario, adsb, ks, im, clutter, mode_s)
     return SimulationResult(
         plots=plots,
         sensors=scenario.sensors,
@@ -239,7 +260,55 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimulationResult:
         scenario=scenario,
         seed=run_seed,
         clutter=clutter,
+        faulty_adsb=faulty,
     )
+
+
+def _adsb_reports(scenario: Scenario, k: int, run_seed: int) -> AdsbReports:
+    """ADS-B source ``k``'s reports, from its own stream ``[seed, 5, k]``, sorted (time, target)."""
+    sim = scenario.simulation[k]
+    if scenario.sensors.origin is None:  # pragma: no cover - the sensors reader requires it
+        raise ValueError("an ADS-B source needs a geodetic frame")
+    window = (max(scenario.t0 + sim.phase, sim.start_time), min(scenario.t_end, sim.stop_time))
+    rep = simulate_adsb(scenario.sensors[k], sim.adsb, scenario.targets, window,  # type: ignore
+                        scenario.sensors.origin, np.random.default_rng([run_seed, 5, k]))
+    o = np.lexsort((rep.target, rep.time))
+    return AdsbReports(rep.time[o], rep.target[o], rep.q[o], rep.lat[o], rep.lon[o],
+                       rep.alt[o], rep.nacp[o], rep.faulty, rep.equipped)
+
+
+def _adsb_part(k: int, rep: AdsbReports) -> tuple:
+    """An ADS-B source's rows as one part of :func:`simulate`'s table (no polar values)."""
+    n = rep.time.size
+    nan3 = np.full((n, 3), np.nan)
+    return (rep.time, np.full(n, k), rep.target, nan3, np.full(n, np.nan), rep.q,
+            np.zeros((n, 3)), nan3.copy(), np.zeros((n, 3)))
+
+
+def _adsb_columns(plots: pd.DataFrame, scenario: Scenario, adsb: dict[int, AdsbReports],
+                  ks: NDArray, im: NDArray, clutter: NDArray, mode_s: NDArray
+                  ) -> tuple[str, ...]:
+    """Add ``lat, lon, alt, nacp`` (with ADS-B sources) and ``address`` (with those or a
+    ``mode_s`` radar) after ``altitude``; return the faulty aircraft's addresses."""
+    sims = scenario.simulation
+    has_mode_s = any(s.mode_s for s in sims)
+    if not adsb and not has_mode_s:
+        return ()
+    n = len(plots)
+    at = list(plots.columns).index("altitude") + 1
+    if adsb:
+        geo = np.full((n, 4), np.nan)
+        for k, rep in adsb.items():  # sorted like the table's rows of sensor k
+            geo[ks == k] = np.column_stack((rep.lat, rep.lon, rep.alt, rep.nacp))
+        for j, c in enumerate(("lat", "lon", "alt")):
+            plots.insert(at + j, c, geo[:, j])
+        plots.insert(at + 3, "nacp", pd.array(
+            np.where(np.isnan(geo[:, 3]), None, geo[:, 3]), dtype="Int64"))
+    carries = np.array([s.mode_s or s.adsb is not None for s in sims], dtype=bool)[ks]
+    address = np.where(carries & ~clutter, mode_s[im], None)
+    plots.insert(at + (4 if adsb else 0), "address", address)
+    ids = mode_s_addresses(len(scenario.targets))
+    return tuple(str(ids[j]) for rep in adsb.values() for j in rep.faulty)
 
 
 def _in_window(t: Array, sim: SensorSimulation, t_window: tuple[float, float]) -> NDArray:

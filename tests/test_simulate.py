@@ -58,6 +58,8 @@ def test_builtin_bias_and_noise_are_as_applied(name: str) -> None:
         m = (res.sensor_index == k) & ~res.clutter  # clutter has no true position
         n = int(m.sum())
         assert n > 500
+        if sensor.is_adsb:  # no polar measurement: tests/test_simulate_adsb.py
+            continue
         for c in range(sensor.n_components):
             sigma = sensor.sigma[c]
             se = sigma / math.sqrt(n)
@@ -74,10 +76,17 @@ def test_builtin_bias_and_noise_are_as_applied(name: str) -> None:
 def test_builtin_table_follows_the_contract(name: str) -> None:
     res = run(name)
     p = res.plots
-    assert list(p.columns) == list(PLOT_COLUMNS)
+    adsb_cols = ["lat", "lon", "alt", "nacp", "address"]
+    if res.sensors.is_adsb.any():  # ADS-B rows: tests/test_simulate_adsb.py
+        assert list(p.columns) == [*PLOT_COLUMNS[:6], *adsb_cols, *PLOT_COLUMNS[6:]]
+    else:
+        assert list(p.columns) == list(PLOT_COLUMNS)
     assert len(p) <= 50_000
     assert np.all(np.diff(p["time"].to_numpy()) >= 0.0)
     np.testing.assert_array_equal(p["plot_id"].to_numpy(), np.arange(len(p)))
+    radar = ~res.sensors.is_adsb[res.sensor_index]
+    seen_all = set(p["sensor"])
+    p, res = p[radar], _rows(res, radar)
     az = p["azimuth"].to_numpy()
     assert np.all((az >= 0.0) & (az < 360.0))
     assert np.all(p["range"] > 0.0)
@@ -87,7 +96,7 @@ def test_builtin_table_follows_the_contract(name: str) -> None:
     assert np.all(np.isnan(p["elevation"][~is3]))
     assert np.all(np.isfinite(p["altitude"][~is3 & target]))
     assert np.all(np.isnan(p["altitude"][~is3 & ~target]))
-    assert set(p["sensor"]) == set(res.sensors.ids)
+    assert seen_all == set(res.sensors.ids)
     np.testing.assert_array_equal(res.clutter, p["truth_id"].isna().to_numpy())
     seen, targets = set(p["truth_id"][target]), {t.id for t in res.scenario.targets}
     # real traffic (opensky) includes aircraft that never come within range of the radars
@@ -102,6 +111,15 @@ def test_builtin_is_fast(name: str) -> None:
     sc = load_builtin(name)
     best = min(_timed(sc) for _ in range(3))
     assert best < (0.5 if name == "two_site" else 1.0)
+
+
+def _rows(res: SimulationResult, keep: np.ndarray) -> SimulationResult:
+    """``res`` with only the rows ``keep`` (for the radar-row checks)."""
+    from dataclasses import replace
+
+    return replace(res, sensor_index=res.sensor_index[keep], clutter=res.clutter[keep],
+                   bias_true=res.bias_true[keep], z_true=res.z_true[keep],
+                   z_rate=res.z_rate[keep])
 
 
 def _timed(sc: Scenario) -> float:

@@ -28,11 +28,21 @@ be given several times as ``[[targets]]``)::
     clutter = 20.0                    # mean false plots per revolution (per period), default 0
     clutter_elevation = [0.5, 20.0]   # deg, 3-D radars' clutter elevation band (this default)
     bias = { range = 150.0, azimuth = 0.4, elevation = -0.2 }   # constants
+    mode_s = true                     # a Mode S radar: its target plots carry `address`
     [[sensor.bias_model]]             # any number, summed (eq. 1)
     type = "drift"                    # constant | drift | random_walk |
     component = "azimuth"             #   periodic | scan | lag
     start = 0.5                       # see simulation.error_models.bias_model_from_spec
     end = 1.0
+
+    [[sensor]]                        # an ADS-B source (simulation.adsb_source)
+    id = "ADSB"
+    kind = "adsb"
+    sigma = { horizontal = 30.0, vertical = 15.0 }
+    period = 1.0                      # required: update interval
+    equipped = 0.6                    # fraction of aircraft, default 1
+    nacp = [8, 10]                    # per aircraft, default [8, 10]
+    faulty = { count = 1, offset = [1500.0, -1000.0, 0.0] }
 
     [[target]]
     id = "T1"                         # optional (default T1, T2, ...)

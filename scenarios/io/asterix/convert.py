@@ -13,9 +13,10 @@ the I090 flight level in metres (100 ft per FL: a *pressure* altitude, used
 as is by the 2-D radars' 4/3-earth placement, with no QNH or temperature
 correction), ``address`` (six hex digits), ``mode3a`` (four octal digits)
 and ``plot_type`` (I020 TYP, :data:`~.cat048.PLOT_TYPES`).  CAT021 -> rows of
-``lat, lon, alt, nacp`` for sensors of kind ``adsb`` (none until the sensors
-file has them: every CAT021 record is then skipped as of an unknown data
-source).  CAT034 north markers -> each radar's revolution period.
+``lat, lon, alt, nacp`` (and ``address``, ``mode3a``) for sensors of kind
+``adsb`` (``kind = "adsb"`` in the sensors file; CAT021 records of other data
+sources are skipped as of an unknown data source).  CAT034 north markers ->
+each radar's revolution period.
 """
 
 from __future__ import annotations
@@ -126,7 +127,7 @@ def _text(values, fmt) -> np.ndarray:
 def _radar_rows(rec: Recording, sensors: SensorSet, times: np.ndarray,
                 sources: dict, summary: ConvertSummary) -> pd.DataFrame:
     t = rec.tables[48]
-    radar = np.array([getattr(s, "kind", "radar") != "adsb" for s in sensors])
+    radar = ~sensors.is_adsb
     sidx = _source_index(t, sources)
     sidx = np.where((sidx >= 0) & ~radar[np.maximum(sidx, 0)], -2, sidx)
     _count_unknown(summary, 48, t, sidx == -2)
@@ -168,7 +169,7 @@ def _radar_rows(rec: Recording, sensors: SensorSet, times: np.ndarray,
 def _adsb_rows(rec: Recording, sensors: SensorSet, times: np.ndarray,
                sources: dict, summary: ConvertSummary) -> pd.DataFrame:
     t = rec.tables[21]
-    adsb = np.array([getattr(s, "kind", "radar") == "adsb" for s in sensors])
+    adsb = sensors.is_adsb
     sidx = _source_index(t, sources)
     sidx = np.where((sidx >= 0) & ~adsb[np.maximum(sidx, 0)], -2, sidx)
     _count_unknown(summary, 21, t, sidx == -2)

@@ -220,7 +220,7 @@ def make_adsb_sensor(
     )
 
 
-def require_radar(sensor: Sensor, what: str = "a polar measurement model") -> None:
+def require_radar(sensor: Sensor, what: str = "polar measurement model") -> None:
     """Raise ``ValueError`` when ``sensor`` is an ADS-B source (it has no polar geometry).
 
     For code that iterates sensors for polar geometry (``g(z)``, ``R_i J_i``):

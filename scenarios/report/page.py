@@ -220,7 +220,8 @@ def _value(v: float | None, s: float | None, unit: str) -> str:
 def _rejected_by_sensor(table: PlotTable) -> Counter:
     if "sensor" not in table.frame.columns:
         return Counter()
-    bad = table.frame["sensor"][~np.asarray(table.valid)]
+    rows = np.fromiter((r["row"] for r in table.rejected), dtype=np.int64)
+    bad = table.frame["sensor"][np.isin(table.line, rows)]  # not the ADS-B rows left out
     return Counter(str(v) for v in bad)
 
 

@@ -111,7 +111,9 @@ def test_the_loop_reads_no_truth():
     """The loop takes only PlotArrays; permuting truth changes nothing (nothing to read)."""
     sim = simulate(load_scenario("short_baseline"), seed=2)
     p = sim.plot_arrays()
-    assert set(vars(p)) == {"time", "sensor", "z", "altitude", "row"}
+    adsb = {"lat", "lon", "alt", "nacp", "address"}  # measurements of ADS-B rows, not truth
+    assert set(vars(p)) == {"time", "sensor", "z", "altitude", "row"} | adsb
+    assert all(getattr(p, k) is None for k in adsb)  # a radar-only scenario has none
     shuffled = PlotArrays(p.time, p.sensor, p.z, p.altitude, np.random.default_rng(0).permutation(
         p.row))
     _, a = _run("short_baseline", 2, fuse=False)

@@ -269,3 +269,33 @@ def test_asterix_round_trip_of_adsb_rows(sim):
     # radar plots of the Mode S radar keep their address through CAT048 I220
     r1 = back[back["sensor"] == "R1"]
     assert set(r1["address"].dropna()) <= set(mode_s_addresses(10))
+
+
+def test_simulate_asterix_then_convert_on_the_command_line(tmp_path, capsys):
+    path = tmp_path / "small.toml"
+    path.write_text(HEAD + ADSB)
+    o = tmp_path / "o"
+    assert main(["simulate", str(path), "--out", str(o), "--format", "asterix"]) == 0
+    capsys.readouterr()
+    assert main(["convert", str(o / "plots.ast"), "--sensors", str(o / "sensors.toml"),
+                 "--date", "1970-01-01", "--out", str(o / "conv.csv")]) == 0
+    out = capsys.readouterr().out
+    sensors = read_sensors(o / "sensors.toml")
+    conv = read_plots(o / "conv.csv", sensors)
+    orig = read_plots(o / "plots.csv", sensors)
+    n = int((orig.frame["sensor"] == "ADSB").sum())
+    assert f"ADSB {n}" in out and conv.valid.all()
+    a, b = orig.arrays, conv.arrays
+    ka, kb = np.lexsort((a.address, a.time)), np.lexsort((b.address, b.time))
+    ad = sensors.is_adsb[a.sensor[ka]]
+    np.testing.assert_allclose(b.lat[kb][ad], a.lat[ka][ad], atol=0.5 * 180 / 2**30)
+    np.testing.assert_array_equal(b.nacp[kb][ad], a.nacp[ka][ad])
+    pa, pb = adsb_points(a, sensors), adsb_points(b, sensors)
+    assert np.max(np.abs(np.sort(pa.q, axis=0) - np.sort(pb.q, axis=0))) < 1.5  # m
+
+
+def test_compare_runs_on_the_radars_and_says_so(tmp_path, capsys):
+    path = tmp_path / "small.toml"
+    path.write_text(HEAD + ADSB)
+    assert main(["compare", str(path), "--runs", "1", "--estimators", "ls"]) == 0
+    assert "the ADS-B plots of ADSB are ignored in every run" in capsys.readouterr().err

@@ -32,6 +32,15 @@ to one sensor changes no other plot.  A clutter plot's ``truth_id`` and
 ``mode_s`` are empty and its ``truth_x/y/z`` NaN (an empty ``truth_id`` is
 the evaluation's clutter label, :attr:`SimulationResult.clutter`); a 2-D
 radar's clutter has no ``altitude``.
+
+An ADS-B source (``kind = "adsb"``) adds WGS-84 reports of its equipped
+aircraft (:mod:`mudeca.scenarios.simulation.adsb_source`, from its own random
+stream ``[seed, 5, k]``, so adding one changes no radar plot): rows with
+``lat, lon, alt, nacp`` and ``address``, empty ``range/azimuth/elevation``,
+and ``truth_id``, ``truth_x/y/z`` like radar rows.  With an ADS-B source or a
+``mode_s`` radar the table has an ``address`` column: the aircraft's address
+on ADS-B rows and on the target plots of ``mode_s`` radars, empty elsewhere.
+``lat, lon, alt, nacp`` and ``address`` follow ``altitude``.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ import pytest
 
 from mudeca.tracker.adsb import (
     EPU_TO_SIGMA,
+    adsb_at,
     adsb_points,
     enu_axes,
     nacp_sigma,
@@ -122,3 +123,24 @@ def test_radar_subset_and_polar_geometry_rejects_adsb():
     assert sub2.reference_moved is None and sub2.sensors.reference.id == "R1"
     only = radar_subset(sub.plots, sub.sensors)
     assert only.note() is None and only.plots is sub.plots
+
+
+def test_adsb_at_interpolates_one_aircraft():
+    s = _sensors()
+    n = 5
+    lat = 47.0 + 0.001 * np.arange(n)
+    p = PlotArrays.from_arrays(np.array([0.0, 1.0, 2.0, 6.0, 7.0]), np.ones(n, int),
+                               np.full((n, 3), np.nan), lat=lat, lon=np.full(n, 8.0),
+                               alt=np.full(n, 1e4), nacp=np.array([9, 9, 10, 9, 9.0]),
+                               address=np.full(n, 0xABC))
+    pts = adsb_points(p, s)
+    q, C, ok = adsb_at(pts, 0xABC, [-1.0, 0.0, 1.5, 4.0, 6.5, 7.0, 8.0])
+    np.testing.assert_array_equal(ok, [False, True, True, False, True, True, False])
+    np.testing.assert_allclose(q[1], pts.q[0])
+    np.testing.assert_allclose(q[2], 0.5 * (pts.q[1] + pts.q[2]))
+    np.testing.assert_allclose(C[2], 0.25 * (pts.C[1] + pts.C[2]))
+    np.testing.assert_allclose(C[5], pts.C[4])
+    assert np.all(np.isnan(q[~ok]))
+    assert not adsb_at(pts, 0x123, [1.0])[2].any()
+    q2, _, ok2 = adsb_at(pts, 0xABC, [2.0, 4.0], max_gap=5.0)  # a wider gap is bridged
+    assert ok2.all()

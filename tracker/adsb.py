@@ -53,7 +53,7 @@ from mudeca.tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 
-__all__ = ["EPU_TO_SIGMA", "NACP_EPU", "AdsbPoints", "RadarSubset", "adsb_points",
+__all__ = ["EPU_TO_SIGMA", "NACP_EPU", "AdsbPoints", "RadarSubset", "adsb_at", "adsb_points",
            "enu_axes", "nacp_sigma", "radar_subset"]
 
 _NM = 1852.0
@@ -209,6 +209,60 @@ def adsb_points(plots: PlotArrays, sensors: SensorSet) -> AdsbPoints:
                else np.full(n, -1, dtype=np.int64))
     return AdsbPoints(idx.astype(np.int64), sen.astype(np.int64), plots.time[idx], q, C,
                       sig_h, sig_v, usable, np.asarray(address, dtype=np.int64))
+
+
+def adsb_at(points: AdsbPoints, address: int, times: NDArray, max_gap: float = 3.0
+            ) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """One aircraft's ADS-B position at ``times``, linearly interpolated between its reports.
+
+    For ``t`` between the usable reports ``(t0, q0, C0)`` and ``(t1, q1, C1)``
+    of the aircraft with ``address``, with ``w = (t - t0) / (t1 - t0)``:
+
+        q(t) = (1 - w) q0 + w q1,    C(t) = (1 - w)^2 C0 + w^2 C1
+
+    (independent report errors).  A time that is a report's own gives that
+    report.  The truncation error of a turn at rate ``omega`` and speed ``v``
+    is at most ``v omega dt^2 / 8`` (1.6 m for 250 m/s, 3 deg/s, 1 s).
+
+    Parameters
+    ----------
+    points : AdsbPoints
+        From :func:`adsb_points`.
+    address : int
+        The aircraft's 24-bit address.
+    times : array of float, shape (m,)
+    max_gap : float
+        Largest gap between the two reports (s); beyond it, or outside the
+        aircraft's reports, no position.
+
+    Returns
+    -------
+    q : ndarray, shape (m, 3)
+    C : ndarray, shape (m, 3, 3)
+    ok : ndarray of bool, shape (m,)
+        Where a position was found (``q`` and ``C`` are NaN elsewhere).
+    """
+    t = np.asarray(times, dtype=float).reshape(-1)
+    mine = np.flatnonzero((points.address == address) & points.usable)
+    mine = mine[np.argsort(points.time[mine], kind="stable")]
+    m = t.size
+    q = np.full((m, 3), np.nan)
+    C = np.full((m, 3, 3), np.nan)
+    ok = np.zeros(m, dtype=bool)
+    if mine.size == 0:
+        return q, C, ok
+    tr = points.time[mine]
+    j = np.clip(np.searchsorted(tr, t, side="right") - 1, 0, tr.size - 1)
+    k = np.minimum(j + 1, tr.size - 1)
+    exact = tr[j] == t
+    inside = (t >= tr[0]) & (t <= tr[-1]) & ((tr[k] - tr[j]) <= max_gap)
+    ok = exact | (inside & (k > j))
+    span = np.where(k > j, tr[k] - tr[j], 1.0)
+    w = np.where(exact, 0.0, (t - tr[j]) / span)[:, None]
+    a, b = mine[j], mine[k]
+    q[ok] = ((1.0 - w) * points.q[a] + w * points.q[b])[ok]
+    C[ok] = ((1.0 - w)[:, :, None] ** 2 * points.C[a] + w[:, :, None] ** 2 * points.C[b])[ok]
+    return q, C, ok
 
 
 @dataclass(frozen=True, eq=False)

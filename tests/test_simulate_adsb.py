@@ -299,3 +299,19 @@ def test_compare_runs_on_the_radars_and_says_so(tmp_path, capsys):
     path.write_text(HEAD + ADSB)
     assert main(["compare", str(path), "--runs", "1", "--estimators", "ls"]) == 0
     assert "the ADS-B plots of ADSB are ignored in every run" in capsys.readouterr().err
+
+
+def test_address_pairs_of_the_mode_s_radar(sim):
+    from mudeca.tracker.adsb import address_pairs
+
+    p = sim.plot_arrays()
+    pairs = address_pairs(p, sim.sensors)
+    ids = sim.sensors.ids
+    assert len(pairs) > 100
+    assert set(np.array(ids)[p.sensor[pairs.index]]) == {"R1"}  # the only Mode S radar
+    truth = sim.plots[["truth_x", "truth_y", "truth_z"]].to_numpy()[pairs.index]
+    d = pairs.q - truth
+    good = ~np.isin([f"{a:06x}" for a in pairs.address], sim.faulty_adsb)
+    nees = np.einsum("ni,nij,nj->n", d[good], np.linalg.inv(pairs.C[good]), d[good])
+    assert nees.mean() == pytest.approx(3.0, rel=0.1)  # C(t) is the interpolated error's
+    np.testing.assert_allclose(d[~good].mean(axis=0), [1500.0, -800.0, 0.0], atol=20.0)

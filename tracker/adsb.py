@@ -53,8 +53,8 @@ from mudeca.tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 
-__all__ = ["EPU_TO_SIGMA", "NACP_EPU", "AdsbPoints", "RadarSubset", "adsb_at", "adsb_points",
-           "enu_axes", "nacp_sigma", "radar_subset"]
+__all__ = ["EPU_TO_SIGMA", "NACP_EPU", "AddressPairs", "AdsbPoints", "RadarSubset", "adsb_at",
+           "adsb_points", "address_pairs", "enu_axes", "nacp_sigma", "radar_subset"]
 
 _NM = 1852.0
 #: DO-260B NACp -> 95 % horizontal position bound (EPU), metres; NACp 0 is unknown (NaN).
@@ -263,6 +263,74 @@ def adsb_at(points: AdsbPoints, address: int, times: NDArray, max_gap: float = 3
     q[ok] = ((1.0 - w) * points.q[a] + w * points.q[b])[ok]
     C[ok] = ((1.0 - w)[:, :, None] ** 2 * points.C[a] + w[:, :, None] ** 2 * points.C[b])[ok]
     return q, C, ok
+
+
+@dataclass(frozen=True, eq=False)
+class AddressPairs:
+    """Radar plots paired with the ADS-B position of the same address at their time.
+
+    Attributes
+    ----------
+    index : ndarray of int, shape (n,)
+        Positions of the radar plots in the plot arrays.
+    address : ndarray of int, shape (n,)
+    q : ndarray, shape (n, 3)
+        The ADS-B position at the plot's time (:func:`adsb_at`), common frame.
+    C : ndarray, shape (n, 3, 3)
+        Its covariance.
+    """
+
+    index: NDArray[np.int64]
+    address: NDArray[np.int64]
+    q: Array
+    C: Array
+
+    def __len__(self) -> int:
+        return int(self.index.size)
+
+
+def address_pairs(plots: PlotArrays, sensors: SensorSet, points: AdsbPoints | None = None,
+                  max_gap: float = 3.0) -> AddressPairs:
+    """Pair every radar plot that has an address with that aircraft's ADS-B position.
+
+    The association a Mode S radar gives for free: radar plot ``i`` with
+    address ``a`` is paired with :func:`adsb_at` of ``a`` at ``time[i]``.
+    Plots whose address has no usable ADS-B report within ``max_gap`` are
+    left out.
+
+    Parameters
+    ----------
+    plots : PlotArrays
+        With ``address`` (``None``: no pairs).
+    sensors : SensorSet
+    points : AdsbPoints, optional
+        :func:`adsb_points` of ``plots`` (computed when not given).
+    max_gap : float
+        See :func:`adsb_at`, seconds.
+
+    Returns
+    -------
+    AddressPairs
+    """
+    empty = AddressPairs(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)),
+                         np.zeros((0, 3, 3)))
+    if plots.address is None or len(plots) == 0:
+        return empty
+    pts = adsb_points(plots, sensors) if points is None else points
+    radar = ~sensors.is_adsb[plots.sensor] & (plots.address >= 0)
+    idx, q, C = [], [], []
+    for a in np.intersect1d(plots.address[radar], pts.address[pts.usable]):
+        mine = np.flatnonzero(radar & (plots.address == a))
+        qa, Ca, ok = adsb_at(pts, int(a), plots.time[mine], max_gap)
+        idx.append(mine[ok])
+        q.append(qa[ok])
+        C.append(Ca[ok])
+    if not idx:
+        return empty
+    index = np.concatenate(idx)
+    o = np.argsort(index, kind="stable")
+    return AddressPairs(index[o], plots.address[index[o]], np.concatenate(q)[o],
+                        np.concatenate(C)[o])
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,10 +12,10 @@ from mudeca.tracker.adsb import (
     adsb_points,
     enu_axes,
     nacp_sigma,
-    radar_subset,
 )
 from mudeca.tracker.frames import enu_rotation, geodetic_to_common
 from mudeca.tracker.plots import PlotArrays, plot_geometry
+from mudeca.tracker.radar_subset import radar_subset
 from mudeca.tracker.sensors import SensorSet, make_adsb_sensor, make_sensor
 
 ORIGIN = (47.0, 8.0, 400.0)

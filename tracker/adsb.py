@@ -5,8 +5,10 @@ as a reference") reports positions, not polar measurements: latitude,
 longitude and geometric (WGS-84) height, with the aircraft's NACp (navigation
 accuracy category for position, DO-260B / EUROCONTROL CAT021 I090).  This
 module turns them into what the bias estimators use -- common-frame ENU points
-and their 3 x 3 noise covariance -- and splits a plot set into its radar and
-ADS-B parts.
+and their 3 x 3 noise covariance (:func:`adsb_points`), one aircraft's position
+at given times (:func:`adsb_at`) and the pairs a Mode S radar's addresses give
+(:func:`address_pairs`).  :mod:`mudeca.tracker.radar_subset` splits a plot set
+into its radar part.
 
 Noise model
 -----------
@@ -42,7 +44,7 @@ position (the common frame's origin) in ECEF (WGS-84 geodetic latitude), so
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,8 +55,8 @@ from mudeca.tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 
-__all__ = ["EPU_TO_SIGMA", "NACP_EPU", "AddressPairs", "AdsbPoints", "RadarSubset", "adsb_at",
-           "adsb_points", "address_pairs", "enu_axes", "nacp_sigma", "radar_subset"]
+__all__ = ["EPU_TO_SIGMA", "NACP_EPU", "AddressPairs", "AdsbPoints", "adsb_at", "adsb_points",
+           "address_pairs", "enu_axes", "nacp_sigma"]
 
 _NM = 1852.0
 #: DO-260B NACp -> 95 % horizontal position bound (EPU), metres; NACp 0 is unknown (NaN).
@@ -331,81 +333,3 @@ def address_pairs(plots: PlotArrays, sensors: SensorSet, points: AdsbPoints | No
     o = np.argsort(index, kind="stable")
     return AddressPairs(index[o], plots.address[index[o]], np.concatenate(q)[o],
                         np.concatenate(C)[o])
-
-
-@dataclass(frozen=True, eq=False)
-class RadarSubset:
-    """The radar part of a plot set (see :func:`radar_subset`).
-
-    Attributes
-    ----------
-    plots : PlotArrays
-        The radar plots, sensor indices renumbered into ``sensors``.
-    sensors : SensorSet
-        The radars only, in their order.
-    keep : ndarray of bool, shape (N,)
-        Which of the input plots are in ``plots``.
-    n_adsb : int
-        ADS-B plots left out.
-    adsb_ids : tuple of str
-        The ADS-B sources left out.
-    reference_moved : str or None
-        When the reference was an ADS-B source: the radar that is the
-        reference of ``sensors`` instead (the first radar).
-    """
-
-    plots: PlotArrays
-    sensors: SensorSet
-    keep: NDArray[np.bool_]
-    n_adsb: int
-    adsb_ids: tuple[str, ...]
-    reference_moved: str | None = None
-
-    def note(self) -> str | None:
-        """One line saying what was left out (``None`` when nothing was)."""
-        if not self.adsb_ids:
-            return None
-        ids = ", ".join(repr(i) for i in self.adsb_ids)
-        msg = (f"{self.n_adsb} ADS-B plots of {ids} ignored: the estimators do not use ADS-B "
-               "plots yet (radar plots only)")
-        if self.reference_moved is not None:
-            msg += f"; reference {self.reference_moved!r} instead of the ADS-B source"
-        return msg
-
-
-def radar_subset(plots: PlotArrays, sensors: SensorSet) -> RadarSubset:
-    """Split off the radars: their plots and sensor set, without any ADS-B source.
-
-    Parameters
-    ----------
-    plots : PlotArrays
-    sensors : SensorSet
-
-    Returns
-    -------
-    RadarSubset
-        The input unchanged (``keep`` all true) when there is no ADS-B source.
-
-    Raises
-    ------
-    ValueError
-        The set has no radar.
-    """
-    adsb = sensors.is_adsb
-    if not adsb.any():
-        return RadarSubset(plots, sensors, np.ones(len(plots), dtype=bool), 0, ())
-    radars = np.flatnonzero(~adsb)
-    if radars.size == 0:
-        raise ValueError("the sensors have no radar (only ADS-B sources)")
-    new_index = np.full(len(sensors), -1, dtype=np.int64)
-    new_index[radars] = np.arange(radars.size)
-    keep = ~adsb[plots.sensor]
-    sub = plots.take(keep)
-    sub = replace(sub, sensor=new_index[sub.sensor])
-    kept = [sensors[int(k)] for k in radars]
-    moved = None
-    if sensors.reference.is_adsb:
-        moved = kept[0].id
-        kept = [replace(s, reference=(j == 0)) for j, s in enumerate(kept)]
-    return RadarSubset(sub, SensorSet(tuple(kept), sensors.origin), keep,
-                       int((~keep).sum()), tuple(s.id for s in sensors if s.is_adsb), moved)

@@ -224,7 +224,7 @@ def require_radar(sensor: Sensor, what: str = "polar measurement model") -> None
     """Raise ``ValueError`` when ``sensor`` is an ADS-B source (it has no polar geometry).
 
     For code that iterates sensors for polar geometry (``g(z)``, ``R_i J_i``):
-    an ADS-B source must be filtered out first (:func:`mudeca.tracker.adsb.radar_subset`).
+    an ADS-B source must be filtered out first (:func:`mudeca.tracker.radar_subset.radar_subset`).
     """
     if sensor.is_adsb:
         raise ValueError(f"sensor {sensor.id!r} is an ADS-B source (kind = 'adsb'): it has no "

@@ -4,7 +4,7 @@ Until the bias estimators use ADS-B plots (CONTRACT.md section 6, "ADS-B as
 a reference"), ``mudeca estimate`` and ``mudeca fuse`` run the closed loop on
 the radar rows: :func:`radar_table` takes the ADS-B rows out of the usable
 plots -- counted and named in a note, never silently -- and the ADS-B sources
-out of the sensors (:func:`mudeca.tracker.adsb.radar_subset`).
+out of the sensors (:func:`mudeca.tracker.radar_subset.radar_subset`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 
 from mudeca.scenarios.io.plots import PlotTable
-from mudeca.tracker.adsb import radar_subset
+from mudeca.tracker.radar_subset import radar_subset
 from mudeca.tracker.sensors import SensorSet
 
 __all__ = ["radar_table"]

@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from mudeca.scenarios.simulation.simulate import SimulationResult
-from mudeca.tracker.adsb import radar_subset
+from mudeca.tracker.radar_subset import radar_subset
 
 __all__ = ["radar_only"]
 
@@ -34,7 +34,7 @@ def radar_only(sim: SimulationResult) -> tuple[SimulationResult, str | None]:
     view : SimulationResult
         ``sim`` itself when it has no ADS-B source; otherwise its radar rows
         (``plot_id`` renumbered from 0, the ADS-B columns dropped), the radar
-        sensors (:func:`mudeca.tracker.adsb.radar_subset`: the first radar is
+        sensors (:func:`mudeca.tracker.radar_subset.radar_subset`: the first radar is
         the reference when an ADS-B source was) and the scenario with the same
         sensors.
     note : str or None

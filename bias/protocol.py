@@ -78,18 +78,32 @@ class BiasEstimator(Protocol):
 
 
 def concat_plots(parts: list[PlotArrays]) -> PlotArrays:
-    """Concatenate plot arrays (velocities kept when any part has them, NaN elsewhere)."""
-    vel = None
-    if any(p.velocity is not None for p in parts):
-        vel = np.concatenate([np.full((len(p), 3), np.nan) if p.velocity is None
-                              else p.velocity for p in parts])
+    """Concatenate plot arrays.
+
+    An optional column (velocity, the ADS-B columns) is kept when any part has it,
+    NaN (address -1) in the parts without it.
+    """
+    def opt(name: str, width: int | None, fill: float | int):
+        if all(getattr(p, name) is None for p in parts):
+            return None
+        cols = []
+        for p in parts:
+            a = getattr(p, name)
+            if a is None:
+                a = np.full((len(p), width) if width else len(p), fill)
+            cols.append(a)
+        return np.concatenate(cols)
+
     return PlotArrays(
         np.concatenate([p.time for p in parts]),
         np.concatenate([p.sensor for p in parts]),
         np.concatenate([p.z for p in parts]),
         np.concatenate([p.altitude for p in parts]),
         np.concatenate([p.row for p in parts]),
-        vel,
+        velocity=opt("velocity", 3, np.nan),
+        lat=opt("lat", None, np.nan), lon=opt("lon", None, np.nan),
+        alt=opt("alt", None, np.nan), nacp=opt("nacp", None, np.nan),
+        address=opt("address", None, -1),
     )
 
 

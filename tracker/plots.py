@@ -122,7 +122,8 @@ class PlotArrays:
             np.asarray(z, dtype=float).reshape(n, 3),
             np.full(n, np.nan) if altitude is None else np.asarray(altitude, dtype=float),
             np.arange(n, dtype=np.int64) + 2 if row is None else np.asarray(row, dtype=np.int64),
-            opt(lat), opt(lon), opt(alt), opt(nacp), opt(address, np.int64),
+            lat=opt(lat), lon=opt(lon), alt=opt(alt), nacp=opt(nacp),
+            address=opt(address, np.int64),
         )
 
 

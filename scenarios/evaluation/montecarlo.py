@@ -134,7 +134,8 @@ def run_montecarlo(
             z = sim.z_true + np.asarray(bias, float)[p.sensor]
             z[:, 1] = wrap_azimuth(z[:, 1])
             z[~sim.sensors.is_3d[p.sensor], 2] = np.nan
-            nf = PlotArrays(p.time, p.sensor, z, p.altitude, p.row, true_velocity(sim))
+            nf = PlotArrays(p.time, p.sensor, z, p.altitude, p.row,
+                            velocity=true_velocity(sim))
             truth = solve_relative_bias(nf, labels, sim.sensors, "gls", max_iter=30,
                                         tol=1e-9, warn=False)
         else:

@@ -53,7 +53,8 @@ def noise_free_plots(sim: SimulationResult, t: float | None = None) -> PlotArray
     is3 = sim.sensors.is_3d[sim.sensor_index]
     z[~is3, 2] = np.nan
     base = sim.plot_arrays()
-    return PlotArrays(base.time, base.sensor, z, base.altitude, base.row, true_velocity(sim))
+    return PlotArrays(base.time, base.sensor, z, base.altitude, base.row,
+                      velocity=true_velocity(sim))
 
 
 def true_velocity(sim: SimulationResult) -> Array:

@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.alignment import Alignment
+from mudeca.tracker.adsb import adsb_points
 from mudeca.tracker.plots import PlotArrays, plot_geometry, sensor_geometry
 from mudeca.tracker.sensors import RANGE_GAIN, STRIDE, Sensor, SensorSet
 
@@ -278,7 +279,7 @@ def member_jacobian(A: Array, z: Array, velocity: Array | None, sensor: Sensor) 
 
 def _member(
     plots: PlotArrays, z: Array, sensor: Sensor, plot: IntArray, coef: Array, pos: IntArray,
-    G: int,
+    G: int, sensors: SensorSet | None = None,
 ):
     """Point, Jacobian and covariance of one member at the group times (component-major).
 
@@ -287,10 +288,19 @@ def _member(
     interpolated partner: two, ``1 - w`` and ``w``; a segment: the straight-line
     fit, :class:`mudeca.bias.alignment.Segments`), ``A_g = sum_j c_j A_j`` and
     ``C_g = sum_j c_j^2 C_j`` (independent plot noise).  The reference's
-    Jacobian is not computed (its bias is zero by definition).
+    Jacobian is not computed (its bias is zero by definition).  An ADS-B source
+    (the reference, CONTRACT.md section 6) gives each plot's reported position and
+    its NACp covariance in the common frame (:func:`mudeca.tracker.adsb.adsb_points`).
     """
     jac = not sensor.reference
-    _, _, q, A, C = sensor_geometry(z[plot], plots.altitude[plot], sensor, jac)
+    if sensor.is_adsb:
+        if jac:
+            raise ValueError(f"ADS-B source {sensor.id!r} can only be the reference")
+        pts = adsb_points(plots.take(plot), sensors)
+        q, A, C = np.ascontiguousarray(pts.q.T), None, np.ascontiguousarray(
+            pts.C.transpose(1, 2, 0))
+    else:
+        _, _, q, A, C = sensor_geometry(z[plot], plots.altitude[plot], sensor, jac)
     if A is not None:
         vel = None if plots.velocity is None else plots.velocity[plot]
         A = member_jacobian(A, z[plot], vel, sensor)
@@ -327,7 +337,7 @@ def _members(plots, z, sensors, al, members, g, p, entries=None):
     col = 0
     for s in members:
         ent = al.entries(g, s) if entries is None else entries[s]
-        y, A, C = _member(plots, z, sensors[s], *ent, g.size)
+        y, A, C = _member(plots, z, sensors[s], *ent, g.size, sensors)
         if A is not None and A.shape[1] != p:
             n = A.shape[1]
             Aloc = np.zeros((3, p, g.size))

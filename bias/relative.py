@@ -53,6 +53,9 @@ class RelativeBias:
         Time of the last data used (s), NaN when unknown.
     n_pairs : int
         Number of time-aligned pairs (or groups) that entered the estimate.
+    excluded_adsb : tuple of str
+        Addresses of aircraft whose ADS-B reports were excluded as faulty
+        (:mod:`mudeca.bias.adsb_check`; with an ADS-B reference only).
     """
 
     sensor_ids: tuple[str, ...]
@@ -62,6 +65,7 @@ class RelativeBias:
     determined: NDArray[np.bool_]
     time: float = float("nan")
     n_pairs: int = 0
+    excluded_adsb: tuple[str, ...] = ()
 
     @classmethod
     def zero(cls, sensors: SensorSet) -> RelativeBias:

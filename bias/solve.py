@@ -23,11 +23,12 @@ JSON) with a :class:`~mudeca.bias.relative.RankDeficientWarning`.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mudeca.bias.adsb_check import addresses_of, faulty_adsb_labels, usable_labels
 from mudeca.bias.alignment import Alignment, Segments, align, align_segments, screen_labels
 from mudeca.bias.compensation import compensate, full_matrix
 from mudeca.bias.model import Factors, active_slots, chi2_quantile, iter_factors
@@ -80,9 +81,11 @@ def build_alignment(
     (:func:`mudeca.bias.alignment.screen_labels` at that quantile), wrong
     associations that would spoil their segment's group.
     """
-    if screen_probability is not None:
-        labels = screen_labels(plots.time, plots.sensor, plots.z, labels,
-                               np.array([s.sigma for s in sensors]), screen_probability)
+    if screen_probability is not None:  # (radar plots: ADS-B reports keep their labels)
+        radar = ~sensors.is_adsb[plots.sensor]
+        screened = screen_labels(plots.time, plots.sensor, plots.z, np.where(radar, labels, -1),
+                                 np.array([s.sigma for s in sensors]), screen_probability)
+        labels = np.where(radar, screened, labels)
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if scheme not in SCHEMES:
@@ -513,6 +516,7 @@ def solve_relative_bias(
     """
     S = len(sensors)
     labels = np.asarray(labels, dtype=np.int64)
+    labels = usable_labels(plots, labels, sensors)  # (ADS-B reports of unknown accuracy out)
     given = plots  # the clock model's velocities: the caller's, else fitted (and re-fitted
     plots = with_label_velocity(given, labels, sensors)  # on compensated plots below)
     al = alignment if alignment is not None else build_alignment(
@@ -583,6 +587,19 @@ def solve_relative_bias(
                 break
             last_rejected = ne.meta["rejected"]
             rounds += 1
+    if outlier_probability is not None and sensors.reference.is_adsb and alignment is None:
+        bad = faulty_adsb_labels(plots, compensate(plots, X, sensors=sensors), labels, al,
+                                 sensors, outlier_probability)
+        if bad.size:  # an aircraft's ADS-B against every radar: out, and solve again
+            out = sensors.is_adsb[plots.sensor] & np.isin(labels, bad)
+            est = solve_relative_bias(
+                given, np.where(out, -1, labels), sensors, weighting, max_iter=max_iter,
+                tol=tol, max_gap=max_gap, mode=mode, initial=X, window=window,
+                forgetting=forgetting, t_end=t_end, warn=warn, report=report,
+                outlier_probability=outlier_probability,
+                honest_covariance=honest_covariance, scheme=scheme, origin=origin)
+            return replace(est, excluded_adsb=tuple(sorted(
+                set(est.excluded_adsb) | set(addresses_of(plots, out)))))
     K = None
     shared = not isinstance(al, Segments)  # segments use every plot once: K = H exactly
     if honest_covariance and shared and det.any() and (window is None and forgetting is None):

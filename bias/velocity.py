@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from mudeca.tracker.adsb import adsb_points
 from mudeca.tracker.plots import PlotArrays, plot_geometry
 from mudeca.tracker.sensors import TIME, SensorSet
 
@@ -88,9 +89,10 @@ def label_velocity(
         return out
     if window is None:
         window = default_window(plots, labels, sensors)
-    geo = plot_geometry(plots, sensors, z)
-    q = geo.q
-    w = 1.0 / np.maximum(np.einsum("iin->n", geo.Cc), 1e-12)
+    q, tr = common_points(plots, sensors, z)
+    bad = ~(np.isfinite(tr) & np.isfinite(q).all(axis=1))  # (an unusable ADS-B report)
+    w = np.where(bad, 0.0, 1.0 / np.maximum(np.where(bad, 1.0, tr), 1e-12))
+    q[bad] = 0.0
     use = np.flatnonzero(labels >= 0)
     if use.size < 2:
         return out
@@ -140,6 +142,31 @@ def label_velocity(
     v[good & still] = 0.0
     out[order] = v
     return out
+
+
+def common_points(plots: PlotArrays, sensors: SensorSet, z: Array | None = None
+                  ) -> tuple[Array, Array]:
+    """Every plot in the common frame ``(N, 3)`` and the trace of its covariance ``(N,)``.
+
+    Radar plots through the measurement model (at ``z``, default ``plots.z``),
+    ADS-B reports at their reported positions (NaN for an unusable NACp 0).
+    """
+    n = len(plots)
+    q = np.full((n, 3), np.nan)
+    tr = np.full(n, np.nan)
+    adsb = sensors.is_adsb[plots.sensor] if n else np.zeros(0, dtype=bool)
+    radar = np.flatnonzero(~adsb)
+    if radar.size:
+        zz = plots.z if z is None else z
+        sub = plots.take(radar)
+        geo = plot_geometry(sub, sensors, zz[radar])
+        q[radar] = geo.q
+        tr[radar] = np.einsum("iin->n", geo.Cc)
+    if adsb.any():
+        pts = adsb_points(plots, sensors)
+        q[pts.index] = pts.q
+        tr[pts.index] = np.einsum("nii->n", pts.C)
+    return q, tr
 
 
 def needs_velocity(sensors: SensorSet) -> bool:

@@ -190,8 +190,22 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
     notes: list[str] = []
-    table, sensors, n_adsb = _radar_plots(args, sensors, label_column=args.associate_by,
-                                          notes=notes)
+    use_adsb = sensors.reference.is_adsb and args.estimator in ("ls", "gls")
+    if use_adsb:  # absolute registration against ADS-B, plots associated by address
+        if args.report is not None:
+            raise InputError("--report with an ADS-B reference is not supported yet")
+        if args.associate_by != "address":
+            raise InputError(f"--associate-by {args.associate_by}: with an ADS-B reference "
+                             "the plots are associated by their Mode S 'address'")
+        table, n_adsb = _read_plots(args, sensors, notes=notes), 0
+        if table.arrays.address is None:
+            raise InputError(f"{args.plots}: no 'address' column", path=str(args.plots))
+        from dataclasses import replace
+
+        table = replace(table, labels=table.arrays.address)  # -1: no address (not used)
+    else:
+        table, sensors, n_adsb = _radar_plots(args, sensors, label_column=args.associate_by,
+                                              notes=notes)
     labels = table.labels if table.labels is not None else column_labels(table,
                                                                           args.associate_by)
     plots = table.arrays
@@ -209,9 +223,12 @@ def cmd_estimate(args: argparse.Namespace) -> int:
 
         warn_undetermined(sensors, res.estimate)
     _report_warnings(caught, notes)
+    extra_json = _adsb_extra(n_adsb) or {}
+    if use_adsb:
+        extra_json["adsb_excluded"] = list(res.estimate.excluded_adsb)
     write_result_json(args.out, sensors.reference.id, args.estimator,
                       res.estimate.to_dict(sensors), res.plots_used, table.rejected,
-                      extra=_adsb_extra(n_adsb))
+                      extra=extra_json or None)
     if args.history:
         write_history_csv(args.history, history_frame(res.history, sensors))
     from mudeca.bias.solve import compensate
@@ -221,6 +238,10 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     _print_estimate(res.estimate, sensors)
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
     extra += f", {n_adsb} ADS-B plots ignored" if n_adsb else ""
+    if use_adsb:
+        ex = res.estimate.excluded_adsb
+        extra += (f", ADS-B of {len(ex)} aircraft excluded as faulty ({', '.join(ex)})"
+                  if ex else ", no ADS-B aircraft excluded")
     print(f"{res.plots_used} plots used{extra}; wrote {_and([args.out, args.history, page])}")
     return 0
 

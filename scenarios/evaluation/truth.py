@@ -13,6 +13,8 @@ the estimation loop imports it.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
@@ -53,8 +55,7 @@ def noise_free_plots(sim: SimulationResult, t: float | None = None) -> PlotArray
     is3 = sim.sensors.is_3d[sim.sensor_index]
     z[~is3, 2] = np.nan
     base = sim.plot_arrays()
-    return PlotArrays(base.time, base.sensor, z, base.altitude, base.row,
-                      velocity=true_velocity(sim))
+    return replace(base, z=z, velocity=true_velocity(sim))  # (ADS-B columns as they are)
 
 
 def true_velocity(sim: SimulationResult) -> Array:

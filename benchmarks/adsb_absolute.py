@@ -8,12 +8,17 @@ seed: error / sqrt(CRLB) of each radar's range, azimuth and elevation, whether t
 faulty aircraft was excluded, and the same solve without any outlier handling.
 
     python benchmarks/adsb_absolute.py --seeds 20
+    python benchmarks/adsb_absolute.py --seeds 20 --with-clock   # + clocks and a range gain
+
+``--with-clock`` gives ERA a clock offset of -0.2 s and ERB one of 0.4 s and a range gain
+of 60 ppm, and both radars estimate them (absolute, against ADS-B).
 """
 
 from __future__ import annotations
 
 import argparse
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -22,21 +27,44 @@ from mudeca.bias.crlb import crlb
 from mudeca.bias.solve import solve_relative_bias
 from mudeca.scenarios.evaluation.truth import absolute_bias_table, noise_free_plots, truth_labels
 from mudeca.scenarios.simulation.library import load_scenario
+from mudeca.scenarios.simulation.scenario import scenario_from_string
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.measurement import wrap_angle
-from mudeca.tracker.sensors import STRIDE
+from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE
+
+#: ``--with-clock``: (scenario line, replacement).
+CLOCKS = {
+    "ERA": ("bias = { range = 120.0, azimuth = -0.15, elevation = 0.08 }",
+            'bias = { range = 120.0, azimuth = -0.15, elevation = 0.08, time = -0.2 }\n'
+            'estimate = ["range", "azimuth", "elevation", "time"]'),
+    "ERB": ("bias = { range = 250.0, azimuth = 0.3, elevation = -0.35 }",
+            'bias = { range = 250.0, azimuth = 0.3, elevation = -0.35, range_gain = 60.0, '
+            'time = 0.4 }\nestimate = ["range", "azimuth", "elevation", "range_gain", "time"]'),
+}
 
 
-def one(seed: int) -> tuple[list[dict], bool]:
-    sim = simulate(load_scenario("adsb"), seed=seed)
+def scenario(with_clock: bool):
+    if not with_clock:
+        return load_scenario("adsb")
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "simulation" / "builtin"
+            / "adsb.toml").read_text()
+    for old, new in CLOCKS.values():
+        assert old in text
+        text = text.replace(old, new)
+    return scenario_from_string(text, "adsb_clock.toml")
+
+
+def one(sc, seed: int) -> tuple[list[dict], bool]:
+    sim = simulate(sc, seed=seed)
     S, lab = sim.sensors, truth_labels(sim)
-    ab = absolute_bias_table(sim)
+    ab = absolute_bias_table(sim)  # (ADS-B is unbiased: the absolute biases are the truth)
     nf = noise_free_plots(sim)
     X = np.zeros((len(S), STRIDE))
     for k, s in enumerate(S):
         if not s.is_adsb:
             X[k, :3] = [ab[s.id]["range"], np.radians(ab[s.id]["azimuth"]),
                         np.radians(ab[s.id]["elevation"])]
+            X[k, 3:] = [ab[s.id].get("range_gain", 0.0), ab[s.id].get("time", 0.0)]
     sd = np.sqrt(np.diag(crlb(nf, lab, S, X)))
     rows = []
     with warnings.catch_warnings():
@@ -46,13 +74,14 @@ def one(seed: int) -> tuple[list[dict], bool]:
     for k, s in enumerate(S):
         if s.is_adsb:
             continue
-        for c, name in enumerate(("range", "azimuth", "elevation")):
+        for c in s.bias_index:
             j = STRIDE * k + c
             for what, e in (("excluded", est), ("no outlier handling", raw)):
                 d = e.vector[j] - X[k, c]
-                d = float(wrap_angle(d)) if c else float(d)
-                rows.append({"seed": seed, "run": what, "radar": s.id, "component": name,
-                             "z": d / sd[j], "s": e.sigma(s.id)[c] / sd[j]})
+                d = float(wrap_angle(d)) if c in (1, 2) else float(d)
+                rows.append({"seed": seed, "run": what, "radar": s.id,
+                             "component": BIAS_COMPONENTS[c], "z": d / sd[j],
+                             "s": e.sigma(s.id, full=True)[c] / sd[j]})
     return rows, set(est.excluded_adsb) == set(sim.faulty_adsb)
 
 
@@ -60,13 +89,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--with-clock", action="store_true")
     a = ap.parse_args()
+    sc = scenario(a.with_clock)
     rows, hits = [], 0
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        r, ok = one(seed)
+        r, ok = one(sc, seed)
         rows += r
         hits += ok
-        z = [f"{x['radar']} {x['component'][:2]} {x['z']:+.2f}" for x in r
+        z = [f"{x['radar']} {x['component'][:4]} {x['z']:+.2f}" for x in r
              if x["run"] == "excluded"]
         print(f"seed {seed}: faulty excluded (and nothing else): {ok}; " + ", ".join(z),
               flush=True)

@@ -190,13 +190,13 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
     notes: list[str] = []
-    use_adsb = sensors.reference.is_adsb and args.estimator in ("ls", "gls")
-    if use_adsb:  # absolute registration against ADS-B, plots associated by address
+    # absolute registration against ADS-B: the plots associated by Mode S address (another
+    # column, another estimator: the radar plots only, as the closed loop)
+    use_adsb = (sensors.reference.is_adsb and args.estimator in ("ls", "gls")
+                and args.associate_by == "address")
+    if use_adsb:
         if args.report is not None:
             raise InputError("--report with an ADS-B reference is not supported yet")
-        if args.associate_by != "address":
-            raise InputError(f"--associate-by {args.associate_by}: with an ADS-B reference "
-                             "the plots are associated by their Mode S 'address'")
         table, n_adsb = _read_plots(args, sensors, notes=notes), 0
         if table.arrays.address is None:
             raise InputError(f"{args.plots}: no 'address' column", path=str(args.plots))

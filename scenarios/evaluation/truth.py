@@ -117,17 +117,25 @@ def absolute_bias_table(sim: SimulationResult, t: float | None = None) -> dict[s
     ADS-B sources (no polar bias) are not in the table.
 
     Geometry-dependent factors (scan, lag) are averaged over the radar's target plots.
+    A range gain (ppm) and a clock offset (s) are components of their own
+    (CONTRACT.md section 6): given as ``range_gain`` and ``time`` when the radar
+    has them, and not folded into the polar offsets.
     """
+    from mudeca.scenarios.simulation.error_models import ClockBias, RangeGainBias, SensorBias
+
     if t is None:
         t = float(sim.plots["time"].max())
     out: dict[str, dict] = {}
     for k, s in enumerate(sim.sensors):
         if s.is_adsb:  # an ADS-B source has no polar bias
             continue
+        models = sim.bias_models[k].models
+        polar = SensorBias(tuple(mo for mo in models
+                                 if not isinstance(mo, ClockBias | RangeGainBias)))
         m = (sim.sensor_index == k) & ~sim.clutter
         if np.any(m):
-            b = sim.bias_models[k].evaluate(np.full(int(m.sum()), float(t)), sim.z_true[m],
-                                            sim.z_rate[m]).mean(axis=0)
+            b = polar.evaluate(np.full(int(m.sum()), float(t)), sim.z_true[m],
+                               sim.z_rate[m]).mean(axis=0)
         else:
             b = np.zeros(3)
         out[s.id] = {
@@ -135,6 +143,12 @@ def absolute_bias_table(sim: SimulationResult, t: float | None = None) -> dict[s
             "azimuth": float(np.degrees(b[1])),
             "elevation": float(np.degrees(b[2])) if s.is_3d else None,
         }
+        gain = [mo.ppm for mo in models if isinstance(mo, RangeGainBias)]
+        clock = {mo.offset for mo in models if isinstance(mo, ClockBias)}
+        if gain:
+            out[s.id]["range_gain"] = float(sum(gain))
+        if clock:
+            out[s.id]["time"] = float(clock.pop())
     return out
 
 

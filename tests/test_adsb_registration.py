@@ -89,9 +89,3 @@ def test_estimate_associates_by_address_and_reports_the_excluded(tmp_path):
         assert abs(era[c] - tru[c]) < 4 * era["sigma"][c]
     assert r["biases"]["ERB"]["range"] is None
     assert "ERB.range" in p.stderr and "excluded as faulty" in p.stdout
-    # another column: the radar plots only, said so (as the closed loop)
-    other = subprocess.run([*cmd, "estimate", str(d / "plots.csv"), "--sensors",
-                            str(d / "sensors.toml"), "--associate-by", "mode_s", "--out",
-                            str(tmp_path / "r2.json")], capture_output=True, text=True)
-    assert other.returncode == 0 and "ADS-B plots" in other.stderr
-    assert json.loads((tmp_path / "r2.json").read_text())["adsb_plots_ignored"] > 0

@@ -7,7 +7,7 @@ arrive, over everything so far or a sliding window.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -202,6 +202,7 @@ class BatchLeastSquares:
         self._parts: list[PlotArrays] = []
         self._labels: list[IntArray] = []
         self._current = RelativeBias.zero(self.sensors)
+        self._excluded_adsb: set[str] = set()  # ADS-B aircraft excluded as faulty
         self._dirty = False
         self._t = float("nan")
         self._full: FullSolveState | None = None  # state of the last full re-solve
@@ -256,7 +257,7 @@ class BatchLeastSquares:
     def update(self, batch: AssociatedBatch) -> None:
         if np.isnan(self._origin) and len(batch.plots):
             self._origin = float(batch.plots.time.min())
-        keep = batch.labels >= 0
+        keep = (batch.labels >= 0) & ~self._faulty_rows(batch.plots)
         if not np.any(keep):
             return
         self._parts.append(batch.plots.take(keep))
@@ -266,6 +267,20 @@ class BatchLeastSquares:
         self._dirty = True
         if self.window is not None and len(self._parts) > 1:
             self._compact(self._t - 2.0 * self.window)
+
+    def _faulty_rows(self, plots: PlotArrays) -> np.ndarray:
+        """The ADS-B reports of aircraft a solve has excluded as faulty (they stay out)."""
+        if not self._excluded_adsb or plots.address is None:
+            return np.zeros(len(plots), dtype=bool)
+        bad = np.array([int(a, 16) for a in self._excluded_adsb], dtype=np.int64)
+        return self.sensors.is_adsb[plots.sensor] & np.isin(plots.address, bad)
+
+    def _marked(self, est: RelativeBias) -> RelativeBias:
+        """``est`` listing every aircraft excluded so far (:mod:`mudeca.bias.adsb_check`)."""
+        self._excluded_adsb |= set(est.excluded_adsb)
+        if tuple(sorted(self._excluded_adsb)) == est.excluded_adsb:
+            return est
+        return replace(est, excluded_adsb=tuple(sorted(self._excluded_adsb)))
 
     def _compact(self, t_min: float) -> None:
         plots = concat_plots(self._parts)
@@ -287,6 +302,7 @@ class BatchLeastSquares:
                 full.n = self._n  # re-linearising would change nothing: next check later
             self._current = self._incremental()
             self._retire()
+        self._current = self._marked(self._current)
         self._dirty = False
         return self._current
 
@@ -370,12 +386,16 @@ class BatchLeastSquares:
         equations, everything is re-solved instead.
         """
         if self._parts:
+            # (an ADS-B reference: the full solve tests every aircraft's reports at the end,
+            # which absorbing segment by segment does not; the groups were tested one by one)
             if (self._full is not None and self.window is None
+                    and not self.sensors.reference.is_adsb
                     and (self._retired or self._at_linearisation_point())):
                 self._current = self._incremental(final=True)
                 self._full = None  # everything is in: more data start from a full solve
             else:
                 self._current = self._full_solve(everything=True)
+            self._current = self._marked(self._current)
             self._dirty = False
         return self._current
 
@@ -469,8 +489,7 @@ class BatchLeastSquares:
         cov = est.covariance.copy()
         d = mon.slots
         cov[d, d] += mon.q * self.window / 3.0
-        return RelativeBias(est.sensor_ids, est.reference, est.vector, cov, est.determined,
-                            time=est.time, n_pairs=est.n_pairs)
+        return replace(est, covariance=cov)
 
     def _incremental(self, final: bool = False) -> RelativeBias:
         """Full-solve normal equations + the segments completed since, each linearised once.
@@ -529,6 +548,7 @@ class BatchLeastSquares:
             self._labels[k:] = [lab[~later], lab[later]]
         if not np.any(m):
             return self._current
+        m &= ~self._faulty_rows(sub)
         ps, ls_ = sub.take(m), lab[m]
         if needs_velocity(self.sensors):  # the clock model's velocities, with the part
             ctx = self._parts[k - 1] if k > 0 else None  # before as context for the fit

@@ -31,6 +31,7 @@ NOTEBOOKS = [
     "03_augmented_ekf.ipynb",
     "04_closed_loop_association.ipynb",
     "05_ls_vs_ekf.ipynb",
+    "06_registering_a_recording.ipynb",
 ]
 CELL_TIMEOUT = 90  # seconds per cell
 

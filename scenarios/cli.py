@@ -26,7 +26,6 @@ from mudeca.scenarios.cli_args import (  # noqa: F401  (build_parser, _loop_conf
 )
 from mudeca.scenarios.io import (
     column_labels,
-    fused_table,
     read_plots,
     read_sensors,
     write_history_csv,
@@ -35,6 +34,7 @@ from mudeca.scenarios.io import (
 )
 from mudeca.scenarios.io.checks import check_writable
 from mudeca.scenarios.io.errors import InputError, InputWarning
+from mudeca.scenarios.io.progress import show_progress
 from mudeca.tracker.sensors import SensorSet
 
 
@@ -151,7 +151,8 @@ def cmd_convert(args: argparse.Namespace) -> int:
     raw = read_bytes(args.recording)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", InputWarning)
-        rec = read_recording(raw, args.recording, skip_invalid=args.skip_invalid)
+        rec = read_recording(raw, args.recording, skip_invalid=args.skip_invalid,
+                             progress=False if args.quiet else None)
         plots, summary = recording_to_plots(rec, sensors, args.date, args.sensors)
     _report_warnings(caught)
     write_plots(plots, args.out)
@@ -241,40 +242,75 @@ def _read_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str 
     return table
 
 
+def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
+                   notes: list[str]):
+    """The closed loop over ``args.plots`` read in chunks (read whole with ``--report``).
+
+    Returns the table read whole (``--report``) or None, and the
+    :class:`~mudeca.scenarios.io.stream_loop.StreamedLoop`.
+    """
+    from mudeca.bias.loop import MuDecaLoop, loop_estimator
+    from mudeca.bias.solve import warn_undetermined
+    from mudeca.scenarios.io.plot_stream import table_size
+    from mudeca.scenarios.io.progress import progress_bar
+    from mudeca.scenarios.io.stream_loop import stream_loop, stream_table
+
+    config = _loop_config(args)
+
+    def make_loop() -> MuDecaLoop:
+        est = loop_estimator(args.estimator, sensors, config, scheme=args.alignment,
+                             **estimator_options(args))
+        return MuDecaLoop(sensors, est, config)
+
+    table = None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RankDeficientWarning)
+        warnings.simplefilter("always", InputWarning)
+        if args.report:  # the report shows the whole table
+            table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
+            res = stream_table(table, make_loop, keep=True)
+        else:
+            total, unit = table_size(args.plots)
+            with progress_bar(total, f"read {args.plots}", unit, args.quiet) as bar:
+                res = stream_loop(args.plots, sensors, make_loop, skip_invalid=args.skip_invalid,
+                                  keep=keep, advance=bar.update, restart=bar.reset)
+        warn_undetermined(sensors, res.estimate)
+    _report_warnings(caught, notes)
+    return table, res
+
+
 def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
     notes: list[str] = []
-    table = _read_plots(args, sensors, notes=notes)
-    res = _closed_loop(args, sensors, table, fuse=False, notes=notes)
-    used = int((res.labels >= 0).sum())
+    table, res = _streamed_loop(args, sensors, keep=bool(args.report), notes=notes)
     write_result_json(args.out, sensors.reference.id, args.estimator,
-                      res.estimate.to_dict(sensors), used, table.rejected)
+                      res.estimate.to_dict(sensors), res.used, res.rejected)
     if args.history:
         write_history_csv(args.history, history_frame(res.history, sensors))
-    page = _write_report(args, table, sensors, res.labels, res.z_compensated, res.estimate,
-                         res.history, notes)
+    page = (_write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
+                          res.history, notes) if table is not None else None)
     _print_estimate(res.estimate, sensors)
-    n_tracks = np.unique(res.labels[res.labels >= 0]).size
-    extra = f", {len(table.rejected)} rejected" if table.rejected else ""
-    print(f"closed loop: {used} of {len(table.arrays)} plots associated with {n_tracks} tracks"
-          f"{extra}; wrote {_and([args.out, args.history, page])}")
+    extra = f", {len(res.rejected)} rejected" if res.rejected else ""
+    print(f"closed loop: {res.used} of {res.n_plots} plots associated with {res.n_tracks} "
+          f"tracks{extra}; wrote {_and([args.out, args.history, page])}")
     return 0
 
 
 def cmd_fuse(args: argparse.Namespace) -> int:
+    from mudeca.scenarios.io.fused_writer import write_fused
+    from mudeca.scenarios.io.progress import progress_bar
+
     _check_outputs(args, args.out)
     sensors = read_sensors(args.sensors, reference=args.reference)
     notes: list[str] = []
-    table = _read_plots(args, sensors, notes=notes)
-    res = _closed_loop(args, sensors, table, fuse=True, notes=notes)
-    out = fused_table(table, res, sensors)
-    write_plots(out, args.out)
-    page = _write_report(args, table, sensors, res.labels, res.z_compensated, res.estimate,
-                         res.history, notes)
+    table, res = _streamed_loop(args, sensors, keep=True, notes=notes)
+    n_fused = len(res.fused.time) if res.fused is not None else 0
+    with progress_bar(res.rows + n_fused, f"write {args.out}", "rows", args.quiet) as bar:
+        write_fused(args.out, args.plots, res, sensors,
+                    chunks=[table] if table is not None else None, advance=bar.update)
+    page = (_write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
+                          res.history, notes) if table is not None else None)
     _print_estimate(res.estimate, sensors)
-    plot_rows = (out["kind"] == "plot").to_numpy()
-    track = out["track"].to_numpy()[plot_rows]
-    print(f"{int(plot_rows.sum())} plots ({int((track >= 0).sum())} associated, "
-          f"{np.unique(track[track >= 0]).size} tracks) and {int((~plot_rows).sum())} fused "
+    print(f"{res.rows} plots ({res.used} associated, {res.n_tracks} tracks) and {n_fused} fused "
           f"plots; wrote {_and([args.out, page])}")
     return 0
 
@@ -315,7 +351,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     try:
         table, extra = compare(scen, args.runs, args.estimators, workers=args.workers,
                                scheduler=client, first_seed=args.first_seed,
-                               config=_loop_config(args), progress=sys.stderr.isatty())
+                               config=_loop_config(args), progress=show_progress(args.quiet))
     finally:
         if client is not None:
             close_client(client)

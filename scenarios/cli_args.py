@@ -134,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="plots table (.csv or .parquet)")
     vp.add_argument("--skip-invalid", action="store_true",
                     help="count and list malformed data blocks instead of failing")
+    _quiet_arg(vp)
 
     ep = sub.add_parser("estimate", help="estimate relative biases from plots",
                         description="Estimate relative biases from the plots of unlabelled, "
@@ -150,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     ep.add_argument("--skip-invalid", action="store_true",
                     help="report unusable rows in 'rejected' instead of failing")
     _report_arg(ep)
+    _quiet_arg(ep)
     ep.add_argument("--mode", default="joint", choices=("joint", "reference"),
                     help="with --associate-by: joint solve over all overlapping pairs, or each "
                          "radar against the reference")
@@ -172,6 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     fp.add_argument("--skip-invalid", action="store_true",
                     help="leave unusable rows uncompensated (track -1) instead of failing")
     _report_arg(fp)
+    _quiet_arg(fp)
     _loop_options(fp, CLOSED_LOOP_INTERVAL)
 
     rp = sub.add_parser("run", help="run a scenario end to end through the closed loop",
@@ -212,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--first-seed", type=_seed, default=0, metavar="SEED",
                     help="seed of the first run (run k uses first seed + k)")
     _trajectories_arg(cp)
+    _quiet_arg(cp)
     _loop_options(cp, CLOSED_LOOP_INTERVAL)
     return p
 
@@ -282,6 +286,11 @@ def _report_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--report", default=None, metavar="DIR",
                    help="also write DIR/index.html: a self-contained page (figures embedded) "
                         "to judge the registration without truth")
+
+
+def _quiet_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar (there is none either when stderr is not a terminal)")
 
 
 def _trajectories_arg(p: argparse.ArgumentParser) -> None:

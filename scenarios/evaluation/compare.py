@@ -165,12 +165,12 @@ def compare(
         ``finals`` (estimator -> final errors per run), ``slots``, ``sd``,
         ``truth``, ``sensors``, ``nis_t`` (estimator -> :func:`nis_against_time`).
     """
-    from tqdm import tqdm
+    from mudeca.scenarios.io.progress import progress_bar
 
     seeds = list(range(first_seed, first_seed + runs))
     jobs = [(scenario, s, list(estimators), config) for s in seeds]
     results: list[RunResult] = []
-    bar = tqdm(total=runs, desc=f"compare {scenario.name}", disable=not progress, unit="run")
+    bar = progress_bar(runs, f"compare {scenario.name}", "run", quiet=not progress)
     for r in ordered_map(_one_seed, jobs, workers=workers, scheduler=scheduler):
         results.extend(r)
         bar.update()

@@ -12,6 +12,7 @@ track's label, -1 when not associated or unusable).  Rows of
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -19,10 +20,12 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from mudeca.scenarios.io.plots import PlotTable
+from mudeca.scenarios.io.table_text import SourceCells
 from mudeca.tracker.measurement import wrap_azimuth_deg
 from mudeca.tracker.sensors import SensorSet
 
 if TYPE_CHECKING:
+    from mudeca.bias.fusion import FusedPlots
     from mudeca.bias.loop import LoopResult
 
 
@@ -45,24 +48,11 @@ def fused_table(table: PlotTable, result: LoopResult, sensors: SensorSet) -> pd.
     """
     if result.fused is None:
         raise ValueError("the loop result has no fused plots (run the loop with fuse=True)")
-    frame = carried_columns(table)
-    n = len(frame)
-    comp = np.full((n, 3), np.nan)
-    track = np.full(n, -1, dtype=np.int64)
-    valid = np.flatnonzero(table.valid)
-    comp[valid] = result.z_compensated
-    track[valid] = result.labels
     is3 = sensors.is_3d[table.arrays.sensor]
-    comp[valid[~is3], 2] = np.nan
-    frame.insert(0, "kind", "plot")
-    frame["range_compensated"] = comp[:, 0]
-    frame["azimuth_compensated"] = np.where(np.isnan(comp[:, 1]), np.nan,
-                                            wrap_azimuth_deg(np.degrees(comp[:, 1])))
-    frame["elevation_compensated"] = np.degrees(comp[:, 2])
-    frame["track"] = track
-    fused = result.fused.to_frame()
-    fused.insert(0, "kind", "fused")
-    out = pd.concat([_nullable_ints(frame), _nullable_ints(fused)], ignore_index=True,
+    frame = plot_rows(carried_columns(table), table.valid, result.z_compensated, result.labels,
+                      is3)
+    fused = fused_rows(result.fused)
+    out = pd.concat([nullable_ints(frame), nullable_ints(fused)], ignore_index=True,
                     sort=False)
     for c in out.columns:  # integer columns with no gap stay plain integers
         dt = out[c].dtype
@@ -71,7 +61,47 @@ def fused_table(table: PlotTable, result: LoopResult, sensors: SensorSet) -> pd.
     return out
 
 
-def _nullable_ints(frame: pd.DataFrame) -> pd.DataFrame:
+def plot_rows(frame: pd.DataFrame, valid: NDArray[np.bool_], z_compensated: NDArray[np.float64],
+              labels: NDArray[np.int64], is_3d: NDArray[np.bool_]) -> pd.DataFrame:
+    """The ``kind = "plot"`` rows: the carried columns, then the compensation and the track.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The input rows as carried (:func:`carried_columns`); changed in place.
+    valid : ndarray of bool, shape (len(frame),)
+        The rows the loop ran on.
+    z_compensated : ndarray, shape (n_valid, 3)
+        Their compensated range (m), azimuth and elevation (rad).
+    labels : ndarray of int, shape (n_valid,)
+        Their confirmed track labels.
+    is_3d : ndarray of bool, shape (n_valid,)
+        Which of them are 3-D sensors' plots.
+    """
+    n = len(frame)
+    comp = np.full((n, 3), np.nan)
+    track = np.full(n, -1, dtype=np.int64)
+    idx = np.flatnonzero(valid)
+    comp[idx] = z_compensated
+    track[idx] = labels
+    comp[idx[~is_3d], 2] = np.nan
+    frame.insert(0, "kind", "plot")
+    frame["range_compensated"] = comp[:, 0]
+    frame["azimuth_compensated"] = np.where(np.isnan(comp[:, 1]), np.nan,
+                                            wrap_azimuth_deg(np.degrees(comp[:, 1])))
+    frame["elevation_compensated"] = np.degrees(comp[:, 2])
+    frame["track"] = track
+    return frame
+
+
+def fused_rows(fused: FusedPlots) -> pd.DataFrame:
+    """The ``kind = "fused"`` rows (:meth:`~mudeca.bias.fusion.FusedPlots.to_frame`)."""
+    out = fused.to_frame()
+    out.insert(0, "kind", "fused")
+    return out
+
+
+def nullable_ints(frame: pd.DataFrame) -> pd.DataFrame:
     """Integer columns as pandas' nullable integers, so that the concatenation keeps them whole.
 
     (A plain ``int64`` column that is absent from the other part would become
@@ -86,6 +116,14 @@ def _nullable_ints(frame: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class RawRows:
+    """Rows as read, not validated (one chunk): what :func:`carried_columns` reads."""
+
+    frame: pd.DataFrame
+    cells: SourceCells | None
+
+
 def _written(series: pd.Series) -> NDArray[np.object_]:
     """The text pandas writes to a CSV for each cell of ``series`` (``""`` when missing)."""
     missing = series.isna().to_numpy()
@@ -94,7 +132,7 @@ def _written(series: pd.Series) -> NDArray[np.object_]:
     return out
 
 
-def carried_columns(table: PlotTable) -> pd.DataFrame:
+def carried_columns(table: PlotTable | RawRows) -> pd.DataFrame:
     """The input table's columns as ``fuse`` writes them back: integers and text exact.
 
     A CSV column whose values, written back, give exactly the text of the file
@@ -119,7 +157,7 @@ def carried_columns(table: PlotTable) -> pd.DataFrame:
     frame = table.frame.copy()
     text = table.cells.text() if table.cells is not None else None
     if text is None:
-        return _nullable_ints(frame)
+        return nullable_ints(frame)
     for c in frame.columns:
         s = frame[c]
         raw = text[c].to_numpy(dtype=object)

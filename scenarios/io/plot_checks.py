@@ -39,6 +39,8 @@ __all__ = [
     "PLOT_LIMITS",
     "check_epochs",
     "duplicate_rows",
+    "epoch_gap_error",
+    "epoch_span_error",
     "elevation_on_2d",
     "limit_reason",
 ]
@@ -131,19 +133,29 @@ def check_epochs(time: NDArray[np.float64], line: NDArray[np.int64], src: str) -
     k = int(np.argmax(gaps))
     if gaps[k] > MAX_TIME_GAP:
         a, b = order[k], order[k + 1]
-        raise InputError(
-            f"{src}: the time column mixes epochs: line {line[b]} has time {t[k + 1]:.6g} s but "
-            f"line {line[a]} has {t[k]:.6g} s, {gaps[k]:.3g} s apart with no plot in between "
-            f"(more than {MAX_TIME_GAP:g} s): give every time in one epoch (e.g. all Unix "
-            "seconds, or all seconds from the start)",
-            path=src, line=int(line[b]), key="time")
-    span = t[-1] - t[0]
-    if span > MAX_TIME_SPAN:
-        raise InputError(
-            f"{src}: the times span {span:.3g} s (line {line[order[0]]} to line "
-            f"{line[order[-1]]}), more than a year ({MAX_TIME_SPAN:g} s): the column mixes "
-            "epochs or recordings; give one recording per file",
-            path=src, key="time")
+        raise epoch_gap_error(src, float(t[k]), int(line[a]), float(t[k + 1]), int(line[b]))
+    if t[-1] - t[0] > MAX_TIME_SPAN:
+        raise epoch_span_error(src, float(t[-1] - t[0]), int(line[order[0]]),
+                               int(line[order[-1]]))
+
+
+def epoch_gap_error(src: str, t_a: float, line_a: int, t_b: float, line_b: int) -> InputError:
+    """The message of a gap of more than :data:`MAX_TIME_GAP` between successive times."""
+    return InputError(
+        f"{src}: the time column mixes epochs: line {line_b} has time {t_b:.6g} s but "
+        f"line {line_a} has {t_a:.6g} s, {t_b - t_a:.3g} s apart with no plot in between "
+        f"(more than {MAX_TIME_GAP:g} s): give every time in one epoch (e.g. all Unix "
+        "seconds, or all seconds from the start)",
+        path=src, line=line_b, key="time")
+
+
+def epoch_span_error(src: str, span: float, line_first: int, line_last: int) -> InputError:
+    """The message of times that span more than :data:`MAX_TIME_SPAN`."""
+    return InputError(
+        f"{src}: the times span {span:.3g} s (line {line_first} to line "
+        f"{line_last}), more than a year ({MAX_TIME_SPAN:g} s): the column mixes "
+        "epochs or recordings; give one recording per file",
+        path=src, key="time")
 
 
 def elevation_on_2d(

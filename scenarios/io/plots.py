@@ -31,6 +31,7 @@ from mudeca.scenarios.io.plot_checks import (
     elevation_on_2d,
     limit_reason,
 )
+from mudeca.scenarios.io.plot_chunks import ChunkChecks
 from mudeca.scenarios.io.table_columns import label_text, missing_label_word, num_col, strings
 from mudeca.scenarios.io.table_text import SourceCells, read_csv_table
 from mudeca.tracker.measurement import wrap_azimuth, wrap_azimuth_deg
@@ -230,6 +231,25 @@ def read_plots(
     src = source_name(path)
     text_columns = (label_column,) if label_column is not None else ()
     read = _read_any_table(path, text_columns)
+    return _validate(read, src, sensors, skip_invalid, label_column, allow_truth)
+
+
+def _validate(
+    read: _Read,
+    src: str,
+    sensors: SensorSet,
+    skip_invalid: bool,
+    label_column: str | None,
+    allow_truth: bool,
+    chunk: ChunkChecks | None = None,
+) -> PlotTable:
+    """Validate a table as read (the whole file, or one chunk of it with ``chunk``).
+
+    With ``chunk`` (:class:`~mudeca.scenarios.io.plot_chunks.ChunkChecks`) the
+    checks that span chunks (duplicate ``plot_id`` and rows, label codes) go
+    through it, and those of the whole file (no rows, every row rejected, the
+    epochs, elevations on 2-D sensors) are left to it.
+    """
     df, line, cells = read.frame, read.line, read.cells
 
     # -- file-level checks
@@ -241,7 +261,7 @@ def read_plots(
                 path=src,
                 key=col,
             )
-    if len(df) == 0:
+    if len(df) == 0 and chunk is None:
         raise InputError(f"{src}: the table has no plots (no data rows)", path=src)
     if label_column is not None:
         _check_label_column(df, label_column, src, allow_truth)
@@ -267,12 +287,16 @@ def read_plots(
         pid = df["plot_id"]
         pid_missing = pid.isna().to_numpy()
         dup = pid.duplicated(keep="first").to_numpy() & ~pid_missing
+        earlier = chunk.earlier_plot_ids(pid, pid_missing, dup, line) if chunk else None
+        if earlier is not None and (earlier >= 0).any():
+            dup = dup | (earlier >= 0)
         if dup.any():
             i = int(np.argmax(dup))
             j = int(np.argmax((pid == pid.iloc[i]).to_numpy()))
+            first = int(earlier[i]) if earlier is not None and earlier[i] >= 0 else line[j]
             raise InputError(
                 f"{src}: line {line[i]}: duplicate plot_id {show(pid.iloc[i])} "
-                f"(first at line {line[j]})",
+                f"(first at line {first})",
                 path=src,
                 line=int(line[i]),
                 key="plot_id",
@@ -301,6 +325,9 @@ def read_plots(
     a_far = beyond_limit("azimuth", a.values)
     h_far = beyond_limit("altitude", h.values) if h is not None else no_row
     row_dup, first_copy = duplicate_rows(df)
+    first_line = line[first_copy]
+    if chunk is not None:
+        row_dup, first_line = chunk.earlier_rows(df, row_dup, first_line)
 
     with np.errstate(invalid="ignore"):
         r_nonpos = r.finite & (r.values <= 0.0)
@@ -359,7 +386,7 @@ def read_plots(
         if lab_missing[i]:
             out.append(f"{label_column} is {missing_label_word(df, cells, label_column, i)}")
         if row_dup[i]:
-            out.append(f"duplicate of line {line[first_copy[i]]} (the same plot twice: "
+            out.append(f"duplicate of line {first_line[i]} (the same plot twice: "
                        "every column equal)")
         return "; ".join(out)
 
@@ -370,7 +397,7 @@ def read_plots(
             i = int(bad_idx[0])
             raise InputError(f"{src}: line {line[i]}: {reasons(i)}", path=src, line=int(line[i]))
         rejected = [{"row": int(line[i]), "reason": reasons(int(i))} for i in bad_idx]
-        if len(rejected) == len(df):
+        if len(rejected) == len(df) and chunk is None:
             first = rejected[0]
             raise InputError(
                 f"{src}: no usable plots: all {len(df)} rows rejected "
@@ -378,10 +405,15 @@ def read_plots(
                 path=src,
             )
     valid = ~bad
-    check_epochs(t.values[valid], line[valid], src)
-    if e is not None:
-        elevation_on_2d(src, sensors.ids, sidx_int[valid], (known & ~row_3d)[valid],
-                        ~e.missing[valid])
+    if chunk is not None:
+        chunk.count(len(df), rejected)
+        if e is not None:
+            chunk.elevations_on_2d(sidx_int[valid], (known & ~row_3d)[valid], ~e.missing[valid])
+    else:
+        check_epochs(t.values[valid], line[valid], src)
+        if e is not None:
+            elevation_on_2d(src, sensors.ids, sidx_int[valid], (known & ~row_3d)[valid],
+                            ~e.missing[valid])
 
     # -- arrays of the valid rows, in computation units
     az = wrap_azimuth(np.radians(wrap_azimuth_deg(a.values[valid])))  # [0, 2 pi)
@@ -401,7 +433,8 @@ def read_plots(
     plot_id = df["plot_id"].to_numpy()[valid] if "plot_id" in df.columns else line[valid].copy()
     labels = None
     if lab_str is not None:
-        labels = pd.factorize(lab_str[valid])[0].astype(np.int64)
+        labels = (chunk.label_codes(lab_str[valid]) if chunk is not None
+                  else pd.factorize(lab_str[valid])[0].astype(np.int64))
     return PlotTable(
         source=src,
         frame=df,

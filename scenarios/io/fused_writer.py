@@ -1,0 +1,303 @@
+"""Write the ``fuse`` output table chunk by chunk: Parquet row groups, or fast CSV.
+
+The same table as :func:`mudeca.scenarios.io.fused.fused_table` written by
+:func:`mudeca.scenarios.io.plots.write_plots` -- the same columns, types and
+text -- without holding it in memory: :func:`write_fused` reads the input
+table again chunk by chunk (its columns carried through as
+:func:`~mudeca.scenarios.io.fused.carried_columns` carries them), adds each
+valid row's compensation and track from the loop's run
+(:class:`~mudeca.scenarios.io.stream_loop.StreamedLoop`), writes the chunk,
+then writes the fused plots in chunks.
+
+``.parquet``/``.pq``: a :class:`pyarrow.parquet.ParquetWriter`, one row group
+per chunk, the schema fixed before the first: from a CSV input the carried
+columns' types are decided over the whole file first (one more read of the
+input: a column whose chunks disagree is carried as text, as for the whole
+table).  Otherwise CSV: :mod:`mudeca.scenarios.io.csv_text`; from a CSV input
+a chunk whose lines are plain (no quotes, no space after a comma, no CR, every
+line with every field) is carried through line by line as it is in the file,
+which is the text the whole-table writer gives (it carries a CSV's cells as
+their exact text).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from mudeca.scenarios.io.checks import PathArg, atomic_output
+from mudeca.scenarios.io.csv_text import column_text, frame_csv, header_csv, join_rows
+from mudeca.scenarios.io.fused import RawRows, carried_columns, fused_rows, nullable_ints, plot_rows
+from mudeca.scenarios.io.plot_stream import iter_table_chunks
+from mudeca.scenarios.io.plots import _table_format
+from mudeca.scenarios.io.stream_loop import StreamedLoop
+from mudeca.tracker.measurement import wrap_azimuth_deg
+from mudeca.tracker.sensors import SensorSet
+
+__all__ = ["write_fused"]
+
+_ADDED = ("kind", "range_compensated", "azimuth_compensated", "elevation_compensated", "track")
+#: Fused rows written per chunk.
+FUSED_ROWS_PER_CHUNK = 250_000
+
+
+def _data_lines(raw: bytes) -> bytes:
+    """The bytes after a CSV's header line (and the blank lines before it)."""
+    start = 0
+    while True:
+        end = raw.find(b"\n", start)
+        if end < 0:
+            return b""
+        if raw[start:end].strip():
+            return raw[end + 1:]
+        start = end + 1
+
+
+def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> list[str] | None:
+    """The lines of a plain CSV piece (see the module), or ``None``."""
+    if (b'"' in data or b"\r" in data or b", " in data or b"\n " in data
+            or data.startswith(b" ")):
+        return None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    if len(lines) != n_rows:
+        return None  # blank lines
+    arr = np.frombuffer(data, dtype=np.uint8)
+    nl = np.flatnonzero(arr == 10)
+    commas = np.flatnonzero(arr == 44)
+    per_line = np.bincount(np.searchsorted(nl, commas), minlength=len(lines))
+    if len(per_line) != len(lines):
+        return None
+    return lines if np.all(per_line == n_cols - 1) else None
+
+
+class _Plan:
+    """The output's columns and, for Parquet, their types."""
+
+    def __init__(self, input_cols: list[str], fused: pd.DataFrame) -> None:
+        plot_cols = ["kind", *[c for c in input_cols if c != "kind"]]
+        plot_cols += [c for c in _ADDED[1:] if c not in plot_cols]
+        self.plot_cols = plot_cols
+        self.columns = plot_cols + [c for c in fused.columns if c not in plot_cols]
+        self.fused_only = len(self.columns) - len(plot_cols)
+        self.fast_csv = not (set(_ADDED) & set(input_cols))
+        self.dtypes: dict[str, Any] | None = None
+
+    def fix_types(self, plot_part: pd.DataFrame, fused: pd.DataFrame) -> None:
+        """The types of the whole table's concatenation, from a sample of each part."""
+        sample = pd.concat([nullable_ints(plot_part.head(2)), nullable_ints(fused.head(2))],
+                           ignore_index=True, sort=False)
+        both = set(plot_part.columns) & set(fused.columns)
+        dtypes = {}
+        for c in self.columns:
+            dt = sample[c].dtype
+            if str(dt) in ("Int64", "UInt64") and (c in both or len(fused) == 0) \
+                    and not sample[c].isna().any():
+                dt = np.dtype(str(dt).lower())
+            dtypes[c] = dt
+        self.dtypes = dtypes
+
+    def cast(self, frame: pd.DataFrame) -> pd.DataFrame:
+        out = frame.reindex(columns=self.columns)
+        for c, dt in (self.dtypes or {}).items():
+            if out[c].dtype != dt:
+                out[c] = out[c].astype(dt)
+        return out
+
+
+def _merge_kinds(kinds: dict[str, set[str]]) -> dict[str, str]:
+    """Per column, the carried type over all chunks (``object``: carried as text)."""
+    out = {}
+    for c, ks in kinds.items():
+        if len(ks) == 1:
+            out[c] = next(iter(ks))
+        elif ks <= {"int64", "Int64"}:
+            out[c] = "Int64"
+        else:
+            out[c] = "object"
+    return out
+
+
+def _carried(read: Any, kinds: dict[str, str] | None) -> pd.DataFrame:
+    frame = carried_columns(RawRows(read.frame, read.cells))
+    if kinds is None:
+        return frame
+    text = read.cells.text() if read.cells is not None else None
+    for c, k in kinds.items():
+        if str(frame[c].dtype) == k:
+            continue
+        if k == "object" and text is not None:
+            raw = text[c].to_numpy(dtype=object)
+            frame[c] = pd.Series(np.where(raw == "", None, raw), index=frame.index,
+                                 dtype=object)
+        else:
+            frame[c] = frame[c].astype(k)
+    return frame
+
+
+def write_fused(
+    out: PathArg,
+    source: PathArg,
+    run: StreamedLoop,
+    sensors: SensorSet,
+    *,
+    rows: int | None = None,
+    chunks: Iterable[Any] | None = None,
+    advance: Callable[[int], object] | None = None,
+) -> int:
+    """Write the ``fuse`` table of a run to ``out`` (CSV or Parquet by extension).
+
+    Parameters
+    ----------
+    out : str or path-like
+        The output table.
+    source : str or path-like
+        The input plots table, read again chunk by chunk.
+    run : StreamedLoop
+        The loop's run on it, with ``keep=True``.
+    sensors : SensorSet
+    rows : int, optional
+        Rows per chunk.
+    chunks : iterable, optional
+        The input's rows already read (objects with ``frame`` and ``cells``),
+        instead of reading ``source`` again.
+    advance : callable, optional
+        Progress: called with the rows written.
+
+    Returns
+    -------
+    int
+        Rows written.
+    """
+    assert run.plots is not None and run.labels is not None and run.valid is not None
+    fused = fused_rows(run.fused) if run.fused is not None else pd.DataFrame()
+    parquet = _table_format(out) == "parquet"
+
+    def reads() -> Iterator[Any]:
+        if chunks is not None:
+            yield from chunks
+            return
+        for read, _ in iter_table_chunks(source, rows):
+            if len(read.frame):
+                yield read
+
+    kinds = None
+    if parquet and _table_format(source) == "csv":  # types decided over the whole file
+        seen: dict[str, set[str]] = {}
+        for read in reads():
+            for c, s in carried_columns(RawRows(read.frame, read.cells)).items():
+                seen.setdefault(str(c), set()).add(str(s.dtype))
+        kinds = _merge_kinds(seen)
+    is3 = sensors.is_3d[run.plots.sensor]
+    written = 0
+    with atomic_output(out) as tmp:
+        sink = _ParquetSink(tmp) if parquet else _CsvSink(tmp)
+        try:
+            row0 = pos = 0
+            plan: _Plan | None = None
+            for read in reads():
+                n = len(read.frame)
+                valid = run.valid[row0:row0 + n]
+                k = int(valid.sum())
+                zc, lab, i3 = (run.plots.z[pos:pos + k], run.labels[pos:pos + k],
+                               is3[pos:pos + k])
+                row0, pos = row0 + n, pos + k
+                if plan is None:
+                    plan = _Plan([str(c) for c in read.frame.columns], fused)
+                    sink.begin(plan, read, fused, kinds, valid, zc, lab, i3)
+                sink.plots(plan, read, kinds, valid, zc, lab, i3)
+                written += n
+                if advance is not None:
+                    advance(n)
+            assert plan is not None, "no rows"
+            for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
+                part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]
+                sink.fused(plan, part)
+                written += len(part)
+        finally:
+            sink.close()
+    return written
+
+
+class _CsvSink:
+    def __init__(self, path: Any) -> None:
+        self._f = open(path, "wb")  # noqa: SIM115 (closed by close())
+
+    def begin(self, plan: _Plan, read: Any, *_: Any) -> None:
+        self._f.write(header_csv(plan.columns))
+
+    def plots(self, plan: _Plan, read: Any, kinds: Any, valid: np.ndarray, zc: np.ndarray,
+              lab: np.ndarray, is3: np.ndarray) -> None:
+        n = len(read.frame)
+        lines = None
+        cells = read.cells
+        if plan.fast_csv and cells is not None and cells.fmt == "csv":
+            lines = _plain_lines(_data_lines(cells.data), n, read.frame.shape[1])
+        if lines is None:
+            frame = plot_rows(_carried(read, None), valid, zc, lab, is3)
+            frame = frame.reindex(columns=plan.columns)
+            self._f.write(frame_csv(frame))
+            return
+        comp = np.full((n, 3), np.nan)
+        track = np.full(n, -1, dtype=np.int64)
+        idx = np.flatnonzero(valid)
+        comp[idx] = zc
+        track[idx] = lab
+        comp[idx[~is3], 2] = np.nan
+        az = np.where(np.isnan(comp[:, 1]), np.nan, wrap_azimuth_deg(np.degrees(comp[:, 1])))
+        cols = [["plot"] * n, lines]
+        for v in (comp[:, 0], az, np.degrees(comp[:, 2])):
+            cols.append(column_text(pd.Series(v)))
+        cols.append(list(map(str, track.tolist())))
+        cols += [[""] * n] * plan.fused_only
+        self._f.write(join_rows(cols))
+
+    def fused(self, plan: _Plan, part: pd.DataFrame) -> None:
+        self._f.write(frame_csv(part.reindex(columns=plan.columns)))
+
+    def close(self) -> None:
+        self._f.close()
+
+
+class _ParquetSink:
+    def __init__(self, path: Any) -> None:
+        self._path = path
+        self._w = None
+        self._schema = None
+
+    def begin(self, plan: _Plan, read: Any, fused: pd.DataFrame, kinds: Any, valid: np.ndarray,
+              zc: np.ndarray, lab: np.ndarray, is3: np.ndarray) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        first = plot_rows(_carried(read, kinds), valid, zc, lab, is3)
+        plan.fix_types(first, fused)
+        template = plan.cast(pd.concat([nullable_ints(first.head(2)), nullable_ints(fused.head(2))],
+                                       ignore_index=True, sort=False))
+        self._schema = pa.Schema.from_pandas(template, preserve_index=False)
+        self._w = pq.ParquetWriter(self._path, self._schema)
+
+    def _write(self, plan: _Plan, frame: pd.DataFrame) -> None:
+        import pyarrow as pa
+
+        table = pa.Table.from_pandas(plan.cast(frame), schema=self._schema, preserve_index=False)
+        self._w.write_table(table)
+
+    def plots(self, plan: _Plan, read: Any, kinds: Any, valid: np.ndarray, zc: np.ndarray,
+              lab: np.ndarray, is3: np.ndarray) -> None:
+        self._write(plan, nullable_ints(plot_rows(_carried(read, kinds), valid, zc, lab, is3)))
+
+    def fused(self, plan: _Plan, part: pd.DataFrame) -> None:
+        self._write(plan, nullable_ints(part.reset_index(drop=True)))
+
+    def close(self) -> None:
+        if self._w is not None:
+            self._w.close()

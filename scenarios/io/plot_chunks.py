@@ -1,0 +1,201 @@
+"""The checks of a plots table that span chunks, for a table read chunk by chunk.
+
+:func:`mudeca.scenarios.io.plots.read_plots` checks a whole table at once.  A
+table read in chunks (:mod:`mudeca.scenarios.io.plot_stream`) is validated one
+chunk at a time by the same code; what one chunk cannot tell alone goes
+through a :class:`ChunkChecks`, which remembers the earlier chunks:
+
+- a ``plot_id`` seen in an earlier chunk, and a row equal in every column to a
+  row of an earlier chunk (:meth:`ChunkChecks.earlier_plot_ids`,
+  :meth:`ChunkChecks.earlier_rows`): by a 128-bit hash of the value or row
+  (two 64-bit hashes with different keys), 24 bytes per distinct row and per
+  distinct ``plot_id``; numbers compare as numbers whatever type a chunk
+  inferred (``7`` in one chunk equals ``7.0`` in another), text as text;
+- the codes of an ``--associate-by`` label (:meth:`ChunkChecks.label_codes`),
+  numbered in order of first appearance over the whole file;
+- the file-level checks, run by :meth:`ChunkChecks.finish` once the last chunk
+  is read: no data rows, every row rejected, elevations on a 2-D sensor's
+  plots (one warning per sensor, counted over the file).
+
+The epochs of the time column are checked on the plots in time order
+(:class:`mudeca.scenarios.io.time_batches.TimeBatcher`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.plot_checks import elevation_on_2d
+
+__all__ = ["ChunkChecks", "SeenHashes"]
+
+_KEYS = ("mudeca-chunks-k1", "mudeca-chunks-k2")  # 16 characters each (pandas' hash key)
+
+
+class SeenHashes:
+    """A set of 128-bit hashes with the line where each was first seen.
+
+    Kept as a few sorted runs whose sizes grow geometrically, so that adding
+    ``n`` hashes in chunks costs ``O(n log n)`` and a look-up ``O(log n)`` per
+    run.
+    """
+
+    def __init__(self) -> None:
+        self._runs: list[tuple[NDArray[np.uint64], NDArray[np.uint64], NDArray[np.int64]]] = []
+
+    def __len__(self) -> int:
+        return sum(len(r[0]) for r in self._runs)
+
+    def lookup(self, h1: NDArray[np.uint64], h2: NDArray[np.uint64]) -> NDArray[np.int64]:
+        """The line where each hash was first seen (-1: never)."""
+        out = np.full(len(h1), -1, dtype=np.int64)
+        for a, b, ln in self._runs:
+            lo = np.searchsorted(a, h1, "left")
+            hi = np.searchsorted(a, h1, "right")
+            for i in np.flatnonzero(hi > lo):  # only hashes seen before (real duplicates)
+                hit = np.flatnonzero(b[lo[i]:hi[i]] == h2[i])
+                if hit.size:
+                    v = int(ln[lo[i] + hit[0]])
+                    out[i] = v if out[i] < 0 else min(out[i], v)
+        return out
+
+    def add(self, h1: NDArray[np.uint64], h2: NDArray[np.uint64], line: NDArray[np.int64]) -> None:
+        """Remember new hashes (not seen before) and their lines."""
+        if len(h1) == 0:
+            return
+        o = np.lexsort((h2, h1))
+        self._runs.append((h1[o], h2[o], line[o]))
+        while len(self._runs) > 1 and len(self._runs[-2][0]) <= 2 * len(self._runs[-1][0]):
+            a, b = self._runs.pop(), self._runs.pop()
+            h1m, h2m, lm = (np.concatenate((x, y)) for x, y in zip(a, b, strict=True))
+            o = np.lexsort((h2m, h1m))
+            self._runs.append((h1m[o], h2m[o], lm[o]))
+
+
+def _normalised(s: pd.Series) -> pd.Series:
+    """A column in a form whose hash does not depend on the type one chunk inferred."""
+    if pd.api.types.is_bool_dtype(s.dtype):
+        return s.astype(object).astype(str)
+    if pd.api.types.is_numeric_dtype(s.dtype) and not pd.api.types.is_complex_dtype(s.dtype):
+        return pd.Series(s.to_numpy(dtype=float, na_value=np.nan), index=s.index)
+    out = s.astype(object)
+    return out.where(out.isna(), out.astype(str))
+
+
+def _hashes(frame: pd.DataFrame) -> tuple[NDArray[np.uint64], NDArray[np.uint64]]:
+    norm = pd.DataFrame({k: _normalised(frame[c]) for k, c in enumerate(frame.columns)})
+    try:
+        return tuple(pd.util.hash_pandas_object(norm, index=False, hash_key=k).to_numpy()
+                     for k in _KEYS)  # type: ignore[return-value]
+    except TypeError:  # unhashable cells (lists in a Parquet column): their text
+        norm = norm.astype(str)
+        return tuple(pd.util.hash_pandas_object(norm, index=False, hash_key=k).to_numpy()
+                     for k in _KEYS)  # type: ignore[return-value]
+
+
+class ChunkChecks:
+    """What the earlier chunks of one table leave for the later ones to check.
+
+    Parameters
+    ----------
+    src : str
+        The file, for messages.
+    sensor_ids : sequence of str
+        The sensors file's ids (for the 2-D elevation warning).
+    """
+
+    def __init__(self, src: str, sensor_ids: Sequence[str]) -> None:
+        self.src = src
+        self.sensor_ids = list(sensor_ids)
+        self.rows = 0
+        self.n_rejected = 0
+        self.first_rejected: dict[str, Any] | None = None
+        self._rows = SeenHashes()
+        self._pids = SeenHashes()
+        self._labels: dict[Any, int] = {}
+        S = len(self.sensor_ids)
+        self._elev_hits = np.zeros(S, dtype=np.int64)
+        self._elev_2d = np.zeros(S, dtype=np.int64)
+
+    def earlier_plot_ids(self, pid: pd.Series, missing: NDArray[np.bool_],
+                         dup_here: NDArray[np.bool_], line: NDArray[np.int64]
+                         ) -> NDArray[np.int64]:
+        """The line of an earlier chunk holding each row's ``plot_id`` (-1: none); remembers
+        this chunk's first copies."""
+        h1, h2 = _hashes(pd.DataFrame({"plot_id": pid}))
+        earlier = self._pids.lookup(h1, h2)
+        earlier[missing] = -1
+        new = ~missing & ~dup_here & (earlier < 0)
+        self._pids.add(h1[new], h2[new], line[new])
+        return earlier
+
+    def earlier_rows(self, frame: pd.DataFrame, dup_here: NDArray[np.bool_],
+                     first_line: NDArray[np.int64]
+                     ) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+        """Rows that repeat a row of an earlier chunk: the duplicate mask and first lines."""
+        h1, h2 = _hashes(frame)
+        earlier = self._rows.lookup(h1, h2)
+        new = ~dup_here & (earlier < 0)
+        self._rows.add(h1[new], h2[new], first_line[new])
+        # a copy inside this chunk of a row of an earlier chunk points at the earlier one
+        seen = earlier >= 0
+        if seen.any() and dup_here.any():
+            by_first = dict(zip(first_line[seen].tolist(), earlier[seen].tolist(), strict=True))
+            earlier = np.array([by_first.get(f, e) if d else e for f, e, d in
+                                zip(first_line.tolist(), earlier.tolist(), dup_here.tolist(),
+                                    strict=True)], dtype=np.int64)
+        seen = earlier >= 0
+        return dup_here | seen, np.where(seen, earlier, first_line)
+
+    def label_codes(self, labels: NDArray[np.object_]) -> NDArray[np.int64]:
+        """Codes of label texts, ``0, 1, 2, ...`` in order of first appearance in the file."""
+        codes, uniques = pd.factorize(labels)
+        table = self._labels
+        mapped = np.empty(len(uniques), dtype=np.int64)
+        for k, u in enumerate(uniques.tolist()):
+            mapped[k] = table.setdefault(u, len(table))
+        return mapped[codes] if len(codes) else np.zeros(0, dtype=np.int64)
+
+    def count(self, n_rows: int, rejected: list[dict[str, Any]]) -> None:
+        """Count a chunk's rows and rejected rows."""
+        self.rows += n_rows
+        self.n_rejected += len(rejected)
+        if rejected and self.first_rejected is None:
+            self.first_rejected = rejected[0]
+
+    def elevations_on_2d(self, sensor: NDArray[np.int64], is_2d_row: NDArray[np.bool_],
+                         has_elevation: NDArray[np.bool_]) -> None:
+        """Count the 2-D sensors' plots (valid rows) and those that carry an elevation."""
+        S = len(self.sensor_ids)
+        self._elev_2d += np.bincount(sensor[is_2d_row], minlength=S)
+        self._elev_hits += np.bincount(sensor[is_2d_row & has_elevation], minlength=S)
+
+    def finish(self) -> None:
+        """The whole-file checks, after the last chunk.
+
+        Raises
+        ------
+        InputError
+            No data rows, or every row rejected.
+        """
+        src = self.src
+        if self.rows == 0:
+            raise InputError(f"{src}: the table has no plots (no data rows)", path=src)
+        if self.n_rejected == self.rows:
+            first = self.first_rejected or {"row": 0, "reason": ""}
+            raise InputError(
+                f"{src}: no usable plots: all {self.rows} rows rejected "
+                f"(first: line {first['row']}: {first['reason']})",
+                path=src,
+            )
+        if self._elev_hits.any():  # one warning per sensor, as for a whole table
+            sensor = np.repeat(np.arange(len(self.sensor_ids)), self._elev_2d)
+            has = np.concatenate([np.arange(n) < h for n, h in
+                                  zip(self._elev_2d, self._elev_hits, strict=True)])
+            elevation_on_2d(src, self.sensor_ids, sensor, np.ones(len(sensor), bool), has)

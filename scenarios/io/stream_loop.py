@@ -1,0 +1,239 @@
+"""The closed loop fed from a plots table read in chunks: ``estimate`` and ``fuse`` at any length.
+
+:func:`stream_loop` reads the table chunk by chunk
+(:func:`~mudeca.scenarios.io.plot_stream.iter_plot_chunks`), hands the valid
+plots in time order to a :class:`~mudeca.bias.loop.MuDecaLoop` in batches of a
+fixed time grid (:class:`~mudeca.scenarios.io.time_batches.TimeBatcher`) and
+keeps only what its caller needs: the estimate, its history and the count of
+plots per track for ``estimate``; for ``fuse`` (``keep=True``) also the
+compensated value and label of every valid plot (about 70 bytes per plot; the
+input's other columns are read again when the output is written,
+:mod:`mudeca.scenarios.io.fused_writer`).
+
+The batches do not depend on the chunks: a table read in many chunks gives
+the same result as read in one (:func:`stream_table` runs the same batches on
+a table already in memory, for ``--report``).  Plots more than the batch
+length out of time order make the whole table be read into memory first
+(an :class:`~mudeca.scenarios.io.errors.InputWarning` says so).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mudeca.bias.fusion import FusedPlots, weighted_fusion
+from mudeca.bias.loop import MuDecaLoop
+from mudeca.bias.relative import RelativeBias
+from mudeca.scenarios.io.checks import PathArg, source_name
+from mudeca.scenarios.io.errors import InputWarning
+from mudeca.scenarios.io.plot_stream import iter_plot_chunks
+from mudeca.scenarios.io.plots import PlotTable
+from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS, OutOfOrder, TimeBatcher
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import SensorSet
+
+__all__ = ["StreamedLoop", "stream_loop", "stream_table"]
+
+
+@dataclass
+class StreamedLoop:
+    """What :func:`stream_loop` kept of a run of the closed loop.
+
+    Attributes
+    ----------
+    estimate : RelativeBias
+        The final estimate.
+    history : list of RelativeBias
+        The estimate after every update.
+    rows : int
+        Data rows of the table.
+    n_plots : int
+        Valid plots (fed to the loop).
+    used : int
+        Plots associated with confirmed tracks.
+    n_tracks : int
+        Confirmed tracks.
+    rejected : list of dict
+        Rows rejected (``skip_invalid``), in file order.
+    valid : ndarray of bool or None
+        ``keep``: which rows were valid (fed to the loop), shape ``(rows,)``.
+    plots : PlotArrays or None
+        ``keep``: the valid plots in file order, ``z`` compensated.
+    labels : ndarray of int or None
+        ``keep``: their confirmed track labels (-1: none).
+    fused : FusedPlots or None
+        ``keep``: the fused plots.
+    read_whole : bool
+        The table was out of time order and was read into memory whole.
+    """
+
+    estimate: RelativeBias
+    history: list[RelativeBias]
+    rows: int
+    n_plots: int
+    used: int
+    n_tracks: int
+    rejected: list[dict[str, Any]]
+    valid: NDArray[np.bool_] | None = None
+    plots: PlotArrays | None = field(default=None, repr=False)
+    labels: NDArray[np.int64] | None = None
+    fused: FusedPlots | None = field(default=None, repr=False)
+    read_whole: bool = False
+
+
+class _Grow:
+    """A growing array (capacity doubles), for per-plot results of unknown count."""
+
+    def __init__(self, dtype: Any, width: int | None = None) -> None:
+        self._shape = () if width is None else (width,)
+        self._a = np.empty((1024, *self._shape), dtype=dtype)
+        self.n = 0
+
+    def extend(self, v: NDArray[Any]) -> None:
+        need = self.n + len(v)
+        if need > len(self._a):
+            b = np.empty((max(need, 2 * len(self._a)), *self._shape), dtype=self._a.dtype)
+            b[: self.n] = self._a[: self.n]
+            self._a = b
+        self._a[self.n: need] = v
+        self.n = need
+
+    def reserve(self, n: int) -> None:
+        self.extend(np.zeros((n, *self._shape), dtype=self._a.dtype))
+
+    def put(self, idx: NDArray[np.int64], v: NDArray[Any]) -> None:
+        self._a[idx] = v
+
+    def array(self) -> NDArray[Any]:
+        return self._a[: self.n]
+
+
+def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
+         keep: bool, seconds: float, lag: float) -> StreamedLoop:
+    loop = make_loop()
+    batcher = TimeBatcher(seconds, lag, src=src)
+    counts: Counter[int] = Counter()
+    rejected: list[dict[str, Any]] = []
+    rows = n_plots = 0
+    if keep:
+        cols = {"time": _Grow(float), "sensor": _Grow(np.int64), "alt": _Grow(float),
+                "row": _Grow(np.int64), "z": _Grow(float, 3), "label": _Grow(np.int64)}
+        valid_parts: list[NDArray[np.bool_]] = []
+
+    def feed(batches: list) -> None:
+        for plots, seq in batches:
+            lab, zc, _ = loop.process(plots)
+            if keep:
+                cols["z"].put(seq, zc)
+                cols["label"].put(seq, lab)
+            else:
+                ids, n = np.unique(lab[lab >= 0], return_counts=True)
+                counts.update(dict(zip(ids.tolist(), n.tolist(), strict=True)))
+
+    for table in chunks:
+        a = table.arrays
+        rows += len(table.valid)
+        rejected.extend(table.rejected)
+        seq = np.arange(n_plots, n_plots + len(a), dtype=np.int64)
+        n_plots += len(a)
+        if keep:
+            valid_parts.append(table.valid)
+            for k, v in (("time", a.time), ("sensor", a.sensor), ("alt", a.altitude),
+                         ("row", a.row)):
+                cols[k].extend(v)
+            cols["z"].reserve(len(a))
+            cols["label"].reserve(len(a))
+        feed(batcher.add(a, seq))
+    feed(batcher.finish())
+    est = loop.finish()
+    if not keep:
+        ids = np.fromiter(counts, dtype=np.int64, count=len(counts))
+        ok = loop.confirmed(ids) >= 0
+        used = int(sum(counts[int(i)] for i in ids[ok]))
+        return StreamedLoop(est, loop.history, rows, n_plots, used, int(ok.sum()), rejected)
+    labels = loop.confirmed(cols["label"].array())
+    plots = PlotArrays(cols["time"].array(), cols["sensor"].array(), cols["z"].array(),
+                       cols["alt"].array(), cols["row"].array())
+    fused = weighted_fusion(plots, labels, loop.sensors, None)
+    good = labels >= 0
+    return StreamedLoop(est, loop.history, rows, n_plots, int(good.sum()),
+                        int(np.unique(labels[good]).size), rejected,
+                        valid=np.concatenate(valid_parts) if valid_parts else np.zeros(0, bool),
+                        plots=plots, labels=labels, fused=fused)
+
+
+def stream_loop(
+    path: PathArg,
+    sensors: SensorSet,
+    make_loop: Callable[[], MuDecaLoop],
+    *,
+    skip_invalid: bool = False,
+    keep: bool = False,
+    rows: int | None = None,
+    seconds: float = DEFAULT_BATCH_SECONDS,
+    advance: Callable[[int], object] | None = None,
+    restart: Callable[[], object] | None = None,
+) -> StreamedLoop:
+    """Run the closed loop over a plots table read in chunks.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The plots table (CSV or Parquet).
+    sensors : SensorSet
+    make_loop : callable
+        Makes a fresh :class:`~mudeca.bias.loop.MuDecaLoop` (called again if
+        the table has to be read again).
+    skip_invalid : bool
+        As :func:`~mudeca.scenarios.io.plots.read_plots`.
+    keep : bool
+        Keep every valid plot's compensated value and label, and fuse them.
+    rows : int, optional
+        Rows per chunk (default :func:`~mudeca.scenarios.io.plot_stream.chunk_rows`).
+    seconds : float
+        The loop's batch length and the reorder tolerance (s).
+    advance : callable, optional
+        Progress: called with the bytes or rows of each chunk read.
+    restart : callable, optional
+        Called before the table is read a second time (out of time order).
+
+    Returns
+    -------
+    StreamedLoop
+
+    Warns
+    -----
+    InputWarning
+        Plots more than ``seconds`` out of time order: the table was read
+        into memory whole (the result is the same as for a sorted table).
+    """
+    src = source_name(path)
+
+    def chunks() -> Iterable[PlotTable]:
+        return iter_plot_chunks(path, sensors, skip_invalid=skip_invalid, rows=rows,
+                                advance=advance)
+
+    try:
+        return _run(chunks(), make_loop, src, keep, seconds, seconds)
+    except OutOfOrder as late:
+        warnings.warn(f"{src}: {late}: the plots are more than {seconds:g} s out of time "
+                      "order, so the whole table was read into memory (sort it by time to "
+                      "stream it)", InputWarning, stacklevel=2)
+    if restart is not None:
+        restart()
+    res = _run(chunks(), make_loop, src, keep, seconds, np.inf)
+    res.read_whole = True
+    return res
+
+
+def stream_table(table: PlotTable, make_loop: Callable[[], MuDecaLoop], *, keep: bool = True,
+                 seconds: float = DEFAULT_BATCH_SECONDS) -> StreamedLoop:
+    """The same batches as :func:`stream_loop` on a table already read whole (``--report``)."""
+    return _run([table], make_loop, table.source, keep, seconds, np.inf)

@@ -136,6 +136,7 @@ def align(
     n_sensors: int,
     max_gap: float | None = None,
     sensors_allowed: NDArray[np.bool_] | None = None,
+    intervals: NDArray[np.float64] | None = None,
 ) -> Alignment:
     """Form groups of time-aligned plots of the same target.
 
@@ -150,6 +151,10 @@ def align(
         interpolated.  Default: 2.5 times that radar's median interval.
     sensors_allowed : ndarray of bool, shape (S,), optional
         Use only these sensors (for pairwise, each-against-the-reference solves).
+    intervals : ndarray, shape (S,), optional
+        Each sensor's median plot interval (:func:`median_intervals`), when
+        computed over more plots than these (the same groups for a subset of
+        the targets as for all of them); default: from these plots.
 
     Returns
     -------
@@ -169,7 +174,8 @@ def align(
     )
     if use.sum() < 2:
         return empty
-    med = median_intervals(time, sensor, np.where(use, labels, -1), S)
+    med = (median_intervals(time, sensor, np.where(use, labels, -1), S) if intervals is None
+           else np.asarray(intervals, dtype=float))
     gaps = np.where(np.isfinite(med), DEFAULT_GAP_FACTOR * med, np.inf)
     if max_gap is not None:
         gaps = np.full(S, float(max_gap))

@@ -164,14 +164,15 @@ class _Grid:
 
 
 def _grid(
-    plots: PlotArrays, labels: IntArray, n_sensors: int, max_gap: float | None
+    plots: PlotArrays, labels: IntArray, n_sensors: int, max_gap: float | None,
+    intervals: Array | None = None,
 ) -> _Grid:
     """Groups from :func:`~mudeca.bias.alignment.align` plus single plots (module docstring)."""
     labels = np.asarray(labels, dtype=np.int64)
     N, S = len(plots), n_sensors
     if labels.shape != (N,):
         raise ValueError(f"labels must have shape ({N},), got {labels.shape}")
-    al: Alignment = align(plots.time, plots.sensor, labels, S, max_gap)
+    al: Alignment = align(plots.time, plots.sensor, labels, S, max_gap, intervals=intervals)
     G = len(al)
     # Candidate (plot, group, priority) triples; the highest priority wins per plot.
     g_idx = np.arange(G)
@@ -268,6 +269,7 @@ def weighted_fusion(
     sensors: SensorSet,
     bias_matrix: Array | None,
     max_gap: float | None = None,
+    intervals: Array | None = None,
 ) -> FusedPlots:
     """Fuse bias-compensated plots of each target by inverse-covariance weighting.
 
@@ -302,6 +304,10 @@ def weighted_fusion(
     max_gap : float, optional
         Longest interval (s) across which a radar is interpolated (see
         :func:`mudeca.bias.alignment.align`).
+    intervals : ndarray, shape (S,), optional
+        Each radar's median plot interval, when computed over more plots than
+        these (:func:`~mudeca.bias.alignment.align`): fusing a subset of the
+        tracks then gives their rows of the fusion of all.
 
     Returns
     -------
@@ -317,7 +323,7 @@ def weighted_fusion(
     S = len(sensors)
     z = plots.z if bias_matrix is None else compensate(plots, np.asarray(bias_matrix, float))
     geom = plot_geometry(plots, sensors, z)
-    grid = _grid(plots, np.asarray(labels), S, max_gap)
+    grid = _grid(plots, np.asarray(labels), S, max_gap, intervals)
     F = grid.time.size
     pres = grid.present
     ys, Ps = [], []

@@ -303,7 +303,7 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     sensors = read_sensors(args.sensors, reference=args.reference)
     notes: list[str] = []
     table, res = _streamed_loop(args, sensors, keep=True, notes=notes)
-    n_fused = len(res.fused.time) if res.fused is not None else 0
+    n_fused = len(res.fused) if res.fused is not None else 0
     with progress_bar(res.rows + n_fused, f"write {args.out}", "rows", args.quiet) as bar:
         write_fused(args.out, args.plots, res, sensors,
                     chunks=[table] if table is not None else None, advance=bar.update)

@@ -307,6 +307,19 @@ def test_fuse_from_parquet_input_in_chunks(sim, tmp_path, monkeypatch):
                                   pd.read_parquet(outs[250, "parquet"]))
 
 
+def test_fused_rows_by_groups_of_tracks_are_one_calls(sim):
+    from mudeca.bias.fusion import weighted_fusion
+    from mudeca.scenarios.io.fused import fused_rows
+    from mudeca.scenarios.io.stream_loop import fused_frame
+
+    sensors = read_sensors(sim / "sensors.toml")
+    res = stream_loop(sim / "plots.csv", sensors, _loop_factory(sensors), keep=True)
+    one = fused_rows(weighted_fusion(res.plots, res.labels, sensors, None))
+    assert np.unique(res.labels[res.labels >= 0]).size >= 3
+    for group in (1, 500, 10**9):
+        pd.testing.assert_frame_equal(fused_frame(res.plots, res.labels, sensors, group), one)
+
+
 def test_fast_csv_writer_writes_what_pandas_writes():
     rng = np.random.default_rng(1)
     n = 400

@@ -30,7 +30,7 @@ import pandas as pd
 
 from mudeca.scenarios.io.checks import PathArg, atomic_output
 from mudeca.scenarios.io.csv_text import column_text, frame_csv, header_csv, join_rows
-from mudeca.scenarios.io.fused import RawRows, carried_columns, fused_rows, nullable_ints, plot_rows
+from mudeca.scenarios.io.fused import RawRows, carried_columns, nullable_ints, plot_rows
 from mudeca.scenarios.io.plot_stream import iter_table_chunks
 from mudeca.scenarios.io.plots import _table_format
 from mudeca.scenarios.io.stream_loop import StreamedLoop
@@ -178,7 +178,7 @@ def write_fused(
         Rows written.
     """
     assert run.plots is not None and run.labels is not None and run.valid is not None
-    fused = fused_rows(run.fused) if run.fused is not None else pd.DataFrame()
+    fused = run.fused if run.fused is not None else pd.DataFrame()
     parquet = _table_format(out) == "parquet"
 
     def reads() -> Iterator[Any]:

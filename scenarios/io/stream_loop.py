@@ -26,20 +26,26 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
-from mudeca.bias.fusion import FusedPlots, weighted_fusion
+from mudeca.bias.alignment import median_intervals
+from mudeca.bias.fusion import weighted_fusion
 from mudeca.bias.loop import MuDecaLoop
 from mudeca.bias.relative import RelativeBias
 from mudeca.scenarios.io.checks import PathArg, source_name
 from mudeca.scenarios.io.errors import InputWarning
+from mudeca.scenarios.io.fused import fused_rows
 from mudeca.scenarios.io.plot_stream import iter_plot_chunks
 from mudeca.scenarios.io.plots import PlotTable
 from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS, OutOfOrder, TimeBatcher
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
-__all__ = ["StreamedLoop", "stream_loop", "stream_table"]
+__all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "stream_loop", "stream_table"]
+
+#: Plots fused per call of :func:`~mudeca.bias.fusion.weighted_fusion` (whole tracks).
+FUSE_GROUP_PLOTS = 1_000_000
 
 
 @dataclass
@@ -68,8 +74,8 @@ class StreamedLoop:
         ``keep``: the valid plots in file order, ``z`` compensated.
     labels : ndarray of int or None
         ``keep``: their confirmed track labels (-1: none).
-    fused : FusedPlots or None
-        ``keep``: the fused plots.
+    fused : pandas.DataFrame or None
+        ``keep``: the fused rows of the output (:func:`fused_frame`).
     read_whole : bool
         The table was out of time order and was read into memory whole.
     """
@@ -84,7 +90,7 @@ class StreamedLoop:
     valid: NDArray[np.bool_] | None = None
     plots: PlotArrays | None = field(default=None, repr=False)
     labels: NDArray[np.int64] | None = None
-    fused: FusedPlots | None = field(default=None, repr=False)
+    fused: pd.DataFrame | None = field(default=None, repr=False)
     read_whole: bool = False
 
 
@@ -161,12 +167,53 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
     labels = loop.confirmed(cols["label"].array())
     plots = PlotArrays(cols["time"].array(), cols["sensor"].array(), cols["z"].array(),
                        cols["alt"].array(), cols["row"].array())
-    fused = weighted_fusion(plots, labels, loop.sensors, None)
+    fused = fused_frame(plots, labels, loop.sensors)
     good = labels >= 0
     return StreamedLoop(est, loop.history, rows, n_plots, int(good.sum()),
                         int(np.unique(labels[good]).size), rejected,
                         valid=np.concatenate(valid_parts) if valid_parts else np.zeros(0, bool),
                         plots=plots, labels=labels, fused=fused)
+
+
+def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet,
+                group_plots: int | None = None) -> pd.DataFrame:
+    """The fused rows (``kind = "fused"``) of :func:`~mudeca.bias.fusion.weighted_fusion`,
+    computed a group of tracks at a time.
+
+    Each track is fused on its own plots, so fusing groups of whole tracks of
+    at most ``group_plots`` plots (default :data:`FUSE_GROUP_PLOTS`) and
+    putting the rows in (time, track) order gives the table of one call, with
+    the memory of a group.
+
+    Parameters
+    ----------
+    plots : PlotArrays
+        Compensated plots.
+    labels : ndarray of int
+        Their confirmed track labels (-1: not fused).
+    sensors : SensorSet
+    group_plots : int, optional
+        Most plots per group.
+    """
+    group_plots = FUSE_GROUP_PLOTS if group_plots is None else group_plots
+    good = np.flatnonzero(labels >= 0)
+    if good.size <= group_plots:
+        return fused_rows(weighted_fusion(plots, labels, sensors, None))
+    med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
+    order = good[np.argsort(labels[good], kind="stable")]
+    lab = labels[order]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])  # first plot of each track
+    ends = np.r_[starts[1:], lab.size]
+    frames, a = [], 0
+    while a < starts.size:  # whole tracks, about group_plots plots per group
+        b = int(np.searchsorted(ends, starts[a] + group_plots, "right"))
+        b = max(b, a + 1)
+        idx = np.sort(order[starts[a]:ends[b - 1]])
+        frames.append(fused_rows(weighted_fusion(plots.take(idx), labels[idx], sensors, None,
+                                                 intervals=med)))
+        a = b
+    out = pd.concat(frames, ignore_index=True)
+    return out.sort_values(["time", "track"], kind="stable", ignore_index=True)
 
 
 def stream_loop(

@@ -141,6 +141,20 @@ def test_chunks_validate_as_the_whole_file_in_parquet(tmp_path, sensors):
         _same(_chunked(p, sensors, rows, skip_invalid=True), whole)
 
 
+@pytest.mark.parametrize("repeat", [0, 3, 6])
+def test_consecutive_plot_ids_repeated_in_a_later_chunk(tmp_path, sensors, repeat):
+    rows = [f"{r},{k}" for k, r in enumerate(GOOD)] + [f"9.0,R1,1000,20,2,,z,{repeat}"]
+    p = _write(tmp_path, "\n".join([HEADER + ",plot_id", *rows]) + "\n")
+    whole = _whole(p, sensors)
+    assert whole == f"{p}: line 10: duplicate plot_id {repeat} (first at line {repeat + 2})"
+    for n in (1, 2, 3, 4):
+        _same(_chunked(p, sensors, n), whole)
+    ok = _write(tmp_path, "\n".join([HEADER + ",plot_id", *rows[:-1], "9.0,R1,1,2,2,,z,8"])
+                + "\n", "ok.csv")
+    for n in (1, 3):
+        _same(_chunked(ok, sensors, n), _whole(ok, sensors))
+
+
 def test_error_lines_are_the_files_across_chunk_boundaries(tmp_path, sensors):
     rows = [*GOOD, "", *GOOD[:0], "9.0,R1,2000,20,2,,late", "10.0,R1,0,20,2,,bad"]
     p = _write(tmp_path, "\n".join([HEADER, *rows]) + "\n")

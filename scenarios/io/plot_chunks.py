@@ -7,10 +7,13 @@ through a :class:`ChunkChecks`, which remembers the earlier chunks:
 
 - a ``plot_id`` seen in an earlier chunk, and a row equal in every column to a
   row of an earlier chunk (:meth:`ChunkChecks.earlier_plot_ids`,
-  :meth:`ChunkChecks.earlier_rows`): by a 128-bit hash of the value or row
-  (two 64-bit hashes with different keys), 24 bytes per distinct row and per
-  distinct ``plot_id``; numbers compare as numbers whatever type a chunk
-  inferred (``7`` in one chunk equals ``7.0`` in another), text as text;
+  :meth:`ChunkChecks.earlier_rows`): rows by a 96-bit hash (two 64-bit
+  hashes with different keys, one cut to 32 bits: a false match among 10^9
+  rows has odds of about 10^-11), whole-number ids by their value, other ids
+  by the hash; 16 bytes per distinct row and per distinct ``plot_id`` (ids
+  counting up one by one on consecutive lines, the usual case, cost nothing);
+  numbers compare as numbers whatever type a chunk inferred (``7`` in one
+  chunk equals ``7.0`` in another), text as text;
 - the codes of an ``--associate-by`` label (:meth:`ChunkChecks.label_codes`),
   numbered in order of first appearance over the whole file;
 - the file-level checks, run by :meth:`ChunkChecks.finish` once the last chunk
@@ -33,49 +36,86 @@ from numpy.typing import NDArray
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.plot_checks import elevation_on_2d
 
-__all__ = ["ChunkChecks", "SeenHashes"]
+__all__ = ["ChunkChecks", "IdRanges", "SeenHashes"]
 
 _KEYS = ("mudeca-chunks-k1", "mudeca-chunks-k2")  # 16 characters each (pandas' hash key)
 
 
 class SeenHashes:
-    """A set of 128-bit hashes with the line where each was first seen.
+    """A set of 96-bit keys (a 64-bit and a 32-bit part) with the line where each was first seen.
 
-    Kept as a few sorted runs whose sizes grow geometrically, so that adding
-    ``n`` hashes in chunks costs ``O(n log n)`` and a look-up ``O(log n)`` per
-    run.
+    Kept as a few sorted runs whose sizes grow geometrically up to
+    :attr:`MAX_RUN` keys, so that adding ``n`` keys in chunks costs
+    ``O(n log n)`` and a look-up ``O(log n)`` per run; 16 bytes per key.
     """
 
+    #: Runs stop merging at this many keys (bounds the copy a merge makes).
+    MAX_RUN = 1 << 22
+
     def __init__(self) -> None:
-        self._runs: list[tuple[NDArray[np.uint64], NDArray[np.uint64], NDArray[np.int64]]] = []
+        self._runs: list[tuple[NDArray[np.uint64], NDArray[np.uint32], NDArray[np.uint32]]] = []
 
     def __len__(self) -> int:
         return sum(len(r[0]) for r in self._runs)
 
-    def lookup(self, h1: NDArray[np.uint64], h2: NDArray[np.uint64]) -> NDArray[np.int64]:
-        """The line where each hash was first seen (-1: never)."""
+    def lookup(self, h1: NDArray[np.uint64], h2: NDArray[np.uint32]) -> NDArray[np.int64]:
+        """The line where each key was first seen (-1: never)."""
         out = np.full(len(h1), -1, dtype=np.int64)
         for a, b, ln in self._runs:
             lo = np.searchsorted(a, h1, "left")
             hi = np.searchsorted(a, h1, "right")
-            for i in np.flatnonzero(hi > lo):  # only hashes seen before (real duplicates)
+            for i in np.flatnonzero(hi > lo):  # only keys seen before (real duplicates)
                 hit = np.flatnonzero(b[lo[i]:hi[i]] == h2[i])
                 if hit.size:
                     v = int(ln[lo[i] + hit[0]])
                     out[i] = v if out[i] < 0 else min(out[i], v)
         return out
 
-    def add(self, h1: NDArray[np.uint64], h2: NDArray[np.uint64], line: NDArray[np.int64]) -> None:
-        """Remember new hashes (not seen before) and their lines."""
+    def add(self, h1: NDArray[np.uint64], h2: NDArray[np.uint32], line: NDArray[np.int64]) -> None:
+        """Remember new keys (not seen before) and their lines."""
         if len(h1) == 0:
             return
         o = np.lexsort((h2, h1))
-        self._runs.append((h1[o], h2[o], line[o]))
-        while len(self._runs) > 1 and len(self._runs[-2][0]) <= 2 * len(self._runs[-1][0]):
+        self._runs.append((h1[o], h2[o].astype(np.uint32), line[o].astype(np.uint32)))
+        while (len(self._runs) > 1 and len(self._runs[-2][0]) <= 2 * len(self._runs[-1][0])
+               and len(self._runs[-2][0]) + len(self._runs[-1][0]) <= self.MAX_RUN):
             a, b = self._runs.pop(), self._runs.pop()
             h1m, h2m, lm = (np.concatenate((x, y)) for x, y in zip(a, b, strict=True))
             o = np.lexsort((h2m, h1m))
             self._runs.append((h1m[o], h2m[o], lm[o]))
+
+
+class IdRanges:
+    """Runs of consecutive whole-number ids on consecutive lines: ``O(1)`` memory per run.
+
+    Ids are usually ``0, 1, 2, ...`` (``mudeca simulate``, ``mudeca convert``):
+    a chunk of such ids is kept as ``(first id, last id, first line)`` instead of
+    one key per row.  The runs never overlap (an id seen twice is an error).
+    """
+
+    def __init__(self) -> None:
+        self._a = np.zeros(0, np.int64)
+        self._b = np.zeros(0, np.int64)
+        self._line = np.zeros(0, np.int64)
+
+    def lookup(self, ids: NDArray[np.int64]) -> NDArray[np.int64]:
+        """The line where each id was seen (-1: never)."""
+        if not self._a.size:
+            return np.full(len(ids), -1, dtype=np.int64)
+        k = np.searchsorted(self._a, ids, "right") - 1
+        kk = np.clip(k, 0, None)
+        hit = (k >= 0) & (ids <= self._b[kk])
+        return np.where(hit, self._line[kk] + (ids - self._a[kk]), -1)
+
+    def add(self, a: int, b: int, line: int) -> None:
+        """Remember the ids ``a..b`` on the lines from ``line`` on."""
+        k = int(np.searchsorted(self._a, a))
+        if k and self._b[k - 1] + 1 == a and self._line[k - 1] + (a - self._a[k - 1]) == line:
+            self._b[k - 1] = b  # the run goes on
+            return
+        self._a = np.insert(self._a, k, a)
+        self._b = np.insert(self._b, k, b)
+        self._line = np.insert(self._line, k, line)
 
 
 def _normalised(s: pd.Series) -> pd.Series:
@@ -88,15 +128,35 @@ def _normalised(s: pd.Series) -> pd.Series:
     return out.where(out.isna(), out.astype(str))
 
 
-def _hashes(frame: pd.DataFrame) -> tuple[NDArray[np.uint64], NDArray[np.uint64]]:
+def _hashes(frame: pd.DataFrame) -> tuple[NDArray[np.uint64], NDArray[np.uint32]]:
+    """A 96-bit key of each row: two 64-bit hashes with different keys, the second cut to 32."""
     norm = pd.DataFrame({k: _normalised(frame[c]) for k, c in enumerate(frame.columns)})
     try:
-        return tuple(pd.util.hash_pandas_object(norm, index=False, hash_key=k).to_numpy()
-                     for k in _KEYS)  # type: ignore[return-value]
+        h = [pd.util.hash_pandas_object(norm, index=False, hash_key=k).to_numpy() for k in _KEYS]
     except TypeError:  # unhashable cells (lists in a Parquet column): their text
         norm = norm.astype(str)
-        return tuple(pd.util.hash_pandas_object(norm, index=False, hash_key=k).to_numpy()
-                     for k in _KEYS)  # type: ignore[return-value]
+        h = [pd.util.hash_pandas_object(norm, index=False, hash_key=k).to_numpy() for k in _KEYS]
+    return h[0], (h[1] >> np.uint64(32)).astype(np.uint32)
+
+
+def _id_keys(pid: pd.Series) -> tuple[NDArray[np.uint64], NDArray[np.uint32]]:
+    """Keys of ``plot_id`` values: whole numbers exactly (their value), others hashed."""
+    n = len(pid)
+    whole = np.zeros(n, dtype=bool)
+    ints = np.zeros(n, dtype=np.int64)
+    if pd.api.types.is_numeric_dtype(pid.dtype) and not pd.api.types.is_bool_dtype(pid.dtype):
+        if pd.api.types.is_integer_dtype(pid.dtype) and not pid.isna().any():
+            return pid.to_numpy(dtype=np.int64).view(np.uint64), np.zeros(n, np.uint32)
+        v = pid.to_numpy(dtype=float, na_value=np.nan)
+        with np.errstate(invalid="ignore"):
+            whole = np.isfinite(v) & (v == np.round(v)) & (np.abs(v) < 2.0**63)
+        ints[whole] = v[whole].astype(np.int64)
+        if whole.all():
+            return ints.view(np.uint64), np.zeros(n, np.uint32)
+    h1, h2 = _hashes(pd.DataFrame({"plot_id": pid}))
+    # a hashed id's second part is odd: never the key of a whole number (second part 0)
+    return (np.where(whole, ints.view(np.uint64), h1),
+            np.where(whole, np.uint32(0), h2 | np.uint32(1)).astype(np.uint32))
 
 
 class ChunkChecks:
@@ -118,6 +178,7 @@ class ChunkChecks:
         self.first_rejected: dict[str, Any] | None = None
         self._rows = SeenHashes()
         self._pids = SeenHashes()
+        self._id_runs = IdRanges()
         self._labels: dict[Any, int] = {}
         S = len(self.sensor_ids)
         self._elev_hits = np.zeros(S, dtype=np.int64)
@@ -128,11 +189,24 @@ class ChunkChecks:
                          ) -> NDArray[np.int64]:
         """The line of an earlier chunk holding each row's ``plot_id`` (-1: none); remembers
         this chunk's first copies."""
-        h1, h2 = _hashes(pd.DataFrame({"plot_id": pid}))
+        h1, h2 = _id_keys(pid)
         earlier = self._pids.lookup(h1, h2)
+        whole = h2 == 0
+        if whole.any():
+            ids = h1.view(np.int64)
+            in_run = self._id_runs.lookup(ids[whole])
+            earlier[whole] = np.where(earlier[whole] < 0, in_run,
+                                      np.where(in_run < 0, earlier[whole],
+                                               np.minimum(earlier[whole], in_run)))
         earlier[missing] = -1
         new = ~missing & ~dup_here & (earlier < 0)
-        self._pids.add(h1[new], h2[new], line[new])
+        n = len(pid)
+        if (new.all() and whole.all() and n > 1 and np.all(np.diff(h1.view(np.int64)) == 1)
+                and line[-1] - line[0] == n - 1):
+            ids = h1.view(np.int64)
+            self._id_runs.add(int(ids[0]), int(ids[-1]), int(line[0]))
+        else:
+            self._pids.add(h1[new], h2[new], line[new])
         return earlier
 
     def earlier_rows(self, frame: pd.DataFrame, dup_here: NDArray[np.bool_],

@@ -47,7 +47,7 @@ __all__ = ["CHUNK_ROWS_ENV", "DEFAULT_CHUNK_ROWS", "chunk_rows", "iter_plot_chun
            "iter_table_chunks", "table_size"]
 
 #: Rows per chunk unless :data:`CHUNK_ROWS_ENV` says otherwise.
-DEFAULT_CHUNK_ROWS = 250_000
+DEFAULT_CHUNK_ROWS = 100_000
 #: Environment variable giving the rows per chunk (tests force many small chunks).
 CHUNK_ROWS_ENV = "MUDECA_CHUNK_ROWS"
 

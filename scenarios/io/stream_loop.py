@@ -6,7 +6,7 @@ plots in time order to a :class:`~mudeca.bias.loop.MuDecaLoop` in batches of a
 fixed time grid (:class:`~mudeca.scenarios.io.time_batches.TimeBatcher`) and
 keeps only what its caller needs: the estimate, its history and the count of
 plots per track for ``estimate``; for ``fuse`` (``keep=True``) also the
-compensated value and label of every valid plot (about 70 bytes per plot; the
+compensated value and label of every valid plot (46 bytes per plot; the
 input's other columns are read again when the output is written,
 :mod:`mudeca.scenarios.io.fused_writer`).
 
@@ -45,7 +45,7 @@ from mudeca.tracker.sensors import SensorSet
 __all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "stream_loop", "stream_table"]
 
 #: Plots fused per call of :func:`~mudeca.bias.fusion.weighted_fusion` (whole tracks).
-FUSE_GROUP_PLOTS = 1_000_000
+FUSE_GROUP_PLOTS = 250_000
 
 
 @dataclass
@@ -71,8 +71,9 @@ class StreamedLoop:
     valid : ndarray of bool or None
         ``keep``: which rows were valid (fed to the loop), shape ``(rows,)``.
     plots : PlotArrays or None
-        ``keep``: the valid plots in file order, ``z`` compensated.
-    labels : ndarray of int or None
+        ``keep``: the valid plots in file order, ``z`` compensated (``sensor``
+        as 16-bit integers; ``row`` not kept: zeros).
+    labels : ndarray of int32 or None
         ``keep``: their confirmed track labels (-1: none).
     fused : pandas.DataFrame or None
         ``keep``: the fused rows of the output (:func:`fused_frame`).
@@ -129,8 +130,8 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
     rejected: list[dict[str, Any]] = []
     rows = n_plots = 0
     if keep:
-        cols = {"time": _Grow(float), "sensor": _Grow(np.int64), "alt": _Grow(float),
-                "row": _Grow(np.int64), "z": _Grow(float, 3), "label": _Grow(np.int64)}
+        cols = {"time": _Grow(float), "sensor": _Grow(np.int16), "alt": _Grow(float),
+                "z": _Grow(float, 3), "label": _Grow(np.int32)}
         valid_parts: list[NDArray[np.bool_]] = []
 
     def feed(batches: list) -> None:
@@ -151,8 +152,7 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
         n_plots += len(a)
         if keep:
             valid_parts.append(table.valid)
-            for k, v in (("time", a.time), ("sensor", a.sensor), ("alt", a.altitude),
-                         ("row", a.row)):
+            for k, v in (("time", a.time), ("sensor", a.sensor), ("alt", a.altitude)):
                 cols[k].extend(v)
             cols["z"].reserve(len(a))
             cols["label"].reserve(len(a))
@@ -164,15 +164,23 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
         ok = loop.confirmed(ids) >= 0
         used = int(sum(counts[int(i)] for i in ids[ok]))
         return StreamedLoop(est, loop.history, rows, n_plots, used, int(ok.sum()), rejected)
-    labels = loop.confirmed(cols["label"].array())
+    labels = cols["label"].array()  # 32-bit; confirmed in place, a slice at a time
+    for a in range(0, len(labels), 1 << 20):
+        labels[a:a + (1 << 20)] = loop.confirmed(labels[a:a + (1 << 20)])
+    n = cols["time"].n  # rows are not kept (nothing downstream reads them): zeros, unmapped
     plots = PlotArrays(cols["time"].array(), cols["sensor"].array(), cols["z"].array(),
-                       cols["alt"].array(), cols["row"].array())
+                       cols["alt"].array(), np.zeros(n, dtype=np.int64))
     fused = fused_frame(plots, labels, loop.sensors)
     good = labels >= 0
     return StreamedLoop(est, loop.history, rows, n_plots, int(good.sum()),
                         int(np.unique(labels[good]).size), rejected,
                         valid=np.concatenate(valid_parts) if valid_parts else np.zeros(0, bool),
                         plots=plots, labels=labels, fused=fused)
+
+
+def _wide(p: PlotArrays) -> PlotArrays:
+    """The plots with 64-bit sensor indices (kept as 16-bit)."""
+    return PlotArrays(p.time, p.sensor.astype(np.int64), p.z, p.altitude, p.row)
 
 
 def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet,
@@ -198,7 +206,7 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
     group_plots = FUSE_GROUP_PLOTS if group_plots is None else group_plots
     good = np.flatnonzero(labels >= 0)
     if good.size <= group_plots:
-        return fused_rows(weighted_fusion(plots, labels, sensors, None))
+        return fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))
     med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
     order = good[np.argsort(labels[good], kind="stable")]
     lab = labels[order]
@@ -209,8 +217,8 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
         b = int(np.searchsorted(ends, starts[a] + group_plots, "right"))
         b = max(b, a + 1)
         idx = np.sort(order[starts[a]:ends[b - 1]])
-        frames.append(fused_rows(weighted_fusion(plots.take(idx), labels[idx], sensors, None,
-                                                 intervals=med)))
+        frames.append(fused_rows(weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors,
+                                                 None, intervals=med)))
         a = b
     out = pd.concat(frames, ignore_index=True)
     return out.sort_values(["time", "track"], kind="stable", ignore_index=True)

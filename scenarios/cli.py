@@ -243,11 +243,12 @@ def _read_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str 
 
 
 def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
-                   notes: list[str]):
+                   notes: list[str], kinds=None):
     """The closed loop over ``args.plots`` read in chunks (read whole with ``--report``).
 
     Returns the table read whole (``--report``) or None, and the
-    :class:`~mudeca.scenarios.io.stream_loop.StreamedLoop`.
+    :class:`~mudeca.scenarios.io.stream_loop.StreamedLoop`; ``kinds`` (a
+    :class:`~mudeca.scenarios.io.fused_writer.CarriedKinds`) is shown every chunk.
     """
     from mudeca.bias.loop import MuDecaLoop, loop_estimator
     from mudeca.bias.solve import warn_undetermined
@@ -268,12 +269,20 @@ def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
         warnings.simplefilter("always", InputWarning)
         if args.report:  # the report shows the whole table
             table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
+            if kinds is not None:
+                kinds.add(table)
             res = stream_table(table, make_loop, keep=True)
         else:
             total, unit = table_size(args.plots)
             with progress_bar(total, f"read {args.plots}", unit, args.quiet) as bar:
+                def restart() -> None:
+                    bar.reset()
+                    if kinds is not None:
+                        kinds.reset()
+
                 res = stream_loop(args.plots, sensors, make_loop, skip_invalid=args.skip_invalid,
-                                  keep=keep, advance=bar.update, restart=bar.reset)
+                                  keep=keep, advance=bar.update, restart=restart,
+                                  inspect=kinds.add if kinds is not None else None)
         warn_undetermined(sensors, res.estimate)
     _report_warnings(caught, notes)
     return table, res
@@ -296,16 +305,20 @@ def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
 
 
 def cmd_fuse(args: argparse.Namespace) -> int:
-    from mudeca.scenarios.io.fused_writer import write_fused
+    from mudeca.scenarios.io.fused_writer import CarriedKinds, write_fused
+    from mudeca.scenarios.io.plots import _table_format
     from mudeca.scenarios.io.progress import progress_bar
 
     _check_outputs(args, args.out)
     sensors = read_sensors(args.sensors, reference=args.reference)
     notes: list[str] = []
-    table, res = _streamed_loop(args, sensors, keep=True, notes=notes)
+    kinds = None  # CSV to Parquet: the carried columns' types, seen while reading
+    if _table_format(args.out) == "parquet" and _table_format(args.plots) == "csv":
+        kinds = CarriedKinds()
+    table, res = _streamed_loop(args, sensors, keep=True, notes=notes, kinds=kinds)
     n_fused = len(res.fused) if res.fused is not None else 0
     with progress_bar(res.rows + n_fused, f"write {args.out}", "rows", args.quiet) as bar:
-        write_fused(args.out, args.plots, res, sensors,
+        write_fused(args.out, args.plots, res, sensors, kinds=kinds,
                     chunks=[table] if table is not None else None, advance=bar.update)
     page = (_write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
                           res.history, notes) if table is not None else None)

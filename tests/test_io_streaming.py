@@ -305,6 +305,33 @@ def test_fuse_output_is_the_whole_table_writers_in_csv_and_parquet(sim, tmp_path
             got.astype({"mode_s": object}), check_dtype=False)
 
 
+def test_fuse_carries_columns_typed_as_over_the_whole_file(sim, tmp_path, monkeypatch):
+    df = pd.read_csv(sim / "plots.csv", dtype=str, keep_default_na=False)
+    n = len(df)
+    late = np.arange(n) >= n - 50  # the last chunk differs from the others
+    df["snr"] = np.where(late, "12.5", "12")  # int, then float: text over the file
+    df["code"] = np.where(late, "007", "7")  # leading zeros: text
+    df["q"] = np.where(late & (np.arange(n) % 2 == 0), "", "3")  # ints, then with gaps
+    df["f"] = np.where(late, "2.5", "1.5")  # floats throughout: stays float
+    df.to_csv(tmp_path / "p.csv", index=False)
+    sensors = read_sensors(sim / "sensors.toml")
+    table = read_plots(tmp_path / "p.csv", sensors)
+    whole = fused_table(table, run_loop(table.arrays, sensors, loop_estimator("gls", sensors)),
+                        sensors)
+    write_plots(whole, tmp_path / "whole.parquet")
+    write_plots(whole, tmp_path / "whole.csv")
+    for rows in ("200", "1000000"):
+        monkeypatch.setenv(CHUNK_ROWS_ENV, rows)
+        for ext in ("parquet", "csv"):
+            assert main(["fuse", str(tmp_path / "p.csv"), "--sensors", str(sim / "sensors.toml"),
+                         "--out", str(tmp_path / f"f.{ext}"), "--quiet"]) == 0
+        got = pd.read_parquet(tmp_path / "f.parquet")
+        pd.testing.assert_frame_equal(got, pd.read_parquet(tmp_path / "whole.parquet"))
+        assert (tmp_path / "f.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+    assert pd.api.types.is_string_dtype(got["snr"]) and got["f"].dtype == np.float64
+    assert str(got["q"].dtype) == "Int64"
+
+
 def test_fuse_from_parquet_input_in_chunks(sim, tmp_path, monkeypatch):
     pd.read_csv(sim / "plots.csv", dtype={"mode_s": str}).to_parquet(tmp_path / "p.parquet",
                                                                      index=False)

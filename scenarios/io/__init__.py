@@ -5,8 +5,14 @@
 ``checks`` (shared one-line-error checks) and ``errors`` (:class:`InputError`,
 :class:`InputWarning`).  Under ``plots``: ``table_text`` (a CSV's bytes: encoding,
 delimiter, the exact text of its cells), ``table_columns`` (typed access to columns) and
-``plot_checks`` (physical limits, duplicate rows, epochs).  What the
-readers return is in computation units (metres, radians) and trusted downstream.
+``plot_checks`` (physical limits, duplicate rows, epochs).  Streaming (``estimate`` and
+``fuse`` on recordings of any length): ``plot_stream`` (the table read and validated in
+chunks), ``plot_chunks`` (the checks that span chunks), ``time_batches`` (the reorder
+buffer that hands plots to the loop in time order), ``stream_loop`` (the closed loop fed
+from the chunks), ``fused_writer`` (``fuse``'s table written in chunks: Parquet row groups
+or CSV by ``csv_text``, a fast writer of what pandas writes) and ``progress`` (the
+commands' progress bars).  What the readers return is in computation units (metres,
+radians) and trusted downstream.
 """
 
 from mudeca.scenarios.io.errors import InputError, InputWarning

@@ -125,9 +125,20 @@ class RawRows:
 
 
 def _written(series: pd.Series) -> NDArray[np.object_]:
-    """The text pandas writes to a CSV for each cell of ``series`` (``""`` when missing)."""
+    """The text pandas writes to a CSV for each cell of ``series`` (``""`` when missing).
+
+    (``repr`` of a float is the text ``to_csv`` writes; one call per cell, without
+    building pandas strings.)
+    """
     missing = series.isna().to_numpy()
-    out = series.astype(str).to_numpy(dtype=object)
+    dt = series.dtype
+    if dt == np.float64:
+        out = np.array(["" if x != x else repr(x) for x in series.to_numpy().tolist()],
+                       dtype=object)
+    elif isinstance(dt, np.dtype) and dt.kind in "iub":
+        out = np.array(list(map(str, series.to_numpy().tolist())), dtype=object)
+    else:
+        out = np.array([str(x) for x in series.to_numpy(dtype=object).tolist()], dtype=object)
     out[missing] = ""
     return out
 

@@ -37,7 +37,7 @@ from mudeca.scenarios.io.stream_loop import StreamedLoop
 from mudeca.tracker.measurement import wrap_azimuth_deg
 from mudeca.tracker.sensors import SensorSet
 
-__all__ = ["write_fused"]
+__all__ = ["CarriedKinds", "write_fused"]
 
 _ADDED = ("kind", "range_compensated", "azimuth_compensated", "elevation_compensated", "track")
 #: Fused rows written per chunk.
@@ -113,32 +113,57 @@ class _Plan:
         return out
 
 
-def _merge_kinds(kinds: dict[str, set[str]]) -> dict[str, str]:
-    """Per column, the carried type over all chunks (``object``: carried as text)."""
-    out = {}
-    for c, ks in kinds.items():
-        if len(ks) == 1:
-            out[c] = next(iter(ks))
-        elif ks <= {"int64", "Int64"}:
-            out[c] = "Int64"
-        else:
-            out[c] = "object"
-    return out
+class CarriedKinds:
+    """The type each input column is carried with, decided over every chunk of a CSV.
+
+    :func:`~mudeca.scenarios.io.fused.carried_columns` decides per table whether a
+    column keeps its type (its values written back give the file's text) or is
+    carried as text; over chunks, a column whose chunks disagree is text (as it
+    is for the whole table: a column that holds ``1.5`` in one chunk and ``297``
+    in another is text there too).  Give :meth:`add` each chunk as it is read
+    (``stream_loop(..., inspect=kinds.add)``), then ``write_fused(..., kinds=kinds)``:
+    the chunks written then need no check of their own.
+    """
+
+    def __init__(self) -> None:
+        self._seen: dict[str, set[str]] = {}
+
+    def reset(self) -> None:
+        """Forget the chunks seen (the table is read again)."""
+        self._seen = {}
+
+    def add(self, read: Any) -> None:
+        """Take a chunk (an object with ``frame`` and ``cells``)."""
+        for c, s in carried_columns(RawRows(read.frame, read.cells)).items():
+            self._seen.setdefault(str(c), set()).add(str(s.dtype))
+
+    def kinds(self) -> dict[str, str]:
+        """Per column, the carried type (``object``: carried as text)."""
+        out = {}
+        for c, ks in self._seen.items():
+            if len(ks) == 1:
+                out[c] = next(iter(ks))
+            elif ks <= {"int64", "Int64"}:
+                out[c] = "Int64"
+            else:
+                out[c] = "object"
+        return out
 
 
 def _carried(read: Any, kinds: dict[str, str] | None) -> pd.DataFrame:
-    frame = carried_columns(RawRows(read.frame, read.cells))
+    """A chunk's carried columns; with ``kinds``, typed as decided over the file."""
     if kinds is None:
-        return frame
-    text = read.cells.text() if read.cells is not None else None
+        return carried_columns(RawRows(read.frame, read.cells))
+    frame = read.frame.copy()
+    text = None
     for c, k in kinds.items():
-        if str(frame[c].dtype) == k:
-            continue
-        if k == "object" and text is not None:
+        if k == "object":
+            if text is None:
+                text = read.cells.text()
             raw = text[c].to_numpy(dtype=object)
             frame[c] = pd.Series(np.where(raw == "", None, raw), index=frame.index,
                                  dtype=object)
-        else:
+        elif str(frame[c].dtype) != k:
             frame[c] = frame[c].astype(k)
     return frame
 
@@ -151,6 +176,7 @@ def write_fused(
     *,
     rows: int | None = None,
     chunks: Iterable[Any] | None = None,
+    kinds: CarriedKinds | None = None,
     advance: Callable[[int], object] | None = None,
 ) -> int:
     """Write the ``fuse`` table of a run to ``out`` (CSV or Parquet by extension).
@@ -169,6 +195,9 @@ def write_fused(
     chunks : iterable, optional
         The input's rows already read (objects with ``frame`` and ``cells``),
         instead of reading ``source`` again.
+    kinds : CarriedKinds, optional
+        From a CSV to Parquet: the carried columns' types, collected while the
+        loop read the table (otherwise the table is read once more for them).
     advance : callable, optional
         Progress: called with the rows written.
 
@@ -189,13 +218,15 @@ def write_fused(
             if len(read.frame):
                 yield read
 
-    kinds = None
-    if parquet and _table_format(source) == "csv":  # types decided over the whole file
-        seen: dict[str, set[str]] = {}
+    if not parquet:
+        kinds = None  # CSV to CSV: the text is the file's whatever the types
+    elif kinds is None and _table_format(source) == "csv":  # decided over the whole file
+        seen = CarriedKinds()
         for read in reads():
-            for c, s in carried_columns(RawRows(read.frame, read.cells)).items():
-                seen.setdefault(str(c), set()).add(str(s.dtype))
-        kinds = _merge_kinds(seen)
+            seen.add(read)
+        kinds = seen.kinds()
+    elif kinds is not None:
+        kinds = kinds.kinds()
     is3 = sensors.is_3d[run.plots.sensor]
     written = 0
     with atomic_output(out) as tmp:
@@ -272,13 +303,15 @@ class _ParquetSink:
         self._path = path
         self._w = None
         self._schema = None
+        self._first: pd.DataFrame | None = None
 
     def begin(self, plan: _Plan, read: Any, fused: pd.DataFrame, kinds: Any, valid: np.ndarray,
               zc: np.ndarray, lab: np.ndarray, is3: np.ndarray) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        first = plot_rows(_carried(read, kinds), valid, zc, lab, is3)
+        first = nullable_ints(plot_rows(_carried(read, kinds), valid, zc, lab, is3))
+        self._first = first
         plan.fix_types(first, fused)
         template = plan.cast(pd.concat([nullable_ints(first.head(2)), nullable_ints(fused.head(2))],
                                        ignore_index=True, sort=False))
@@ -293,7 +326,11 @@ class _ParquetSink:
 
     def plots(self, plan: _Plan, read: Any, kinds: Any, valid: np.ndarray, zc: np.ndarray,
               lab: np.ndarray, is3: np.ndarray) -> None:
-        self._write(plan, nullable_ints(plot_rows(_carried(read, kinds), valid, zc, lab, is3)))
+        if self._first is not None:  # built by begin()
+            frame, self._first = self._first, None
+        else:
+            frame = nullable_ints(plot_rows(_carried(read, kinds), valid, zc, lab, is3))
+        self._write(plan, frame)
 
     def fused(self, plan: _Plan, part: pd.DataFrame) -> None:
         self._write(plan, nullable_ints(part.reset_index(drop=True)))

@@ -123,7 +123,8 @@ class _Grow:
 
 
 def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
-         keep: bool, seconds: float, lag: float) -> StreamedLoop:
+         keep: bool, seconds: float, lag: float,
+         inspect: Callable[[PlotTable], object] | None = None) -> StreamedLoop:
     loop = make_loop()
     batcher = TimeBatcher(seconds, lag, src=src)
     counts: Counter[int] = Counter()
@@ -145,6 +146,8 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
                 counts.update(dict(zip(ids.tolist(), n.tolist(), strict=True)))
 
     for table in chunks:
+        if inspect is not None:
+            inspect(table)
         a = table.arrays
         rows += len(table.valid)
         rejected.extend(table.rejected)
@@ -235,6 +238,7 @@ def stream_loop(
     seconds: float = DEFAULT_BATCH_SECONDS,
     advance: Callable[[int], object] | None = None,
     restart: Callable[[], object] | None = None,
+    inspect: Callable[[PlotTable], object] | None = None,
 ) -> StreamedLoop:
     """Run the closed loop over a plots table read in chunks.
 
@@ -258,6 +262,9 @@ def stream_loop(
         Progress: called with the bytes or rows of each chunk read.
     restart : callable, optional
         Called before the table is read a second time (out of time order).
+    inspect : callable, optional
+        Called with each chunk as read (e.g.
+        :meth:`~mudeca.scenarios.io.fused_writer.CarriedKinds.add`).
 
     Returns
     -------
@@ -276,14 +283,14 @@ def stream_loop(
                                 advance=advance)
 
     try:
-        return _run(chunks(), make_loop, src, keep, seconds, seconds)
+        return _run(chunks(), make_loop, src, keep, seconds, seconds, inspect)
     except OutOfOrder as late:
         warnings.warn(f"{src}: {late}: the plots are more than {seconds:g} s out of time "
                       "order, so the whole table was read into memory (sort it by time to "
                       "stream it)", InputWarning, stacklevel=2)
     if restart is not None:
         restart()
-    res = _run(chunks(), make_loop, src, keep, seconds, np.inf)
+    res = _run(chunks(), make_loop, src, keep, seconds, np.inf, inspect)
     res.read_whole = True
     return res
 

@@ -271,7 +271,7 @@ def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
             table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid)
             if kinds is not None:
                 kinds.add(table)
-            res = stream_table(table, make_loop, keep=True)
+            res = stream_table(table, make_loop, keep=True, fuse=keep)
         else:
             total, unit = table_size(args.plots)
             with progress_bar(total, f"read {args.plots}", unit, args.quiet) as bar:
@@ -282,7 +282,8 @@ def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
 
                 res = stream_loop(args.plots, sensors, make_loop, skip_invalid=args.skip_invalid,
                                   keep=keep, advance=bar.update, restart=restart,
-                                  inspect=kinds.add if kinds is not None else None)
+                                  inspect=kinds.add if kinds is not None else None,
+                                  fuse=False)  # fused by the writer, after the plot rows
         warn_undetermined(sensors, res.estimate)
     _report_warnings(caught, notes)
     return table, res
@@ -316,10 +317,11 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     if _table_format(args.out) == "parquet" and _table_format(args.plots) == "csv":
         kinds = CarriedKinds()
     table, res = _streamed_loop(args, sensors, keep=True, notes=notes, kinds=kinds)
-    n_fused = len(res.fused) if res.fused is not None else 0
-    with progress_bar(res.rows + n_fused, f"write {args.out}", "rows", args.quiet) as bar:
+    with progress_bar(res.rows, f"write {args.out}", "rows", args.quiet) as bar:
         write_fused(args.out, args.plots, res, sensors, kinds=kinds,
-                    chunks=[table] if table is not None else None, advance=bar.update)
+                    chunks=[table] if table is not None else None, advance=bar.update,
+                    release=table is None)
+    n_fused = res.n_fused or 0
     page = (_write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
                           res.history, notes) if table is not None else None)
     _print_estimate(res.estimate, sensors)

@@ -33,7 +33,7 @@ from mudeca.scenarios.io.csv_text import column_text, frame_csv, header_csv, joi
 from mudeca.scenarios.io.fused import RawRows, carried_columns, nullable_ints, plot_rows
 from mudeca.scenarios.io.plot_stream import iter_table_chunks
 from mudeca.scenarios.io.plots import _table_format
-from mudeca.scenarios.io.stream_loop import StreamedLoop
+from mudeca.scenarios.io.stream_loop import StreamedLoop, fused_frame
 from mudeca.tracker.measurement import wrap_azimuth_deg
 from mudeca.tracker.sensors import SensorSet
 
@@ -168,6 +168,14 @@ def _carried(read: Any, kinds: dict[str, str] | None) -> pd.DataFrame:
     return frame
 
 
+def _fused_template(run: StreamedLoop, sensors: SensorSet) -> pd.DataFrame:
+    """Fused rows of one track (or none): the fused columns and their types."""
+    labels = run.labels
+    good = np.flatnonzero(labels >= 0)
+    idx = good[labels[good] == labels[good[0]]] if good.size else good
+    return fused_frame(run.plots.take(idx), labels[idx].astype(np.int64), sensors)
+
+
 def write_fused(
     out: PathArg,
     source: PathArg,
@@ -178,6 +186,7 @@ def write_fused(
     chunks: Iterable[Any] | None = None,
     kinds: CarriedKinds | None = None,
     advance: Callable[[int], object] | None = None,
+    release: bool = False,
 ) -> int:
     """Write the ``fuse`` table of a run to ``out`` (CSV or Parquet by extension).
 
@@ -199,7 +208,11 @@ def write_fused(
         From a CSV to Parquet: the carried columns' types, collected while the
         loop read the table (otherwise the table is read once more for them).
     advance : callable, optional
-        Progress: called with the rows written.
+        Progress: called with the plot rows written.
+    release : bool
+        When the run has no fused rows yet (``stream_loop(..., fuse=False)``):
+        drop its plots and labels once they are fused (``run.plots`` and
+        ``run.labels`` become ``None``), before the fused rows are written.
 
     Returns
     -------
@@ -207,7 +220,8 @@ def write_fused(
         Rows written.
     """
     assert run.plots is not None and run.labels is not None and run.valid is not None
-    fused = run.fused if run.fused is not None else pd.DataFrame()
+    fused = run.fused
+    template = fused if fused is not None else _fused_template(run, sensors)
     parquet = _table_format(out) == "parquet"
 
     def reads() -> Iterator[Any]:
@@ -242,13 +256,18 @@ def write_fused(
                                is3[pos:pos + k])
                 row0, pos = row0 + n, pos + k
                 if plan is None:
-                    plan = _Plan([str(c) for c in read.frame.columns], fused)
-                    sink.begin(plan, read, fused, kinds, valid, zc, lab, i3)
+                    plan = _Plan([str(c) for c in read.frame.columns], template)
+                    sink.begin(plan, read, template, kinds, valid, zc, lab, i3)
                 sink.plots(plan, read, kinds, valid, zc, lab, i3)
                 written += n
                 if advance is not None:
                     advance(n)
             assert plan is not None, "no rows"
+            if fused is None:  # fused now, after the plot rows: the smaller peak of memory
+                fused = fused_frame(run.plots, run.labels, sensors)
+                if release:
+                    run.plots = run.labels = None
+            run.n_fused = len(fused)
             for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
                 part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]
                 sink.fused(plan, part)

@@ -10,7 +10,9 @@ file's header by the same reader as a whole file
 reads exactly as it would in one piece: the same NA strings, label columns as
 text (``4e5000``), blank lines and quoted newlines numbered as in the file.
 Parquet is read a batch of rows at a time
-(:meth:`pyarrow.parquet.ParquetFile.iter_batches`).  What spans chunks is
+(:meth:`pyarrow.parquet.ParquetFile.iter_batches`, one row group at a time: an
+iterator over the whole file keeps every row group's buffers until it ends,
+about the file's size).  What spans chunks is
 checked through :class:`~mudeca.scenarios.io.plot_chunks.ChunkChecks`.
 
 A problem in a later chunk that the reader itself reports (a ragged row,
@@ -171,7 +173,12 @@ def _parquet_chunks(path: PathArg, rows: int) -> Iterator[tuple[_Read, int]]:
     try:
         pf = pq.ParquetFile(path)
         schema = pf.schema_arrow
-        batches = pf.iter_batches(batch_size=rows)
+
+        def each_group():  # one iterator per row group: pyarrow frees its buffers after it
+            for g in range(pf.metadata.num_row_groups):
+                yield from pf.iter_batches(batch_size=rows, row_groups=[g])
+
+        batches = each_group()
     except Exception:
         _read_any_table(path)  # the whole-file reader's message
         raise

@@ -79,6 +79,8 @@ class StreamedLoop:
         ``keep``: the fused rows of the output (:func:`fused_frame`).
     read_whole : bool
         The table was out of time order and was read into memory whole.
+    n_fused : int or None
+        Fused rows (once fused).
     """
 
     estimate: RelativeBias
@@ -93,6 +95,7 @@ class StreamedLoop:
     labels: NDArray[np.int64] | None = None
     fused: pd.DataFrame | None = field(default=None, repr=False)
     read_whole: bool = False
+    n_fused: int | None = None
 
 
 class _Grow:
@@ -124,15 +127,17 @@ class _Grow:
 
 def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
          keep: bool, seconds: float, lag: float,
-         inspect: Callable[[PlotTable], object] | None = None) -> StreamedLoop:
+         inspect: Callable[[PlotTable], object] | None = None,
+         fuse_now: bool = True) -> StreamedLoop:
     loop = make_loop()
     batcher = TimeBatcher(seconds, lag, src=src)
     counts: Counter[int] = Counter()
     rejected: list[dict[str, Any]] = []
     rows = n_plots = 0
     if keep:
-        cols = {"time": _Grow(float), "sensor": _Grow(np.int16), "alt": _Grow(float),
+        cols = {"time": _Grow(float), "sensor": _Grow(np.int16),
                 "z": _Grow(float, 3), "label": _Grow(np.int32)}
+        alt_parts: list[tuple[int, NDArray[np.float64]]] = []  # chunks with an altitude
         valid_parts: list[NDArray[np.bool_]] = []
 
     def feed(batches: list) -> None:
@@ -155,8 +160,10 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
         n_plots += len(a)
         if keep:
             valid_parts.append(table.valid)
-            for k, v in (("time", a.time), ("sensor", a.sensor), ("alt", a.altitude)):
+            for k, v in (("time", a.time), ("sensor", a.sensor)):
                 cols[k].extend(v)
+            if np.isfinite(a.altitude).any():
+                alt_parts.append((int(seq[0]), a.altitude.copy()))
             cols["z"].reserve(len(a))
             cols["label"].reserve(len(a))
         feed(batcher.add(a, seq))
@@ -171,14 +178,21 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
     for a in range(0, len(labels), 1 << 20):
         labels[a:a + (1 << 20)] = loop.confirmed(labels[a:a + (1 << 20)])
     n = cols["time"].n  # rows are not kept (nothing downstream reads them): zeros, unmapped
+    if alt_parts:
+        alt = np.full(n, np.nan)
+        for a0, v in alt_parts:
+            alt[a0:a0 + len(v)] = v
+    else:  # no altitude anywhere (3-D radars): no memory for it
+        alt = np.broadcast_to(np.float64(np.nan), (n,))
     plots = PlotArrays(cols["time"].array(), cols["sensor"].array(), cols["z"].array(),
-                       cols["alt"].array(), np.zeros(n, dtype=np.int64))
-    fused = fused_frame(plots, labels, loop.sensors)
+                       alt, np.zeros(n, dtype=np.int64))
+    fused = fused_frame(plots, labels, loop.sensors) if fuse_now else None
+    n_fused = None if fused is None else len(fused)
     good = labels >= 0
     return StreamedLoop(est, loop.history, rows, n_plots, int(good.sum()),
                         int(np.unique(labels[good]).size), rejected,
                         valid=np.concatenate(valid_parts) if valid_parts else np.zeros(0, bool),
-                        plots=plots, labels=labels, fused=fused)
+                        plots=plots, labels=labels, fused=fused, n_fused=n_fused)
 
 
 def _wide(p: PlotArrays) -> PlotArrays:
@@ -220,11 +234,29 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
         b = int(np.searchsorted(ends, starts[a] + group_plots, "right"))
         b = max(b, a + 1)
         idx = np.sort(order[starts[a]:ends[b - 1]])
-        frames.append(fused_rows(weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors,
-                                                 None, intervals=med)))
+        frames.append(weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors, None,
+                                      intervals=med).to_frame())
         a = b
-    out = pd.concat(frames, ignore_index=True)
-    return out.sort_values(["time", "track"], kind="stable", ignore_index=True)
+    return _sorted_concat(frames)
+
+
+def _sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """The groups' rows in (time, track) order, a column at a time (one column's copy)."""
+    names = list(frames[0].columns)
+    cols: dict[str, Any] = {}
+    for c in names:
+        if isinstance(frames[0][c].dtype, np.dtype):
+            cols[c] = np.concatenate([f[c].to_numpy() for f in frames])
+        else:  # text (Arrow strings): concatenated as such, no Python objects
+            cols[c] = pd.concat([f[c] for f in frames], ignore_index=True)
+    frames.clear()
+    order = np.lexsort((cols["track"], cols["time"]))
+    for c in names:
+        v = cols[c]
+        cols[c] = v[order] if isinstance(v, np.ndarray) else v.take(order).reset_index(drop=True)
+    out = pd.DataFrame(cols, copy=False)
+    out.insert(0, "kind", "fused")
+    return out
 
 
 def stream_loop(
@@ -239,6 +271,7 @@ def stream_loop(
     advance: Callable[[int], object] | None = None,
     restart: Callable[[], object] | None = None,
     inspect: Callable[[PlotTable], object] | None = None,
+    fuse: bool = True,
 ) -> StreamedLoop:
     """Run the closed loop over a plots table read in chunks.
 
@@ -265,6 +298,10 @@ def stream_loop(
     inspect : callable, optional
         Called with each chunk as read (e.g.
         :meth:`~mudeca.scenarios.io.fused_writer.CarriedKinds.add`).
+    fuse : bool
+        With ``keep``: also fuse the plots (``fused``); ``False`` leaves it to
+        the writer (:func:`~mudeca.scenarios.io.fused_writer.write_fused`
+        fuses after writing the plot rows, the smaller peak of memory).
 
     Returns
     -------
@@ -283,19 +320,19 @@ def stream_loop(
                                 advance=advance)
 
     try:
-        return _run(chunks(), make_loop, src, keep, seconds, seconds, inspect)
+        return _run(chunks(), make_loop, src, keep, seconds, seconds, inspect, fuse)
     except OutOfOrder as late:
         warnings.warn(f"{src}: {late}: the plots are more than {seconds:g} s out of time "
                       "order, so the whole table was read into memory (sort it by time to "
                       "stream it)", InputWarning, stacklevel=2)
     if restart is not None:
         restart()
-    res = _run(chunks(), make_loop, src, keep, seconds, np.inf, inspect)
+    res = _run(chunks(), make_loop, src, keep, seconds, np.inf, inspect, fuse)
     res.read_whole = True
     return res
 
 
 def stream_table(table: PlotTable, make_loop: Callable[[], MuDecaLoop], *, keep: bool = True,
-                 seconds: float = DEFAULT_BATCH_SECONDS) -> StreamedLoop:
+                 seconds: float = DEFAULT_BATCH_SECONDS, fuse: bool = True) -> StreamedLoop:
     """The same batches as :func:`stream_loop` on a table already read whole (``--report``)."""
-    return _run([table], make_loop, table.source, keep, seconds, np.inf)
+    return _run([table], make_loop, table.source, keep, seconds, np.inf, fuse_now=fuse)

@@ -33,7 +33,13 @@ from mudeca.scenarios.io.csv_text import column_text, frame_csv, header_csv, joi
 from mudeca.scenarios.io.fused import RawRows, carried_columns, nullable_ints, plot_rows
 from mudeca.scenarios.io.plot_stream import iter_table_chunks
 from mudeca.scenarios.io.plots import _table_format
-from mudeca.scenarios.io.stream_loop import StreamedLoop, fused_frame
+from mudeca.scenarios.io.stream_loop import (
+    StreamedLoop,
+    fused_frame,
+    fused_groups,
+    release_memory,
+    sorted_concat,
+)
 from mudeca.tracker.measurement import wrap_azimuth_deg
 from mudeca.tracker.sensors import SensorSet
 
@@ -264,9 +270,11 @@ def write_fused(
                     advance(n)
             assert plan is not None, "no rows"
             if fused is None:  # fused now, after the plot rows: the smaller peak of memory
-                fused = fused_frame(run.plots, run.labels, sensors)
-                if release:
+                groups = fused_groups(run.plots, run.labels, sensors)
+                if release:  # the kept plots are fused: gone before the groups are joined
                     run.plots = run.labels = None
+                    release_memory()
+                fused = groups[0] if len(groups) == 1 else sorted_concat(groups)
             run.n_fused = len(fused)
             for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
                 part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]

@@ -6,7 +6,7 @@ plots in time order to a :class:`~mudeca.bias.loop.MuDecaLoop` in batches of a
 fixed time grid (:class:`~mudeca.scenarios.io.time_batches.TimeBatcher`) and
 keeps only what its caller needs: the estimate, its history and the count of
 plots per track for ``estimate``; for ``fuse`` (``keep=True``) also the
-compensated value and label of every valid plot (46 bytes per plot; the
+compensated value and label of every valid plot (38 bytes per plot; the
 input's other columns are read again when the output is written,
 :mod:`mudeca.scenarios.io.fused_writer`).
 
@@ -42,7 +42,8 @@ from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS, OutOfOrder, 
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
-__all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "stream_loop", "stream_table"]
+__all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "fused_groups", "release_memory",
+           "sorted_concat", "stream_loop", "stream_table"]
 
 #: Plots fused per call of :func:`~mudeca.bias.fusion.weighted_fusion` (whole tracks).
 FUSE_GROUP_PLOTS = 250_000
@@ -169,6 +170,7 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
         feed(batcher.add(a, seq))
     feed(batcher.finish())
     est = loop.finish()
+    release_memory()  # what reading took, before the per-plot arrays are used
     if not keep:
         ids = np.fromiter(counts, dtype=np.int64, count=len(counts))
         ok = loop.confirmed(ids) >= 0
@@ -193,6 +195,19 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
                         int(np.unique(labels[good]).size), rejected,
                         valid=np.concatenate(valid_parts) if valid_parts else np.zeros(0, bool),
                         plots=plots, labels=labels, fused=fused, n_fused=n_fused)
+
+
+def release_memory() -> None:
+    """Give freed memory back to the system (Arrow's pool, and glibc's heap where it is)."""
+    import ctypes
+
+    import pyarrow as pa
+
+    pa.default_memory_pool().release_unused()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        pass
 
 
 def _wide(p: PlotArrays) -> PlotArrays:
@@ -220,12 +235,22 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
     group_plots : int, optional
         Most plots per group.
     """
+    groups = fused_groups(plots, labels, sensors, group_plots)
+    return groups[0] if len(groups) == 1 else sorted_concat(groups)
+
+
+def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: SensorSet,
+                 group_plots: int | None = None) -> list[pd.DataFrame]:
+    """The fused rows of each group of tracks (:func:`fused_frame` before it puts them in
+    order): one frame with ``kind`` when one group holds every track, else one frame per
+    group without it, for :func:`sorted_concat`."""
     group_plots = FUSE_GROUP_PLOTS if group_plots is None else group_plots
     good = np.flatnonzero(labels >= 0)
     if good.size <= group_plots:
-        return fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))
+        return [fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))]
     med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
     order = good[np.argsort(labels[good], kind="stable")]
+    del good
     lab = labels[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])  # first plot of each track
     ends = np.r_[starts[1:], lab.size]
@@ -237,11 +262,15 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
         frames.append(weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors, None,
                                       intervals=med).to_frame())
         a = b
-    return _sorted_concat(frames)
+    return frames
 
 
-def _sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
-    """The groups' rows in (time, track) order, a column at a time (one column's copy)."""
+def sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """The groups' rows (:func:`fused_groups`) in (time, track) order, with ``kind``.
+
+    A column at a time, each taken out of the groups as it is joined, so that
+    the peak is the groups plus one column.  ``frames`` is emptied.
+    """
     names = list(frames[0].columns)
     cols: dict[str, Any] = {}
     for c in names:
@@ -249,6 +278,8 @@ def _sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
             cols[c] = np.concatenate([f[c].to_numpy() for f in frames])
         else:  # text (Arrow strings): concatenated as such, no Python objects
             cols[c] = pd.concat([f[c] for f in frames], ignore_index=True)
+        for f in frames:
+            del f[c]
     frames.clear()
     order = np.lexsort((cols["track"], cols["time"]))
     for c in names:

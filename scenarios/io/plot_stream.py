@@ -34,13 +34,13 @@ from mudeca.scenarios.io.checks import PathArg, read_bytes, source_name
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.plot_chunks import ChunkChecks
 from mudeca.scenarios.io.plots import (
-    PLOT_COLUMNS_REQUIRED,
     PlotTable,
     _check_label_column,
     _Read,
     _read_any_table,
     _table_format,
     _validate,
+    require_columns,
 )
 from mudeca.scenarios.io.table_text import SourceCells, read_csv_table, strip_bom
 from mudeca.tracker.sensors import SensorSet
@@ -298,11 +298,4 @@ def _check_columns(frame: pd.DataFrame, src: str) -> None:
     """The required columns of a chunk without rows (a header alone says what is missing)."""
     if len(frame.columns) == 0:
         return
-    for col in PLOT_COLUMNS_REQUIRED:
-        if col not in frame.columns:
-            raise InputError(
-                f"{src}: missing required column {col!r} "
-                f"(columns: {', '.join(map(str, frame.columns))})",
-                path=src,
-                key=col,
-            )
+    require_columns(frame, src)

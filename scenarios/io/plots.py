@@ -239,6 +239,19 @@ def read_plots(
     return _validate(read, src, sensors, skip_invalid, label_column, allow_truth)
 
 
+def require_columns(frame: pd.DataFrame, src: str) -> None:
+    """A one-line error naming the first required plots column (CONTRACT.md section 4)
+    that ``frame`` lacks."""
+    for col in PLOT_COLUMNS_REQUIRED:
+        if col not in frame.columns:
+            raise InputError(
+                f"{src}: missing required column {col!r} "
+                f"(columns: {', '.join(map(str, frame.columns))})",
+                path=src,
+                key=col,
+            )
+
+
 def _validate(
     read: _Read,
     src: str,
@@ -258,14 +271,7 @@ def _validate(
     df, line, cells = read.frame, read.line, read.cells
 
     # -- file-level checks
-    for col in PLOT_COLUMNS_REQUIRED:
-        if col not in df.columns:
-            raise InputError(
-                f"{src}: missing required column {col!r} "
-                f"(columns: {', '.join(map(str, df.columns))})",
-                path=src,
-                key=col,
-            )
+    require_columns(df, src)
     if len(df) == 0 and chunk is None:
         raise InputError(f"{src}: the table has no plots (no data rows)", path=src)
     if label_column is not None:

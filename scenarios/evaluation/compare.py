@@ -241,7 +241,8 @@ def compare(
                 "unit": BIAS_UNITS[BIAS_COMPONENTS[c]], "rmse": rmse * scale,
                 "sqrt_crlb": sd[j] * scale, "rmse_over_sqrt_crlb": rmse / sd[j],
                 "anees": anees, "anees_lo": lo, "anees_hi": hi,
-                "convergence_s": float(np.nanmedian(conv)) if conv else np.nan,
+                "convergence_s": (float(np.nanmedian(conv)) if np.isfinite(conv).any()
+                                  else np.nan),
                 "association": float(np.mean([r.accuracy for r in rs])),
                 "nis": nis_mean, "nis_expected": nis_ref, "nis_lo": nis_lo, "nis_hi": nis_hi,
                 "nis_bins_inside": nis_inside,

@@ -249,7 +249,13 @@ class AugmentedEKF:
             if cols.size == 0:
                 continue
             m = plots.sensor == s
-            A = geom.A[m][:, :, : cols.size]  # (km, 3, n_s)
+            # (km, 3, n_s): the polar columns, the gain's along range; a clock's is -v, and v
+            # is not known at the first plot: zero (the prior velocity's mean)
+            comp = self._comp[cols]
+            A = np.zeros((int(m.sum()), 3, cols.size))
+            polar = comp < 3
+            A[:, :, polar] = geom.A[m][:, :, comp[polar]]
+            A[:, :, comp == RANGE_GAIN] = (geom.A[m][:, :, 0] * plots.z[m, :1] * 1e-6)[:, :, None]
             Pb = self._p0[cols]
             cross = -A * Pb  # cov(p, b_s) = -A P0_b
             P0[np.ix_(m, range(3), 6 + cols)] = cross

@@ -49,15 +49,16 @@ def _targets(n, seed=4, airway=False):
 
 
 def _plots(sensors, mu_b, n=8, duration=240.0, noise=True, seed=0, static=False,
-           airway=False):
-    """Both radars every 4 s (B 1.7 s later), straight flight; B biased by ``mu_b``."""
+           airway=False, b_first=False):
+    """Both radars every 4 s (B 1.7 s later, or A with ``b_first``), straight flight; B
+    biased by ``mu_b``."""
     rng = np.random.default_rng(seed)
     p0, v = _targets(n, airway=airway)
     if static:
         v = np.zeros_like(v)
     rows = []
     for s, sen in enumerate(sensors):
-        t = np.arange(0.0, duration, 4.0) + (1.7 if s else 0.0)
+        t = np.arange(0.0, duration, 4.0) + (1.7 if bool(s) != b_first else 0.0)
         tt, k = (x.ravel() for x in np.meshgrid(t, np.arange(n), indexing="ij"))
         tau = mu_b[4] if s else 0.0
         q = p0[k] + v[k] * (tt - tau)[:, None]  # stamped tt, seen at tt - tau
@@ -270,6 +271,18 @@ def test_every_estimator_estimates_gain_and_clock(name):
     z = _err(res.estimate, 1, MU_B) / sd
     assert res.estimate.determined[1].all()
     assert np.all(np.abs(z) < 4.0), (name, z)
+
+
+def test_the_ekf_starts_a_track_on_a_plot_of_the_radar_with_gain_and_clock():
+    """The first plot of every target from B: its filter's prior couples the position to
+    B's polar offsets and gain (its clock column needs a velocity: none yet)."""
+    S = _pair()
+    _, _, vel = _plots(S, MU_B, noise=False, b_first=True)
+    sd = _bound(S, MU_B, vel, b_first=True)[STRIDE : 2 * STRIDE]
+    plots, lab, _ = _plots(S, MU_B, seed=5, b_first=True)
+    res = estimate_labelled(plots, lab, S, "ekf")
+    z = _err(res.estimate, 1, MU_B) / sd
+    assert np.all(np.abs(z) < 4.0), z
 
 
 # ---- files ----------------------------------------------------------------------------

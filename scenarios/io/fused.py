@@ -78,20 +78,31 @@ def plot_rows(frame: pd.DataFrame, valid: NDArray[np.bool_], z_compensated: NDAr
     is_3d : ndarray of bool, shape (n_valid,)
         Which of them are 3-D sensors' plots.
     """
-    n = len(frame)
+    r, az, el, track = compensated_columns(len(frame), valid, z_compensated, labels, is_3d)
+    frame.insert(0, "kind", "plot")
+    frame["range_compensated"] = r
+    frame["azimuth_compensated"] = az
+    frame["elevation_compensated"] = el
+    frame["track"] = track
+    return frame
+
+
+def compensated_columns(n: int, valid: NDArray[np.bool_], z_compensated: NDArray[np.float64],
+                        labels: NDArray[np.int64], is_3d: NDArray[np.bool_]
+                        ) -> tuple[NDArray[np.float64], ...]:
+    """``(range m, azimuth deg, elevation deg, track)`` of ``n`` rows, ``valid`` ones given.
+
+    The other rows (and a 2-D plot's elevation) are NaN, their track -1; the
+    azimuth is wrapped to ``[0, 360)`` (:func:`plot_rows`' columns, for every writer).
+    """
     comp = np.full((n, 3), np.nan)
     track = np.full(n, -1, dtype=np.int64)
     idx = np.flatnonzero(valid)
     comp[idx] = z_compensated
     track[idx] = labels
     comp[idx[~is_3d], 2] = np.nan
-    frame.insert(0, "kind", "plot")
-    frame["range_compensated"] = comp[:, 0]
-    frame["azimuth_compensated"] = np.where(np.isnan(comp[:, 1]), np.nan,
-                                            wrap_azimuth_deg(np.degrees(comp[:, 1])))
-    frame["elevation_compensated"] = np.degrees(comp[:, 2])
-    frame["track"] = track
-    return frame
+    az = np.where(np.isnan(comp[:, 1]), np.nan, wrap_azimuth_deg(np.degrees(comp[:, 1])))
+    return comp[:, 0], az, np.degrees(comp[:, 2]), track
 
 
 def fused_rows(fused: FusedPlots) -> pd.DataFrame:

@@ -30,7 +30,13 @@ import pandas as pd
 
 from mudeca.scenarios.io.checks import PathArg, atomic_output
 from mudeca.scenarios.io.csv_text import column_text, frame_csv, header_csv, join_rows
-from mudeca.scenarios.io.fused import RawRows, carried_columns, nullable_ints, plot_rows
+from mudeca.scenarios.io.fused import (
+    RawRows,
+    carried_columns,
+    compensated_columns,
+    nullable_ints,
+    plot_rows,
+)
 from mudeca.scenarios.io.plot_stream import iter_table_chunks
 from mudeca.scenarios.io.plots import _table_format
 from mudeca.scenarios.io.stream_loop import (
@@ -40,7 +46,6 @@ from mudeca.scenarios.io.stream_loop import (
     release_memory,
     sorted_concat,
 )
-from mudeca.tracker.measurement import wrap_azimuth_deg
 from mudeca.tracker.sensors import SensorSet
 
 __all__ = ["CarriedKinds", "write_fused"]
@@ -304,15 +309,9 @@ class _CsvSink:
             frame = frame.reindex(columns=plan.columns)
             self._f.write(frame_csv(frame))
             return
-        comp = np.full((n, 3), np.nan)
-        track = np.full(n, -1, dtype=np.int64)
-        idx = np.flatnonzero(valid)
-        comp[idx] = zc
-        track[idx] = lab
-        comp[idx[~is3], 2] = np.nan
-        az = np.where(np.isnan(comp[:, 1]), np.nan, wrap_azimuth_deg(np.degrees(comp[:, 1])))
+        r, az, el, track = compensated_columns(n, valid, zc, lab, is3)
         cols = [["plot"] * n, lines]
-        for v in (comp[:, 0], az, np.degrees(comp[:, 2])):
+        for v in (r, az, el):
             cols.append(column_text(pd.Series(v)))
         cols.append(list(map(str, track.tolist())))
         cols += [[""] * n] * plan.fused_only

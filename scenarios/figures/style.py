@@ -20,7 +20,9 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 from numpy.typing import ArrayLike, NDArray
 
+from mudeca.bias.relative import HISTORY_COLUMN
 from mudeca.scenarios.io.checks import atomic_output
+from mudeca.tracker.sensors import BIAS_UNITS
 
 Array = NDArray[np.float64]
 PathLike = str | os.PathLike[str]
@@ -52,8 +54,8 @@ BASELINE_COLOR = "#1f77b4"
 MUDECA_COLOR = "#d62728"
 
 COMPONENTS = ("range", "azimuth", "elevation")
-UNITS = {"range": "m", "azimuth": "deg", "elevation": "deg", "range_gain": "ppm",
-         "time_bias": "s"}
+#: Units of the history columns (the clock offset's column is ``time_bias``).
+UNITS = {HISTORY_COLUMN.get(c, c): u for c, u in BIAS_UNITS.items()}
 TRAILING_INT = re.compile(r"^\D*?(\d+)$")
 
 

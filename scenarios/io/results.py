@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from mudeca.bias.relative import HISTORY_COLUMN
 from mudeca.scenarios.io.checks import (
     PathArg,
     atomic_output,
@@ -33,9 +34,9 @@ from mudeca.tracker.sensors import BIAS_COMPONENTS, COMPONENTS
 #: Bias components beyond the polar three, present only where estimated (section 6).
 EXTRA_COMPONENTS: tuple[str, ...] = BIAS_COMPONENTS[3:]
 
-#: Their history columns (``time_bias``: ``time`` is the estimate's time).
-EXTRA_HISTORY_COLUMNS: tuple[str, ...] = ("range_gain", "time_bias", "sigma_range_gain",
-                                          "sigma_time_bias")
+#: Their history columns (``time_bias``: ``time`` is the estimate's time), then their sigmas.
+_EXTRA = tuple(HISTORY_COLUMN.get(c, c) for c in EXTRA_COMPONENTS)
+EXTRA_HISTORY_COLUMNS: tuple[str, ...] = (*_EXTRA, *(f"sigma_{c}" for c in _EXTRA))
 
 #: Columns of the estimate history CSV, in order.
 HISTORY_COLUMNS: tuple[str, ...] = (

@@ -5,9 +5,12 @@ the chi-square gate threshold and the NIS ``d2 = nu^T S^-1 nu`` of every
 track/plot pair that can be inside it (:func:`polar_nis_within`); ``assign``
 gives the associators (:class:`GlobalNearestNeighbour`,
 :class:`NearestNeighbour`, any :class:`Associator`) that turn the NIS and the
-gate into an :class:`Assignment`.
+gate into an :class:`Assignment`; ``adsb_tracks`` associates whole pieces of
+tracks with ADS-B aircraft (:func:`track_addresses`) for the absolute
+registration against ADS-B.
 """
 
+from mudeca.association.adsb_tracks import TrackAddresses, segment_labels, track_addresses
 from mudeca.association.assign import (
     Assignment,
     Associator,
@@ -23,8 +26,11 @@ __all__ = [
     "Associator",
     "GlobalNearestNeighbour",
     "NearestNeighbour",
+    "TrackAddresses",
     "gate_threshold",
     "global_nearest_neighbour",
     "nearest_neighbour",
     "polar_nis_within",
+    "segment_labels",
+    "track_addresses",
 ]

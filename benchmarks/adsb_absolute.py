@@ -10,6 +10,13 @@ faulty aircraft was excluded, and the same solve without any outlier handling.
     python benchmarks/adsb_absolute.py --seeds 20
     python benchmarks/adsb_absolute.py --seeds 20 --with-clock   # + clocks and a range gain
 
+``--closed-loop mode-s`` associates without the truth: the closed loop on the radar plots,
+then its tracks with the ADS-B aircraft (by ERA's Mode S addresses and by position,
+:mod:`mudeca.bias.adsb_registration`); ``--closed-loop none`` strips ERA's addresses too, so
+every track is associated by position.  The bound is that of the true association.
+
+    python benchmarks/adsb_absolute.py --seeds 20 --closed-loop none
+
 ``--with-clock`` gives ERA a clock offset of -0.2 s and ERB one of 0.4 s and a range gain
 of 60 ppm, and both radars estimate them (absolute, against ADS-B).
 """
@@ -18,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +62,17 @@ def scenario(with_clock: bool):
     return scenario_from_string(text, "adsb_clock.toml")
 
 
-def one(sc, seed: int) -> tuple[list[dict], bool]:
+def closed_loop_labels(sim, mode_s: bool):
+    """Joint labels from the closed loop and the track-to-ADS-B association (no truth)."""
+    from mudeca.bias.adsb_registration import adsb_closed_loop
+
+    P, S = sim.plot_arrays(), sim.sensors
+    if not mode_s and P.address is not None:
+        P = replace(P, address=np.where(S.is_adsb[P.sensor], P.address, -1))
+    return P, adsb_closed_loop(P, S).labels
+
+
+def one(sc, seed: int, loop: str | None = None) -> tuple[list[dict], bool]:
     sim = simulate(sc, seed=seed)
     S, lab = sim.sensors, truth_labels(sim)
     ab = absolute_bias_table(sim)  # (ADS-B is unbiased: the absolute biases are the truth)
@@ -69,8 +87,11 @@ def one(sc, seed: int) -> tuple[list[dict], bool]:
     rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        est = solve_relative_bias(sim.plot_arrays(), lab, S, "gls", outlier_probability=0.999)
-        raw = solve_relative_bias(sim.plot_arrays(), lab, S, "gls")
+        P, L = sim.plot_arrays(), lab
+        if loop is not None:
+            P, L = closed_loop_labels(sim, loop == "mode-s")
+        est = solve_relative_bias(P, L, S, "gls", outlier_probability=0.999)
+        raw = solve_relative_bias(P, L, S, "gls")
     for k, s in enumerate(S):
         if s.is_adsb:
             continue
@@ -90,11 +111,14 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--with-clock", action="store_true")
+    ap.add_argument("--closed-loop", choices=("mode-s", "none"), default=None,
+                    help="associate by the closed loop and the track-to-ADS-B association "
+                         "instead of the truth; 'none': ERA's plots without addresses too")
     a = ap.parse_args()
     sc = scenario(a.with_clock)
     rows, hits = [], 0
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        r, ok = one(sc, seed)
+        r, ok = one(sc, seed, a.closed_loop)
         rows += r
         hits += ok
         z = [f"{x['radar']} {x['component'][:4]} {x['z']:+.2f}" for x in r

@@ -44,6 +44,14 @@ def addresses_of(plots: PlotArrays, rows: NDArray[np.bool_]) -> list[str]:
     return [f"{int(x):06x}" for x in a if x >= 0]
 
 
+def excluded_reports(plots: PlotArrays, sensors: SensorSet, addresses) -> NDArray[np.bool_]:
+    """The ADS-B reports of the aircraft ``addresses`` (six-hex-digit strings) name."""
+    if not addresses or plots.address is None:
+        return np.zeros(len(plots), dtype=bool)
+    bad = np.array([int(a, 16) for a in addresses], dtype=np.int64)
+    return sensors.is_adsb[plots.sensor] & np.isin(plots.address, bad)
+
+
 def usable_labels(plots: PlotArrays, labels: IntArray, sensors: SensorSet) -> IntArray:
     """``labels`` with ADS-B reports of unknown accuracy (NACp 0) set to -1."""
     if not sensors.is_adsb.any():

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from mudeca.bias.adsb_check import excluded_reports
 from mudeca.bias.alignment import segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
@@ -270,10 +271,7 @@ class BatchLeastSquares:
 
     def _faulty_rows(self, plots: PlotArrays) -> np.ndarray:
         """The ADS-B reports of aircraft a solve has excluded as faulty (they stay out)."""
-        if not self._excluded_adsb or plots.address is None:
-            return np.zeros(len(plots), dtype=bool)
-        bad = np.array([int(a, 16) for a in self._excluded_adsb], dtype=np.int64)
-        return self.sensors.is_adsb[plots.sensor] & np.isin(plots.address, bad)
+        return excluded_reports(plots, self.sensors, self._excluded_adsb)
 
     def _marked(self, est: RelativeBias) -> RelativeBias:
         """``est`` listing every aircraft excluded so far (:mod:`mudeca.bias.adsb_check`)."""

@@ -108,6 +108,10 @@ class MuDecaLoop:
         Any :class:`~mudeca.bias.protocol.BiasEstimator`, or an estimator name
         (built by :func:`loop_estimator` with the loop's defaults).
     config : LoopConfig, optional
+    initial : RelativeBias, optional
+        A registration to compensate with from the first plot on (with
+        :class:`~mudeca.bias.fixed.FixedBias`: a given registration), over
+        ``sensors``; by default the loop starts from no bias.
 
     Examples
     --------
@@ -119,10 +123,11 @@ class MuDecaLoop:
 
     def __init__(
         self, sensors: SensorSet, estimator: BiasEstimator | str = "gls",
-        config: LoopConfig | None = None,
+        config: LoopConfig | None = None, initial: RelativeBias | None = None,
     ) -> None:
         self.sensors = sensors
         self.config = LoopConfig() if config is None else config
+        self.initial = initial
         self.estimator = (loop_estimator(estimator, sensors, self.config)
                           if isinstance(estimator, str) else estimator)
         self.reset()
@@ -156,6 +161,9 @@ class MuDecaLoop:
         self._pending: list[tuple[PlotArrays, IntArray]] = []
         self._next_update = -np.inf
         self._t = -np.inf
+        if self.initial is not None:  # a known registration, in force from the first plot
+            self._apply_estimate(self.initial)
+            self.history = []
 
     @property
     def bias_matrix(self) -> Array:
@@ -444,6 +452,7 @@ def run_loop(
     *,
     fuse: bool = True,
     batch_seconds: float | None = None,
+    initial: RelativeBias | None = None,
 ) -> LoopResult:
     """Whole-table call: run the closed loop over all plots, in time order.
 
@@ -461,8 +470,10 @@ def run_loop(
         Feed the loop in batches of this many seconds (default: all at once).
         Synchronous radars give the same result; for rotating ones a batch's
         end also ends each radar's sector in force (:meth:`MuDecaLoop.process`).
+    initial : RelativeBias, optional
+        A registration in force from the first plot (:class:`MuDecaLoop`'s).
     """
-    loop = MuDecaLoop(sensors, estimator, config)
+    loop = MuDecaLoop(sensors, estimator, config, initial)
     n = len(plots)
     labels = np.full(n, -1, dtype=np.int64)
     zc = np.zeros((n, 3))

@@ -24,6 +24,16 @@ from mudeca.scenarios.cli_args import (  # noqa: F401  (build_parser, _loop_conf
     build_parser,
     estimator_options,
 )
+from mudeca.scenarios.cli_common import (
+    adsb_extra,
+    and_list,
+    closed_loop,
+    print_estimate,
+    radar_plots,
+    read_plots_reported,
+    report_warnings,
+    write_report,
+)
 from mudeca.scenarios.io import (
     column_labels,
     read_plots,
@@ -36,21 +46,6 @@ from mudeca.scenarios.io.checks import check_writable
 from mudeca.scenarios.io.errors import InputError, InputWarning
 from mudeca.scenarios.io.progress import show_progress
 from mudeca.tracker.sensors import BIAS_UNITS, SensorSet
-
-
-def _print_estimate(est: RelativeBias, sensors: SensorSet) -> None:
-    d = est.to_dict(sensors)
-    print(f"reference {est.reference}; {est.n_pairs} aligned groups")
-    print(f"{'sensor':<10}{'component':<11}{'estimate':>12}{'sigma':>11}  unit")
-    for s in sensors:
-        if s.reference:
-            continue
-        for c in s.bias_components:
-            unit = BIAS_UNITS[c]
-            v, sg = d[s.id][c], d[s.id]["sigma"][c]
-            vs = "null" if v is None else f"{v:12.4f}"
-            ss = "null" if sg is None else f"{sg:11.4f}"
-            print(f"{s.id:<10}{c:<11}{vs:>12}{ss:>11}  {unit}")
 
 
 def _print_true_bias(truth: RelativeBias, absolute: dict[str, dict], sensors: SensorSet) -> None:
@@ -76,38 +71,6 @@ def _wrote(out: Path, files: Sequence[Path]) -> str:
     return textwrap.fill(f"wrote {out}/: {', '.join(names)}", width=100,
                          subsequent_indent="  ", break_on_hyphens=False,
                          break_long_words=False)
-
-
-def _report_warnings(caught: list[warnings.WarningMessage],
-                     notes: list[str] | None = None) -> None:
-    """Print each distinct warning once on stderr (and append it to ``notes``)."""
-    seen = set()
-    for w in caught:
-        msg = str(w.message)
-        if msg not in seen:
-            seen.add(msg)
-            print(f"mudeca: warning: {msg}", file=sys.stderr)
-            if notes is not None:
-                notes.append(msg)
-
-
-def _and(names: Sequence[object]) -> str:
-    """``a``, ``a and b``, ``a, b and c``."""
-    items = [str(n) for n in names if n]
-    return ", ".join(items[:-1]) + " and " + items[-1] if len(items) > 1 else "".join(items)
-
-
-def _write_report(args: argparse.Namespace, table, sensors: SensorSet, labels, z, estimate,
-                  history, notes: list[str]) -> str | None:
-    """``--report DIR``: the report page (:mod:`mudeca.scenarios.report`); its path or None."""
-    if not args.report:
-        return None
-    from mudeca.scenarios.report import ReportInputs, build_report
-
-    inputs = ReportInputs(table, sensors, labels, z, estimate, history, args.estimator,
-                          command=getattr(args, "command_line", ""), warnings=notes,
-                          associated_by=getattr(args, "associate_by", None))
-    return str(build_report(args.report, inputs))
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -160,7 +123,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
         rec = read_recording(raw, args.recording, skip_invalid=args.skip_invalid,
                              progress=False if args.quiet else None)
         plots, summary = recording_to_plots(rec, sensors, args.date, args.sensors)
-    _report_warnings(caught)
+    report_warnings(caught)
     write_plots(plots, args.out)
     print("\n".join(summary_lines(rec, summary, args.out)))
     return 0
@@ -188,25 +151,42 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     files, args.plots = list(args.plots), args.plots[0]
     if len(files) > 1 or any(v is not None for v in (args.chunk, args.workers, args.scheduler)):
         return _estimate_scaled(args, sensors, files)
+    notes: list[str] = []
+    from mudeca.scenarios.cli_adsb import adsb_loop, adsb_loop_applies, association_line
+
+    if args.associate_by is None and sensors.is_adsb.any() and adsb_loop_applies(args, sensors):
+        # absolute registration against ADS-B by the closed loop: its labels, then as below
+        from dataclasses import replace
+
+        table = read_plots_reported(args, sensors, notes=notes)
+        cl, caught = adsb_loop(args, sensors, table, fuse=False)
+        report_warnings(caught, notes)
+        line = association_line(cl)
+        notes.append(line)
+        return _estimate_from_labels(args, sensors, replace(table, labels=cl.labels), True, 0,
+                                     notes, lead=line + "; ")
     if args.associate_by is None:
         return _estimate_closed_loop(args, sensors)
-    notes: list[str] = []
     # absolute registration against ADS-B: the plots associated by Mode S address (another
     # column, another estimator: the radar plots only, as the closed loop)
     use_adsb = (sensors.reference.is_adsb and args.estimator in ("ls", "gls")
                 and args.associate_by == "address")
     if use_adsb:
-        if args.report is not None:
-            raise InputError("--report with an ADS-B reference is not supported yet")
-        table, n_adsb = _read_plots(args, sensors, notes=notes), 0
+        table, n_adsb = read_plots_reported(args, sensors, notes=notes), 0
         if table.arrays.address is None:
             raise InputError(f"{args.plots}: no 'address' column", path=str(args.plots))
         from dataclasses import replace
 
         table = replace(table, labels=table.arrays.address)  # -1: no address (not used)
     else:
-        table, sensors, n_adsb = _radar_plots(args, sensors, label_column=args.associate_by,
+        table, sensors, n_adsb = radar_plots(args, sensors, label_column=args.associate_by,
                                               notes=notes)
+    return _estimate_from_labels(args, sensors, table, use_adsb, n_adsb, notes)
+
+
+def _estimate_from_labels(args: argparse.Namespace, sensors: SensorSet, table, use_adsb: bool,
+                          n_adsb: int, notes: list[str], lead: str = "") -> int:
+    """``estimate`` of associated plots (``table.labels`` or ``--associate-by``'s column)."""
     labels = table.labels if table.labels is not None else column_labels(table,
                                                                           args.associate_by)
     plots = table.arrays
@@ -223,8 +203,8 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         from mudeca.bias.solve import warn_undetermined
 
         warn_undetermined(sensors, res.estimate)
-    _report_warnings(caught, notes)
-    extra_json = _adsb_extra(n_adsb) or {}
+    report_warnings(caught, notes)
+    extra_json = adsb_extra(n_adsb) or {}
     if use_adsb:
         extra_json["adsb_excluded"] = list(res.estimate.excluded_adsb)
     write_result_json(args.out, sensors.reference.id, args.estimator,
@@ -234,74 +214,23 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         write_history_csv(args.history, history_frame(res.history, sensors))
     from mudeca.bias.solve import compensate
 
-    page = _write_report(args, table, sensors, labels, compensate(plots, res.estimate.matrix),
+    if use_adsb and res.estimate.excluded_adsb:  # (the report: without faulty ADS-B)
+        from mudeca.bias.adsb_check import excluded_reports
+
+        labels = np.where(excluded_reports(plots, sensors, res.estimate.excluded_adsb), -1,
+                          labels)
+    page = write_report(args, table, sensors, labels, compensate(plots, res.estimate.matrix),
                          res.estimate, res.history, notes)
-    _print_estimate(res.estimate, sensors)
+    print_estimate(res.estimate, sensors)
     extra = f", {len(table.rejected)} rejected" if table.rejected else ""
     extra += f", {n_adsb} ADS-B plots ignored" if n_adsb else ""
     if use_adsb:
         ex = res.estimate.excluded_adsb
         extra += (f", ADS-B of {len(ex)} aircraft excluded as faulty ({', '.join(ex)})"
                   if ex else ", no ADS-B aircraft excluded")
-    print(f"{res.plots_used} plots used{extra}; wrote {_and([args.out, args.history, page])}")
+    print(f"{lead}{res.plots_used} plots used{extra}; wrote "
+          f"{and_list([args.out, args.history, page])}")
     return 0
-
-
-def _closed_loop(args: argparse.Namespace, sensors: SensorSet, table, fuse: bool,
-                 notes: list[str] | None = None):
-    from mudeca.bias.loop import loop_estimator, run_loop
-
-    config = _loop_config(args)
-    est = loop_estimator(args.estimator, sensors, config, scheme=args.alignment,
-                         **estimator_options(args))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", RankDeficientWarning)
-        res = run_loop(table.arrays, sensors, est, config, fuse=fuse)
-        from mudeca.bias.solve import warn_undetermined
-
-        warn_undetermined(sensors, res.estimate)
-    _report_warnings(caught, notes)
-    return res
-
-
-def _read_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str | None = None,
-                notes: list[str] | None = None):
-    """``read_plots`` of ``args.plots``; its warnings printed one line each on stderr."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", InputWarning)
-        table = read_plots(args.plots, sensors, skip_invalid=args.skip_invalid,
-                           label_column=label_column)
-    _report_warnings(caught, notes)
-    return table
-
-
-def _radar_plots(args: argparse.Namespace, sensors: SensorSet, label_column: str | None = None,
-                 notes: list[str] | None = None):
-    """``_read_plots``, then the radar rows only (the estimators do not use ADS-B plots yet).
-
-    Returns the table, the radar sensors and the number of ADS-B plots left
-    out (said on stderr, and in the summary).
-    """
-    from mudeca.scenarios.io.radar_table import radar_table
-
-    table = _read_plots(args, sensors, label_column=label_column, notes=notes)
-    try:
-        table, radars, n_adsb, note = radar_table(table, sensors)
-    except ValueError as err:
-        raise InputError(f"{args.sensors}: {err}") from None
-    if note is not None:
-        print(f"mudeca: note: {note}", file=sys.stderr)
-        if notes is not None:
-            notes.append(note)
-    if len(table.arrays) == 0:
-        raise InputError(f"{args.plots}: no radar plots (only ADS-B rows, which the "
-                         "estimators do not use yet)", path=str(args.plots))
-    return table, radars, n_adsb
-
-
-def _adsb_extra(n_adsb: int) -> dict[str, int] | None:
-    """``result.json``'s count of the ADS-B plots left out (when there were any)."""
-    return {"adsb_plots_ignored": n_adsb} if n_adsb else None
 
 
 def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
@@ -347,47 +276,27 @@ def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
                                   inspect=kinds.add if kinds is not None else None,
                                   fuse=False)  # fused by the writer, after the plot rows
         warn_undetermined(sensors, res.estimate)
-    _report_warnings(caught, notes)
+    report_warnings(caught, notes)
     return table, res
 
 
 def _estimate_closed_loop(args: argparse.Namespace, sensors: SensorSet) -> int:
     notes: list[str] = []
-    if sensors.is_adsb.any():  # ADS-B rows: read whole, the radar plots only (for now)
-        return _estimate_closed_loop_radars(args, sensors, notes)
+    if sensors.is_adsb.any():  # ADS-B rows: read whole, the radar plots only
+        from mudeca.scenarios.cli_adsb import estimate_radars
+
+        return estimate_radars(args, sensors, notes)
     table, res = _streamed_loop(args, sensors, keep=bool(args.report), notes=notes)
     write_result_json(args.out, sensors.reference.id, args.estimator,
                       res.estimate.to_dict(sensors), res.used, res.rejected)
     if args.history:
         write_history_csv(args.history, history_frame(res.history, sensors))
-    page = (_write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
+    page = (write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
                           res.history, notes) if table is not None else None)
-    _print_estimate(res.estimate, sensors)
+    print_estimate(res.estimate, sensors)
     extra = f", {len(res.rejected)} rejected" if res.rejected else ""
     print(f"closed loop: {res.used} of {res.n_plots} plots associated with {res.n_tracks} "
-          f"tracks{extra}; wrote {_and([args.out, args.history, page])}")
-    return 0
-
-
-def _estimate_closed_loop_radars(args: argparse.Namespace, sensors: SensorSet,
-                                 notes: list[str]) -> int:
-    """The closed loop on the radar plots of a table with ADS-B rows (read whole)."""
-    table, sensors, n_adsb = _radar_plots(args, sensors, notes=notes)
-    res = _closed_loop(args, sensors, table, fuse=False, notes=notes)
-    used = int((res.labels >= 0).sum())
-    write_result_json(args.out, sensors.reference.id, args.estimator,
-                      res.estimate.to_dict(sensors), used, table.rejected,
-                      extra=_adsb_extra(n_adsb))
-    if args.history:
-        write_history_csv(args.history, history_frame(res.history, sensors))
-    page = _write_report(args, table, sensors, res.labels, res.z_compensated, res.estimate,
-                         res.history, notes)
-    _print_estimate(res.estimate, sensors)
-    n_tracks = np.unique(res.labels[res.labels >= 0]).size
-    extra = f", {len(table.rejected)} rejected" if table.rejected else ""
-    extra += f", {n_adsb} ADS-B plots ignored" if n_adsb else ""
-    print(f"closed loop: {used} of {len(table.arrays)} plots associated with {n_tracks} tracks"
-          f"{extra}; wrote {_and([args.out, args.history, page])}")
+          f"tracks{extra}; wrote {and_list([args.out, args.history, page])}")
     return 0
 
 
@@ -415,9 +324,9 @@ def _estimate_scaled(args: argparse.Namespace, sensors: SensorSet, files: list[s
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", InputWarning)
         plots, rejected = read_recordings(files, sensors, skip_invalid=args.skip_invalid)
-    _report_warnings(caught, notes)
+    report_warnings(caught, notes)
     if args.chunk is None:
-        res = _closed_loop(args, sensors, SimpleNamespace(arrays=plots), fuse=False, notes=notes)
+        res = closed_loop(args, sensors, SimpleNamespace(arrays=plots), fuse=False, notes=notes)
         est, history, used = res.estimate, res.history, int((res.labels >= 0).sum())
         how = f"closed loop over {len(files)} files"
     else:
@@ -441,7 +350,7 @@ def _estimate_scaled(args: argparse.Namespace, sensors: SensorSet, files: list[s
         finally:
             if client is not None:
                 close_client(client)
-        _report_warnings(caught, notes)
+        report_warnings(caught, notes)
         est, history, used = ch.estimate, ch.history, ch.plots_used
         on = (f"on {args.scheduler}" if args.scheduler not in (None, "local") else
               f"on {args.workers} {'Dask ' if args.scheduler else ''}workers" if args.workers
@@ -452,10 +361,10 @@ def _estimate_scaled(args: argparse.Namespace, sensors: SensorSet, files: list[s
                       used, rejected)
     if args.history:
         write_history_csv(args.history, history_frame(history, sensors))
-    _print_estimate(est, sensors)
+    print_estimate(est, sensors)
     extra = f", {len(rejected)} rejected" if rejected else ""
     print(f"{how}: {used} of {len(plots)} plots associated{extra}; "
-          f"wrote {_and([args.out, args.history])}")
+          f"wrote {and_list([args.out, args.history])}")
     return 0
 
 
@@ -467,8 +376,10 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     _check_outputs(args, args.out)
     sensors = read_sensors(args.sensors, reference=args.reference)
     notes: list[str] = []
-    if sensors.is_adsb.any():  # ADS-B rows: read whole, the radar plots fused (for now)
-        return _fuse_radars(args, sensors, notes)
+    if sensors.is_adsb.any():  # ADS-B rows: read whole (the ADS-B closed loop, or radars only)
+        from mudeca.scenarios.cli_adsb import fuse_with_adsb_rows
+
+        return fuse_with_adsb_rows(args, sensors, notes)
     kinds = None  # CSV to Parquet: the carried columns' types, seen while reading
     if _table_format(args.out) == "parquet" and _table_format(args.plots) == "csv":
         kinds = CarriedKinds()
@@ -478,32 +389,11 @@ def cmd_fuse(args: argparse.Namespace) -> int:
                     chunks=[table] if table is not None else None, advance=bar.update,
                     release=table is None)
     n_fused = res.n_fused or 0
-    page = (_write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
+    page = (write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
                           res.history, notes) if table is not None else None)
-    _print_estimate(res.estimate, sensors)
+    print_estimate(res.estimate, sensors)
     print(f"{res.rows} plots ({res.used} associated, {res.n_tracks} tracks) and {n_fused} fused "
-          f"plots; wrote {_and([args.out, page])}")
-    return 0
-
-
-def _fuse_radars(args: argparse.Namespace, sensors: SensorSet, notes: list[str]) -> int:
-    """``fuse`` of a table with ADS-B rows: read whole, the radar plots through the loop;
-    the ADS-B rows written with ``track = -1``."""
-    table, sensors, n_adsb = _radar_plots(args, sensors, notes=notes)
-    res = _closed_loop(args, sensors, table, fuse=True, notes=notes)
-    from mudeca.scenarios.io.fused import fused_table
-
-    out = fused_table(table, res, sensors)
-    write_plots(out, args.out)
-    page = _write_report(args, table, sensors, res.labels, res.z_compensated, res.estimate,
-                         res.history, notes)
-    _print_estimate(res.estimate, sensors)
-    plot_rows = (out["kind"] == "plot").to_numpy()
-    track = out["track"].to_numpy()[plot_rows]
-    print(f"{int(plot_rows.sum())} plots ({int((track >= 0).sum())} associated, "
-          f"{np.unique(track[track >= 0]).size} tracks) and {int((~plot_rows).sum())} fused "
-          f"plots{f', {n_adsb} ADS-B plots ignored' if n_adsb else ''}; wrote "
-          f"{_and([args.out, page])}")
+          f"plots; wrote {and_list([args.out, page])}")
     return 0
 
 
@@ -540,8 +430,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         _mkdir(out)
     adsb = [s.id for s in scen.sensors if s.is_adsb]
     if adsb:
-        print(f"mudeca: note: the ADS-B plots of {_and(adsb)} are ignored in every run: the "
-              "estimators do not use ADS-B plots yet (radar plots only)", file=sys.stderr)
+        print(f"mudeca: note: the ADS-B plots of {and_list(adsb)} are ignored in every run: "
+              "compare scores the radars' relative registration (the absolute one against ADS-B: "
+              "mudeca run)", file=sys.stderr)
     client = None
     if args.scheduler is not None:  # connect first: an unreachable scheduler fails at once
         from mudeca.scenarios.evaluation.executors import close_client, dask_client

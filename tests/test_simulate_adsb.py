@@ -190,7 +190,12 @@ def test_simulate_writes_adsb_truth_and_sensors(tmp_path, capsys):
     assert t.arrays.has_adsb and t.valid.all()
 
 
-def test_estimate_and_fuse_ignore_adsb_rows_and_say_so(tmp_path, capsys):
+def test_with_a_radar_reference_estimate_and_fuse_ignore_adsb_rows_and_say_so(tmp_path, capsys):
+    """A radar reference (``--reference R1``): the ADS-B rows are left out, and said so.
+
+    (With the ADS-B source as the reference the closed loop registers against it:
+    ``tests/test_adsb_closed_loop.py``.)
+    """
     path = tmp_path / "small.toml"
     path.write_text(HEAD + ADSB)
     o = tmp_path / "o"
@@ -198,7 +203,7 @@ def test_estimate_and_fuse_ignore_adsb_rows_and_say_so(tmp_path, capsys):
     plots = pd.read_csv(o / "plots.csv", dtype={"address": str, "mode_s": str})
     n_adsb = int((plots["sensor"] == "ADSB").sum())
     capsys.readouterr()
-    args = ["--sensors", str(o / "sensors.toml"), "--estimator", "ls"]
+    args = ["--sensors", str(o / "sensors.toml"), "--estimator", "ls", "--reference", "R1"]
     assert main(["estimate", str(o / "plots.csv"), *args, "--out", str(o / "r.json")]) == 0
     cap = capsys.readouterr()
     assert f"mudeca: note: {n_adsb} ADS-B plots of 'ADSB' ignored" in cap.err
@@ -238,10 +243,24 @@ def test_only_adsb_rows_is_an_error(tmp_path, capsys, sim):
     assert rc == 2 and "no radar plots" in err and "Traceback" not in err
 
 
-def test_run_on_the_builtin_adsb_scenario_counts_the_ignored_plots(tmp_path, capsys):
-    assert main(["run", "adsb", "--no-figures", "--estimator", "ls"]) == 0
+def test_run_on_the_builtin_adsb_scenario_scores_the_absolute_registration(tmp_path, capsys):
+    assert main(["run", "adsb", "--estimator", "ls", "--out", str(tmp_path / "r"),
+                 "--no-figures"]) == 0
     cap = capsys.readouterr()
-    assert "ADS-B plots of 'ADSB' ignored" in cap.err and "ADS-B plots of 'ADSB' ignored" in cap.out
+    assert "ADS-B plots serve the absolute registration against ADSB" in cap.err
+    assert "absolute bias against ADS-B" in cap.out
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())["adsb_absolute"]
+    assert m["excluded"] == m["faulty_truth"] and len(m["excluded"]) == 1
+    assert m["association_accuracy"] > 0.97
+    for sid in ("ERA", "ERB"):
+        for c in ("range", "azimuth", "elevation"):
+            assert m["sensors"][sid][c]["error_over_sqrt_crlb"] < 4.0, (sid, c)
+    ab = json.loads((tmp_path / "r" / "absolute.json").read_text())
+    assert ab["reference"] == "ADSB" and ab["adsb_excluded"] == m["excluded"]
+    # an estimator that does not register against ADS-B: the radars alone, said so
+    assert main(["run", "adsb", "--no-figures", "--estimator", "rls"]) == 0
+    cap = capsys.readouterr()
+    assert "ADS-B plots of 'ADSB' ignored" in cap.err and "absolute bias" not in cap.out
     s = load_scenario("adsb")
     assert [x.id for x in s.sensors if x.is_adsb] == ["ADSB"] and s.sensors.reference.is_adsb
     ad = s.simulation[2].adsb

@@ -52,8 +52,8 @@ class RadarSubset:
         if not self.adsb_ids:
             return None
         ids = ", ".join(repr(i) for i in self.adsb_ids)
-        msg = (f"{self.n_adsb} ADS-B plots of {ids} ignored: the estimators do not use ADS-B "
-               "plots yet (radar plots only)")
+        msg = (f"{self.n_adsb} ADS-B plots of {ids} ignored: this estimate uses the radar "
+               "plots only (ADS-B enters with an ADS-B reference and the ls or gls estimator)")
         if self.reference_moved is not None:
             msg += f"; reference {self.reference_moved!r} instead of the ADS-B source"
         return msg

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from mudeca.bias.adsb_registration import ADSB_ESTIMATORS
 from mudeca.bias.loop import LoopConfig, LoopResult, loop_estimator, open_loop, run_loop
 from mudeca.bias.relative import RelativeBias, history_frame
 from mudeca.scenarios.evaluation.fused import fused_errors
@@ -110,7 +111,8 @@ def run_scenario(
         :class:`~mudeca.scenarios.evaluation.run_metrics.RunMetrics`, the tables
         and the files written.
     """
-    sim, note = radar_only(simulate(scenario, seed=seed))  # radars only, said in ``notes``
+    full = simulate(scenario, seed=seed)
+    sim, note = radar_only(full)  # radars only, said in ``notes``
     sensors = sim.sensors
     plots = sim.plot_arrays()
     tl = truth_labels(sim)
@@ -176,6 +178,16 @@ def run_scenario(
                      "reference_radar": fused_error_stats(ref_err)},
         absolute_bias=absolute_bias_table(sim),
     )
+    if full.sensors.reference.is_adsb and estimator in ADSB_ESTIMATORS:
+        from mudeca.scenarios.evaluation.adsb_run import adsb_absolute_metrics
+
+        metrics = replace(metrics, adsb_absolute=adsb_absolute_metrics(full, estimator, config,
+                                                                       scheme))
+        n = int(full.sensors.is_adsb[full.plot_arrays().sensor].sum())
+        note = (f"the {n} ADS-B plots serve the absolute registration against "
+                f"{full.sensors.reference.id} (its own section); the closed loop, association "
+                f"and fusion scored above are the radars' own, relative to "
+                f"{sensors.reference.id}")
     tables = {
         "history": history_frame(closed.history, sensors),
         "errors": errors,
@@ -299,6 +311,11 @@ def write_run(report: RunReport, out: Path, *, figures: bool, err_mu, err_dw, f_
                       report.truth.to_dict(sensors), len(sim.plots), [])
     files = report.files
     files[:] = [out / f for f in ("metrics.json", "history.csv", "result.json", "truth.json")]
+    ab = report.metrics.adsb_absolute
+    if ab is not None:  # the absolute registration against ADS-B, as `mudeca estimate` writes it
+        write_result_json(out / "absolute.json", ab.reference, report.metrics.estimator,
+                          ab.result, ab.plots_used, [], extra={"adsb_excluded": ab.excluded})
+        files.append(out / "absolute.json")
     if not figures:
         return files
     from mudeca.scenarios import figures as F
@@ -444,4 +461,8 @@ def summary_table(metrics: RunMetrics) -> str:
     for key, label in (("mu_deca", "mu-DECA"), ("dynamic_weighted", "dynamic weighted fusion"),
                        ("reference_radar", "reference radar's own plots")):
         lines.append(f"{label:<28}  {enu(fb[key].mean_m):<24}  {enu(fb[key].rms_m)}")
+    if m.adsb_absolute is not None:
+        from mudeca.scenarios.evaluation.adsb_run import adsb_summary_lines
+
+        lines += adsb_summary_lines(m.adsb_absolute)
     return "\n".join(lines)

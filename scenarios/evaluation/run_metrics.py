@@ -40,6 +40,12 @@ a quantity that does not exist (never converged, undetermined) is ``null``.
         mean_enu_m, std_enu_m, rms_enu_m, stderr_enu_m, n
     absolute_bias.<id>                 range_m, azimuth_deg, elevation_deg
                                        (each radar's own bias, measured minus true)
+    adsb_absolute                      only with an ADS-B reference (ls, gls): the
+                                       absolute registration of the ADS-B closed loop
+        reference                        the ADS-B source
+        sensors.<id>.<c>                 as sensors.<id>.components.<c>, absolute
+        excluded, faulty_truth           addresses excluded as faulty; those simulated
+        aircraft_associated, aircraft_tracked, association_accuracy, plots_used
 """
 
 from __future__ import annotations
@@ -207,6 +213,9 @@ class RunMetrics:
     absolute_bias : dict of str to dict
         Each radar's own bias (``range`` m, ``azimuth``, ``elevation`` deg;
         elevation None for 2-D radars).
+    adsb_absolute : AdsbRunMetrics or None
+        With an ADS-B reference: the absolute registration
+        (:class:`mudeca.scenarios.evaluation.adsb_run.AdsbRunMetrics`).
     """
 
     scenario: str
@@ -219,6 +228,7 @@ class RunMetrics:
     association: AssociationMetrics
     fused_error: dict[str, FusedErrorStats]
     absolute_bias: dict[str, dict[str, float | None]]
+    adsb_absolute: Any = None
 
     @property
     def plots_per_second(self) -> float:
@@ -237,4 +247,6 @@ class RunMetrics:
             "absolute_bias": {sid: {f"{c}_{unit_of(c)}": v for c, v in b.items()}
                               for sid, b in self.absolute_bias.items()},
         }
+        if self.adsb_absolute is not None:
+            doc["adsb_absolute"] = self.adsb_absolute.to_json()
         return rounded(doc)

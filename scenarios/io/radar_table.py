@@ -1,10 +1,11 @@
 """A plots table restricted to its radar rows, for estimators that take radar plots only.
 
-Until the bias estimators use ADS-B plots (CONTRACT.md section 6, "ADS-B as
-a reference"), ``mudeca estimate`` and ``mudeca fuse`` run the closed loop on
-the radar rows: :func:`radar_table` takes the ADS-B rows out of the usable
-plots -- counted and named in a note, never silently -- and the ADS-B sources
-out of the sensors (:func:`mudeca.tracker.radar_subset.radar_subset`).
+Where ADS-B does not enter (a radar reference, the ``rls``/``sliding``/``ekf``
+estimators, ``compare``; CONTRACT.md section 6, "ADS-B as a reference"),
+``mudeca estimate`` and ``mudeca fuse`` run the closed loop on the radar rows:
+:func:`radar_table` takes the ADS-B rows out of the usable plots -- counted and
+named in a note, never silently -- and the ADS-B sources out of the sensors
+(:func:`mudeca.tracker.radar_subset.radar_subset`).
 """
 
 from __future__ import annotations

@@ -28,6 +28,7 @@ from mudeca.scenarios.io.plots import PlotTable
 from mudeca.scenarios.report import figures as F
 from mudeca.scenarios.report.nis import BURN_IN, TrackNIS, chi2_band, track_nis
 from mudeca.scenarios.report.residuals import Residuals, between_radars, residual_summary
+from mudeca.tracker.radar_subset import radar_subset
 from mudeca.tracker.sensors import BIAS_COMPONENTS, BIAS_UNITS, COMPONENTS, SensorSet
 
 #: Summary-table headings of the components beyond the polar three.
@@ -343,7 +344,10 @@ def render(inp: ReportInputs) -> str:
     sensors, p = inp.sensors, inp.table.arrays
     before = between_radars(p, p.z, inp.labels, sensors)
     after = between_radars(p, inp.z_compensated, inp.labels, sensors, max_gap=before.max_gap)
-    nis = track_nis(p, inp.z_compensated, inp.labels, sensors)
+    # (the plan view and the track filters: radar plots only; ADS-B is in the residuals)
+    sub = radar_subset(p, sensors)
+    rp, rz, rl = sub.plots, inp.z_compensated[sub.keep], np.asarray(inp.labels)[sub.keep]
+    nis = track_nis(rp, rz, rl, sub.sensors)
     body: dict[str, str] = {"summary": _summary(inp)}
     hist = history_frame(inp.history, sensors)
     body["estimate"] = _img(F.png_data_uri(F.fig_estimate_history(hist)), "estimate vs time")
@@ -353,10 +357,9 @@ def render(inp: ReportInputs) -> str:
             res += _img(F.png_data_uri(F.fig_residual_map(before, after, k, sensors)),
                         f"residuals of {s.id}")
     body["residuals"] = res
-    body["plan"] = _img(F.png_data_uri(F.fig_plan_view(p, inp.z_compensated, inp.labels,
-                                                       sensors)), "plan view")
-    body["nis"] = _nis_table(nis, sensors) + _img(F.png_data_uri(F.fig_nis(nis, sensors)),
-                                                  "track-filter NIS")
+    body["plan"] = _img(F.png_data_uri(F.fig_plan_view(rp, rz, rl, sub.sensors)), "plan view")
+    body["nis"] = _nis_table(nis, sub.sensors) + _img(F.png_data_uri(F.fig_nis(nis, sub.sensors)),
+                                                      "track-filter NIS")
     body["rejected"] = _rejected(inp)
     body["warnings"] = ("<ul>" + "".join(f"<li>{_e(w)}</li>" for w in inp.warnings) + "</ul>"
                         if inp.warnings else "<p>None.</p>")

@@ -17,6 +17,11 @@ plots it is what the registration left over, zero on average when it worked.
 Its spread is the two radars' noise (and the interpolation's error on
 manoeuvres).  Nothing here reads truth: only the plots and the loop's track
 labels.
+
+With an ADS-B source as the reference (CONTRACT.md section 6) its reports of
+the plot's aircraft take the reference's place (``q_r`` their reported
+positions, the labels joint over tracks and aircraft), so the residuals are
+each radar's against ADS-B: raw, their mean is the radar's absolute bias.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from mudeca.tracker.adsb import adsb_points
 from mudeca.tracker.measurement import cart_to_polar, wrap_angle
 from mudeca.tracker.plots import PlotArrays, plot_geometry
 from mudeca.tracker.sensors import SensorSet
@@ -160,7 +166,10 @@ def between_radars(
     if oi.size == 0:
         return empty
     pair = np.concatenate((a, b))
-    q = plot_geometry(plots.take(pair), sensors, z[pair]).q  # (2n, 3), common frame
+    if sensors.reference.is_adsb:  # the reports' WGS-84 positions in the common frame
+        q = adsb_points(plots.take(pair), sensors).q
+    else:
+        q = plot_geometry(plots.take(pair), sensors, z[pair]).q  # (2n, 3), common frame
     qa, qb = q[: a.size], q[a.size :]
     w = np.where(gap > 0, (plots.time[oi] - plots.time[a]) / np.where(gap > 0, gap, 1.0), 0.5)
     q_ref = qa + w[:, None] * (qb - qa)

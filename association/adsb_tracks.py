@@ -39,9 +39,9 @@ aircraft, one before the swap and one after.  So the units associated are
 pieces of tracks (:func:`segment_labels`, :data:`SEGMENT` seconds each by
 default), not whole tracks: each piece gets its own aircraft.
 
-Candidate pairs come from a k-d tree over ADS-B reports in
-``(east, north, speed_scale * time)``, so the cost grows with the plots and
-the reports, not with their product.
+Candidate pairs come from a k-d tree over ADS-B reports in space and time
+(:func:`_candidate_pairs`), and each aircraft's reports are sorted once, so the
+cost grows with the plots and the reports, not with their product.
 """
 
 from __future__ import annotations
@@ -173,7 +173,6 @@ def track_addresses(
     min_share: float = 0.5,
     ambiguity: float = 0.5,
     max_gap: float = 5.0,
-    speed_scale: float = 250.0,
 ) -> TrackAddresses:
     """Associate radar tracks with ADS-B aircraft (see the module docstring).
 
@@ -195,8 +194,6 @@ def track_addresses(
     min_points, min_share, ambiguity : see the module docstring.
     max_gap : float
         Largest gap between an aircraft's reports to interpolate across, s.
-    speed_scale : float
-        Metres per second of time in the k-d tree's third axis.
 
     Returns
     -------
@@ -216,20 +213,19 @@ def track_addresses(
     n_amb = 0
     if use.any() and cand.size:
         rep = np.flatnonzero(use)
-        tree = cKDTree(np.column_stack((points.q[rep, :2], speed_scale * points.time[rep])))
-        xyz = np.column_stack((q[cand, :2], speed_scale * t[cand]))
-        reach = np.hypot(gate, speed_scale * max_gap)
-        k = int(min(rep.size, 32))
-        _, nb = tree.query(xyz, k=k, distance_upper_bound=reach)
-        nb = nb.reshape(cand.size, k)
-        ok = nb < rep.size
-        rows = np.repeat(np.arange(cand.size), k)[ok.reshape(-1)]
-        addr = points.address[rep[nb[ok]]]
-        pair = np.unique(np.column_stack((cand[rows], addr)), axis=0)  # (plot, address)
+        rep = rep[np.lexsort((points.time[rep], points.address[rep]))]  # by aircraft, time
+        pair = _candidate_pairs(points, rep, t, q, cand, gate, max_gap)
+        uaddr, first = np.unique(points.address[rep], return_index=True)
+        last = np.r_[first[1:], rep.size]
+        pair = pair[np.argsort(pair[:, 1], kind="stable")]
+        cut = np.flatnonzero(np.diff(pair[:, 1])) + 1
         L, A, N, D = [], [], [], []
-        for a in np.unique(pair[:, 1]):
-            plots = pair[pair[:, 1] == a, 0]
-            qa, _, have = adsb_at(points, int(a), t[plots], max_gap)
+        for block in np.split(pair, cut):  # (one per aircraft near a track)
+            if block.size == 0:
+                continue
+            a, plots = int(block[0, 1]), block[:, 0]
+            j = int(np.searchsorted(uaddr, a))
+            qa, _, have = adsb_at(_subset(points, rep[first[j]:last[j]]), a, t[plots], max_gap)
             d = np.hypot(q[plots, 0] - qa[:, 0], q[plots, 1] - qa[:, 1])
             inside = have & (d <= gate)
             if not inside.any():
@@ -258,6 +254,46 @@ def track_addresses(
                           np.concatenate(res_addr).astype(np.int64),
                           np.concatenate(res_n).astype(np.int64),
                           np.concatenate(res_d).astype(float), by, n_amb)
+
+
+#: Radar plots per k-d tree query (bounds the ``(plots, neighbours)`` index array).
+QUERY_CHUNK = 65536
+
+#: Nearest reports asked per plot; an aircraft has a few in the query's reach (at 1 s
+#: reports), so this leaves room for about ten aircraft within the gate of one plot.
+NEIGHBOURS = 64
+
+
+def _candidate_pairs(points: AdsbPoints, rep: IntArray, t: Array, q: Array, cand: IntArray,
+                     gate: float, max_gap: float) -> IntArray:
+    """Unique ``(plot, address)`` pairs with a report near the plot in space and time.
+
+    A k-d tree over ``(east, north, s time)`` with ``s = gate / (max_gap / 2)``
+    and the reach ``sqrt(2) gate``: a report at the plot's time counts up to
+    ``sqrt(2) gate`` away, one at the same place up to ``max_gap / sqrt(2)``
+    seconds away (the exact distance decides later).
+    """
+    s = gate / (0.5 * max_gap)
+    tree = cKDTree(np.column_stack((points.q[rep, :2], s * points.time[rep])))
+    reach = np.sqrt(2.0) * gate
+    k = int(min(rep.size, NEIGHBOURS))
+    out = []
+    for c0 in range(0, cand.size, QUERY_CHUNK):
+        c = cand[c0:c0 + QUERY_CHUNK]
+        _, nb = tree.query(np.column_stack((q[c, :2], s * t[c])), k=k,
+                           distance_upper_bound=reach)
+        nb = np.asarray(nb).reshape(c.size, k)
+        ok = nb < rep.size
+        rows = np.repeat(np.arange(c.size), k)[ok.reshape(-1)]
+        out.append(np.unique(np.column_stack((c[rows], points.address[rep[nb[ok]]])), axis=0))
+    return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
+
+
+def _subset(points: AdsbPoints, idx: IntArray) -> AdsbPoints:
+    """The reports ``idx`` of ``points`` (one aircraft's, for :func:`adsb_at`)."""
+    return AdsbPoints(points.index[idx], points.sensor[idx], points.time[idx], points.q[idx],
+                      points.C[idx], points.sigma_h[idx], points.sigma_v[idx],
+                      points.usable[idx], points.address[idx])
 
 
 def _spans(points: AdsbPoints, address: IntArray) -> Array:

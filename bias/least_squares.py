@@ -328,9 +328,28 @@ class BatchLeastSquares:
             k += 1
         if k == 0:
             return
+        if self.sensors.reference.is_adsb and self.outlier_probability is not None:
+            self._test_aircraft(concat_plots(self._parts[:k]), np.concatenate(self._labels[:k]),
+                                D)
         self.retired_plots += sum(len(p) for p in self._parts[:k])
         self._parts, self._labels = self._parts[k:], self._labels[k:]
         self._retired = True
+
+    def _test_aircraft(self, plots: PlotArrays, labels: IntArray, segment: float) -> None:
+        """The per-aircraft ADS-B test (:mod:`mudeca.bias.adsb_check`) on plots about to be
+        retired (no full solve will see them again): a failing aircraft is listed, and its
+        later reports stay out (its groups here were rejected one by one when absorbed)."""
+        from mudeca.bias.adsb_check import addresses_of, faulty_adsb_labels
+        from mudeca.bias.solve import build_alignment, compensate
+
+        X = self._current.matrix
+        plots = with_label_velocity(plots, labels, self.sensors, X)
+        al = build_alignment(plots, labels, self.sensors, self.mode, segment, self.scheme,
+                             self._origin)
+        bad = faulty_adsb_labels(plots, compensate(plots, X, sensors=self.sensors), labels, al,
+                                 self.sensors, self.outlier_probability)
+        rows = self.sensors.is_adsb[plots.sensor] & np.isin(labels, bad)
+        self._excluded_adsb |= set(addresses_of(plots, rows))
 
     def _at_linearisation_point(self, tol: float = 0.1) -> bool:
         """Whether re-linearising at the current estimate would change nothing that matters.
@@ -385,10 +404,12 @@ class BatchLeastSquares:
         """
         if self._parts:
             # (an ADS-B reference: the full solve tests every aircraft's reports at the end,
-            # which absorbing segment by segment does not; the groups were tested one by one)
+            # which absorbing segment by segment does not; the groups were tested one by one.
+            # Once plots are retired, though, a full solve would see the stored ones only:
+            # the retired equations are absorbed, and the aircraft excluded so far stay out)
             if (self._full is not None and self.window is None
-                    and not self.sensors.reference.is_adsb
-                    and (self._retired or self._at_linearisation_point())):
+                    and (self._retired or (not self.sensors.reference.is_adsb
+                                           and self._at_linearisation_point()))):
                 self._current = self._incremental(final=True)
                 self._full = None  # everything is in: more data start from a full solve
             else:

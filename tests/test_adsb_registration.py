@@ -89,3 +89,34 @@ def test_estimate_associates_by_address_and_reports_the_excluded(tmp_path):
         assert abs(era[c] - tru[c]) < 4 * era["sigma"][c]
     assert r["biases"]["ERB"]["range"] is None
     assert "ERB.range" in p.stderr and "excluded as faulty" in p.stdout
+
+
+def test_a_long_stream_against_adsb_keeps_the_retired_plots_in_its_final_estimate(run):
+    """``max_stored`` with an ADS-B reference: once plots are retired, the final estimate
+    still holds them (their normal equations), as without retirement; a full solve at the
+    end would see the stored tail only (a larger sigma, another value)."""
+    from mudeca.bias.least_squares import BatchLeastSquares
+    from mudeca.bias.protocol import AssociatedBatch
+
+    sim, S, lab, X, sd = run
+    plots = sim.plot_arrays()
+    order = np.argsort(plots.time, kind="stable")
+    plots, lab = plots.take(order), lab[order]
+    edges = np.searchsorted(plots.time, np.arange(30.0, plots.time.max(), 30.0))
+    ests = {}
+    for cap in (None, 6000):
+        est = BatchLeastSquares(S, "gls", max_stored=cap, outlier_probability=0.999)
+        for idx in np.split(np.arange(len(plots)), edges):
+            est.update(AssociatedBatch(plots.take(idx), lab[idx], float(plots.time[idx].max())))
+            est.estimate()
+        ests[cap] = (est.finalize(), est.retired_plots)
+    (full, n0), (capped, n1) = ests[None], ests[6000]
+    assert n0 == 0 and n1 > len(plots) / 2
+    for s in S:
+        if s.is_adsb:
+            continue
+        r = capped.sigma(s.id) / full.sigma(s.id)
+        assert np.all(np.abs(r - 1.0) < 0.1), (s.id, r)
+        d = (capped.value(s.id) - full.value(s.id)) / full.sigma(s.id)
+        assert np.all(np.abs(d) < 0.5), (s.id, d)
+    assert tuple(sim.faulty_adsb) == capped.excluded_adsb

@@ -36,6 +36,10 @@ STRIDE: int = len(BIAS_COMPONENTS)
 BIAS_UNITS: dict[str, str] = {"range": "m", "azimuth": "deg", "elevation": "deg",
                               "range_gain": "ppm", "time": "s"}
 
+#: Words for each bias component in tables and figure labels.
+BIAS_NAMES: dict[str, str] = {"range": "range", "azimuth": "azimuth", "elevation": "elevation",
+                              "range_gain": "range gain", "time": "clock offset"}
+
 
 def bias_scale(component: int | str) -> float:
     """Factor from computation units (rad for the angles) to file units of a component."""

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.legend_handler import HandlerTuple
 from numpy.typing import ArrayLike
 
+from mudeca.bias.relative import HISTORY_COLUMN
 from mudeca.scenarios.figures.style import (
     BASELINE_COLOR,
     COMPONENTS,
@@ -38,6 +39,7 @@ from mudeca.scenarios.figures.style import (
     unique_handles,
 )
 from mudeca.tracker.measurement import wrap_deg
+from mudeca.tracker.sensors import BIAS_NAMES
 
 # --------------------------------------------------------------------------- Fig. 2
 
@@ -196,7 +198,8 @@ def _bias_ylim(
 
 
 #: Axis names of the history columns that are not plain component names.
-LABELS = {"range_gain": "range gain", "time_bias": "clock"}
+#: Axis words per history column (the clock's column is ``time_bias``).
+LABELS = {HISTORY_COLUMN.get(c, c): name for c, name in BIAS_NAMES.items()}
 
 
 def fig_bias_estimates(

@@ -29,10 +29,16 @@ from mudeca.scenarios.report import figures as F
 from mudeca.scenarios.report.nis import BURN_IN, TrackNIS, chi2_band, track_nis
 from mudeca.scenarios.report.residuals import Residuals, between_radars, residual_summary
 from mudeca.tracker.radar_subset import radar_subset
-from mudeca.tracker.sensors import BIAS_COMPONENTS, BIAS_UNITS, COMPONENTS, SensorSet
+from mudeca.tracker.sensors import (
+    BIAS_COMPONENTS,
+    BIAS_NAMES,
+    BIAS_UNITS,
+    COMPONENTS,
+    SensorSet,
+)
 
 #: Summary-table headings of the components beyond the polar three.
-EXTRA_HEAD = {"range_gain": "range gain", "time": "clock offset"}
+EXTRA_HEAD = {c: BIAS_NAMES[c] for c in ("range_gain", "time")}
 
 PAGE_NAME = "index.html"
 

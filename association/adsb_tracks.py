@@ -243,7 +243,7 @@ def track_addresses(
             keep = N >= min_share * _plots_within(t, lab, L, span)
             L, A, N, D = L[keep], A[keep], N[keep], D[keep]
             L, A, N, D, n_amb = _best_per_track(L, A, N, D, ambiguity)
-            L, A, N, D = _one_track_at_a_time(t, lab, L, A, N, D)
+            L, A, N, D = _one_track_at_a_time(t, lab, L, A, N, D, ms_lab, ms_addr)
             res_lab += [L]
             res_addr += [A]
             res_n += [N]
@@ -259,8 +259,9 @@ def track_addresses(
 #: Radar plots per k-d tree query (bounds the ``(plots, neighbours)`` index array).
 QUERY_CHUNK = 65536
 
-#: Nearest reports asked per plot; an aircraft has a few in the query's reach (at 1 s
-#: reports), so this leaves room for about ten aircraft within the gate of one plot.
+#: Nearest reports asked per plot and ADS-B source; an aircraft has a few in the query's
+#: reach (at 1 s reports), so this leaves room for about ten aircraft within the gate of
+#: one plot.
 NEIGHBOURS = 64
 
 
@@ -276,7 +277,8 @@ def _candidate_pairs(points: AdsbPoints, rep: IntArray, t: Array, q: Array, cand
     s = gate / (0.5 * max_gap)
     tree = cKDTree(np.column_stack((points.q[rep, :2], s * points.time[rep])))
     reach = np.sqrt(2.0) * gate
-    k = int(min(rep.size, NEIGHBOURS))
+    # (several ADS-B sources report one aircraft several times over)
+    k = int(min(rep.size, NEIGHBOURS * np.unique(points.sensor[rep]).size))
     out = []
     for c0 in range(0, cand.size, QUERY_CHUNK):
         c = cand[c0:c0 + QUERY_CHUNK]
@@ -340,8 +342,9 @@ def _best_per_track(L, A, N, D, ambiguity: float):
     return L[pick], A[pick], N[pick], D[pick], int((~clear).sum())
 
 
-def _one_track_at_a_time(t: Array, lab: IntArray, L, A, N, D):
-    """Per aircraft, the closest tracks that do not overlap in time."""
+def _one_track_at_a_time(t: Array, lab: IntArray, L, A, N, D, given_L=None, given_A=None):
+    """Per aircraft, the closest tracks that do not overlap in time (nor the tracks
+    ``given_L`` that their own addresses ``given_A`` associate)."""
     if L.size == 0:
         return L, A, N, D
     has = lab >= 0
@@ -352,11 +355,14 @@ def _one_track_at_a_time(t: Array, lab: IntArray, L, A, N, D):
     np.maximum.at(hi, inv, t[has])
     j = np.searchsorted(u, L)
     t0, t1 = lo[j], hi[j]
+    gL = np.zeros(0, np.int64) if given_L is None else np.asarray(given_L, np.int64)
+    gA = np.zeros(0, np.int64) if given_A is None else np.asarray(given_A, np.int64)
+    g = np.searchsorted(u, gL)
     keep = np.zeros(L.size, bool)
     for a in np.unique(A):  # (one per aircraft)
         idx = np.flatnonzero(A == a)
         idx = idx[np.argsort(D[idx], kind="stable")]
-        taken: list[tuple[float, float]] = []
+        taken: list[tuple[float, float]] = [(float(lo[i]), float(hi[i])) for i in g[gA == a]]
         for i in idx:
             # (a track that breaks and its successor may overlap by a few revolutions)
             if all(min(t1[i], s1) - max(t0[i], s0) <= OVERLAP * min(t1[i] - t0[i], s1 - s0)

@@ -52,6 +52,32 @@ def excluded_reports(plots: PlotArrays, sensors: SensorSet, addresses) -> NDArra
     return sensors.is_adsb[plots.sensor] & np.isin(plots.address, bad)
 
 
+class AdsbWarning(UserWarning):
+    """The ADS-B reference does not anchor the estimate (no aircraft left, or none found)."""
+
+
+def warn_no_adsb_left(plots: PlotArrays, labels: IntArray, sensors: SensorSet,
+                      excluded) -> None:
+    """Warn when every ADS-B aircraft in ``labels`` was excluded as faulty (``excluded``).
+
+    Then no ADS-B report is in the estimate: what remains rests on the radars'
+    geometry alone, and an aircraft-wide disagreement of every aircraft is more
+    likely a wrong sensors file (sites, a 3-D radar declared 2-D, sigmas) than
+    faulty transponders.
+    """
+    if not sensors.reference.is_adsb or plots.address is None:
+        return
+    rows = sensors.is_adsb[plots.sensor] & (np.asarray(labels) >= 0) & (plots.address >= 0)
+    aircraft = {f"{int(a):06x}" for a in np.unique(plots.address[rows])}
+    if aircraft and aircraft <= set(excluded):
+        import warnings
+
+        warnings.warn(f"all {len(aircraft)} ADS-B aircraft associated with the radars were "
+                      "excluded as faulty: no ADS-B report is in the estimate, which rests on "
+                      "the radars' geometry alone; check the sensors file (sites, 2-D/3-D, "
+                      "sigma)", AdsbWarning, stacklevel=2)
+
+
 def usable_labels(plots: PlotArrays, labels: IntArray, sensors: SensorSet) -> IntArray:
     """``labels`` with ADS-B reports of unknown accuracy (NACp 0) set to -1."""
     if not sensors.is_adsb.any():

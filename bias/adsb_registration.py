@@ -40,6 +40,7 @@ from mudeca.association.adsb_tracks import (
     segment_labels,
     track_addresses,
 )
+from mudeca.bias.adsb_check import AdsbWarning
 from mudeca.bias.compensation import compensate
 from mudeca.bias.loop import LoopResult
 from mudeca.bias.loop_config import LoopConfig
@@ -137,6 +138,9 @@ def adsb_track_labels(
     passes: int = 2,
     outlier_probability: float = 0.999,
     segment: float = SEGMENT,
+    scheme: str = "segment",
+    mode: str = "joint",
+    max_gap: float | None = None,
     **association: float,
 ) -> AdsbTrackLabels:
     """Associate the closed loop's tracks with ADS-B aircraft and register absolutely.
@@ -162,6 +166,8 @@ def adsb_track_labels(
         Length of the pieces of tracks associated on their own, s
         (:func:`mudeca.association.adsb_tracks.segment_labels`: a track that
         swapped aircraft is right on each side of the swap).
+    scheme, mode, max_gap
+        The solves' time alignment (:func:`mudeca.bias.solve.solve_relative_bias`).
     **association
         Options of :func:`mudeca.association.adsb_tracks.track_addresses`
         (``gate``, ``min_points``, ...).
@@ -200,7 +206,8 @@ def adsb_track_labels(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # (the caller's final solve warns)
             est = solve_relative_bias(plots, labels, sensors, weighting,
-                                      outlier_probability=outlier_probability, warn=False)
+                                      outlier_probability=outlier_probability, warn=False,
+                                      scheme=scheme, mode=mode, max_gap=max_gap)
         X = est.matrix
     return AdsbTrackLabels(labels, tracks, est, int(np.unique(tracks.address).size))
 
@@ -277,7 +284,8 @@ def adsb_closed_loop(
     outlier_probability : float
         Of the solves (:func:`adsb_track_labels`).
     **options
-        The first loop estimator's options.
+        The first loop estimator's options (``scheme``, ``mode`` and ``max_gap``
+        serve the association's solves too).
 
     Returns
     -------
@@ -302,7 +310,28 @@ def adsb_closed_loop(
         X = np.zeros((len(sensors), STRIDE))
         X[radar_rows] = res.estimate.matrix
         found = adsb_track_labels(plots, sensors, tl, X, passes=1,
-                                  outlier_probability=outlier_probability)
+                                  outlier_probability=outlier_probability,
+                                  weighting=estimator if estimator in ADSB_ESTIMATORS else "gls",
+                                  scheme=options.get("scheme", "segment"),
+                                  mode=options.get("mode", "joint"),
+                                  max_gap=options.get("max_gap"))
         initial = radar_estimate(found.estimate, sensors, sub.sensors)
         est = FixedBias(initial)
+    if found.n_aircraft == 0:
+        pts = adsb_points(plots, sensors)
+        why = ("no ADS-B report has both an address and a known accuracy (NACp > 0)"
+               if not np.any(pts.usable & (pts.address >= 0)) else
+               f"no track came within {association_gate(options)} of an ADS-B aircraft long "
+               "enough")
+        warnings.warn(f"no track was associated with an ADS-B aircraft ({why}): the biases "
+                      "rest on the radars' geometry alone, not on ADS-B", AdsbWarning,
+                      stacklevel=2)
     return AdsbClosedLoop(found.labels, tl, found, res, sub, used)
+
+
+def association_gate(options: dict) -> str:
+    """The track-to-ADS-B gate in force, as text (for messages)."""
+    from mudeca.association.adsb_tracks import track_addresses
+
+    gate = options.get("gate", track_addresses.__kwdefaults__["gate"])
+    return f"{gate / 1000:g} km"

@@ -337,8 +337,10 @@ class BatchLeastSquares:
 
     def _test_aircraft(self, plots: PlotArrays, labels: IntArray, segment: float) -> None:
         """The per-aircraft ADS-B test (:mod:`mudeca.bias.adsb_check`) on plots about to be
-        retired (no full solve will see them again): a failing aircraft is listed, and its
-        later reports stay out (its groups here were rejected one by one when absorbed)."""
+        retired (no full solve will see them again) and, at the end, on the stored tail: a
+        failing aircraft is listed and its later reports stay out.  Its groups already
+        absorbed stay in the estimate (only the group-by-group rejection judged them): with
+        retirement, exclusion applies from the test on."""
         from mudeca.bias.adsb_check import addresses_of, faulty_adsb_labels
         from mudeca.bias.solve import build_alignment, compensate
 
@@ -410,6 +412,9 @@ class BatchLeastSquares:
             if (self._full is not None and self.window is None
                     and (self._retired or (not self.sensors.reference.is_adsb
                                            and self._at_linearisation_point()))):
+                if self._retired and self.sensors.reference.is_adsb and self.outlier_probability:
+                    self._test_aircraft(concat_plots(self._parts),  # the stored tail's too
+                                        np.concatenate(self._labels), self._full.segment)
                 self._current = self._incremental(final=True)
                 self._full = None  # everything is in: more data start from a full solve
             else:

@@ -109,9 +109,13 @@ class MuDecaLoop:
         (built by :func:`loop_estimator` with the loop's defaults).
     config : LoopConfig, optional
     initial : RelativeBias, optional
-        A registration to compensate with from the first plot on (with
-        :class:`~mudeca.bias.fixed.FixedBias`: a given registration), over
-        ``sensors``; by default the loop starts from no bias.
+        A registration to compensate with from the first plot on, over
+        ``sensors`` (its reference radar's row too: an absolute registration
+        compensates every radar), with its covariance as the bias uncertainty;
+        no prior bound is applied to it.  Meant for
+        :class:`~mudeca.bias.fixed.FixedBias`, which keeps it; a learning
+        estimator's first answer replaces it.  Needs ``config.closed``.  By
+        default the loop starts from no bias.
 
     Examples
     --------
@@ -162,8 +166,7 @@ class MuDecaLoop:
         self._next_update = -np.inf
         self._t = -np.inf
         if self.initial is not None:  # a known registration, in force from the first plot
-            self._apply_estimate(self.initial)
-            self.history = []
+            self._apply_initial(self.initial)
 
     @property
     def bias_matrix(self) -> Array:
@@ -224,6 +227,29 @@ class MuDecaLoop:
             ):
                 self._can_start[k] = True
         self._X, self._PX = X, PX
+        self._update_noise()
+
+    def _apply_initial(self, est: RelativeBias) -> None:
+        """A given registration as the compensation (every slot it determines, the
+        reference's too) and its covariance as the bias uncertainty; every sensor it
+        determines starts tracks at once.  No prior bound applies: it is given."""
+        if est.sensor_ids != self.sensors.ids:
+            raise ValueError(f"initial estimate over {est.sensor_ids}, the loop's sensors are "
+                             f"{self.sensors.ids}")
+        if not self.config.closed:
+            raise ValueError("an initial registration needs the closed loop (config.closed)")
+        self.estimate = est
+        self._X = est.matrix.copy()
+        for k, s in enumerate(self.sensors):
+            n = s.n_components
+            det = est.determined[k, :n]
+            C = np.nan_to_num(est.cov(s.id)[:n, :n], nan=0.0)
+            C[~det, :] = 0.0
+            C[:, ~det] = 0.0
+            C[~det, ~det] = self._prior[:n][~det]
+            self._PX[k] = 0.0
+            self._PX[k][:n, :n] = C
+            self._can_start[k] = bool(s.reference or det.all())
         self._update_noise()
 
     def _update_noise(self) -> None:

@@ -203,6 +203,10 @@ def _estimate_from_labels(args: argparse.Namespace, sensors: SensorSet, table, u
         from mudeca.bias.solve import warn_undetermined
 
         warn_undetermined(sensors, res.estimate)
+        if use_adsb:
+            from mudeca.bias.adsb_check import warn_no_adsb_left
+
+            warn_no_adsb_left(plots, labels, sensors, res.estimate.excluded_adsb)
     report_warnings(caught, notes)
     extra_json = adsb_extra(n_adsb) or {}
     if use_adsb:

@@ -112,17 +112,41 @@ def estimate_radars(args: argparse.Namespace, sensors: SensorSet, notes: list[st
     return 0
 
 
+def _recompensated(cl: AdsbClosedLoop, est, sensors: SensorSet):
+    """The last loop's result with its plots compensated by ``est`` (over ``sensors``) and
+    fused again: the radar plots' compensation and the fused plots of that estimate.
+
+    As the loop does: polar offsets and range gain in the values, a clock offset by
+    stamping each plot ``tau`` earlier (:func:`mudeca.bias.loop.run_loop`).
+    """
+    from dataclasses import replace
+
+    from mudeca.bias.fusion import weighted_fusion
+    from mudeca.bias.solve import compensate
+    from mudeca.tracker.plots import PlotArrays
+    from mudeca.tracker.sensors import TIME
+
+    sub = cl.radars
+    X = est.matrix[[sensors.ids.index(i) for i in sub.sensors.ids]]
+    z = compensate(sub.plots, X)
+    p = sub.plots
+    comp = PlotArrays(p.time - X[p.sensor, TIME], p.sensor, z, p.altitude, p.row)
+    used = np.broadcast_to(X[p.sensor, :3], z.shape).copy()
+    return replace(cl.loop, z_compensated=z, bias_used=used,
+                   fused=weighted_fusion(comp, cl.loop.labels, sub.sensors, None))
+
+
 def fuse_with_adsb_rows(args: argparse.Namespace, sensors: SensorSet, notes: list[str]) -> int:
     """``fuse`` of a table with ADS-B rows (read whole); the ADS-B rows written with ``track = -1``.
 
-    With an ADS-B reference (``ls``, ``gls``): the ADS-B closed loop, its last
-    loop's plots (compensated with the absolute registration) fused, and the
-    absolute estimate printed (that of ``estimate`` on the same plots).
+    With an ADS-B reference (``ls``, ``gls``): the ADS-B closed loop, then the
+    absolute estimate of ``estimate`` on the same plots, printed and used for the
+    file: its radar plots compensated with it and fused on the last loop's tracks.
     Otherwise the radar plots alone through the closed loop.
     """
     from dataclasses import replace
 
-    from mudeca.bias.adsb_check import excluded_reports
+    from mudeca.bias.adsb_check import excluded_reports, warn_no_adsb_left
     from mudeca.bias.labelled import estimate_labelled
     from mudeca.bias.solve import compensate, warn_undetermined
     from mudeca.scenarios.io import write_plots
@@ -137,14 +161,15 @@ def fuse_with_adsb_rows(args: argparse.Namespace, sensors: SensorSet, notes: lis
         line = association_line(cl)
         notes.append(line)
         table, radars, _, _ = radar_table(full, sensors)
-        res = cl.loop
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RankDeficientWarning)
             lab = estimate_labelled(full.arrays, cl.labels, sensors, args.estimator,
                                     args.update_interval, scheme=args.alignment)
             warn_undetermined(sensors, lab.estimate)
+            warn_no_adsb_left(full.arrays, cl.labels, sensors, lab.estimate.excluded_adsb)
         report_warnings(caught, notes)
         est, history = lab.estimate, lab.history
+        res = _recompensated(cl, est, sensors)  # the file carries the estimate printed
         labels = np.where(excluded_reports(full.arrays, sensors, est.excluded_adsb), -1,
                           cl.labels)
         page = write_report(args, replace(full, labels=labels), sensors, labels,

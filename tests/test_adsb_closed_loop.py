@@ -122,6 +122,7 @@ def test_one_aircraft_is_one_track_at_a_time_and_mode_s_decides_for_its_tracks()
     res = track_addresses(t, q, lab, pts, plot_address=addr)
     got = dict(zip(res.label.tolist(), res.address.tolist(), strict=True))
     assert got[2] == 0xD1 and res.by_address[res.label == 2].all()
+    assert 0 not in got  # 0xD1 is track 2 over the same time: not track 0 as well
 
 
 def test_segment_labels_number_pieces_of_each_track():
@@ -253,3 +254,53 @@ def test_fuse_compensates_every_radar_absolutely(tmp_path, capsys):
         assert abs(shift - truth[radar]["range"]) < 10.0, (radar, shift)
     assert (plots.loc[plots["sensor"] == "ADSB", "track"] == -1).all()
     assert (f["kind"] == "fused").sum() > 1000
+    # the file carries the estimate that estimate gives (and fuse prints)
+    assert main(["estimate", str(d / "plots.csv"), "--sensors", str(d / "sensors.toml"),
+                 "--out", str(tmp_path / "r.json")]) == 0
+    est = json.loads((tmp_path / "r.json").read_text())["biases"]
+    for radar in ("ERA", "ERB"):
+        r = plots[plots["sensor"] == radar]
+        shift = (r["range"] - r["range_compensated"]).to_numpy()
+        np.testing.assert_allclose(shift, est[radar]["range"], rtol=0, atol=1e-6)
+        da = ((r["azimuth"] - r["azimuth_compensated"] + 180.0) % 360.0 - 180.0).to_numpy()
+        np.testing.assert_allclose(da, est[radar]["azimuth"], rtol=0, atol=1e-9)
+
+
+def test_no_aircraft_found_or_every_aircraft_excluded_is_said(tmp_path, capsys, scene):
+    from mudeca.bias.adsb_check import AdsbWarning, warn_no_adsb_left
+    from mudeca.scenarios.cli import main
+
+    sim, S, P, cl = scene
+    addrs = [f"{int(a):06x}" for a in np.unique(P.address[S.is_adsb[P.sensor]])]
+    with pytest.warns(AdsbWarning, match="all 16 ADS-B aircraft"):
+        warn_no_adsb_left(P, cl.labels, S, addrs)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_no_adsb_left(P, cl.labels, S, addrs[:3])  # some left: nothing to say
+    # ADS-B rows without addresses: nothing to associate them by
+    d = tmp_path / "sim"
+    assert main(["simulate", "adsb", "--out", str(d), "--seed", "4"]) == 0
+    df = pd.read_csv(d / "plots.csv", dtype=str, keep_default_na=False)
+    df["address"] = ""
+    df.to_csv(d / "plots.csv", index=False)
+    capsys.readouterr()
+    assert main(["estimate", str(d / "plots.csv"), "--sensors", str(d / "sensors.toml"),
+                 "--out", str(tmp_path / "r.json")]) == 0
+    err = capsys.readouterr().err
+    assert "no track was associated with an ADS-B aircraft" in err
+    assert "no ADS-B report has both an address" in err
+
+
+def test_an_initial_registration_is_checked():
+    from mudeca.bias.loop import MuDecaLoop
+    from mudeca.bias.loop_config import open_loop
+    from mudeca.bias.relative import RelativeBias
+
+    sim = simulate(load_scenario("adsb"), seed=4)
+    sub = radar_subset(sim.plot_arrays(), sim.sensors)
+    with pytest.raises(ValueError, match="loop's sensors"):
+        MuDecaLoop(sub.sensors, "gls", initial=RelativeBias.zero(sim.sensors))
+    with pytest.raises(ValueError, match="closed loop"):
+        MuDecaLoop(sub.sensors, "gls", open_loop(), initial=RelativeBias.zero(sub.sensors))

@@ -30,9 +30,12 @@ Only labels, times and sensor numbers are read here; the geometry comes later
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from mudeca.bias.screen_kernel import best_line_chi2
 
 IntArray = NDArray[np.int64]
 
@@ -498,6 +501,13 @@ def align_segments(
 SCREEN_ACCELERATION = 30.0
 
 
+@lru_cache(maxsize=64)
+def _chi2_ppf(probability: float, dof: int) -> float:
+    from scipy import stats
+
+    return float(stats.chi2.ppf(probability, dof))
+
+
 def screen_labels(
     time: NDArray[np.float64],
     sensor: IntArray,
@@ -553,8 +563,6 @@ def screen_labels(
     ndarray of int
         A copy of ``labels`` with the plots that fail set to -1.
     """
-    from scipy import stats
-
     labels = np.asarray(labels, dtype=np.int64)
     out = labels.copy()
     idx = np.flatnonzero(labels >= 0)
@@ -565,35 +573,9 @@ def screen_labels(
     zz = z[order]
     sig = np.asarray(sigma, float)[s]
     m3 = np.isfinite(zz[:, 2]) & (sig[:, 2] > 0)
-    n = order.size
-    same = np.zeros((n, 7), dtype=bool)  # neighbour at offset -3..3 on the same track
-    for j, off in enumerate(range(-3, 4)):
-        k = np.arange(n) + off
-        ok = (k >= 0) & (k < n)
-        kk = np.clip(k, 0, n - 1)
-        same[:, j] = ok & (lab[kk] == lab) & (s[kk] == s)
-    best = np.full(n, np.inf)
-    scale_r = np.maximum(np.abs(zz[:, 0]), 1.0)  # range, for angles in metres
     pairs = ((-2, -1), (-3, -1), (-3, -2)) if causal else ((-2, -1), (-1, 1), (1, 2))
-    for a, b in pairs:
-        ok = same[:, a + 3] & same[:, b + 3]
-        ia = np.clip(np.arange(n) + a, 0, n - 1)
-        ib = np.clip(np.arange(n) + b, 0, n - 1)
-        dt = t[ib] - t[ia]
-        ok &= np.abs(dt) > TIME_TOLERANCE
-        lam = np.where(ok, (t - t[ia]) / np.where(ok, dt, 1.0), 0.0)
-        d = zz[ib] - zz[ia]
-        d[:, 1] = np.remainder(d[:, 1] + np.pi, 2.0 * np.pi) - np.pi
-        pred = zz[ia] + lam[:, None] * d
-        r = zz - pred
-        r[:, 1] = np.remainder(r[:, 1] + np.pi, 2.0 * np.pi) - np.pi
-        var = sig**2 * (1.0 + (1.0 - lam) ** 2 + lam**2)[:, None]
-        mot = (0.5 * acceleration * np.abs(t - t[ia]) * np.abs(t - t[ib])) ** 2
-        var = var + mot[:, None] / np.stack([np.ones(n), scale_r**2, scale_r**2], axis=1)
-        c2 = r[:, 0] ** 2 / var[:, 0] + r[:, 1] ** 2 / var[:, 1]
-        c2 = c2 + np.where(m3, np.nan_to_num(r[:, 2]) ** 2 / np.where(m3, var[:, 2], 1.0), 0.0)
-        best = np.where(ok, np.minimum(best, c2), best)
-    thr = np.where(m3, stats.chi2.ppf(probability, 3), stats.chi2.ppf(probability, 2))
+    best = best_line_chi2(t, s, lab, zz, sig, m3, pairs, acceleration, TIME_TOLERANCE)
+    thr = np.where(m3, _chi2_ppf(probability, 3), _chi2_ppf(probability, 2))
     checked = np.isfinite(best)
     bad = checked & (best > thr)
     if not bad.any() or causal:

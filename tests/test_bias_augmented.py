@@ -274,3 +274,43 @@ def test_track_filters_consistent_against_time_where_the_model_holds():
     mean, exp, half, inside = res[(20.0,)]
     assert mean < exp - half and inside < 0.6
     assert res[(20.0,)][0] < res[None][0] < exp and res[None][0] > 0.95 * exp
+
+
+@pytest.mark.parametrize("name", ["clock", "atc"])
+def test_the_compiled_imm_cycle_gives_the_numpy_cycles_numbers(name):
+    """``AugmentedEKF.compiled`` (bias/augmented_kernel.py) against the numpy cycle
+    (``_imm_step``) on the same plots: 3-D radars with range gain and clock offset
+    (``clock``), a 2-D pair (``atc``); states, mode probabilities, NIS and the estimate
+    agree to rounding."""
+    from mudeca.bias.augmented_kernel import AVAILABLE
+    from mudeca.bias.protocol import AssociatedBatch
+    from mudeca.scenarios.evaluation.truth import truth_labels
+    from mudeca.scenarios.simulation.library import load_scenario
+    from mudeca.scenarios.simulation.simulate import simulate
+
+    if not AVAILABLE:
+        pytest.skip("numba is not installed")
+    sim = simulate(load_scenario(name), seed=1)
+    P, lab = sim.plot_arrays(), truth_labels(sim)
+    keep = P.time <= P.time.min() + 400.0
+    P, lab = P.take(keep), lab[keep]
+    order = np.argsort(P.time, kind="stable")
+    P, lab = P.take(order), lab[order]
+    edges = np.searchsorted(P.time, np.arange(P.time.min() + 5.0, P.time.max(), 5.0))
+    out = {}
+    for compiled in (False, True):
+        e = AugmentedEKF(sim.sensors)
+        e.compiled = compiled
+        for idx in np.split(np.arange(len(P)), edges):
+            if idx.size:
+                e.update(AssociatedBatch(P.take(idx), lab[idx], float(P.time[idx].max())))
+        out[compiled] = (e.finalize(), e.x.copy(), e.P.copy(), e.mu.copy(), e.nis)
+    (a, xa, Pa, ma, na), (b, xb, Pb, mb, nb) = out[False], out[True]
+    assert na.size > 500
+    # (rounding differs, and accumulates over some 80 cycles of each filter)
+    np.testing.assert_allclose(xb, xa, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(Pb, Pa, rtol=1e-6, atol=1e-10 * np.abs(Pa).max())
+    np.testing.assert_allclose(mb, ma, rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(nb, na, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(np.nan_to_num(b.vector), np.nan_to_num(a.vector), rtol=1e-8,
+                               atol=1e-12)

@@ -46,6 +46,35 @@ def test_screen_finds_the_swapped_plots_and_keeps_the_good_ones():
     assert np.mean(clean < 0) < 0.005
 
 
+def test_the_compiled_screen_decides_as_the_numpy_one(monkeypatch):
+    """bias/screen_kernel.py: the compiled lines give the numpy form's chi-squares (to
+    rounding) and so the same decisions, causal or not, 3-D and 2-D plots."""
+    from mudeca.bias import screen_kernel
+
+    if not screen_kernel.AVAILABLE:
+        pytest.skip("numba is not installed")
+    S, plots, lab, bad = _data()
+    sigma = np.array([s.sigma for s in S])
+    z2 = plots.z.copy()
+    z2[plots.sensor == 1, 2] = np.nan  # B as a 2-D radar
+    for z, sig in ((plots.z, sigma), (z2, sigma * [1.0, 1.0, 0.0])):
+        for causal in (False, True):
+            monkeypatch.setattr(screen_kernel, "COMPILED", True)
+            a = screen_labels(plots.time, plots.sensor, z, bad, sig, causal=causal)
+            monkeypatch.setattr(screen_kernel, "COMPILED", False)
+            b = screen_labels(plots.time, plots.sensor, z, bad, sig, causal=causal)
+            np.testing.assert_array_equal(a, b)
+            assert (a < 0).sum() > (bad < 0).sum()  # something was screened
+    o = np.lexsort((plots.time, plots.sensor, lab))
+    args = (plots.time[o], plots.sensor[o], lab[o], plots.z[o], sigma[plots.sensor[o]],
+            np.ones(o.size, bool), ((-2, -1), (-1, 1), (1, 2)), 1.0, 1e-6)
+    monkeypatch.setattr(screen_kernel, "COMPILED", True)
+    c = screen_kernel.best_line_chi2(*args)
+    monkeypatch.setattr(screen_kernel, "COMPILED", False)
+    d = screen_kernel.best_line_chi2(*args)
+    np.testing.assert_allclose(c, d, rtol=1e-10)
+
+
 @pytest.mark.parametrize("name", ["ls", "gls", "sliding", "rls", "ekf"])
 def test_every_estimator_stands_5_percent_of_swapped_labels(name):
     S, plots, lab, bad = _data()

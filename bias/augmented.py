@@ -528,7 +528,9 @@ class AugmentedEKF:
         P0 = np.diag(self._p0)[None] + (np.abs(now - self._t0)[:, None] * self._qb)[:, :, None] \
             * np.eye(p)
         Ipost = np.linalg.inv(Pb)
-        I0 = np.linalg.inv(P0)
+        I0 = np.zeros_like(P0)  # (the prior is diagonal)
+        i = np.arange(p)
+        I0[:, i, i] = 1.0 / P0[:, i, i]
         Ik = Ipost - I0  # I_k = P_k^-1 - P0^-1
         ik = np.einsum("kij,kj->ki", Ipost, m) - np.einsum("kij,kj->ki", I0, self._b0)
         return 0.5 * (Ik.sum(0) + Ik.sum(0).T), ik.sum(0)

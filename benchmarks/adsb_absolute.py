@@ -33,7 +33,7 @@ import pandas as pd
 
 from mudeca.bias.crlb import crlb
 from mudeca.bias.solve import solve_relative_bias
-from mudeca.scenarios.evaluation.truth import absolute_bias_table, noise_free_plots, truth_labels
+from mudeca.scenarios.evaluation.truth import absolute_bias_matrix, noise_free_plots, truth_labels
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.scenario import scenario_from_string
 from mudeca.scenarios.simulation.simulate import simulate
@@ -75,14 +75,8 @@ def closed_loop_labels(sim, mode_s: bool):
 def one(sc, seed: int, loop: str | None = None) -> tuple[list[dict], bool]:
     sim = simulate(sc, seed=seed)
     S, lab = sim.sensors, truth_labels(sim)
-    ab = absolute_bias_table(sim)  # (ADS-B is unbiased: the absolute biases are the truth)
+    X = absolute_bias_matrix(sim)  # (ADS-B is unbiased: the absolute biases are the truth)
     nf = noise_free_plots(sim)
-    X = np.zeros((len(S), STRIDE))
-    for k, s in enumerate(S):
-        if not s.is_adsb:
-            X[k, :3] = [ab[s.id]["range"], np.radians(ab[s.id]["azimuth"]),
-                        np.radians(ab[s.id]["elevation"])]
-            X[k, 3:] = [ab[s.id].get("range_gain", 0.0), ab[s.id].get("time", 0.0)]
     sd = np.sqrt(np.diag(crlb(nf, lab, S, X)))
     rows = []
     with warnings.catch_warnings():

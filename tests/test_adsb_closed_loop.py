@@ -25,7 +25,12 @@ from mudeca.bias.crlb import crlb
 from mudeca.bias.fixed import FixedBias, radar_estimate
 from mudeca.bias.loop import run_loop
 from mudeca.bias.solve import compensate, solve_relative_bias
-from mudeca.scenarios.evaluation.truth import absolute_bias_table, noise_free_plots, truth_labels
+from mudeca.scenarios.evaluation.truth import (
+    absolute_bias_matrix,
+    absolute_bias_table,
+    noise_free_plots,
+    truth_labels,
+)
 from mudeca.scenarios.simulation.library import load_scenario
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker.adsb import AdsbPoints
@@ -172,12 +177,9 @@ def test_absolute_biases_at_the_bound_and_the_faulty_aircraft_excluded(scene):
     sim, S, P, cl = scene
     est = solve_relative_bias(P, cl.labels, S, "gls", outlier_probability=0.999)
     assert est.excluded_adsb == tuple(sim.faulty_adsb)
-    ab = absolute_bias_table(sim)
-    X = np.zeros((len(S), STRIDE))
-    for k, s in enumerate(S):
-        if not s.is_adsb:
-            X[k, :3] = [ab[s.id]["range"], np.radians(ab[s.id]["azimuth"]),
-                        np.radians(ab[s.id]["elevation"])]
+    X = absolute_bias_matrix(sim)
+    ab = absolute_bias_table(sim)  # (the matrix is the table's, in radians)
+    np.testing.assert_allclose(np.degrees(X[0, 1]), ab["ERA"]["azimuth"])
     sd = np.sqrt(np.diag(crlb(noise_free_plots(sim), truth_labels(sim), S, X)))
     for k, s in enumerate(S):
         if s.is_adsb:

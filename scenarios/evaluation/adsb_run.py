@@ -14,7 +14,6 @@ transponders, and how right the track-to-ADS-B association was.
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -26,15 +25,17 @@ from mudeca.bias.adsb_registration import TRACK_LABEL_BASE, adsb_closed_loop
 from mudeca.bias.crlb import crlb
 from mudeca.bias.labelled import estimate_labelled
 from mudeca.bias.loop_config import LoopConfig
-from mudeca.scenarios.evaluation.run_metrics import ComponentMetrics
-from mudeca.scenarios.evaluation.truth import absolute_bias_table, noise_free_plots, truth_labels
+from mudeca.scenarios.evaluation.run_metrics import ComponentMetrics, component_metrics
+from mudeca.scenarios.evaluation.truth import (
+    absolute_bias_matrix,
+    noise_free_plots,
+    truth_labels,
+)
 from mudeca.scenarios.simulation.simulate import SimulationResult
-from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE
 
 __all__ = ["AdsbRunMetrics", "adsb_absolute_metrics", "adsb_summary_lines"]
 
-DEG = 180.0 / math.pi
 
 
 @dataclass(frozen=True)
@@ -111,13 +112,7 @@ def adsb_absolute_metrics(sim: SimulationResult, estimator: str = "gls",
         cl = adsb_closed_loop(P, S, estimator, config, scheme=scheme)
         est = estimate_labelled(P, cl.labels, S, estimator, scheme=scheme)
     tru = truth_labels(sim)
-    ab = absolute_bias_table(sim)
-    X = np.zeros((len(S), STRIDE))
-    for k, s in enumerate(S):
-        if not s.is_adsb:
-            X[k, :3] = [ab[s.id]["range"], np.radians(ab[s.id]["azimuth"]),
-                        np.radians(ab[s.id]["elevation"] or 0.0)]
-            X[k, 3:] = [ab[s.id].get("range_gain", 0.0), ab[s.id].get("time", 0.0)]
+    X = absolute_bias_matrix(sim)
     sd = np.sqrt(np.clip(np.diag(crlb(noise_free_plots(sim), tru, S, X)), 0.0, None))
     sensors: dict[str, dict[str, ComponentMetrics]] = {}
     e = est.estimate
@@ -128,14 +123,8 @@ def adsb_absolute_metrics(sim: SimulationResult, estimator: str = "gls",
         for name in s.bias_components:
             c = BIAS_COMPONENTS.index(name)
             j = STRIDE * k + c
-            scale = DEG if c in (1, 2) else 1.0
-            v = e.vector[j]
-            err = float(wrap_angle(v - X[k, c])) if c in (1, 2) else float(v - X[k, c])
-            comps[name] = ComponentMetrics(
-                name, None if np.isnan(v) else float(v * scale), float(X[k, c] * scale),
-                None if np.isnan(err) else err * scale,
-                float(e.sigma(s.id, full=True)[c] * scale), float(sd[j] * scale),
-                None if np.isnan(err) else abs(err) / float(sd[j]))
+            comps[name] = component_metrics(name, e.vector[j], X[k, c],
+                                            e.sigma(s.id, full=True)[c], sd[j])
         sensors[s.id] = comps
     radar = ~S.is_adsb[P.sensor]
     rep = S.is_adsb[P.sensor] & (tru >= 0) & (P.address >= 0)

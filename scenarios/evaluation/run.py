@@ -36,9 +36,9 @@ from mudeca.scenarios.evaluation.metrics import (
 from mudeca.scenarios.evaluation.run_metrics import (
     AssociationMetrics,
     AssociationScore,
-    ComponentMetrics,
     RunMetrics,
     SensorMetrics,
+    component_metrics,
 )
 from mudeca.scenarios.evaluation.truth import (
     absolute_bias_table,
@@ -150,22 +150,11 @@ def run_scenario(
             continue
         comp = {}
         for name in s.bias_components:
-            c = BIAS_COMPONENTS.index(name)
-            ang = c in (1, 2)
-            scale = DEG if ang else 1.0
-            est = closed.estimate.vector[STRIDE * k + c]
-            tru = truth.vector[STRIDE * k + c]
-            err = float(wrap_angle(est - tru)) if ang else float(est - tru)
-            sb = float(sd_bound[STRIDE * k + c])
-            comp[name] = ComponentMetrics(
-                component=name,
-                estimate=None if np.isnan(est) else float(est * scale),
-                truth=float(tru * scale),
-                error=None if np.isnan(err) else err * scale,
-                sigma=float(closed.estimate.sigma(s.id, full=True)[c] * scale),
-                sqrt_crlb=sb * scale,
-                error_over_sqrt_crlb=None if np.isnan(err) else abs(err) / sb,
-            )
+            j = STRIDE * k + BIAS_COMPONENTS.index(name)
+            comp[name] = component_metrics(
+                name, closed.estimate.vector[j], truth.vector[j],
+                closed.estimate.sigma(s.id, full=True)[BIAS_COMPONENTS.index(name)],
+                sd_bound[j])
         per_sensor[s.id] = SensorMetrics(
             comp, conv2.get(s.id, never),
             conv3.get(s.id, Convergence(3.0, None, {}, None)))

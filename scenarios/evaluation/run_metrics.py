@@ -113,6 +113,32 @@ class ComponentMetrics:
                 "error_over_sqrt_crlb": self.error_over_sqrt_crlb}
 
 
+def component_metrics(name: str, estimate: float, truth: float, sigma: float,
+                      sqrt_crlb: float) -> ComponentMetrics:
+    """One component's metrics from computation units (m, rad, ppm, s; angles wrapped).
+
+    ``estimate`` NaN (undetermined) gives None for the estimate and the errors.
+    """
+    import numpy as np
+
+    from mudeca.tracker.measurement import wrap_angle
+    from mudeca.tracker.sensors import BIAS_COMPONENTS
+
+    ang = BIAS_COMPONENTS.index(name) in (1, 2)
+    scale = 180.0 / math.pi if ang else 1.0
+    err = float(wrap_angle(estimate - truth)) if ang else float(estimate - truth)
+    undetermined = bool(np.isnan(err))
+    return ComponentMetrics(
+        component=name,
+        estimate=None if undetermined else float(estimate * scale),
+        truth=float(truth * scale),
+        error=None if undetermined else err * scale,
+        sigma=float(sigma * scale),
+        sqrt_crlb=float(sqrt_crlb * scale),
+        error_over_sqrt_crlb=None if undetermined else abs(err) / float(sqrt_crlb),
+    )
+
+
 def _convergence_json(c: Convergence) -> dict[str, Any]:
     return {"time_s": c.time_s, "component_time_s": dict(c.component_time_s),
             "max_error_over_sqrt_crlb_after": c.max_ratio_after}

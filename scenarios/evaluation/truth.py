@@ -152,6 +152,23 @@ def absolute_bias_table(sim: SimulationResult, t: float | None = None) -> dict[s
     return out
 
 
+def absolute_bias_matrix(sim: SimulationResult, t: float | None = None) -> Array:
+    """:func:`absolute_bias_table` as a bias matrix ``(S, STRIDE)`` (m, rad, rad, ppm, s).
+
+    ADS-B sources' rows, and components a radar does not have, are zero.
+    """
+    from mudeca.tracker.sensors import STRIDE
+
+    ab = absolute_bias_table(sim, t)
+    X = np.zeros((len(sim.sensors), STRIDE))
+    for k, s in enumerate(sim.sensors):
+        if s.id in ab:
+            b = ab[s.id]
+            X[k] = [b["range"], np.radians(b["azimuth"]), np.radians(b["elevation"] or 0.0),
+                    b.get("range_gain", 0.0), b.get("time", 0.0)]
+    return X
+
+
 def truth_series(sim: SimulationResult, times: Array, max_points: int = 60) -> Array:
     """True relative-bias vectors ``(len(times), 3 S)`` at ``times``.
 

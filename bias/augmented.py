@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.alignment import screen_labels
 from mudeca.bias.augmented_kernel import AVAILABLE as KERNEL_AVAILABLE
-from mudeca.bias.augmented_kernel import imm_step
+from mudeca.bias.augmented_kernel import compiled_update
 from mudeca.bias.model import active_slots, chi2_quantile
 from mudeca.bias.nis import gated_nis_moments, nis_bin_sums
 from mudeca.bias.protocol import AssociatedBatch
@@ -199,9 +199,10 @@ class AugmentedEKF:
         # columns of each sensor's bias slots in the bias block
         self._cols = {k: np.flatnonzero(self.slots // STRIDE == k) for k in range(len(sensors))}
         self._comp = comp
-        #: Run the IMM cycle compiled (:mod:`mudeca.bias.augmented_kernel`; the same numbers
-        #: as :meth:`_imm_step` to rounding), when numba is there.
+        #: Run the filtering compiled (:func:`mudeca.bias.augmented_kernel.compiled_update`;
+        #: the same numbers as :meth:`_imm_step` to rounding), when numba is there.
         self.compiled = KERNEL_AVAILABLE
+        self._sens: tuple | None = None  # the sensors' arrays for the compiled pass
         self.reset()
 
     # ---- state -------------------------------------------------------------
@@ -396,27 +397,6 @@ class AugmentedEKF:
         S_c = np.einsum("kj,kjab->kab", c, S) + np.einsum("kj,kja,kjb->kab", c, dn, dn)
         return np.einsum("ka,ka->k", nu_c, np.linalg.solve(S_c, nu_c[..., None])[..., 0])
 
-    def _imm_step_compiled(self, tracks: IntArray, t: Array, z: Array, s: int) -> Array:
-        """:meth:`_imm_step` by :func:`mudeca.bias.augmented_kernel.imm_step` (in place)."""
-        sensor = self.sensors[s]
-        cols = self._cols[s]
-        comp = self._comp[cols]
-        polar = comp < 3
-        clock = cols[comp == TIME]
-        gain = cols[comp == RANGE_GAIN]
-        nis = np.empty(tracks.size)
-        w, V, Vi = self._gen
-        m = sensor.n_components
-        imm_step(self.x, self.P, self.t, self.q, self.mu, np.ascontiguousarray(tracks, np.int64),
-                 np.ascontiguousarray(t, float), np.ascontiguousarray(z, float), m,
-                 np.ascontiguousarray(sensor.rotation, float),
-                 np.ascontiguousarray(sensor.position, float),
-                 np.ascontiguousarray(np.asarray(sensor.sigma[:m], float) ** 2),
-                 cols[polar].astype(np.int64), comp[polar].astype(np.int64),
-                 int(clock[0]) if clock.size else -1, int(gain[0]) if gain.size else -1,
-                 np.ascontiguousarray(self._qb, float), w, V, Vi, nis)
-        return nis
-
     def update(self, batch: AssociatedBatch) -> None:
         """Run every track's filter over its new plots, scan by scan (vectorised over tracks)."""
         labels = batch.labels
@@ -428,6 +408,9 @@ class AugmentedEKF:
         plots = batch.plots.take(keep)
         labels = labels[keep]
         order = np.lexsort((labels, plots.sensor, plots.time))
+        if self.compiled and self.n_modes > 1:
+            compiled_update(self, plots, labels, order)
+            return
         t, s, lab = plots.time[order], plots.sensor[order], labels[order]
         # steps: runs of one sensor at one time; a label appears once per step
         brk = np.flatnonzero((np.diff(t) != 0) | (np.diff(s) != 0) | (np.diff(lab) == 0)) + 1
@@ -446,9 +429,7 @@ class AugmentedEKF:
                 M = self.n_modes
                 rows = (r[:, None] * M + np.arange(M)).ravel()
                 saved = (self.x[rows], self.P[rows], self.t[rows], self.mu[r])
-                if self.n_modes > 1 and self.compiled:
-                    nis = self._imm_step_compiled(r, plots.time[ii], plots.z[ii], s_i)
-                elif self.n_modes > 1:
+                if self.n_modes > 1:
                     nis = self._imm_step(r, plots.time[ii], plots.z[ii], s_i)
                 else:
                     self._predict(r, plots.time[ii])

@@ -29,16 +29,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from mudeca.bias.model import chi2_quantile
+from mudeca.tracker.sensors import RANGE_GAIN, TIME
+
 try:
     from numba import njit
 except ImportError:  # pragma: no cover - numba is a dependency; the numpy form remains
     njit = None
 
-__all__ = ["AVAILABLE", "imm_step"]
+__all__ = ["AVAILABLE", "compiled_update", "imm_batch", "imm_step", "sensor_arrays"]
 
 AVAILABLE = njit is not None
 
 _TWO_PI = 2.0 * np.pi
+
 
 
 def _det_small(S, m):  # pragma: no cover - compiled
@@ -68,233 +72,351 @@ def _inv_small(S, out, m):  # pragma: no cover - compiled
     out[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) / d
 
 
-def _imm_step(x, P, trow, q, mu, tracks, t, z, m, Rs, ps, sig2, polar_pos, polar_comp,
-              clock_pos, gain_pos, qb, gw, V, Vi, nis_out):  # pragma: no cover - compiled
+def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp, clock_pos,
+           gain_pos, qb, gw, V, Vi, buf):  # pragma: no cover - compiled
+    """One IMM cycle of track ``k`` with its plot ``za`` (time ``ta``), in place; its NIS."""
+    Pi, c, wm, x0, P0, nus, Ss, nisj, logl, H, FP, PHt, K, T1, Si, zh, J = buf
     n = x.shape[1]
     M = mu.shape[1]
-    Pi = np.empty((M, M))
-    c = np.empty(M)
-    wm = np.empty((M, M))
-    x0 = np.empty((M, n))
-    P0 = np.empty((M, n, n))
-    nus = np.empty((M, m))
-    Ss = np.empty((M, m, m))
-    nisj = np.empty(M)
-    logl = np.empty(M)
-    H = np.zeros((m, n))
-    FP = np.empty((n, n))
-    PHt = np.empty((n, m))
-    K = np.empty((n, m))
-    T1 = np.empty((n, m))
-    Si = np.empty((m, m))
-    zh = np.empty(m)
-    J = np.empty((m, 3))
-    for a in range(tracks.size):
-        k = tracks[a]
-        r0 = k * M
-        dt = t[a] - trow[r0]
-        adt = abs(dt)
-        # 1. transition and mixing weights
-        for i in range(M):
-            for j in range(M):
-                s_ = 0.0
-                for l_ in range(M):
-                    s_ += V[i, l_] * np.exp(gw[l_] * adt) * Vi[l_, j]
-                Pi[i, j] = s_
+    r0 = k * M
+    dt = ta - trow[r0]
+    adt = abs(dt)
+    # 1. transition and mixing weights
+    for i in range(M):
         for j in range(M):
             s_ = 0.0
-            for i in range(M):
-                s_ += Pi[i, j] * mu[k, i]
-            c[j] = s_
+            for l_ in range(M):
+                s_ += V[i, l_] * np.exp(gw[l_] * adt) * Vi[l_, j]
+            Pi[i, j] = s_
+    for j in range(M):
+        s_ = 0.0
         for i in range(M):
-            for j in range(M):
-                wm[i, j] = Pi[i, j] * mu[k, i] / max(c[j], 1e-300)
-        # 2. mixed means and covariances
+            s_ += Pi[i, j] * mu[k, i]
+        c[j] = s_
+    for i in range(M):
         for j in range(M):
-            for e in range(n):
+            wm[i, j] = Pi[i, j] * mu[k, i] / max(c[j], 1e-300)
+    # 2. mixed means and covariances
+    for j in range(M):
+        for e in range(n):
+            s_ = 0.0
+            for i in range(M):
+                s_ += wm[i, j] * x[r0 + i, e]
+            x0[j, e] = s_
+    for j in range(M):
+        for e in range(n):
+            for f in range(n):
                 s_ = 0.0
                 for i in range(M):
-                    s_ += wm[i, j] * x[r0 + i, e]
-                x0[j, e] = s_
-        for j in range(M):
+                    s_ += wm[i, j] * P[r0 + i, e, f]
+                P0[j, e, f] = s_
+        for i in range(M):
             for e in range(n):
+                de = x[r0 + i, e] - x0[j, e]
                 for f in range(n):
-                    s_ = 0.0
-                    for i in range(M):
-                        s_ += wm[i, j] * P[r0 + i, e, f]
-                    P0[j, e, f] = s_
-            for i in range(M):
-                for e in range(n):
-                    de = x[r0 + i, e] - x0[j, e]
-                    for f in range(n):
-                        P0[j, e, f] += wm[i, j] * de * (x[r0 + i, f] - x0[j, f])
-        for j in range(M):
-            xj = x0[j]
-            Pj = P0[j]
-            # 3. predict: x = F x, P = F P F^T + Q
-            for e in range(3):
-                xj[e] += dt * xj[e + 3]
-            for e in range(n):  # F P (rows e < 3 gain dt * row e + 3)
-                for f in range(n):
-                    FP[e, f] = Pj[e, f] + (dt * Pj[e + 3, f] if e < 3 else 0.0)
-            for e in range(n):  # (F P) F^T (columns f < 3 gain dt * column f + 3)
-                for f in range(n):
-                    Pj[e, f] = FP[e, f] + (dt * FP[e, f + 3] if f < 3 else 0.0)
-            qj = q[r0 + j]
-            qpp, qpv, qvv = 0.25 * dt ** 4 * qj, 0.5 * dt ** 3 * qj, dt * dt * qj
-            for e in range(3):
-                Pj[e, e] += qpp
-                Pj[e, e + 3] += qpv
-                Pj[e + 3, e] += qpv
-                Pj[e + 3, e + 3] += qvv
-            for b in range(n - 6):
-                Pj[6 + b, 6 + b] += adt * qb[b]
-            for e in range(n):
-                for f in range(e + 1, n):
-                    v_ = 0.5 * (Pj[e, f] + Pj[f, e])
-                    Pj[e, f] = v_
-                    Pj[f, e] = v_
-            # 4. the measurement: h(p - v tau) and H
-            tau = xj[6 + clock_pos] if clock_pos >= 0 else 0.0
-            s0 = xj[0] - xj[3] * tau - ps[0]
-            s1 = xj[1] - xj[4] * tau - ps[1]
-            s2 = xj[2] - xj[5] * tau - ps[2]
-            ux = s0 * Rs[0, 0] + s1 * Rs[1, 0] + s2 * Rs[2, 0]
-            uy = s0 * Rs[0, 1] + s1 * Rs[1, 1] + s2 * Rs[2, 1]
-            uz = s0 * Rs[0, 2] + s1 * Rs[1, 2] + s2 * Rs[2, 2]
-            rho2 = ux * ux + uy * uy
-            r2 = rho2 + uz * uz
-            rho, r = np.sqrt(rho2), np.sqrt(r2)
-            zh[0] = r
-            az = np.arctan2(ux, uy)
-            if az < 0.0:
-                az += _TWO_PI
-            if az >= _TWO_PI:
-                az -= _TWO_PI
-            zh[1] = az
-            J[0, 0], J[0, 1], J[0, 2] = ux / r, uy / r, uz / r
-            J[1, 0], J[1, 1], J[1, 2] = uy / rho2, -ux / rho2, 0.0
-            if m == 3:
-                zh[2] = np.arctan2(uz, rho)
-                g_ = -uz / (r2 * rho)
-                J[2, 0], J[2, 1], J[2, 2] = ux * g_, uy * g_, rho / r2
+                    P0[j, e, f] += wm[i, j] * de * (x[r0 + i, f] - x0[j, f])
+    for j in range(M):
+        xj = x0[j]
+        Pj = P0[j]
+        # 3. predict: x = F x, P = F P F^T + Q
+        for e in range(3):
+            xj[e] += dt * xj[e + 3]
+        for e in range(n):  # F P (rows e < 3 gain dt * row e + 3)
+            for f in range(n):
+                FP[e, f] = Pj[e, f] + (dt * Pj[e + 3, f] if e < 3 else 0.0)
+        for e in range(n):  # (F P) F^T (columns f < 3 gain dt * column f + 3)
+            for f in range(n):
+                Pj[e, f] = FP[e, f] + (dt * FP[e, f + 3] if f < 3 else 0.0)
+        qj = q[r0 + j]
+        qpp, qpv, qvv = 0.25 * dt ** 4 * qj, 0.5 * dt ** 3 * qj, dt * dt * qj
+        for e in range(3):
+            Pj[e, e] += qpp
+            Pj[e, e + 3] += qpv
+            Pj[e + 3, e] += qpv
+            Pj[e + 3, e + 3] += qvv
+        for b in range(n - 6):
+            Pj[6 + b, 6 + b] += adt * qb[b]
+        for e in range(n):
+            for f in range(e + 1, n):
+                v_ = 0.5 * (Pj[e, f] + Pj[f, e])
+                Pj[e, f] = v_
+                Pj[f, e] = v_
+        # 4. the measurement: h(p - v tau) and H
+        tau = xj[6 + clock_pos] if clock_pos >= 0 else 0.0
+        s0 = xj[0] - xj[3] * tau - ps[0]
+        s1 = xj[1] - xj[4] * tau - ps[1]
+        s2 = xj[2] - xj[5] * tau - ps[2]
+        ux = s0 * Rs[0, 0] + s1 * Rs[1, 0] + s2 * Rs[2, 0]
+        uy = s0 * Rs[0, 1] + s1 * Rs[1, 1] + s2 * Rs[2, 1]
+        uz = s0 * Rs[0, 2] + s1 * Rs[1, 2] + s2 * Rs[2, 2]
+        rho2 = ux * ux + uy * uy
+        r2 = rho2 + uz * uz
+        rho, r = np.sqrt(rho2), np.sqrt(r2)
+        zh[0] = r
+        az = np.arctan2(ux, uy)
+        if az < 0.0:
+            az += _TWO_PI
+        if az >= _TWO_PI:
+            az -= _TWO_PI
+        zh[1] = az
+        J[0, 0], J[0, 1], J[0, 2] = ux / r, uy / r, uz / r
+        J[1, 0], J[1, 1], J[1, 2] = uy / rho2, -ux / rho2, 0.0
+        if m == 3:
+            zh[2] = np.arctan2(uz, rho)
+            g_ = -uz / (r2 * rho)
+            J[2, 0], J[2, 1], J[2, 2] = ux * g_, uy * g_, rho / r2
+        for e in range(m):
+            for f in range(n):
+                H[e, f] = 0.0
+        for e in range(m):  # Hp = J R^T
+            for f in range(3):
+                H[e, f] = J[e, 0] * Rs[f, 0] + J[e, 1] * Rs[f, 1] + J[e, 2] * Rs[f, 2]
+        for b in range(polar_pos.size):
+            H[polar_comp[b], 6 + polar_pos[b]] = 1.0
+            zh[polar_comp[b]] += xj[6 + polar_pos[b]]
+        if clock_pos >= 0:
             for e in range(m):
-                for f in range(n):
-                    H[e, f] = 0.0
-            for e in range(m):  # Hp = J R^T
+                hv = H[e, 0] * xj[3] + H[e, 1] * xj[4] + H[e, 2] * xj[5]
                 for f in range(3):
-                    H[e, f] = J[e, 0] * Rs[f, 0] + J[e, 1] * Rs[f, 1] + J[e, 2] * Rs[f, 2]
-            for b in range(polar_pos.size):
-                H[polar_comp[b], 6 + polar_pos[b]] = 1.0
-                zh[polar_comp[b]] += xj[6 + polar_pos[b]]
-            if clock_pos >= 0:
-                for e in range(m):
-                    hv = H[e, 0] * xj[3] + H[e, 1] * xj[4] + H[e, 2] * xj[5]
-                    for f in range(3):
-                        H[e, 3 + f] = -H[e, f] * tau
-                    H[e, 6 + clock_pos] = -hv
-            if gain_pos >= 0:
-                H[0, 6 + gain_pos] = zh[0] * 1e-6
-                zh[0] += zh[0] * xj[6 + gain_pos] * 1e-6
-            nu = nus[j]
-            for e in range(m):
-                d_ = z[a, e] - zh[e]
-                if e > 0:  # wrap to (-pi, pi]
-                    d_ = np.mod(d_ + np.pi, _TWO_PI) - np.pi
-                    if d_ == -np.pi:
-                        d_ = np.pi
-                nu[e] = d_
-            # S = H P H^T + R, K = P H^T S^-1
-            for e in range(n):
-                for f in range(m):
-                    s_ = 0.0
-                    for g in range(n):
-                        s_ += Pj[e, g] * H[f, g]
-                    PHt[e, f] = s_
-            S = Ss[j]
-            for e in range(m):
-                for f in range(m):
-                    s_ = 0.0
-                    for g in range(n):
-                        s_ += H[e, g] * PHt[g, f]
-                    S[e, f] = s_
-                S[e, e] += sig2[e]
-            for e in range(m):
-                for f in range(e + 1, m):
-                    v_ = 0.5 * (S[e, f] + S[f, e])
-                    S[e, f] = v_
-                    S[f, e] = v_
-            _inv_small(S, Si, m)
-            for e in range(n):
-                for f in range(m):
-                    s_ = 0.0
-                    for g in range(m):
-                        s_ += PHt[e, g] * Si[g, f]
-                    K[e, f] = s_
-            for e in range(n):
+                    H[e, 3 + f] = -H[e, f] * tau
+                H[e, 6 + clock_pos] = -hv
+        if gain_pos >= 0:
+            H[0, 6 + gain_pos] = zh[0] * 1e-6
+            zh[0] += zh[0] * xj[6 + gain_pos] * 1e-6
+        nu = nus[j]
+        for e in range(m):
+            d_ = za[e] - zh[e]
+            if e > 0:  # wrap to (-pi, pi]
+                d_ = np.mod(d_ + np.pi, _TWO_PI) - np.pi
+                if d_ == -np.pi:
+                    d_ = np.pi
+            nu[e] = d_
+        # S = H P H^T + R, K = P H^T S^-1
+        for e in range(n):
+            for f in range(m):
                 s_ = 0.0
-                for f in range(m):
-                    s_ += K[e, f] * nu[f]
-                xj[e] += s_
-            # Joseph form, (I - K H) P (I - K H)^T + K R K^T, expanded: with PHt = P H^T and
-            # S = H P H^T + R it is P - K PHt^T - PHt K^T + K S K^T, for any K (O(n^2 m))
-            for e in range(n):
+                for g in range(n):
+                    s_ += Pj[e, g] * H[f, g]
+                PHt[e, f] = s_
+        S = Ss[j]
+        for e in range(m):
+            for f in range(m):
+                s_ = 0.0
+                for g in range(n):
+                    s_ += H[e, g] * PHt[g, f]
+                S[e, f] = s_
+            S[e, e] += sig2[e]
+        for e in range(m):
+            for f in range(e + 1, m):
+                v_ = 0.5 * (S[e, f] + S[f, e])
+                S[e, f] = v_
+                S[f, e] = v_
+        _inv_small(S, Si, m)
+        for e in range(n):
+            for f in range(m):
+                s_ = 0.0
                 for g in range(m):
-                    s_ = 0.0
-                    for h in range(m):
-                        s_ += K[e, h] * S[h, g]
-                    T1[e, g] = s_  # K S
-            for e in range(n):
-                for f in range(e, n):
-                    s_ = Pj[e, f]
-                    for g in range(m):
-                        s_ += -K[e, g] * PHt[f, g] - PHt[e, g] * K[f, g] + T1[e, g] * K[f, g]
-                    FP[e, f] = s_
-                    FP[f, e] = s_
-            Pj[:, :] = FP
+                    s_ += PHt[e, g] * Si[g, f]
+                K[e, f] = s_
+        for e in range(n):
             s_ = 0.0
-            for e in range(m):
-                for f in range(m):
-                    s_ += nu[e] * Si[e, f] * nu[f]
-            nisj[j] = s_
-            logl[j] = -0.5 * (s_ + np.log(_det_small(S, m)))
-        # 5. mode probabilities and the mixture's NIS
-        top = -np.inf
-        for j in range(M):
-            logl[j] += np.log(max(c[j], 1e-300))
-            top = max(top, logl[j])
-        tot = 0.0
-        for j in range(M):
-            logl[j] = np.exp(logl[j] - top)
-            tot += logl[j]
-        for j in range(M):
-            mu[k, j] = logl[j] / tot
-        nuc = np.zeros(m)
-        Sc = np.zeros((m, m))
-        for j in range(M):
-            for e in range(m):
-                nuc[e] += c[j] * nus[j, e]
-        for j in range(M):
-            for e in range(m):
-                de = nus[j, e] - nuc[e]
-                for f in range(m):
-                    Sc[e, f] += c[j] * (Ss[j, e, f] + de * (nus[j, f] - nuc[f]))
-        Sci = np.empty((m, m))
-        _inv_small(Sc, Sci, m)
+            for f in range(m):
+                s_ += K[e, f] * nu[f]
+            xj[e] += s_
+        # Joseph form, (I - K H) P (I - K H)^T + K R K^T, expanded: with PHt = P H^T and
+        # S = H P H^T + R it is P - K PHt^T - PHt K^T + K S K^T, for any K (O(n^2 m))
+        for e in range(n):
+            for g in range(m):
+                s_ = 0.0
+                for h in range(m):
+                    s_ += K[e, h] * S[h, g]
+                T1[e, g] = s_  # K S
+        for e in range(n):
+            for f in range(e, n):
+                s_ = Pj[e, f]
+                for g in range(m):
+                    s_ += -K[e, g] * PHt[f, g] - PHt[e, g] * K[f, g] + T1[e, g] * K[f, g]
+                FP[e, f] = s_
+                FP[f, e] = s_
+        Pj[:, :] = FP
         s_ = 0.0
         for e in range(m):
             for f in range(m):
-                s_ += nuc[e] * Sci[e, f] * nuc[f]
-        nis_out[a] = s_
+                s_ += nu[e] * Si[e, f] * nu[f]
+        nisj[j] = s_
+        logl[j] = -0.5 * (s_ + np.log(_det_small(S, m)))
+    # 5. mode probabilities and the mixture's NIS
+    top = -np.inf
+    for j in range(M):
+        logl[j] += np.log(max(c[j], 1e-300))
+        top = max(top, logl[j])
+    tot = 0.0
+    for j in range(M):
+        logl[j] = np.exp(logl[j] - top)
+        tot += logl[j]
+    for j in range(M):
+        mu[k, j] = logl[j] / tot
+    nuc = np.zeros(m)
+    Sc = np.zeros((m, m))
+    for j in range(M):
+        for e in range(m):
+            nuc[e] += c[j] * nus[j, e]
+    for j in range(M):
+        for e in range(m):
+            de = nus[j, e] - nuc[e]
+            for f in range(m):
+                Sc[e, f] += c[j] * (Ss[j, e, f] + de * (nus[j, f] - nuc[f]))
+    Sci = np.empty((m, m))
+    _inv_small(Sc, Sci, m)
+    s_ = 0.0
+    for e in range(m):
+        for f in range(m):
+            s_ += nuc[e] * Sci[e, f] * nuc[f]
+    nis = s_
+    for j in range(M):
+        x[r0 + j] = x0[j]
+        P[r0 + j] = P0[j]
+        trow[r0 + j] = ta
+    return nis
+
+
+def _buffers(M, n):  # pragma: no cover - compiled
+    m = 3  # (room for a 3-D radar; a 2-D one uses the first two rows)
+    return (np.empty((M, M)), np.empty(M), np.empty((M, M)), np.empty((M, n)),
+            np.empty((M, n, n)), np.empty((M, m)), np.empty((M, m, m)), np.empty(M),
+            np.empty(M), np.zeros((m, n)), np.empty((n, n)), np.empty((n, m)),
+            np.empty((n, m)), np.empty((n, m)), np.empty((m, m)), np.empty(m),
+            np.empty((m, 3)))
+
+
+def _imm_step(x, P, trow, q, mu, tracks, t, z, m, Rs, ps, sig2, polar_pos, polar_comp,
+              clock_pos, gain_pos, qb, gw, V, Vi, nis_out):  # pragma: no cover - compiled
+    buf = _buffers(mu.shape[1], x.shape[1])
+    for a in range(tracks.size):
+        nis_out[a] = _cycle(x, P, trow, q, mu, tracks[a], t[a], z[a], m, Rs, ps, sig2,
+                            polar_pos, polar_comp, clock_pos, gain_pos, qb, gw, V, Vi, buf)
+
+
+def _imm_batch(x, P, trow, q, mu, tracks, sens, t, z, ms, Rs, ps, sig2, polar_pos, polar_comp,
+               n_polar, clock_pos, gain_pos, thr, qb, gw, V, Vi, nis_out,
+               ok_out):  # pragma: no cover - compiled
+    M, n = mu.shape[1], x.shape[1]
+    buf = _buffers(M, n)
+    sx = np.empty((M, n))
+    sP = np.empty((M, n, n))
+    st = np.empty(M)
+    smu = np.empty(M)
+    for a in range(tracks.size):
+        k, s = tracks[a], sens[a]
+        r0 = k * M
         for j in range(M):
-            x[r0 + j] = x0[j]
-            P[r0 + j] = P0[j]
-            trow[r0 + j] = t[a]
+            sx[j] = x[r0 + j]
+            sP[j] = P[r0 + j]
+            st[j] = trow[r0 + j]
+            smu[j] = mu[k, j]
+        nis = _cycle(x, P, trow, q, mu, k, t[a], z[a], ms[s], Rs[s], ps[s], sig2[s],
+                     polar_pos[s, :n_polar[s]], polar_comp[s, :n_polar[s]], clock_pos[s],
+                     gain_pos[s], qb, gw, V, Vi, buf)
+        nis_out[a] = nis
+        ok_out[a] = nis <= thr[s]
+        if not ok_out[a]:  # gated out: the track stays as it was
+            for j in range(M):
+                x[r0 + j] = sx[j]
+                P[r0 + j] = sP[j]
+                trow[r0 + j] = st[j]
+                mu[k, j] = smu[j]
 
 
 if AVAILABLE:
     _det_small = njit(cache=True)(_det_small)
     _inv_small = njit(cache=True)(_inv_small)
+    _cycle = njit(cache=True)(_cycle)
+    _buffers = njit(cache=True)(_buffers)
     imm_step = njit(cache=True)(_imm_step)
+    imm_batch = njit(cache=True)(_imm_batch)
 else:  # pragma: no cover
-    imm_step = None
+    imm_step = imm_batch = None
+
+
+def sensor_arrays(ekf) -> tuple:
+    """Every sensor's parameters for :func:`imm_batch` (an ``AugmentedEKF``'s)."""
+    S = len(ekf.sensors)
+    pos = np.full((S, 3), -1, np.int64)
+    cmp_ = np.zeros((S, 3), np.int64)
+    n_pol = np.zeros(S, np.int64)
+    clock = np.full(S, -1, np.int64)
+    gain = np.full(S, -1, np.int64)
+    sig2 = np.ones((S, 3))
+    thr = np.full(S, np.inf)
+    for k, sen in enumerate(ekf.sensors):
+        cols = ekf._cols[k]
+        comp = ekf._comp[cols]
+        pol = comp < 3
+        n_pol[k] = int(pol.sum())
+        pos[k, : n_pol[k]], cmp_[k, : n_pol[k]] = cols[pol], comp[pol]
+        if np.any(comp == TIME):
+            clock[k] = cols[comp == TIME][0]
+        if np.any(comp == RANGE_GAIN):
+            gain[k] = cols[comp == RANGE_GAIN][0]
+        m = sen.n_components
+        sig2[k, :m] = np.asarray(sen.sigma[:m], float) ** 2
+        if ekf.outlier_probability is not None:
+            thr[k] = chi2_quantile(ekf.outlier_probability, m)
+    ms = np.array([sen.n_components for sen in ekf.sensors], np.int64)
+    Rs = np.ascontiguousarray([sen.rotation for sen in ekf.sensors], dtype=float)
+    ps = np.ascontiguousarray([sen.position for sen in ekf.sensors], dtype=float)
+    return ms, Rs, ps, sig2, pos, cmp_, n_pol, clock, gain, thr
+
+def compiled_update(ekf, plots, labels, order) -> None:
+    """``AugmentedEKF.update``'s filtering of ``ekf``, one compiled pass per block of its drift
+    monitor (:func:`imm_batch`: each plot in time order, gated out as ``update`` does);
+    the same numbers as the numpy cycle to rounding.
+
+    Parameters
+    ----------
+    ekf : AugmentedEKF
+    plots : PlotArrays
+        The batch's plots that have a label.
+    labels : ndarray of int
+        Their labels.
+    order : ndarray of int
+        Their processing order (by time, sensor, label).
+    """
+    if ekf._sens is None:
+        ekf._sens = sensor_arrays(ekf)
+    ms, Rs, ps, sig2, pos, cmp_, n_pol, clock, gain, thr = ekf._sens
+    t_all = plots.time[order]
+    pieces = [order]
+    if ekf.monitor is not None:
+        ekf._block_edge(float(t_all[0]))
+        blk = ekf.monitor.block_of(t_all)
+        pieces = np.split(order, np.flatnonzero(np.diff(blk)) + 1)
+    w, V, Vi = ekf._gen
+    for j, piece in enumerate(pieces):
+        if j and ekf.monitor is not None:
+            ekf._block_edge(float(plots.time[piece[0]]))
+        lab = labels[piece]
+        new = ~np.isin(lab, ekf._labels)
+        rest = np.ones(piece.size, dtype=bool)
+        if new.any():  # a filter starts at its first plot
+            _, first = np.unique(lab[new], return_index=True)
+            first = np.flatnonzero(new)[first]
+            ekf._add(lab[first], plots.take(piece[first]))
+            rest[first] = False
+        ii = piece[rest]
+        if ii.size:
+            s_i = plots.sensor[ii].astype(np.int64)
+            nis = np.empty(ii.size)
+            ok = np.empty(ii.size, dtype=np.bool_)
+            imm_batch(ekf.x, ekf.P, ekf.t, ekf.q, ekf.mu,
+                      np.searchsorted(ekf._labels, labels[ii]).astype(np.int64), s_i,
+                      np.ascontiguousarray(plots.time[ii]), np.ascontiguousarray(plots.z[ii]),
+                      ms, Rs, ps, sig2, pos, cmp_, n_pol, clock, gain, thr, ekf._qb, w, V,
+                      Vi, nis, ok)
+            ekf.rejected += int(np.count_nonzero(~ok))
+            ekf._nis.append(nis[ok])
+            ekf._nis_m.append(ms[s_i[ok]])
+            ekf._nis_t.append(plots.time[ii][ok])
+        ekf._snap_t = float(plots.time[piece[-1]])
+    ekf._t_last = float(plots.time.max()) if np.isnan(ekf._t_last) else max(
+        ekf._t_last, float(plots.time.max()))

@@ -41,6 +41,8 @@ _API: dict[str, str] = {
     "LoopResult": "mudeca.bias.loop",
     "run_loop": "mudeca.bias.loop",
     "make_estimator": "mudeca.bias.registry",
+    "adsb_closed_loop": "mudeca.bias.adsb_registration",
+    "FixedBias": "mudeca.bias.fixed",
     "ESTIMATORS": "mudeca.bias.registry",
     "RelativeBias": "mudeca.bias.relative",
     "InputError": "mudeca.scenarios.io.errors",

@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.alignment import screen_labels
 from mudeca.bias.augmented_kernel import AVAILABLE as KERNEL_AVAILABLE
-from mudeca.bias.augmented_kernel import compiled_update
+from mudeca.bias.augmented_kernel import compiled_update, fused_information
 from mudeca.bias.model import active_slots, chi2_quantile
 from mudeca.bias.nis import gated_nis_moments, nis_bin_sums
 from mudeca.bias.protocol import AssociatedBatch
@@ -504,6 +504,11 @@ class AugmentedEKF:
     def _fused_information(self, now: float) -> tuple[Array, Array]:
         """``(sum_k I_k, sum_k i_k)`` at ``now``: the tracks' bias information, priors removed."""
         p = self.slots.size
+        if self.compiled:  # (bias/augmented_kernel.py: the same sums, track by track)
+            H, g = np.empty((p, p)), np.empty(p)
+            fused_information(self.x, self.P, self.mu, self.t, self._t0, self._b0, self._p0,
+                              self._qb, float(now), H, g)
+            return 0.5 * (H + H.T), g
         m, Pb, t = self.bias_marginals()
         Pb = Pb + (np.abs(now - t)[:, None] * self._qb)[:, :, None] * np.eye(p)
         P0 = np.diag(self._p0)[None] + (np.abs(now - self._t0)[:, None] * self._qb)[:, :, None] \

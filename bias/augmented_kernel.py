@@ -37,7 +37,8 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency; the numpy form remains
     njit = None
 
-__all__ = ["AVAILABLE", "compiled_update", "imm_batch", "imm_step", "sensor_arrays"]
+__all__ = ["AVAILABLE", "compiled_update", "fused_information", "imm_batch", "imm_step",
+           "sensor_arrays"]
 
 AVAILABLE = njit is not None
 
@@ -75,18 +76,20 @@ def _inv_small(S, out, m):  # pragma: no cover - compiled
 def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp, clock_pos,
            gain_pos, qb, gw, V, Vi, buf):  # pragma: no cover - compiled
     """One IMM cycle of track ``k`` with its plot ``za`` (time ``ta``), in place; its NIS."""
-    Pi, c, wm, x0, P0, nus, Ss, nisj, logl, H, FP, PHt, K, T1, Si, zh, J = buf
+    Pi, c, wm, x0, P0, nus, Ss, nisj, logl, H, FP, PHt, K, T1, Si, zh, J, nuc, Sc, Sci = buf
     n = x.shape[1]
     M = mu.shape[1]
     r0 = k * M
     dt = ta - trow[r0]
     adt = abs(dt)
     # 1. transition and mixing weights
+    for l_ in range(M):
+        nisj[l_] = np.exp(gw[l_] * adt)  # (nisj as scratch until step 4)
     for i in range(M):
         for j in range(M):
             s_ = 0.0
             for l_ in range(M):
-                s_ += V[i, l_] * np.exp(gw[l_] * adt) * Vi[l_, j]
+                s_ += V[i, l_] * nisj[l_] * Vi[l_, j]
             Pi[i, j] = s_
     for j in range(M):
         s_ = 0.0
@@ -256,8 +259,10 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
         tot += logl[j]
     for j in range(M):
         mu[k, j] = logl[j] / tot
-    nuc = np.zeros(m)
-    Sc = np.zeros((m, m))
+    for e in range(m):
+        nuc[e] = 0.0
+        for f in range(m):
+            Sc[e, f] = 0.0
     for j in range(M):
         for e in range(m):
             nuc[e] += c[j] * nus[j, e]
@@ -266,7 +271,6 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
             de = nus[j, e] - nuc[e]
             for f in range(m):
                 Sc[e, f] += c[j] * (Ss[j, e, f] + de * (nus[j, f] - nuc[f]))
-    Sci = np.empty((m, m))
     _inv_small(Sc, Sci, m)
     s_ = 0.0
     for e in range(m):
@@ -286,7 +290,7 @@ def _buffers(M, n):  # pragma: no cover - compiled
             np.empty((M, n, n)), np.empty((M, m)), np.empty((M, m, m)), np.empty(M),
             np.empty(M), np.zeros((m, n)), np.empty((n, n)), np.empty((n, m)),
             np.empty((n, m)), np.empty((n, m)), np.empty((m, m)), np.empty(m),
-            np.empty((m, 3)))
+            np.empty((m, 3)), np.empty(m), np.empty((m, m)), np.empty((m, m)))
 
 
 def _imm_step(x, P, trow, q, mu, tracks, t, z, m, Rs, ps, sig2, polar_pos, polar_comp,
@@ -327,7 +331,67 @@ def _imm_batch(x, P, trow, q, mu, tracks, sens, t, z, ms, Rs, ps, sig2, polar_po
                 mu[k, j] = smu[j]
 
 
+def _fused_information(x, P, mu, t, t0, b0, p0, qb, now, H, g):  # pragma: no cover
+    K, M = mu.shape
+    p = p0.size
+    m = np.empty(p)
+    C = np.empty((p, p))
+    L = np.empty((p, p))
+    Ci = np.empty((p, p))
+    for a in range(p):
+        g[a] = 0.0
+        for b in range(p):
+            H[a, b] = 0.0
+    for k in range(K):
+        r0 = k * M
+        for a in range(p):  # the modes' moment-matched mixture of the bias block
+            s_ = 0.0
+            for j in range(M):
+                s_ += mu[k, j] * x[r0 + j, 6 + a]
+            m[a] = s_
+        for a in range(p):
+            for b in range(p):
+                s_ = 0.0
+                for j in range(M):
+                    s_ += mu[k, j] * (P[r0 + j, 6 + a, 6 + b] + (x[r0 + j, 6 + a] - m[a])
+                                      * (x[r0 + j, 6 + b] - m[b]))
+                C[a, b] = s_
+        dt = abs(now - t[r0])
+        for a in range(p):
+            C[a, a] += dt * qb[a]
+        # C^-1 by Cholesky (C = L L^T), then I_k = C^-1 - P0^-1, i_k = C^-1 m - P0^-1 b0
+        for a in range(p):
+            for b in range(a + 1):
+                s_ = C[a, b]
+                for c in range(b):
+                    s_ -= L[a, c] * L[b, c]
+                L[a, b] = np.sqrt(s_) if a == b else s_ / L[b, b]
+            for b in range(a + 1, p):
+                L[a, b] = 0.0
+        for col in range(p):  # solve L L^T ci = e_col
+            for a in range(p):
+                s_ = 1.0 if a == col else 0.0
+                for c in range(a):
+                    s_ -= L[a, c] * Ci[c, col]
+                Ci[a, col] = s_ / L[a, a]
+            for a in range(p - 1, -1, -1):
+                s_ = Ci[a, col]
+                for c in range(a + 1, p):
+                    s_ -= L[c, a] * Ci[c, col]
+                Ci[a, col] = s_ / L[a, a]
+        d0 = abs(now - t0[k])
+        for a in range(p):
+            i0 = 1.0 / (p0[a] + d0 * qb[a])
+            s_ = 0.0
+            for b in range(p):
+                H[a, b] += Ci[a, b]
+                s_ += Ci[a, b] * m[b]
+            H[a, a] -= i0
+            g[a] += s_ - i0 * b0[k, a]
+
+
 if AVAILABLE:
+    fused_information = njit(cache=True)(_fused_information)
     _det_small = njit(cache=True)(_det_small)
     _inv_small = njit(cache=True)(_inv_small)
     _cycle = njit(cache=True)(_cycle)
@@ -335,7 +399,7 @@ if AVAILABLE:
     imm_step = njit(cache=True)(_imm_step)
     imm_batch = njit(cache=True)(_imm_batch)
 else:  # pragma: no cover
-    imm_step = imm_batch = None
+    imm_step = imm_batch = fused_information = None
 
 
 def sensor_arrays(ekf) -> tuple:

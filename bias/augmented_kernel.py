@@ -1,11 +1,12 @@
-"""The augmented IMM-EKF's cycle compiled: mix, predict and update every track of a step.
+"""The augmented IMM-EKF compiled: its cycle (mix, predict, update) and its fusion of tracks.
 
 :meth:`mudeca.bias.augmented.AugmentedEKF._imm_step` states the cycle in numpy,
 vectorised over the tracks of one step (one sensor's plots).  A step holds few
 tracks (a scan of a synchronous radar, one plot of a rotating one), so that
 form spends its time in the overhead of some sixty small numpy calls per step.
-:func:`imm_step` is the same cycle, track by track, compiled with numba: the
-same equations in the same order (the test compares the two to 1e-9):
+:func:`imm_batch` is the same cycle, plot by plot in time order, compiled with
+numba (:func:`compiled_update` drives it): the same equations in the same order
+(the test compares the two to 1e-7):
 
 1. mode transition ``Pi = V diag(exp(w |dt|)) V^-1`` over the track's own
    interval, predicted mode probabilities ``c_j = sum_i Pi_ij mu_i`` and mixing
@@ -21,8 +22,11 @@ same equations in the same order (the test compares the two to 1e-9):
    mixture's prediction ``nu^T S^-1 nu`` (``nu = sum c_j nu_j``,
    ``S = sum c_j (S_j + (nu_j - nu)(nu_j - nu)^T)``).
 
-:data:`AVAILABLE` is false when numba cannot be imported; the estimator then
-runs the numpy form.
+:func:`fused_information` is :meth:`~mudeca.bias.augmented.AugmentedEKF._fused_information`
+track by track (each track's bias marginal inverted by Cholesky).  Numba compiles
+these on first use (about 10 s) and caches the machine code next to the module,
+so later processes load it in a fraction of a second.  :data:`AVAILABLE` is false
+when numba cannot be imported; the estimator then runs the numpy forms.
 """
 
 from __future__ import annotations
@@ -37,8 +41,7 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency; the numpy form remains
     njit = None
 
-__all__ = ["AVAILABLE", "compiled_update", "fused_information", "imm_batch", "imm_step",
-           "sensor_arrays"]
+__all__ = ["AVAILABLE", "compiled_update", "fused_information", "imm_batch", "sensor_arrays"]
 
 AVAILABLE = njit is not None
 
@@ -293,14 +296,6 @@ def _buffers(M, n):  # pragma: no cover - compiled
             np.empty((m, 3)), np.empty(m), np.empty((m, m)), np.empty((m, m)))
 
 
-def _imm_step(x, P, trow, q, mu, tracks, t, z, m, Rs, ps, sig2, polar_pos, polar_comp,
-              clock_pos, gain_pos, qb, gw, V, Vi, nis_out):  # pragma: no cover - compiled
-    buf = _buffers(mu.shape[1], x.shape[1])
-    for a in range(tracks.size):
-        nis_out[a] = _cycle(x, P, trow, q, mu, tracks[a], t[a], z[a], m, Rs, ps, sig2,
-                            polar_pos, polar_comp, clock_pos, gain_pos, qb, gw, V, Vi, buf)
-
-
 def _imm_batch(x, P, trow, q, mu, tracks, sens, t, z, ms, Rs, ps, sig2, polar_pos, polar_comp,
                n_polar, clock_pos, gain_pos, thr, qb, gw, V, Vi, nis_out,
                ok_out):  # pragma: no cover - compiled
@@ -396,10 +391,9 @@ if AVAILABLE:
     _inv_small = njit(cache=True)(_inv_small)
     _cycle = njit(cache=True)(_cycle)
     _buffers = njit(cache=True)(_buffers)
-    imm_step = njit(cache=True)(_imm_step)
     imm_batch = njit(cache=True)(_imm_batch)
 else:  # pragma: no cover
-    imm_step = imm_batch = fused_information = None
+    imm_batch = fused_information = None
 
 
 def sensor_arrays(ekf) -> tuple:

@@ -58,8 +58,9 @@ IntArray = NDArray[np.int64]
 __all__ = ["ADSB_ESTIMATORS", "TRACK_LABEL_BASE", "AdsbClosedLoop", "AdsbTrackLabels",
            "adsb_closed_loop", "adsb_track_labels", "joint_labels"]
 
-#: The estimators that register against an ADS-B reference (labelled batch solves).
-ADSB_ESTIMATORS: tuple[str, ...] = ("ls", "gls")
+#: The estimators that register against an ADS-B reference (labelled batch solves; sliding:
+#: GLS over a window).
+ADSB_ESTIMATORS: tuple[str, ...] = ("ls", "gls", "sliding")
 
 #: Joint label of track ``L`` that has no aircraft: ``TRACK_LABEL_BASE + L`` (above any
 #: 24-bit address, which is the joint label of an aircraft's plots and reports).
@@ -311,7 +312,7 @@ def adsb_closed_loop(
         X[radar_rows] = res.estimate.matrix
         found = adsb_track_labels(plots, sensors, tl, X, passes=1,
                                   outlier_probability=outlier_probability,
-                                  weighting=estimator if estimator in ADSB_ESTIMATORS else "gls",
+                                  weighting="ls" if estimator == "ls" else "gls",
                                   scheme=options.get("scheme", "segment"),
                                   mode=options.get("mode", "joint"),
                                   max_gap=options.get("max_gap"))

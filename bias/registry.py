@@ -38,7 +38,18 @@ def make_estimator(name: str, sensors: SensorSet, **options) -> BiasEstimator:
         otherwise (``outlier_probability``; None: every group counts), robustly
         started (:func:`mudeca.bias.solve.solve_relative_bias`); the ``ekf`` gates
         each track's plots at the same quantile.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, or ``rls``/``ekf`` with an ADS-B source among the
+        sensors (their models take radar plots only).
     """
+    if name in ("rls", "ekf") and sensors.is_adsb.any():
+        ids = ", ".join(s.id for s in sensors if s.is_adsb)
+        raise ValueError(f"the {name} estimator takes radar plots only, not those of the ADS-B "
+                         f"source {ids}: use ls, gls or sliding, or the radars alone "
+                         "(mudeca.tracker.radar_subset)")
     if name in ("ls", "gls", "sliding", "rls"):
         options.setdefault("outlier_probability", OUTLIER_PROBABILITY)
     if name in ("ls", "gls"):

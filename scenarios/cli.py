@@ -169,7 +169,9 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         return _estimate_closed_loop(args, sensors)
     # absolute registration against ADS-B: the plots associated by Mode S address (another
     # column, another estimator: the radar plots only, as the closed loop)
-    use_adsb = (sensors.reference.is_adsb and args.estimator in ("ls", "gls")
+    from mudeca.bias.adsb_registration import ADSB_ESTIMATORS
+
+    use_adsb = (sensors.reference.is_adsb and args.estimator in ADSB_ESTIMATORS
                 and args.associate_by == "address")
     if use_adsb:
         table, n_adsb = read_plots_reported(args, sensors, notes=notes), 0

@@ -1,7 +1,7 @@
 """The command line's closed loop with ADS-B as the reference (CONTRACT.md section 6).
 
 ``mudeca estimate`` without ``--associate-by`` and ``mudeca fuse`` on a plots
-table with ADS-B reports and an ADS-B reference (estimators ``ls``, ``gls``)
+table with ADS-B reports and an ADS-B reference (estimators ``ls``, ``gls``, ``sliding``)
 register every radar absolutely: the closed loop on the radar plots, its
 tracks associated with the ADS-B aircraft (by Mode S address where the radar
 gives one, by position where it does not), the loop again with that absolute
@@ -139,7 +139,7 @@ def _recompensated(cl: AdsbClosedLoop, est, sensors: SensorSet):
 def fuse_with_adsb_rows(args: argparse.Namespace, sensors: SensorSet, notes: list[str]) -> int:
     """``fuse`` of a table with ADS-B rows (read whole); the ADS-B rows written with ``track = -1``.
 
-    With an ADS-B reference (``ls``, ``gls``): the ADS-B closed loop, then the
+    With an ADS-B reference (``ls``, ``gls``, ``sliding``): the ADS-B closed loop, then the
     absolute estimate of ``estimate`` on the same plots, printed and used for the
     file: its radar plots compensated with it and fused on the last loop's tracks.
     Otherwise the radar plots alone through the closed loop.

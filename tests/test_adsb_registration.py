@@ -120,3 +120,22 @@ def test_a_long_stream_against_adsb_keeps_the_retired_plots_in_its_final_estimat
         d = (capped.value(s.id) - full.value(s.id)) / full.sigma(s.id)
         assert np.all(np.abs(d) < 0.5), (s.id, d)
     assert tuple(sim.faulty_adsb) == capped.excluded_adsb
+
+
+def test_sliding_registers_against_adsb_and_rls_ekf_say_they_cannot(run):
+    from mudeca.bias.labelled import estimate_labelled
+    from mudeca.bias.registry import make_estimator
+
+    sim, S, lab, X, sd = run
+    for name in ("rls", "ekf"):
+        with pytest.raises(ValueError, match="radar plots only"):
+            make_estimator(name, S)
+    est = estimate_labelled(sim.plot_arrays(), lab, S, "sliding", window=600.0).estimate
+    assert est.excluded_adsb == tuple(sim.faulty_adsb)
+    for k, s in enumerate(S):
+        if s.is_adsb:
+            continue
+        j = slice(STRIDE * k, STRIDE * k + 3)
+        d = est.vector[j] - X[k, :3]
+        d[1:] = wrap_angle(d[1:])
+        assert np.all(np.abs(d) < 4 * est.sigma(s.id)), (s.id, d / est.sigma(s.id))

@@ -3,7 +3,7 @@
 The run's closed loop, association and fusion figures are those of the radar
 plots (relative to the first radar, :mod:`mudeca.scenarios.simulation.radar_view`).
 When the scenario's reference is an ADS-B source and the estimator registers
-against it (``ls``, ``gls``), :func:`adsb_absolute_metrics` adds what the
+against it (``ls``, ``gls``, ``sliding``), :func:`adsb_absolute_metrics` adds what the
 command line's ``estimate`` gives on the same plots without their truth: the
 ADS-B closed loop (:func:`mudeca.bias.adsb_registration.adsb_closed_loop`) and
 the labelled estimate on its joint labels, every radar's absolute bias against
@@ -96,7 +96,7 @@ def adsb_absolute_metrics(sim: SimulationResult, estimator: str = "gls",
     ----------
     sim : SimulationResult
         The whole run, ADS-B source(s) included, the reference an ADS-B source.
-    estimator : {"ls", "gls"}
+    estimator : {"ls", "gls", "sliding"}
     config : LoopConfig, optional
     scheme : str
         Time alignment of the estimator.

@@ -40,7 +40,7 @@ a quantity that does not exist (never converged, undetermined) is ``null``.
         mean_enu_m, std_enu_m, rms_enu_m, stderr_enu_m, n
     absolute_bias.<id>                 range_m, azimuth_deg, elevation_deg
                                        (each radar's own bias, measured minus true)
-    adsb_absolute                      only with an ADS-B reference (ls, gls): the
+    adsb_absolute                      only with an ADS-B reference (ls, gls, sliding):
                                        absolute registration of the ADS-B closed loop
         reference                        the ADS-B source
         sensors.<id>.<c>                 as sensors.<id>.components.<c>, absolute

@@ -5,8 +5,9 @@ data source: I010, I140 (``time`` modulo one day), I020 TYP, I040 (range,
 azimuth), I090 flight level when the row has an ``altitude`` (metres / 30.48
 m per FL), I110 3-D height for 3-D radars (the 4/3-earth altitude of the
 plot's range and elevation at the sensor's altitude, the inverse of what
-``convert`` does), I220 from ``address`` (or the simulator's ``mode_s``) and
-I070 from ``mode3a`` when those columns hold a value.  I020 TYP is the
+``convert`` does), I220 from ``address`` (from the simulator's ``mode_s`` labels
+only in a table without an ``address`` column) and I070 from ``mode3a`` when
+those columns hold a value.  I020 TYP is the
 row's ``plot_type`` when the table has one; otherwise a plot with an address
 is a Mode S roll-call report (``+ PSR`` for a 3-D radar) and one without is a
 single PSR detection.  A row with ``lat``/``lon`` and no range is an ADS-B
@@ -54,9 +55,9 @@ def _cell(frame: Columns, column: str, i: int) -> Any:
 
 
 def _address(frame: Columns, i: int) -> int | None:
-    text = _cell(frame, "address", i)
-    if text is None:
-        text = _cell(frame, "mode_s", i)
+    # A table with an ``address`` column says which plots have one (a Mode S radar's, an
+    # ADS-B report's); only a table without it takes the simulator's ``mode_s`` labels.
+    text = _cell(frame, "address" if "address" in frame else "mode_s", i)
     if text is None:
         return None
     try:

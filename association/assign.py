@@ -50,6 +50,7 @@ __all__ = [
     "Assignment",
     "Associator",
     "assign_confirmed_first",
+    "assign_pairs_confirmed_first",
     "GlobalNearestNeighbour",
     "NearestNeighbour",
     "global_nearest_neighbour",
@@ -379,3 +380,51 @@ def assign_confirmed_first(
     order = np.argsort(rows, kind="stable")
     free_t = np.sort(np.concatenate((conf[a1.unassigned_tracks], tent[a2.unassigned_tracks])))
     return rows[order], cols[order], free_t, left[a2.unassigned_plots]
+
+
+def assign_pairs_confirmed_first(
+    associator: Associator, rows: ArrayLike, cols: ArrayLike, cost: ArrayLike,
+    shape: tuple[int, int], gamma: float, confirmed: ArrayLike,
+) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """:func:`assign_confirmed_first` of a sparse cost: the pairs ``(rows, cols)`` only.
+
+    The cost matrix is ``cost`` at the pairs and ``inf`` elsewhere.  Only the
+    tracks and plots of some pair take part (the others cannot be assigned):
+    the associator sees that compact matrix, rows and columns in their
+    original order, which gives :class:`GlobalNearestNeighbour` and
+    :class:`NearestNeighbour` exactly their answer on the whole matrix (they
+    look at gated pairs only) at the cost of the pairs, not of ``T x P``.
+
+    Parameters
+    ----------
+    associator : Associator
+    rows, cols : array_like of int, shape (k,)
+        Track rows and plot columns of the pairs, each pair at most once.
+    cost : array_like, shape (k,)
+        The pairs' costs (NIS).
+    shape : (int, int)
+        ``(T, P)``: the tracks and plots of the scan.
+    gamma : float
+        The gate on ``cost``.
+    confirmed : array_like of bool, shape (T,)
+
+    Returns
+    -------
+    track_rows, plot_cols, unassigned_tracks, unassigned_plots : ndarray of int
+        As :func:`assign_confirmed_first`, in the whole scan's indices.
+    """
+    T, P = shape
+    rows = np.asarray(rows, dtype=np.intp)
+    cols = np.asarray(cols, dtype=np.intp)
+    ur, ir = np.unique(rows, return_inverse=True)
+    uc, ic = np.unique(cols, return_inverse=True)
+    d2 = np.full((ur.size, uc.size), np.inf)
+    d2[ir, ic] = cost
+    r, c, _, _ = assign_confirmed_first(associator, d2, gamma,
+                                        np.asarray(confirmed, dtype=bool)[ur])
+    r, c = ur[r], uc[c]
+    free_t = np.ones(T, dtype=bool)
+    free_t[r] = False
+    free_p = np.ones(P, dtype=bool)
+    free_p[c] = False
+    return r, c, np.flatnonzero(free_t), np.flatnonzero(free_p)

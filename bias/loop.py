@@ -45,7 +45,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.association.assign import (
+    GlobalNearestNeighbour,
+    NearestNeighbour,
     assign_confirmed_first,
+    assign_pairs_confirmed_first,
 )
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
@@ -53,8 +56,9 @@ from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
+from mudeca.tracker import sector_kernel
 from mudeca.tracker.beams import TWO_PI, BeamSweep
-from mudeca.tracker.ekf import measurement_noise
+from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sectors import pair_nis, sector_pairs
 from mudeca.tracker.sensors import STRIDE, TIME, SensorSet
@@ -64,6 +68,9 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 __all__ = ["LoopConfig", "LoopResult", "MuDecaLoop", "loop_estimator", "open_loop", "run_loop"]
+
+#: Associators whose answer depends on the gated pairs only (a sector's sparse pairs suffice).
+_PAIRWISE = (GlobalNearestNeighbour, NearestNeighbour)
 
 #: An estimated component beyond this many sigmas (prior and estimate) of zero is not applied.
 PRIOR_SIGMAS = 5.0
@@ -308,19 +315,31 @@ class MuDecaLoop:
             accel = c.accel_psd_rotating if sector else c.accel_std
             zm = z[:, :m]
             # NIS of every pair that can be inside the widest gate used below (else inf)
-            if sector:
+            # a sector's pairs stay sparse with the associators that look at gated pairs only
+            sparse = sector and self.sweep.rotating(s) and isinstance(c.association, _PAIRWISE)
+            if sector and sector_kernel.AVAILABLE and c.track_filter is BatchEKF:
+                rows, cols, nis, seen_as = sector_kernel.sector_gate(
+                    tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], zm, t, gamma_init,
+                    accel, c.sweep_margin, self._RX[s])
+            elif sector:
                 rows, cols, seen_as = sector_pairs(
                     tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], t, gamma_init,
                     accel, c.sweep_margin)
+                nis = pair_nis(c.track_filter(), tt, sensor, self._RX[s],
+                               plots.time, zm, rows, cols, accel)
+            if sector and not sparse:
                 d2 = np.full((len(tt), len(plots)), np.inf)
-                d2[rows, cols] = pair_nis(c.track_filter(), tt, sensor, self._RX[s],
-                                          plots.time, zm, rows, cols, accel)
-            else:
+                d2[rows, cols] = nis
+            elif not sector:
                 tt.predict(t, accel_std=accel)
                 pred = tt.measurement_prediction(sensor, self._RX[s])
                 d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
                 seen_as = pred.zhat
-            if self.sweep.rotating(s):
+            if sparse:
+                r_a, p_a, unassigned_tracks, unassigned = assign_pairs_confirmed_first(
+                    c.association, rows, cols, nis, (len(tt), len(plots)), gamma,
+                    tt.confirmed)
+            elif self.sweep.rotating(s):
                 r_a, p_a, unassigned_tracks, unassigned = assign_confirmed_first(
                     c.association, d2, gamma, tt.confirmed)
             else:
@@ -330,15 +349,21 @@ class MuDecaLoop:
             missed = self._missed(s, t, unassigned_tracks, seen_as)
             if sector and r_a.size:
                 tt.predict(plots.time[p_a], rows=r_a, accel_std=accel, continuous=True)
-                pred = tt.measurement_prediction(sensor, self._RX[s])
-            if not sector or r_a.size:
+                pred = tt.measurement_prediction(sensor, self._RX[s], rows=r_a)
+                tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s, aligned=True)
+            elif not sector:
                 tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s)
             else:
                 tt.record_scan(r_a, missed, s)
             out[p_a] = tt.track_id[r_a]
             if unassigned.size:
-                far = d2[:, unassigned] > gate_threshold(c.init_exclusion_probability, m)
-                unassigned = unassigned[far.all(axis=0)]
+                excl = gate_threshold(c.init_exclusion_probability, m)
+                if sparse:  # not far: some pair's NIS not above the exclusion gate
+                    near = np.zeros(len(plots), dtype=bool)
+                    near[cols[~(nis > excl)]] = True
+                    unassigned = unassigned[~near[unassigned]]
+                else:
+                    unassigned = unassigned[(d2[:, unassigned] > excl).all(axis=0)]
         else:
             unassigned = np.arange(len(plots))
         if unassigned.size and self._can_start[s]:

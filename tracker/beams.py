@@ -108,6 +108,10 @@ class BeamSweep:
         """Mean resultant length ``R`` of sensor ``s``'s beam phases (NaN before any plot)."""
         return float(abs(self._sum[s]) / self._n[s]) if self._n[s] else float("nan")
 
+    def beam_phase(self, s: int) -> tuple[float, float]:
+        """Sensor ``s``'s ``(t0, psi)``: its first plot's time (s) and mean beam phase (rad)."""
+        return float(self._t0[s]), float(np.angle(self._sum[s]))
+
     def last_crossing(self, s: int, azimuth: ArrayLike, before: float) -> Array:
         """Latest time ``<= before`` at which sensor ``s``'s beam pointed at each azimuth.
 
@@ -127,8 +131,8 @@ class BeamSweep:
             largest ``n`` that keeps them at or before ``before`` (``psi`` the
             mean beam phase).
         """
-        T, t0 = self.periods[s], self._t0[s]
-        psi = float(np.angle(self._sum[s]))
+        T = self.periods[s]
+        t0, psi = self.beam_phase(s)
         frac = (np.asarray(azimuth, dtype=float) + psi) / TWO_PI
         n = np.floor((before - t0) / T - frac)
         return t0 + T * (frac + n)

@@ -199,6 +199,59 @@ class MeasurementPrediction(NamedTuple):
     S_inv: Array
 
 
+def predict_inplace(x: Array, P: Array, dt: Array, accel_std: float,
+                    continuous: bool = False) -> None:
+    """``x = F x``, ``P = F P F^T + Q`` of a stack of CV states, in place.
+
+    The arithmetic of :meth:`BatchEKF.predict` (which calls it), for states
+    held outside a filter (the closed loop predicts track-plot pairs this way).
+
+    Parameters
+    ----------
+    x : ndarray, shape (k, 6)
+        States, modified in place.
+    P : ndarray, shape (k, 6, 6)
+        Their (symmetric) covariances, modified in place.
+    dt : ndarray, shape (k,)
+        Time steps, s.
+    accel_std : float
+        White-noise acceleration std (``continuous``: the square root of its
+        spectral density).
+    continuous : bool
+        The continuous white-noise model instead of the discrete one.
+    """
+    x[:, :3] += dt[:, None] * x[:, 3:]  # p = p + dt v
+    d = dt[:, None, None]
+    Ppv = P[:, :3, 3:]
+    Pvv = P[:, 3:, 3:]
+    P[:, :3, :3] += d * (Ppv + np.swapaxes(Ppv, 1, 2)) + (d * d) * Pvv
+    Ppv += d * Pvv  # Ppv' = Ppv + dt Pvv (a view: P is updated)
+    P[:, 3:, :3] = np.swapaxes(Ppv, 1, 2)
+    var = float(accel_std) ** 2
+    dt2 = dt * dt
+    q = np.empty((dt.size, 3))
+    if continuous:  # the pattern's 1/4, 1/2, 1 times (4/3 |dt|^3, dt |dt|, |dt|)
+        adt = np.abs(dt)
+        q[:, 0] = (4.0 / 3.0) * adt * dt2
+        q[:, 1] = dt * adt
+        q[:, 2] = adt
+    else:
+        q[:, 0] = dt2 * dt2
+        q[:, 1] = dt2 * dt
+        q[:, 2] = dt2
+    P += (q @ (var * _Q_PATTERN)).reshape(-1, DIM_X, DIM_X)
+
+
+def predicted_measurements(x: Array, P: Array, sensor: Sensor,
+                           noise_cov: ArrayLike | None = None) -> MeasurementPrediction:
+    """:meth:`BatchEKF.measurement_prediction` of states ``x (k, 6)``, covariances ``P``."""
+    zhat, Hp = measurement_model(x, sensor)
+    S = Hp @ P[:, :3, :3] @ Hp.transpose(0, 2, 1)
+    S += measurement_noise(sensor) if noise_cov is None else noise_cov
+    S = _symmetrise(S)  # symmetric up to rounding before: symmetric gains and NIS
+    return MeasurementPrediction(zhat, Hp, S, _inv_sym(S))
+
+
 class BatchEKF:
     """EKFs of many tracks held in arrays, predicted and updated in batches.
 
@@ -323,27 +376,7 @@ class BatchEKF:
         if len(x) == 0:
             return
         t_old = self.t if idx is None else self.t[rows]
-        dt = np.asarray(t_new, dtype=float) - t_old
-        x[:, :3] += dt[:, None] * x[:, 3:]  # p = p + dt v
-        d = dt[:, None, None]
-        Ppv = P[:, :3, 3:]
-        Pvv = P[:, 3:, 3:]
-        P[:, :3, :3] += d * (Ppv + np.swapaxes(Ppv, 1, 2)) + (d * d) * Pvv
-        Ppv += d * Pvv  # Ppv' = Ppv + dt Pvv (a view: P is updated)
-        P[:, 3:, :3] = np.swapaxes(Ppv, 1, 2)
-        var = float(accel_std) ** 2
-        dt2 = dt * dt
-        q = np.empty((dt.size, 3))
-        if continuous:  # the pattern's 1/4, 1/2, 1 times (4/3 |dt|^3, dt |dt|, |dt|)
-            adt = np.abs(dt)
-            q[:, 0] = (4.0 / 3.0) * adt * dt2
-            q[:, 1] = dt * adt
-            q[:, 2] = adt
-        else:
-            q[:, 0] = dt2 * dt2
-            q[:, 1] = dt2 * dt
-            q[:, 2] = dt2
-        P += (q @ (var * _Q_PATTERN)).reshape(-1, DIM_X, DIM_X)
+        predict_inplace(x, P, np.asarray(t_new, dtype=float) - t_old, accel_std, continuous)
         if idx is None:
             self.t[:] = t_new
         else:
@@ -352,9 +385,11 @@ class BatchEKF:
     # ---- measurement prediction and update ---------------------------------
 
     def measurement_prediction(
-        self, sensor: Sensor, noise_cov: ArrayLike | None = None
+        self, sensor: Sensor, noise_cov: ArrayLike | None = None,
+        rows: ArrayLike | None = None,
     ) -> MeasurementPrediction:
-        """Predicted measurements of every track by ``sensor`` (state not changed).
+        """Predicted measurements of every track (or of ``rows``) by ``sensor`` (state
+        not changed).
 
         One pass serves the gate, the assignment and the update of a scan:
         :func:`measurement_model`, the innovation covariance (symmetrised) and
@@ -366,19 +401,22 @@ class BatchEKF:
         noise_cov : array_like, shape (m, m) or (T, m, m), optional
             The plots' noise, ``R`` plus anything added to it (the loop adds
             the bias uncertainty ``P_X``); default :func:`measurement_noise`.
+        rows : array_like of int, optional
+            Only these rows, in this order (row ``i`` of the result for ``rows[i]``;
+            :meth:`update` with ``aligned=True``).  Default: every track.
 
         Returns
         -------
         MeasurementPrediction
             ``(zhat, Hp, S, S_inv)``.
         """
-        zhat, Hp = measurement_model(self.x, sensor)
-        S = Hp @ self.P[:, :3, :3] @ Hp.transpose(0, 2, 1)
-        S += measurement_noise(sensor) if noise_cov is None else noise_cov
-        S = _symmetrise(S)  # symmetric up to rounding before: symmetric gains and NIS
-        return MeasurementPrediction(zhat, Hp, S, _inv_sym(S))
+        if rows is None:
+            return predicted_measurements(self.x, self.P, sensor, noise_cov)
+        rows = self._rows(rows)
+        return predicted_measurements(self.x[rows], self.P[rows], sensor, noise_cov)
 
-    def update(self, idx: ArrayLike, nu: ArrayLike, prediction: MeasurementPrediction) -> None:
+    def update(self, idx: ArrayLike, nu: ArrayLike, prediction: MeasurementPrediction,
+               aligned: bool = False) -> None:
         """Update rows ``idx`` with innovations ``nu`` against a :meth:`measurement_prediction`.
 
         ``K = P H^T S^-1``, ``x = x + K nu``, ``P = P - K S K^T`` (the optimal-gain
@@ -395,13 +433,19 @@ class BatchEKF:
             Wrapped innovations ``z - h(x)``.
         prediction : MeasurementPrediction
             Of every track, made after the last prediction of rows ``idx``.
+        aligned : bool
+            ``prediction`` holds just the rows ``idx``, in their order
+            (:meth:`measurement_prediction` with ``rows=idx``).
         """
         rows = self._rows(idx)
         if rows.size == 0:
             return
         if (rows[1:] <= rows[:-1]).any() and np.unique(rows).size != rows.size:
             raise ValueError("a track can take at most one plot per update call")
-        Hp, S, S_inv = prediction.Hp[rows], prediction.S[rows], prediction.S_inv[rows]
+        if aligned:
+            Hp, S, S_inv = prediction.Hp, prediction.S, prediction.S_inv
+        else:
+            Hp, S, S_inv = prediction.Hp[rows], prediction.S[rows], prediction.S_inv[rows]
         P = self.P[rows]
         PHt = P[:, :, :3] @ np.swapaxes(Hp, 1, 2)  # P H^T, (k, 6, m)
         K = PHt @ S_inv

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.tracker.beams import TWO_PI, BeamSweep
-from mudeca.tracker.ekf import BatchEKF
+from mudeca.tracker.ekf import BatchEKF, predict_inplace, predicted_measurements
 from mudeca.tracker.measurement import polar_measurement, wrap_angle, wrap_angle_inplace
 from mudeca.tracker.sensors import Sensor
 from mudeca.tracker.tracks import TrackTable
@@ -120,9 +120,14 @@ def pair_nis(
     -------
     ndarray, shape (len(rows),)
     """
-    track_filter.add(tracks.x[rows], tracks.P[rows], tracks.t[rows])
-    track_filter.predict(time[cols], accel_std=accel, continuous=True)
-    pr = track_filter.measurement_prediction(sensor, noise)
+    if type(track_filter) is BatchEKF:  # its arithmetic on copies of the pairs' rows
+        x, P = tracks.x[rows], tracks.P[rows]
+        predict_inplace(x, P, time[cols] - tracks.t[rows], accel, continuous=True)
+        pr = predicted_measurements(x, P, sensor, noise)
+    else:
+        track_filter.add(tracks.x[rows], tracks.P[rows], tracks.t[rows])
+        track_filter.predict(time[cols], accel_std=accel, continuous=True)
+        pr = track_filter.measurement_prediction(sensor, noise)
     nu = z[cols] - pr.zhat
     wrap_angle_inplace(nu[:, 1])
     return np.einsum("ki,kij,kj->k", nu, pr.S_inv, nu)

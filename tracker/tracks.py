@@ -234,7 +234,8 @@ class TrackTable:
             self.time = max(self.time, float(np.max(t)))
 
     def measurement_prediction(
-        self, sensor: Sensor, noise_cov: ArrayLike | None = None
+        self, sensor: Sensor, noise_cov: ArrayLike | None = None,
+        rows: ArrayLike | None = None,
     ) -> MeasurementPrediction:
         """Predicted plots of every track by ``sensor``: what a scan is gated, assigned
         and updated with (:meth:`BatchEKF.measurement_prediction
@@ -246,6 +247,8 @@ class TrackTable:
         noise_cov : array_like, shape (m, m), optional
             The plots' noise covariance (default the sensor's ``R``; the loop
             adds the bias uncertainty).
+        rows : array_like of int, optional
+            Only these rows, in this order (for :meth:`update` with ``aligned=True``).
 
         Returns
         -------
@@ -253,7 +256,9 @@ class TrackTable:
             ``zhat (T, m)``, ``Hp (T, m, 3)``, ``S`` and ``S_inv (T, m, m)``,
             ``m = sensor.n_components``, row ``j`` for table row ``j``.
         """
-        return self._ekf.measurement_prediction(sensor, noise_cov)
+        if rows is None:
+            return self._ekf.measurement_prediction(sensor, noise_cov)
+        return self._ekf.measurement_prediction(sensor, noise_cov, rows=rows)
 
     def update(
         self,
@@ -263,6 +268,7 @@ class TrackTable:
         *,
         missed: ArrayLike | None = None,
         sensor_index: int | None = None,
+        aligned: bool = False,
     ) -> None:
         """One scan's update: tracks ``rows`` take their assigned plots ``z``.
 
@@ -285,13 +291,19 @@ class TrackTable:
             Rows that could have been seen by this scan and were not.
         sensor_index : int, optional
             The sensor's index, recorded in ``seen_by`` for the hits.
+        aligned : bool
+            ``prediction`` holds just ``rows``, in their order
+            (:meth:`measurement_prediction` with ``rows=rows``).
         """
         r = np.asarray(rows, dtype=np.intp).reshape(-1)
         m = prediction.zhat.shape[1]
         z = np.asarray(z, dtype=float).reshape(r.size, -1 if r.size else m)
-        nu = z[:, :m] - prediction.zhat[r]
+        nu = z[:, :m] - (prediction.zhat if aligned else prediction.zhat[r])
         wrap_angle_inplace(nu[:, 1])  # azimuth
-        self._ekf.update(r, nu, prediction)
+        if aligned:
+            self._ekf.update(r, nu, prediction, aligned=True)
+        else:
+            self._ekf.update(r, nu, prediction)
         self.record_scan(r, _NO_ROWS if missed is None else missed, sensor_index)
 
     def record_scan(

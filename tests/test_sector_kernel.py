@@ -1,0 +1,97 @@
+"""The compiled sector gate (mudeca.tracker.sector_kernel) against the numpy reference.
+
+The kernel replaces ``sector_pairs`` + ``pair_nis`` in the closed loop; here both
+paths run on the same tracks and plots (3-D and 2-D radars), and the whole loop
+runs once with the kernel and once on the numpy path, on a rotating scene with
+clutter: the same pairs, the same NIS (to rounding), the same labels and estimate.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from mudeca.bias.loop import run_loop
+from mudeca.tracker import sector_kernel
+from mudeca.tracker.beams import BeamSweep
+from mudeca.tracker.ekf import BatchEKF, measurement_noise
+from mudeca.tracker.sectors import pair_nis, sector_pairs
+from mudeca.tracker.sensors import SensorSet, make_sensor
+from mudeca.tracker.tracks import TrackTable
+from tests.synthetic import SIG3, _rotating_plots
+
+pytestmark = pytest.mark.skipif(not sector_kernel.AVAILABLE, reason="numba not available")
+
+MU = np.array([150.0, np.radians(0.4), np.radians(-0.3)])
+
+
+def _sensors(two_d: bool = False) -> SensorSet:
+    a = make_sensor("A", sigma=SIG3, position=[0, 0, 20], reference=True, period=4.8)
+    kw = dict(measures=("range", "azimuth")) if two_d else {}
+    b = make_sensor("B", sigma=dict(range=25.0, azimuth=0.12, elevation=0.12),
+                    position=[30e3, 5e3, 30], period=6.0, **kw)
+    return SensorSet((a, b))
+
+
+def _scene(sensors, n=12, duration=240.0, clutter=(15.0, 15.0)):
+    rng = np.random.default_rng(5)
+    start = rng.uniform([-40e3, 20e3, 3e3], [60e3, 90e3, 11e3], size=(n, 3))
+    sp, hd = rng.uniform(150.0, 300.0, n), rng.uniform(0, 2 * np.pi, n)
+    vel = np.c_[sp * np.sin(hd), sp * np.cos(hd), np.zeros(n)]
+    plots, truth = _rotating_plots(sensors, start, vel, [np.zeros(3), MU], (4.8, 6.0),
+                                   (0.3, 2.1), duration, clutter=clutter)
+    return plots, truth
+
+
+@pytest.mark.parametrize("two_d", [False, True])
+def test_kernel_matches_sector_pairs_and_pair_nis(two_d):
+    sensors = _sensors(two_d)
+    plots, _ = _scene(sensors, duration=40.0)
+    s, sen = 1, sensors[1]
+    m = sen.n_components
+    sweep = BeamSweep([4.8, 6.0])
+    mine = plots.sensor == s
+    sweep.observe(s, plots.time[mine], plots.z[mine, 1])
+    assert sweep.rotating(s)
+    # tracks: every plot of sensor A of the first 20 s, states a little off
+    first = np.flatnonzero((plots.sensor == 0) & (plots.time < 20.0))
+    tt = TrackTable(20.0, revisit=[4.8, 6.0])
+    tt.initiate(plots.take(first), sensors)
+    rng = np.random.default_rng(1)
+    tt._ekf.x[:, 3:] += rng.normal(0, 200.0, (len(tt), 3))
+    # the sector: sensor B's plots of a quarter revolution
+    t_lo = 24.0
+    sec = np.flatnonzero(mine & (plots.time >= t_lo) & (plots.time < t_lo + 1.5))
+    sub = plots.take(sec)
+    t_hi = float(sub.time[-1])
+    z = sub.z[:, :m] - MU[:m]
+    noise = measurement_noise(sen) + np.diag([300.0**2, 1e-4, 1e-4][:m])
+    args = (16.3, 25.0, np.radians(10.0))
+    rows, cols, seen = sector_pairs(tt, sweep, s, sen, sub.time, sub.z[:, 1], t_hi, *args)
+    nis = pair_nis(BatchEKF(), tt, sen, noise, sub.time, z, rows, cols, 25.0)
+    kr, kc, knis, kseen = sector_kernel.sector_gate(tt, sweep, s, sen, sub.time, sub.z[:, 1],
+                                                    z, t_hi, *args, noise)
+    assert rows.size > 20
+    np.testing.assert_array_equal(kr, rows)
+    np.testing.assert_array_equal(kc, cols)
+    np.testing.assert_allclose(knis, nis, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(kseen, seen, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("two_d", [False, True])
+def test_loop_with_kernel_matches_numpy_path(two_d, monkeypatch):
+    sensors = _sensors(two_d)
+    plots, truth = _scene(sensors)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fast = run_loop(plots, sensors, "gls", fuse=False)
+        monkeypatch.setattr(sector_kernel, "AVAILABLE", False)
+        ref = run_loop(plots, sensors, "gls", fuse=False)
+    assert (ref.labels[truth >= 0] >= 0).mean() > 0.6  # the scene is tracked
+    np.testing.assert_array_equal(fast.labels, ref.labels)
+    np.testing.assert_allclose(fast.estimate.vector, ref.estimate.vector, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fast.z_compensated, ref.z_compensated, rtol=1e-9, atol=1e-9)
+
+

@@ -416,15 +416,54 @@ def assign_pairs_confirmed_first(
     T, P = shape
     rows = np.asarray(rows, dtype=np.intp)
     cols = np.asarray(cols, dtype=np.intp)
+    confirmed = np.asarray(confirmed, dtype=bool)
+    if (isinstance(associator, NearestNeighbour) or (
+            isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None)):
+        quick = _one_to_one_stages(rows, cols, np.asarray(cost, dtype=float), T, P, gamma,
+                                   confirmed)
+        if quick is not None:
+            return quick
     ur, ir = np.unique(rows, return_inverse=True)
     uc, ic = np.unique(cols, return_inverse=True)
     d2 = np.full((ur.size, uc.size), np.inf)
     d2[ir, ic] = cost
-    r, c, _, _ = assign_confirmed_first(associator, d2, gamma,
-                                        np.asarray(confirmed, dtype=bool)[ur])
+    r, c, _, _ = assign_confirmed_first(associator, d2, gamma, confirmed[ur])
     r, c = ur[r], uc[c]
     free_t = np.ones(T, dtype=bool)
     free_t[r] = False
     free_p = np.ones(P, dtype=bool)
     free_p[c] = False
     return r, c, np.flatnonzero(free_t), np.flatnonzero(free_p)
+
+
+def _one_to_one_stages(
+    rows: IntArray, cols: IntArray, cost: Array, T: int, P: int, gamma: float,
+    confirmed: BoolArray,
+) -> tuple[IntArray, IntArray, IntArray, IntArray] | None:
+    """:func:`assign_pairs_confirmed_first` when each stage's gated pairs are one-to-one.
+
+    Then greedy and global NN (without an unassigned cost) both take exactly those
+    pairs (:func:`global_nearest_neighbour`'s shortcut); ``None`` when a stage has
+    a track or a plot in two gated pairs (or the rows are not ascending), for
+    the general path.
+    """
+    if (rows[1:] < rows[:-1]).any():
+        return None
+    gated = cost <= gamma
+    used_p = np.zeros(P, dtype=bool)
+    used_t = np.zeros(T, dtype=bool)
+    out_r, out_c = [], []
+    for stage in (confirmed[rows], ~confirmed[rows]):
+        sel = gated & stage & ~used_p[cols]
+        r, c = rows[sel], cols[sel]
+        if (r[1:] == r[:-1]).any():
+            return None
+        used_p[c] = True
+        if np.count_nonzero(used_p) != sum(x.size for x in out_c) + c.size:
+            return None  # a plot in two of the stage's pairs
+        used_t[r] = True
+        out_r.append(r)
+        out_c.append(c)
+    r, c = np.concatenate(out_r), np.concatenate(out_c)
+    order = np.argsort(r, kind="stable")
+    return r[order], c[order], np.flatnonzero(~used_t), np.flatnonzero(~used_p)

@@ -317,7 +317,8 @@ class MuDecaLoop:
             # NIS of every pair that can be inside the widest gate used below (else inf)
             # a sector's pairs stay sparse with the associators that look at gated pairs only
             sparse = sector and self.sweep.rotating(s) and isinstance(c.association, _PAIRWISE)
-            if sector and sector_kernel.AVAILABLE and c.track_filter is BatchEKF:
+            kernel = sector and sector_kernel.AVAILABLE and c.track_filter is BatchEKF
+            if kernel:
                 rows, cols, nis, seen_as = sector_kernel.sector_gate(
                     tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], zm, t, gamma_init,
                     accel, c.sweep_margin, self._RX[s])
@@ -347,7 +348,11 @@ class MuDecaLoop:
                 r_a, p_a = a.track_rows, a.plot_cols
                 unassigned_tracks, unassigned = a.unassigned_tracks, a.unassigned_plots
             missed = self._missed(s, t, unassigned_tracks, seen_as)
-            if sector and r_a.size:
+            if sector and r_a.size and kernel:
+                sector_kernel.predict_update(tt, r_a, plots.time[p_a], zm[p_a], sensor,
+                                             self._RX[s], accel)
+                tt.record_scan(r_a, missed, s)
+            elif sector and r_a.size:
                 tt.predict(plots.time[p_a], rows=r_a, accel_std=accel, continuous=True)
                 pred = tt.measurement_prediction(sensor, self._RX[s], rows=r_a)
                 tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s, aligned=True)

@@ -95,3 +95,29 @@ def test_loop_with_kernel_matches_numpy_path(two_d, monkeypatch):
     np.testing.assert_allclose(fast.z_compensated, ref.z_compensated, rtol=1e-9, atol=1e-9)
 
 
+
+
+@pytest.mark.parametrize("two_d", [False, True])
+def test_predict_update_matches_table_predict_and_update(two_d):
+    import copy
+
+    sensors = _sensors(two_d)
+    plots, _ = _scene(sensors, duration=30.0)
+    sen = sensors[1]
+    m = sen.n_components
+    first = np.flatnonzero((plots.sensor == 0) & (plots.time < 10.0))
+    tt = TrackTable(20.0, revisit=[4.8, 6.0])
+    tt.initiate(plots.take(first), sensors)
+    ref = copy.deepcopy(tt)
+    rng = np.random.default_rng(3)
+    rows = np.sort(rng.choice(len(tt), size=len(tt) // 2, replace=False))
+    time = tt.t[rows] + rng.uniform(-1.0, 6.0, rows.size)
+    z = ref.measurement_prediction(sen, rows=rows).zhat + rng.normal(0, 1e-3, (rows.size, m))
+    noise = measurement_noise(sen) * 2.0
+    ref.predict(time, rows=rows, accel_std=25.0, continuous=True)
+    ref.update(rows, z, ref.measurement_prediction(sen, noise, rows=rows), aligned=True)
+    sector_kernel.predict_update(tt, rows, time, z, sen, noise, 25.0)
+    np.testing.assert_allclose(tt.x, ref.x, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(tt.P, ref.P, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(tt.t, ref.t)
+    assert tt.time == ref.time

@@ -31,7 +31,7 @@ from mudeca.tracker.tracks import TrackTable
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-__all__ = ["AVAILABLE", "sector_gate"]
+__all__ = ["AVAILABLE", "predict_update", "sector_gate"]
 
 try:
     if os.environ.get("MUDECA_NUMBA", "1") == "0":
@@ -53,6 +53,21 @@ def _wrap_diff(d: float) -> float:
         w = ((d + math.pi) % TWO_PI) - math.pi
         d = math.pi if w == -math.pi else w
     return d
+
+
+def _wrap_angle(d: float) -> float:
+    """:func:`~mudeca.tracker.measurement.wrap_angle` of one angle (``mod`` by branches)."""
+    y = d + math.pi
+    if 0.0 <= y < TWO_PI:
+        pass  # numpy's mod leaves it
+    elif TWO_PI <= y < 2.0 * TWO_PI:
+        y -= TWO_PI  # exact (Sterbenz), as fmod
+    elif -TWO_PI <= y < 0.0:
+        y += TWO_PI  # fmod's y, then numpy's + 2 pi
+    else:
+        y = y % TWO_PI
+    w = y - math.pi
+    return math.pi if w == -math.pi else w
 
 
 def _wrap_azimuth(a: float) -> float:
@@ -98,9 +113,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
         seen_as[i, 0] = r
         seen_as[i, 1] = a
         for j in range(npl):
-            w = ((paz[j] - a + math.pi) % TWO_PI) - math.pi
-            if w == -math.pi:
-                w = math.pi
+            w = _wrap_angle(paz[j] - a)
             if abs(w) <= half[i]:
                 count += 1
     rows = np.empty(count, dtype=np.intp)
@@ -117,9 +130,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
     for i in range(nt):
         a = seen_as[i, 1]
         for j in range(npl):
-            w = ((paz[j] - a + math.pi) % TWO_PI) - math.pi
-            if w == -math.pi:
-                w = math.pi
+            w = _wrap_angle(paz[j] - a)
             if not abs(w) <= half[i]:
                 continue
             rows[k] = i
@@ -164,24 +175,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
             for c in range(m):
                 for e in range(c + 1, m):
                     S[c, e] = S[e, c] = 0.5 * (S[c, e] + S[e, c])
-            if m == 2:
-                det = S[0, 0] * S[1, 1] - S[0, 1] * S[0, 1]
-                Si[0, 0] = S[1, 1] / det
-                Si[1, 1] = S[0, 0] / det
-                Si[0, 1] = Si[1, 0] = -S[0, 1] / det
-            else:
-                sa, sb, sc = S[0, 0], S[0, 1], S[0, 2]
-                sd, se, sf = S[1, 1], S[1, 2], S[2, 2]
-                A = sd * sf - se * se
-                B = sc * se - sb * sf
-                C = sb * se - sc * sd
-                det = (sa * A + sb * B) + sc * C
-                Si[0, 0] = A / det
-                Si[0, 1] = Si[1, 0] = B / det
-                Si[0, 2] = Si[2, 0] = C / det
-                Si[1, 1] = (sa * sf - sc * sc) / det
-                Si[1, 2] = Si[2, 1] = (sb * sc - sa * se) / det
-                Si[2, 2] = (sa * sd - sb * sb) / det
+            _inverse(S, Si, m)
             nu[0] = z[j, 0] - r
             nu[1] = _wrap_diff(z[j, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
             if m == 3:
@@ -195,10 +189,144 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
     return rows, cols, nis, seen_as
 
 
+def _predict_update(x, P, t, rows, times, z, pos, rot, noise, accel):  # pragma: no cover
+    m = z.shape[1]
+    var = accel * accel
+    u = np.empty(3)
+    J = np.zeros((3, 3))
+    Hp = np.empty((3, 3))
+    HP = np.empty((3, 3))
+    S = np.empty((3, 3))
+    Si = np.empty((3, 3))
+    nu = np.empty(3)
+    Pn = np.empty((6, 6))
+    K = np.empty((6, 3))
+    PHt = np.empty((6, 3))
+    KS = np.empty((6, 3))
+    for k in range(rows.size):
+        i = rows[k]
+        dt = times[k] - t[i]
+        # predict (BatchEKF.predict, continuous white noise)
+        for c in range(3):
+            x[i, c] += dt * x[i, c + 3]
+        for c in range(3):
+            for e in range(3):
+                Pn[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
+                                         + (dt * dt) * P[i, c + 3, e + 3])
+        for c in range(3):
+            for e in range(3):
+                P[i, c, e + 3] += dt * P[i, c + 3, e + 3]
+        for c in range(3):
+            for e in range(3):
+                P[i, c, e] = Pn[c, e]
+                P[i, c + 3, e] = P[i, e, c + 3]
+        adt = abs(dt)
+        q0 = (4.0 / 3.0) * adt * (dt * dt)
+        q1 = dt * adt
+        for c in range(3):
+            P[i, c, c] += q0 * (var * 0.25)
+            P[i, c, c + 3] += q1 * (var * 0.5)
+            P[i, c + 3, c] += q1 * (var * 0.5)
+            P[i, c + 3, c + 3] += adt * (var * 1.0)
+        t[i] = times[k]
+        # measurement prediction (predicted_measurements)
+        for jj in range(3):
+            u[jj] = 0.0
+        for c in range(3):
+            d = x[i, c] - pos[c]
+            for jj in range(3):
+                u[jj] += d * rot[c, jj]
+        rho2 = u[0] * u[0] + u[1] * u[1]
+        r2 = rho2 + u[2] * u[2]
+        rho, r = math.sqrt(rho2), math.sqrt(r2)
+        for c in range(3):
+            J[0, c] = u[c] / r
+        J[1, 0] = u[1] / rho2
+        J[1, 1] = -u[0] / rho2
+        J[1, 2] = 0.0
+        g = -u[2] / (r2 * rho)
+        J[2, 0] = u[0] * g
+        J[2, 1] = u[1] * g
+        J[2, 2] = rho / r2
+        for c in range(m):
+            for e in range(3):
+                Hp[c, e] = (J[c, 0] * rot[e, 0] + J[c, 1] * rot[e, 1]) + J[c, 2] * rot[e, 2]
+        for c in range(m):
+            for e in range(3):
+                HP[c, e] = (Hp[c, 0] * P[i, 0, e] + Hp[c, 1] * P[i, 1, e]) + Hp[c, 2] * P[i, 2, e]
+        for c in range(m):
+            for e in range(m):
+                S[c, e] = ((HP[c, 0] * Hp[e, 0] + HP[c, 1] * Hp[e, 1]) + HP[c, 2] * Hp[e, 2]) \
+                    + noise[c, e]
+        for c in range(m):
+            for e in range(c + 1, m):
+                S[c, e] = S[e, c] = 0.5 * (S[c, e] + S[e, c])
+        _inverse(S, Si, m)
+        nu[0] = z[k, 0] - r
+        nu[1] = _wrap_diff(z[k, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
+        if m == 3:
+            nu[2] = z[k, 2] - math.atan2(u[2], rho)
+        # update (BatchEKF.update): K = P H^T S^-1, x += K nu, P -= K S K^T, symmetrised
+        for a in range(6):
+            for c in range(m):
+                PHt[a, c] = (P[i, a, 0] * Hp[c, 0] + P[i, a, 1] * Hp[c, 1]) + P[i, a, 2] * Hp[c, 2]
+        for a in range(6):
+            for c in range(m):
+                acc = 0.0
+                for e in range(m):
+                    acc += PHt[a, e] * Si[e, c]
+                K[a, c] = acc
+        for a in range(6):
+            acc = 0.0
+            for c in range(m):
+                acc += K[a, c] * nu[c]
+            x[i, a] += acc
+        for a in range(6):
+            for c in range(m):
+                acc = 0.0
+                for e in range(m):
+                    acc += K[a, e] * S[e, c]
+                KS[a, c] = acc
+        for a in range(6):
+            for b in range(6):
+                acc = 0.0
+                for c in range(m):
+                    acc += KS[a, c] * K[b, c]
+                Pn[a, b] = P[i, a, b] - acc
+        for a in range(6):
+            for b in range(6):
+                P[i, a, b] = 0.5 * (Pn[a, b] + Pn[b, a])
+
+
+def _inverse(S, Si, m):  # pragma: no cover - compiled
+    """``_inv_sym`` of one ``m x m`` matrix into ``Si``."""
+    if m == 2:
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[0, 1]
+        Si[0, 0] = S[1, 1] / det
+        Si[1, 1] = S[0, 0] / det
+        Si[0, 1] = Si[1, 0] = -S[0, 1] / det
+    else:
+        sa, sb, sc = S[0, 0], S[0, 1], S[0, 2]
+        sd, se, sf = S[1, 1], S[1, 2], S[2, 2]
+        A = sd * sf - se * se
+        B = sc * se - sb * sf
+        C = sb * se - sc * sd
+        det = (sa * A + sb * B) + sc * C
+        Si[0, 0] = A / det
+        Si[0, 1] = Si[1, 0] = B / det
+        Si[0, 2] = Si[2, 0] = C / det
+        Si[1, 1] = (sa * sf - sc * sc) / det
+        Si[1, 2] = Si[2, 1] = (sb * sc - sa * se) / det
+        Si[2, 2] = (sa * sd - sb * sb) / det
+
+
 if AVAILABLE:
     _wrap_diff = njit(cache=True)(_wrap_diff)
     _wrap_azimuth = njit(cache=True)(_wrap_azimuth)
+    _wrap_angle = njit(cache=True)(_wrap_angle)
+    _inverse = njit(cache=True)(_inverse)
     _gate = njit(cache=True)(_gate)
+    _predict_update = njit(cache=True)(_predict_update)
 
 
 def sector_gate(
@@ -237,3 +365,43 @@ def sector_gate(
                  np.ascontiguousarray(azimuth, dtype=float), zz,
                  np.ascontiguousarray(noise, dtype=float), float(t_hi), float(gamma),
                  float(accel), float(margin))
+
+
+def predict_update(tracks: TrackTable, rows: IntArray, time: Array, z: Array, sensor: Sensor,
+                   noise: Array, accel: float) -> None:
+    """Predict tracks ``rows`` to their plots' ``time`` (continuous white noise) and update
+    them with the plots ``z``, in one compiled pass.
+
+    What the loop otherwise does with :meth:`TrackTable.predict
+    <mudeca.tracker.tracks.TrackTable.predict>` (``rows``, ``continuous=True``),
+    ``measurement_prediction(rows=...)`` and ``update(..., aligned=True)``, without
+    the bookkeeping of hits and misses (:meth:`TrackTable.record_scan
+    <mudeca.tracker.tracks.TrackTable.record_scan>`, left to the caller).
+
+    Parameters
+    ----------
+    tracks : TrackTable
+        Its filter's arrays are updated in place.
+    rows : ndarray of int, shape (k,)
+        Distinct track rows.
+    time : ndarray, shape (k,)
+        Each row's plot time, s.
+    z : ndarray, shape (k, m)
+        The plots (compensated), m and rad.
+    sensor : Sensor
+    noise : ndarray, shape (m, m)
+        The plots' noise covariance (the loop's ``R + P_X``).
+    accel : float
+        Square root of the acceleration spectral density, m/s^1.5.
+    """
+    if not AVAILABLE:  # pragma: no cover
+        raise RuntimeError("numba is not available")
+    rows = np.asarray(rows, dtype=np.intp)
+    if rows.size == 0:
+        return
+    time = np.ascontiguousarray(time, dtype=float)
+    _predict_update(tracks.x, tracks.P, tracks.t, rows, time,
+                    np.ascontiguousarray(z, dtype=float), np.asarray(sensor.position, dtype=float),
+                    np.ascontiguousarray(sensor.rotation, dtype=float),
+                    np.ascontiguousarray(noise, dtype=float), float(accel))
+    tracks.time = max(tracks.time, float(np.max(time)))

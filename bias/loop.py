@@ -56,7 +56,7 @@ from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
-from mudeca.tracker import sector_kernel
+from mudeca.tracker import scan_kernel, sector_kernel
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
@@ -317,7 +317,8 @@ class MuDecaLoop:
             # NIS of every pair that can be inside the widest gate used below (else inf)
             # a sector's pairs stay sparse with the associators that look at gated pairs only
             sparse = sector and self.sweep.rotating(s) and isinstance(c.association, _PAIRWISE)
-            kernel = sector and sector_kernel.AVAILABLE and c.track_filter is BatchEKF
+            compiled = sector_kernel.AVAILABLE and c.track_filter is BatchEKF
+            kernel = sector and compiled
             if kernel:
                 rows, cols, nis, seen_as = sector_kernel.sector_gate(
                     tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], zm, t, gamma_init,
@@ -332,9 +333,13 @@ class MuDecaLoop:
                 d2 = np.full((len(tt), len(plots)), np.inf)
                 d2[rows, cols] = nis
             elif not sector:
-                tt.predict(t, accel_std=accel)
-                pred = tt.measurement_prediction(sensor, self._RX[s])
-                d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
+                if compiled:
+                    pred, d2 = scan_kernel.scan_gate(tt, t, sensor, self._RX[s], zm, gamma_init,
+                                                     accel)
+                else:
+                    tt.predict(t, accel_std=accel)
+                    pred = tt.measurement_prediction(sensor, self._RX[s])
+                    d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
                 seen_as = pred.zhat
             if sparse:
                 r_a, p_a, unassigned_tracks, unassigned = assign_pairs_confirmed_first(
@@ -356,6 +361,9 @@ class MuDecaLoop:
                 tt.predict(plots.time[p_a], rows=r_a, accel_std=accel, continuous=True)
                 pred = tt.measurement_prediction(sensor, self._RX[s], rows=r_a)
                 tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s, aligned=True)
+            elif not sector and compiled:
+                scan_kernel.scan_update(tt, r_a, zm[p_a], pred)
+                tt.record_scan(r_a, missed, s)
             elif not sector:
                 tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s)
             else:

@@ -121,3 +121,59 @@ def test_predict_update_matches_table_predict_and_update(two_d):
     np.testing.assert_allclose(tt.P, ref.P, rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(tt.t, ref.t)
     assert tt.time == ref.time
+
+
+@pytest.mark.parametrize("two_d", [False, True])
+def test_scan_kernels_match_predict_gate_and_update(two_d):
+    import copy
+
+    from mudeca.association.gating import polar_nis_within
+    from mudeca.tracker import scan_kernel
+
+    sensors = _sensors(two_d)
+    plots, _ = _scene(sensors, duration=30.0)
+    sen = sensors[1]
+    m = sen.n_components
+    first = np.flatnonzero((plots.sensor == 0) & (plots.time < 10.0))
+    tt = TrackTable(20.0, revisit=[4.8, 6.0])
+    tt.initiate(plots.take(first), sensors)
+    ref = copy.deepcopy(tt)
+    zs = plots.z[(plots.sensor == 1) & (plots.time > 10.0)][:40, :m]
+    noise = measurement_noise(sen) * 3.0
+    ref.predict(12.5, accel_std=20.0)
+    rp = ref.measurement_prediction(sen, noise)
+    rd2 = polar_nis_within(rp.zhat, zs, rp.S, rp.S_inv, 16.3)
+    kp, kd2 = scan_kernel.scan_gate(tt, 12.5, sen, noise, zs, 16.3, 20.0)
+    assert np.isfinite(rd2).sum() > 10
+    np.testing.assert_array_equal(np.isfinite(kd2), np.isfinite(rd2))
+    np.testing.assert_allclose(kd2[np.isfinite(rd2)], rd2[np.isfinite(rd2)], rtol=1e-9)
+    np.testing.assert_allclose(kp.zhat, rp.zhat, rtol=1e-12)
+    np.testing.assert_allclose(kp.Hp, rp.Hp, rtol=1e-12, atol=1e-18)
+    for a, b in ((kp.S, rp.S), (kp.S_inv, rp.S_inv)):  # in units of sqrt(S_ii S_jj)
+        d = np.sqrt(np.abs(np.einsum("kii->ki", b)))
+        scale = d[:, :, None] * d[:, None, :]
+        np.testing.assert_allclose(a / scale, b / scale, rtol=0, atol=1e-12)
+    rows = np.arange(0, len(tt), 3)
+    z = rp.zhat[rows] + 1e-3
+    ref.update(rows, z, rp)
+    scan_kernel.scan_update(tt, rows, z, kp)
+    np.testing.assert_allclose(tt.x, ref.x, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(tt.P, ref.P, rtol=1e-9, atol=1e-9)
+    assert tt.time == ref.time
+
+
+@pytest.mark.parametrize("name", ["atc", "shipborne"])
+def test_synchronous_loop_with_kernels_matches_numpy_path(name, monkeypatch):
+    from mudeca.scenarios.simulation.library import load_scenario
+    from mudeca.scenarios.simulation.simulate import simulate
+
+    sim = simulate(load_scenario(name), seed=0)
+    plots = sim.plot_arrays()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fast = run_loop(plots, sim.sensors, "gls")
+        monkeypatch.setattr(sector_kernel, "AVAILABLE", False)
+        ref = run_loop(plots, sim.sensors, "gls")
+    assert (ref.labels >= 0).mean() > 0.5
+    np.testing.assert_array_equal(fast.labels, ref.labels)
+    np.testing.assert_allclose(fast.estimate.vector, ref.estimate.vector, rtol=1e-9, atol=1e-12)

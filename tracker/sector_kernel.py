@@ -199,10 +199,7 @@ def _predict_update(x, P, t, rows, times, z, pos, rot, noise, accel):  # pragma:
     S = np.empty((3, 3))
     Si = np.empty((3, 3))
     nu = np.empty(3)
-    Pn = np.empty((6, 6))
-    K = np.empty((6, 3))
-    PHt = np.empty((6, 3))
-    KS = np.empty((6, 3))
+    Pn = np.empty((3, 3))
     for k in range(rows.size):
         i = rows[k]
         dt = times[k] - t[i]
@@ -266,36 +263,45 @@ def _predict_update(x, P, t, rows, times, z, pos, rot, noise, accel):  # pragma:
         nu[1] = _wrap_diff(z[k, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
         if m == 3:
             nu[2] = z[k, 2] - math.atan2(u[2], rho)
-        # update (BatchEKF.update): K = P H^T S^-1, x += K nu, P -= K S K^T, symmetrised
-        for a in range(6):
-            for c in range(m):
-                PHt[a, c] = (P[i, a, 0] * Hp[c, 0] + P[i, a, 1] * Hp[c, 1]) + P[i, a, 2] * Hp[c, 2]
-        for a in range(6):
-            for c in range(m):
-                acc = 0.0
-                for e in range(m):
-                    acc += PHt[a, e] * Si[e, c]
-                K[a, c] = acc
-        for a in range(6):
+        _kalman_update(x, P, i, nu, Hp, S, Si, m)
+
+
+def _kalman_update(x, P, i, nu, Hp, S, Si, m):  # pragma: no cover - compiled
+    """:meth:`BatchEKF.update <mudeca.tracker.ekf.BatchEKF.update>` of row ``i``:
+    ``K = P H^T S^-1``, ``x += K nu``, ``P -= K S K^T``, symmetrised."""
+    PHt = np.empty((6, 3))
+    K = np.empty((6, 3))
+    KS = np.empty((6, 3))
+    Pn = np.empty((6, 6))
+    for a in range(6):
+        for c in range(m):
+            PHt[a, c] = (P[i, a, 0] * Hp[c, 0] + P[i, a, 1] * Hp[c, 1]) + P[i, a, 2] * Hp[c, 2]
+    for a in range(6):
+        for c in range(m):
+            acc = 0.0
+            for e in range(m):
+                acc += PHt[a, e] * Si[e, c]
+            K[a, c] = acc
+    for a in range(6):
+        acc = 0.0
+        for c in range(m):
+            acc += K[a, c] * nu[c]
+        x[i, a] += acc
+    for a in range(6):
+        for c in range(m):
+            acc = 0.0
+            for e in range(m):
+                acc += K[a, e] * S[e, c]
+            KS[a, c] = acc
+    for a in range(6):
+        for b in range(6):
             acc = 0.0
             for c in range(m):
-                acc += K[a, c] * nu[c]
-            x[i, a] += acc
-        for a in range(6):
-            for c in range(m):
-                acc = 0.0
-                for e in range(m):
-                    acc += K[a, e] * S[e, c]
-                KS[a, c] = acc
-        for a in range(6):
-            for b in range(6):
-                acc = 0.0
-                for c in range(m):
-                    acc += KS[a, c] * K[b, c]
-                Pn[a, b] = P[i, a, b] - acc
-        for a in range(6):
-            for b in range(6):
-                P[i, a, b] = 0.5 * (Pn[a, b] + Pn[b, a])
+                acc += KS[a, c] * K[b, c]
+            Pn[a, b] = P[i, a, b] - acc
+    for a in range(6):
+        for b in range(6):
+            P[i, a, b] = 0.5 * (Pn[a, b] + Pn[b, a])
 
 
 def _inverse(S, Si, m):  # pragma: no cover - compiled
@@ -325,6 +331,7 @@ if AVAILABLE:
     _wrap_azimuth = njit(cache=True)(_wrap_azimuth)
     _wrap_angle = njit(cache=True)(_wrap_angle)
     _inverse = njit(cache=True)(_inverse)
+    _kalman_update = njit(cache=True)(_kalman_update)
     _gate = njit(cache=True)(_gate)
     _predict_update = njit(cache=True)(_predict_update)
 

@@ -1,0 +1,215 @@
+"""Compiled (numba) kernels of one synchronous scan: gate (:func:`scan_gate`) and update
+(:func:`scan_update`).
+
+:func:`scan_gate` is :meth:`TrackTable.predict <mudeca.tracker.tracks.TrackTable.predict>`
+of every track to the scan time (discrete white noise),
+:meth:`~mudeca.tracker.tracks.TrackTable.measurement_prediction` and
+:func:`~mudeca.association.gating.polar_nis_within` in one pass; :func:`scan_update`
+is the filter part of :meth:`TrackTable.update
+<mudeca.tracker.tracks.TrackTable.update>` (the bookkeeping,
+:meth:`~mudeca.tracker.tracks.TrackTable.record_scan`, stays the caller's).  The
+numpy functions are the reference and document the model; the kernels follow
+them operation for operation (see :mod:`mudeca.tracker.sector_kernel`, whose
+``AVAILABLE`` switch they share), ``tests/test_sector_kernel.py`` checks them
+against it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mudeca.tracker.ekf import MeasurementPrediction
+from mudeca.tracker.sector_kernel import (
+    AVAILABLE,
+    _inverse,
+    _kalman_update,
+    _wrap_azimuth,
+    _wrap_diff,
+)
+from mudeca.tracker.sensors import Sensor
+from mudeca.tracker.tracks import TrackTable
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+__all__ = ["scan_gate", "scan_update"]
+
+
+def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no cover
+    nt, npl, m = x.shape[0], z.shape[0], z.shape[1]
+    var = accel * accel
+    zhat = np.empty((nt, m))
+    Hp = np.empty((nt, m, 3))
+    S = np.empty((nt, m, m))
+    Si = np.empty((nt, m, m))
+    d2 = np.full((nt, npl), np.inf)
+    u = np.empty(3)
+    J = np.zeros((3, 3))
+    HP = np.empty((3, 3))
+    Pn = np.empty((3, 3))
+    nu = np.empty(3)
+    for i in range(nt):
+        dt = t_scan - t[i]
+        # predict (BatchEKF.predict, discrete white noise)
+        for c in range(3):
+            x[i, c] += dt * x[i, c + 3]
+        for c in range(3):
+            for e in range(3):
+                Pn[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
+                                         + (dt * dt) * P[i, c + 3, e + 3])
+        for c in range(3):
+            for e in range(3):
+                P[i, c, e + 3] += dt * P[i, c + 3, e + 3]
+        for c in range(3):
+            for e in range(3):
+                P[i, c, e] = Pn[c, e]
+                P[i, c + 3, e] = P[i, e, c + 3]
+        dt2 = dt * dt
+        for c in range(3):
+            P[i, c, c] += (dt2 * dt2) * (var * 0.25)
+            P[i, c, c + 3] += (dt2 * dt) * (var * 0.5)
+            P[i, c + 3, c] += (dt2 * dt) * (var * 0.5)
+            P[i, c + 3, c + 3] += dt2 * (var * 1.0)
+        t[i] = t_scan
+        # measurement prediction (predicted_measurements)
+        for jj in range(3):
+            u[jj] = 0.0
+        for c in range(3):
+            d = x[i, c] - pos[c]
+            for jj in range(3):
+                u[jj] += d * rot[c, jj]
+        rho2 = u[0] * u[0] + u[1] * u[1]
+        r2 = rho2 + u[2] * u[2]
+        rho, r = math.sqrt(rho2), math.sqrt(r2)
+        zhat[i, 0] = r
+        zhat[i, 1] = _wrap_azimuth(math.atan2(u[0], u[1]))
+        if m == 3:
+            zhat[i, 2] = math.atan2(u[2], rho)
+        for c in range(3):
+            J[0, c] = u[c] / r
+        J[1, 0] = u[1] / rho2
+        J[1, 1] = -u[0] / rho2
+        J[1, 2] = 0.0
+        g = -u[2] / (r2 * rho)
+        J[2, 0] = u[0] * g
+        J[2, 1] = u[1] * g
+        J[2, 2] = rho / r2
+        for c in range(m):
+            for e in range(3):
+                Hp[i, c, e] = (J[c, 0] * rot[e, 0] + J[c, 1] * rot[e, 1]) + J[c, 2] * rot[e, 2]
+        for c in range(m):
+            for e in range(3):
+                HP[c, e] = ((Hp[i, c, 0] * P[i, 0, e] + Hp[i, c, 1] * P[i, 1, e])
+                            + Hp[i, c, 2] * P[i, 2, e])
+        for c in range(m):
+            for e in range(m):
+                S[i, c, e] = ((HP[c, 0] * Hp[i, e, 0] + HP[c, 1] * Hp[i, e, 1])
+                              + HP[c, 2] * Hp[i, e, 2]) + noise[c, e]
+        for c in range(m):
+            for e in range(c + 1, m):
+                S[i, c, e] = S[i, e, c] = 0.5 * (S[i, c, e] + S[i, e, c])
+        _inverse(S[i], Si[i], m)
+        # the NIS where the range difference alone does not exceed the bound
+        lim = bound * S[i, 0, 0]
+        for j in range(npl):
+            dr = z[j, 0] - zhat[i, 0]
+            if not dr * dr <= lim:
+                continue
+            nu[0] = dr
+            nu[1] = _wrap_diff(z[j, 1] - zhat[i, 1])
+            if m == 3:
+                nu[2] = z[j, 2] - zhat[i, 2]
+            acc = 0.0
+            for c in range(m):
+                for e in range(m):
+                    acc += nu[c] * Si[i, c, e] * nu[e]
+            d2[i, j] = acc
+    return zhat, Hp, S, Si, d2
+
+
+def _scan_update(x, P, rows, z, zhat, Hp, S, Si):  # pragma: no cover - compiled
+    m = z.shape[1]
+    nu = np.empty(m)
+    for k in range(rows.size):
+        i = rows[k]
+        nu[0] = z[k, 0] - zhat[i, 0]
+        nu[1] = _wrap_diff(z[k, 1] - zhat[i, 1])
+        if m == 3:
+            nu[2] = z[k, 2] - zhat[i, 2]
+        _kalman_update(x, P, i, nu, Hp[i], S[i], Si[i], m)
+
+
+if AVAILABLE:
+    from numba import njit
+
+    _scan_gate = njit(cache=True)(_scan_gate)
+    _scan_update = njit(cache=True)(_scan_update)
+
+
+def scan_gate(
+    tracks: TrackTable, t: float, sensor: Sensor, noise: Array, z: Array, bound: float,
+    accel: float,
+) -> tuple[MeasurementPrediction, Array]:
+    """Predict every track to ``t``, predict its plot by ``sensor`` and gate the scan ``z``.
+
+    Parameters
+    ----------
+    tracks : TrackTable
+        Predicted in place (``accel`` the discrete white-noise acceleration std).
+    t : float
+        The scan time, s.
+    sensor : Sensor
+    noise : ndarray, shape (m, m)
+        The plots' noise covariance (the loop's ``R + P_X``).
+    z : ndarray, shape (P, m)
+        The scan's plots (compensated), m and rad.
+    bound : float
+        As :func:`~mudeca.association.gating.polar_nis_within`.
+    accel : float
+
+    Returns
+    -------
+    MeasurementPrediction
+        Of every track.
+    ndarray, shape (T, P)
+        :func:`~mudeca.association.gating.polar_nis_within` of the scan.
+    """
+    if not AVAILABLE:  # pragma: no cover
+        raise RuntimeError("numba is not available")
+    zhat, Hp, S, Si, d2 = _scan_gate(
+        tracks.x, tracks.P, tracks.t, float(t), np.asarray(sensor.position, dtype=float),
+        np.ascontiguousarray(sensor.rotation, dtype=float),
+        np.ascontiguousarray(noise, dtype=float), np.ascontiguousarray(z, dtype=float),
+        float(bound), float(accel))
+    tracks.time = max(tracks.time, float(t))
+    return MeasurementPrediction(zhat, Hp, S, Si), d2
+
+
+def scan_update(tracks: TrackTable, rows: IntArray, z: Array,
+                prediction: MeasurementPrediction) -> None:
+    """The filter part of :meth:`TrackTable.update
+    <mudeca.tracker.tracks.TrackTable.update>`: rows ``rows`` take the plots ``z``.
+
+    Parameters
+    ----------
+    tracks : TrackTable
+        Updated in place (no bookkeeping: :meth:`~mudeca.tracker.tracks.TrackTable.record_scan`
+        is the caller's).
+    rows : ndarray of int, shape (k,)
+        Distinct track rows.
+    z : ndarray, shape (k, m)
+        Their plots, m and rad.
+    prediction : MeasurementPrediction
+        :func:`scan_gate`'s, of every track.
+    """
+    if not AVAILABLE:  # pragma: no cover
+        raise RuntimeError("numba is not available")
+    rows = np.asarray(rows, dtype=np.intp)
+    if rows.size == 0:
+        return
+    m = prediction.zhat.shape[1]
+    _scan_update(tracks.x, tracks.P, rows, np.ascontiguousarray(np.asarray(z)[:, :m], dtype=float),
+                 prediction.zhat, prediction.Hp, prediction.S, prediction.S_inv)

@@ -515,8 +515,14 @@ class BatchLeastSquares:
                                              with_K=self.weighting == "ls")
         # parts arrive in time order: the recent ones are a suffix
         k = len(self._parts)
-        while k > 0 and (len(self._parts[k - 1]) == 0 or int(
-                segment_index(self._parts[k - 1].time.max(), D, self._origin)) >= k_until):
+        k_last = -1  # the latest segment of the recent parts (segment_index is monotone)
+        while k > 0:
+            part = self._parts[k - 1]
+            if len(part):
+                kp = int(segment_index(part.time.max(), D, self._origin))
+                if kp < k_until:
+                    break
+                k_last = max(k_last, kp)
             k -= 1
         if len(self._parts) - k > 16:  # many small batches waiting: one part, scanned once
             self._parts[k:] = [concat_plots(self._parts[k:])]
@@ -525,11 +531,10 @@ class BatchLeastSquares:
                   if len(p)]
         if not recent:
             return self._current
-        X = self._current.matrix
-        k_hi = None if final else int(max(segment_index(p.time.max(), D, self._origin)
-                                          for p, _ in recent))
+        k_hi = None if final else k_last
         if k_hi is not None and k_hi <= k_until:
             return self._current  # no segment completed since the last call
+        X = self._current.matrix
         idx = [segment_index(p.time, D, self._origin) for p, _ in recent]
         sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]
         n_new = sum(int(np.count_nonzero(m_)) for m_ in sel)

@@ -310,7 +310,9 @@ class BatchEKF:
         x0 = np.asarray(x0, dtype=float).reshape(-1, DIM_X)
         k = len(x0)
         P0 = _symmetrise(np.asarray(P0, dtype=float).reshape(k, DIM_X, DIM_X))
-        t0 = np.broadcast_to(np.asarray(t0, dtype=float), (k,))
+        t0 = np.asarray(t0, dtype=float)
+        if t0.shape != (k,):
+            t0 = np.broadcast_to(t0, (k,))
         start = len(self)
         self.x = np.concatenate((self.x, x0))
         self.P = np.concatenate((self.P, P0))

@@ -58,6 +58,13 @@ Index = NDArray[np.intp]
 
 _NO_ROWS = np.zeros(0, dtype=np.intp)
 
+
+def _per_track(value: ArrayLike | bool | int, k: int, dtype: type) -> NDArray:
+    """``value`` (a scalar or one per new track) as ``k`` values of ``dtype``."""
+    if np.ndim(value) == 0:
+        return np.full(k, value, dtype=dtype)
+    return np.broadcast_to(np.asarray(value, dtype=dtype), (k,))
+
 #: Most sensors a table books (``seen_by`` is a 63-bit mask).
 MAX_SENSORS = 63
 
@@ -407,11 +414,9 @@ class TrackTable:
         self.last_seen = np.concatenate((self.last_seen, seen))
         self.last_checked = np.concatenate(
             (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
-        self.speed_gated = np.concatenate(
-            (self.speed_gated, np.broadcast_to(np.asarray(speed_gate, dtype=bool), (k,))))
-        m = np.asarray(self.initiator.confirm_m if confirm_m is None else confirm_m, np.int64)
-        m = np.clip(np.broadcast_to(m, (k,)), 1, self.initiator.confirm_n)
-        self.confirm_m = np.concatenate((self.confirm_m, m))
+        self.speed_gated = np.concatenate((self.speed_gated, _per_track(speed_gate, k, bool)))
+        m = _per_track(self.initiator.confirm_m if confirm_m is None else confirm_m, k, np.int64)
+        self.confirm_m = np.concatenate((self.confirm_m, np.clip(m, 1, self.initiator.confirm_n)))
         self._confirm(r)  # M = 1 confirms at once
         if k:
             self.time = max(self.time, float(np.max(t0)))
@@ -436,8 +441,14 @@ class TrackTable:
             # (every track is confirmed then: the tentative M-of-N rule below selects
             # nothing either)
             return np.zeros(0, dtype=np.int64)
-        kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now,
-                                      self.coast_limits())
+        if type(self.deleter).to_delete is Deleter.to_delete and not (
+                now - self.last_update > self.deleter.max_coast).any():
+            # no track coasts beyond the shortest coast limit (every limit is at least
+            # max_coast): the per-track limits cannot select any
+            kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now)
+        else:
+            kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now,
+                                          self.coast_limits())
         kill |= (self.status == TrackStatus.TENTATIVE) & (
             self.opportunities >= self.initiator.confirm_n
         )

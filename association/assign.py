@@ -50,6 +50,7 @@ __all__ = [
     "Assignment",
     "Associator",
     "assign_confirmed_first",
+    "assign_pairs",
     "assign_pairs_confirmed_first",
     "GlobalNearestNeighbour",
     "NearestNeighbour",
@@ -382,18 +383,110 @@ def assign_confirmed_first(
     return rows[order], cols[order], free_t, left[a2.unassigned_plots]
 
 
+
+def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
+                      cost: Array) -> tuple[IntArray, IntArray]:
+    """The associator's assignment over the gated pairs ``(r, c)`` alone, by ascending row.
+
+    :class:`GlobalNearestNeighbour` (without an unassigned cost) solves each
+    connected component of the pairs' bipartite graph on its own: its
+    criterion (the most pairs, then the least cost) adds up over components,
+    and a component of one pair is taken as it is.  Anything else gets the
+    compact matrix of the tracks and plots of some pair (rows and columns in
+    their order; ``inf`` elsewhere).
+    """
+    if r.size == 0:
+        return r, c
+    gnn = isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None
+    ur, ir = np.unique(r, return_inverse=True)
+    uc, ic = np.unique(c, return_inverse=True)
+    if (gnn or isinstance(associator, NearestNeighbour)) and ur.size == r.size \
+            and uc.size == c.size:  # one-to-one: both take every pair
+        order = np.argsort(r, kind="stable")
+        return r[order], c[order]
+    if not gnn:
+        C = np.full((ur.size, uc.size), np.inf)
+        C[ir, ic] = cost
+        a = associator.assign(C, np.isfinite(C))
+        return ur[a.track_rows], uc[a.plot_cols]
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nr = ur.size
+    graph = coo_matrix((np.ones(r.size), (ir, nr + ic)), shape=(nr + uc.size,) * 2)
+    _, comp = connected_components(graph, directed=False)
+    comp = comp[ir]  # per pair
+    order = np.argsort(comp, kind="stable")
+    cuts = np.flatnonzero(np.diff(comp[order])) + 1
+    out_r, out_c = [], []
+    for grp in np.split(order, cuts):
+        if grp.size == 1:
+            out_r.append(r[grp])
+            out_c.append(c[grp])
+            continue
+        gr, jr = np.unique(r[grp], return_inverse=True)
+        gc, jc = np.unique(c[grp], return_inverse=True)
+        C = np.full((gr.size, gc.size), np.inf)
+        C[jr, jc] = cost[grp]
+        a = global_nearest_neighbour(C, np.isfinite(C))
+        out_r.append(gr[a.track_rows])
+        out_c.append(gc[a.plot_cols])
+    rr, cc = np.concatenate(out_r), np.concatenate(out_c)
+    order = np.argsort(rr, kind="stable")
+    return rr[order], cc[order]
+
+
+def _free(used: IntArray, n: int) -> IntArray:
+    free = np.ones(n, dtype=bool)
+    free[used] = False
+    return np.flatnonzero(free)
+
+
+def assign_pairs(
+    associator: Associator, rows: ArrayLike, cols: ArrayLike, cost: ArrayLike,
+    shape: tuple[int, int], gamma: float,
+) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """``associator.assign(d2, d2 <= gamma)`` of a sparse cost: the pairs ``(rows, cols)`` only.
+
+    The cost matrix ``d2`` is ``cost`` at the pairs and ``inf`` elsewhere.
+    For :class:`GlobalNearestNeighbour` and :class:`NearestNeighbour` (which
+    look at gated pairs only) the answer is theirs on the whole matrix, at the
+    cost of the pairs rather than of ``T x P`` (:func:`_pairs_assignment`).
+
+    Parameters
+    ----------
+    associator : Associator
+    rows, cols : array_like of int, shape (k,)
+        Track rows and plot columns of the pairs, each pair at most once.
+    cost : array_like, shape (k,)
+        The pairs' costs (NIS).
+    shape : (int, int)
+        ``(T, P)``: the tracks and plots of the scan.
+    gamma : float
+        The gate on ``cost``.
+
+    Returns
+    -------
+    track_rows, plot_cols, unassigned_tracks, unassigned_plots : ndarray of int
+        The assigned pairs by ascending track row; the rest, ascending.
+    """
+    T, P = shape
+    rows = np.asarray(rows, dtype=np.intp)
+    cols = np.asarray(cols, dtype=np.intp)
+    cost = np.asarray(cost, dtype=float)
+    g = cost <= gamma
+    r, c = _pairs_assignment(associator, rows[g], cols[g], cost[g])
+    return r, c, _free(r, T), _free(c, P)
+
+
 def assign_pairs_confirmed_first(
     associator: Associator, rows: ArrayLike, cols: ArrayLike, cost: ArrayLike,
     shape: tuple[int, int], gamma: float, confirmed: ArrayLike,
 ) -> tuple[IntArray, IntArray, IntArray, IntArray]:
     """:func:`assign_confirmed_first` of a sparse cost: the pairs ``(rows, cols)`` only.
 
-    The cost matrix is ``cost`` at the pairs and ``inf`` elsewhere.  Only the
-    tracks and plots of some pair take part (the others cannot be assigned):
-    the associator sees that compact matrix, rows and columns in their
-    original order, which gives :class:`GlobalNearestNeighbour` and
-    :class:`NearestNeighbour` exactly their answer on the whole matrix (they
-    look at gated pairs only) at the cost of the pairs, not of ``T x P``.
+    As :func:`assign_pairs`, in two stages: the confirmed tracks first, then
+    the tentative ones with the plots left.
 
     Parameters
     ----------
@@ -416,54 +509,16 @@ def assign_pairs_confirmed_first(
     T, P = shape
     rows = np.asarray(rows, dtype=np.intp)
     cols = np.asarray(cols, dtype=np.intp)
-    confirmed = np.asarray(confirmed, dtype=bool)
-    if (isinstance(associator, NearestNeighbour) or (
-            isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None)):
-        quick = _one_to_one_stages(rows, cols, np.asarray(cost, dtype=float), T, P, gamma,
-                                   confirmed)
-        if quick is not None:
-            return quick
-    ur, ir = np.unique(rows, return_inverse=True)
-    uc, ic = np.unique(cols, return_inverse=True)
-    d2 = np.full((ur.size, uc.size), np.inf)
-    d2[ir, ic] = cost
-    r, c, _, _ = assign_confirmed_first(associator, d2, gamma, confirmed[ur])
-    r, c = ur[r], uc[c]
-    free_t = np.ones(T, dtype=bool)
-    free_t[r] = False
-    free_p = np.ones(P, dtype=bool)
-    free_p[c] = False
-    return r, c, np.flatnonzero(free_t), np.flatnonzero(free_p)
-
-
-def _one_to_one_stages(
-    rows: IntArray, cols: IntArray, cost: Array, T: int, P: int, gamma: float,
-    confirmed: BoolArray,
-) -> tuple[IntArray, IntArray, IntArray, IntArray] | None:
-    """:func:`assign_pairs_confirmed_first` when each stage's gated pairs are one-to-one.
-
-    Then greedy and global NN (without an unassigned cost) both take exactly those
-    pairs (:func:`global_nearest_neighbour`'s shortcut); ``None`` when a stage has
-    a track or a plot in two gated pairs (or the rows are not ascending), for
-    the general path.
-    """
-    if (rows[1:] < rows[:-1]).any():
-        return None
-    gated = cost <= gamma
-    used_p = np.zeros(P, dtype=bool)
-    used_t = np.zeros(T, dtype=bool)
-    out_r, out_c = [], []
-    for stage in (confirmed[rows], ~confirmed[rows]):
-        sel = gated & stage & ~used_p[cols]
-        r, c = rows[sel], cols[sel]
-        if (r[1:] == r[:-1]).any():
-            return None
-        used_p[c] = True
-        if np.count_nonzero(used_p) != sum(x.size for x in out_c) + c.size:
-            return None  # a plot in two of the stage's pairs
-        used_t[r] = True
-        out_r.append(r)
-        out_c.append(c)
-    r, c = np.concatenate(out_r), np.concatenate(out_c)
+    cost = np.asarray(cost, dtype=float)
+    conf = np.asarray(confirmed, dtype=bool)[rows]
+    g = cost <= gamma
+    s1 = g & conf
+    r1, c1 = _pairs_assignment(associator, rows[s1], cols[s1], cost[s1])
+    taken = np.zeros(P, dtype=bool)
+    taken[c1] = True
+    s2 = g & ~conf & ~taken[cols]
+    r2, c2 = _pairs_assignment(associator, rows[s2], cols[s2], cost[s2])
+    r, c = np.concatenate((r1, r2)), np.concatenate((c1, c2))
     order = np.argsort(r, kind="stable")
-    return r[order], c[order], np.flatnonzero(~used_t), np.flatnonzero(~used_p)
+    r, c = r[order], c[order]
+    return r, c, _free(r, T), _free(c, P)

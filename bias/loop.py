@@ -48,6 +48,7 @@ from mudeca.association.assign import (
     GlobalNearestNeighbour,
     NearestNeighbour,
     assign_confirmed_first,
+    assign_pairs,
     assign_pairs_confirmed_first,
 )
 from mudeca.association.gating import gate_threshold, polar_nis_within
@@ -314,12 +315,9 @@ class MuDecaLoop:
         if len(tt):
             accel = c.accel_psd_rotating if sector else c.accel_std
             zm = z[:, :m]
-            # NIS of every pair that can be inside the widest gate used below (else inf)
-            # a sector's pairs stay sparse with the associators that look at gated pairs only
-            sparse = sector and self.sweep.rotating(s) and isinstance(c.association, _PAIRWISE)
+            # NIS of the pairs that can be inside the widest gate used below (elsewhere inf)
             compiled = sector_kernel.AVAILABLE and c.track_filter is BatchEKF
-            kernel = sector and compiled
-            if kernel:
+            if sector and compiled:
                 rows, cols, nis, seen_as = sector_kernel.sector_gate(
                     tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], zm, t, gamma_init,
                     accel, c.sweep_margin, self._RX[s])
@@ -329,23 +327,31 @@ class MuDecaLoop:
                     accel, c.sweep_margin)
                 nis = pair_nis(c.track_filter(), tt, sensor, self._RX[s],
                                plots.time, zm, rows, cols, accel)
-            if sector and not sparse:
-                d2 = np.full((len(tt), len(plots)), np.inf)
-                d2[rows, cols] = nis
-            elif not sector:
-                if compiled:
-                    pred, d2 = scan_kernel.scan_gate(tt, t, sensor, self._RX[s], zm, gamma_init,
-                                                     accel)
-                else:
-                    tt.predict(t, accel_std=accel)
-                    pred = tt.measurement_prediction(sensor, self._RX[s])
-                    d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
+            elif compiled:
+                pred, rows, cols, nis = scan_kernel.scan_gate(tt, t, sensor, self._RX[s], zm,
+                                                              gamma_init, accel)
                 seen_as = pred.zhat
-            if sparse:
+            else:
+                tt.predict(t, accel_std=accel)
+                pred = tt.measurement_prediction(sensor, self._RX[s])
+                d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
+                rows, cols = np.nonzero(d2 != np.inf)
+                nis = d2[rows, cols]
+                seen_as = pred.zhat
+            # the associators that look at gated pairs only take the pairs as they are
+            sparse = isinstance(c.association, _PAIRWISE)
+            shape = (len(tt), len(plots))
+            if not sparse:
+                d2 = np.full(shape, np.inf)
+                d2[rows, cols] = nis
+            rotating = self.sweep.rotating(s)
+            if sparse and rotating:
                 r_a, p_a, unassigned_tracks, unassigned = assign_pairs_confirmed_first(
-                    c.association, rows, cols, nis, (len(tt), len(plots)), gamma,
-                    tt.confirmed)
-            elif self.sweep.rotating(s):
+                    c.association, rows, cols, nis, shape, gamma, tt.confirmed)
+            elif sparse:
+                r_a, p_a, unassigned_tracks, unassigned = assign_pairs(
+                    c.association, rows, cols, nis, shape, gamma)
+            elif rotating:
                 r_a, p_a, unassigned_tracks, unassigned = assign_confirmed_first(
                     c.association, d2, gamma, tt.confirmed)
             else:
@@ -353,7 +359,7 @@ class MuDecaLoop:
                 r_a, p_a = a.track_rows, a.plot_cols
                 unassigned_tracks, unassigned = a.unassigned_tracks, a.unassigned_plots
             missed = self._missed(s, t, unassigned_tracks, seen_as)
-            if sector and r_a.size and kernel:
+            if sector and r_a.size and compiled:
                 sector_kernel.predict_update(tt, r_a, plots.time[p_a], zm[p_a], sensor,
                                              self._RX[s], accel)
                 tt.record_scan(r_a, missed, s)

@@ -143,10 +143,12 @@ def test_scan_kernels_match_predict_gate_and_update(two_d):
     ref.predict(12.5, accel_std=20.0)
     rp = ref.measurement_prediction(sen, noise)
     rd2 = polar_nis_within(rp.zhat, zs, rp.S, rp.S_inv, 16.3)
-    kp, kd2 = scan_kernel.scan_gate(tt, 12.5, sen, noise, zs, 16.3, 20.0)
-    assert np.isfinite(rd2).sum() > 10
-    np.testing.assert_array_equal(np.isfinite(kd2), np.isfinite(rd2))
-    np.testing.assert_allclose(kd2[np.isfinite(rd2)], rd2[np.isfinite(rd2)], rtol=1e-9)
+    kp, kr, kc, knis = scan_kernel.scan_gate(tt, 12.5, sen, noise, zs, 16.3, 20.0)
+    rr, rc = np.nonzero(np.isfinite(rd2))
+    assert rr.size > 10
+    np.testing.assert_array_equal(kr, rr)
+    np.testing.assert_array_equal(kc, rc)
+    np.testing.assert_allclose(knis, rd2[rr, rc], rtol=1e-9)
     np.testing.assert_allclose(kp.zhat, rp.zhat, rtol=1e-12)
     np.testing.assert_allclose(kp.Hp, rp.Hp, rtol=1e-12, atol=1e-18)
     for a, b in ((kp.S, rp.S), (kp.S_inv, rp.S_inv)):  # in units of sqrt(S_ii S_jj)

@@ -45,7 +45,7 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
     Hp = np.empty((nt, m, 3))
     S = np.empty((nt, m, m))
     Si = np.empty((nt, m, m))
-    d2 = np.full((nt, npl), np.inf)
+    count = 0
     u = np.empty(3)
     J = np.zeros((3, 3))
     HP = np.empty((3, 3))
@@ -112,7 +112,16 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
             for e in range(c + 1, m):
                 S[i, c, e] = S[i, e, c] = 0.5 * (S[i, c, e] + S[i, e, c])
         _inverse(S[i], Si[i], m)
-        # the NIS where the range difference alone does not exceed the bound
+        lim = bound * S[i, 0, 0]  # the range difference alone exceeds the bound: no pair
+        for j in range(npl):
+            dr = z[j, 0] - zhat[i, 0]
+            if dr * dr <= lim:
+                count += 1
+    rows = np.empty(count, dtype=np.intp)
+    cols = np.empty(count, dtype=np.intp)
+    nis = np.empty(count)
+    k = 0
+    for i in range(nt):
         lim = bound * S[i, 0, 0]
         for j in range(npl):
             dr = z[j, 0] - zhat[i, 0]
@@ -126,8 +135,11 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
             for c in range(m):
                 for e in range(m):
                     acc += nu[c] * Si[i, c, e] * nu[e]
-            d2[i, j] = acc
-    return zhat, Hp, S, Si, d2
+            rows[k] = i
+            cols[k] = j
+            nis[k] = acc
+            k += 1
+    return zhat, Hp, S, Si, rows, cols, nis
 
 
 def _scan_update(x, P, rows, z, zhat, Hp, S, Si):  # pragma: no cover - compiled
@@ -152,7 +164,7 @@ if AVAILABLE:
 def scan_gate(
     tracks: TrackTable, t: float, sensor: Sensor, noise: Array, z: Array, bound: float,
     accel: float,
-) -> tuple[MeasurementPrediction, Array]:
+) -> tuple[MeasurementPrediction, IntArray, IntArray, Array]:
     """Predict every track to ``t``, predict its plot by ``sensor`` and gate the scan ``z``.
 
     Parameters
@@ -174,18 +186,21 @@ def scan_gate(
     -------
     MeasurementPrediction
         Of every track.
-    ndarray, shape (T, P)
-        :func:`~mudeca.association.gating.polar_nis_within` of the scan.
+    rows, cols : ndarray of int
+        The pairs (track row, plot) where
+        :func:`~mudeca.association.gating.polar_nis_within` is finite, by row then plot.
+    nis : ndarray
+        Their NIS (``polar_nis_within`` there).
     """
     if not AVAILABLE:  # pragma: no cover
         raise RuntimeError("numba is not available")
-    zhat, Hp, S, Si, d2 = _scan_gate(
+    zhat, Hp, S, Si, rows, cols, nis = _scan_gate(
         tracks.x, tracks.P, tracks.t, float(t), np.asarray(sensor.position, dtype=float),
         np.ascontiguousarray(sensor.rotation, dtype=float),
         np.ascontiguousarray(noise, dtype=float), np.ascontiguousarray(z, dtype=float),
         float(bound), float(accel))
     tracks.time = max(tracks.time, float(t))
-    return MeasurementPrediction(zhat, Hp, S, Si), d2
+    return MeasurementPrediction(zhat, Hp, S, Si), rows, cols, nis
 
 
 def scan_update(tracks: TrackTable, rows: IntArray, z: Array,

@@ -416,14 +416,12 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     graph = coo_matrix((np.ones(r.size), (ir, nr + ic)), shape=(nr + uc.size,) * 2)
     _, comp = connected_components(graph, directed=False)
     comp = comp[ir]  # per pair
-    order = np.argsort(comp, kind="stable")
+    lone = np.bincount(comp)[comp] == 1
+    out_r, out_c = [r[lone]], [c[lone]]  # a component of one pair: that pair
+    multi = np.flatnonzero(~lone)
+    order = multi[np.argsort(comp[multi], kind="stable")]
     cuts = np.flatnonzero(np.diff(comp[order])) + 1
-    out_r, out_c = [], []
-    for grp in np.split(order, cuts):
-        if grp.size == 1:
-            out_r.append(r[grp])
-            out_c.append(c[grp])
-            continue
+    for grp in np.split(order, cuts) if order.size else ():
         gr, jr = np.unique(r[grp], return_inverse=True)
         gc, jc = np.unique(c[grp], return_inverse=True)
         C = np.full((gr.size, gc.size), np.inf)

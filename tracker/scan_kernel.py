@@ -46,6 +46,10 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
     S = np.empty((nt, m, m))
     Si = np.empty((nt, m, m))
     count = 0
+    order = np.argsort(z[:, 0])
+    zr = z[order, 0]  # the plots' ranges, ascending
+    lo = np.empty(nt, dtype=np.intp)
+    hi = np.empty(nt, dtype=np.intp)
     u = np.empty(3)
     J = np.zeros((3, 3))
     HP = np.empty((3, 3))
@@ -112,22 +116,26 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
             for e in range(c + 1, m):
                 S[i, c, e] = S[i, e, c] = 0.5 * (S[i, c, e] + S[i, e, c])
         _inverse(S[i], Si[i], m)
-        lim = bound * S[i, 0, 0]  # the range difference alone exceeds the bound: no pair
-        for j in range(npl):
-            dr = z[j, 0] - zhat[i, 0]
-            if dr * dr <= lim:
-                count += 1
+        lo[i], hi[i], n_i = _window(zr, order, z, zhat[i, 0], bound * S[i, 0, 0])
+        count += n_i
     rows = np.empty(count, dtype=np.intp)
     cols = np.empty(count, dtype=np.intp)
     nis = np.empty(count)
+    buf = np.empty(npl, dtype=np.intp)
     k = 0
     for i in range(nt):
         lim = bound * S[i, 0, 0]
-        for j in range(npl):
+        n_i = 0
+        for q in range(lo[i], hi[i]):  # the plots whose range difference may pass, ...
+            j = order[q]
             dr = z[j, 0] - zhat[i, 0]
-            if not dr * dr <= lim:
-                continue
-            nu[0] = dr
+            if dr * dr <= lim:
+                buf[n_i] = j
+                n_i += 1
+        cand = np.sort(buf[:n_i])  # ... by plot, as numpy's nonzero
+        for q in range(n_i):
+            j = cand[q]
+            nu[0] = z[j, 0] - zhat[i, 0]
             nu[1] = _wrap_diff(z[j, 1] - zhat[i, 1])
             if m == 3:
                 nu[2] = z[j, 2] - zhat[i, 2]
@@ -140,6 +148,21 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
             nis[k] = acc
             k += 1
     return zhat, Hp, S, Si, rows, cols, nis
+
+
+def _window(zr, order, z, r, lim):  # pragma: no cover - compiled
+    """Plots (positions in ``order``) whose range difference to ``r`` may have a square
+    of at most ``lim``: a window a little wider than ``sqrt(lim)`` on the sorted
+    ranges ``zr``, then the exact test (``polar_nis_within``'s) counts them."""
+    w = math.sqrt(lim) * (1.0 + 1e-9) + 1e-9 if lim >= 0.0 else 0.0
+    lo = np.searchsorted(zr, r - w, side="left")
+    hi = np.searchsorted(zr, r + w, side="right")
+    n = 0
+    for q in range(lo, hi):
+        dr = z[order[q], 0] - r
+        if dr * dr <= lim:
+            n += 1
+    return lo, hi, n
 
 
 def _scan_update(x, P, rows, z, zhat, Hp, S, Si):  # pragma: no cover - compiled
@@ -157,6 +180,7 @@ def _scan_update(x, P, rows, z, zhat, Hp, S, Si):  # pragma: no cover - compiled
 if AVAILABLE:
     from numba import njit
 
+    _window = njit(cache=True)(_window)
     _scan_gate = njit(cache=True)(_scan_gate)
     _scan_update = njit(cache=True)(_scan_update)
 

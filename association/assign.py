@@ -384,6 +384,11 @@ def assign_confirmed_first(
 
 
 
+#: Largest compact matrix (tracks x plots of some gated pair) GNN solves whole; beyond,
+#: component by component (the graph search costs more than a small solve).
+_COMPACT_CELLS = 4096
+
+
 def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
                       cost: Array) -> tuple[IntArray, IntArray]:
     """The associator's assignment over the gated pairs ``(r, c)`` alone, by ascending row.
@@ -393,18 +398,18 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     criterion (the most pairs, then the least cost) adds up over components,
     and a component of one pair is taken as it is.  Anything else gets the
     compact matrix of the tracks and plots of some pair (rows and columns in
-    their order; ``inf`` elsewhere).
+    their order; ``inf`` elsewhere), and so does GNN on a small problem (at most
+    ``_COMPACT_CELLS`` cells: exactly the matrix :func:`global_nearest_neighbour`
+    itself would solve).
     """
     if r.size == 0:
         return r, c
     gnn = isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None
+    if (gnn or isinstance(associator, NearestNeighbour)) and _one_to_one(r, c):
+        return r, c  # both take every pair
     ur, ir = np.unique(r, return_inverse=True)
     uc, ic = np.unique(c, return_inverse=True)
-    if (gnn or isinstance(associator, NearestNeighbour)) and ur.size == r.size \
-            and uc.size == c.size:  # one-to-one: both take every pair
-        order = np.argsort(r, kind="stable")
-        return r[order], c[order]
-    if not gnn:
+    if not gnn or ur.size * uc.size <= _COMPACT_CELLS:
         C = np.full((ur.size, uc.size), np.inf)
         C[ir, ic] = cost
         a = associator.assign(C, np.isfinite(C))
@@ -432,6 +437,16 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     rr, cc = np.concatenate(out_r), np.concatenate(out_c)
     order = np.argsort(rr, kind="stable")
     return rr[order], cc[order]
+
+
+def _one_to_one(r: IntArray, c: IntArray) -> bool:
+    """Rows strictly ascending (so, distinct) and columns distinct."""
+    if r.size < 2:
+        return True
+    if not (r[1:] > r[:-1]).all():
+        return False
+    cs = np.sort(c)
+    return bool((cs[1:] != cs[:-1]).all())
 
 
 def _free(used: IntArray, n: int) -> IntArray:

@@ -57,6 +57,7 @@ from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
+from mudeca.tracker import compiled as _compiled
 from mudeca.tracker import scan_kernel, sector_kernel
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
@@ -316,7 +317,7 @@ class MuDecaLoop:
             accel = c.accel_psd_rotating if sector else c.accel_std
             zm = z[:, :m]
             # NIS of the pairs that can be inside the widest gate used below (elsewhere inf)
-            compiled = sector_kernel.AVAILABLE and c.track_filter is BatchEKF
+            compiled = _compiled.USE and c.track_filter is BatchEKF
             if sector and compiled:
                 rows, cols, nis, seen_as = sector_kernel.sector_gate(
                     tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], zm, t, gamma_init,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mudeca.association.assign as assign_module
 from mudeca.association.assign import (
     GlobalNearestNeighbour,
     NearestNeighbour,
@@ -34,10 +35,12 @@ def _scene(seed, T=60, P=50):
     return d2, rows, cols, d2[rows, cols], rng.random(T) < 0.7
 
 
+@pytest.mark.parametrize("cells", [0, 4096])  # GNN by components / on the compact matrix
 @pytest.mark.parametrize("assoc", [GlobalNearestNeighbour(), NearestNeighbour(),
                                    GlobalNearestNeighbour(unassigned_cost=GAMMA / 2)])
 @pytest.mark.parametrize("seed", range(8))
-def test_assign_pairs_is_the_dense_assignment(assoc, seed):
+def test_assign_pairs_is_the_dense_assignment(assoc, seed, cells, monkeypatch):
+    monkeypatch.setattr(assign_module, "_COMPACT_CELLS", cells)
     d2, rows, cols, nis, _ = _scene(seed)
     a = assoc.assign(d2, d2 <= GAMMA)
     r, c, ft, fp = assign_pairs(assoc, rows, cols, nis, d2.shape, GAMMA)
@@ -48,9 +51,11 @@ def test_assign_pairs_is_the_dense_assignment(assoc, seed):
     np.testing.assert_array_equal(fp, a.unassigned_plots)
 
 
+@pytest.mark.parametrize("cells", [0, 4096])
 @pytest.mark.parametrize("assoc", [GlobalNearestNeighbour(), NearestNeighbour()])
 @pytest.mark.parametrize("seed", range(8))
-def test_assign_pairs_confirmed_first_is_the_dense_one(assoc, seed):
+def test_assign_pairs_confirmed_first_is_the_dense_one(assoc, seed, cells, monkeypatch):
+    monkeypatch.setattr(assign_module, "_COMPACT_CELLS", cells)
     d2, rows, cols, nis, confirmed = _scene(seed)
     want = assign_confirmed_first(assoc, d2, GAMMA, confirmed)
     got = assign_pairs_confirmed_first(assoc, rows, cols, nis, d2.shape, GAMMA, confirmed)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mudeca.bias.loop import run_loop
-from mudeca.tracker import sector_kernel
+from mudeca.tracker import compiled, sector_kernel
 from mudeca.tracker.beams import BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.sectors import pair_nis, sector_pairs
@@ -22,7 +22,7 @@ from mudeca.tracker.sensors import SensorSet, make_sensor
 from mudeca.tracker.tracks import TrackTable
 from tests.synthetic import SIG3, _rotating_plots
 
-pytestmark = pytest.mark.skipif(not sector_kernel.AVAILABLE, reason="numba not available")
+pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason="numba not available")
 
 MU = np.array([150.0, np.radians(0.4), np.radians(-0.3)])
 
@@ -87,7 +87,7 @@ def test_loop_with_kernel_matches_numpy_path(two_d, monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fast = run_loop(plots, sensors, "gls", fuse=False)
-        monkeypatch.setattr(sector_kernel, "AVAILABLE", False)
+        monkeypatch.setattr(compiled, "USE", False)
         ref = run_loop(plots, sensors, "gls", fuse=False)
     assert (ref.labels[truth >= 0] >= 0).mean() > 0.6  # the scene is tracked
     np.testing.assert_array_equal(fast.labels, ref.labels)
@@ -174,8 +174,22 @@ def test_synchronous_loop_with_kernels_matches_numpy_path(name, monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fast = run_loop(plots, sim.sensors, "gls")
-        monkeypatch.setattr(sector_kernel, "AVAILABLE", False)
+        monkeypatch.setattr(compiled, "USE", False)
         ref = run_loop(plots, sim.sensors, "gls")
     assert (ref.labels >= 0).mean() > 0.5
     np.testing.assert_array_equal(fast.labels, ref.labels)
     np.testing.assert_allclose(fast.estimate.vector, ref.estimate.vector, rtol=1e-9, atol=1e-12)
+
+
+def test_initial_state_kernel_matches_numpy(monkeypatch):
+    from mudeca.tracker.track_rules import Initiator
+
+    sensors = _sensors()
+    plots, _ = _scene(sensors, duration=20.0)
+    ini = Initiator()
+    x0, P0, t0 = ini.initial_state(plots, sensors)
+    monkeypatch.setattr(compiled, "USE", False)
+    rx, rP, rt = ini.initial_state(plots, sensors)
+    np.testing.assert_allclose(x0, rx, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(P0, rP, rtol=1e-9, atol=1e-12 * np.abs(rP).max())
+    np.testing.assert_array_equal(t0, rt)

@@ -9,9 +9,8 @@ is the filter part of :meth:`TrackTable.update
 <mudeca.tracker.tracks.TrackTable.update>` (the bookkeeping,
 :meth:`~mudeca.tracker.tracks.TrackTable.record_scan`, stays the caller's).  The
 numpy functions are the reference and document the model; the kernels follow
-them operation for operation (see :mod:`mudeca.tracker.sector_kernel`, whose
-``AVAILABLE`` switch they share), ``tests/test_sector_kernel.py`` checks them
-against it.
+them operation for operation (the switch: :mod:`mudeca.tracker.compiled`);
+``tests/test_sector_kernel.py`` checks them against it.
 """
 
 from __future__ import annotations
@@ -21,9 +20,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from mudeca.tracker.compiled import AVAILABLE, jit
 from mudeca.tracker.ekf import MeasurementPrediction
 from mudeca.tracker.sector_kernel import (
-    AVAILABLE,
     _inverse,
     _kalman_update,
     _wrap_azimuth,
@@ -177,12 +176,9 @@ def _scan_update(x, P, rows, z, zhat, Hp, S, Si):  # pragma: no cover - compiled
         _kalman_update(x, P, i, nu, Hp[i], S[i], Si[i], m)
 
 
-if AVAILABLE:
-    from numba import njit
-
-    _window = njit(cache=True)(_window)
-    _scan_gate = njit(cache=True)(_scan_gate)
-    _scan_update = njit(cache=True)(_scan_update)
+_window = jit(_window)
+_scan_gate = jit(_scan_gate)
+_scan_update = jit(_scan_update)
 
 
 def scan_gate(

@@ -12,19 +12,19 @@ sums inside the small matrix products (sensor frame, ``H P H^T``, the NIS)
 may round differently (BLAS may fuse multiply-adds), i.e. in the last bits.
 ``tests/test_sector_kernel.py`` checks the kernel against the reference.
 
-Without numba (or with ``MUDECA_NUMBA=0`` in the environment) :data:`AVAILABLE`
-is False and the loop runs the numpy path.
+Without numba (or with ``MUDECA_NUMBA=0`` in the environment) the loop runs the
+numpy path (:mod:`mudeca.tracker.compiled`).
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.tracker.beams import TWO_PI, BeamSweep
+from mudeca.tracker.compiled import AVAILABLE, jit
 from mudeca.tracker.sensors import Sensor
 from mudeca.tracker.tracks import TrackTable
 
@@ -33,14 +33,6 @@ IntArray = NDArray[np.intp]
 
 __all__ = ["AVAILABLE", "predict_update", "sector_gate"]
 
-try:
-    if os.environ.get("MUDECA_NUMBA", "1") == "0":
-        raise ImportError("disabled by MUDECA_NUMBA=0")
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency; the numpy path remains
-    AVAILABLE = False
-else:
-    AVAILABLE = True
 
 
 def _wrap_diff(d: float) -> float:
@@ -326,14 +318,13 @@ def _inverse(S, Si, m):  # pragma: no cover - compiled
         Si[2, 2] = (sa * sd - sb * sb) / det
 
 
-if AVAILABLE:
-    _wrap_diff = njit(cache=True)(_wrap_diff)
-    _wrap_azimuth = njit(cache=True)(_wrap_azimuth)
-    _wrap_angle = njit(cache=True)(_wrap_angle)
-    _inverse = njit(cache=True)(_inverse)
-    _kalman_update = njit(cache=True)(_kalman_update)
-    _gate = njit(cache=True)(_gate)
-    _predict_update = njit(cache=True)(_predict_update)
+_wrap_diff = jit(_wrap_diff)
+_wrap_azimuth = jit(_wrap_azimuth)
+_wrap_angle = jit(_wrap_angle)
+_inverse = jit(_inverse)
+_kalman_update = jit(_kalman_update)
+_gate = jit(_gate)
+_predict_update = jit(_predict_update)
 
 
 def sector_gate(

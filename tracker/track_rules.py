@@ -19,6 +19,8 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import NDArray
 
+from mudeca.tracker import compiled
+from mudeca.tracker.init_kernel import initial_state_3d
 from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, polar_jacobian
 from mudeca.tracker.motion import DIM_X
 from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
@@ -106,9 +108,13 @@ class Initiator:
         t0 : ndarray, shape (k,)
             The plot times.
         """
+        s = plots.sensor
+        if (geometry is None and compiled.USE and len(plots) and sensors.is_3d[s].all()
+                and not sensors.is_adsb[s].any()):
+            x0, P0 = initial_state_3d(plots.z, s, sensors, self.max_speed**2 / 3.0)
+            return x0, P0, np.asarray(plots.time, dtype=float).copy()
         geom = plot_geometry(plots, sensors) if geometry is None else geometry
         k = len(plots)
-        s = plots.sensor
         x0 = np.zeros((k, DIM_X))
         x0[:, :3] = geom.q
         P0 = np.zeros((k, DIM_X, DIM_X))

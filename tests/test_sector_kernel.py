@@ -193,3 +193,31 @@ def test_initial_state_kernel_matches_numpy(monkeypatch):
     np.testing.assert_allclose(x0, rx, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(P0, rP, rtol=1e-9, atol=1e-12 * np.abs(rP).max())
     np.testing.assert_array_equal(t0, rt)
+
+
+def test_record_scan_kernel_matches_numpy(monkeypatch):
+    import copy
+
+    from mudeca.tracker.tracks import TrackTable as Table
+
+    sensors = _sensors()
+    plots, _ = _scene(sensors, duration=30.0)
+    first = np.flatnonzero(plots.time < 12.0)
+    tt = Table(20.0, revisit=[4.8, 6.0])
+    tt.initiate(plots.take(first), sensors, speed_gate=True, confirm_m=2)
+    rng = np.random.default_rng(4)
+    tt._ekf.x[:, 3:5] = rng.normal(0, 250.0, (len(tt), 2))  # some beyond max_speed
+    ref = copy.deepcopy(tt)
+    for k in range(6):
+        perm = rng.permutation(len(tt))
+        hit, miss = np.sort(perm[: len(tt) // 3]), np.sort(perm[len(tt) // 3: len(tt) // 2])
+        s = [0, 1, None][k % 3]
+        tt.record_scan(hit, miss, s)
+        with monkeypatch.context() as mp:
+            mp.setattr(compiled, "USE", False)
+            ref.record_scan(hit, miss, s)
+        for name in Table._META:
+            np.testing.assert_array_equal(getattr(tt, name), getattr(ref, name), err_msg=name)
+        np.testing.assert_array_equal(tt.ever_confirmed(np.arange(len(tt))),
+                                      ref.ever_confirmed(np.arange(len(tt))))
+    assert 0 < tt.confirmed.sum() < len(tt)

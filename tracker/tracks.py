@@ -44,6 +44,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mudeca.tracker import book_kernel, compiled
 from mudeca.tracker.ekf import BatchEKF, MeasurementPrediction
 from mudeca.tracker.measurement import (
     wrap_angle_inplace,
@@ -323,8 +324,13 @@ class TrackTable:
         given; a miss: ``misses += 1``.  Both shift the M-of-N history and count
         an opportunity, and tracks that pass M of N are confirmed.  ``hit_rows``
         and ``miss_rows`` are disjoint; no filter update (:meth:`update` books
-        a whole scan through this, as whole-table array operations).
+        a whole scan through this, as whole-table array operations; with
+        :data:`mudeca.tracker.compiled.USE`, in one compiled pass:
+        :func:`mudeca.tracker.book_kernel.record_scan`).
         """
+        if compiled.USE:
+            book_kernel.record_scan(self, hit_rows, miss_rows, sensor_index)
+            return
         T = len(self)
         hit = np.zeros(T, dtype=bool)
         hit[hit_rows] = True

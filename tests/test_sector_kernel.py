@@ -221,3 +221,32 @@ def test_record_scan_kernel_matches_numpy(monkeypatch):
         np.testing.assert_array_equal(tt.ever_confirmed(np.arange(len(tt))),
                                       ref.ever_confirmed(np.arange(len(tt))))
     assert 0 < tt.confirmed.sum() < len(tt)
+
+
+def test_prune_kernel_matches_numpy(monkeypatch):
+    import copy
+
+    from mudeca.tracker.tracks import TrackTable as Table
+
+    sensors = _sensors()
+    plots, _ = _scene(sensors, duration=40.0)
+    rng = np.random.default_rng(6)
+    tt = Table(20.0, revisit=[4.8, np.nan])
+    for t0 in (0.0, 10.0, 20.0, 30.0):  # tracks started at four times
+        tt.initiate(plots.take(np.flatnonzero((plots.time >= t0) & (plots.time < t0 + 3))),
+                    sensors)
+    for _ in range(3):  # hits, misses and some confirmations
+        perm = rng.permutation(len(tt))
+        tt.record_scan(np.sort(perm[:len(tt) // 2]), np.sort(perm[len(tt) // 2:][:5]),
+                       int(rng.integers(2)))
+    for now in (12.0, 25.0, 40.0, 60.0, 90.0):
+        ref = copy.deepcopy(tt)
+        got = tt.prune(now)
+        with monkeypatch.context() as mp:
+            mp.setattr(compiled, "USE", False)
+            want = ref.prune(now)
+        np.testing.assert_array_equal(got, want)
+        for name in Table._META:
+            np.testing.assert_array_equal(getattr(tt, name), getattr(ref, name), err_msg=name)
+        np.testing.assert_array_equal(tt.x, ref.x)
+    assert len(tt) < 20

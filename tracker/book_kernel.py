@@ -1,4 +1,4 @@
-"""A compiled (numba) kernel of a scan's bookkeeping: :func:`record_scan`.
+"""Compiled (numba) kernels of a scan's bookkeeping: :func:`record_scan`, :func:`deletions`.
 
 :meth:`TrackTable.record_scan <mudeca.tracker.tracks.TrackTable.record_scan>`
 (hits, misses, the M-of-N history, opportunities, last update, the sensor's
@@ -15,7 +15,7 @@ import numpy as np
 
 from mudeca.tracker.compiled import jit
 
-__all__ = ["record_scan"]
+__all__ = ["deletions", "record_scan"]
 
 
 def _record(hit_rows, miss_rows, s, hits, misses, history, opportunities, last_update, t,
@@ -88,3 +88,48 @@ def record_scan(table, hit_rows, miss_rows, sensor_index: int | None) -> None:
             table.history, table.opportunities, table.last_update, table.t, table.seen_by,
             table.last_seen, table.status, table.confirm_m, table.speed_gated, table.x,
             float(table.initiator.max_speed) ** 2, table._ever, table.track_id, mask)
+
+
+def _kill(status, misses, last_update, now, seen_by, revisit, opportunities, tentative_max,
+          max_misses, max_coast, revolutions, confirm_n):  # pragma: no cover - compiled
+    T = status.size
+    kill = np.zeros(T, dtype=np.bool_)
+    n = 0
+    for r in range(T):
+        tentative = status[r] == 0
+        k = misses[r] >= (tentative_max if tentative else max_misses)
+        age = now - last_update[r]
+        if not k and age > max_coast:  # only then can the per-track coast limit matter
+            longest = -np.inf  # the longest revisit among the sensors that have seen it
+            for j in range(revisit.size):
+                if (seen_by[r] >> j) & 1 == 1 and not np.isnan(revisit[j]):
+                    longest = max(longest, revisit[j])
+            limit = max_coast if longest == -np.inf else np.fmax(max_coast, revolutions * longest)
+            k = age > limit
+        if not k and tentative and opportunities[r] >= confirm_n:
+            k = True
+        kill[r] = k
+        n += k
+    return kill, n
+
+
+_kill = jit(_kill)
+
+
+def deletions(table, now: float) -> np.ndarray | None:
+    """The rows :meth:`TrackTable.prune <mudeca.tracker.tracks.TrackTable.prune>`
+    deletes at ``now`` (a mask; ``None`` when none), for the default
+    :class:`~mudeca.tracker.track_rules.Deleter` rules, in one compiled pass.
+
+    Parameters
+    ----------
+    table : TrackTable
+    now : float
+        s.
+    """
+    d = table.deleter
+    kill, n = _kill(table.status, table.misses, table.last_update, float(now), table.seen_by,
+                    table.revisit, table.opportunities, int(d.tentative_max_misses),
+                    int(d.max_misses), float(d.max_coast), float(d.max_coast_revolutions),
+                    int(table.initiator.confirm_n))
+    return kill if n else None

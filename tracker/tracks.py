@@ -442,6 +442,12 @@ class TrackTable:
             The deleted track ids.  Remaining rows are compacted (order kept).
         """
         now = self.time if now is None else float(now)
+        if len(self) and compiled.USE and type(self.deleter).to_delete is Deleter.to_delete \
+                and type(self.deleter).coast_limit is Deleter.coast_limit:
+            kill = book_kernel.deletions(self, now)
+            if kill is None:
+                return np.zeros(0, dtype=np.int64)
+            return self._delete(kill)
         if len(self) == 0 or self.deleter.none_to_delete(self.status, self.misses,
                                                           self.last_update, now):
             # (every track is confirmed then: the tentative M-of-N rule below selects
@@ -458,6 +464,10 @@ class TrackTable:
         kill |= (self.status == TrackStatus.TENTATIVE) & (
             self.opportunities >= self.initiator.confirm_n
         )
+        return self._delete(kill)
+
+    def _delete(self, kill: NDArray[np.bool_]) -> NDArray[np.int64]:
+        """Delete the rows of mask ``kill`` (compacting, order kept); their ids."""
         deleted = self.track_id[kill]
         if deleted.size:
             self._ekf.remove(np.flatnonzero(kill))

@@ -288,7 +288,9 @@ class MuDecaLoop:
                              & (zhat[:, 0] <= self._max_range[s]))
         tt.checked(due, s, crossed[due])
         late = due[tt.last_seen[due, s] < crossed[due] - 0.5 * T]
-        return np.intersect1d(late, unassigned, assume_unique=True)
+        free = np.zeros(len(tt), dtype=bool)
+        free[unassigned] = True
+        return late[free[late]]  # (ascending, as np.intersect1d)
 
 
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array,

@@ -11,9 +11,15 @@ core, at a 1 s plot period (ATC-like: two scans and one estimator update per
 second of data) and a 0.1 s one (the paper's shipborne rate).  The issue's
 target is 1e5 plots/s at 50 targets.
 
-    python benchmarks/bench_loop.py [--duration 300] [--targets 10 50] [--periods 1.0 0.1]
-                                    [--repeat 3] [--estimator gls]
+``--numpy``: the loop's numpy reference path instead of its compiled kernels
+(:mod:`mudeca.tracker.compiled`; the same labels and estimates).  The kernels
+are compiled once per installation (cached); the best of ``--repeat`` leaves
+that out.
+
+    python benchmarks/bench_loop.py [--duration 300] [--targets 10 50 200 1000]
+                                    [--periods 1.0 0.1] [--repeat 3] [--estimator gls]
     python benchmarks/bench_loop.py --rotating [--clutter 20] [--targets 10 50]
+    python benchmarks/bench_loop.py --numpy ...
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from mudeca.bias.loop import (
 )
 from mudeca.scenarios.simulation.scenario import scenario_from_string  # noqa: E402
 from mudeca.scenarios.simulation.simulate import simulate  # noqa: E402
+from mudeca.tracker import compiled  # noqa: E402
 
 TEMPLATE = """
 [scenario]
@@ -83,7 +90,11 @@ def main() -> None:
                     help="rotating radars (4.8 s) with clutter instead of synchronous scans")
     ap.add_argument("--clutter", type=float, default=20.0,
                     help="false plots per revolution and radar with --rotating (default 20)")
+    ap.add_argument("--numpy", action="store_true",
+                    help="the numpy reference path instead of the compiled kernels")
     a = ap.parse_args()
+    if a.numpy:
+        compiled.USE = False
     rot = (f"rotating = true\nclutter = {a.clutter}\nmax_range = 120000.0"
            if a.rotating else "")
     periods = [4.8] if a.rotating else a.periods
@@ -103,6 +114,7 @@ def main() -> None:
                                fuse=False)
             dt = min(dt, time.perf_counter() - t0)
         kind = f"rotating, {a.clutter:g} clutter/rev" if a.rotating else "synchronous"
+        kind += ", numpy path" if a.numpy else ""
         print(f"{kind}, period {period:4.2f} s, {n:3d} targets: {len(plots):7d} plots in "
               f"{dt:6.2f} s = "
               f"{len(plots) / dt:9.0f} plots/s  ({(res.labels >= 0).mean():.1%} associated, "

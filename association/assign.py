@@ -50,6 +50,8 @@ __all__ = [
     "Assignment",
     "Associator",
     "assign_confirmed_first",
+    "assign_pairs",
+    "assign_pairs_confirmed_first",
     "GlobalNearestNeighbour",
     "NearestNeighbour",
     "global_nearest_neighbour",
@@ -379,3 +381,157 @@ def assign_confirmed_first(
     order = np.argsort(rows, kind="stable")
     free_t = np.sort(np.concatenate((conf[a1.unassigned_tracks], tent[a2.unassigned_tracks])))
     return rows[order], cols[order], free_t, left[a2.unassigned_plots]
+
+
+
+#: Largest compact matrix (tracks x plots of some gated pair) GNN solves whole; beyond,
+#: component by component (the graph search costs more than a small solve).
+_COMPACT_CELLS = 4096
+
+
+def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
+                      cost: Array) -> tuple[IntArray, IntArray]:
+    """The associator's assignment over the gated pairs ``(r, c)`` alone, by ascending row.
+
+    :class:`GlobalNearestNeighbour` (without an unassigned cost) solves each
+    connected component of the pairs' bipartite graph on its own: its
+    criterion (the most pairs, then the least cost) adds up over components,
+    and a component of one pair is taken as it is.  Anything else gets the
+    compact matrix of the tracks and plots of some pair (rows and columns in
+    their order; ``inf`` elsewhere), and so does GNN on a small problem (at most
+    ``_COMPACT_CELLS`` cells: exactly the matrix :func:`global_nearest_neighbour`
+    itself would solve).
+    """
+    if r.size == 0:
+        return r, c
+    gnn = isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None
+    if (gnn or isinstance(associator, NearestNeighbour)) and _one_to_one(r, c):
+        return r, c  # both take every pair
+    ur, ir = np.unique(r, return_inverse=True)
+    uc, ic = np.unique(c, return_inverse=True)
+    if not gnn or ur.size * uc.size <= _COMPACT_CELLS:
+        C = np.full((ur.size, uc.size), np.inf)
+        C[ir, ic] = cost
+        a = associator.assign(C, np.isfinite(C))
+        return ur[a.track_rows], uc[a.plot_cols]
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nr = ur.size
+    graph = coo_matrix((np.ones(r.size), (ir, nr + ic)), shape=(nr + uc.size,) * 2)
+    _, comp = connected_components(graph, directed=False)
+    comp = comp[ir]  # per pair
+    lone = np.bincount(comp)[comp] == 1
+    out_r, out_c = [r[lone]], [c[lone]]  # a component of one pair: that pair
+    multi = np.flatnonzero(~lone)
+    order = multi[np.argsort(comp[multi], kind="stable")]
+    cuts = np.flatnonzero(np.diff(comp[order])) + 1
+    for grp in np.split(order, cuts) if order.size else ():
+        gr, jr = np.unique(r[grp], return_inverse=True)
+        gc, jc = np.unique(c[grp], return_inverse=True)
+        C = np.full((gr.size, gc.size), np.inf)
+        C[jr, jc] = cost[grp]
+        a = global_nearest_neighbour(C, np.isfinite(C))
+        out_r.append(gr[a.track_rows])
+        out_c.append(gc[a.plot_cols])
+    rr, cc = np.concatenate(out_r), np.concatenate(out_c)
+    order = np.argsort(rr, kind="stable")
+    return rr[order], cc[order]
+
+
+def _one_to_one(r: IntArray, c: IntArray) -> bool:
+    """Rows strictly ascending (so, distinct) and columns distinct."""
+    if r.size < 2:
+        return True
+    if not (r[1:] > r[:-1]).all():
+        return False
+    cs = np.sort(c)
+    return bool((cs[1:] != cs[:-1]).all())
+
+
+def _free(used: IntArray, n: int) -> IntArray:
+    free = np.ones(n, dtype=bool)
+    free[used] = False
+    return np.flatnonzero(free)
+
+
+def assign_pairs(
+    associator: Associator, rows: ArrayLike, cols: ArrayLike, cost: ArrayLike,
+    shape: tuple[int, int], gamma: float,
+) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """``associator.assign(d2, d2 <= gamma)`` of a sparse cost: the pairs ``(rows, cols)`` only.
+
+    The cost matrix ``d2`` is ``cost`` at the pairs and ``inf`` elsewhere.
+    For :class:`GlobalNearestNeighbour` and :class:`NearestNeighbour` (which
+    look at gated pairs only) the answer is theirs on the whole matrix, at the
+    cost of the pairs rather than of ``T x P`` (:func:`_pairs_assignment`).
+
+    Parameters
+    ----------
+    associator : Associator
+    rows, cols : array_like of int, shape (k,)
+        Track rows and plot columns of the pairs, each pair at most once.
+    cost : array_like, shape (k,)
+        The pairs' costs (NIS).
+    shape : (int, int)
+        ``(T, P)``: the tracks and plots of the scan.
+    gamma : float
+        The gate on ``cost``.
+
+    Returns
+    -------
+    track_rows, plot_cols, unassigned_tracks, unassigned_plots : ndarray of int
+        The assigned pairs by ascending track row; the rest, ascending.
+    """
+    T, P = shape
+    rows = np.asarray(rows, dtype=np.intp)
+    cols = np.asarray(cols, dtype=np.intp)
+    cost = np.asarray(cost, dtype=float)
+    g = cost <= gamma
+    r, c = _pairs_assignment(associator, rows[g], cols[g], cost[g])
+    return r, c, _free(r, T), _free(c, P)
+
+
+def assign_pairs_confirmed_first(
+    associator: Associator, rows: ArrayLike, cols: ArrayLike, cost: ArrayLike,
+    shape: tuple[int, int], gamma: float, confirmed: ArrayLike,
+) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """:func:`assign_confirmed_first` of a sparse cost: the pairs ``(rows, cols)`` only.
+
+    As :func:`assign_pairs`, in two stages: the confirmed tracks first, then
+    the tentative ones with the plots left.
+
+    Parameters
+    ----------
+    associator : Associator
+    rows, cols : array_like of int, shape (k,)
+        Track rows and plot columns of the pairs, each pair at most once.
+    cost : array_like, shape (k,)
+        The pairs' costs (NIS).
+    shape : (int, int)
+        ``(T, P)``: the tracks and plots of the scan.
+    gamma : float
+        The gate on ``cost``.
+    confirmed : array_like of bool, shape (T,)
+
+    Returns
+    -------
+    track_rows, plot_cols, unassigned_tracks, unassigned_plots : ndarray of int
+        As :func:`assign_confirmed_first`, in the whole scan's indices.
+    """
+    T, P = shape
+    rows = np.asarray(rows, dtype=np.intp)
+    cols = np.asarray(cols, dtype=np.intp)
+    cost = np.asarray(cost, dtype=float)
+    conf = np.asarray(confirmed, dtype=bool)[rows]
+    g = cost <= gamma
+    s1 = g & conf
+    r1, c1 = _pairs_assignment(associator, rows[s1], cols[s1], cost[s1])
+    taken = np.zeros(P, dtype=bool)
+    taken[c1] = True
+    s2 = g & ~conf & ~taken[cols]
+    r2, c2 = _pairs_assignment(associator, rows[s2], cols[s2], cost[s2])
+    r, c = np.concatenate((r1, r2)), np.concatenate((c1, c2))
+    order = np.argsort(r, kind="stable")
+    r, c = r[order], c[order]
+    return r, c, _free(r, T), _free(c, P)

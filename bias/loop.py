@@ -45,7 +45,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.association.assign import (
+    GlobalNearestNeighbour,
+    NearestNeighbour,
     assign_confirmed_first,
+    assign_pairs,
+    assign_pairs_confirmed_first,
 )
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
@@ -53,8 +57,10 @@ from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
+from mudeca.tracker import compiled as _compiled
+from mudeca.tracker import scan_kernel, sector_kernel
 from mudeca.tracker.beams import TWO_PI, BeamSweep
-from mudeca.tracker.ekf import measurement_noise
+from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sectors import pair_nis, sector_pairs
 from mudeca.tracker.sensors import STRIDE, TIME, SensorSet
@@ -64,6 +70,9 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 __all__ = ["LoopConfig", "LoopResult", "MuDecaLoop", "loop_estimator", "open_loop", "run_loop"]
+
+#: Associators whose answer depends on the gated pairs only (a sector's sparse pairs suffice).
+_PAIRWISE = (GlobalNearestNeighbour, NearestNeighbour)
 
 #: An estimated component beyond this many sigmas (prior and estimate) of zero is not applied.
 PRIOR_SIGMAS = 5.0
@@ -305,7 +314,9 @@ class MuDecaLoop:
                              & (zhat[:, 0] <= self._max_range[s]))
         tt.checked(due, s, crossed[due])
         late = due[tt.last_seen[due, s] < crossed[due] - 0.5 * T]
-        return np.intersect1d(late, unassigned, assume_unique=True)
+        free = np.zeros(len(tt), dtype=bool)
+        free[unassigned] = True
+        return late[free[late]]  # (ascending, as np.intersect1d)
 
 
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array,
@@ -333,20 +344,43 @@ class MuDecaLoop:
         if len(tt):
             accel = c.accel_psd_rotating if sector else c.accel_std
             zm = z[:, :m]
-            # NIS of every pair that can be inside the widest gate used below (else inf)
-            if sector:
+            # NIS of the pairs that can be inside the widest gate used below (elsewhere inf)
+            compiled = _compiled.USE and c.track_filter is BatchEKF
+            if sector and compiled:
+                rows, cols, nis, seen_as = sector_kernel.sector_gate(
+                    tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], zm, t, gamma_init,
+                    accel, c.sweep_margin, self._RX[s])
+            elif sector:
                 rows, cols, seen_as = sector_pairs(
                     tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], t, gamma_init,
                     accel, c.sweep_margin)
-                d2 = np.full((len(tt), len(plots)), np.inf)
-                d2[rows, cols] = pair_nis(c.track_filter(), tt, sensor, self._RX[s],
-                                          plots.time, zm, rows, cols, accel)
+                nis = pair_nis(c.track_filter(), tt, sensor, self._RX[s],
+                               plots.time, zm, rows, cols, accel)
+            elif compiled:
+                pred, rows, cols, nis = scan_kernel.scan_gate(tt, t, sensor, self._RX[s], zm,
+                                                              gamma_init, accel)
+                seen_as = pred.zhat
             else:
                 tt.predict(t, accel_std=accel)
                 pred = tt.measurement_prediction(sensor, self._RX[s])
                 d2 = polar_nis_within(pred.zhat, zm, pred.S, pred.S_inv, gamma_init)
+                rows, cols = np.nonzero(d2 != np.inf)
+                nis = d2[rows, cols]
                 seen_as = pred.zhat
-            if self.sweep.rotating(s):
+            # the associators that look at gated pairs only take the pairs as they are
+            sparse = isinstance(c.association, _PAIRWISE)
+            shape = (len(tt), len(plots))
+            if not sparse:
+                d2 = np.full(shape, np.inf)
+                d2[rows, cols] = nis
+            rotating = self.sweep.rotating(s)
+            if sparse and rotating:
+                r_a, p_a, unassigned_tracks, unassigned = assign_pairs_confirmed_first(
+                    c.association, rows, cols, nis, shape, gamma, tt.confirmed)
+            elif sparse:
+                r_a, p_a, unassigned_tracks, unassigned = assign_pairs(
+                    c.association, rows, cols, nis, shape, gamma)
+            elif rotating:
                 r_a, p_a, unassigned_tracks, unassigned = assign_confirmed_first(
                     c.association, d2, gamma, tt.confirmed)
             else:
@@ -354,17 +388,30 @@ class MuDecaLoop:
                 r_a, p_a = a.track_rows, a.plot_cols
                 unassigned_tracks, unassigned = a.unassigned_tracks, a.unassigned_plots
             missed = self._missed(s, t, unassigned_tracks, seen_as)
-            if sector and r_a.size:
+            if sector and r_a.size and compiled:
+                sector_kernel.predict_update(tt, r_a, plots.time[p_a], zm[p_a], sensor,
+                                             self._RX[s], accel)
+                tt.record_scan(r_a, missed, s)
+            elif sector and r_a.size:
                 tt.predict(plots.time[p_a], rows=r_a, accel_std=accel, continuous=True)
-                pred = tt.measurement_prediction(sensor, self._RX[s])
-            if not sector or r_a.size:
+                pred = tt.measurement_prediction(sensor, self._RX[s], rows=r_a)
+                tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s, aligned=True)
+            elif not sector and compiled:
+                scan_kernel.scan_update(tt, r_a, zm[p_a], pred)
+                tt.record_scan(r_a, missed, s)
+            elif not sector:
                 tt.update(r_a, zm[p_a], pred, missed=missed, sensor_index=s)
             else:
                 tt.record_scan(r_a, missed, s)
             out[p_a] = tt.track_id[r_a]
             if unassigned.size:
-                far = d2[:, unassigned] > gate_threshold(c.init_exclusion_probability, m)
-                unassigned = unassigned[far.all(axis=0)]
+                excl = gate_threshold(c.init_exclusion_probability, m)
+                if sparse:  # not far: some pair's NIS not above the exclusion gate
+                    near = np.zeros(len(plots), dtype=bool)
+                    near[cols[~(nis > excl)]] = True
+                    unassigned = unassigned[~near[unassigned]]
+                else:
+                    unassigned = unassigned[(d2[:, unassigned] > excl).all(axis=0)]
         else:
             unassigned = np.arange(len(plots))
         if unassigned.size and self._can_start[s]:

@@ -44,6 +44,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mudeca.tracker import book_kernel, compiled
 from mudeca.tracker.ekf import BatchEKF, MeasurementPrediction
 from mudeca.tracker.measurement import (
     wrap_angle_inplace,
@@ -57,6 +58,13 @@ Index = NDArray[np.intp]
 
 
 _NO_ROWS = np.zeros(0, dtype=np.intp)
+
+
+def _per_track(value: ArrayLike | bool | int, k: int, dtype: type) -> NDArray:
+    """``value`` (a scalar or one per new track) as ``k`` values of ``dtype``."""
+    if np.ndim(value) == 0:
+        return np.full(k, value, dtype=dtype)
+    return np.broadcast_to(np.asarray(value, dtype=dtype), (k,))
 
 #: Most sensors a table books (``seen_by`` is a 63-bit mask).
 MAX_SENSORS = 63
@@ -234,7 +242,8 @@ class TrackTable:
             self.time = max(self.time, float(np.max(t)))
 
     def measurement_prediction(
-        self, sensor: Sensor, noise_cov: ArrayLike | None = None
+        self, sensor: Sensor, noise_cov: ArrayLike | None = None,
+        rows: ArrayLike | None = None,
     ) -> MeasurementPrediction:
         """Predicted plots of every track by ``sensor``: what a scan is gated, assigned
         and updated with (:meth:`BatchEKF.measurement_prediction
@@ -246,6 +255,8 @@ class TrackTable:
         noise_cov : array_like, shape (m, m), optional
             The plots' noise covariance (default the sensor's ``R``; the loop
             adds the bias uncertainty).
+        rows : array_like of int, optional
+            Only these rows, in this order (for :meth:`update` with ``aligned=True``).
 
         Returns
         -------
@@ -253,7 +264,9 @@ class TrackTable:
             ``zhat (T, m)``, ``Hp (T, m, 3)``, ``S`` and ``S_inv (T, m, m)``,
             ``m = sensor.n_components``, row ``j`` for table row ``j``.
         """
-        return self._ekf.measurement_prediction(sensor, noise_cov)
+        if rows is None:
+            return self._ekf.measurement_prediction(sensor, noise_cov)
+        return self._ekf.measurement_prediction(sensor, noise_cov, rows=rows)
 
     def update(
         self,
@@ -263,6 +276,7 @@ class TrackTable:
         *,
         missed: ArrayLike | None = None,
         sensor_index: int | None = None,
+        aligned: bool = False,
     ) -> None:
         """One scan's update: tracks ``rows`` take their assigned plots ``z``.
 
@@ -285,13 +299,19 @@ class TrackTable:
             Rows that could have been seen by this scan and were not.
         sensor_index : int, optional
             The sensor's index, recorded in ``seen_by`` for the hits.
+        aligned : bool
+            ``prediction`` holds just ``rows``, in their order
+            (:meth:`measurement_prediction` with ``rows=rows``).
         """
         r = np.asarray(rows, dtype=np.intp).reshape(-1)
         m = prediction.zhat.shape[1]
         z = np.asarray(z, dtype=float).reshape(r.size, -1 if r.size else m)
-        nu = z[:, :m] - prediction.zhat[r]
+        nu = z[:, :m] - (prediction.zhat if aligned else prediction.zhat[r])
         wrap_angle_inplace(nu[:, 1])  # azimuth
-        self._ekf.update(r, nu, prediction)
+        if aligned:
+            self._ekf.update(r, nu, prediction, aligned=True)
+        else:
+            self._ekf.update(r, nu, prediction)
         self.record_scan(r, _NO_ROWS if missed is None else missed, sensor_index)
 
     def record_scan(
@@ -304,8 +324,13 @@ class TrackTable:
         given; a miss: ``misses += 1``.  Both shift the M-of-N history and count
         an opportunity, and tracks that pass M of N are confirmed.  ``hit_rows``
         and ``miss_rows`` are disjoint; no filter update (:meth:`update` books
-        a whole scan through this, as whole-table array operations).
+        a whole scan through this, as whole-table array operations; with
+        :data:`mudeca.tracker.compiled.USE`, in one compiled pass:
+        :func:`mudeca.tracker.book_kernel.record_scan`).
         """
+        if compiled.USE:
+            book_kernel.record_scan(self, hit_rows, miss_rows, sensor_index)
+            return
         T = len(self)
         hit = np.zeros(T, dtype=bool)
         hit[hit_rows] = True
@@ -395,11 +420,9 @@ class TrackTable:
         self.last_seen = np.concatenate((self.last_seen, seen))
         self.last_checked = np.concatenate(
             (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
-        self.speed_gated = np.concatenate(
-            (self.speed_gated, np.broadcast_to(np.asarray(speed_gate, dtype=bool), (k,))))
-        m = np.asarray(self.initiator.confirm_m if confirm_m is None else confirm_m, np.int64)
-        m = np.clip(np.broadcast_to(m, (k,)), 1, self.initiator.confirm_n)
-        self.confirm_m = np.concatenate((self.confirm_m, m))
+        self.speed_gated = np.concatenate((self.speed_gated, _per_track(speed_gate, k, bool)))
+        m = _per_track(self.initiator.confirm_m if confirm_m is None else confirm_m, k, np.int64)
+        self.confirm_m = np.concatenate((self.confirm_m, np.clip(m, 1, self.initiator.confirm_n)))
         self._confirm(r)  # M = 1 confirms at once
         if k:
             self.time = max(self.time, float(np.max(t0)))
@@ -419,16 +442,32 @@ class TrackTable:
             The deleted track ids.  Remaining rows are compacted (order kept).
         """
         now = self.time if now is None else float(now)
+        if len(self) and compiled.USE and type(self.deleter).to_delete is Deleter.to_delete \
+                and type(self.deleter).coast_limit is Deleter.coast_limit:
+            kill = book_kernel.deletions(self, now)
+            if kill is None:
+                return np.zeros(0, dtype=np.int64)
+            return self._delete(kill)
         if len(self) == 0 or self.deleter.none_to_delete(self.status, self.misses,
                                                           self.last_update, now):
             # (every track is confirmed then: the tentative M-of-N rule below selects
             # nothing either)
             return np.zeros(0, dtype=np.int64)
-        kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now,
-                                      self.coast_limits())
+        if type(self.deleter).to_delete is Deleter.to_delete and not (
+                now - self.last_update > self.deleter.max_coast).any():
+            # no track coasts beyond the shortest coast limit (every limit is at least
+            # max_coast): the per-track limits cannot select any
+            kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now)
+        else:
+            kill = self.deleter.to_delete(self.status, self.misses, self.last_update, now,
+                                          self.coast_limits())
         kill |= (self.status == TrackStatus.TENTATIVE) & (
             self.opportunities >= self.initiator.confirm_n
         )
+        return self._delete(kill)
+
+    def _delete(self, kill: NDArray[np.bool_]) -> NDArray[np.int64]:
+        """Delete the rows of mask ``kill`` (compacting, order kept); their ids."""
         deleted = self.track_id[kill]
         if deleted.size:
             self._ekf.remove(np.flatnonzero(kill))

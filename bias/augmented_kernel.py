@@ -26,7 +26,8 @@ numba (:func:`compiled_update` drives it): the same equations in the same order
 track by track (each track's bias marginal inverted by Cholesky).  Numba compiles
 these on first use (about 10 s) and caches the machine code next to the module,
 so later processes load it in a fraction of a second.  :data:`AVAILABLE` is false
-when numba cannot be imported; the estimator then runs the numpy forms.
+when numba cannot be imported or ``MUDECA_NUMBA=0``; the estimator then runs the numpy
+forms (one switch with the loop's kernels, :mod:`mudeca.tracker.compiled`).
 """
 
 from __future__ import annotations
@@ -34,16 +35,13 @@ from __future__ import annotations
 import numpy as np
 
 from mudeca.bias.model import chi2_quantile
+from mudeca.tracker import compiled
 from mudeca.tracker.sensors import RANGE_GAIN, TIME
-
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency; the numpy form remains
-    njit = None
 
 __all__ = ["AVAILABLE", "compiled_update", "fused_information", "imm_batch", "sensor_arrays"]
 
-AVAILABLE = njit is not None
+#: numba is there (and not switched off by ``MUDECA_NUMBA=0``; :mod:`mudeca.tracker.compiled`).
+AVAILABLE = compiled.AVAILABLE
 
 _TWO_PI = 2.0 * np.pi
 
@@ -386,12 +384,12 @@ def _fused_information(x, P, mu, t, t0, b0, p0, qb, now, H, g):  # pragma: no co
 
 
 if AVAILABLE:
-    fused_information = njit(cache=True)(_fused_information)
-    _det_small = njit(cache=True)(_det_small)
-    _inv_small = njit(cache=True)(_inv_small)
-    _cycle = njit(cache=True)(_cycle)
-    _buffers = njit(cache=True)(_buffers)
-    imm_batch = njit(cache=True)(_imm_batch)
+    fused_information = compiled.jit(_fused_information)
+    _det_small = compiled.jit(_det_small)
+    _inv_small = compiled.jit(_inv_small)
+    _cycle = compiled.jit(_cycle)
+    _buffers = compiled.jit(_buffers)
+    imm_batch = compiled.jit(_imm_batch)
 else:  # pragma: no cover
     imm_batch = fused_information = None
 

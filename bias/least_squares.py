@@ -337,15 +337,12 @@ class BatchLeastSquares:
 
     def _test_aircraft(self, plots: PlotArrays, labels: IntArray, segment: float) -> None:
         """The per-aircraft ADS-B test (:mod:`mudeca.bias.adsb_check`) on plots about to be
-        retired (no full solve will see them again) and, at the end, on the stored tail: a
-        failing aircraft is listed and its later reports stay out.  Its groups already
-        absorbed stay in the estimate (only the group-by-group rejection judged them): with
-        retirement, exclusion applies from the test on."""
+        retired, and on the stored tail at the end: a failing aircraft is listed and its
+        later reports stay out (its absorbed groups passed the group-by-group test)."""
         from mudeca.bias.adsb_check import addresses_of, faulty_adsb_labels
         from mudeca.bias.solve import build_alignment, compensate
 
-        X = self._current.matrix
-        plots = with_label_velocity(plots, labels, self.sensors, X)
+        plots = with_label_velocity(plots, labels, self.sensors, X := self._current.matrix)
         al = build_alignment(plots, labels, self.sensors, self.mode, segment, self.scheme,
                              self._origin)
         bad = faulty_adsb_labels(plots, compensate(plots, X, sensors=self.sensors), labels, al,

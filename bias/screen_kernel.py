@@ -13,14 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency; the numpy form remains
-    njit = None
+from mudeca.tracker import compiled
 
 __all__ = ["AVAILABLE", "COMPILED", "best_line_chi2"]
 
-AVAILABLE = njit is not None
+#: numba is there (:mod:`mudeca.tracker.compiled`, ``MUDECA_NUMBA=0`` switches it off).
+AVAILABLE = compiled.AVAILABLE
 
 #: Use the compiled loop (when numba is there); False: the numpy form.
 COMPILED = AVAILABLE
@@ -123,7 +121,7 @@ def _best_line_chi2(t, s, lab, zz, sig, m3, pa, pb, acceleration, tol):  # pragm
 
 
 if AVAILABLE:
-    _wrap = njit(cache=True)(_wrap)
-    _compiled = njit(cache=True)(_best_line_chi2)
+    _wrap = compiled.jit(_wrap)
+    _compiled = compiled.jit(_best_line_chi2)
 else:  # pragma: no cover
     _compiled = None

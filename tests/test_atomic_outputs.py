@@ -66,6 +66,7 @@ def test_kill_9_leaves_the_previous_output_or_the_whole_new_one(sim: Path, tmp_p
     out = tmp_path / ("fused.csv" if command == "fuse" else "result.json")
     args = [*CLI, command, str(sim / "plots.csv"), "--sensors", str(sim / "sensors.toml"),
             "--out", str(out)]
+    subprocess.run(args, check=True, capture_output=True)  # (numba compiles, once, on first use)
     t0 = time.perf_counter()
     subprocess.run(args, check=True, capture_output=True)
     full_time = time.perf_counter() - t0

@@ -12,13 +12,22 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.bias.adsb_check import excluded_reports
-from mudeca.bias.alignment import segment_index
+from mudeca.bias.adsb_check import addresses_of, excluded_reports, faulty_adsb_labels
+from mudeca.bias.alignment import default_segment, segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
-from mudeca.bias.solve import NormalEquations, SolveReport, solve_relative_bias
+from mudeca.bias.solve import (
+    NormalEquations,
+    SolveReport,
+    build_alignment,
+    compensate,
+    normal_equations,
+    relative_bias_from,
+    solve_normal,
+    solve_relative_bias,
+)
 from mudeca.bias.velocity import needs_velocity, with_label_velocity
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
@@ -339,9 +348,6 @@ class BatchLeastSquares:
         """The per-aircraft ADS-B test (:mod:`mudeca.bias.adsb_check`) on plots about to be
         retired, and on the stored tail at the end: a failing aircraft is listed and its
         later reports stay out (its absorbed groups passed the group-by-group test)."""
-        from mudeca.bias.adsb_check import addresses_of, faulty_adsb_labels
-        from mudeca.bias.solve import build_alignment, compensate
-
         plots = with_label_velocity(plots, labels, self.sensors, X := self._current.matrix)
         al = build_alignment(plots, labels, self.sensors, self.mode, segment, self.scheme,
                              self._origin)
@@ -435,8 +441,6 @@ class BatchLeastSquares:
         :meth:`_incremental`), and its normal equations are kept for the
         increments; ``everything`` (:meth:`finalize`) uses every plot.
         """
-        from mudeca.bias.alignment import default_segment
-
         plots, labels = self._data()
         seg = self.max_gap
         if seg is None and self.scheme == "segment":
@@ -484,8 +488,6 @@ class BatchLeastSquares:
     def _monitor_drift(self, plots: PlotArrays, est: RelativeBias, al, everything: bool
                        ) -> RelativeBias:
         """Hand the newly completed blocks to the monitor; widen ``est`` for a moving bias."""
-        from mudeca.bias.solve import compensate, normal_equations
-
         mon = self.monitor
         if np.isnan(mon.origin):
             mon.origin = self._origin
@@ -523,13 +525,6 @@ class BatchLeastSquares:
         that completes no segment returns the current estimate.  ``final``:
         absorb every remaining plot, the open segment included.
         """
-        from mudeca.bias.solve import (
-            build_alignment,
-            compensate,
-            normal_equations,
-            relative_bias_from,
-            solve_normal,
-        )
         full = self._full
         D = full.segment
         k_until = full.k_until  # segments before this one are in the estimate
@@ -555,8 +550,9 @@ class BatchLeastSquares:
         if not recent:
             return self._current
         k_hi = None if final else k_last
-        if k_hi is not None and k_hi <= k_until:
-            return self._current  # no segment completed since the last call
+        if k_hi is not None and (k_hi <= k_until or sum(len(p) for p, _ in recent)
+                                 < self.absorb_fraction * full.n_in):
+            return self._current  # no segment completed, or too few plots waiting in all
         X = self._current.matrix
         idx = [segment_index(p.time, D, self._origin) for p, _ in recent]
         sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]

@@ -28,9 +28,9 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import chi2
 
 from mudeca.tracker.measurement import wrap_angle_inplace
+from mudeca.tracker.quantiles import chi2_ppf
 
 Array = NDArray[np.float64]
 
@@ -57,14 +57,14 @@ def gate_threshold(probability: float = 0.99, dof: int = 3) -> float:
     -------
     float
         ``gamma``; e.g. 11.345 for ``(0.99, 3)``, 9.210 for ``(0.99, 2)``,
-        16.266 for ``(0.999, 3)``. Cached (``scipy.stats.chi2.ppf`` costs
+        16.266 for ``(0.999, 3)``. Cached (the quantile, :mod:`mudeca.tracker.quantiles`, costs
         tens of microseconds, more than gating a whole scan).
     """
     if not 0.0 < probability < 1.0:
         raise ValueError(f"gate probability must be in (0, 1), got {probability!r}")
     if int(dof) != dof or dof < 1:
         raise ValueError(f"dof must be a positive integer, got {dof!r}")
-    return float(chi2.ppf(probability, int(dof)))
+    return chi2_ppf(float(probability), int(dof))
 
 
 def polar_nis_within(

@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from mudeca.bias.model import _members, _pattern_chunks, group_factors, pair_factors
 from mudeca.tracker.adsb import adsb_points
 from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.quantiles import chi2_ppf_array
 from mudeca.tracker.sensors import SensorSet
 
 IntArray = NDArray[np.int64]
@@ -135,7 +135,7 @@ def faulty_adsb_labels(
     grp_label = _group_labels(al, labels)
     lab = grp_label[has]
     u, inv = np.unique(lab, return_inverse=True)
-    fail = chi2[has] > stats.chi2.ppf(probability, dof[has])
+    fail = chi2[has] > chi2_ppf_array(probability, dof[has])
     n = np.bincount(inv, minlength=u.size)
     bad = (n >= MIN_GROUPS) & (np.bincount(inv, weights=fail, minlength=u.size)
                                > FAILED_SHARE * n)

@@ -30,12 +30,12 @@ Only labels, times and sensor numbers are read here; the geometry comes later
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.screen_kernel import best_line_chi2
+from mudeca.tracker.quantiles import chi2_ppf
 
 IntArray = NDArray[np.int64]
 
@@ -501,13 +501,6 @@ def align_segments(
 SCREEN_ACCELERATION = 30.0
 
 
-@lru_cache(maxsize=64)
-def _chi2_ppf(probability: float, dof: int) -> float:
-    from scipy import stats
-
-    return float(stats.chi2.ppf(probability, dof))
-
-
 def screen_labels(
     time: NDArray[np.float64],
     sensor: IntArray,
@@ -575,7 +568,7 @@ def screen_labels(
     m3 = np.isfinite(zz[:, 2]) & (sig[:, 2] > 0)
     pairs = ((-2, -1), (-3, -1), (-3, -2)) if causal else ((-2, -1), (-1, 1), (1, 2))
     best = best_line_chi2(t, s, lab, zz, sig, m3, pairs, acceleration, TIME_TOLERANCE)
-    thr = np.where(m3, _chi2_ppf(probability, 3), _chi2_ppf(probability, 2))
+    thr = np.where(m3, chi2_ppf(float(probability), 3), chi2_ppf(float(probability), 2))
     checked = np.isfinite(best)
     bad = checked & (best > thr)
     if not bad.any() or causal:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from mudeca.bias.solve import (
     build_alignment,
@@ -27,6 +26,7 @@ from mudeca.bias.solve import (
 )
 from mudeca.bias.velocity import with_label_velocity
 from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.quantiles import chi2_ppf
 from mudeca.tracker.sensors import STRIDE, SensorSet
 
 Array = NDArray[np.float64]
@@ -118,4 +118,4 @@ def anees_band(n_runs: int, dof: int, confidence: float = 0.95) -> tuple[float, 
     """
     a = (1.0 - confidence) / 2.0
     k = n_runs * dof
-    return float(stats.chi2.ppf(a, k) / n_runs), float(stats.chi2.ppf(1.0 - a, k) / n_runs)
+    return chi2_ppf(float(a), int(k)) / n_runs, chi2_ppf(1.0 - a, int(k)) / n_runs

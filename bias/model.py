@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from mudeca.bias.alignment import Alignment
 from mudeca.tracker.adsb import adsb_points
 from mudeca.tracker.plots import PlotArrays, plot_geometry, sensor_geometry
+from mudeca.tracker.quantiles import chi2_ppf
 from mudeca.tracker.sensors import RANGE_GAIN, STRIDE, Sensor, SensorSet
 
 Array = NDArray[np.float64]
@@ -53,9 +54,7 @@ CHUNK = 16384
 @lru_cache(maxsize=256)
 def chi2_quantile(probability: float, dof: int) -> float:
     """``chi2.ppf(probability, dof)``, cached (it is called per chunk of groups)."""
-    from scipy import stats
-
-    return float(stats.chi2.ppf(probability, dof))
+    return chi2_ppf(float(probability), int(dof))
 
 
 def inv3(M: Array) -> Array:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mudeca.tracker.quantiles import chi2_cdf, chi2_ppf
+
 Array = NDArray[np.float64]
 
 
@@ -29,12 +31,10 @@ def gated_nis_moments(m: int, gate_probability: float | None = None) -> tuple[fl
     """
     if gate_probability is None:
         return float(m), 2.0 * m
-    from scipy.stats import chi2
-
-    g = chi2.ppf(gate_probability, m)
-    pg = chi2.cdf(g, m)
-    mean = m * chi2.cdf(g, m + 2) / pg
-    second = m * (m + 2) * chi2.cdf(g, m + 4) / pg
+    g = chi2_ppf(float(gate_probability), int(m))
+    pg = chi2_cdf(g, m)
+    mean = m * chi2_cdf(g, m + 2) / pg
+    second = m * (m + 2) * chi2_cdf(g, m + 4) / pg
     return float(mean), float(second - mean**2)
 
 

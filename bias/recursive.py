@@ -53,6 +53,7 @@ from mudeca.bias.solve import (
 from mudeca.bias.velocity import with_label_velocity
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.quantiles import chi2_isf, norm_isf
 from mudeca.tracker.sensors import STRIDE, SensorSet
 
 Array = NDArray[np.float64]
@@ -115,8 +116,6 @@ def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) ->
         ``q`` (units of ``x`` squared per second); 0 when no movement is detected or
         ``K < 4``.
     """
-    from scipy import stats
-
     K = x.size
     if K < 4:
         return 0.0
@@ -137,7 +136,7 @@ def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) ->
         m = m + G * nu
         P = (1.0 - G) * Pp
     lr = 2.0 * (ll[1:].max() - ll[0].max())
-    moving = lr > stats.chi2.isf(false_alarm, 1)
+    moving = lr > chi2_isf(false_alarm, 1)
     if not moving:  # the slope test
         w = 1.0 / c
         tm = np.sum(w * t) / w.sum()
@@ -146,7 +145,7 @@ def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) ->
         slope = np.sum(w * (t - tm) * (x - xm)) / stt
         res = np.sum(w * (x - xm - slope * (t - tm)) ** 2) / (K - 2)
         z = slope * np.sqrt(stt / max(1.0, res))
-        moving = abs(z) > stats.norm.isf(false_alarm / 4.0)
+        moving = abs(z) > norm_isf(false_alarm / 4.0)
     if not moving:
         return 0.0
     iq, _ = np.unravel_index(np.argmax(ll[1:]), ll[1:].shape)

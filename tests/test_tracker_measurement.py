@@ -320,3 +320,20 @@ def test_azimuth_wraps_never_reach_a_full_turn():
     wrap_angle_inplace(e)
     np.testing.assert_allclose(e, wrap_angle(d), atol=1e-15)
     assert np.all((e > -np.pi) & (e <= np.pi))
+
+
+def test_the_light_quantiles_are_scipy_stats_own_to_the_bit():
+    """tracker/quantiles.py gives the numbers scipy.stats gives (it evaluates the same
+    scipy.special expressions, without importing scipy.stats on every command)."""
+    from scipy import stats
+
+    from mudeca.tracker.quantiles import chi2_cdf, chi2_isf, chi2_ppf, chi2_ppf_array, norm_isf
+
+    for p in (0.001, 0.025, 0.5, 0.95, 0.99, 0.999, 0.9999):
+        for k in (1, 2, 3, 6, 9, 30, 300):
+            assert chi2_ppf(p, k) == stats.chi2.ppf(p, k)
+            assert chi2_isf(p, k) == stats.chi2.isf(p, k)
+            assert chi2_cdf(3.0 * k * p, k) == stats.chi2.cdf(3.0 * k * p, k)
+        assert norm_isf(p) == stats.norm.isf(p)
+        dof = np.array([2, 3, 6, 9])
+        np.testing.assert_array_equal(chi2_ppf_array(p, dof), stats.chi2.ppf(p, dof))

@@ -72,6 +72,28 @@ def test_beam_sweep_tells_rotating_from_synchronous_radars():
     assert not BeamSweep([np.nan]).rotating(0)
 
 
+def test_a_busy_rotating_radar_is_still_rotating_and_a_busy_scan_is_not():
+    """1000 targets every 4.8 s: a third of the plots fall within 1 ms of another by chance
+    alone; the share test allows for the plot rate (a whole-scan stamp shares nearly all)."""
+    rng = np.random.default_rng(3)
+    T, n = 4.8, 1000
+    az = rng.uniform(0.0, 2.0 * np.pi, n)
+    revs = np.arange(3)
+    t = (az[None, :] / (2.0 * np.pi) * T + revs[:, None] * T).ravel()  # beam crossings
+    a = np.tile(az, revs.size) + rng.normal(0.0, 1e-3, t.size)
+    order = np.argsort(t)
+    close = np.diff(np.sort(t)) <= 1e-3
+    assert np.mean(np.r_[close, False] | np.r_[False, close]) > 0.25  # (above max_shared)
+    sweep = BeamSweep([T])
+    sweep.observe(0, t[order], a[order])
+    assert sweep.rotating(0)
+    # the same azimuths stamped scan by scan, all at the scan's time
+    sync = BeamSweep([T], coherence=0.0)  # (coherence aside: the share test alone)
+    ts = np.repeat(revs * T, n)
+    sync.observe(0, ts, a)
+    assert not sync.rotating(0)
+
+
 @pytest.mark.parametrize("periods", [(4.0, 5.0), (10.0, 12.0)])
 def test_closed_loop_registers_rotating_radars(periods):
     S = _pair(periods)

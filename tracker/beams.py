@@ -16,10 +16,14 @@ decides that a sensor rotates when
 - the phases are coherent (mean resultant length ``R >= coherence``; a 0.5 deg
   azimuth noise gives ``R = 0.99996``; uniformly spread phases give ``R ~ 1/sqrt(n)``),
 - and few plots share their time (within ``SAME_TIME``) with another plot of the
-  sensor (at most ``max_shared`` of them): a radar that stamps a whole scan at one
-  time has coherent phases too when its targets sit in a narrow sector, but its
-  plots share their times; a rotating radar's share a time only when they are
-  within ``360 deg x SAME_TIME / T`` of each other in azimuth.
+  sensor: a radar that stamps a whole scan at one time has coherent phases too when
+  its targets sit in a narrow sector, but its plots share their times; a rotating
+  radar's share a time only when they are within ``360 deg x SAME_TIME / T`` of each
+  other in azimuth.  "Few" is ``max_shared``, or for a busy radar what its plot rate
+  ``lambda`` alone gives plots stamped independently, ``1 - exp(-2 lambda SAME_TIME)``,
+  plus ``max_shared`` (at most :data:`SHARED_CEILING`): 1000 aircraft seen every
+  4.8 s share a millisecond with another plot a third of the time, a whole-scan
+  stamp nearly always.
 
 :meth:`BeamSweep.last_crossing` then gives, for any azimuths, the latest time
 not after ``before`` at which the beam pointed there -- when the closed loop
@@ -39,6 +43,9 @@ TWO_PI = 2.0 * np.pi
 #: (ASTERIX time stamps are 1/128 s apart; a 4 s radar sweeps 0.09 deg per ms).
 SAME_TIME = 1e-3
 
+#: The shared fraction above which a sensor never counts as rotating, whatever its rate.
+SHARED_CEILING = 0.8
+
 
 class BeamSweep:
     """Beam-phase estimate and rotation test of every sensor (see the module docstring).
@@ -53,7 +60,8 @@ class BeamSweep:
         Least mean resultant length of the beam phases of a rotating sensor.
     max_shared : float
         Largest fraction of a rotating sensor's plots that share their time
-        with another of its plots.
+        with another of its plots, beyond what its plot rate alone gives (see
+        the module docstring).
     settle : int
         Plots after which a sensor's verdict and beam phase stay as they are
         (the phase is then known to ``1/sqrt(settle)`` of the azimuth noise, and
@@ -72,6 +80,8 @@ class BeamSweep:
         self._n = np.zeros(S, dtype=np.int64)
         self._shared = np.zeros(S, dtype=np.int64)
         self._t0 = np.full(S, np.nan)
+        self._t_lo = np.full(S, np.inf)
+        self._t_hi = np.full(S, -np.inf)
         self._rotating = np.zeros(S, dtype=bool)
 
     def observe(self, s: int, t: ArrayLike, azimuth: ArrayLike) -> None:
@@ -89,11 +99,22 @@ class BeamSweep:
         self._n[s] += t.size
         self._shared[s] += int(shared)
         n = self._n[s]
+        if t.size:
+            self._t_lo[s] = min(self._t_lo[s], float(t.min()))
+            self._t_hi[s] = max(self._t_hi[s], float(t.max()))
         self._rotating[s] = bool(
             n >= self.min_plots
             and abs(self._sum[s]) >= self.coherence * n
-            and self._shared[s] <= self.max_shared * n
+            and self._shared[s] <= self.shared_limit(s) * n
         )
+
+    def shared_limit(self, s: int) -> float:
+        """The largest shared fraction of a rotating sensor ``s`` at its plot rate so far."""
+        span = self._t_hi[s] - self._t_lo[s]
+        if not (span > 0.0 and self._shared[s] > self.max_shared * self._n[s]):
+            return self.max_shared  # (the common case: no rate needed)
+        rate = (self._n[s] - 1) / span
+        return min(SHARED_CEILING, self.max_shared - np.expm1(-2.0 * rate * SAME_TIME))
 
     def rotating(self, s: int) -> bool:
         """Whether sensor ``s`` is (so far) a rotating radar."""

@@ -23,8 +23,11 @@ from numpy.typing import NDArray
 from mudeca.tracker.compiled import AVAILABLE, jit
 from mudeca.tracker.ekf import MeasurementPrediction
 from mudeca.tracker.sector_kernel import (
+    _cv_transition,
+    _innovation_cov,
     _inverse,
     _kalman_update,
+    _polar_model,
     _wrap_azimuth,
     _wrap_diff,
 )
@@ -57,19 +60,7 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
     for i in range(nt):
         dt = t_scan - t[i]
         # predict (BatchEKF.predict, discrete white noise)
-        for c in range(3):
-            x[i, c] += dt * x[i, c + 3]
-        for c in range(3):
-            for e in range(3):
-                Pn[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
-                                         + (dt * dt) * P[i, c + 3, e + 3])
-        for c in range(3):
-            for e in range(3):
-                P[i, c, e + 3] += dt * P[i, c + 3, e + 3]
-        for c in range(3):
-            for e in range(3):
-                P[i, c, e] = Pn[c, e]
-                P[i, c + 3, e] = P[i, e, c + 3]
+        _cv_transition(x, P, i, dt, Pn)
         dt2 = dt * dt
         for c in range(3):
             P[i, c, c] += (dt2 * dt2) * (var * 0.25)
@@ -78,42 +69,12 @@ def _scan_gate(x, P, t, t_scan, pos, rot, noise, z, bound, accel):  # pragma: no
             P[i, c + 3, c + 3] += dt2 * (var * 1.0)
         t[i] = t_scan
         # measurement prediction (predicted_measurements)
-        for jj in range(3):
-            u[jj] = 0.0
-        for c in range(3):
-            d = x[i, c] - pos[c]
-            for jj in range(3):
-                u[jj] += d * rot[c, jj]
-        rho2 = u[0] * u[0] + u[1] * u[1]
-        r2 = rho2 + u[2] * u[2]
-        rho, r = math.sqrt(rho2), math.sqrt(r2)
+        r, rho = _polar_model(x[i, :3], pos, rot, m, u, J, Hp[i])
         zhat[i, 0] = r
         zhat[i, 1] = _wrap_azimuth(math.atan2(u[0], u[1]))
         if m == 3:
             zhat[i, 2] = math.atan2(u[2], rho)
-        for c in range(3):
-            J[0, c] = u[c] / r
-        J[1, 0] = u[1] / rho2
-        J[1, 1] = -u[0] / rho2
-        J[1, 2] = 0.0
-        g = -u[2] / (r2 * rho)
-        J[2, 0] = u[0] * g
-        J[2, 1] = u[1] * g
-        J[2, 2] = rho / r2
-        for c in range(m):
-            for e in range(3):
-                Hp[i, c, e] = (J[c, 0] * rot[e, 0] + J[c, 1] * rot[e, 1]) + J[c, 2] * rot[e, 2]
-        for c in range(m):
-            for e in range(3):
-                HP[c, e] = ((Hp[i, c, 0] * P[i, 0, e] + Hp[i, c, 1] * P[i, 1, e])
-                            + Hp[i, c, 2] * P[i, 2, e])
-        for c in range(m):
-            for e in range(m):
-                S[i, c, e] = ((HP[c, 0] * Hp[i, e, 0] + HP[c, 1] * Hp[i, e, 1])
-                              + HP[c, 2] * Hp[i, e, 2]) + noise[c, e]
-        for c in range(m):
-            for e in range(c + 1, m):
-                S[i, c, e] = S[i, e, c] = 0.5 * (S[i, c, e] + S[i, e, c])
+        _innovation_cov(Hp[i], P[i], noise, m, HP, S[i])
         _inverse(S[i], Si[i], m)
         lo[i], hi[i], n_i = _window(zr, order, z, zhat[i, 0], bound * S[i, 0, 0])
         count += n_i

@@ -71,6 +71,67 @@ def _wrap_azimuth(a: float) -> float:
     return a
 
 
+def _cv_transition(x, P, i, dt, Pn):  # pragma: no cover - compiled
+    """Row ``i`` moved on by ``dt`` with constant velocity: ``x = F x``, ``P = F P F^T`` (the
+    caller adds its process noise); ``Pn`` a 3 x 3 buffer."""
+    for c in range(3):
+        x[i, c] += dt * x[i, c + 3]
+    for c in range(3):
+        for e in range(3):
+            Pn[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
+                                     + (dt * dt) * P[i, c + 3, e + 3])
+    for c in range(3):
+        for e in range(3):
+            P[i, c, e + 3] += dt * P[i, c + 3, e + 3]
+    for c in range(3):
+        for e in range(3):
+            P[i, c, e] = Pn[c, e]
+            P[i, c + 3, e] = P[i, e, c + 3]
+
+
+def _polar_model(q, pos, rot, m, u, J, Hp):  # pragma: no cover - compiled
+    """The radar's view of the common-frame position ``q``: ``u = R^T (q - p)`` into ``u``,
+    ``J = dh/du`` into ``J`` and ``Hp = J R^T`` (its first ``m`` rows) into ``Hp``; returns
+    the range and the horizontal range ``(r, rho)``."""
+    for jj in range(3):
+        u[jj] = 0.0
+    for c in range(3):
+        d = q[c] - pos[c]
+        for jj in range(3):
+            u[jj] += d * rot[c, jj]
+    rho2 = u[0] * u[0] + u[1] * u[1]
+    r2 = rho2 + u[2] * u[2]
+    rho, r = math.sqrt(rho2), math.sqrt(r2)
+    for c in range(3):
+        J[0, c] = u[c] / r
+    J[1, 0] = u[1] / rho2
+    J[1, 1] = -u[0] / rho2
+    J[1, 2] = 0.0
+    g = -u[2] / (r2 * rho)
+    J[2, 0] = u[0] * g
+    J[2, 1] = u[1] * g
+    J[2, 2] = rho / r2
+    for c in range(m):
+        for e in range(3):
+            Hp[c, e] = (J[c, 0] * rot[e, 0] + J[c, 1] * rot[e, 1]) + J[c, 2] * rot[e, 2]
+    return r, rho
+
+
+def _innovation_cov(Hp, P, noise, m, HP, S):  # pragma: no cover - compiled
+    """``S = Hp P Hp^T + noise`` (``P``'s position block), symmetrised, into ``S``; ``HP``
+    a buffer."""
+    for c in range(m):
+        for e in range(3):
+            HP[c, e] = (Hp[c, 0] * P[0, e] + Hp[c, 1] * P[1, e]) + Hp[c, 2] * P[2, e]
+    for c in range(m):
+        for e in range(m):
+            S[c, e] = ((HP[c, 0] * Hp[e, 0] + HP[c, 1] * Hp[e, 1]) + HP[c, 2] * Hp[e, 2]) \
+                + noise[c, e]
+    for c in range(m):
+        for e in range(c + 1, m):
+            S[c, e] = S[e, c] = 0.5 * (S[c, e] + S[e, c])
+
+
 def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
           t_hi, gamma, accel, margin):  # pragma: no cover - compiled
     nt, npl, m = x.shape[0], ptime.shape[0], z.shape[1]
@@ -112,6 +173,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
     cols = np.empty(count, dtype=np.intp)
     nis = np.empty(count)
     Ppp = np.empty((3, 3))
+    qp = np.empty(3)
     J = np.zeros((3, 3))
     Hp = np.empty((3, 3))
     HP = np.empty((3, 3))
@@ -136,37 +198,10 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
                     Ppp[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
                                               + (dt * dt) * P[i, c + 3, e + 3])
                 Ppp[c, c] += qpp
-            for jj in range(3):
-                u[jj] = 0.0
             for c in range(3):
-                d = (x[i, c] + dt * x[i, c + 3]) - pos[c]
-                for jj in range(3):
-                    u[jj] += d * rot[c, jj]
-            rho2 = u[0] * u[0] + u[1] * u[1]
-            r2 = rho2 + u[2] * u[2]
-            rho, r = math.sqrt(rho2), math.sqrt(r2)
-            for c in range(3):
-                J[0, c] = u[c] / r
-            J[1, 0] = u[1] / rho2
-            J[1, 1] = -u[0] / rho2
-            J[1, 2] = 0.0
-            g = -u[2] / (r2 * rho)
-            J[2, 0] = u[0] * g
-            J[2, 1] = u[1] * g
-            J[2, 2] = rho / r2
-            for c in range(m):  # Hp = J R^T
-                for e in range(3):
-                    Hp[c, e] = (J[c, 0] * rot[e, 0] + J[c, 1] * rot[e, 1]) + J[c, 2] * rot[e, 2]
-            for c in range(m):  # S = Hp Ppp Hp^T + noise, symmetrised
-                for e in range(3):
-                    HP[c, e] = (Hp[c, 0] * Ppp[0, e] + Hp[c, 1] * Ppp[1, e]) + Hp[c, 2] * Ppp[2, e]
-            for c in range(m):
-                for e in range(m):
-                    S[c, e] = ((HP[c, 0] * Hp[e, 0] + HP[c, 1] * Hp[e, 1]) + HP[c, 2] * Hp[e, 2]) \
-                        + noise[c, e]
-            for c in range(m):
-                for e in range(c + 1, m):
-                    S[c, e] = S[e, c] = 0.5 * (S[c, e] + S[e, c])
+                qp[c] = x[i, c] + dt * x[i, c + 3]
+            r, rho = _polar_model(qp, pos, rot, m, u, J, Hp)
+            _innovation_cov(Hp, Ppp, noise, m, HP, S)  # S = Hp Ppp Hp^T + noise
             _inverse(S, Si, m)
             nu[0] = z[j, 0] - r
             nu[1] = _wrap_diff(z[j, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
@@ -196,19 +231,7 @@ def _predict_update(x, P, t, rows, times, z, pos, rot, noise, accel):  # pragma:
         i = rows[k]
         dt = times[k] - t[i]
         # predict (BatchEKF.predict, continuous white noise)
-        for c in range(3):
-            x[i, c] += dt * x[i, c + 3]
-        for c in range(3):
-            for e in range(3):
-                Pn[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
-                                         + (dt * dt) * P[i, c + 3, e + 3])
-        for c in range(3):
-            for e in range(3):
-                P[i, c, e + 3] += dt * P[i, c + 3, e + 3]
-        for c in range(3):
-            for e in range(3):
-                P[i, c, e] = Pn[c, e]
-                P[i, c + 3, e] = P[i, e, c + 3]
+        _cv_transition(x, P, i, dt, Pn)
         adt = abs(dt)
         q0 = (4.0 / 3.0) * adt * (dt * dt)
         q1 = dt * adt
@@ -219,37 +242,8 @@ def _predict_update(x, P, t, rows, times, z, pos, rot, noise, accel):  # pragma:
             P[i, c + 3, c + 3] += adt * (var * 1.0)
         t[i] = times[k]
         # measurement prediction (predicted_measurements)
-        for jj in range(3):
-            u[jj] = 0.0
-        for c in range(3):
-            d = x[i, c] - pos[c]
-            for jj in range(3):
-                u[jj] += d * rot[c, jj]
-        rho2 = u[0] * u[0] + u[1] * u[1]
-        r2 = rho2 + u[2] * u[2]
-        rho, r = math.sqrt(rho2), math.sqrt(r2)
-        for c in range(3):
-            J[0, c] = u[c] / r
-        J[1, 0] = u[1] / rho2
-        J[1, 1] = -u[0] / rho2
-        J[1, 2] = 0.0
-        g = -u[2] / (r2 * rho)
-        J[2, 0] = u[0] * g
-        J[2, 1] = u[1] * g
-        J[2, 2] = rho / r2
-        for c in range(m):
-            for e in range(3):
-                Hp[c, e] = (J[c, 0] * rot[e, 0] + J[c, 1] * rot[e, 1]) + J[c, 2] * rot[e, 2]
-        for c in range(m):
-            for e in range(3):
-                HP[c, e] = (Hp[c, 0] * P[i, 0, e] + Hp[c, 1] * P[i, 1, e]) + Hp[c, 2] * P[i, 2, e]
-        for c in range(m):
-            for e in range(m):
-                S[c, e] = ((HP[c, 0] * Hp[e, 0] + HP[c, 1] * Hp[e, 1]) + HP[c, 2] * Hp[e, 2]) \
-                    + noise[c, e]
-        for c in range(m):
-            for e in range(c + 1, m):
-                S[c, e] = S[e, c] = 0.5 * (S[c, e] + S[e, c])
+        r, rho = _polar_model(x[i, :3], pos, rot, m, u, J, Hp)
+        _innovation_cov(Hp, P[i], noise, m, HP, S)
         _inverse(S, Si, m)
         nu[0] = z[k, 0] - r
         nu[1] = _wrap_diff(z[k, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
@@ -319,6 +313,9 @@ def _inverse(S, Si, m):  # pragma: no cover - compiled
 
 
 _wrap_diff = jit(_wrap_diff)
+_cv_transition = jit(_cv_transition)
+_polar_model = jit(_polar_model)
+_innovation_cov = jit(_innovation_cov)
 _wrap_azimuth = jit(_wrap_azimuth)
 _wrap_angle = jit(_wrap_angle)
 _inverse = jit(_inverse)

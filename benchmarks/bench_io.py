@@ -33,40 +33,6 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-TEMPLATE = """
-[scenario]
-name = "bench_io"
-description = "streaming I/O benchmark"
-duration = {duration}
-seed = 1
-
-[[sensor]]
-id = "A"
-position = [0.0, 0.0, 20.0]
-sigma = {{ range = 15.0, azimuth = 0.1, elevation = 0.1 }}
-reference = true
-period = 0.1
-pd = 0.98
-
-[[sensor]]
-id = "B"
-position = [1000.0, 0.0, 20.0]
-sigma = {{ range = 20.0, azimuth = 0.12, elevation = 0.12 }}
-period = 0.1
-phase = 0.05
-pd = 0.98
-bias = {{ range = 300.0, azimuth = 0.6, elevation = 0.4 }}
-
-[targets]
-count = {targets}
-center = [0.0, 40000.0]
-radius = 30000.0
-altitude = [2000.0, 11000.0]
-speed = [150.0, 280.0]
-seed = 4
-"""
-
-
 def _simulate(out: Path, duration: float, targets: int = 50) -> Path:
     """Simulate the scene into ``out`` (plots.csv, sensors.toml); return the folder."""
     from mudeca.scenarios.evaluation.simulated import write_simulation
@@ -74,7 +40,10 @@ def _simulate(out: Path, duration: float, targets: int = 50) -> Path:
     from mudeca.scenarios.simulation.simulate import simulate
 
     out.mkdir(parents=True, exist_ok=True)
-    scen = scenario_from_string(TEMPLATE.format(duration=duration, targets=targets))
+    from bench_loop import TEMPLATE  # (the loop benchmark's scene, at its 0.1 s period)
+
+    scen = scenario_from_string(TEMPLATE.format(duration=duration, targets=targets, period=0.1,
+                                                phase=0.05, rotation_a="", rotation_b=""))
     write_simulation(simulate(scen, seed=1), out)
     return out
 

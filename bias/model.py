@@ -31,7 +31,6 @@ size of all pairs is ever materialised.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,10 +50,8 @@ WEIGHTINGS = ("ls", "gls")
 CHUNK = 16384
 
 
-@lru_cache(maxsize=256)
-def chi2_quantile(probability: float, dof: int) -> float:
-    """``chi2.ppf(probability, dof)``, cached (it is called per chunk of groups)."""
-    return chi2_ppf(float(probability), int(dof))
+#: ``chi2.ppf(probability, dof)``, cached (it is called per chunk of groups): the tracker's.
+chi2_quantile = chi2_ppf
 
 
 def inv3(M: Array) -> Array:

@@ -7,7 +7,7 @@ arrive, over everything so far or a sliding window.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,7 @@ from mudeca.bias.solve import (
     solve_normal,
     solve_relative_bias,
 )
+from mudeca.bias.streaming_state import FullSolveState, add_into
 from mudeca.bias.velocity import needs_velocity, with_label_velocity
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.plots import PlotArrays
@@ -41,62 +42,6 @@ IntArray = NDArray[np.int64]
 Array = NDArray[np.float64]
 
 
-@dataclass(slots=True)
-class FullSolveState:
-    """What :class:`BatchLeastSquares` keeps of its last full re-solve for the increments.
-
-    The normal equations of eq. 17 (``H = sum A^T W A``, ``b = sum A^T W B``
-    in absolute form, ``b = H x + g``) over the segments completed at the full
-    solve; later segments are linearised once and absorbed into :attr:`acc`.
-
-    Attributes
-    ----------
-    n : int
-        Plots stored at the full solve (the next full solve is due at
-        ``growth * n``; moved on when re-linearising would change nothing).
-    k_until : int
-        Segments with a lower index are in the estimate.
-    segment : float
-        Segment length, seconds.
-    H : ndarray, shape (q, q)
-        Normal matrix of the full solve, over :attr:`slots`.
-    b : ndarray, shape (q,)
-        Its right-hand side in absolute form.
-    K : ndarray or None
-        The ``ls`` weighting's sandwich term (None for ``gls``).
-    n_in : int
-        Plots in the estimate (the full solve's and those absorbed since).
-    X : ndarray, shape (S, STRIDE)
-        The full solve's estimate, its linearisation point (m, rad, rad, ppm, s).
-    slots : ndarray of int
-        Active bias components (flat indices into ``X``).
-    r_max, r_min : float
-        Longest and shortest range of the full solve's plots, metres.
-    groups : int
-        Pair groups in the full solve.
-    t : float
-        Time of its last group, seconds.
-    acc : NormalEquations or None
-        The segments absorbed since, summed (absolute form).
-    lin : list of ndarray
-        The linearisation point of each absorbed batch of segments.
-    """
-
-    n: int
-    k_until: int
-    segment: float
-    H: Array
-    b: Array
-    K: Array | None
-    n_in: int
-    X: Array
-    slots: IntArray
-    r_max: float
-    r_min: float
-    groups: int
-    t: float
-    acc: NormalEquations | None = None
-    lin: list[Array] = field(default_factory=list)
 
 
 class BatchLeastSquares:
@@ -216,6 +161,7 @@ class BatchLeastSquares:
         self._dirty = False
         self._t = float("nan")
         self._full: FullSolveState | None = None  # state of the last full re-solve
+        self._segment: float | None = None  # the segment length in use (max_gap: that)
         self._n = 0
         self._until = float("inf")
         # start of the segment grid: given, or the first time seen
@@ -253,6 +199,11 @@ class BatchLeastSquares:
         K = None if ne.K is None else np.where(np.outer(known, known), ne.K, 0.0)
         return NormalEquations(ne.slots.copy(), H, H @ np.where(known, x, 0.0), K,
                                ne.n_groups, ne.chi2, ne.last_time)
+
+    @property
+    def segment(self) -> float | None:
+        """The segment length (s) of the latest solve (``max_gap`` when given; None before)."""
+        return self.max_gap if self.max_gap is not None else self._segment
 
     @property
     def data_until(self) -> float:
@@ -445,6 +396,7 @@ class BatchLeastSquares:
         seg = self.max_gap
         if seg is None and self.scheme == "segment":
             seg = default_segment(plots.time, plots.sensor, labels, len(self.sensors))
+        self._segment = seg
         keep_normal = self.window is None and seg is not None and self.scheme == "segment"
         t_cut, k_cut = float("inf"), None
         if keep_normal and not everything:
@@ -589,14 +541,14 @@ class BatchLeastSquares:
                               exempt_slots=unfitted if unfitted.size else None)
         x = X.reshape(-1)[ne.slots]
         ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
-        _add_into(full.acc, ne)
+        add_into(full.acc, ne)
         full.n_in += len(ps)
         full.lin.append(x.copy())  # where these groups are linearised
         tot = NormalEquations.empty(full.acc.slots, with_K=self.weighting == "ls")
         tot.H, tot.g = full.H.copy(), full.b.copy()
         tot.K = None if full.K is None else full.K.copy()
         tot.n_groups, tot.last_time = full.groups, full.t
-        _add_into(tot, full.acc)
+        add_into(tot, full.acc)
         self._info = tot
         sol, cov, det = solve_normal(tot)
         flat = np.zeros(STRIDE * len(self.sensors))
@@ -605,12 +557,3 @@ class BatchLeastSquares:
         Xn[:, 1:3] = wrap_angle(Xn[:, 1:3])
         return relative_bias_from(self.sensors, Xn, tot, cov, det)
 
-
-def _add_into(acc: NormalEquations, ne: NormalEquations) -> None:
-    """Add normal equations ``ne`` (absolute form) into ``acc``."""
-    acc.H += ne.H
-    acc.g += ne.g
-    if ne.K is not None:
-        acc.K = ne.K.copy() if acc.K is None else acc.K + ne.K
-    acc.n_groups += ne.n_groups
-    acc.last_time = max(acc.last_time, ne.last_time)

@@ -272,3 +272,32 @@ def test_the_information_of_two_halves_adds_up_to_the_whole(atc, weighting):
     sd = np.sqrt(np.diag(want.covariance)[slots])
     np.testing.assert_allclose((got.vector[slots] - want.vector[slots]) / sd, 0.0, atol=1e-3)
     np.testing.assert_allclose(np.sqrt(np.diag(got.covariance)[slots]), sd, rtol=1e-3)
+
+
+def test_a_chunk_is_fed_as_the_command_line_feeds_a_single_run(tmp_path, capsys):
+    """Rotating radars: a batch's end ends a sector, so a chunk's loop must meet the same
+    batch edges as ``mudeca estimate``'s streaming single run (the reader's time grid).
+    Fed that way, the whole recording as one "chunk" gives the command line's answer."""
+    from mudeca.scenarios.evaluation.chunked import stream_grid_loop
+    from mudeca.scenarios.evaluation.simulated import write_simulation
+
+    sim = simulate(load_scenario("terminal"), seed=2)
+    write_simulation(sim, tmp_path)
+    rc, _, err = _run(capsys, "estimate", tmp_path / "plots.csv", "--sensors",
+                      tmp_path / "sensors.toml", "--out", tmp_path / "one.json")
+    assert rc == 0, err
+    cli = read_result_json(tmp_path / "one.json")["biases"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _, est = stream_grid_loop(sim.plot_arrays(), sim.sensors,
+                                  loop_estimator("gls", sim.sensors))
+        whole = run_loop(sim.plot_arrays(), sim.sensors, "gls", fuse=False).estimate
+    mine, other = est.to_dict(sim.sensors), whole.to_dict(sim.sensors)
+    moved = 0.0
+    for s in sim.sensors:
+        for c in s.components if not s.reference else ():
+            sd = mine[s.id]["sigma"][c]
+            assert mine[s.id][c] == pytest.approx(cli[s.id][c], abs=1e-6 * sd), (s.id, c)
+            moved = max(moved, abs(other[s.id][c] - cli[s.id][c]) / sd)
+    assert moved > 1e-6  # fed whole, the sectors are cut elsewhere: the test can tell
+

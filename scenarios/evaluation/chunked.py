@@ -55,18 +55,37 @@ single run's, and for the ``ekf`` a track's information after the boundary is
 conditioned on the lead-in only, not on the track's whole past.
 
 Agreement with a single run (measured, ``tests/test_chunked.py`` and
-``benchmarks/bench_chunked.py``): on the synchronous built-ins (``dense``,
-``shipborne``, ``atc``, ``two_site``; 4 chunks; ``gls`` and ``ekf``; seeds 0-2)
-within 0.096 sqrt(CRLB) per component (``ls``, less efficient, on ``dense`` and
-``atc``, seeds 0-1: 0.08-0.15); with rotating radars the ``ekf`` 0.06
-(``enroute``, 7.5-min chunks) and ``gls`` 0.11-0.20 (the soak's terminal hour at
-30- and 15-min chunks, ``enroute`` at 7.5 min).  There
-the single run's own answer moves as much with its segment grid: its streaming
-estimator takes the segment length from the data of its last full solve, and
-the revisit intervals of rotating radars differ by milliseconds between spans
-of data (``enroute``: 36.0072 s against the pilot's 36.0107 s); pinning the
-single run to the pilot's length moves it by up to 0.12 sqrt(CRLB), with the
-associations of the chunked and the single run identical.
+``benchmarks/bench_chunked.py``, against ``mudeca estimate`` on the whole
+file): on the synchronous built-ins (``dense``, ``shipborne``, ``atc``,
+``two_site``; 4 chunks; ``gls`` and ``ekf``; seeds 0-2) within 0.096
+sqrt(CRLB) per component (``ls``, less efficient, on ``dense`` and ``atc``,
+seeds 0-1: 0.08-0.15).  With rotating radars ``gls`` is within 0.047 (the
+soak's terminal hour at 30-min chunks), 0.063 (15-min) and 0.085
+(``enroute``, 7.5-min), with two things the same as the single run's by construction:
+
+- one segment grid: the chunks take the segment length of the pilot's
+  streaming solve (:attr:`~mudeca.bias.least_squares.BatchLeastSquares.segment`),
+  which is the single run's at that time.  Before, the length was taken afresh
+  from the pilot's plots, and the revisit intervals of rotating radars differ
+  by milliseconds between spans of data (36.0072 s against 36.0107 s at 12 s
+  revolutions): the grids differed, 0.20 sqrt(CRLB) on ``enroute``.
+- the same batches: a batch's end ends a rotating radar's sector, and the
+  command line feeds the loop in the batches of its reader's time grid, so
+  every chunk's loop is fed in those same batches (:func:`stream_grid_loop`),
+  and beyond its first batch edge cuts its sectors where the single run does.
+
+What remains is not the association (on ``enroute`` the chunks' labels are
+the single run's, plot for plot) but which plots reach the estimator: a
+track's plots from before it was confirmed reach it only if the track is
+confirmed at the next estimator update (``LoopConfig.update_interval``), and a
+chunk's updates fall at other times than the single run's.  (The single run's
+estimate itself differs from a batch solve of its own final labels by as
+much, 0.1 sqrt(CRLB) on ``enroute``, for the same reason.)
+
+The ``ekf`` on rotating radars is within 0.055 on ``enroute`` (7.5-min
+chunks) but 0.13-0.21 on the soak's terminal hour (2-D radars; 30- and
+15-min chunks, and moving by as much with the lead-in): its information after
+a boundary rests on tracks conditioned on the lead-in only.
 
 ``--history`` with chunks writes the combined estimate as it stood at the end
 of each chunk (the chunks' information summed up to that chunk), one row per
@@ -84,19 +103,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.alignment import default_segment, segment_index
-from mudeca.bias.loop import LoopConfig, loop_estimator, run_loop
+from mudeca.bias.loop import LoopConfig, MuDecaLoop, loop_estimator
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
 from mudeca.scenarios.evaluation.executors import ordered_map
 from mudeca.scenarios.io.errors import InputError
+from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
 __all__ = ["COMBINABLE", "ChunkJob", "ChunkResult", "ChunkedResult", "check_estimator",
            "chunk_cuts", "chunked_estimate", "combine", "default_lead_in", "estimate_information",
-           "read_recordings", "run_chunk"]
+           "read_recordings", "run_chunk", "stream_grid_loop"]
 
 #: Default length of the common start's pass, seconds.
 PILOT_SECONDS = 300.0
@@ -325,15 +345,47 @@ def run_chunk(job: ChunkJob) -> ChunkResult:
     t0 = time.perf_counter()
     est = loop_estimator(job.estimator, job.sensors, job.config, **job.options)
     own = _OwnSpan(est, job.start, job.start_estimate)
-    res = run_loop(job.plots, job.sensors, own, job.config, fuse=False)
+    labels, estimate = stream_grid_loop(job.plots, job.sensors, own, job.config)
     mine = job.plots.time >= job.start
-    lab = res.labels[mine]
+    lab = labels[mine]
     t = job.plots.time[mine]
     segment = default_segment(t, job.plots.sensor[mine], lab, len(job.sensors))
     return ChunkResult(job.index, float(t.min()), float(t.max()), own.information(),
-                       res.estimate, int(mine.sum()), int((lab >= 0).sum()),
+                       estimate, int(mine.sum()), int((lab >= 0).sum()),
                        int(np.unique(lab[lab >= 0]).size), segment,
                        time.perf_counter() - t0)
+
+
+def stream_grid_loop(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstimator,
+                     config: LoopConfig | None = None,
+                     seconds: float = DEFAULT_BATCH_SECONDS) -> tuple[NDArray[np.int64],
+                                                                      RelativeBias]:
+    """The closed loop over ``plots`` fed as ``mudeca estimate`` feeds it from a file.
+
+    That is, in the batches of the time grid ``[k B, (k + 1) B)``, ``B`` = ``seconds``
+    (:class:`~mudeca.scenarios.io.time_batches.TimeBatcher`'s), each in time
+    order: where a batch ends, a rotating radar's sector ends too
+    (:meth:`~mudeca.bias.loop.MuDecaLoop.process`), so a chunk fed this way cuts
+    its sectors where a single streaming run does, and the two associate alike
+    beyond the chunk's first batch edge (on ``enroute`` at 7.5-min chunks, 0.115
+    against 0.085 sqrt(CRLB) from the single run with the chunk fed whole).
+
+    Returns
+    -------
+    labels : ndarray of int, shape (N,)
+        Confirmed track labels (-1: none), in the order of ``plots``.
+    estimate : RelativeBias
+        The loop's final estimate.
+    """
+    loop = MuDecaLoop(sensors, estimator, config)
+    order = np.argsort(plots.time, kind="stable")
+    cell = np.floor(plots.time[order] / seconds)
+    labels = np.full(len(plots), -1, dtype=np.int64)
+    for idx in np.split(order, np.flatnonzero(np.diff(cell) != 0) + 1):
+        if idx.size:
+            labels[idx] = loop.process(plots.take(idx))[0]
+    estimate = loop.finish()
+    return loop.confirmed(labels), estimate
 
 
 def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:
@@ -444,14 +496,15 @@ def chunked_estimate(
     pilot = min(PILOT_SECONDS, chunk) if pilot is None else float(pilot)
     first = ps.take(np.flatnonzero(t <= t[0] + pilot))
     t_pilot = time.perf_counter()
-    res = run_loop(first, sensors, loop_estimator(estimator, sensors, config, **options),
-                   config, fuse=False)
+    est0 = loop_estimator(estimator, sensors, config, **options)
+    pilot_labels, pilot_estimate = stream_grid_loop(first, sensors, est0, config)
     t_pilot = time.perf_counter() - t_pilot
     segment = None
     if estimator != "ekf" and options.get("scheme", "segment") == "segment":
-        # one segment grid for every chunk, a single run's: its origin, its length
-        segment = options.get("max_gap") or default_segment(first.time, first.sensor,
-                                                            res.labels, len(sensors))
+        # one segment grid for every chunk, a single run's: its origin, and the length its
+        # streaming solve has kept (the pilot's is the single run's at that time)
+        segment = (options.get("max_gap") or getattr(est0, "segment", None)
+                   or default_segment(first.time, first.sensor, pilot_labels, len(sensors)))
         if segment is not None:
             options.update(max_gap=segment, origin=float(t[0]))
     cuts = chunk_cuts(t, chunk, segment)
@@ -460,7 +513,7 @@ def chunked_estimate(
         # chunk 0 starts cold, as a single run does; the others from the pilot's estimate
         lo = int(np.searchsorted(t, t[a] - lead_in, side="left"))
         jobs.append(ChunkJob(k, ps.take(np.arange(lo, b)), float(t[a]), sensors, estimator,
-                             options, config, None if k == 0 else res.estimate))
+                             options, config, None if k == 0 else pilot_estimate))
     results = list(ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler))
     history = []
     for k, r in enumerate(results):  # a chunk that adds no information adds no row
@@ -468,5 +521,5 @@ def chunked_estimate(
             history.append(combine([c.information for c in results[: k + 1]], sensors))
     if len(history) < len(results):
         history[-1] = combine([c.information for c in results], sensors)
-    return ChunkedResult(history[-1], history, results, res.estimate, pilot, lead_in,
+    return ChunkedResult(history[-1], history, results, pilot_estimate, pilot, lead_in,
                          chunk, t_pilot)

@@ -2,7 +2,8 @@
 
 :func:`frame_csv` turns a frame into CSV bytes column by column, with one
 C-level call per cell at most: 64-bit floats as their shortest round-trip
-text (``repr``, which is what pandas writes: ``1.0``, ``1e-05``), integers,
+text (``repr``, which is what pandas writes: ``1.0``, ``1e-05``; a column at a
+time, :func:`~mudeca.scenarios.io.float_text.float_texts`), integers,
 nullable integers and booleans as pandas writes them, missing cells empty, and
 a cell quoted only when it holds a comma, a quote or a line break (the quote
 doubled), as the :mod:`csv` module's minimal quoting does.  A column of any
@@ -17,6 +18,8 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
+
+from mudeca.scenarios.io.float_text import float_texts
 
 __all__ = ["column_text", "frame_csv", "header_csv", "join_rows", "quote"]
 
@@ -35,7 +38,7 @@ def column_text(s: pd.Series) -> list[str] | None:
     dt = s.dtype
     if isinstance(dt, np.dtype):
         if dt == np.float64:
-            return ["" if x != x else repr(x) for x in s.to_numpy().tolist()]
+            return float_texts(s.to_numpy())
         if dt.kind in "iub":
             return list(map(str, s.to_numpy().tolist()))
         if dt.kind == "O":

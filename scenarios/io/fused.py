@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from mudeca.scenarios.io.float_text import float_texts
 from mudeca.scenarios.io.plots import PlotTable
 from mudeca.scenarios.io.table_text import SourceCells
 from mudeca.tracker.measurement import wrap_azimuth_deg
@@ -138,14 +139,14 @@ class RawRows:
 def _written(series: pd.Series) -> NDArray[np.object_]:
     """The text pandas writes to a CSV for each cell of ``series`` (``""`` when missing).
 
-    (``repr`` of a float is the text ``to_csv`` writes; one call per cell, without
-    building pandas strings.)
+    (``repr`` of a float is the text ``to_csv`` writes,
+    :func:`~mudeca.scenarios.io.float_text.float_texts`; without building pandas
+    strings.)
     """
     missing = series.isna().to_numpy()
     dt = series.dtype
     if dt == np.float64:
-        out = np.array(["" if x != x else repr(x) for x in series.to_numpy().tolist()],
-                       dtype=object)
+        out = np.array(float_texts(series.to_numpy()), dtype=object)
     elif isinstance(dt, np.dtype) and dt.kind in "iub":
         out = np.array(list(map(str, series.to_numpy().tolist())), dtype=object)
     else:

@@ -46,6 +46,7 @@ from mudeca.scenarios.io.stream_loop import (
     release_memory,
     sorted_concat,
 )
+from mudeca.scenarios.io.table_text import data_lines
 from mudeca.tracker.sensors import SensorSet
 
 __all__ = ["CarriedKinds", "write_fused"]
@@ -53,18 +54,6 @@ __all__ = ["CarriedKinds", "write_fused"]
 _ADDED = ("kind", "range_compensated", "azimuth_compensated", "elevation_compensated", "track")
 #: Fused rows written per chunk.
 FUSED_ROWS_PER_CHUNK = 250_000
-
-
-def _data_lines(raw: bytes) -> bytes:
-    """The bytes after a CSV's header line (and the blank lines before it)."""
-    start = 0
-    while True:
-        end = raw.find(b"\n", start)
-        if end < 0:
-            return b""
-        if raw[start:end].strip():
-            return raw[end + 1:]
-        start = end + 1
 
 
 def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> list[str] | None:
@@ -303,7 +292,7 @@ class _CsvSink:
         lines = None
         cells = read.cells
         if plan.fast_csv and cells is not None and cells.fmt == "csv":
-            lines = _plain_lines(_data_lines(cells.data), n, read.frame.shape[1])
+            lines = _plain_lines(data_lines(cells.data), n, read.frame.shape[1])
         if lines is None:
             frame = plot_rows(_carried(read, None), valid, zc, lab, is3)
             frame = frame.reindex(columns=plan.columns)

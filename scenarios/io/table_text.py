@@ -31,6 +31,7 @@ __all__ = [
     "NA_STRINGS",
     "CsvRead",
     "SourceCells",
+    "data_lines",
     "missing_word",
     "read_csv_table",
     "strip_bom",
@@ -166,6 +167,72 @@ def _line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
     return fallback
 
 
+def data_lines(raw: bytes) -> bytes:
+    """The bytes after a CSV's header line (and the blank lines before it)."""
+    start = 0
+    while True:
+        end = raw.find(b"\n", start)
+        if end < 0:
+            return b""
+        if raw[start:end].strip():
+            return raw[end + 1:]
+        start = end + 1
+
+
+def _plain_body(data: bytes, n_cols: int) -> bool:
+    """Whether ``data`` is lines of ``n_cols`` fields that a split at commas reads as pandas does.
+
+    No quote, CR or tab, no space at the start of a field, no blank line, and
+    ``n_cols - 1`` commas on every line.
+    """
+    if (n_cols < 2 or not data or data.startswith(b" ")
+            or any(t in data for t in (b'"', b"\r", b"\t", b", ", b"\n "))):
+        return False
+    arr = np.frombuffer(data, dtype=np.uint8)
+    nl = np.flatnonzero(arr == 10)
+    n_lines = nl.size + (0 if data.endswith(b"\n") else 1)
+    per_line = np.bincount(np.searchsorted(nl, np.flatnonzero(arr == 44)), minlength=n_lines)
+    return per_line.size == n_lines and bool(np.all(per_line == n_cols - 1))
+
+
+def _plain_text(raw: bytes, rows: int | None) -> pd.DataFrame | None:
+    """The cells of a CSV of plain lines (:func:`_plain_body`) as text, by Arrow; else None.
+
+    The header is read by pandas, as :func:`read_csv_table` reads it (its
+    names, repeated ones numbered); ``rows``: the rows pandas read (None:
+    unknown, pandas reads the text).
+    """
+    if rows is None:
+        return None
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    try:
+        names = list(pd.read_csv(io.BytesIO(raw), nrows=0, dtype=str,
+                                 skipinitialspace=True).columns)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError):
+        return None
+    body = data_lines(raw)
+    if not _plain_body(body, len(names)):
+        return None
+    keys = [f"c{k}" for k in range(len(names))]
+    try:
+        table = pcsv.read_csv(
+            pa.py_buffer(body),
+            read_options=pcsv.ReadOptions(column_names=keys),
+            parse_options=pcsv.ParseOptions(quote_char=False, double_quote=False,
+                                            escape_char=False, ignore_empty_lines=False),
+            convert_options=pcsv.ConvertOptions(column_types=dict.fromkeys(keys, pa.string()),
+                                                strings_can_be_null=False, check_utf8=True))
+    except (pa.ArrowInvalid, UnicodeDecodeError):
+        return None
+    if table.num_rows != rows:
+        return None
+    return pd.DataFrame({n: table.column(k).to_numpy(zero_copy_only=False)
+                         for n, k in zip(names, keys, strict=True)},
+                        index=pd.RangeIndex(table.num_rows), dtype=object, copy=False)
+
+
 @dataclass(eq=False)
 class SourceCells:
     """The cells of a table as the file holds them, read only when asked.
@@ -176,17 +243,26 @@ class SourceCells:
         ``"csv"`` or ``"parquet"``.
     data : bytes
         The file's bytes (for CSV, as given to pandas).
+    rows : int, optional
+        The data rows pandas read in them.
     """
 
     fmt: str
     data: bytes = field(repr=False)
+    rows: int | None = None
     _text: pd.DataFrame | None = field(default=None, init=False, repr=False)
     _null: dict[str, NDArray[np.bool_]] = field(default_factory=dict, init=False, repr=False)
 
     def text(self) -> pd.DataFrame | None:
-        """Every cell of a CSV as its exact text (``""`` when empty); ``None`` for Parquet."""
+        """Every cell of a CSV as its exact text (``""`` when empty); ``None`` for Parquet.
+
+        Plain lines (:func:`_plain_body`) are split by Arrow's CSV reader; any
+        other text by pandas' reader as the table was read.
+        """
         if self.fmt != "csv":
             return None
+        if self._text is None:
+            self._text = _plain_text(self.data, self.rows)
         if self._text is None:
             df = pd.read_csv(io.BytesIO(self.data), dtype=str, keep_default_na=False,
                              na_filter=False, skipinitialspace=True)
@@ -282,4 +358,4 @@ def read_csv_table(raw: bytes, src: str, text_columns: Iterable[str] = ()) -> Cs
     if not df.index.equals(pd.RangeIndex(len(df))):  # pandas took column 1 as an index
         raise InputError(f"{src}: line {line[0]}: more fields than the header's {len(header)} "
                          "(a comma too many?)", path=src, line=int(line[0]))
-    return CsvRead(df, line, bad, SourceCells("csv", raw))
+    return CsvRead(df, line, bad, SourceCells("csv", raw, len(df)))

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from mudeca.scenarios.io import float_text
 from mudeca.scenarios.io.float_text import _repr_texts, float_texts
-from mudeca.scenarios.io.table_text import _plain_text, read_csv_table
+from mudeca.scenarios.io.table_text import _plain_table, read_csv_table
 
 
 def _cases() -> np.ndarray:
@@ -86,9 +86,15 @@ PLAIN = ("\ufeffa,b,c,d\n1,NA,007,\n2.50,null,x y ,4e5000\n,,,\n")
 def test_plain_lines_read_as_pandas_reads_them(text, plain):
     raw = text.encode()
     r = read_csv_table(raw, "p.csv")
-    got = _plain_text(raw, r.cells.rows)
+    got = _plain_table(raw, r.cells.rows)
     assert (got is not None) == plain
-    pd.testing.assert_frame_equal(r.cells.text(), _pandas_text(raw))
+    want = _pandas_text(raw)
+    pd.testing.assert_frame_equal(r.cells.text(), want)
+    for c in want.columns:
+        assert r.cells.column_text(c).tolist() == want[c].tolist()
+        assert r.cells.column_text(c).dtype == object
     if got is not None:
-        pd.testing.assert_frame_equal(got, _pandas_text(raw))
-    assert _plain_text(raw, None) is None
+        assert got.column_names == list(want.columns)
+        assert {c: got.column(c).to_pylist() for c in got.column_names} == \
+            {c: want[c].tolist() for c in want.columns}
+    assert _plain_table(raw, None) is None

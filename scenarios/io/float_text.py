@@ -187,8 +187,11 @@ def _arrow_texts(values: NDArray[np.float64]):
     out = np.empty(max(1, len(values) * max(_MAX_LEN, longest + 4)), np.uint8)
     out_offsets = np.empty(len(values) + 1, np.int64)
     end = _layout(offsets, data, np.empty(longest + 1, np.uint8), out, out_offsets)
-    return pa.LargeStringArray.from_buffers(len(values), pa.py_buffer(out_offsets),
-                                            pa.py_buffer(out[:end].copy()))
+    data_out = pa.py_buffer(out[:end].copy())
+    if end < 2**31 - 1:
+        return pa.StringArray.from_buffers(len(values), pa.py_buffer(out_offsets.astype(np.int32)),
+                                           data_out)
+    return pa.LargeStringArray.from_buffers(len(values), pa.py_buffer(out_offsets), data_out)
 
 
 #: Floats whose text is easy to get wrong: ties between two shortest digit
@@ -227,7 +230,7 @@ def float_texts(values: NDArray[np.float64], arrow: bool = False):
 
     Returns
     -------
-    list of str, or pyarrow.LargeStringArray
+    list of str, or pyarrow.StringArray (LargeStringArray beyond 2 GB of text)
         One text per value, in order.
     """
     values = np.ascontiguousarray(values, dtype=np.float64)
@@ -238,5 +241,5 @@ def float_texts(values: NDArray[np.float64], arrow: bool = False):
     if arrow:
         import pyarrow as pa
 
-        return pa.array(out, type=pa.large_string())
+        return pa.array(out, type=pa.string())
     return out

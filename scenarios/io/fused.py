@@ -178,14 +178,14 @@ def carried_columns(table: PlotTable | RawRows) -> pd.DataFrame:
         Every row and column of ``table.frame``.
     """
     frame = table.frame.copy()
-    text = table.cells.text() if table.cells is not None else None
-    if text is None:
+    cells = table.cells
+    if cells is None or cells.fmt != "csv":
         return nullable_ints(frame)
     for c in frame.columns:
         s = frame[c]
-        raw = text[c].to_numpy(dtype=object)
-        if np.array_equal(_written(s), raw):
+        if _written_is_text(s, cells, str(c)):
             continue
+        raw = cells.column_text(str(c))
         if pd.api.types.is_float_dtype(s.dtype):
             v = s.to_numpy(dtype=float, na_value=np.nan)
             fin = v[np.isfinite(v)]
@@ -198,3 +198,19 @@ def carried_columns(table: PlotTable | RawRows) -> pd.DataFrame:
                     continue
         frame[c] = pd.Series(np.where(raw == "", None, raw), index=frame.index, dtype=object)
     return frame
+
+
+def _written_is_text(series: pd.Series, cells: SourceCells, column: str) -> bool:
+    """Whether ``series`` written back (:func:`_written`) is the file's text of ``column``.
+
+    A float column is compared as Arrow strings when the file's lines are
+    plain (:meth:`~mudeca.scenarios.io.table_text.SourceCells.arrow_column`).
+    """
+    if series.dtype == np.float64:
+        raw = cells.arrow_column(column)
+        if raw is not None:
+            written = float_texts(series.to_numpy(), arrow=True)
+            if written.type != raw.type:
+                written = written.cast(raw.type)
+            return bool(written.equals(raw))
+    return bool(np.array_equal(_written(series), cells.column_text(column)))

@@ -20,6 +20,7 @@ import io
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -180,27 +181,22 @@ def data_lines(raw: bytes) -> bytes:
 
 
 def _plain_body(data: bytes, n_cols: int) -> bool:
-    """Whether ``data`` is lines of ``n_cols`` fields that a split at commas reads as pandas does.
+    """Whether ``data`` may be lines that a split at commas reads as pandas does.
 
-    No quote, CR or tab, no space at the start of a field, no blank line, and
-    ``n_cols - 1`` commas on every line.
+    No quote, CR or tab, no space at the start of a field, two columns or
+    more; :func:`_plain_table` then requires ``n_cols`` fields on every line
+    (no blank line either) and as many rows as pandas read.
     """
-    if (n_cols < 2 or not data or data.startswith(b" ")
-            or any(t in data for t in (b'"', b"\r", b"\t", b", ", b"\n "))):
-        return False
-    arr = np.frombuffer(data, dtype=np.uint8)
-    nl = np.flatnonzero(arr == 10)
-    n_lines = nl.size + (0 if data.endswith(b"\n") else 1)
-    per_line = np.bincount(np.searchsorted(nl, np.flatnonzero(arr == 44)), minlength=n_lines)
-    return per_line.size == n_lines and bool(np.all(per_line == n_cols - 1))
+    return not (n_cols < 2 or not data or data.startswith(b" ")
+                or any(t in data for t in (b'"', b"\r", b"\t", b", ", b"\n ")))
 
 
-def _plain_text(raw: bytes, rows: int | None) -> pd.DataFrame | None:
+def _plain_table(raw: bytes, rows: int | None) -> Any:
     """The cells of a CSV of plain lines (:func:`_plain_body`) as text, by Arrow; else None.
 
-    The header is read by pandas, as :func:`read_csv_table` reads it (its
-    names, repeated ones numbered); ``rows``: the rows pandas read (None:
-    unknown, pandas reads the text).
+    A :class:`pyarrow.Table` of strings named as pandas names the header's
+    columns (repeated ones numbered), as :func:`read_csv_table` reads it;
+    ``rows``: the rows pandas read (None: unknown, not read here).
     """
     if rows is None:
         return None
@@ -208,15 +204,15 @@ def _plain_text(raw: bytes, rows: int | None) -> pd.DataFrame | None:
     import pyarrow.csv as pcsv
 
     try:
-        names = list(pd.read_csv(io.BytesIO(raw), nrows=0, dtype=str,
-                                 skipinitialspace=True).columns)
+        names = [str(c) for c in pd.read_csv(io.BytesIO(raw), nrows=0, dtype=str,
+                                             skipinitialspace=True).columns]
     except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError):
         return None
     body = data_lines(raw)
-    if not _plain_body(body, len(names)):
+    if len(set(names)) != len(names) or not _plain_body(body, len(names)):
         return None
     keys = [f"c{k}" for k in range(len(names))]
-    try:
+    try:  # a line of another number of fields is an error here
         table = pcsv.read_csv(
             pa.py_buffer(body),
             read_options=pcsv.ReadOptions(column_names=keys),
@@ -228,9 +224,7 @@ def _plain_text(raw: bytes, rows: int | None) -> pd.DataFrame | None:
         return None
     if table.num_rows != rows:
         return None
-    return pd.DataFrame({n: table.column(k).to_numpy(zero_copy_only=False)
-                         for n, k in zip(names, keys, strict=True)},
-                        index=pd.RangeIndex(table.num_rows), dtype=object, copy=False)
+    return table.rename_columns(names)
 
 
 @dataclass(eq=False)
@@ -252,17 +246,46 @@ class SourceCells:
     rows: int | None = None
     _text: pd.DataFrame | None = field(default=None, init=False, repr=False)
     _null: dict[str, NDArray[np.bool_]] = field(default_factory=dict, init=False, repr=False)
+    _plain: Any = field(default=None, init=False, repr=False)
+
+    def _arrow(self) -> Any:
+        """The plain lines' cells as an Arrow table of strings (:func:`_plain_table`), or None."""
+        if self._plain is None:
+            table = _plain_table(self.data, self.rows) if self.fmt == "csv" else None
+            self._plain = False if table is None else table
+        return self._plain if self._plain is not False else None
+
+    def arrow_column(self, column: str) -> Any:
+        """A CSV column's exact text as a :class:`pyarrow.StringArray` when its lines are
+        plain (:meth:`text`), else None."""
+        table = self._arrow()
+        if table is None or column not in table.column_names:
+            return None
+        return table.column(column).combine_chunks()
+
+    def column_text(self, column: str) -> NDArray[np.object_] | None:
+        """A CSV column's cells as their exact text (:meth:`text`); ``None`` for Parquet."""
+        if self.fmt != "csv":
+            return None
+        col = self.arrow_column(column) if self._text is None else None
+        if col is not None:
+            return col.to_numpy(zero_copy_only=False)
+        return self.text()[column].to_numpy(dtype=object)
 
     def text(self) -> pd.DataFrame | None:
         """Every cell of a CSV as its exact text (``""`` when empty); ``None`` for Parquet.
 
-        Plain lines (:func:`_plain_body`) are split by Arrow's CSV reader; any
-        other text by pandas' reader as the table was read.
+        Plain lines (no quotes, CR, tabs or spaces at a field's start, every
+        line with every field) are split by Arrow's CSV reader; any other text
+        by pandas' reader as the table was read.
         """
         if self.fmt != "csv":
             return None
-        if self._text is None:
-            self._text = _plain_text(self.data, self.rows)
+        if self._text is None and self._arrow() is not None:
+            table = self._arrow()
+            self._text = pd.DataFrame(
+                {c: table.column(c).to_numpy() for c in table.column_names},
+                index=pd.RangeIndex(table.num_rows), dtype=object, copy=False)
         if self._text is None:
             df = pd.read_csv(io.BytesIO(self.data), dtype=str, keep_default_na=False,
                              na_filter=False, skipinitialspace=True)

@@ -98,3 +98,27 @@ def test_plain_lines_read_as_pandas_reads_them(text, plain):
         assert {c: got.column(c).to_pylist() for c in got.column_names} == \
             {c: want[c].tolist() for c in want.columns}
     assert _plain_table(raw, None) is None
+
+
+def test_frame_csv_writes_what_pandas_writes_for_every_kind_of_column():
+    from mudeca.scenarios.io.csv_text import frame_csv, join_rows
+
+    n = 60
+    rng = np.random.default_rng(3)
+    df = pd.DataFrame({
+        "u": rng.integers(0, 2**63, n, dtype=np.uint64) + np.uint64(2**63 - 1),
+        "i": rng.integers(-2**62, 2**62, n),
+        "i8": rng.integers(-100, 100, n).astype(np.int8),
+        "b": rng.integers(0, 2, n).astype(bool),
+        "B": pd.array([True, None, False] * (n // 3), dtype="boolean"),
+        "I32": pd.array([1, None, -7] * (n // 3), dtype="Int32"),
+        "U": pd.array([2**64 - 1, None, 0] * (n // 3), dtype="UInt64"),
+        "nan": np.full(n, np.nan),
+        "f": _cases()[:n],
+        "o": pd.Series(["", None, "a\r\nb", 'say "hi"'] * (n // 4), dtype=object),
+    })
+    assert frame_csv(df, header=True) == df.to_csv(index=False).encode()
+    assert frame_csv(df) == df.to_csv(index=False, header=False).encode()
+    assert join_rows(["a", "b"], 3) == b"a,b\na,b\na,b\n"
+    assert join_rows([["x", "y"], "k"]) == b"x,k\ny,k\n"
+    assert join_rows([[], "k"]) == b""

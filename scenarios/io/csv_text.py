@@ -1,27 +1,29 @@
 """A fast CSV writer that writes exactly what ``pandas.DataFrame.to_csv(index=False)`` writes.
 
-:func:`frame_csv` turns a frame into CSV bytes column by column, with one
-C-level call per cell at most: 64-bit floats as their shortest round-trip
-text (``repr``, which is what pandas writes: ``1.0``, ``1e-05``; a column at a
-time, :func:`~mudeca.scenarios.io.float_text.float_texts`), integers,
-nullable integers and booleans as pandas writes them, missing cells empty, and
-a cell quoted only when it holds a comma, a quote or a line break (the quote
-doubled), as the :mod:`csv` module's minimal quoting does.  A column of any
-other type (32-bit floats, dates, ...) makes pandas write the frame.
-:func:`join_rows` joins columns of text into lines.
+:func:`frame_csv` turns a frame into CSV bytes column by column, without a
+Python call per cell where Arrow can do it: 64-bit floats as their shortest
+round-trip text (``repr``, which is what pandas writes: ``1.0``, ``1e-05``; a
+column at a time, :func:`~mudeca.scenarios.io.float_text.float_texts`),
+integers (Arrow's decimal text, which is ``str``'s), nullable integers and
+booleans as pandas writes them, missing cells empty, and a cell quoted only
+when it holds a comma, a quote or a line break (the quote doubled), as the
+:mod:`csv` module's minimal quoting does.  A column of any other type (32-bit
+floats, dates, ...) makes pandas write the frame.  :func:`join_rows` joins
+columns of text into lines (Arrow's element-wise join).
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from mudeca.scenarios.io.float_text import float_texts
 
-__all__ = ["column_text", "frame_csv", "header_csv", "join_rows", "quote"]
+__all__ = ["column_text", "frame_csv", "header_csv", "int_texts", "join_rows", "quote"]
 
 _SPECIAL = re.compile('[,"\r\n]')
 
@@ -33,14 +35,31 @@ def quote(cells: list[str]) -> list[str]:
     return ['"' + c.replace('"', '""') + '"' if _SPECIAL.search(c) else c for c in cells]
 
 
-def column_text(s: pd.Series) -> list[str] | None:
-    """The cells of a column as ``to_csv`` writes them (``None``: a type left to pandas)."""
+def int_texts(values: np.ndarray, missing: np.ndarray | None = None) -> Any:
+    """Integers (or booleans) as ``str`` writes them, ``""`` where ``missing``: Arrow strings."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if values.dtype == np.bool_:
+        text = pc.if_else(pa.array(values), "True", "False")
+    else:
+        text = pc.cast(pa.array(values), pa.string())
+    if missing is not None and missing.any():
+        text = pc.if_else(pa.array(missing), "", text)
+    return text
+
+
+def column_text(s: pd.Series) -> Any:
+    """The cells of a column as ``to_csv`` writes them (``None``: a type left to pandas).
+
+    An Arrow array of strings, or a list of them.
+    """
     dt = s.dtype
     if isinstance(dt, np.dtype):
         if dt == np.float64:
-            return float_texts(s.to_numpy())
+            return float_texts(s.to_numpy(), arrow=True)
         if dt.kind in "iub":
-            return list(map(str, s.to_numpy().tolist()))
+            return int_texts(s.to_numpy())
         if dt.kind == "O":
             v = s.to_numpy()
             missing = pd.isna(v)
@@ -51,18 +70,46 @@ def column_text(s: pd.Series) -> list[str] | None:
         return None
     if str(dt) in ("Int64", "UInt64", "Int32", "boolean"):
         arr = s.array
-        return ["" if m else str(x) for x, m in zip(np.asarray(arr._data).tolist(),
-                                                    np.asarray(arr._mask).tolist(), strict=True)]
+        return int_texts(np.asarray(arr._data), np.asarray(arr._mask))
     if pd.api.types.is_string_dtype(dt):
         return quote(s.to_numpy(dtype=object, na_value="").tolist())
     return None
 
 
-def join_rows(cols: Sequence[Sequence[str]]) -> bytes:
-    """Lines of comma-separated cells, each ending with a newline, from columns of text."""
-    if not cols or not len(cols[0]):
+def join_rows(cols: Sequence[Any], n: int | None = None) -> bytes:
+    """Lines of comma-separated cells, each ending with a newline, from columns of text.
+
+    Each column is an Arrow array of strings, a list of strings, or one string
+    for every row; ``n``: the rows (default: the first column's length).
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if n is None:
+        n = len(cols[0]) if cols and not isinstance(cols[0], str) else 0
+    if not cols or n == 0:
         return b""
-    return ("\n".join(map(",".join, zip(*cols, strict=True))) + "\n").encode("utf-8")
+    big = pa.large_string()
+    args = []
+    for c in cols:
+        if isinstance(c, str):
+            args.append(pa.scalar(c, big))
+        elif isinstance(c, (pa.Array, pa.ChunkedArray)):
+            if len(c) != n:
+                raise ValueError(f"columns of {len(c)} and {n} rows")
+            args.append(c.cast(big))
+        else:
+            if len(c) != n:
+                raise ValueError(f"columns of {len(c)} and {n} rows")
+            args.append(pa.array(c, type=big))
+    if all(isinstance(a, pa.Scalar) for a in args):
+        return ((",".join(cols) + "\n") * n).encode("utf-8")
+    line = pc.binary_join_element_wise(*args, pa.scalar(",", big))
+    line = pc.binary_join_element_wise(line, pa.scalar("", big), pa.scalar("\n", big))
+    if isinstance(line, pa.ChunkedArray):
+        line = line.combine_chunks()
+    offsets = np.frombuffer(line.buffers()[1], dtype=np.int64, count=n + 1, offset=8 * line.offset)
+    return memoryview(line.buffers()[2])[int(offsets[0]):int(offsets[-1])].tobytes()
 
 
 def header_csv(columns: Sequence[str]) -> bytes:
@@ -75,5 +122,5 @@ def frame_csv(frame: pd.DataFrame, header: bool = False) -> bytes:
     cols = [column_text(frame[c]) for c in frame.columns]
     if len(frame) == 0 or any(c is None for c in cols) or frame.shape[1] < 2:
         return frame.to_csv(index=False, header=header, lineterminator="\n").encode("utf-8")
-    body = join_rows(cols)  # type: ignore[arg-type]
+    body = join_rows(cols, len(frame))
     return (header_csv(list(frame.columns)) if header else b"") + body

@@ -29,7 +29,8 @@ import numpy as np
 import pandas as pd
 
 from mudeca.scenarios.io.checks import PathArg, atomic_output
-from mudeca.scenarios.io.csv_text import column_text, frame_csv, header_csv, join_rows
+from mudeca.scenarios.io.csv_text import frame_csv, header_csv, int_texts, join_rows
+from mudeca.scenarios.io.float_text import float_texts
 from mudeca.scenarios.io.fused import (
     RawRows,
     carried_columns,
@@ -56,27 +57,32 @@ _ADDED = ("kind", "range_compensated", "azimuth_compensated", "elevation_compens
 FUSED_ROWS_PER_CHUNK = 250_000
 
 
-def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> list[str] | None:
-    """The lines of a plain CSV piece (see the module), or ``None``."""
+def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> Any:
+    """The lines of a plain CSV piece (see the module) as Arrow strings, or ``None``."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
     if (b'"' in data or b"\r" in data or b", " in data or b"\n " in data
             or data.startswith(b" ")):
         return None
     try:
-        text = data.decode("utf-8")
+        data.decode("utf-8")
     except UnicodeDecodeError:
         return None
-    lines = text.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    if len(lines) != n_rows:
-        return None  # blank lines
+    if data and not data.endswith(b"\n"):
+        data += b"\n"
     arr = np.frombuffer(data, dtype=np.uint8)
     nl = np.flatnonzero(arr == 10)
+    if len(nl) != n_rows:
+        return None  # blank lines
     commas = np.flatnonzero(arr == 44)
-    per_line = np.bincount(np.searchsorted(nl, commas), minlength=len(lines))
-    if len(per_line) != len(lines):
+    per_line = np.bincount(np.searchsorted(nl, commas), minlength=len(nl))
+    if len(per_line) != len(nl) or not np.all(per_line == n_cols - 1):
         return None
-    return lines if np.all(per_line == n_cols - 1) else None
+    offsets = np.zeros(n_rows + 1, dtype=np.int64)
+    offsets[1:] = nl + 1
+    lines = pa.LargeStringArray.from_buffers(n_rows, pa.py_buffer(offsets), pa.py_buffer(data))
+    return pc.utf8_slice_codeunits(lines, 0, -1)  # without the newline
 
 
 class _Plan:
@@ -299,12 +305,9 @@ class _CsvSink:
             self._f.write(frame_csv(frame))
             return
         r, az, el, track = compensated_columns(n, valid, zc, lab, is3)
-        cols = [["plot"] * n, lines]
-        for v in (r, az, el):
-            cols.append(column_text(pd.Series(v)))
-        cols.append(list(map(str, track.tolist())))
-        cols += [[""] * n] * plan.fused_only
-        self._f.write(join_rows(cols))
+        cols = ["plot", lines, *(float_texts(v, arrow=True) for v in (r, az, el)),
+                int_texts(track), *[""] * plan.fused_only]
+        self._f.write(join_rows(cols, n))
 
     def fused(self, plan: _Plan, part: pd.DataFrame) -> None:
         self._f.write(frame_csv(part.reindex(columns=plan.columns)))

@@ -39,6 +39,8 @@ from mudeca.scenarios.io.plot_checks import elevation_on_2d
 __all__ = ["ChunkChecks", "IdRanges", "SeenHashes"]
 
 _KEYS = ("mudeca-chunks-k1", "mudeca-chunks-k2")  # 16 characters each (pandas' hash key)
+#: pandas copies a frame's columns before changing them (pandas 3): a shallow copy is a snapshot.
+_COPY_ON_WRITE = int(pd.__version__.split(".")[0]) >= 3
 
 
 class SeenHashes:
@@ -177,6 +179,8 @@ class ChunkChecks:
         self.n_rejected = 0
         self.first_rejected: dict[str, Any] | None = None
         self._rows = SeenHashes()
+        self._first: tuple[pd.DataFrame, NDArray[np.bool_], NDArray[np.int64]] | None = None
+        self._row_chunks = 0
         self._pids = SeenHashes()
         self._id_runs = IdRanges()
         self._labels: dict[Any, int] = {}
@@ -212,7 +216,18 @@ class ChunkChecks:
     def earlier_rows(self, frame: pd.DataFrame, dup_here: NDArray[np.bool_],
                      first_line: NDArray[np.int64]
                      ) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
-        """Rows that repeat a row of an earlier chunk: the duplicate mask and first lines."""
+        """Rows that repeat a row of an earlier chunk: the duplicate mask and first lines.
+
+        The first chunk has no earlier rows: its keys are made only when a
+        second chunk comes (:meth:`_add_first`), so that a table of one chunk
+        is never hashed.
+        """
+        self._row_chunks += 1
+        if self._row_chunks == 1:
+            snapshot = frame.copy(deep=not _COPY_ON_WRITE)
+            self._first = (snapshot, ~dup_here, first_line.copy())
+            return dup_here.copy(), first_line.copy()
+        self._add_first()
         h1, h2 = _hashes(frame)
         earlier = self._rows.lookup(h1, h2)
         new = ~dup_here & (earlier < 0)
@@ -226,6 +241,14 @@ class ChunkChecks:
                                     strict=True)], dtype=np.int64)
         seen = earlier >= 0
         return dup_here | seen, np.where(seen, earlier, first_line)
+
+    def _add_first(self) -> None:
+        """Remember the first chunk's rows (:meth:`earlier_rows`)."""
+        if self._first is not None:
+            frame, new, line = self._first
+            self._first = None
+            h1, h2 = _hashes(frame)
+            self._rows.add(h1[new], h2[new], line[new])
 
     def label_codes(self, labels: NDArray[np.object_]) -> NDArray[np.int64]:
         """Codes of label texts, ``0, 1, 2, ...`` in order of first appearance in the file."""

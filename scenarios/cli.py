@@ -245,7 +245,8 @@ def _streamed_loop(args: argparse.Namespace, sensors: SensorSet, keep: bool,
 
     Returns the table read whole (``--report``) or None, and the
     :class:`~mudeca.scenarios.io.stream_loop.StreamedLoop`; ``kinds`` (a
-    :class:`~mudeca.scenarios.io.fused_writer.CarriedKinds`) is shown every chunk.
+    :class:`~mudeca.scenarios.io.fused_writer.CarriedKinds` or
+    :class:`~mudeca.scenarios.io.fused_writer.ChunkWatch`) is shown every chunk.
     """
     from mudeca.bias.loop import MuDecaLoop, loop_estimator
     from mudeca.bias.solve import warn_undetermined
@@ -375,7 +376,7 @@ def _estimate_scaled(args: argparse.Namespace, sensors: SensorSet, files: list[s
 
 
 def cmd_fuse(args: argparse.Namespace) -> int:
-    from mudeca.scenarios.io.fused_writer import CarriedKinds, write_fused
+    from mudeca.scenarios.io.fused_writer import CarriedKinds, ChunkWatch, write_fused
     from mudeca.scenarios.io.plots import _table_format
     from mudeca.scenarios.io.progress import progress_bar
 
@@ -389,11 +390,12 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     kinds = None  # CSV to Parquet: the carried columns' types, seen while reading
     if _table_format(args.out) == "parquet" and _table_format(args.plots) == "csv":
         kinds = CarriedKinds()
-    table, res = _streamed_loop(args, sensors, keep=True, notes=notes, kinds=kinds)
+    watch = ChunkWatch(kinds)  # and a table of one chunk, written without reading it again
+    table, res = _streamed_loop(args, sensors, keep=True, notes=notes, kinds=watch)
     with progress_bar(res.rows, f"write {args.out}", "rows", args.quiet) as bar:
         write_fused(args.out, args.plots, res, sensors, kinds=kinds,
-                    chunks=[table] if table is not None else None, advance=bar.update,
-                    release=table is None)
+                    chunks=[table] if table is not None else watch.chunks(),
+                    advance=bar.update, release=table is None)
     n_fused = res.n_fused or 0
     page = (write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,
                           res.history, notes) if table is not None else None)

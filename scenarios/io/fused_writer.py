@@ -50,7 +50,7 @@ from mudeca.scenarios.io.stream_loop import (
 from mudeca.scenarios.io.table_text import data_lines
 from mudeca.tracker.sensors import SensorSet
 
-__all__ = ["CarriedKinds", "write_fused"]
+__all__ = ["CarriedKinds", "ChunkWatch", "write_fused"]
 
 _ADDED = ("kind", "range_compensated", "azimuth_compensated", "elevation_compensated", "track")
 #: Fused rows written per chunk.
@@ -154,6 +154,45 @@ class CarriedKinds:
             else:
                 out[c] = "object"
         return out
+
+
+class ChunkWatch:
+    """Watches the chunks the loop reads, for :func:`write_fused`: their carried types and,
+    while the table is one chunk, the chunk itself.
+
+    Give :meth:`add` each chunk as it is read (``stream_loop(..., inspect=watch.add)``,
+    :meth:`reset` before the table is read again); then
+    ``write_fused(..., kinds=watch.kinds, chunks=watch.chunks())`` writes a table
+    of one chunk without reading it again (a longer table is read again chunk
+    by chunk: only its first chunk is ever held here, until the second comes).
+
+    Parameters
+    ----------
+    kinds : CarriedKinds, optional
+        Also shown every chunk (CSV to Parquet).
+    """
+
+    def __init__(self, kinds: CarriedKinds | None = None) -> None:
+        self.kinds = kinds
+        self._chunk: Any = None
+        self._seen = 0
+
+    def reset(self) -> None:
+        """Forget the chunks seen (the table is read again)."""
+        if self.kinds is not None:
+            self.kinds.reset()
+        self._chunk, self._seen = None, 0
+
+    def add(self, read: Any) -> None:
+        """Take a chunk (an object with ``frame`` and ``cells``)."""
+        if self.kinds is not None:
+            self.kinds.add(read)
+        self._seen += 1
+        self._chunk = read if self._seen == 1 else None
+
+    def chunks(self) -> list[Any] | None:
+        """The table's one chunk, or None (more than one: read the table again)."""
+        return [self._chunk] if self._seen == 1 and len(self._chunk.frame) else None
 
 
 def _carried(read: Any, kinds: dict[str, str] | None) -> pd.DataFrame:

@@ -129,7 +129,11 @@ class FusedPlots:
         """
         sig = np.sqrt(np.clip(np.diagonal(self.cov, axis1=1, axis2=2), 0.0, None))
         ids = np.asarray(self.sensor_ids, dtype=object)
-        names = ["+".join(ids[m]) for m in self.sensors_mask]
+        names: list[str] = []
+        if len(self.sensors_mask):  # one name per set of radars, then each row's
+            sets, which = np.unique(self.sensors_mask, axis=0, return_inverse=True)
+            set_names = np.array(["+".join(ids[m]) for m in sets], dtype=object)
+            names = set_names[which.reshape(-1)].tolist()
         return pd.DataFrame(
             {
                 "time": self.time,

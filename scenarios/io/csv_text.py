@@ -52,12 +52,14 @@ def int_texts(values: np.ndarray, missing: np.ndarray | None = None) -> Any:
 def column_text(s: pd.Series) -> Any:
     """The cells of a column as ``to_csv`` writes them (``None``: a type left to pandas).
 
-    An Arrow array of strings, or a list of them.
+    An Arrow array of strings, a list of them, or one string for every cell (an
+    empty float column: ``""``).
     """
     dt = s.dtype
     if isinstance(dt, np.dtype):
         if dt == np.float64:
-            return float_texts(s.to_numpy(), arrow=True)
+            v = s.to_numpy()
+            return "" if np.isnan(v).all() else float_texts(v, arrow=True)
         if dt.kind in "iub":
             return int_texts(s.to_numpy())
         if dt.kind == "O":

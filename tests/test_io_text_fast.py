@@ -122,3 +122,15 @@ def test_frame_csv_writes_what_pandas_writes_for_every_kind_of_column():
     assert join_rows(["a", "b"], 3) == b"a,b\na,b\na,b\n"
     assert join_rows([["x", "y"], "k"]) == b"x,k\ny,k\n"
     assert join_rows([[], "k"]) == b""
+
+
+def test_join_rows_joins_runs_of_constant_cells():
+    import pyarrow as pa
+
+    from mudeca.scenarios.io.csv_text import join_rows
+
+    a, b = pa.array(["1", "22"]), ["x", ""]
+    assert join_rows([a, "", "", b, "k", ""]) == b"1,,,x,k,\n22,,,,k,\n"
+    assert join_rows(["p", a, b]) == b"p,1,x\np,22,\n"
+    assert join_rows([a]) == b"1\n22\n"
+    assert join_rows(["", ""], 2) == b",\n,\n"

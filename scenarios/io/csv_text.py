@@ -82,32 +82,38 @@ def join_rows(cols: Sequence[Any], n: int | None = None) -> bytes:
     """Lines of comma-separated cells, each ending with a newline, from columns of text.
 
     Each column is an Arrow array of strings, a list of strings, or one string
-    for every row; ``n``: the rows (default: the first column's length).
+    for every row; ``n``: the rows (default: the first column that is not one string's
+    length).
     """
     import pyarrow as pa
     import pyarrow.compute as pc
 
     if n is None:
-        n = len(cols[0]) if cols and not isinstance(cols[0], str) else 0
+        n = next((len(c) for c in cols if not isinstance(c, str)), 0)
     if not cols or n == 0:
         return b""
     big = pa.large_string()
-    args = []
+    args: list[Any] = []  # arrays, and runs of constant cells joined into one text
     for c in cols:
         if isinstance(c, str):
-            args.append(pa.scalar(c, big))
-        elif isinstance(c, (pa.Array, pa.ChunkedArray)):
-            if len(c) != n:
-                raise ValueError(f"columns of {len(c)} and {n} rows")
-            args.append(c.cast(big))
-        else:
-            if len(c) != n:
-                raise ValueError(f"columns of {len(c)} and {n} rows")
-            args.append(pa.array(c, type=big))
-    if all(isinstance(a, pa.Scalar) for a in args):
-        return ((",".join(cols) + "\n") * n).encode("utf-8")
-    line = pc.binary_join_element_wise(*args, pa.scalar(",", big))
-    line = pc.binary_join_element_wise(line, pa.scalar("", big), pa.scalar("\n", big))
+            if args and isinstance(args[-1], str):
+                args[-1] += "," + c
+            else:
+                args.append(c)
+            continue
+        if len(c) != n:
+            raise ValueError(f"columns of {len(c)} and {n} rows")
+        args.append(c.cast(big) if isinstance(c, (pa.Array, pa.ChunkedArray))
+                    else pa.array(c, type=big))
+    if len(args) == 1 and isinstance(args[0], str):
+        return ((args[0] + "\n") * n).encode("utf-8")
+    newline = isinstance(args[-1], str)  # the newline ends the last constant cells
+    if newline:
+        args[-1] += "\n"
+    line = pc.binary_join_element_wise(
+        *[pa.scalar(a, big) if isinstance(a, str) else a for a in args], pa.scalar(",", big))
+    if not newline:
+        line = pc.binary_join_element_wise(line, pa.scalar("", big), pa.scalar("\n", big))
     if isinstance(line, pa.ChunkedArray):
         line = line.combine_chunks()
     offsets = np.frombuffer(line.buffers()[1], dtype=np.int64, count=n + 1, offset=8 * line.offset)

@@ -47,7 +47,7 @@ from mudeca.scenarios.io.stream_loop import (
     release_memory,
     sorted_concat,
 )
-from mudeca.scenarios.io.table_text import data_lines
+from mudeca.scenarios.io.table_text import data_lines, space_starts_field
 from mudeca.tracker.sensors import SensorSet
 
 __all__ = ["CarriedKinds", "ChunkWatch", "write_fused"]
@@ -62,8 +62,7 @@ def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> Any:
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    if (b'"' in data or b"\r" in data or b", " in data or b"\n " in data
-            or data.startswith(b" ")):
+    if b'"' in data or b"\r" in data or space_starts_field(data):
         return None
     try:
         data.decode("utf-8")

@@ -35,6 +35,7 @@ __all__ = [
     "data_lines",
     "missing_word",
     "read_csv_table",
+    "space_starts_field",
     "strip_bom",
     "utf8_problems",
 ]
@@ -145,7 +146,7 @@ def _line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
     """
     fallback = np.arange(n_rows, dtype=np.int64) + 2
     n_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") or not raw else 1)
-    if n_lines == n_rows + 1 and raw.count(b"\r") == raw.count(b"\r\n"):
+    if n_lines == n_rows + 1 and (b"\r" not in raw or raw.count(b"\r") == raw.count(b"\r\n")):
         return fallback  # no blank lines: the common, fast case
     nonblank = np.array(
         [k + 1 for k, ln in enumerate(raw.splitlines()) if ln.strip()], dtype=np.int64
@@ -187,8 +188,14 @@ def _plain_body(data: bytes, n_cols: int) -> bool:
     more; :func:`_plain_table` then requires ``n_cols`` fields on every line
     (no blank line either) and as many rows as pandas read.
     """
-    return not (n_cols < 2 or not data or data.startswith(b" ")
-                or any(t in data for t in (b'"', b"\r", b"\t", b", ", b"\n ")))
+    return not (n_cols < 2 or not data or any(t in data for t in (b'"', b"\r", b"\t"))
+                or space_starts_field(data))
+
+
+def space_starts_field(data: bytes) -> bool:
+    """Whether a field of CSV text ``data`` starts with a space (at its start, after a comma
+    or a newline); a scan for a space first, the pairs only when there is one."""
+    return b" " in data and (data.startswith(b" ") or b", " in data or b"\n " in data)
 
 
 def _plain_table(raw: bytes, rows: int | None) -> Any:

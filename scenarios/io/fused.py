@@ -13,12 +13,15 @@ track's label, -1 when not associated or unusable).  Rows of
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 from numpy.typing import NDArray
 
+from mudeca.scenarios.io.csv_text import int_texts
 from mudeca.scenarios.io.float_text import float_texts
 from mudeca.scenarios.io.plots import PlotTable
 from mudeca.scenarios.io.table_text import SourceCells
@@ -203,14 +206,27 @@ def carried_columns(table: PlotTable | RawRows) -> pd.DataFrame:
 def _written_is_text(series: pd.Series, cells: SourceCells, column: str) -> bool:
     """Whether ``series`` written back (:func:`_written`) is the file's text of ``column``.
 
-    A float column is compared as Arrow strings when the file's lines are
-    plain (:meth:`~mudeca.scenarios.io.table_text.SourceCells.arrow_column`).
+    Compared as Arrow strings when the file's lines are plain
+    (:meth:`~mudeca.scenarios.io.table_text.SourceCells.arrow_column`) and
+    Arrow writes the column as :func:`_written` does (:func:`_arrow_written`).
     """
-    if series.dtype == np.float64:
-        raw = cells.arrow_column(column)
-        if raw is not None:
-            written = float_texts(series.to_numpy(), arrow=True)
-            if written.type != raw.type:
-                written = written.cast(raw.type)
-            return bool(written.equals(raw))
+    raw = cells.arrow_column(column)
+    written = _arrow_written(series) if raw is not None else None
+    if written is not None:
+        if written.type != raw.type:
+            written = written.cast(raw.type)
+        return bool(raw.equals(pa.chunked_array([written], type=raw.type)))
     return bool(np.array_equal(_written(series), cells.column_text(column)))
+
+
+def _arrow_written(series: pd.Series) -> Any:
+    """:func:`_written` as Arrow strings for floats, integers, booleans and pandas strings
+    (None for another type)."""
+    dt = series.dtype
+    if dt == np.float64:
+        return float_texts(series.to_numpy(), arrow=True)
+    if isinstance(dt, np.dtype):
+        return int_texts(series.to_numpy()) if dt.kind in "iub" else None
+    if isinstance(dt, pd.StringDtype):
+        return pc.fill_null(pa.array(series, type=pa.large_string()), "")
+    return None

@@ -263,12 +263,12 @@ class SourceCells:
         return self._plain if self._plain is not False else None
 
     def arrow_column(self, column: str) -> Any:
-        """A CSV column's exact text as a :class:`pyarrow.StringArray` when its lines are
-        plain (:meth:`text`), else None."""
+        """A CSV column's exact text as a :class:`pyarrow.ChunkedArray` of strings when its
+        lines are plain (:meth:`text`), else None."""
         table = self._arrow()
         if table is None or column not in table.column_names:
             return None
-        return table.column(column).combine_chunks()
+        return table.column(column)
 
     def column_text(self, column: str) -> NDArray[np.object_] | None:
         """A CSV column's cells as their exact text (:meth:`text`); ``None`` for Parquet."""
@@ -276,7 +276,7 @@ class SourceCells:
             return None
         col = self.arrow_column(column) if self._text is None else None
         if col is not None:
-            return col.to_numpy(zero_copy_only=False)
+            return col.to_numpy()
         return self.text()[column].to_numpy(dtype=object)
 
     def text(self) -> pd.DataFrame | None:

@@ -71,12 +71,14 @@ def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> Any:
     if data and not data.endswith(b"\n"):
         data += b"\n"
     arr = np.frombuffer(data, dtype=np.uint8)
-    nl = np.flatnonzero(arr == 10)
-    if len(nl) != n_rows:
+    if np.count_nonzero(arr == 10) != n_rows:
         return None  # blank lines
-    commas = np.flatnonzero(arr == 44)
-    per_line = np.bincount(np.searchsorted(nl, commas), minlength=len(nl))
-    if len(per_line) != len(nl) or not np.all(per_line == n_cols - 1):
+    # every line n_cols - 1 commas: among the commas and newlines, every n_cols-th a newline
+    seps = np.flatnonzero((arr == 44) | (arr == 10))
+    if n_cols < 1 or len(seps) != n_rows * n_cols:
+        return None
+    nl = seps[n_cols - 1::n_cols]
+    if not np.all(arr[nl] == 10):
         return None
     offsets = np.zeros(n_rows + 1, dtype=np.int64)
     offsets[1:] = nl + 1

@@ -99,7 +99,8 @@ def _csv_pieces(f: io.BufferedReader, target: int) -> Iterator[bytes]:
             return
         buf += data
         cut = buf.rfind(b"\n") + 1
-        while cut > 0 and buf.count(b'"', 0, cut) % 2:  # inside a quoted field: earlier
+        quotes = b'"' in buf
+        while cut > 0 and quotes and buf.count(b'"', 0, cut) % 2:  # inside quotes: earlier
             cut = buf.rfind(b"\n", 0, cut - 1) + 1
         if cut > 0:
             yield buf[:cut]

@@ -10,9 +10,9 @@ delimiter, the exact text of its cells), ``table_columns`` (typed access to colu
 chunks), ``plot_chunks`` (the checks that span chunks), ``time_batches`` (the reorder
 buffer that hands plots to the loop in time order), ``stream_loop`` (the closed loop fed
 from the chunks), ``fused_writer`` (``fuse``'s table written in chunks: Parquet row groups
-or CSV by ``csv_text``, a fast writer of what pandas writes) and ``progress`` (the
-commands' progress bars).  What the readers return is in computation units (metres,
-radians) and trusted downstream.
+or CSV by ``csv_text``, a fast writer of what pandas writes, its floats' text by
+``float_text``) and ``progress`` (the commands' progress bars).  What the readers return
+is in computation units (metres, radians) and trusted downstream.
 """
 
 from mudeca.scenarios.io.errors import InputError, InputWarning

@@ -3,7 +3,8 @@
 The same table as :func:`mudeca.scenarios.io.fused.fused_table` written by
 :func:`mudeca.scenarios.io.plots.write_plots` -- the same columns, types and
 text -- without holding it in memory: :func:`write_fused` reads the input
-table again chunk by chunk (its columns carried through as
+table again chunk by chunk (a table of one chunk is not read again: the loop's
+chunk is kept, :class:`ChunkWatch`; its columns carried through as
 :func:`~mudeca.scenarios.io.fused.carried_columns` carries them), adds each
 valid row's compensation and track from the loop's run
 (:class:`~mudeca.scenarios.io.stream_loop.StreamedLoop`), writes the chunk,

@@ -13,12 +13,16 @@ track's label, -1 when not associated or unusable).  Rows of
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 from numpy.typing import NDArray
 
+from mudeca.scenarios.io.csv_text import int_texts
+from mudeca.scenarios.io.float_text import float_texts
 from mudeca.scenarios.io.plots import PlotTable
 from mudeca.scenarios.io.table_text import SourceCells
 from mudeca.tracker.measurement import wrap_azimuth_deg
@@ -138,14 +142,14 @@ class RawRows:
 def _written(series: pd.Series) -> NDArray[np.object_]:
     """The text pandas writes to a CSV for each cell of ``series`` (``""`` when missing).
 
-    (``repr`` of a float is the text ``to_csv`` writes; one call per cell, without
-    building pandas strings.)
+    (``repr`` of a float is the text ``to_csv`` writes,
+    :func:`~mudeca.scenarios.io.float_text.float_texts`; without building pandas
+    strings.)
     """
     missing = series.isna().to_numpy()
     dt = series.dtype
     if dt == np.float64:
-        out = np.array(["" if x != x else repr(x) for x in series.to_numpy().tolist()],
-                       dtype=object)
+        out = np.array(float_texts(series.to_numpy()), dtype=object)
     elif isinstance(dt, np.dtype) and dt.kind in "iub":
         out = np.array(list(map(str, series.to_numpy().tolist())), dtype=object)
     else:
@@ -177,14 +181,14 @@ def carried_columns(table: PlotTable | RawRows) -> pd.DataFrame:
         Every row and column of ``table.frame``.
     """
     frame = table.frame.copy()
-    text = table.cells.text() if table.cells is not None else None
-    if text is None:
+    cells = table.cells
+    if cells is None or cells.fmt != "csv":
         return nullable_ints(frame)
     for c in frame.columns:
         s = frame[c]
-        raw = text[c].to_numpy(dtype=object)
-        if np.array_equal(_written(s), raw):
+        if _written_is_text(s, cells, str(c)):
             continue
+        raw = cells.column_text(str(c))
         if pd.api.types.is_float_dtype(s.dtype):
             v = s.to_numpy(dtype=float, na_value=np.nan)
             fin = v[np.isfinite(v)]
@@ -197,3 +201,32 @@ def carried_columns(table: PlotTable | RawRows) -> pd.DataFrame:
                     continue
         frame[c] = pd.Series(np.where(raw == "", None, raw), index=frame.index, dtype=object)
     return frame
+
+
+def _written_is_text(series: pd.Series, cells: SourceCells, column: str) -> bool:
+    """Whether ``series`` written back (:func:`_written`) is the file's text of ``column``.
+
+    Compared as Arrow strings when the file's lines are plain
+    (:meth:`~mudeca.scenarios.io.table_text.SourceCells.arrow_column`) and
+    Arrow writes the column as :func:`_written` does (:func:`_arrow_written`).
+    """
+    raw = cells.arrow_column(column)
+    written = _arrow_written(series) if raw is not None else None
+    if written is not None:
+        if written.type != raw.type:
+            written = written.cast(raw.type)
+        return bool(raw.equals(pa.chunked_array([written], type=raw.type)))
+    return bool(np.array_equal(_written(series), cells.column_text(column)))
+
+
+def _arrow_written(series: pd.Series) -> Any:
+    """:func:`_written` as Arrow strings for floats, integers, booleans and pandas strings
+    (None for another type)."""
+    dt = series.dtype
+    if dt == np.float64:
+        return float_texts(series.to_numpy(), arrow=True)
+    if isinstance(dt, np.dtype):
+        return int_texts(series.to_numpy()) if dt.kind in "iub" else None
+    if isinstance(dt, pd.StringDtype):
+        return pc.fill_null(pa.array(series, type=pa.large_string()), "")
+    return None

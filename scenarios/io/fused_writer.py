@@ -3,7 +3,8 @@
 The same table as :func:`mudeca.scenarios.io.fused.fused_table` written by
 :func:`mudeca.scenarios.io.plots.write_plots` -- the same columns, types and
 text -- without holding it in memory: :func:`write_fused` reads the input
-table again chunk by chunk (its columns carried through as
+table again chunk by chunk (a table of one chunk is not read again: the loop's
+chunk is kept, :class:`ChunkWatch`; its columns carried through as
 :func:`~mudeca.scenarios.io.fused.carried_columns` carries them), adds each
 valid row's compensation and track from the loop's run
 (:class:`~mudeca.scenarios.io.stream_loop.StreamedLoop`), writes the chunk,
@@ -29,7 +30,8 @@ import numpy as np
 import pandas as pd
 
 from mudeca.scenarios.io.checks import PathArg, atomic_output
-from mudeca.scenarios.io.csv_text import column_text, frame_csv, header_csv, join_rows
+from mudeca.scenarios.io.csv_text import frame_csv, header_csv, int_texts, join_rows
+from mudeca.scenarios.io.float_text import float_texts
 from mudeca.scenarios.io.fused import (
     RawRows,
     carried_columns,
@@ -46,48 +48,43 @@ from mudeca.scenarios.io.stream_loop import (
     release_memory,
     sorted_concat,
 )
+from mudeca.scenarios.io.table_text import data_lines, space_starts_field
 from mudeca.tracker.sensors import SensorSet
 
-__all__ = ["CarriedKinds", "write_fused"]
+__all__ = ["CarriedKinds", "ChunkWatch", "write_fused"]
 
 _ADDED = ("kind", "range_compensated", "azimuth_compensated", "elevation_compensated", "track")
 #: Fused rows written per chunk.
 FUSED_ROWS_PER_CHUNK = 250_000
 
 
-def _data_lines(raw: bytes) -> bytes:
-    """The bytes after a CSV's header line (and the blank lines before it)."""
-    start = 0
-    while True:
-        end = raw.find(b"\n", start)
-        if end < 0:
-            return b""
-        if raw[start:end].strip():
-            return raw[end + 1:]
-        start = end + 1
+def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> Any:
+    """The lines of a plain CSV piece (see the module) as Arrow strings, or ``None``."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
 
-
-def _plain_lines(data: bytes, n_rows: int, n_cols: int) -> list[str] | None:
-    """The lines of a plain CSV piece (see the module), or ``None``."""
-    if (b'"' in data or b"\r" in data or b", " in data or b"\n " in data
-            or data.startswith(b" ")):
+    if b'"' in data or b"\r" in data or space_starts_field(data):
         return None
     try:
-        text = data.decode("utf-8")
+        data.decode("utf-8")
     except UnicodeDecodeError:
         return None
-    lines = text.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    if len(lines) != n_rows:
-        return None  # blank lines
+    if data and not data.endswith(b"\n"):
+        data += b"\n"
     arr = np.frombuffer(data, dtype=np.uint8)
-    nl = np.flatnonzero(arr == 10)
-    commas = np.flatnonzero(arr == 44)
-    per_line = np.bincount(np.searchsorted(nl, commas), minlength=len(lines))
-    if len(per_line) != len(lines):
+    if np.count_nonzero(arr == 10) != n_rows:
+        return None  # blank lines
+    # every line n_cols - 1 commas: among the commas and newlines, every n_cols-th a newline
+    seps = np.flatnonzero((arr == 44) | (arr == 10))
+    if n_cols < 1 or len(seps) != n_rows * n_cols:
         return None
-    return lines if np.all(per_line == n_cols - 1) else None
+    nl = seps[n_cols - 1::n_cols]
+    if not np.all(arr[nl] == 10):
+        return None
+    offsets = np.zeros(n_rows + 1, dtype=np.int64)
+    offsets[1:] = nl + 1
+    lines = pa.LargeStringArray.from_buffers(n_rows, pa.py_buffer(offsets), pa.py_buffer(data))
+    return pc.utf8_slice_codeunits(lines, 0, -1)  # without the newline
 
 
 class _Plan:
@@ -159,6 +156,45 @@ class CarriedKinds:
             else:
                 out[c] = "object"
         return out
+
+
+class ChunkWatch:
+    """Watches the chunks the loop reads, for :func:`write_fused`: their carried types and,
+    while the table is one chunk, the chunk itself.
+
+    Give :meth:`add` each chunk as it is read (``stream_loop(..., inspect=watch.add)``,
+    :meth:`reset` before the table is read again); then
+    ``write_fused(..., kinds=watch.kinds, chunks=watch.chunks())`` writes a table
+    of one chunk without reading it again (a longer table is read again chunk
+    by chunk: only its first chunk is ever held here, until the second comes).
+
+    Parameters
+    ----------
+    kinds : CarriedKinds, optional
+        Also shown every chunk (CSV to Parquet).
+    """
+
+    def __init__(self, kinds: CarriedKinds | None = None) -> None:
+        self.kinds = kinds
+        self._chunk: Any = None
+        self._seen = 0
+
+    def reset(self) -> None:
+        """Forget the chunks seen (the table is read again)."""
+        if self.kinds is not None:
+            self.kinds.reset()
+        self._chunk, self._seen = None, 0
+
+    def add(self, read: Any) -> None:
+        """Take a chunk (an object with ``frame`` and ``cells``)."""
+        if self.kinds is not None:
+            self.kinds.add(read)
+        self._seen += 1
+        self._chunk = read if self._seen == 1 else None
+
+    def chunks(self) -> list[Any] | None:
+        """The table's one chunk, or None (more than one: read the table again)."""
+        return [self._chunk] if self._seen == 1 and len(self._chunk.frame) else None
 
 
 def _carried(read: Any, kinds: dict[str, str] | None) -> pd.DataFrame:
@@ -303,19 +339,16 @@ class _CsvSink:
         lines = None
         cells = read.cells
         if plan.fast_csv and cells is not None and cells.fmt == "csv":
-            lines = _plain_lines(_data_lines(cells.data), n, read.frame.shape[1])
+            lines = _plain_lines(data_lines(cells.data), n, read.frame.shape[1])
         if lines is None:
             frame = plot_rows(_carried(read, None), valid, zc, lab, is3)
             frame = frame.reindex(columns=plan.columns)
             self._f.write(frame_csv(frame))
             return
         r, az, el, track = compensated_columns(n, valid, zc, lab, is3)
-        cols = [["plot"] * n, lines]
-        for v in (r, az, el):
-            cols.append(column_text(pd.Series(v)))
-        cols.append(list(map(str, track.tolist())))
-        cols += [[""] * n] * plan.fused_only
-        self._f.write(join_rows(cols))
+        cols = ["plot", lines, *(float_texts(v, arrow=True) for v in (r, az, el)),
+                int_texts(track), *[""] * plan.fused_only]
+        self._f.write(join_rows(cols, n))
 
     def fused(self, plan: _Plan, part: pd.DataFrame) -> None:
         self._f.write(frame_csv(part.reindex(columns=plan.columns)))

@@ -20,6 +20,7 @@ import io
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -31,8 +32,10 @@ __all__ = [
     "NA_STRINGS",
     "CsvRead",
     "SourceCells",
+    "data_lines",
     "missing_word",
     "read_csv_table",
+    "space_starts_field",
     "strip_bom",
     "utf8_problems",
 ]
@@ -143,7 +146,7 @@ def _line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
     """
     fallback = np.arange(n_rows, dtype=np.int64) + 2
     n_lines = raw.count(b"\n") + (0 if raw.endswith(b"\n") or not raw else 1)
-    if n_lines == n_rows + 1 and raw.count(b"\r") == raw.count(b"\r\n"):
+    if n_lines == n_rows + 1 and (b"\r" not in raw or raw.count(b"\r") == raw.count(b"\r\n")):
         return fallback  # no blank lines: the common, fast case
     nonblank = np.array(
         [k + 1 for k, ln in enumerate(raw.splitlines()) if ln.strip()], dtype=np.int64
@@ -166,6 +169,71 @@ def _line_numbers(raw: bytes, n_rows: int) -> NDArray[np.int64]:
     return fallback
 
 
+def data_lines(raw: bytes) -> bytes:
+    """The bytes after a CSV's header line (and the blank lines before it)."""
+    start = 0
+    while True:
+        end = raw.find(b"\n", start)
+        if end < 0:
+            return b""
+        if raw[start:end].strip():
+            return raw[end + 1:]
+        start = end + 1
+
+
+def _plain_body(data: bytes, n_cols: int) -> bool:
+    """Whether ``data`` may be lines that a split at commas reads as pandas does.
+
+    No quote, CR or tab, no space at the start of a field, two columns or
+    more; :func:`_plain_table` then requires ``n_cols`` fields on every line
+    (no blank line either) and as many rows as pandas read.
+    """
+    return not (n_cols < 2 or not data or any(t in data for t in (b'"', b"\r", b"\t"))
+                or space_starts_field(data))
+
+
+def space_starts_field(data: bytes) -> bool:
+    """Whether a field of CSV text ``data`` starts with a space (at its start, after a comma
+    or a newline); a scan for a space first, the pairs only when there is one."""
+    return b" " in data and (data.startswith(b" ") or b", " in data or b"\n " in data)
+
+
+def _plain_table(raw: bytes, rows: int | None) -> Any:
+    """The cells of a CSV of plain lines (:func:`_plain_body`) as text, by Arrow; else None.
+
+    A :class:`pyarrow.Table` of strings named as pandas names the header's
+    columns (repeated ones numbered), as :func:`read_csv_table` reads it;
+    ``rows``: the rows pandas read (None: unknown, not read here).
+    """
+    if rows is None:
+        return None
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    try:
+        names = [str(c) for c in pd.read_csv(io.BytesIO(raw), nrows=0, dtype=str,
+                                             skipinitialspace=True).columns]
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError):
+        return None
+    body = data_lines(raw)
+    if len(set(names)) != len(names) or not _plain_body(body, len(names)):
+        return None
+    keys = [f"c{k}" for k in range(len(names))]
+    try:  # a line of another number of fields is an error here
+        table = pcsv.read_csv(
+            pa.py_buffer(body),
+            read_options=pcsv.ReadOptions(column_names=keys),
+            parse_options=pcsv.ParseOptions(quote_char=False, double_quote=False,
+                                            escape_char=False, ignore_empty_lines=False),
+            convert_options=pcsv.ConvertOptions(column_types=dict.fromkeys(keys, pa.string()),
+                                                strings_can_be_null=False, check_utf8=True))
+    except (pa.ArrowInvalid, UnicodeDecodeError):
+        return None
+    if table.num_rows != rows:
+        return None
+    return table.rename_columns(names)
+
+
 @dataclass(eq=False)
 class SourceCells:
     """The cells of a table as the file holds them, read only when asked.
@@ -176,17 +244,55 @@ class SourceCells:
         ``"csv"`` or ``"parquet"``.
     data : bytes
         The file's bytes (for CSV, as given to pandas).
+    rows : int, optional
+        The data rows pandas read in them.
     """
 
     fmt: str
     data: bytes = field(repr=False)
+    rows: int | None = None
     _text: pd.DataFrame | None = field(default=None, init=False, repr=False)
     _null: dict[str, NDArray[np.bool_]] = field(default_factory=dict, init=False, repr=False)
+    _plain: Any = field(default=None, init=False, repr=False)
 
-    def text(self) -> pd.DataFrame | None:
-        """Every cell of a CSV as its exact text (``""`` when empty); ``None`` for Parquet."""
+    def _arrow(self) -> Any:
+        """The plain lines' cells as an Arrow table of strings (:func:`_plain_table`), or None."""
+        if self._plain is None:
+            table = _plain_table(self.data, self.rows) if self.fmt == "csv" else None
+            self._plain = False if table is None else table
+        return self._plain if self._plain is not False else None
+
+    def arrow_column(self, column: str) -> Any:
+        """A CSV column's exact text as a :class:`pyarrow.ChunkedArray` of strings when its
+        lines are plain (:meth:`text`), else None."""
+        table = self._arrow()
+        if table is None or column not in table.column_names:
+            return None
+        return table.column(column)
+
+    def column_text(self, column: str) -> NDArray[np.object_] | None:
+        """A CSV column's cells as their exact text (:meth:`text`); ``None`` for Parquet."""
         if self.fmt != "csv":
             return None
+        col = self.arrow_column(column) if self._text is None else None
+        if col is not None:
+            return col.to_numpy()
+        return self.text()[column].to_numpy(dtype=object)
+
+    def text(self) -> pd.DataFrame | None:
+        """Every cell of a CSV as its exact text (``""`` when empty); ``None`` for Parquet.
+
+        Plain lines (no quotes, CR, tabs or spaces at a field's start, every
+        line with every field) are split by Arrow's CSV reader; any other text
+        by pandas' reader as the table was read.
+        """
+        if self.fmt != "csv":
+            return None
+        if self._text is None and self._arrow() is not None:
+            table = self._arrow()
+            self._text = pd.DataFrame(
+                {c: table.column(c).to_numpy() for c in table.column_names},
+                index=pd.RangeIndex(table.num_rows), dtype=object, copy=False)
         if self._text is None:
             df = pd.read_csv(io.BytesIO(self.data), dtype=str, keep_default_na=False,
                              na_filter=False, skipinitialspace=True)
@@ -282,4 +388,4 @@ def read_csv_table(raw: bytes, src: str, text_columns: Iterable[str] = ()) -> Cs
     if not df.index.equals(pd.RangeIndex(len(df))):  # pandas took column 1 as an index
         raise InputError(f"{src}: line {line[0]}: more fields than the header's {len(header)} "
                          "(a comma too many?)", path=src, line=int(line[0]))
-    return CsvRead(df, line, bad, SourceCells("csv", raw))
+    return CsvRead(df, line, bad, SourceCells("csv", raw, len(df)))

@@ -45,8 +45,8 @@ def _scene(sensors, n=12, duration=240.0, clutter=(15.0, 15.0)):
     return plots, truth
 
 
-@pytest.mark.parametrize("two_d", [False, True])
-def test_kernel_matches_sector_pairs_and_pair_nis(two_d):
+@pytest.mark.parametrize("two_d,still", [(False, False), (True, False), (False, True)])
+def test_kernel_matches_sector_pairs_and_pair_nis(two_d, still):
     sensors = _sensors(two_d)
     plots, _ = _scene(sensors, duration=40.0)
     s, sen = 1, sensors[1]
@@ -61,6 +61,8 @@ def test_kernel_matches_sector_pairs_and_pair_nis(two_d):
     tt.initiate(plots.take(first), sensors)
     rng = np.random.default_rng(1)
     tt._ekf.x[:, 3:] += rng.normal(0, 200.0, (len(tt), 3))
+    if still:  # some tracks at rest (a clutter plot's tentative track)
+        tt._ekf.x[::3, 3:] = 0.0
     # the sector: sensor B's plots of a quarter revolution
     t_lo = 24.0
     sec = np.flatnonzero(mine & (plots.time >= t_lo) & (plots.time < t_lo + 1.5))
@@ -74,9 +76,15 @@ def test_kernel_matches_sector_pairs_and_pair_nis(two_d):
     kr, kc, knis, kseen = sector_kernel.sector_gate(tt, sweep, s, sen, sub.time, sub.z[:, 1],
                                                     z, t_hi, *args, noise)
     assert rows.size > 20
-    np.testing.assert_array_equal(kr, rows)
-    np.testing.assert_array_equal(kc, cols)
-    np.testing.assert_allclose(knis, nis, rtol=1e-9, atol=0)
+    # the kernel leaves out pairs whose NIS is certainly above the gate (its pre-tests):
+    # the rest are the reference's pairs, in their order, with their NIS
+    keep = np.flatnonzero(np.isin(rows * 10**6 + cols, kr * 10**6 + kc))
+    assert keep.size == kr.size < rows.size
+    assert (nis[np.setdiff1d(np.arange(rows.size), keep)] > args[0]).all()
+    assert (nis[keep] <= args[0]).sum() == (nis <= args[0]).sum() > 5
+    np.testing.assert_array_equal(kr, rows[keep])
+    np.testing.assert_array_equal(kc, cols[keep])
+    np.testing.assert_allclose(knis, nis[keep], rtol=1e-9, atol=0)
     np.testing.assert_allclose(kseen, seen, rtol=1e-12, atol=0)
 
 

@@ -5,7 +5,9 @@ The same computation as :func:`~mudeca.tracker.sectors.sector_pairs` followed by
 model), fused into one pass over the tracks and their candidate plots: the closed
 loop gates a sector of a few dozen plots against a hundred tracks about a
 thousand times per hour of data, where numpy spends its time on the per-call
-overhead of small arrays, not on arithmetic.
+overhead of small arrays, not on arithmetic.  Pairs whose NIS is certainly above
+the gate are left out before their NIS (:func:`sector_gate`): most candidate
+pairs of a sector are a clutter plot's tentative track against a plot far away.
 
 The arithmetic follows the numpy path operation for operation; only the
 sums inside the small matrix products (sensor frame, ``H P H^T``, the NIS)
@@ -31,7 +33,16 @@ from mudeca.tracker.tracks import TrackTable
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-__all__ = ["AVAILABLE", "predict_update", "sector_gate"]
+__all__ = ["AVAILABLE", "SKIP_FACTOR", "predict_update", "sector_gate"]
+
+#: The sector gate leaves out a pair whose squared range innovation exceeds this many
+#: times ``gamma`` bounds of its ``S_rr`` (the NIS is then above ``gamma`` with room to
+#: spare for rounding; see :func:`sector_gate`).
+SKIP_FACTOR = 4.0
+
+#: Rounding allowance (rad) of the sector gate's test of a track's gate against the arc
+#: of the sector's plots, far above the rounding of the angles involved.
+ARC_SLACK = 1e-9
 
 
 
@@ -136,42 +147,13 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
           t_hi, gamma, accel, margin):  # pragma: no cover - compiled
     nt, npl, m = x.shape[0], ptime.shape[0], z.shape[1]
     seen_as = np.empty((nt, 2))
-    half = np.empty(nt)
     q = accel * accel
     sg = math.sqrt(gamma)
+    cap = nt * npl
+    rows = np.empty(cap, dtype=np.intp)
+    cols = np.empty(cap, dtype=np.intp)
+    nis = np.empty(cap)
     u = np.empty(3)
-    count = 0
-    for i in range(nt):
-        dt = t_hi - t_state[i]
-        tr = ((P[i, 0, 0] + P[i, 1, 1]) + P[i, 2, 2]) \
-            + dt * dt * ((P[i, 3, 3] + P[i, 4, 4]) + P[i, 5, 5]) \
-            + 2.0 * dt * ((P[i, 0, 3] + P[i, 1, 4]) + P[i, 2, 5])
-        sigma = math.sqrt(max(tr, 0.0) + q * math.pow(abs(dt), 3.0))
-        tc = t_state[i]
-        r = a = 0.0
-        for k in range(3):
-            for j in range(3):
-                u[j] = 0.0
-            for c in range(3):
-                d = (x[i, c] + (tc - t_state[i]) * x[i, c + 3]) - pos[c]
-                for j in range(3):
-                    u[j] += d * rot[c, j]
-            r = math.sqrt((u[0] * u[0] + u[1] * u[1]) + u[2] * u[2])
-            a = _wrap_azimuth(math.atan2(u[0], u[1]))
-            if k == 0:
-                half[i] = min(sg * sigma / max(r, 1.0) + margin, math.pi)
-            before = t_hi + period * half[i] / TWO_PI
-            frac = (a + psi) / TWO_PI
-            tc = t0 + period * (frac + math.floor((before - t0) / period - frac))
-        seen_as[i, 0] = r
-        seen_as[i, 1] = a
-        for j in range(npl):
-            w = _wrap_angle(paz[j] - a)
-            if abs(w) <= half[i]:
-                count += 1
-    rows = np.empty(count, dtype=np.intp)
-    cols = np.empty(count, dtype=np.intp)
-    nis = np.empty(count)
     Ppp = np.empty((3, 3))
     qp = np.empty(3)
     J = np.zeros((3, 3))
@@ -180,26 +162,90 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
     S = np.empty((3, 3))
     Si = np.empty((3, 3))
     nu = np.empty(3)
+    far = SKIP_FACTOR * gamma  # the pre-tests' threshold (see sector_gate)
+    # the plots' arc [lo, hi] about paz[0] (a track whose gate misses it has no pair)
+    lo = hi = 0.0
+    for j in range(npl):
+        o = _wrap_angle(paz[j] - paz[0])
+        lo, hi = min(lo, o), max(hi, o)
+    arc = npl > 0 and hi - lo < math.pi
     k = 0
     for i in range(nt):
-        a = seen_as[i, 1]
+        dt = t_hi - t_state[i]
+        tr = ((P[i, 0, 0] + P[i, 1, 1]) + P[i, 2, 2]) \
+            + dt * dt * ((P[i, 3, 3] + P[i, 4, 4]) + P[i, 5, 5]) \
+            + 2.0 * dt * ((P[i, 0, 3] + P[i, 1, 4]) + P[i, 2, 5])
+        sigma = math.sqrt(max(tr, 0.0) + q * math.pow(abs(dt), 3.0))
+        tc = t_state[i]
+        r = a = half = 0.0
+        still = x[i, 3] == 0.0 and x[i, 4] == 0.0 and x[i, 5] == 0.0
+        for it in range(3):
+            for j in range(3):
+                u[j] = 0.0
+            for c in range(3):
+                d = (x[i, c] + (tc - t_state[i]) * x[i, c + 3]) - pos[c]
+                for j in range(3):
+                    u[j] += d * rot[c, j]
+            r = math.sqrt((u[0] * u[0] + u[1] * u[1]) + u[2] * u[2])
+            a = _wrap_azimuth(math.atan2(u[0], u[1]))
+            if it == 0:
+                half = min(sg * sigma / max(r, 1.0) + margin, math.pi)
+            before = t_hi + period * half / TWO_PI
+            frac = (a + psi) / TWO_PI
+            tc = t0 + period * (frac + math.floor((before - t0) / period - frac))
+            if still and math.isfinite(tc - t_state[i]):
+                break  # (a track at rest: the same position at any time)
+        seen_as[i, 0] = r
+        seen_as[i, 1] = a
+        if arc and half < 3.0:
+            o = _wrap_angle(a - paz[0])
+            if not lo <= o <= hi:
+                gap = min((lo - o) % TWO_PI, (o - hi) % TWO_PI)
+                if gap > half + ARC_SLACK:
+                    continue  # (each plot's azimuth test fails)
         for j in range(npl):
             w = _wrap_angle(paz[j] - a)
-            if not abs(w) <= half[i]:
+            if not abs(w) <= half:
                 continue
-            rows[k] = i
-            cols[k] = j
             # the track predicted to the plot's time (continuous white noise)
             dt = ptime[j] - t_state[i]
             adt = abs(dt)
             qpp = ((4.0 / 3.0) * adt * (dt * dt)) * (q * 0.25)
             for c in range(3):
+                qp[c] = x[i, c] + dt * x[i, c + 3]
+            # the pre-tests (see sector_gate): NIS >= nu_c^2 / S_cc for each component c,
+            # and S_cc <= tr(Ppp) |h_c|^2 + noise_cc, |h_c|^2 = 1, 1 / rho^2, 1 / r^2
+            for jj in range(3):
+                u[jj] = 0.0
+            for c in range(3):
+                d = qp[c] - pos[c]
+                for jj in range(3):
+                    u[jj] += d * rot[c, jj]
+            rho2 = u[0] * u[0] + u[1] * u[1]
+            r2 = rho2 + u[2] * u[2]
+            trp = 3.0 * qpp
+            for c in range(3):
+                trp += P[i, c, c] + dt * (2.0 * P[i, c, c + 3] + dt * P[i, c + 3, c + 3])
+            if not rho2 > 0.0:
+                pass  # (degenerate: the full NIS decides)
+            else:
+                nr = z[j, 0] - math.sqrt(r2)
+                if nr * nr > far * (trp + noise[0, 0]):
+                    continue  # NIS > gamma for certain: not a pair
+                na = _wrap_diff(z[j, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
+                if na * na > far * (trp / rho2 + noise[1, 1]):
+                    continue
+                if m == 3:
+                    ne = z[j, 2] - math.atan2(u[2], math.sqrt(rho2))
+                    if ne * ne > far * (trp / r2 + noise[2, 2]):
+                        continue
+            rows[k] = i
+            cols[k] = j
+            for c in range(3):
                 for e in range(3):
                     Ppp[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
                                               + (dt * dt) * P[i, c + 3, e + 3])
                 Ppp[c, c] += qpp
-            for c in range(3):
-                qp[c] = x[i, c] + dt * x[i, c + 3]
             r, rho = _polar_model(qp, pos, rot, m, u, J, Hp)
             _innovation_cov(Hp, Ppp, noise, m, HP, S)  # S = Hp Ppp Hp^T + noise
             _inverse(S, Si, m)
@@ -213,7 +259,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
                     acc += nu[c] * Si[c, e] * nu[e]
             nis[k] = acc
             k += 1
-    return rows, cols, nis, seen_as
+    return rows[:k], cols[:k], nis[:k], seen_as
 
 
 def _predict_update(x, P, t, rows, times, z, pos, rot, noise, accel):  # pragma: no cover
@@ -329,7 +375,19 @@ def sector_gate(
     azimuth: Array, z: Array, t_hi: float, gamma: float, accel: float, margin: float, noise: Array,
 ) -> tuple[IntArray, IntArray, Array, Array]:
     """:func:`~mudeca.tracker.sectors.sector_pairs` and
-    :func:`~mudeca.tracker.sectors.pair_nis` of a sector in one compiled pass.
+    :func:`~mudeca.tracker.sectors.pair_nis` of a sector in one compiled pass, less
+    the pairs whose NIS is certainly above ``gamma``.
+
+    A pair is left out, before its NIS, when one component ``c`` of its innovation
+    alone puts it out of the gate: ``nu_c^2 > SKIP_FACTOR * gamma * b_c`` with
+    ``b_c = tr(P_pos) |h_c|^2 + noise_cc`` a bound of ``S_cc`` (``h_c`` the
+    row of the position Jacobian: ``|h_c|^2`` is 1, ``1 / rho^2``, ``1 / r^2``),
+    since ``nu^T S^-1 nu >= nu_c^2 / S_cc`` for a positive definite ``S``; the
+    factor leaves room for rounding.  So is every pair of a track whose gate
+    misses the arc of the sector's plots.  The NIS of the pairs kept, and which
+    of them gate, are the reference's: callers use the pairs within ``gamma``.
+    A track at rest (zero velocity) is seen where it is: its crossing needs no
+    refinement.
 
     Parameters
     ----------
@@ -343,7 +401,8 @@ def sector_gate(
     Returns
     -------
     rows, cols : ndarray of int
-        The pairs, by track row then plot.
+        The pairs, by track row then plot: those of ``sector_pairs`` but the ones
+        certainly outside ``gamma``.
     nis : ndarray
         Their NIS.
     seen_as : ndarray, shape (T, 2)

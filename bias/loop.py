@@ -39,6 +39,7 @@ term) every radar starts its own tracks, as a bias-blind tracker would.
 from __future__ import annotations
 
 import warnings
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -456,26 +457,25 @@ class MuDecaLoop:
         lab_s = np.empty(n, dtype=np.int64)
         z_s = ps.z.copy()
         used_s = np.zeros((n, 3))
-        done = np.zeros(n, dtype=bool)  # taken by a rotating radar's sector already
-        k, a = 0, 0
-        while k < len(bounds) - 1:
+        todo = np.ones(n, dtype=bool)  # not taken yet (by a rotating radar's sector)
+        a = 0  # the first plot not done (every one before it is)
+        while a < n:
+            k = bisect_right(bounds, a) - 1  # its slice, [bounds[k], b)
             b = bounds[k + 1]
-            a += int(np.argmax(~done[a:b])) if a < b else 0
-            if a >= b or done[a]:  # this slice is done: the next
-                k += 1
-                a = bounds[k] if k < len(bounds) - 1 else n
-                continue
             si = int(s[a])
             if self.sweep.rotating(si):
                 # the sector: this radar's plots over LoopConfig.sector of beam travel
                 end = int(np.searchsorted(
                     t, t[a] + self._period[si] * self.config.sector / TWO_PI, "left"))
-                idx = a + np.flatnonzero((s[a:end] == si) & ~done[a:end])
+                idx = a + np.flatnonzero((s[a:end] == si) & todo[a:end])
                 sector = True
             else:
-                idx = a + np.flatnonzero(~done[a:b])
+                idx = a + np.flatnonzero(todo[a:b])
                 sector = False
-            done[idx] = True
+            todo[idx] = False
+            a += int(np.argmax(todo[a:]))  # (stops at the first True)
+            if not todo[a]:
+                a = n  # (all done)
             t_scan = float(t[idx[-1]]) if sector else float(t[idx].mean())
             if t_scan >= self._next_update:
                 if np.isfinite(self._next_update):

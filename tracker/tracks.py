@@ -421,9 +421,15 @@ class TrackTable:
         self.last_checked = np.concatenate(
             (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
         self.speed_gated = np.concatenate((self.speed_gated, _per_track(speed_gate, k, bool)))
-        m = _per_track(self.initiator.confirm_m if confirm_m is None else confirm_m, k, np.int64)
-        self.confirm_m = np.concatenate((self.confirm_m, np.clip(m, 1, self.initiator.confirm_n)))
-        self._confirm(r)  # M = 1 confirms at once
+        m = self.initiator.confirm_m if confirm_m is None else confirm_m
+        n_max = self.initiator.confirm_n
+        if np.ndim(m) == 0:  # (one M for all: clamped as a number)
+            m = np.full(k, min(max(int(m), 1), n_max), dtype=np.int64)
+        else:
+            m = np.clip(_per_track(m, k, np.int64), 1, n_max)
+        self.confirm_m = np.concatenate((self.confirm_m, m))
+        if (m == 1).any():
+            self._confirm(r)  # M = 1 confirms at once (a new track has one hit: no other M)
         if k:
             self.time = max(self.time, float(np.max(t0)))
         return new_ids

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.adsb_check import addresses_of, excluded_reports, faulty_adsb_labels
-from mudeca.bias.alignment import default_segment, segment_index
+from mudeca.bias.alignment import LastSegments, default_segment, segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.recursive import DriftMonitor, monitor_block
@@ -210,6 +210,7 @@ class BatchLeastSquares:
 
     def reset(self) -> None:
         self._parts: list[PlotArrays] = []
+        self._last_segment = LastSegments()  # of each stored part
         self._labels: list[IntArray] = []
         self._current = RelativeBias.zero(self.sensors)
         self._excluded_adsb: set[str] = set()  # ADS-B aircraft excluded as faulty
@@ -537,7 +538,7 @@ class BatchLeastSquares:
         while k > 0:
             part = self._parts[k - 1]
             if len(part):
-                kp = int(segment_index(part.time.max(), D, self._origin))
+                kp = self._last_segment.of(part, D, self._origin, self._parts)
                 if kp < k_until:
                     break
                 k_last = max(k_last, kp)

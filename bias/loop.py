@@ -59,7 +59,7 @@ from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, con
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
 from mudeca.tracker import compiled as _compiled
-from mudeca.tracker import scan_kernel, sector_kernel
+from mudeca.tracker import crossing_kernel, scan_kernel, sector_kernel
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
@@ -306,8 +306,11 @@ class MuDecaLoop:
         if not self.sweep.rotating(s):
             return unassigned[(tt.seen_by[unassigned] >> s) & 1 == 1]
         T = self._period[s]
-        crossed = self.sweep.last_crossing(s, zhat[:, 1],
-                                           t - T * self.config.sweep_margin / TWO_PI)
+        before = t - T * self.config.sweep_margin / TWO_PI
+        if _compiled.USE:  # (the same in one compiled pass)
+            return crossing_kernel.missed_crossings(tt, self.sweep, s, zhat, before, T,
+                                                    self._max_range[s], unassigned)
+        crossed = self.sweep.last_crossing(s, zhat[:, 1], before)
         # a crossing half a revolution after the last booked one is a new revolution's
         # (the same crossing re-estimated later moves only as the target moves)
         due = np.flatnonzero((crossed > tt.last_checked[:, s] + 0.5 * T)

@@ -42,6 +42,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
+from mudeca.association import pairs_kernel
+from mudeca.tracker import compiled
+
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
@@ -405,7 +408,7 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     if r.size == 0:
         return r, c
     gnn = isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None
-    if (gnn or isinstance(associator, NearestNeighbour)) and _one_to_one(r, c):
+    if _takes_every_pair(associator) and _one_to_one(r, c):
         return r, c  # both take every pair
     ur, ir = np.unique(r, return_inverse=True)
     uc, ic = np.unique(c, return_inverse=True)
@@ -437,6 +440,12 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     rr, cc = np.concatenate(out_r), np.concatenate(out_c)
     order = np.argsort(rr, kind="stable")
     return rr[order], cc[order]
+
+
+def _takes_every_pair(associator: Associator) -> bool:
+    """Whether ``associator`` takes every gated pair of a one-to-one set of pairs."""
+    return (isinstance(associator, GlobalNearestNeighbour)
+            and associator.unassigned_cost is None) or isinstance(associator, NearestNeighbour)
 
 
 def _one_to_one(r: IntArray, c: IntArray) -> bool:
@@ -523,6 +532,11 @@ def assign_pairs_confirmed_first(
     rows = np.asarray(rows, dtype=np.intp)
     cols = np.asarray(cols, dtype=np.intp)
     cost = np.asarray(cost, dtype=float)
+    if compiled.USE and _takes_every_pair(associator):  # (one-to-one stages: one pass)
+        fast = pairs_kernel.one_to_one_confirmed_first(rows, cols, cost, shape, gamma,
+                                                       np.asarray(confirmed, dtype=bool))
+        if fast is not None:
+            return fast
     conf = np.asarray(confirmed, dtype=bool)[rows]
     g = cost <= gamma
     s1 = g & conf

@@ -67,3 +67,39 @@ def test_conflicts_take_the_component_path():
     d2, rows, cols, nis, _ = _scene(0)
     g = nis <= GAMMA
     assert np.unique(rows[g]).size < g.sum()  # some track has two gated plots
+
+
+@pytest.mark.parametrize("assoc", [GlobalNearestNeighbour(), NearestNeighbour()])
+def test_one_to_one_fast_path_matches_numpy_path(assoc, monkeypatch):
+    """The compiled one-to-one path (mudeca.association.pairs_kernel) gives the numpy path's
+    answer, whether it applies (spread-out scenes) or hands over (conflicts)."""
+    from mudeca.association import pairs_kernel
+    from mudeca.tracker import compiled
+
+    if not compiled.AVAILABLE:
+        pytest.skip("numba not available")
+    taken = 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        T, P = int(rng.integers(0, 30)), int(rng.integers(0, 25))
+        spread = 400.0 if seed % 2 else 60.0  # mostly one-to-one / some conflicts
+        tr, pl = rng.uniform(0, spread, (T, 2)), rng.uniform(0, spread, (P, 2))
+        d2 = ((tr[:, None] - pl[None]) ** 2).sum(-1)
+        d2[d2 > 3 * GAMMA] = np.inf
+        rows, cols = np.nonzero(np.isfinite(d2))
+        nis = d2[rows, cols]
+        if nis.size:
+            nis[rng.random(nis.size) < 0.05] = np.nan
+        confirmed = rng.random(T) < 0.5
+        fast = pairs_kernel.one_to_one_confirmed_first(rows, cols, nis, (T, P), GAMMA,
+                                                       confirmed)
+        taken += fast is not None
+        got = assign_pairs_confirmed_first(assoc, rows, cols, nis, (T, P), GAMMA, confirmed)
+        with monkeypatch.context() as mp:
+            mp.setattr(compiled, "USE", False)
+            want = assign_pairs_confirmed_first(assoc, rows, cols, nis, (T, P), GAMMA,
+                                                confirmed)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype
+            np.testing.assert_array_equal(g, w)
+    assert 5 < taken < 40

@@ -329,9 +329,11 @@ class BatchEKF:
         """
         keep = np.ones(len(self), dtype=bool)
         keep[self._rows(idx)] = False
+        kept = np.flatnonzero(keep)  # (rows taken by index: cheaper than by mask)
         mapping = np.full(len(self), -1, dtype=np.intp)
-        mapping[keep] = np.arange(int(keep.sum()), dtype=np.intp)
-        self.x, self.P, self.t = self.x[keep], self.P[keep], self.t[keep]
+        mapping[kept] = np.arange(kept.size, dtype=np.intp)
+        self.x, self.P, self.t = (self.x.take(kept, axis=0), self.P.take(kept, axis=0),
+                                  self.t.take(kept))
         return mapping
 
     # ---- predict -----------------------------------------------------------

@@ -35,10 +35,11 @@ IntArray = NDArray[np.intp]
 
 __all__ = ["AVAILABLE", "SKIP_FACTOR", "predict_update", "sector_gate"]
 
-#: The sector gate leaves out a pair whose squared range innovation exceeds this many
-#: times ``gamma`` bounds of its ``S_rr`` (the NIS is then above ``gamma`` with room to
-#: spare for rounding; see :func:`sector_gate`).
-SKIP_FACTOR = 4.0
+#: The sector gate leaves out a pair whose squared innovation of one component exceeds
+#: this many times ``gamma`` bounds of its ``S_cc`` (the NIS is then above ``gamma``; the
+#: 1 % is room for rounding, which moves a NIS by some 1e-12 of itself; see
+#: :func:`sector_gate`).
+SKIP_FACTOR = 1.01
 
 #: Rounding allowance (rad) of the sector gate's test of a track's gate against the arc
 #: of the sector's plots, far above the rounding of the angles involved.
@@ -162,6 +163,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
     S = np.empty((3, 3))
     Si = np.empty((3, 3))
     nu = np.empty(3)
+    d3 = np.empty(3)
     far = SKIP_FACTOR * gamma  # the pre-tests' threshold (see sector_gate)
     # the plots' arc [lo, hi] about paz[0] (a track whose gate misses it has no pair)
     lo = hi = 0.0
@@ -212,26 +214,31 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
             adt = abs(dt)
             qpp = ((4.0 / 3.0) * adt * (dt * dt)) * (q * 0.25)
             for c in range(3):
+                for e in range(3):
+                    Ppp[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
+                                              + (dt * dt) * P[i, c + 3, e + 3])
+                Ppp[c, c] += qpp
+            for c in range(3):
                 qp[c] = x[i, c] + dt * x[i, c + 3]
-            # the pre-tests (see sector_gate): NIS >= nu_c^2 / S_cc for each component c,
-            # and S_cc <= tr(Ppp) |h_c|^2 + noise_cc, |h_c|^2 = 1, 1 / rho^2, 1 / r^2
+            # the pre-tests (see sector_gate): NIS >= nu_c^2 / S_cc for each component c;
+            # S_rr = d^T Ppp d / r^2 + noise_rr (d = q - p), and the angles' S_cc at most
+            # tr(Ppp) |h_c|^2 + noise_cc, |h_c|^2 = 1 / rho^2, 1 / r^2
             for jj in range(3):
                 u[jj] = 0.0
+                d3[jj] = qp[jj] - pos[jj]
             for c in range(3):
-                d = qp[c] - pos[c]
                 for jj in range(3):
-                    u[jj] += d * rot[c, jj]
+                    u[jj] += d3[c] * rot[c, jj]
             rho2 = u[0] * u[0] + u[1] * u[1]
             r2 = rho2 + u[2] * u[2]
-            trp = 3.0 * qpp
-            for c in range(3):
-                trp += P[i, c, c] + dt * (2.0 * P[i, c, c + 3] + dt * P[i, c + 3, c + 3])
-            if not rho2 > 0.0:
-                pass  # (degenerate: the full NIS decides)
-            else:
+            if rho2 > 0.0:  # (else degenerate: the full NIS decides)
                 nr = z[j, 0] - math.sqrt(r2)
-                if nr * nr > far * (trp + noise[0, 0]):
+                srr = 0.0
+                for c in range(3):
+                    srr += d3[c] * ((Ppp[c, 0] * d3[0] + Ppp[c, 1] * d3[1]) + Ppp[c, 2] * d3[2])
+                if nr * nr > far * (srr / r2 + noise[0, 0]):
                     continue  # NIS > gamma for certain: not a pair
+                trp = (Ppp[0, 0] + Ppp[1, 1]) + Ppp[2, 2]
                 na = _wrap_diff(z[j, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
                 if na * na > far * (trp / rho2 + noise[1, 1]):
                     continue
@@ -241,11 +248,6 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
                         continue
             rows[k] = i
             cols[k] = j
-            for c in range(3):
-                for e in range(3):
-                    Ppp[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
-                                              + (dt * dt) * P[i, c + 3, e + 3])
-                Ppp[c, c] += qpp
             r, rho = _polar_model(qp, pos, rot, m, u, J, Hp)
             _innovation_cov(Hp, Ppp, noise, m, HP, S)  # S = Hp Ppp Hp^T + noise
             _inverse(S, Si, m)
@@ -379,13 +381,15 @@ def sector_gate(
     the pairs whose NIS is certainly above ``gamma``.
 
     A pair is left out, before its NIS, when one component ``c`` of its innovation
-    alone puts it out of the gate: ``nu_c^2 > SKIP_FACTOR * gamma * b_c`` with
-    ``b_c = tr(P_pos) |h_c|^2 + noise_cc`` a bound of ``S_cc`` (``h_c`` the
-    row of the position Jacobian: ``|h_c|^2`` is 1, ``1 / rho^2``, ``1 / r^2``),
-    since ``nu^T S^-1 nu >= nu_c^2 / S_cc`` for a positive definite ``S``; the
-    factor leaves room for rounding.  So is every pair of a track whose gate
-    misses the arc of the sector's plots.  The NIS of the pairs kept, and which
-    of them gate, are the reference's: callers use the pairs within ``gamma``.
+    alone puts it out of the gate: ``nu_c^2 > SKIP_FACTOR * gamma * b_c``, since
+    ``nu^T S^-1 nu >= nu_c^2 / S_cc`` for a positive definite ``S``, with ``b_c``
+    ``S_cc`` itself for the range (``d^T P_pos d / r^2 + noise_rr``, ``d`` the
+    radar-to-track vector) and a bound of it for the angles
+    (``tr(P_pos) |h_c|^2 + noise_cc``, ``h_c`` the row of the position Jacobian,
+    ``|h_c|^2 = 1 / rho^2, 1 / r^2``); the factor leaves room for rounding.  So is
+    every pair of a track whose gate misses the arc of the sector's plots.  The NIS
+    of the pairs kept, and which of them gate, are the reference's: callers use the
+    pairs within ``gamma``.
     A track at rest (zero velocity) is seen where it is: its crossing needs no
     refinement.
 

@@ -477,9 +477,9 @@ class TrackTable:
         deleted = self.track_id[kill]
         if deleted.size:
             self._ekf.remove(np.flatnonzero(kill))
-            keep = ~kill
+            keep = np.flatnonzero(~kill)  # (rows taken by index: cheaper than by mask)
             for name in self._META:
-                setattr(self, name, getattr(self, name)[keep])
+                setattr(self, name, getattr(self, name).take(keep, axis=0))
         return deleted
 
 

@@ -546,6 +546,8 @@ class BatchLeastSquares:
         if len(self._parts) - k > 16:  # many small batches waiting: one part, scanned once
             self._parts[k:] = [concat_plots(self._parts[k:])]
             self._labels[k:] = [np.concatenate(self._labels[k:])]
+        if not final and k_last <= k_until:
+            return self._current  # no segment completed (as the tests below find)
         recent = [(p, lab) for p, lab in zip(self._parts[k:], self._labels[k:], strict=True)
                   if len(p)]
         if not recent:

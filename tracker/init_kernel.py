@@ -22,7 +22,26 @@ from mudeca.tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 
-__all__ = ["initial_state_3d"]
+__all__ = ["initial_state_3d", "stacked"]
+
+#: The last sensor set :func:`stacked` was asked about, and its arrays.
+_last: list = [None, None]
+
+
+def stacked(sensors: SensorSet) -> tuple[NDArray[np.bool_], NDArray[np.bool_], Array, Array,
+                                         Array]:
+    """``sensors``' ``is_3d``, ``is_adsb``, ``positions``, ``rotations`` and
+    ``sigmas**2``, stacked once per sensor set (read-only: a :class:`SensorSet` is
+    frozen, and the loop starts tracks against the same one at every scan)."""
+    if _last[0] is not sensors:
+        arrays = (sensors.is_3d, sensors.is_adsb,
+                  np.ascontiguousarray(sensors.positions, dtype=float),
+                  np.ascontiguousarray(sensors.rotations, dtype=float),
+                  np.ascontiguousarray(sensors.sigmas, dtype=float) ** 2)
+        for a in arrays:
+            a.setflags(write=False)
+        _last[0], _last[1] = sensors, arrays
+    return _last[1]
 
 
 def _initial(z, s, positions, rotations, var, v_var):  # pragma: no cover - compiled
@@ -88,8 +107,7 @@ def initial_state_3d(z: Array, sensor: NDArray[np.int64], sensors: SensorSet,
     P0 : ndarray, shape (k, 6, 6)
         ``A diag(sigma^2) A^T`` (``A = R J``) and ``v_var I``.
     """
+    _, _, positions, rotations, var = stacked(sensors)
     return _initial(np.ascontiguousarray(z, dtype=float),
-                    np.ascontiguousarray(sensor, dtype=np.int64),
-                    np.ascontiguousarray(sensors.positions, dtype=float),
-                    np.ascontiguousarray(sensors.rotations, dtype=float),
-                    np.ascontiguousarray(sensors.sigmas, dtype=float) ** 2, float(v_var))
+                    np.ascontiguousarray(sensor, dtype=np.int64), positions, rotations, var,
+                    float(v_var))

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.tracker import compiled
-from mudeca.tracker.init_kernel import initial_state_3d
+from mudeca.tracker.init_kernel import initial_state_3d, stacked
 from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, polar_jacobian
 from mudeca.tracker.motion import DIM_X
 from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
@@ -109,8 +109,12 @@ class Initiator:
             The plot times.
         """
         s = plots.sensor
-        if (geometry is None and compiled.USE and len(plots) and sensors.is_3d[s].all()
-                and not sensors.is_adsb[s].any()):
+        if geometry is None and compiled.USE and len(plots):
+            is_3d, is_adsb = stacked(sensors)[:2]
+            fast = bool(is_3d[s].all() and not is_adsb[s].any())
+        else:
+            fast = False
+        if fast:
             x0, P0 = initial_state_3d(plots.z, s, sensors, self.max_speed**2 / 3.0)
             return x0, P0, np.asarray(plots.time, dtype=float).copy()
         geom = plot_geometry(plots, sensors) if geometry is None else geometry

@@ -419,8 +419,8 @@ class MuDecaLoop:
         else:
             unassigned = np.arange(len(plots))
         if unassigned.size and self._can_start[s]:
-            sub = plots.take(unassigned)
-            sub = PlotArrays(sub.time, sub.sensor, z[unassigned], sub.altitude, sub.row)
+            sub = PlotArrays(plots.time[unassigned], plots.sensor[unassigned], z[unassigned],
+                             plots.altitude[unassigned], plots.row[unassigned])
             rot = self.sweep.rotating(s)
             out[unassigned] = tt.initiate(
                 sub, self.sensors, speed_gate=rot,

@@ -59,10 +59,13 @@ Index = NDArray[np.intp]
 
 _NO_ROWS = np.zeros(0, dtype=np.intp)
 
+#: ``TrackStatus.CONFIRMED`` as a number (numpy compares an enum member slowly).
+_CONFIRMED = int(TrackStatus.CONFIRMED)
+
 
 def _per_track(value: ArrayLike | bool | int, k: int, dtype: type) -> NDArray:
     """``value`` (a scalar or one per new track) as ``k`` values of ``dtype``."""
-    if np.ndim(value) == 0:
+    if isinstance(value, bool | int | np.bool_ | np.integer) or np.ndim(value) == 0:
         return np.full(k, value, dtype=dtype)
     return np.broadcast_to(np.asarray(value, dtype=dtype), (k,))
 
@@ -203,7 +206,7 @@ class TrackTable:
     @property
     def confirmed(self) -> NDArray[np.bool_]:
         """Mask of confirmed tracks."""
-        return self.status == TrackStatus.CONFIRMED
+        return self.status == _CONFIRMED
 
     @property
     def rows(self) -> Index:
@@ -423,7 +426,7 @@ class TrackTable:
         self.speed_gated = np.concatenate((self.speed_gated, _per_track(speed_gate, k, bool)))
         m = self.initiator.confirm_m if confirm_m is None else confirm_m
         n_max = self.initiator.confirm_n
-        if np.ndim(m) == 0:  # (one M for all: clamped as a number)
+        if isinstance(m, int | np.integer) or np.ndim(m) == 0:  # (one M: clamped as a number)
             m = np.full(k, min(max(int(m), 1), n_max), dtype=np.int64)
         else:
             m = np.clip(_per_track(m, k, np.int64), 1, n_max)
@@ -431,7 +434,7 @@ class TrackTable:
         if (m == 1).any():
             self._confirm(r)  # M = 1 confirms at once (a new track has one hit: no other M)
         if k:
-            self.time = max(self.time, float(np.max(t0)))
+            self.time = max(self.time, float(np.asarray(t0).max()))
         return new_ids
 
     def prune(self, now: float | None = None) -> NDArray[np.int64]:

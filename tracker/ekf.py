@@ -332,9 +332,14 @@ class BatchEKF:
         kept = np.flatnonzero(keep)  # (rows taken by index: cheaper than by mask)
         mapping = np.full(len(self), -1, dtype=np.intp)
         mapping[kept] = np.arange(kept.size, dtype=np.intp)
-        self.x, self.P, self.t = (self.x.take(kept, axis=0), self.P.take(kept, axis=0),
-                                  self.t.take(kept))
+        self.keep(kept)
         return mapping
+
+    def keep(self, rows: Index) -> None:
+        """Keep only ``rows`` (ascending, distinct), compacted: :meth:`remove` of the others
+        without the row map."""
+        self.x, self.P, self.t = (self.x.take(rows, axis=0), self.P.take(rows, axis=0),
+                                  self.t.take(rows))
 
     # ---- predict -----------------------------------------------------------
 

@@ -479,8 +479,11 @@ class TrackTable:
         """Delete the rows of mask ``kill`` (compacting, order kept); their ids."""
         deleted = self.track_id[kill]
         if deleted.size:
-            self._ekf.remove(np.flatnonzero(kill))
             keep = np.flatnonzero(~kill)  # (rows taken by index: cheaper than by mask)
+            if type(self._ekf) is BatchEKF:
+                self._ekf.keep(keep)  # (remove without the row map)
+            else:
+                self._ekf.remove(np.flatnonzero(kill))
             for name in self._META:
                 setattr(self, name, getattr(self, name).take(keep, axis=0))
         return deleted

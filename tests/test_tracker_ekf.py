@@ -252,6 +252,12 @@ def test_add_remove_and_duplicate_rows():
     np.testing.assert_array_equal(mapping, [0, -1, 1, 2])
     np.testing.assert_array_equal(b.x[:, 0], [1, 3, 0])
     np.testing.assert_array_equal(b.t, [0, 2, 5])
+    c = BatchEKF(b.x, b.P, b.t)
+    c.keep(np.array([0, 2]))  # remove([1]) without the row map
+    b2 = BatchEKF(b.x, b.P, b.t)
+    b2.remove([1])
+    for name in ("x", "P", "t"):
+        np.testing.assert_array_equal(getattr(c, name), getattr(b2, name))
     with pytest.raises(ValueError, match="at most one plot"):
         b.update([0, 0], np.array([[5e4, 0.1, 0.1]] * 2), b.measurement_prediction(S3))
 

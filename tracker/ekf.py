@@ -134,7 +134,7 @@ _Q_PATTERN = _q_pattern()
 
 
 def _symmetrise(P: Array) -> Array:
-    return 0.5 * (P + np.swapaxes(P, -1, -2))
+    return 0.5 * (P + P.swapaxes(-1, -2))
 
 
 def _inv_sym(S: Array) -> Array:

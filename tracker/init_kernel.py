@@ -22,10 +22,10 @@ from mudeca.tracker.sensors import SensorSet
 
 Array = NDArray[np.float64]
 
-__all__ = ["initial_state_3d", "stacked"]
+__all__ = ["all_radars_3d", "initial_state_3d", "stacked"]
 
 #: The last sensor set :func:`stacked` was asked about, and its arrays.
-_last: list = [None, None]
+_last: list = [None, None, False]
 
 
 def stacked(sensors: SensorSet) -> tuple[NDArray[np.bool_], NDArray[np.bool_], Array, Array,
@@ -41,7 +41,14 @@ def stacked(sensors: SensorSet) -> tuple[NDArray[np.bool_], NDArray[np.bool_], A
         for a in arrays:
             a.setflags(write=False)
         _last[0], _last[1] = sensors, arrays
+        _last[2] = bool(arrays[0].all() and not arrays[1].any())
     return _last[1]
+
+
+def all_radars_3d(sensors: SensorSet) -> bool:
+    """Whether every sensor of ``sensors`` is a 3-D radar (none an ADS-B source)."""
+    stacked(sensors)
+    return _last[2]
 
 
 def _initial(z, s, positions, rotations, var, v_var):  # pragma: no cover - compiled

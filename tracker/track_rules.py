@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.tracker import compiled
-from mudeca.tracker.init_kernel import initial_state_3d, stacked
+from mudeca.tracker.init_kernel import all_radars_3d, initial_state_3d, stacked
 from mudeca.tracker.measurement import EFFECTIVE_EARTH_RADIUS, polar_jacobian
 from mudeca.tracker.motion import DIM_X
 from mudeca.tracker.plots import PlotArrays, PlotGeometry, plot_geometry
@@ -110,8 +110,11 @@ class Initiator:
         """
         s = plots.sensor
         if geometry is None and compiled.USE and len(plots):
-            is_3d, is_adsb = stacked(sensors)[:2]
-            fast = bool(is_3d[s].all() and not is_adsb[s].any())
+            if all_radars_3d(sensors):
+                fast = True
+            else:
+                is_3d, is_adsb = stacked(sensors)[:2]
+                fast = bool(is_3d[s].all() and not is_adsb[s].any())
         else:
             fast = False
         if fast:

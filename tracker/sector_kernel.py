@@ -214,15 +214,11 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
             adt = abs(dt)
             qpp = ((4.0 / 3.0) * adt * (dt * dt)) * (q * 0.25)
             for c in range(3):
-                for e in range(3):
-                    Ppp[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
-                                              + (dt * dt) * P[i, c + 3, e + 3])
-                Ppp[c, c] += qpp
-            for c in range(3):
                 qp[c] = x[i, c] + dt * x[i, c + 3]
             # the pre-tests (see sector_gate): NIS >= nu_c^2 / S_cc for each component c;
-            # S_rr = d^T Ppp d / r^2 + noise_rr (d = q - p), and the angles' S_cc at most
-            # tr(Ppp) |h_c|^2 + noise_cc, |h_c|^2 = 1 / rho^2, 1 / r^2
+            # S_rr = d^T Ppp d / r^2 + noise_rr (d = q - p), at most tr(Ppp) + noise_rr,
+            # and the angles' S_cc at most tr(Ppp) |h_c|^2 + noise_cc, |h_c|^2 = 1 / rho^2,
+            # 1 / r^2
             for jj in range(3):
                 u[jj] = 0.0
                 d3[jj] = qp[jj] - pos[jj]
@@ -231,13 +227,23 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
                     u[jj] += d3[c] * rot[c, jj]
             rho2 = u[0] * u[0] + u[1] * u[1]
             r2 = rho2 + u[2] * u[2]
+            trp = 3.0 * qpp
+            for c in range(3):
+                trp += P[i, c, c] + dt * (2.0 * P[i, c, c + 3] + dt * P[i, c + 3, c + 3])
+            nr = z[j, 0] - math.sqrt(r2)
+            if rho2 > 0.0 and nr * nr > far * (trp + noise[0, 0]):
+                continue  # NIS > gamma for certain: not a pair (else degenerate or near)
+            for c in range(3):
+                for e in range(3):
+                    Ppp[c, e] = P[i, c, e] + (dt * (P[i, c, e + 3] + P[i, e, c + 3])
+                                              + (dt * dt) * P[i, c + 3, e + 3])
+                Ppp[c, c] += qpp
             if rho2 > 0.0:  # (else degenerate: the full NIS decides)
-                nr = z[j, 0] - math.sqrt(r2)
                 srr = 0.0
                 for c in range(3):
                     srr += d3[c] * ((Ppp[c, 0] * d3[0] + Ppp[c, 1] * d3[1]) + Ppp[c, 2] * d3[2])
                 if nr * nr > far * (srr / r2 + noise[0, 0]):
-                    continue  # NIS > gamma for certain: not a pair
+                    continue
                 trp = (Ppp[0, 0] + Ppp[1, 1]) + Ppp[2, 2]
                 na = _wrap_diff(z[j, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
                 if na * na > far * (trp / rho2 + noise[1, 1]):

@@ -35,7 +35,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.screen_kernel import best_line_chi2
-from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.quantiles import chi2_ppf
 
 IntArray = NDArray[np.int64]
@@ -378,32 +377,6 @@ def segment_index(time: ArrayLike, segment: float, origin: float = 0.0) -> IntAr
     """
     rel = (np.asarray(time, dtype=float) - origin) / segment
     return np.floor(rel + SEGMENT_TOLERANCE).astype(np.int64)
-
-
-class LastSegments:
-    """``segment_index`` of the latest plot of stored parts of data, remembered per part.
-
-    A streaming estimator looks at the parts waiting for the next segment
-    boundary at every update; each part's answer is worked out once (for a
-    given grid).
-    """
-
-    def __init__(self) -> None:
-        self._seen: dict[int, tuple[PlotArrays, float, float, int]] = {}
-
-    def of(self, part: PlotArrays, segment: float, origin: float,
-           stored: list[PlotArrays]) -> int:
-        """``int(segment_index(part.time.max(), segment, origin))`` of a non-empty ``part``
-        of the parts ``stored`` (those gone are forgotten from time to time)."""
-        seen = self._seen.get(id(part))
-        if seen is not None and seen[0] is part and seen[1] == segment and seen[2] == origin:
-            return seen[3]
-        k = int(segment_index(part.time.max(), segment, origin))
-        if len(self._seen) > 2 * len(stored) + 64:
-            live = {id(p) for p in stored}
-            self._seen = {i: v for i, v in self._seen.items() if i in live}
-        self._seen[id(part)] = (part, segment, origin, k)
-        return k
 
 
 def default_segment(

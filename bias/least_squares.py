@@ -13,8 +13,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.adsb_check import addresses_of, excluded_reports, faulty_adsb_labels
-from mudeca.bias.alignment import LastSegments, default_segment, segment_index
+from mudeca.bias.alignment import default_segment, segment_index
 from mudeca.bias.model import active_slots
+from mudeca.bias.part_segments import LastSegments
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
@@ -533,16 +534,7 @@ class BatchLeastSquares:
             full.acc = NormalEquations.empty(active_slots(self.sensors),
                                              with_K=self.weighting == "ls")
         # parts arrive in time order: the recent ones are a suffix
-        k = len(self._parts)
-        k_last = -1  # the latest segment of the recent parts (segment_index is monotone)
-        while k > 0:
-            part = self._parts[k - 1]
-            if len(part):
-                kp = self._last_segment.of(part, D, self._origin, self._parts)
-                if kp < k_until:
-                    break
-                k_last = max(k_last, kp)
-            k -= 1
+        k, k_last = self._last_segment.suffix(self._parts, D, self._origin, k_until)
         if len(self._parts) - k > 16:  # many small batches waiting: one part, scanned once
             self._parts[k:] = [concat_plots(self._parts[k:])]
             self._labels[k:] = [np.concatenate(self._labels[k:])]

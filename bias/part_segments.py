@@ -1,0 +1,53 @@
+"""Which stored parts of a streaming estimator's data wait for a segment boundary.
+
+:class:`LastSegments` remembers, per stored part, the segment
+(:func:`~mudeca.bias.alignment.segment_index`) of its latest plot: the
+incremental least-squares solve looks at every part still waiting at every
+update, and each part's answer is worked out once.
+"""
+
+from __future__ import annotations
+
+from mudeca.bias.alignment import segment_index
+from mudeca.tracker.plots import PlotArrays
+
+__all__ = ["LastSegments"]
+
+
+class LastSegments:
+    """``segment_index`` of the latest plot of stored parts of data, remembered per part.
+
+    A streaming estimator looks at the parts waiting for the next segment
+    boundary at every update; each part's answer is worked out once (for a
+    given grid).
+    """
+
+    def __init__(self) -> None:
+        self._seen: dict[int, tuple[PlotArrays, float, float, int]] = {}
+
+    def suffix(self, parts: list[PlotArrays], segment: float, origin: float,
+               k_until: int) -> tuple[int, int]:
+        """The stored ``parts`` after the last non-empty one whose latest plot lies in a
+        segment before ``k_until``: ``(k, k_last)``, the suffix ``parts[k:]`` and the
+        latest segment of its plots (-1: none); each part's latest segment is
+        ``int(segment_index(part.time.max(), segment, origin))``."""
+        seen = self._seen
+        if len(seen) > 2 * len(parts) + 64:  # forget the parts gone
+            live = {id(p) for p in parts}
+            self._seen = seen = {i: v for i, v in seen.items() if i in live}
+        k, k_last = len(parts), -1
+        while k > 0:
+            part = parts[k - 1]
+            if part.time.shape[0]:
+                got = seen.get(id(part))
+                if got is not None and got[0] is part and got[1] == segment \
+                        and got[2] == origin:
+                    kp = got[3]
+                else:
+                    kp = int(segment_index(part.time.max(), segment, origin))
+                    seen[id(part)] = (part, segment, origin, kp)
+                if kp < k_until:
+                    break
+                k_last = max(k_last, kp)
+            k -= 1
+        return k, k_last

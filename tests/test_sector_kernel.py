@@ -258,3 +258,32 @@ def test_prune_kernel_matches_numpy(monkeypatch):
             np.testing.assert_array_equal(getattr(tt, name), getattr(ref, name), err_msg=name)
         np.testing.assert_array_equal(tt.x, ref.x)
     assert len(tt) < 20
+
+
+def test_kernel_grows_its_pairs():
+    """Many more pairs than the kernel first makes room for (every track started 30
+    times over from the sector's own plots): all of them, as the reference."""
+    sensors = _sensors()
+    plots, _ = _scene(sensors, duration=40.0)
+    s, sen = 1, sensors[1]
+    sweep = BeamSweep([4.8, 6.0])
+    mine = plots.sensor == s
+    sweep.observe(s, plots.time[mine], plots.z[mine, 1])
+    sec = np.flatnonzero(mine & (plots.time >= 24.0) & (plots.time < 25.5))
+    sub = plots.take(sec)
+    tt = TrackTable(20.0, revisit=[4.8, 6.0])
+    tt.initiate(plots.take(np.tile(sec, 30)), sensors)
+    t_hi = float(sub.time[-1])
+    noise = measurement_noise(sen) + np.diag([300.0**2, 1e-4, 1e-4])
+    args = (16.3, 25.0, np.radians(10.0))
+    rows, cols, _ = sector_pairs(tt, sweep, s, sen, sub.time, sub.z[:, 1], t_hi, *args)
+    nis = pair_nis(BatchEKF(), tt, sen, noise, sub.time, sub.z, rows, cols, 25.0)
+    kr, kc, knis, _ = sector_kernel.sector_gate(tt, sweep, s, sen, sub.time, sub.z[:, 1],
+                                                sub.z, t_hi, *args, noise)
+    inside = nis <= args[0]
+    assert inside.sum() > 16 * len(sub) + 64
+    keep = np.flatnonzero(np.isin(rows * 10**6 + cols, kr * 10**6 + kc))
+    assert (nis[keep] <= args[0]).sum() == inside.sum()
+    np.testing.assert_array_equal(kr, rows[keep])
+    np.testing.assert_array_equal(kc, cols[keep])
+    np.testing.assert_allclose(knis, nis[keep], rtol=1e-9, atol=0)

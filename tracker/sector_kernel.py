@@ -150,7 +150,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
     seen_as = np.empty((nt, 2))
     q = accel * accel
     sg = math.sqrt(gamma)
-    cap = nt * npl
+    cap = min(nt * npl, 16 * npl + 64)  # (grown when the pairs need more)
     rows = np.empty(cap, dtype=np.intp)
     cols = np.empty(cap, dtype=np.intp)
     nis = np.empty(cap)
@@ -252,6 +252,12 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
                     ne = z[j, 2] - math.atan2(u[2], math.sqrt(rho2))
                     if ne * ne > far * (trp / r2 + noise[2, 2]):
                         continue
+            if k == rows.shape[0]:  # room for twice as many pairs
+                grown = min(2 * k, nt * npl)
+                rows2, cols2, nis2 = (np.empty(grown, dtype=np.intp),
+                                      np.empty(grown, dtype=np.intp), np.empty(grown))
+                rows2[:k], cols2[:k], nis2[:k] = rows, cols, nis
+                rows, cols, nis = rows2, cols2, nis2
             rows[k] = i
             cols[k] = j
             r, rho = _polar_model(qp, pos, rot, m, u, J, Hp)

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from mudeca.bias.adsb_check import addresses_of, excluded_reports, faulty_adsb_labels
 from mudeca.bias.alignment import default_segment, segment_index
 from mudeca.bias.model import active_slots
+from mudeca.bias.part_segments import LastSegments
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
@@ -155,6 +156,7 @@ class BatchLeastSquares:
 
     def reset(self) -> None:
         self._parts: list[PlotArrays] = []
+        self._last_segment = LastSegments()  # of each stored part
         self._labels: list[IntArray] = []
         self._current = RelativeBias.zero(self.sensors)
         self._excluded_adsb: set[str] = set()  # ADS-B aircraft excluded as faulty
@@ -484,19 +486,12 @@ class BatchLeastSquares:
             full.acc = NormalEquations.empty(active_slots(self.sensors),
                                              with_K=self.weighting == "ls")
         # parts arrive in time order: the recent ones are a suffix
-        k = len(self._parts)
-        k_last = -1  # the latest segment of the recent parts (segment_index is monotone)
-        while k > 0:
-            part = self._parts[k - 1]
-            if len(part):
-                kp = int(segment_index(part.time.max(), D, self._origin))
-                if kp < k_until:
-                    break
-                k_last = max(k_last, kp)
-            k -= 1
+        k, k_last = self._last_segment.suffix(self._parts, D, self._origin, k_until)
         if len(self._parts) - k > 16:  # many small batches waiting: one part, scanned once
             self._parts[k:] = [concat_plots(self._parts[k:])]
             self._labels[k:] = [np.concatenate(self._labels[k:])]
+        if not final and k_last <= k_until:
+            return self._current  # no segment completed (as the tests below find)
         recent = [(p, lab) for p, lab in zip(self._parts[k:], self._labels[k:], strict=True)
                   if len(p)]
         if not recent:

@@ -39,6 +39,7 @@ term) every radar starts its own tracks, as a bias-blind tracker would.
 from __future__ import annotations
 
 import warnings
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,7 +59,7 @@ from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, con
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import compensate
 from mudeca.tracker import compiled as _compiled
-from mudeca.tracker import scan_kernel, sector_kernel
+from mudeca.tracker import crossing_kernel, scan_kernel, sector_kernel
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
@@ -305,8 +306,11 @@ class MuDecaLoop:
         if not self.sweep.rotating(s):
             return unassigned[(tt.seen_by[unassigned] >> s) & 1 == 1]
         T = self._period[s]
-        crossed = self.sweep.last_crossing(s, zhat[:, 1],
-                                           t - T * self.config.sweep_margin / TWO_PI)
+        before = t - T * self.config.sweep_margin / TWO_PI
+        if _compiled.USE:  # (the same in one compiled pass)
+            return crossing_kernel.missed_crossings(tt, self.sweep, s, zhat, before, T,
+                                                    self._max_range[s], unassigned)
+        crossed = self.sweep.last_crossing(s, zhat[:, 1], before)
         # a crossing half a revolution after the last booked one is a new revolution's
         # (the same crossing re-estimated later moves only as the target moves)
         due = np.flatnonzero((crossed > tt.last_checked[:, s] + 0.5 * T)
@@ -415,8 +419,8 @@ class MuDecaLoop:
         else:
             unassigned = np.arange(len(plots))
         if unassigned.size and self._can_start[s]:
-            sub = plots.take(unassigned)
-            sub = PlotArrays(sub.time, sub.sensor, z[unassigned], sub.altitude, sub.row)
+            sub = PlotArrays(plots.time[unassigned], plots.sensor[unassigned], z[unassigned],
+                             plots.altitude[unassigned], plots.row[unassigned])
             rot = self.sweep.rotating(s)
             out[unassigned] = tt.initiate(
                 sub, self.sensors, speed_gate=rot,
@@ -456,26 +460,25 @@ class MuDecaLoop:
         lab_s = np.empty(n, dtype=np.int64)
         z_s = ps.z.copy()
         used_s = np.zeros((n, 3))
-        done = np.zeros(n, dtype=bool)  # taken by a rotating radar's sector already
-        k, a = 0, 0
-        while k < len(bounds) - 1:
+        todo = np.ones(n, dtype=bool)  # not taken yet (by a rotating radar's sector)
+        a = 0  # the first plot not done (every one before it is)
+        while a < n:
+            k = bisect_right(bounds, a) - 1  # its slice, [bounds[k], b)
             b = bounds[k + 1]
-            a += int(np.argmax(~done[a:b])) if a < b else 0
-            if a >= b or done[a]:  # this slice is done: the next
-                k += 1
-                a = bounds[k] if k < len(bounds) - 1 else n
-                continue
             si = int(s[a])
             if self.sweep.rotating(si):
                 # the sector: this radar's plots over LoopConfig.sector of beam travel
                 end = int(np.searchsorted(
                     t, t[a] + self._period[si] * self.config.sector / TWO_PI, "left"))
-                idx = a + np.flatnonzero((s[a:end] == si) & ~done[a:end])
+                idx = a + np.flatnonzero((s[a:end] == si) & todo[a:end])
                 sector = True
             else:
-                idx = a + np.flatnonzero(~done[a:b])
+                idx = a + np.flatnonzero(todo[a:b])
                 sector = False
-            done[idx] = True
+            todo[idx] = False
+            a += int(np.argmax(todo[a:]))  # (stops at the first True)
+            if not todo[a]:
+                a = n  # (all done)
             t_scan = float(t[idx[-1]]) if sector else float(t[idx].mean())
             if t_scan >= self._next_update:
                 if np.isfinite(self._next_update):

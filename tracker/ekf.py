@@ -134,7 +134,7 @@ _Q_PATTERN = _q_pattern()
 
 
 def _symmetrise(P: Array) -> Array:
-    return 0.5 * (P + np.swapaxes(P, -1, -2))
+    return 0.5 * (P + P.swapaxes(-1, -2))
 
 
 def _inv_sym(S: Array) -> Array:
@@ -329,10 +329,17 @@ class BatchEKF:
         """
         keep = np.ones(len(self), dtype=bool)
         keep[self._rows(idx)] = False
+        kept = np.flatnonzero(keep)  # (rows taken by index: cheaper than by mask)
         mapping = np.full(len(self), -1, dtype=np.intp)
-        mapping[keep] = np.arange(int(keep.sum()), dtype=np.intp)
-        self.x, self.P, self.t = self.x[keep], self.P[keep], self.t[keep]
+        mapping[kept] = np.arange(kept.size, dtype=np.intp)
+        self.keep(kept)
         return mapping
+
+    def keep(self, rows: Index) -> None:
+        """Keep only ``rows`` (ascending, distinct), compacted: :meth:`remove` of the others
+        without the row map."""
+        self.x, self.P, self.t = (self.x.take(rows, axis=0), self.P.take(rows, axis=0),
+                                  self.t.take(rows))
 
     # ---- predict -----------------------------------------------------------
 

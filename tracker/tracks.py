@@ -59,10 +59,13 @@ Index = NDArray[np.intp]
 
 _NO_ROWS = np.zeros(0, dtype=np.intp)
 
+#: ``TrackStatus.CONFIRMED`` as a number (numpy compares an enum member slowly).
+_CONFIRMED = int(TrackStatus.CONFIRMED)
+
 
 def _per_track(value: ArrayLike | bool | int, k: int, dtype: type) -> NDArray:
     """``value`` (a scalar or one per new track) as ``k`` values of ``dtype``."""
-    if np.ndim(value) == 0:
+    if isinstance(value, bool | int | np.bool_ | np.integer) or np.ndim(value) == 0:
         return np.full(k, value, dtype=dtype)
     return np.broadcast_to(np.asarray(value, dtype=dtype), (k,))
 
@@ -203,7 +206,7 @@ class TrackTable:
     @property
     def confirmed(self) -> NDArray[np.bool_]:
         """Mask of confirmed tracks."""
-        return self.status == TrackStatus.CONFIRMED
+        return self.status == _CONFIRMED
 
     @property
     def rows(self) -> Index:
@@ -407,10 +410,11 @@ class TrackTable:
                 (self._ever, np.zeros(max(self._next_id, 2 * self._ever.size), dtype=bool)))
         self.track_id = np.concatenate((self.track_id, new_ids))
         self.status = np.concatenate((self.status, np.zeros(k, np.int8)))
-        self.hits = np.concatenate((self.hits, np.ones(k, np.int64)))
+        one = np.full(k, 1, np.int64)
+        self.hits = np.concatenate((self.hits, one))
         self.misses = np.concatenate((self.misses, np.zeros(k, np.int64)))
-        self.opportunities = np.concatenate((self.opportunities, np.ones(k, np.int64)))
-        self.history = np.concatenate((self.history, np.ones(k, np.int64)))
+        self.opportunities = np.concatenate((self.opportunities, one))
+        self.history = np.concatenate((self.history, one))
         self.last_update = np.concatenate((self.last_update, t0))
         init = np.asarray(plots.sensor, dtype=np.int64)
         self.init_sensor = np.concatenate((self.init_sensor, init))
@@ -421,11 +425,17 @@ class TrackTable:
         self.last_checked = np.concatenate(
             (self.last_checked, np.repeat(np.asarray(t0, float)[:, None], self.revisit.size, 1)))
         self.speed_gated = np.concatenate((self.speed_gated, _per_track(speed_gate, k, bool)))
-        m = _per_track(self.initiator.confirm_m if confirm_m is None else confirm_m, k, np.int64)
-        self.confirm_m = np.concatenate((self.confirm_m, np.clip(m, 1, self.initiator.confirm_n)))
-        self._confirm(r)  # M = 1 confirms at once
+        m = self.initiator.confirm_m if confirm_m is None else confirm_m
+        n_max = self.initiator.confirm_n
+        if isinstance(m, int | np.integer) or np.ndim(m) == 0:  # (one M: clamped as a number)
+            m = np.full(k, min(max(int(m), 1), n_max), dtype=np.int64)
+        else:
+            m = np.clip(_per_track(m, k, np.int64), 1, n_max)
+        self.confirm_m = np.concatenate((self.confirm_m, m))
+        if (m == 1).any():
+            self._confirm(r)  # M = 1 confirms at once (a new track has one hit: no other M)
         if k:
-            self.time = max(self.time, float(np.max(t0)))
+            self.time = max(self.time, float(np.asarray(t0).max()))
         return new_ids
 
     def prune(self, now: float | None = None) -> NDArray[np.int64]:
@@ -470,10 +480,13 @@ class TrackTable:
         """Delete the rows of mask ``kill`` (compacting, order kept); their ids."""
         deleted = self.track_id[kill]
         if deleted.size:
-            self._ekf.remove(np.flatnonzero(kill))
-            keep = ~kill
+            keep = np.flatnonzero(~kill)  # (rows taken by index: cheaper than by mask)
+            if type(self._ekf) is BatchEKF:
+                self._ekf.keep(keep)  # (remove without the row map)
+            else:
+                self._ekf.remove(np.flatnonzero(kill))
             for name in self._META:
-                setattr(self, name, getattr(self, name)[keep])
+                setattr(self, name, getattr(self, name).take(keep, axis=0))
         return deleted
 
 

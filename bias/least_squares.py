@@ -252,9 +252,10 @@ class BatchLeastSquares:
         full = self._full
         if self.window is not None or full is None:
             self._current = self._full_solve()
-        elif (self._n >= self.growth * full.n and not self._retired
-              and not self._at_linearisation_point()):
-            self._current = self._full_solve()
+        elif not self._retired and ((self._n >= self.growth * full.n
+                                     and not self._at_linearisation_point())
+                                    or (self._n > full.n and full.contradicted())):
+            self._current = self._full_solve()  # (contradicted: see solve_relative_bias)
         else:
             if self._n >= self.growth * full.n:
                 full.n = self._n  # re-linearising would change nothing: next check later
@@ -542,6 +543,7 @@ class BatchLeastSquares:
         x = X.reshape(-1)[ne.slots]
         ne.g = ne.H @ x + ne.g  # absolute form: b = sum H_k X_k + g_k
         add_into(full.acc, ne)
+        full.rejected += int(ne.meta.get("rejected", 0))
         full.n_in += len(ps)
         full.lin.append(x.copy())  # where these groups are linearised
         tot = NormalEquations.empty(full.acc.slots, with_K=self.weighting == "ls")

@@ -56,6 +56,7 @@ from mudeca.bias.fusion import FusedPlots, weighted_fusion
 from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
+from mudeca.bias.shared_tracks import SharedTracks
 from mudeca.bias.solve import compensate
 from mudeca.tracker import compiled as _compiled
 from mudeca.tracker import scan_kernel, sector_kernel
@@ -169,6 +170,8 @@ class MuDecaLoop:
                 self._PX[k] = np.diag(prior)
         self._can_start = np.array([s.reference or not c.closed for s in self.sensors])
         self._warned_far: set[tuple[int, int]] = set()
+        # (a given registration is trusted as it is)
+        self._shared = SharedTracks(S, c.min_shared_tracks if self.initial is None else 0)
         self._update_noise()
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []
@@ -211,7 +214,8 @@ class MuDecaLoop:
             # beyond PRIOR_SIGMAS of it (a wrong early solution of a few mis-associations)
             C = est.cov(s.id)
             var, x = np.nan_to_num(np.diag(C), nan=np.inf), np.nan_to_num(est.matrix[k, :3])
-            det = est.determined[k, :3] & (var < self._prior)
+            # (and not before it rests on enough tracks: a wrong one would not be corrected)
+            det = est.determined[k, :3] & (var < self._prior) & self._shared.ready(k)
             far = det & (x * x > PRIOR_SIGMAS**2 * (self._prior + var))
             det &= ~far
             for comp in np.flatnonzero(far[: s.n_components]):
@@ -274,6 +278,7 @@ class MuDecaLoop:
         track = np.concatenate([lab for _, lab in self._pending])
         self._pending = []
         labels = self._confirmed_labels(track)
+        self._shared.add(plots.sensor, labels)
         self.estimator.update(AssociatedBatch(plots, labels, float(now)))
         est = self.estimator.estimate()
         if est.n_pairs > 0 or final:

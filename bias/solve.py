@@ -240,6 +240,20 @@ def normal_equations(
     return ne
 
 
+#: A solve contradicted by its data: more than this fraction of its groups rejected ...
+CONTRADICTED_FRACTION = 0.25
+#: ... and at least this many.
+CONTRADICTED_GROUPS = 5
+
+
+def contradicted(ne: NormalEquations) -> bool:
+    """Whether the outlier rejection left out more than :data:`CONTRADICTED_FRACTION` (and
+    :data:`CONTRADICTED_GROUPS`) of the groups of ``ne`` (:func:`normal_equations`): the
+    linearisation point, not the data, is then the outlier."""
+    r = int(ne.meta.get("rejected", 0))
+    return r >= CONTRADICTED_GROUPS and r > CONTRADICTED_FRACTION * (r + ne.n_groups)
+
+
 def _chi2_dof(f: Factors) -> int:
     """Degrees of freedom of a chunk's group residuals: 3 per pair, ``3 (k - 1)`` for ``k``."""
     return 3 if f.L.shape[0] == 3 else f.L.shape[0] - 3
@@ -287,30 +301,6 @@ def robust_scale(
     """
     return _robust_scale([f.chi2 / chi2_quantile(0.5, _chi2_dof(f))
                           for f in iter_factors(plots, z, al, sensors, weighting)])
-
-
-def binned_normal_equations(
-    plots: PlotArrays,
-    z: Array,
-    al: Alignment,
-    sensors: SensorSet,
-    edges: Array,
-    weighting: str = "gls",
-) -> list[NormalEquations]:
-    """Normal equations of the groups in each time bin ``(edges[k-1], edges[k]]``.
-
-    The first bin is everything up to ``edges[0]``.  Cumulative sums of the
-    bins give the estimate as it stood at each edge.
-    """
-    slots = active_slots(sensors)
-    out = [NormalEquations.empty(slots, with_K=weighting == "ls") for _ in edges]
-    for f in iter_factors(plots, z, al, sensors, weighting):
-        k = np.searchsorted(edges, f.time, side="left")
-        for b in np.unique(k):
-            if b >= len(edges):
-                continue
-            out[int(b)].add(f, (k == b).astype(float))
-    return out
 
 
 def solve_normal(ne: NormalEquations) -> tuple[Array, Array, NDArray[np.bool_]]:
@@ -587,6 +577,21 @@ def solve_relative_bias(
                 break
             last_rejected = ne.meta["rejected"]
             rounds += 1
+    if warm and outlier_probability is not None and contradicted(ne):
+        # most groups reject the warm start: it rests on a few wrong ones (an early solution
+        # from one mis-associated track); solved again from zero, robustly, and kept if
+        # fewer groups contradict it
+        rep_cold: list = []
+        cold = solve_relative_bias(
+            given, labels, sensors, weighting, max_iter=max_iter, tol=tol, max_gap=max_gap,
+            mode=mode, initial=None, window=window, forgetting=forgetting, t_end=t_end,
+            alignment=alignment, warn=warn, report=rep_cold,
+            outlier_probability=outlier_probability, honest_covariance=honest_covariance,
+            scheme=scheme, origin=origin)
+        if rep_cold and rep_cold[0].normal.meta["rejected"] < ne.meta["rejected"]:
+            if report is not None:
+                report.extend(rep_cold)
+            return cold
     if outlier_probability is not None and sensors.reference.is_adsb and alignment is None:
         bad = faulty_adsb_labels(plots, compensate(plots, X, sensors=sensors), labels, al,
                                  sensors, outlier_probability)

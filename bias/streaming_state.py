@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.bias.solve import NormalEquations
+from mudeca.bias.solve import CONTRADICTED_FRACTION, CONTRADICTED_GROUPS, NormalEquations
 
 IntArray = NDArray[np.int64]
 Array = NDArray[np.float64]
@@ -59,6 +59,8 @@ class FullSolveState:
         The segments absorbed since, summed (absolute form).
     lin : list of ndarray
         The linearisation point of each absorbed batch of segments.
+    rejected : int
+        Groups of those segments the outlier rejection left out.
     """
 
     n: int
@@ -76,6 +78,14 @@ class FullSolveState:
     t: float
     acc: NormalEquations | None = None
     lin: list[Array] = field(default_factory=list)
+    rejected: int = 0
+
+    def contradicted(self) -> bool:
+        """Whether the segments absorbed since reject the estimate
+        (:func:`~mudeca.bias.solve.contradicted`): it needs a full solve, whatever its data."""
+        groups = 0 if self.acc is None else self.acc.n_groups
+        r = self.rejected
+        return r >= CONTRADICTED_GROUPS and r > CONTRADICTED_FRACTION * (r + groups)
 
 
 def add_into(acc: NormalEquations, ne: NormalEquations) -> None:

@@ -252,9 +252,11 @@ def test_a_radar_joining_a_warm_start_is_fitted_not_rejected():
                               warn=False)
     assert est.determined[2, :3].all()
     assert np.all(np.abs(_err(est, "C", mu_c) / est.sigma("C")) < 4.0)
-    # the same start with C taken as known to be 0: its groups are all rejected
+    # the same start with C taken as known to be 0: its groups all reject it (more than a
+    # quarter of all groups), so the solve starts again from zero and C is fitted after all
     zero = np.vstack([np.zeros(3), mu_b, np.zeros(3)])
     rep: list[SolveReport] = []
-    solve_relative_bias(plots, lab, S, "gls", initial=zero, outlier_probability=0.999,
-                        warn=False, report=rep)
-    assert rep[0].normal.meta["rejected"] > 0.3 * rep[0].normal.n_groups
+    again = solve_relative_bias(plots, lab, S, "gls", initial=zero, outlier_probability=0.999,
+                                warn=False, report=rep)
+    assert np.all(np.abs(_err(again, "C", mu_c) / again.sigma("C")) < 4.0)
+    assert rep[-1].normal.meta["rejected"] < 0.05 * rep[-1].normal.n_groups

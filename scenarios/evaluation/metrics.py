@@ -23,11 +23,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from mudeca.bias.model import active_slots
+from mudeca.bias.alignment import Alignment
+from mudeca.bias.model import active_slots, iter_factors
 from mudeca.bias.relative import HISTORY_COLUMN, RelativeBias
 from mudeca.bias.solve import (
     NormalEquations,
-    binned_normal_equations,
     build_alignment,
     compensate,
     solve_normal,
@@ -35,12 +35,38 @@ from mudeca.bias.solve import (
 from mudeca.scenarios.evaluation.truth import noise_free_plots, relative_truth, truth_labels
 from mudeca.scenarios.simulation.simulate import SimulationResult
 from mudeca.tracker.measurement import wrap_angle
-from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE, bias_scale
+from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sensors import BIAS_COMPONENTS, STRIDE, SensorSet, bias_scale
 
 Array = NDArray[np.float64]
 
 #: Column of each bias component in the tables here (the history's names).
 COLUMN: dict[str, str] = {c: HISTORY_COLUMN.get(c, c) for c in BIAS_COMPONENTS}
+
+
+
+def binned_normal_equations(
+    plots: PlotArrays,
+    z: Array,
+    al: Alignment,
+    sensors: SensorSet,
+    edges: Array,
+    weighting: str = "gls",
+) -> list[NormalEquations]:
+    """Normal equations of the groups in each time bin ``(edges[k-1], edges[k]]``.
+
+    The first bin is everything up to ``edges[0]``.  Cumulative sums of the
+    bins give the estimate as it stood at each edge.
+    """
+    slots = active_slots(sensors)
+    out = [NormalEquations.empty(slots, with_K=weighting == "ls") for _ in edges]
+    for f in iter_factors(plots, z, al, sensors, weighting):
+        k = np.searchsorted(edges, f.time, side="left")
+        for b in np.unique(k):
+            if b >= len(edges):
+                continue
+            out[int(b)].add(f, (k == b).astype(float))
+    return out
 
 
 def truth_classes(truth: NDArray) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:

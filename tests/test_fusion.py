@@ -409,3 +409,22 @@ def test_to_frame_and_two_d_radar():
     none = weighted_fusion(plots, np.full(len(plots), -1), sensors, None)
     assert len(none) == 0 and np.all(none.accounted_by == -1)
     assert list(none.to_frame().columns) == list(df.columns)
+
+
+def test_the_direct_inverse_of_well_conditioned_covariances_is_the_pseudo_inverse():
+    """``_pinv_sym``: the adjugate where the covariance is well conditioned (a 3-D radar's
+    plot), numpy's pinv where not (a 2-D radar's, singular along the elevation): the same
+    matrices as pinv of them all, to rounding."""
+    from mudeca.bias.fusion import PINV_RCOND, _pinv_sym
+
+    rng = np.random.default_rng(3)
+    Q = np.linalg.qr(rng.normal(size=(400, 3, 3)))[0]
+    lam = np.exp(rng.uniform(0.0, np.log(300.0), size=(400, 3))) * 15.0**2
+    lam[:100, 2] = 0.0  # singular: 2-D radars' plots
+    lam[100:150, 2] = lam[100:150, 0] * 1e-9  # nearly singular: pinv's cut-off decides
+    M = np.einsum("nij,nj,nkj->nik", Q, lam, Q)
+    ref = np.linalg.pinv(0.5 * (M + M.transpose(0, 2, 1)), rcond=PINV_RCOND, hermitian=True)
+    got = _pinv_sym(M)
+    scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
+    np.testing.assert_allclose(got / scale, ref / scale, rtol=0, atol=1e-11)
+    np.testing.assert_array_equal(got[:150], ref[:150])  # those went to pinv itself

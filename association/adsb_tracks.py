@@ -50,7 +50,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from mudeca.tracker.adsb import AdsbPoints, adsb_at
 
@@ -274,6 +273,8 @@ def _candidate_pairs(points: AdsbPoints, rep: IntArray, t: Array, q: Array, cand
     ``sqrt(2) gate`` away, one at the same place up to ``max_gap / sqrt(2)``
     seconds away (the exact distance decides later).
     """
+    from scipy.spatial import cKDTree  # (only ADS-B needs it: not at every start-up)
+
     s = gate / (0.5 * max_gap)
     tree = cKDTree(np.column_stack((points.q[rep, :2], s * points.time[rep])))
     reach = np.sqrt(2.0) * gate

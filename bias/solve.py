@@ -491,7 +491,9 @@ def solve_relative_bias(
         groups are wrong: the wrong ones far beyond the typical residual are
         left out from the first pass on, where a plain first solve over every
         group is pulled anywhere by a few percent of kilometre-sized residuals
-        (and then every group fails the test).
+        (and then every group fails the test).  A warm start uses the plain
+        quantile at once; if most groups reject it (:func:`contradicted`), the
+        solve runs again cold and keeps that if fewer groups reject it.
     honest_covariance : bool
         Report the sandwich covariance ``H^-1 K H^-1`` with ``K`` counting the
         plots that serve two groups (asynchronous radars,
@@ -578,9 +580,7 @@ def solve_relative_bias(
             last_rejected = ne.meta["rejected"]
             rounds += 1
     if warm and outlier_probability is not None and contradicted(ne):
-        # most groups reject the warm start: it rests on a few wrong ones (an early solution
-        # from one mis-associated track); solved again from zero, robustly, and kept if
-        # fewer groups contradict it
+        # the warm start rests on a few wrong groups (an early solution of one wrong track)
         rep_cold: list = []
         cold = solve_relative_bias(
             given, labels, sensors, weighting, max_iter=max_iter, tol=tol, max_gap=max_gap,

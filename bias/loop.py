@@ -172,7 +172,8 @@ class MuDecaLoop:
         self._can_start = np.array([s.reference or not c.closed for s in self.sensors])
         self._warned_far: set[tuple[int, int]] = set()
         # (a given registration is trusted as it is)
-        self._shared = SharedTracks(S, c.min_shared_tracks if self.initial is None else 0)
+        self._shared = SharedTracks(S, c.min_shared_tracks if self.initial is None else 0,
+                                    c.min_shared_plots)
         self._update_noise()
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []

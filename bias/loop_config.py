@@ -49,10 +49,12 @@ class LoopConfig:
     converged_ratio : float
         A radar may start tracks once the 1-sigma of each of its bias
         components is below this fraction of its noise sigma.
-    min_shared_tracks : int
+    min_shared_tracks, min_shared_plots : int
         A radar's estimated bias is applied to its compensation only once at
-        least this many confirmed tracks hold its plots and another radar's
-        (:mod:`mudeca.bias.shared_tracks`); before, it keeps the prior's gates.
+        least ``min_shared_tracks`` confirmed tracks hold its plots and another
+        radar's, or ``min_shared_plots`` of its plots are on such tracks (one
+        aircraft; :mod:`mudeca.bias.shared_tracks`); before, it keeps the
+        prior's gates.
     scan_window : float
         Consecutive plots of one sensor less than this apart (s) form one scan,
         assigned together (GNN) with the tracks predicted to their mean time;
@@ -114,6 +116,7 @@ class LoopConfig:
     accel_std: float = 20.0
     converged_ratio: float = 1.0
     min_shared_tracks: int = 3
+    min_shared_plots: int = 30
     scan_window: float = 0.05
     init_exclusion_probability: float = 0.9999
     initiator: Initiator = field(default_factory=Initiator)

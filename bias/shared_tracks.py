@@ -13,7 +13,10 @@ radars ended undetermined).  Until then the radar keeps its prior's wide gates
 and its plots keep joining the others' tracks.
 
 :class:`SharedTracks` counts, per radar, the confirmed tracks that hold its
-plots and another radar's among the plots handed to the estimator.
+plots and another radar's among the plots handed to the estimator, and its plots
+on them.  A radar is ready with enough of either: several tracks, or one track
+long enough for its groups to screen a wrong plot (a single aircraft, a
+calibration flight, must still be registered).
 """
 
 from __future__ import annotations
@@ -31,20 +34,25 @@ class SharedTracks:
     ----------
     n_sensors : int
     enough : int
-        The count from which a radar is :meth:`ready`; counting stops for a
-        radar once it is reached (and for all, with the memory, once all are).
+        The count of shared tracks from which a radar is :meth:`ready`.
+    enough_plots : int
+        ... or of its plots on shared tracks.  Counting stops once every radar
+        is ready (and the memory goes).
     """
 
-    def __init__(self, n_sensors: int, enough: int) -> None:
+    def __init__(self, n_sensors: int, enough: int, enough_plots: int = 30) -> None:
         self.enough = int(enough)
+        self.enough_plots = int(enough_plots)
         self.count = np.zeros(n_sensors, dtype=np.int64)
+        self.plots = np.zeros(n_sensors, dtype=np.int64)
         self._labels = np.zeros(0, dtype=np.int64)  # sorted track labels seen
-        self._seen = np.zeros((0, n_sensors), dtype=bool)  # which radars each holds
+        self._seen = np.zeros((0, n_sensors), dtype=np.int64)  # plots of each radar on each
         self._done = self.enough <= 0
 
     def ready(self, k: int) -> bool:
-        """Whether radar ``k`` shares at least ``enough`` tracks."""
-        return self._done or bool(self.count[k] >= self.enough)
+        """Whether radar ``k`` shares ``enough`` tracks or ``enough_plots`` plots on them."""
+        return self._done or bool(self.count[k] >= self.enough
+                                  or self.plots[k] >= self.enough_plots)
 
     def add(self, sensor: NDArray[np.integer], labels: NDArray[np.integer]) -> None:
         """Count the plots of ``sensor`` (indices) with confirmed track ``labels`` (-1: none)."""
@@ -54,20 +62,21 @@ class SharedTracks:
         if not g.any():
             return
         lab, inv = np.unique(np.asarray(labels)[g], return_inverse=True)
-        seen = np.zeros((lab.size, self.count.size), dtype=bool)
-        seen[inv, np.asarray(sensor)[g]] = True
+        seen = np.zeros((lab.size, self.count.size), dtype=np.int64)
+        np.add.at(seen, (inv, np.asarray(sensor)[g]), 1)
         pos = np.searchsorted(self._labels, lab)
         old = pos < self._labels.size
         old[old] = self._labels[pos[old]] == lab[old]
-        self._seen[pos[old]] |= seen[old]
+        self._seen[pos[old]] += seen[old]
         if not old.all():
             allab = np.concatenate([self._labels, lab[~old]])
             alls = np.concatenate([self._seen, seen[~old]])
             order = np.argsort(allab, kind="stable")
             self._labels, self._seen = allab[order], alls[order]
-        shared = self._seen[self._seen.sum(axis=1) >= 2]
-        self.count = shared.sum(axis=0)
-        if np.all(self.count >= self.enough):
+        shared = self._seen[(self._seen > 0).sum(axis=1) >= 2]
+        self.count = (shared > 0).sum(axis=0)
+        self.plots = shared.sum(axis=0)
+        if all(self.ready(k) for k in range(self.count.size)):
             self._done = True
             self._labels = self._labels[:0]
             self._seen = self._seen[:0]

@@ -114,3 +114,55 @@ def test_network_seed_108_registers_every_radar():
     score = association_score(res.labels, truth_labels(sim), plots.time,
                               float(plots.time.min()) + 600.0)
     assert score.accuracy >= 0.98
+
+
+ONE_AIRCRAFT = """
+[scenario]
+name = "one"
+description = "a calibration flight: two radars, one aircraft"
+duration = 600.0
+seed = 1
+
+[[sensor]]
+id = "A"
+position = [0.0, 0.0, 20.0]
+sigma = { range = 15.0, azimuth = 0.1, elevation = 0.1 }
+reference = true
+period = 1.0
+
+[[sensor]]
+id = "B"
+position = [1000.0, 0.0, 20.0]
+sigma = { range = 20.0, azimuth = 0.12, elevation = 0.12 }
+period = 1.0
+phase = 0.5
+bias = { range = 300.0, azimuth = 0.6, elevation = 0.4 }
+
+[targets]
+count = 1
+center = [0.0, 40000.0]
+radius = 30000.0
+altitude = [2000.0, 11000.0]
+speed = [150.0, 280.0]
+seed = 4
+"""
+
+
+def test_one_aircraft_is_enough_to_compensate_with():
+    """A single shared track never makes 3: its plots (30) do, so a calibration flight's
+    radar is still compensated in the loop (and in ``fuse``'s plots), not left raw."""
+    from mudeca.bias.loop import MuDecaLoop
+    from mudeca.scenarios.simulation.scenario import scenario_from_string
+
+    sim = simulate(scenario_from_string(ONE_AIRCRAFT), seed=1)
+    loop = MuDecaLoop(sim.sensors, "gls")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _, zc, used = loop.process(sim.plot_arrays())
+        loop.finish()
+    assert loop._shared.count[1] == 1
+    assert np.all(np.abs(_errors(sim, loop.estimate)) < 4.0)
+    late = sim.plot_arrays().time > sim.plot_arrays().time.min() + 300.0
+    b = (sim.plot_arrays().sensor == 1) & late
+    truth_b = relative_truth(sim).matrix[1, :3]
+    np.testing.assert_allclose(used[b].mean(axis=0), truth_b, rtol=0.05)

@@ -246,12 +246,12 @@ CONTRADICTED_FRACTION = 0.25
 CONTRADICTED_GROUPS = 5
 
 
-def contradicted(ne: NormalEquations) -> bool:
-    """Whether the outlier rejection left out more than :data:`CONTRADICTED_FRACTION` (and
-    :data:`CONTRADICTED_GROUPS`) of the groups of ``ne`` (:func:`normal_equations`): the
-    linearisation point, not the data, is then the outlier."""
-    r = int(ne.meta.get("rejected", 0))
-    return r >= CONTRADICTED_GROUPS and r > CONTRADICTED_FRACTION * (r + ne.n_groups)
+def contradicted(rejected: int, kept: int) -> bool:
+    """Whether an outlier rejection that left out ``rejected`` groups and kept ``kept`` left
+    out more than :data:`CONTRADICTED_FRACTION` (and :data:`CONTRADICTED_GROUPS`) of them:
+    the linearisation point, not the data, is then the outlier."""
+    return rejected >= CONTRADICTED_GROUPS and rejected > CONTRADICTED_FRACTION * (
+        rejected + kept)
 
 
 def _chi2_dof(f: Factors) -> int:
@@ -579,7 +579,8 @@ def solve_relative_bias(
                 break
             last_rejected = ne.meta["rejected"]
             rounds += 1
-    if warm and outlier_probability is not None and contradicted(ne):
+    if warm and outlier_probability is not None and contradicted(ne.meta["rejected"],
+                                                                 ne.n_groups):
         # the warm start rests on a few wrong groups (an early solution of one wrong track)
         rep_cold: list = []
         cold = solve_relative_bias(

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.bias.solve import CONTRADICTED_FRACTION, CONTRADICTED_GROUPS, NormalEquations
+from mudeca.bias.solve import NormalEquations, contradicted
 
 IntArray = NDArray[np.int64]
 Array = NDArray[np.float64]
@@ -83,9 +83,7 @@ class FullSolveState:
     def contradicted(self) -> bool:
         """Whether the segments absorbed since reject the estimate
         (:func:`~mudeca.bias.solve.contradicted`): it needs a full solve, whatever its data."""
-        groups = 0 if self.acc is None else self.acc.n_groups
-        r = self.rejected
-        return r >= CONTRADICTED_GROUPS and r > CONTRADICTED_FRACTION * (r + groups)
+        return contradicted(self.rejected, 0 if self.acc is None else self.acc.n_groups)
 
 
 def add_into(acc: NormalEquations, ne: NormalEquations) -> None:

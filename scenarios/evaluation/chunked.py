@@ -110,7 +110,7 @@ from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
 from mudeca.scenarios.evaluation.executors import ordered_map
 from mudeca.scenarios.io.errors import InputError
-from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS
+from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS, grid_cuts
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
@@ -379,9 +379,8 @@ def stream_grid_loop(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstim
     """
     loop = MuDecaLoop(sensors, estimator, config)
     order = np.argsort(plots.time, kind="stable")
-    cell = np.floor(plots.time[order] / seconds)
     labels = np.full(len(plots), -1, dtype=np.int64)
-    for idx in np.split(order, np.flatnonzero(np.diff(cell) != 0) + 1):
+    for idx in np.split(order, grid_cuts(plots.time[order], seconds)):
         if idx.size:
             labels[idx] = loop.process(plots.take(idx))[0]
     estimate = loop.finish()

@@ -34,7 +34,7 @@ from mudeca.scenarios.io.plot_checks import (
 )
 from mudeca.tracker.plots import PlotArrays
 
-__all__ = ["DEFAULT_BATCH_SECONDS", "Batch", "OutOfOrder", "TimeBatcher"]
+__all__ = ["DEFAULT_BATCH_SECONDS", "Batch", "OutOfOrder", "TimeBatcher", "grid_cuts"]
 
 #: Length of the loop's batches and the reorder tolerance (s).
 DEFAULT_BATCH_SECONDS = 300.0
@@ -65,6 +65,12 @@ def _concat(parts: list[Batch]) -> Batch:
 
 def _take(b: Batch, idx: NDArray[np.int64]) -> Batch:
     return b[0].take(idx), b[1][idx]
+
+
+def grid_cuts(t: NDArray[np.float64], seconds: float) -> NDArray[np.int64]:
+    """Where the sorted times ``t`` cross the batch grid ``[k B, (k + 1) B)``, ``B`` =
+    ``seconds``: the start positions of every batch but the first."""
+    return np.flatnonzero(np.diff(np.floor(t / seconds)) != 0) + 1
 
 
 class TimeBatcher:
@@ -149,9 +155,8 @@ class TimeBatcher:
         order = np.lexsort((ready[1], ready[0].time))  # time, then file order
         ready = _take(ready, order)
         self._epochs(ready[0])
-        cell = np.floor(ready[0].time / self.seconds)
-        cuts = np.flatnonzero(np.diff(cell) != 0) + 1
-        bounds = [0, *cuts.tolist(), len(cell)]
+        cuts = grid_cuts(ready[0].time, self.seconds)
+        bounds = [0, *cuts.tolist(), len(ready[0].time)]
         return [_take(ready, np.arange(a, b)) for a, b in zip(bounds[:-1], bounds[1:],
                                                                strict=True)]
 

@@ -105,18 +105,23 @@ def test_loop_with_kernel_matches_numpy_path(two_d, monkeypatch):
 
 
 
-@pytest.mark.parametrize("two_d", [False, True])
-def test_predict_update_matches_table_predict_and_update(two_d):
+def _first_tracks(two_d: bool):
+    """A scene's plots, its second radar (and its number of components), and tracks started
+    from the first radar's first 10 s: one table for the kernel, a copy for the reference."""
     import copy
 
     sensors = _sensors(two_d)
     plots, _ = _scene(sensors, duration=30.0)
     sen = sensors[1]
-    m = sen.n_components
     first = np.flatnonzero((plots.sensor == 0) & (plots.time < 10.0))
     tt = TrackTable(20.0, revisit=[4.8, 6.0])
     tt.initiate(plots.take(first), sensors)
-    ref = copy.deepcopy(tt)
+    return plots, sen, sen.n_components, tt, copy.deepcopy(tt)
+
+
+@pytest.mark.parametrize("two_d", [False, True])
+def test_predict_update_matches_table_predict_and_update(two_d):
+    plots, sen, m, tt, ref = _first_tracks(two_d)
     rng = np.random.default_rng(3)
     rows = np.sort(rng.choice(len(tt), size=len(tt) // 2, replace=False))
     time = tt.t[rows] + rng.uniform(-1.0, 6.0, rows.size)
@@ -133,19 +138,10 @@ def test_predict_update_matches_table_predict_and_update(two_d):
 
 @pytest.mark.parametrize("two_d", [False, True])
 def test_scan_kernels_match_predict_gate_and_update(two_d):
-    import copy
-
     from mudeca.association.gating import polar_nis_within
     from mudeca.tracker import scan_kernel
 
-    sensors = _sensors(two_d)
-    plots, _ = _scene(sensors, duration=30.0)
-    sen = sensors[1]
-    m = sen.n_components
-    first = np.flatnonzero((plots.sensor == 0) & (plots.time < 10.0))
-    tt = TrackTable(20.0, revisit=[4.8, 6.0])
-    tt.initiate(plots.take(first), sensors)
-    ref = copy.deepcopy(tt)
+    plots, sen, m, tt, ref = _first_tracks(two_d)
     zs = plots.z[(plots.sensor == 1) & (plots.time > 10.0)][:40, :m]
     noise = measurement_noise(sen) * 3.0
     ref.predict(12.5, accel_std=20.0)

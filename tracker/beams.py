@@ -83,6 +83,7 @@ class BeamSweep:
         self._t_lo = np.full(S, np.inf)
         self._t_hi = np.full(S, -np.inf)
         self._rotating = np.zeros(S, dtype=bool)
+        self._phase: list[tuple[float, float] | None] = [None] * S  # beam_phase, as computed
 
     def observe(self, s: int, t: ArrayLike, azimuth: ArrayLike) -> None:
         """Add plots of sensor ``s``: times ``t`` (s), azimuths (rad)."""
@@ -90,6 +91,7 @@ class BeamSweep:
         if not T > 0.0 or self._n[s] >= self.settle:
             return
         t = np.asarray(t, dtype=float)
+        self._phase[s] = None  # (t0 and the sum change)
         close = np.diff(np.sort(t)) <= SAME_TIME
         shared = int(np.count_nonzero(np.r_[close, False] | np.r_[False, close]))
         if np.isnan(self._t0[s]):
@@ -131,7 +133,10 @@ class BeamSweep:
 
     def beam_phase(self, s: int) -> tuple[float, float]:
         """Sensor ``s``'s ``(t0, psi)``: its first plot's time (s) and mean beam phase (rad)."""
-        return float(self._t0[s]), float(np.angle(self._sum[s]))
+        got = self._phase[s]  # (the loop asks at every sector; a settled phase stays)
+        if got is None:
+            got = self._phase[s] = (float(self._t0[s]), float(np.angle(self._sum[s])))
+        return got
 
     def last_crossing(self, s: int, azimuth: ArrayLike, before: float) -> Array:
         """Latest time ``<= before`` at which sensor ``s``'s beam pointed at each azimuth.

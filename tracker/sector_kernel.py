@@ -474,4 +474,4 @@ def predict_update(tracks: TrackTable, rows: IntArray, time: Array, z: Array, se
                     np.ascontiguousarray(z, dtype=float), np.asarray(sensor.position, dtype=float),
                     np.ascontiguousarray(sensor.rotation, dtype=float),
                     np.ascontiguousarray(noise, dtype=float), float(accel))
-    tracks.time = max(tracks.time, float(np.max(time)))
+    tracks.time = max(tracks.time, float(time.max()))

@@ -8,10 +8,18 @@ moves the plot along its target's velocity.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.tracker.measurement import cart_to_polar, polar_to_cart, wrap_azimuth_inplace
+from mudeca.tracker.compiled import jit
+from mudeca.tracker.measurement import (
+    TWO_PI,
+    cart_to_polar,
+    polar_to_cart,
+    wrap_azimuth_inplace,
+)
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import RANGE_GAIN, STRIDE, TIME, SensorSet
 
@@ -95,3 +103,71 @@ def _move_on(z: Array, plots: PlotArrays, tau: Array, sensors: SensorSet) -> Non
         sa, ca = np.sin(a), np.cos(a)
         z[idx, 0] = r + du[:, 0] * sa + du[:, 1] * ca
         z[idx, 1] = a + (du[:, 0] * ca - du[:, 1] * sa) / np.maximum(r, 1e-9)
+
+
+def _finite(v: float) -> float:
+    """``np.nan_to_num`` of one value."""
+    if math.isnan(v):
+        return 0.0
+    if math.isinf(v):
+        return 1.7976931348623157e308 if v > 0.0 else -1.7976931348623157e308
+    return v
+
+
+def _rows(z, idx, X, s, z_all, used_all):  # pragma: no cover - compiled
+    n = idx.shape[0]
+    out = np.empty((n, 3))
+    gain = False
+    if X.shape[1] > RANGE_GAIN:
+        for k in range(X.shape[0]):
+            if _finite(X[k, RANGE_GAIN]) != 0.0:
+                gain = True
+    d = 1.0 + _finite(X[s, RANGE_GAIN]) * 1e-6 if gain else 1.0
+    x0, x1, x2 = _finite(X[s, 0]), _finite(X[s, 1]), _finite(X[s, 2])
+    for k in range(n):
+        i = idx[k]
+        r = z[i, 0] - x0
+        if gain:
+            r /= d
+        a = z[i, 1] - x1
+        if a < 0.0:
+            a += TWO_PI
+        if a >= TWO_PI:
+            a -= TWO_PI
+        e = z[i, 2] - x2
+        out[k, 0], out[k, 1], out[k, 2] = r, a, e
+        z_all[i, 0], z_all[i, 1], z_all[i, 2] = r, a, e
+        for c in range(3):
+            used_all[i, c] = X[s, c]
+    return out
+
+
+_finite = jit(_finite)
+_rows = jit(_rows)
+
+
+def compensate_rows(z: Array, idx: NDArray[np.intp], matrix: Array, s: int, z_all: Array,
+                    used_all: Array) -> Array:
+    """:func:`compensate` of the plots ``z[idx]``, all of sensor ``s`` and without a
+    velocity, in one compiled pass (the closed loop's scans): also written to
+    ``z_all[idx]``, and the bias applied, ``matrix[s, :3]``, to ``used_all[idx]``.
+
+    Parameters
+    ----------
+    z : ndarray, shape (N, 3)
+        Raw plots.
+    idx : ndarray of int, shape (n,)
+        The rows compensated.
+    matrix : ndarray, shape (S, STRIDE)
+        As :func:`compensate`'s (a clock offset does not move plots without velocity).
+    s : int
+    z_all, used_all : ndarray, shape (N, 3)
+        Written at ``idx``.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        The compensated plots (as :func:`compensate` returns them).
+    """
+    return _rows(z, np.ascontiguousarray(idx, dtype=np.intp),
+                 np.ascontiguousarray(matrix, dtype=float), int(s), z_all, used_all)

@@ -53,6 +53,7 @@ from mudeca.association.assign import (
     assign_pairs_confirmed_first,
 )
 from mudeca.association.gating import gate_threshold, polar_nis_within
+from mudeca.bias.compensation import compensate_rows
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
 from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
@@ -494,17 +495,20 @@ class MuDecaLoop:
             sub = PlotArrays(t[idx], s[idx], ps.z[idx], ps.altitude[idx], ps.row[idx])
             self.sweep.observe(si, sub.time, sub.z[:, 1])
             self._max_range[si] = max(self._max_range[si], float(sub.z[:, 0].max()))
-            z = z_s[idx]
             tracked = sub
-            if self.config.closed:
+            if not self.config.closed:
+                z = z_s[idx]
+            elif _compiled.USE:  # (the same in one compiled pass)
+                z = compensate_rows(ps.z, idx, self._X, si, z_s, used_s)
+            else:
+                z = z_s[idx]
                 used_s[idx] = self._X[si, :3]
                 compensate(sub, self._X, out=z)  # z - X_s (and the range gain)
                 z_s[idx] = z
-                tau = self._X[si, TIME]
-                if tau:  # the clock offset: the target was there tau s before the stamp
-                    tracked = PlotArrays(sub.time - tau, sub.sensor, sub.z, sub.altitude,
-                                         sub.row)
-                    t_scan -= tau
+            tau = self._X[si, TIME] if self.config.closed else 0.0
+            if tau:  # the clock offset: the target was there tau s before the stamp
+                tracked = PlotArrays(sub.time - tau, sub.sensor, sub.z, sub.altitude, sub.row)
+                t_scan -= tau
             lab_s[idx] = self._scan(tracked, si, t_scan, z, sector=sector)
             self._pending.append((sub, lab_s[idx]))
             self._t = max(self._t, t_scan)

@@ -44,8 +44,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mudeca.tracker import book_kernel, compiled
+from mudeca.tracker import book_kernel, compiled, rows_kernel
 from mudeca.tracker.ekf import BatchEKF, MeasurementPrediction
+from mudeca.tracker.init_kernel import all_radars_3d
 from mudeca.tracker.measurement import (
     wrap_angle_inplace,
 )
@@ -400,6 +401,11 @@ class TrackTable:
         gates moves faster); ``confirm_m`` (int, per plot or for all; default
         ``Initiator.confirm_m``, clamped to ``[1, confirm_n]``): the M it needs.
         """
+        if self._compiled_rows() and geometry is None and len(plots) \
+                and type(self.initiator).initial_state is Initiator.initial_state \
+                and isinstance(speed_gate, bool) and isinstance(confirm_m, int) \
+                and all_radars_3d(sensors):  # (the same in one compiled pass)
+            return self._initiate_3d(plots, sensors, speed_gate, confirm_m)
         x0, P0, t0 = self.initiator.initial_state(plots, sensors, geometry)
         k = len(x0)
         r = self._ekf.add(x0, P0, t0)
@@ -436,6 +442,40 @@ class TrackTable:
             self._confirm(r)  # M = 1 confirms at once (a new track has one hit: no other M)
         if k:
             self.time = max(self.time, float(np.asarray(t0).max()))
+        return new_ids
+
+    def _compiled_rows(self) -> bool:
+        """Whether :mod:`~mudeca.tracker.rows_kernel` appends and compacts the rows."""
+        return compiled.USE and type(self._ekf) is BatchEKF
+
+    def _rows_arrays(self) -> tuple[NDArray, ...]:
+        e = self._ekf
+        return (e.x, e.P, e.t) + tuple(getattr(self, name) for name in self._META)
+
+    def _set_rows(self, arrays: tuple[NDArray, ...]) -> None:
+        e = self._ekf
+        e.x, e.P, e.t = arrays[:3]
+        for name, a in zip(self._META, arrays[3:], strict=True):
+            setattr(self, name, a)
+
+    def _initiate_3d(self, plots: PlotArrays, sensors: SensorSet, speed_gate: bool,
+                     confirm_m: int | None) -> NDArray[np.int64]:
+        """:meth:`initiate` of plots of 3-D radars, in one compiled pass."""
+        k = len(plots)
+        m = self.initiator.confirm_m if confirm_m is None else confirm_m
+        m = min(max(int(m), 1), self.initiator.confirm_n)
+        start = len(self)
+        self._set_rows(rows_kernel.append_3d(
+            self._rows_arrays(), plots.z, plots.sensor, plots.time, sensors,
+            self.initiator.max_speed**2 / 3.0, self._next_id, speed_gate, m))
+        new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        if self._next_id > self._ever.size:  # grow geometrically
+            self._ever = np.concatenate(
+                (self._ever, np.zeros(max(self._next_id, 2 * self._ever.size), dtype=bool)))
+        if m == 1:
+            self._confirm(np.arange(start, start + k, dtype=np.intp))
+        self.time = max(self.time, float(plots.time.max()))
         return new_ids
 
     def prune(self, now: float | None = None) -> NDArray[np.int64]:

@@ -114,6 +114,13 @@ def _polar_model(q, pos, rot, m, u, J, Hp):  # pragma: no cover - compiled
     rho2 = u[0] * u[0] + u[1] * u[1]
     r2 = rho2 + u[2] * u[2]
     rho, r = math.sqrt(rho2), math.sqrt(r2)
+    _jacobian(u, rho2, r2, rho, r, rot, m, J, Hp)
+    return r, rho
+
+
+def _jacobian(u, rho2, r2, rho, r, rot, m, J, Hp):  # pragma: no cover - compiled
+    """:func:`_polar_model`'s ``J`` and ``Hp`` of its ``u`` (``rho2``, ``r2`` its squared
+    horizontal range and range, ``rho``, ``r`` their square roots)."""
     for c in range(3):
         J[0, c] = u[c] / r
     J[1, 0] = u[1] / rho2
@@ -126,7 +133,6 @@ def _polar_model(q, pos, rot, m, u, J, Hp):  # pragma: no cover - compiled
     for c in range(m):
         for e in range(3):
             Hp[c, e] = (J[c, 0] * rot[e, 0] + J[c, 1] * rot[e, 1]) + J[c, 2] * rot[e, 2]
-    return r, rho
 
 
 def _innovation_cov(Hp, P, noise, m, HP, S):  # pragma: no cover - compiled
@@ -171,6 +177,7 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
         o = _wrap_angle(paz[j] - paz[0])
         lo, hi = min(lo, o), max(hi, o)
     arc = npl > 0 and hi - lo < math.pi
+    na = ne = 0.0  # (the angle innovations of the pre-tests)
     k = 0
     for i in range(nt):
         dt = t_hi - t_state[i]
@@ -260,13 +267,20 @@ def _gate(x, P, t_state, pos, rot, period, t0, psi, ptime, paz, z, noise,
                 rows, cols, nis = rows2, cols2, nis2
             rows[k] = i
             cols[k] = j
-            r, rho = _polar_model(qp, pos, rot, m, u, J, Hp)
+            if rho2 > 0.0:  # u and the innovation as the pre-tests have them
+                _jacobian(u, rho2, r2, math.sqrt(rho2), math.sqrt(r2), rot, m, J, Hp)
+                nu[0] = nr
+                nu[1] = na
+                if m == 3:
+                    nu[2] = ne
+            else:
+                r, rho = _polar_model(qp, pos, rot, m, u, J, Hp)
+                nu[0] = z[j, 0] - r
+                nu[1] = _wrap_diff(z[j, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
+                if m == 3:
+                    nu[2] = z[j, 2] - math.atan2(u[2], rho)
             _innovation_cov(Hp, Ppp, noise, m, HP, S)  # S = Hp Ppp Hp^T + noise
             _inverse(S, Si, m)
-            nu[0] = z[j, 0] - r
-            nu[1] = _wrap_diff(z[j, 1] - _wrap_azimuth(math.atan2(u[0], u[1])))
-            if m == 3:
-                nu[2] = z[j, 2] - math.atan2(u[2], rho)
             acc = 0.0
             for c in range(m):
                 for e in range(m):
@@ -374,6 +388,7 @@ def _inverse(S, Si, m):  # pragma: no cover - compiled
 
 _wrap_diff = jit(_wrap_diff)
 _cv_transition = jit(_cv_transition)
+_jacobian = jit(_jacobian)
 _polar_model = jit(_polar_model)
 _innovation_cov = jit(_innovation_cov)
 _wrap_azimuth = jit(_wrap_azimuth)

@@ -24,16 +24,19 @@ IntArray = NDArray[np.intp]
 __all__ = ["missed_crossings"]
 
 
-def _missed(azimuth, rng, last_checked, last_seen, seen_by, free, s, t0, psi, period,
+def _missed(seen_as, last_checked, last_seen, seen_by, unassigned, s, t0, psi, period,
             before, revolution, max_range):  # pragma: no cover - compiled
-    n = azimuth.shape[0]
+    n = seen_as.shape[0]
+    free = np.zeros(n, dtype=np.bool_)
+    for r in unassigned:
+        free[r] = True
     out = np.empty(n, dtype=np.intp)
     k = 0
     for i in range(n):
-        frac = (azimuth[i] + psi) / TWO_PI
+        frac = (seen_as[i, 1] + psi) / TWO_PI
         crossed = t0 + period * (frac + np.floor((before - t0) / period - frac))
         if not (crossed > last_checked[i, s] + 0.5 * revolution
-                and (seen_by[i] >> s) & 1 == 1 and rng[i] <= max_range):
+                and (seen_by[i] >> s) & 1 == 1 and seen_as[i, 0] <= max_range):
             continue
         last_checked[i, s] = crossed
         if last_seen[i, s] < crossed - 0.5 * revolution and free[i]:
@@ -83,10 +86,8 @@ def missed_crossings(tracks: TrackTable, sweep: BeamSweep, s: int, seen_as: NDAr
     ndarray of int
         The missed rows, ascending.
     """
-    free = np.zeros(len(tracks), dtype=np.bool_)
-    free[unassigned] = True
     t0, psi = sweep.beam_phase(s)
-    return _missed(np.ascontiguousarray(seen_as[:, 1]), np.ascontiguousarray(seen_as[:, 0]),
-                   tracks.last_checked, tracks.last_seen, tracks.seen_by, free, int(s),
-                   t0, psi, float(sweep.periods[s]), float(before), float(revolution),
+    return _missed(np.ascontiguousarray(seen_as, dtype=float), tracks.last_checked,
+                   tracks.last_seen, tracks.seen_by, np.asarray(unassigned, dtype=np.intp),
+                   int(s), t0, psi, float(sweep.periods[s]), float(before), float(revolution),
                    float(max_range))

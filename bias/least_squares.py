@@ -220,12 +220,12 @@ class BatchLeastSquares:
     def update(self, batch: AssociatedBatch) -> None:
         if np.isnan(self._origin) and len(batch.plots):
             self._origin = float(batch.plots.time.min())
-        keep = (batch.labels >= 0) & ~self._faulty_rows(batch.plots)
-        if not np.any(keep):
+        keep = np.flatnonzero((batch.labels >= 0) & ~self._faulty_rows(batch.plots))
+        if not keep.size:
             return
-        self._parts.append(batch.plots.take(keep))
+        self._parts.append(batch.plots.take(keep))  # (by index: cheaper than by mask)
         self._labels.append(batch.labels[keep])
-        self._n += int(keep.sum())
+        self._n += int(keep.size)
         self._t = batch.time if np.isnan(self._t) else max(self._t, batch.time)
         self._dirty = True
         if self.window is not None and len(self._parts) > 1:

@@ -277,8 +277,11 @@ class MuDecaLoop:
         """Hand the pending associated plots to the estimator and correct ``X``."""
         if not self._pending:
             return
-        plots = concat_plots([p for p, _ in self._pending])
-        track = np.concatenate([lab for _, lab in self._pending])
+        if len(self._pending) == 1:  # (one scan: its arrays as they are, never written)
+            plots, track = self._pending[0]
+        else:
+            plots = concat_plots([p for p, _ in self._pending])
+            track = np.concatenate([lab for _, lab in self._pending])
         self._pending = []
         labels = self._confirmed_labels(track)
         self._shared.add(plots.sensor, labels)

@@ -83,6 +83,15 @@ def concat_plots(parts: list[PlotArrays]) -> PlotArrays:
     An optional column (velocity, the ADS-B columns) is kept when any part has it,
     NaN (address -1) in the parts without it.
     """
+    if all(p.velocity is None and p.lat is None and p.lon is None and p.alt is None
+           and p.nacp is None and p.address is None for p in parts):
+        return PlotArrays(  # (no optional column: the common case, checked once)
+            np.concatenate([p.time for p in parts]),
+            np.concatenate([p.sensor for p in parts]),
+            np.concatenate([p.z for p in parts]),
+            np.concatenate([p.altitude for p in parts]),
+            np.concatenate([p.row for p in parts]))
+
     def opt(name: str, width: int | None, fill: float | int):
         if all(getattr(p, name) is None for p in parts):
             return None

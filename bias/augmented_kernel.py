@@ -74,12 +74,21 @@ def _inv_small(S, out, m):  # pragma: no cover - compiled
     out[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) / d
 
 
-def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp, clock_pos,
-           gain_pos, qb, gw, V, Vi, buf):  # pragma: no cover - compiled
-    """One IMM cycle of track ``k`` with its plot ``za`` (time ``ta``), in place; its NIS."""
-    Pi, c, wm, x0, P0, nus, Ss, nisj, logl, H, FP, PHt, K, T1, Si, zh, J, nuc, Sc, Sci = buf
+def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, hcols, polar_pos, polar_comp,
+           clock_pos, gain_pos, qb, gw, V, Vi, buf):  # pragma: no cover - compiled
+    """One IMM cycle of track ``k`` with its plot ``za`` (time ``ta``); its NIS.
+
+    The track's rows are left as they were: the new modes' states and
+    covariances are in ``buf``'s ``x0``, ``P0`` and their probabilities in its
+    ``logl`` (:func:`_imm_batch` writes them back when the NIS passes).  ``hcols`` holds, ascending, the
+    columns where the sensor's ``H`` may be nonzero (position, velocity with a
+    clock state, its bias slots): the sums over ``H``'s columns skip the others,
+    exact zeros, so the numbers are those of the full sums.
+    """
+    Pi, c, wm, x0, P0, nus, Ss, nisj, logl, H, dv, PHt, K, T1, Si, zh, J, nuc, Sc, Sci = buf
     n = x.shape[1]
     M = mu.shape[1]
+    nh = hcols.size
     r0 = k * M
     dt = ta - trow[r0]
     adt = abs(dt)
@@ -100,7 +109,7 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
     for i in range(M):
         for j in range(M):
             wm[i, j] = Pi[i, j] * mu[k, i] / max(c[j], 1e-300)
-    # 2. mixed means and covariances
+    # 2. mixed means and covariances (the sums over the modes i in order, row by row)
     for j in range(M):
         for e in range(n):
             s_ = 0.0
@@ -108,29 +117,39 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
                 s_ += wm[i, j] * x[r0 + i, e]
             x0[j, e] = s_
     for j in range(M):
-        for e in range(n):
-            for f in range(n):
-                s_ = 0.0
-                for i in range(M):
-                    s_ += wm[i, j] * P[r0 + i, e, f]
-                P0[j, e, f] = s_
+        Pj = P0[j]
         for i in range(M):
+            w_ = wm[i, j]
+            Pr = P[r0 + i]
+            if i == 0:
+                for e in range(n):
+                    for f in range(n):
+                        Pj[e, f] = 0.0 + w_ * Pr[e, f]
+            else:
+                for e in range(n):
+                    for f in range(n):
+                        Pj[e, f] += w_ * Pr[e, f]
+        for i in range(M):
+            w_ = wm[i, j]
+            for f in range(n):
+                dv[f] = x[r0 + i, f] - x0[j, f]
             for e in range(n):
-                de = x[r0 + i, e] - x0[j, e]
+                wd = w_ * dv[e]
                 for f in range(n):
-                    P0[j, e, f] += wm[i, j] * de * (x[r0 + i, f] - x0[j, f])
+                    Pj[e, f] += wd * dv[f]
     for j in range(M):
         xj = x0[j]
         Pj = P0[j]
-        # 3. predict: x = F x, P = F P F^T + Q
+        # 3. predict: x = F x, P = F P F^T + Q (in place: rows e < 3 gain dt * row e + 3,
+        # then columns f < 3 dt * column f + 3)
         for e in range(3):
             xj[e] += dt * xj[e + 3]
-        for e in range(n):  # F P (rows e < 3 gain dt * row e + 3)
+        for e in range(3):
             for f in range(n):
-                FP[e, f] = Pj[e, f] + (dt * Pj[e + 3, f] if e < 3 else 0.0)
-        for e in range(n):  # (F P) F^T (columns f < 3 gain dt * column f + 3)
-            for f in range(n):
-                Pj[e, f] = FP[e, f] + (dt * FP[e, f + 3] if f < 3 else 0.0)
+                Pj[e, f] += dt * Pj[e + 3, f]
+        for e in range(n):
+            for f in range(3):
+                Pj[e, f] += dt * Pj[e, f + 3]
         qj = q[r0 + j]
         qpp, qpv, qvv = 0.25 * dt ** 4 * qj, 0.5 * dt ** 3 * qj, dt * dt * qj
         for e in range(3):
@@ -170,8 +189,8 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
             g_ = -uz / (r2 * rho)
             J[2, 0], J[2, 1], J[2, 2] = ux * g_, uy * g_, rho / r2
         for e in range(m):
-            for f in range(n):
-                H[e, f] = 0.0
+            for gi in range(nh):
+                H[e, hcols[gi]] = 0.0
         for e in range(m):  # Hp = J R^T
             for f in range(3):
                 H[e, f] = J[e, 0] * Rs[f, 0] + J[e, 1] * Rs[f, 1] + J[e, 2] * Rs[f, 2]
@@ -195,18 +214,20 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
                 if d_ == -np.pi:
                     d_ = np.pi
             nu[e] = d_
-        # S = H P H^T + R, K = P H^T S^-1
+        # S = H P H^T + R, K = P H^T S^-1 (over H's columns hcols)
         for e in range(n):
             for f in range(m):
                 s_ = 0.0
-                for g in range(n):
+                for gi in range(nh):
+                    g = hcols[gi]
                     s_ += Pj[e, g] * H[f, g]
                 PHt[e, f] = s_
         S = Ss[j]
         for e in range(m):
             for f in range(m):
                 s_ = 0.0
-                for g in range(n):
+                for gi in range(nh):
+                    g = hcols[gi]
                     s_ += H[e, g] * PHt[g, f]
                 S[e, f] = s_
             S[e, e] += sig2[e]
@@ -228,7 +249,8 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
                 s_ += K[e, f] * nu[f]
             xj[e] += s_
         # Joseph form, (I - K H) P (I - K H)^T + K R K^T, expanded: with PHt = P H^T and
-        # S = H P H^T + R it is P - K PHt^T - PHt K^T + K S K^T, for any K (O(n^2 m))
+        # S = H P H^T + R it is P - K PHt^T - PHt K^T + K S K^T, for any K (O(n^2 m));
+        # in place (entry e, f >= e reads only itself of P)
         for e in range(n):
             for g in range(m):
                 s_ = 0.0
@@ -240,16 +262,15 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
                 s_ = Pj[e, f]
                 for g in range(m):
                     s_ += -K[e, g] * PHt[f, g] - PHt[e, g] * K[f, g] + T1[e, g] * K[f, g]
-                FP[e, f] = s_
-                FP[f, e] = s_
-        Pj[:, :] = FP
+                Pj[e, f] = s_
+                Pj[f, e] = s_
         s_ = 0.0
         for e in range(m):
             for f in range(m):
                 s_ += nu[e] * Si[e, f] * nu[f]
         nisj[j] = s_
         logl[j] = -0.5 * (s_ + np.log(_det_small(S, m)))
-    # 5. mode probabilities and the mixture's NIS
+    # 5. mode probabilities (into logl) and the mixture's NIS
     top = -np.inf
     for j in range(M):
         logl[j] += np.log(max(c[j], 1e-300))
@@ -259,7 +280,7 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
         logl[j] = np.exp(logl[j] - top)
         tot += logl[j]
     for j in range(M):
-        mu[k, j] = logl[j] / tot
+        logl[j] = logl[j] / tot
     for e in range(m):
         nuc[e] = 0.0
         for f in range(m):
@@ -277,51 +298,38 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, polar_pos, polar_comp,
     for e in range(m):
         for f in range(m):
             s_ += nuc[e] * Sci[e, f] * nuc[f]
-    nis = s_
-    for j in range(M):
-        x[r0 + j] = x0[j]
-        P[r0 + j] = P0[j]
-        trow[r0 + j] = ta
-    return nis
+    return s_
 
 
 def _buffers(M, n):  # pragma: no cover - compiled
     m = 3  # (room for a 3-D radar; a 2-D one uses the first two rows)
     return (np.empty((M, M)), np.empty(M), np.empty((M, M)), np.empty((M, n)),
             np.empty((M, n, n)), np.empty((M, m)), np.empty((M, m, m)), np.empty(M),
-            np.empty(M), np.zeros((m, n)), np.empty((n, n)), np.empty((n, m)),
+            np.empty(M), np.zeros((m, n)), np.empty(n), np.empty((n, m)),
             np.empty((n, m)), np.empty((n, m)), np.empty((m, m)), np.empty(m),
             np.empty((m, 3)), np.empty(m), np.empty((m, m)), np.empty((m, m)))
 
 
-def _imm_batch(x, P, trow, q, mu, tracks, sens, t, z, ms, Rs, ps, sig2, polar_pos, polar_comp,
-               n_polar, clock_pos, gain_pos, thr, qb, gw, V, Vi, nis_out,
+def _imm_batch(x, P, trow, q, mu, tracks, sens, t, z, ms, Rs, ps, sig2, hcols, n_hcols,
+               polar_pos, polar_comp, n_polar, clock_pos, gain_pos, thr, qb, gw, V, Vi, nis_out,
                ok_out):  # pragma: no cover - compiled
-    M, n = mu.shape[1], x.shape[1]
-    buf = _buffers(M, n)
-    sx = np.empty((M, n))
-    sP = np.empty((M, n, n))
-    st = np.empty(M)
-    smu = np.empty(M)
+    M = mu.shape[1]
+    buf = _buffers(M, x.shape[1])
+    x0, P0, mu_new = buf[3], buf[4], buf[8]
     for a in range(tracks.size):
         k, s = tracks[a], sens[a]
-        r0 = k * M
-        for j in range(M):
-            sx[j] = x[r0 + j]
-            sP[j] = P[r0 + j]
-            st[j] = trow[r0 + j]
-            smu[j] = mu[k, j]
         nis = _cycle(x, P, trow, q, mu, k, t[a], z[a], ms[s], Rs[s], ps[s], sig2[s],
-                     polar_pos[s, :n_polar[s]], polar_comp[s, :n_polar[s]], clock_pos[s],
-                     gain_pos[s], qb, gw, V, Vi, buf)
+                     hcols[s, :n_hcols[s]], polar_pos[s, :n_polar[s]],
+                     polar_comp[s, :n_polar[s]], clock_pos[s], gain_pos[s], qb, gw, V, Vi, buf)
         nis_out[a] = nis
         ok_out[a] = nis <= thr[s]
-        if not ok_out[a]:  # gated out: the track stays as it was
+        if ok_out[a]:  # (gated out: the track stays as it was)
+            r0 = k * M
             for j in range(M):
-                x[r0 + j] = sx[j]
-                P[r0 + j] = sP[j]
-                trow[r0 + j] = st[j]
-                mu[k, j] = smu[j]
+                x[r0 + j] = x0[j]
+                P[r0 + j] = P0[j]
+                trow[r0 + j] = t[a]
+                mu[k, j] = mu_new[j]
 
 
 def _fused_information(x, P, mu, t, t0, b0, p0, qb, now, H, g):  # pragma: no cover
@@ -404,6 +412,8 @@ def sensor_arrays(ekf) -> tuple:
     gain = np.full(S, -1, np.int64)
     sig2 = np.ones((S, 3))
     thr = np.full(S, np.inf)
+    hcols = np.zeros((S, ekf.dim), np.int64)
+    n_h = np.zeros(S, np.int64)
     for k, sen in enumerate(ekf.sensors):
         cols = ekf._cols[k]
         comp = ekf._comp[cols]
@@ -418,10 +428,17 @@ def sensor_arrays(ekf) -> tuple:
         sig2[k, :m] = np.asarray(sen.sigma[:m], float) ** 2
         if ekf.outlier_probability is not None:
             thr[k] = chi2_quantile(ekf.outlier_probability, m)
+        # H's columns that may be nonzero, ascending: p (and v with a clock), the bias slots
+        h = np.concatenate([np.arange(6 if clock[k] >= 0 else 3),
+                            6 + np.union1d(pos[k, : n_pol[k]], [c for c in (clock[k], gain[k])
+                                                                if c >= 0])]).astype(np.int64)
+        n_h[k] = h.size
+        hcols[k, : h.size] = h
     ms = np.array([sen.n_components for sen in ekf.sensors], np.int64)
     Rs = np.ascontiguousarray([sen.rotation for sen in ekf.sensors], dtype=float)
     ps = np.ascontiguousarray([sen.position for sen in ekf.sensors], dtype=float)
-    return ms, Rs, ps, sig2, pos, cmp_, n_pol, clock, gain, thr
+    return ms, Rs, ps, sig2, hcols, n_h, pos, cmp_, n_pol, clock, gain, thr
+
 
 def compiled_update(ekf, plots, labels, order) -> None:
     """``AugmentedEKF.update``'s filtering of ``ekf``, one compiled pass per block of its drift
@@ -440,7 +457,7 @@ def compiled_update(ekf, plots, labels, order) -> None:
     """
     if ekf._sens is None:
         ekf._sens = sensor_arrays(ekf)
-    ms, Rs, ps, sig2, pos, cmp_, n_pol, clock, gain, thr = ekf._sens
+    ms, Rs, ps, sig2, hcols, n_h, pos, cmp_, n_pol, clock, gain, thr = ekf._sens
     t_all = plots.time[order]
     pieces = [order]
     if ekf.monitor is not None:
@@ -467,8 +484,8 @@ def compiled_update(ekf, plots, labels, order) -> None:
             imm_batch(ekf.x, ekf.P, ekf.t, ekf.q, ekf.mu,
                       np.searchsorted(ekf._labels, labels[ii]).astype(np.int64), s_i,
                       np.ascontiguousarray(plots.time[ii]), np.ascontiguousarray(plots.z[ii]),
-                      ms, Rs, ps, sig2, pos, cmp_, n_pol, clock, gain, thr, ekf._qb, w, V,
-                      Vi, nis, ok)
+                      ms, Rs, ps, sig2, hcols, n_h, pos, cmp_, n_pol, clock, gain, thr, ekf._qb,
+                      w, V, Vi, nis, ok)
             ekf.rejected += int(np.count_nonzero(~ok))
             ekf._nis.append(nis[ok])
             ekf._nis_m.append(ms[s_i[ok]])

@@ -313,8 +313,8 @@ def _buffers(M, n):  # pragma: no cover - compiled
 def _imm_batch(x, P, trow, q, mu, tracks, sens, t, z, ms, Rs, ps, sig2, hcols, n_hcols,
                polar_pos, polar_comp, n_polar, clock_pos, gain_pos, thr, qb, gw, V, Vi, nis_out,
                ok_out):  # pragma: no cover - compiled
-    M = mu.shape[1]
-    buf = _buffers(M, x.shape[1])
+    M, n = mu.shape[1], x.shape[1]
+    buf = _buffers(M, n)
     x0, P0, mu_new = buf[3], buf[4], buf[8]
     for a in range(tracks.size):
         k, s = tracks[a], sens[a]
@@ -326,8 +326,10 @@ def _imm_batch(x, P, trow, q, mu, tracks, sens, t, z, ms, Rs, ps, sig2, hcols, n
         if ok_out[a]:  # (gated out: the track stays as it was)
             r0 = k * M
             for j in range(M):
-                x[r0 + j] = x0[j]
-                P[r0 + j] = P0[j]
+                for e in range(n):
+                    x[r0 + j, e] = x0[j, e]
+                    for f in range(n):
+                        P[r0 + j, e, f] = P0[j, e, f]
                 trow[r0 + j] = t[a]
                 mu[k, j] = mu_new[j]
 

@@ -464,34 +464,39 @@ def compiled_update(ekf, plots, labels, order) -> None:
     pieces = [order]
     if ekf.monitor is not None:
         ekf._block_edge(float(t_all[0]))
-        blk = ekf.monitor.block_of(t_all)
-        pieces = np.split(order, np.flatnonzero(np.diff(blk)) + 1)
+        cuts = np.flatnonzero(np.diff(ekf.monitor.block_of(t_all)))
+        if cuts.size:
+            pieces = np.split(order, cuts + 1)
     w, V, Vi = ekf._gen
     for j, piece in enumerate(pieces):
         if j and ekf.monitor is not None:
             ekf._block_edge(float(plots.time[piece[0]]))
         lab = labels[piece]
-        new = ~np.isin(lab, ekf._labels)
-        rest = np.ones(piece.size, dtype=bool)
+        tracks = np.searchsorted(ekf._labels, lab)  # (the labels are sorted)
+        new = (ekf._labels[np.minimum(tracks, ekf._labels.size - 1)] != lab
+               if ekf._labels.size else np.ones(lab.size, dtype=bool))
+        ii = piece
         if new.any():  # a filter starts at its first plot
             _, first = np.unique(lab[new], return_index=True)
             first = np.flatnonzero(new)[first]
             ekf._add(lab[first], plots.take(piece[first]))
+            rest = np.ones(piece.size, dtype=bool)
             rest[first] = False
-        ii = piece[rest]
+            ii = piece[rest]
+            tracks = np.searchsorted(ekf._labels, lab[rest])
         if ii.size:
             s_i = plots.sensor[ii].astype(np.int64)
+            t_i = plots.time[ii]
             nis = np.empty(ii.size)
             ok = np.empty(ii.size, dtype=np.bool_)
-            imm_batch(ekf.x, ekf.P, ekf.t, ekf.q, ekf.mu,
-                      np.searchsorted(ekf._labels, labels[ii]).astype(np.int64), s_i,
-                      np.ascontiguousarray(plots.time[ii]), np.ascontiguousarray(plots.z[ii]),
+            imm_batch(ekf.x, ekf.P, ekf.t, ekf.q, ekf.mu, tracks.astype(np.int64, copy=False),
+                      s_i, t_i, np.ascontiguousarray(plots.z[ii]),
                       ms, Rs, ps, sig2, hcols, n_h, pos, cmp_, n_pol, clock, gain, thr, ekf._qb,
                       w, V, Vi, nis, ok)
             ekf.rejected += int(np.count_nonzero(~ok))
             ekf._nis.append(nis[ok])
             ekf._nis_m.append(ms[s_i[ok]])
-            ekf._nis_t.append(plots.time[ii][ok])
+            ekf._nis_t.append(t_i[ok])
         ekf._snap_t = float(plots.time[piece[-1]])
     ekf._t_last = float(plots.time.max()) if np.isnan(ekf._t_last) else max(
         ekf._t_last, float(plots.time.max()))

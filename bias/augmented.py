@@ -546,10 +546,11 @@ class AugmentedEKF:
         # P_k^-1 - P0^-1 cancels to rounding where a track saw nothing of a slot:
         # information below INFO_FLOOR of the prior's is that rounding, not data,
         # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate).
-        weak = np.diag(ne.H) < INFO_FLOOR / self._p0
-        ne.H[weak, :] = 0.0
-        ne.H[:, weak] = 0.0
-        ne.g[weak] = 0.0
+        weak = ne.H.diagonal() < INFO_FLOOR / self._p0
+        if weak.any():
+            ne.H[weak, :] = 0.0
+            ne.H[:, weak] = 0.0
+            ne.g[weak] = 0.0
         ne.n_groups = int(self._labels.size)
         ne.last_time = now
         sol, cov, det = solve_normal(ne)

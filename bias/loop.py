@@ -174,6 +174,7 @@ class MuDecaLoop:
         # (a given registration is trusted as it is)
         self._shared = SharedTracks(S, c.min_shared_tracks if self.initial is None else 0,
                                     c.min_shared_plots)
+        self._R = [measurement_noise(s) for s in self.sensors]  # R_s (constant)
         self._update_noise()
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []
@@ -207,7 +208,7 @@ class MuDecaLoop:
         if not c.closed:
             return
         S = len(self.sensors)
-        X = est.matrix.copy()
+        X = est.matrix  # (a new array: undetermined slots 0)
         PX = np.zeros((S, 3, 3))
         for k, s in enumerate(self.sensors):
             if s.reference:
@@ -215,12 +216,13 @@ class MuDecaLoop:
             # keep the prior where the estimate is less certain (it says nothing more) or
             # beyond PRIOR_SIGMAS of it (a wrong early solution of a few mis-associations)
             C = est.cov(s.id)
-            var, x = np.nan_to_num(np.diag(C), nan=np.inf), np.nan_to_num(est.matrix[k, :3])
+            var = C.diagonal()  # (an undetermined slot's NaN as inf: never below the prior)
+            var, x = np.where(np.isnan(var), np.inf, var), X[k, :3].copy()
             # (and not before it rests on enough tracks: a wrong one would not be corrected)
             det = est.determined[k, :3] & (var < self._prior) & self._shared.ready(k)
             far = det & (x * x > PRIOR_SIGMAS**2 * (self._prior + var))
             det &= ~far
-            for comp in np.flatnonzero(far[: s.n_components]):
+            for comp in np.flatnonzero(far[: s.n_components]) if far.any() else ():
                 if (k, comp) not in self._warned_far:
                     self._warned_far.add((k, comp))
                     u, f = ("m", 1.0) if comp == 0 else ("deg", float(np.degrees(1.0)))
@@ -269,7 +271,7 @@ class MuDecaLoop:
 
     def _update_noise(self) -> None:
         """``R_s + P_X,s`` per sensor: the noise a plot is gated and updated with."""
-        self._RX = [measurement_noise(s) + self._PX[k][: s.n_components, : s.n_components]
+        self._RX = [self._R[k] + self._PX[k][: s.n_components, : s.n_components]
                     for k, s in enumerate(self.sensors)]
 
     def _flush(self, now: float, final: bool = False) -> None:

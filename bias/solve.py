@@ -320,12 +320,12 @@ def solve_normal(ne: NormalEquations) -> tuple[Array, Array, NDArray[np.bool_]]:
     """
     H, g = ne.H, ne.g
     p = g.size
-    d = np.diag(H).copy()
+    d = H.diagonal().copy()
     keep = d > 0
     while keep.any():
         idx = np.flatnonzero(keep)
         sc = 1.0 / np.sqrt(d[idx])
-        Hn = H[np.ix_(idx, idx)] * np.outer(sc, sc)
+        Hn = H[idx[:, None], idx] * (sc[:, None] * sc)  # (H[ix_] * outer(sc, sc))
         evals, evecs = np.linalg.eigh(Hn)
         if evals[0] > RANK_TOLERANCE * max(evals[-1], 1e-300):
             break
@@ -334,7 +334,7 @@ def solve_normal(ne: NormalEquations) -> tuple[Array, Array, NDArray[np.bool_]]:
     cov = np.full((p, p), np.nan)
     idx = np.flatnonzero(keep)
     if idx.size:
-        Hr = H[np.ix_(idx, idx)]
+        Hr = H[idx[:, None], idx]
         Hinv = np.linalg.inv(Hr)
         Hinv = 0.5 * (Hinv + Hinv.T)
         step[idx] = Hinv @ g[idx]
@@ -342,7 +342,7 @@ def solve_normal(ne: NormalEquations) -> tuple[Array, Array, NDArray[np.bool_]]:
             C = Hinv @ ne.K[np.ix_(idx, idx)] @ Hinv
             cov[np.ix_(idx, idx)] = 0.5 * (C + C.T)
         else:
-            cov[np.ix_(idx, idx)] = Hinv
+            cov[idx[:, None], idx] = Hinv
     return step, cov, keep
 
 
@@ -361,7 +361,7 @@ def relative_bias_from(
     d = slots[det_loc]
     flat = X.reshape(-1)
     vec[d] = flat[d]
-    cov[np.ix_(d, d)] = cov_loc[np.ix_(det_loc, det_loc)]
+    cov[d[:, None], d] = cov_loc[det_loc][:, det_loc]
     determined.reshape(-1)[d] = True
     return RelativeBias(sensors.ids, sensors.reference.id, vec, cov, determined,
                         time=ne.last_time, n_pairs=ne.n_groups)

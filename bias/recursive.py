@@ -116,40 +116,62 @@ def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) ->
         ``q`` (units of ``x`` squared per second); 0 when no movement is detected or
         ``K < 4``.
     """
-    K = x.size
+    return float(random_walk_tests(t, np.asarray(x, float)[None], np.asarray(c, float)[None],
+                                   false_alarm)[0])
+
+
+def random_walk_tests(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -> Array:
+    """:func:`random_walk_test` of several sequences at the same times, at once (row by row
+    the same numbers).
+
+    Parameters
+    ----------
+    t : ndarray, shape (K,)
+        Times (s, increasing).
+    x, c : ndarray, shape (p, K)
+        One sequence of estimates and their variances per row.
+    false_alarm : float
+
+    Returns
+    -------
+    ndarray, shape (p,)
+        Each row's ``q``.
+    """
+    x, c = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(c, dtype=float)
+    p, K = x.shape
     if K < 4:
-        return 0.0
+        return np.zeros(p)
     dt = np.diff(t)
-    scale = float(np.median(c)) / max(float(np.median(dt)), 1e-9)
-    qs = np.concatenate(([0.0], scale * np.logspace(-3.0, 3.0, 31)))
-    ss = np.linspace(0.5, 3.0, 11)
-    Q, Sc = np.meshgrid(qs, ss, indexing="ij")  # (nq, ns)
-    m = np.full(Q.shape, x[0])
-    P = Sc * c[0]
-    ll = np.zeros(Q.shape)
+    scale = np.median(c, axis=1) / max(float(np.median(dt)), 1e-9)
+    qs = np.concatenate((np.zeros((p, 1)), scale[:, None] * np.logspace(-3.0, 3.0, 31)), axis=1)
+    ss = np.linspace(0.5, 3.0, 11)  # (the grids: q along axis 1, the noise scale along 2)
+    m = np.repeat(np.repeat(x[:, :1, None], qs.shape[1], axis=1), ss.size, axis=2)
+    P = ss * c[:, :1, None]
+    ll = np.zeros(m.shape)
     for k in range(1, K):
-        Pp = P + Q * dt[k - 1]
-        S = Pp + Sc * c[k]
-        nu = x[k] - m
+        Pp = P + qs[:, :, None] * dt[k - 1]
+        S = Pp + ss * c[:, k, None, None]
+        nu = x[:, k, None, None] - m
         ll -= 0.5 * (np.log(S) + nu * nu / S)
         G = Pp / S
         m = m + G * nu
         P = (1.0 - G) * Pp
-    lr = 2.0 * (ll[1:].max() - ll[0].max())
+    lr = 2.0 * (ll[:, 1:].reshape(p, -1).max(axis=1) - ll[:, 0].max(axis=1))
     moving = lr > chi2_isf(false_alarm, 1)
-    if not moving:  # the slope test
+    if not moving.all():  # the slope test
         w = 1.0 / c
-        tm = np.sum(w * t) / w.sum()
-        xm = np.sum(w * x) / w.sum()
-        stt = np.sum(w * (t - tm) ** 2)
-        slope = np.sum(w * (t - tm) * (x - xm)) / stt
-        res = np.sum(w * (x - xm - slope * (t - tm)) ** 2) / (K - 2)
-        z = slope * np.sqrt(stt / max(1.0, res))
-        moving = abs(z) > norm_isf(false_alarm / 4.0)
-    if not moving:
-        return 0.0
-    iq, _ = np.unravel_index(np.argmax(ll[1:]), ll[1:].shape)
-    return float(qs[1 + iq])
+        tm = np.sum(w * t, axis=1)[:, None] / w.sum(axis=1)[:, None]
+        xm = np.sum(w * x, axis=1)[:, None] / w.sum(axis=1)[:, None]
+        stt = np.sum(w * (t - tm) ** 2, axis=1)
+        slope = np.sum(w * (t - tm) * (x - xm), axis=1) / stt
+        res = np.sum(w * (x - xm - slope[:, None] * (t - tm)) ** 2, axis=1) / (K - 2)
+        z = slope * np.sqrt(stt / np.where(res > 1.0, res, 1.0))
+        moving |= np.abs(z) > norm_isf(false_alarm / 4.0)
+    q = np.zeros(p)
+    for j in np.flatnonzero(moving):
+        iq, _ = np.unravel_index(np.argmax(ll[j, 1:]), ll[j, 1:].shape)
+        q[j] = qs[j, 1 + iq]
+    return q
 
 
 def monitor_block(sensors, drift_block: float) -> float:
@@ -275,9 +297,12 @@ class DriftMonitor:
         xs = np.array([blk[3] for blk in self._blocks])
         cs = np.array([blk[4] for blk in self._blocks])
         fa = self.false_alarm / max(1, p)  # split over the components (Bonferroni)
-        for j in range(p):
-            m = np.isfinite(cs[:, j]) & (cs[:, j] > 0)
-            self.q[j] = random_walk_test(tt[m], xs[m, j], cs[m, j], fa)
+        m = np.isfinite(cs) & (cs > 0)
+        if p and (m == m[:, :1]).all():  # the same blocks for every component: all at once
+            self.q[:] = random_walk_tests(tt[m[:, 0]], xs[m[:, 0]].T, cs[m[:, 0]].T, fa)
+        else:
+            for j in range(p):
+                self.q[j] = random_walk_test(tt[m[:, j]], xs[m[:, j], j], cs[m[:, j], j], fa)
         if self.moving and not before:
             self.detections += 1
             self.events.append((t, self.q.copy()))

@@ -232,15 +232,16 @@ class MuDecaLoop:
                         f"prior ({np.sqrt(self._prior[comp]) * f:.4g} {u}); not applied to the "
                         "compensation (widen the bias prior if it is real)", stacklevel=2)
             P = np.nan_to_num(C, nan=0.0)
-            P[~det, :] = 0.0
-            P[:, ~det] = 0.0
-            P[~det, ~det] = self._prior[~det]
+            if not det.all():
+                P[~det, :] = 0.0
+                P[:, ~det] = 0.0
+                P[~det, ~det] = self._prior[~det]
+                X[k, :3][~det] = 0.0
             P[2, 2] = P[2, 2] if s.is_3d else 0.0
             PX[k] = P
-            X[k, :3][~det] = 0.0
-            sd = np.sqrt(np.diag(P)[: s.n_components])
-            if det[: s.n_components].all() and np.all(
-                sd <= c.converged_ratio * s.sigma[: s.n_components]
+            n = s.n_components
+            if not self._can_start[k] and det[:n].all() and np.all(
+                np.sqrt(np.diag(P)[:n]) <= c.converged_ratio * s.sigma[:n]
             ):
                 self._can_start[k] = True
         self._X, self._PX = X, PX

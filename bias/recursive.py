@@ -238,7 +238,7 @@ class DriftMonitor:
     @property
     def moving(self) -> bool:
         """Whether any component is currently detected moving (``q > 0``)."""
-        return bool(np.any(self.q > 0))
+        return bool((self.q > 0).any())
 
     def block_of(self, t: ArrayLike) -> NDArray[np.int64]:
         """Index of the block holding time ``t``: ``floor((t - origin) / block)``."""

@@ -363,7 +363,7 @@ def relative_bias_from(
     vec[d] = flat[d]
     cov[d[:, None], d] = cov_loc[det_loc][:, det_loc]
     determined.reshape(-1)[d] = True
-    return RelativeBias(sensors.ids, sensors.reference.id, vec, cov, determined,
+    return RelativeBias(sensors.ids, sensors[ref].id, vec, cov, determined,
                         time=ne.last_time, n_pairs=ne.n_groups)
 
 

@@ -214,21 +214,24 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, hcols, polar_pos, pola
                 if d_ == -np.pi:
                     d_ = np.pi
             nu[e] = d_
-        # S = H P H^T + R, K = P H^T S^-1 (over H's columns hcols)
-        for e in range(n):
-            for f in range(m):
-                s_ = 0.0
-                for gi in range(nh):
-                    g = hcols[gi]
-                    s_ += Pj[e, g] * H[f, g]
-                PHt[e, f] = s_
+        # S = H P H^T + R, K = P H^T S^-1, over H's columns hcols; P H^T, K and K S are
+        # kept transposed, (m, n), so that the loops over the state run along rows
+        # (P is symmetric: (P H^T)^T[f, e] = sum_g H[f, g] P[g, e], the same products)
+        for f in range(m):
+            for e in range(n):
+                PHt[f, e] = 0.0
+            for gi in range(nh):
+                g = hcols[gi]
+                h_ = H[f, g]
+                for e in range(n):
+                    PHt[f, e] += Pj[g, e] * h_
         S = Ss[j]
         for e in range(m):
             for f in range(m):
                 s_ = 0.0
                 for gi in range(nh):
                     g = hcols[gi]
-                    s_ += H[e, g] * PHt[g, f]
+                    s_ += H[e, g] * PHt[f, g]
                 S[e, f] = s_
             S[e, e] += sig2[e]
         for e in range(m):
@@ -237,33 +240,35 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, hcols, polar_pos, pola
                 S[e, f] = v_
                 S[f, e] = v_
         _inv_small(S, Si, m)
-        for e in range(n):
-            for f in range(m):
-                s_ = 0.0
-                for g in range(m):
-                    s_ += PHt[e, g] * Si[g, f]
-                K[e, f] = s_
+        for f in range(m):
+            for e in range(n):
+                K[f, e] = 0.0
+            for g in range(m):
+                si = Si[g, f]
+                for e in range(n):
+                    K[f, e] += PHt[g, e] * si
         for e in range(n):
             s_ = 0.0
             for f in range(m):
-                s_ += K[e, f] * nu[f]
+                s_ += K[f, e] * nu[f]
             xj[e] += s_
         # Joseph form, (I - K H) P (I - K H)^T + K R K^T, expanded: with PHt = P H^T and
         # S = H P H^T + R it is P - K PHt^T - PHt K^T + K S K^T, for any K (O(n^2 m));
-        # in place (entry e, f >= e reads only itself of P)
+        # in place, row by row (entry e, f >= e reads only itself of P), then mirrored
+        for g in range(m):
+            for e in range(n):
+                T1[g, e] = 0.0
+            for h in range(m):
+                sh = S[h, g]
+                for e in range(n):
+                    T1[g, e] += K[h, e] * sh  # (K S)^T
         for e in range(n):
             for g in range(m):
-                s_ = 0.0
-                for h in range(m):
-                    s_ += K[e, h] * S[h, g]
-                T1[e, g] = s_  # K S
-        for e in range(n):
-            for f in range(e, n):
-                s_ = Pj[e, f]
-                for g in range(m):
-                    s_ += -K[e, g] * PHt[f, g] - PHt[e, g] * K[f, g] + T1[e, g] * K[f, g]
-                Pj[e, f] = s_
-                Pj[f, e] = s_
+                a_, b_, c_ = -K[g, e], PHt[g, e], T1[g, e]
+                for f in range(e, n):
+                    Pj[e, f] += a_ * PHt[g, f] - b_ * K[g, f] + c_ * K[g, f]
+            for f in range(e + 1, n):
+                Pj[f, e] = Pj[e, f]
         s_ = 0.0
         for e in range(m):
             for f in range(m):
@@ -305,8 +310,8 @@ def _buffers(M, n):  # pragma: no cover - compiled
     m = 3  # (room for a 3-D radar; a 2-D one uses the first two rows)
     return (np.empty((M, M)), np.empty(M), np.empty((M, M)), np.empty((M, n)),
             np.empty((M, n, n)), np.empty((M, m)), np.empty((M, m, m)), np.empty(M),
-            np.empty(M), np.zeros((m, n)), np.empty(n), np.empty((n, m)),
-            np.empty((n, m)), np.empty((n, m)), np.empty((m, m)), np.empty(m),
+            np.empty(M), np.zeros((m, n)), np.empty(n), np.empty((m, n)),
+            np.empty((m, n)), np.empty((m, n)), np.empty((m, m)), np.empty(m),
             np.empty((m, 3)), np.empty(m), np.empty((m, m)), np.empty((m, m)))
 
 

@@ -510,7 +510,8 @@ def screen_labels(
     probability: float = 0.999,
     acceleration: float = SCREEN_ACCELERATION,
     causal: bool = False,
-) -> IntArray:
+    return_order: bool = False,
+) -> IntArray | tuple[IntArray, IntArray]:
     """Labels with the plots that do not fit their own track in their radar removed (-1).
 
     A wrong association (a plot of another aircraft, or clutter, given this
@@ -550,18 +551,21 @@ def screen_labels(
         Quantile of the test.
     acceleration : float
         Allowed acceleration, m/s^2.
+    return_order : bool
+        Also return the indices of the labelled plots by label, sensor and time.
 
     Returns
     -------
     ndarray of int
-        A copy of ``labels`` with the plots that fail set to -1.
+        A copy of ``labels`` with the plots that fail set to -1 (and, with
+        ``return_order``, that order).
     """
     labels = np.asarray(labels, dtype=np.int64)
     out = labels.copy()
     idx = np.flatnonzero(labels >= 0)
-    if idx.size < 3:
-        return out
     order = idx[np.lexsort((time[idx], sensor[idx], labels[idx]))]
+    if idx.size < 3:
+        return (out, order) if return_order else out
     t, s, lab = time[order], sensor[order], labels[order]
     zz = z[order]
     sig = np.asarray(sigma, float)[s]
@@ -573,7 +577,7 @@ def screen_labels(
     bad = checked & (best > thr)
     if not bad.any() or causal:
         out[order[bad]] = -1
-        return out
+        return (out, order) if return_order else out
     # tracks where the straight lines do not fit (too many fail) are left alone
     key = lab * (int(s.max()) + 1) + s
     _, tr = np.unique(key, return_inverse=True)
@@ -581,4 +585,4 @@ def screen_labels(
     n_bad = np.bincount(tr, weights=bad.astype(float))
     bad &= (n_bad <= n_chk / 3.0)[tr]
     out[order[bad]] = -1
-    return out
+    return (out, order) if return_order else out

@@ -460,11 +460,11 @@ class AugmentedEKF:
         n0 = self._context[0].size
         new = (plots.time, plots.sensor, plots.z, labels)
         t, s, z, lab = (np.concatenate([c, x]) for c, x in zip(self._context, new, strict=True))
-        out = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
-                            causal=True)[n0:]
+        out, o = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
+                               causal=True, return_order=True)
+        out = out[n0:]
         self.screened += int(np.count_nonzero((out < 0) & (labels >= 0)))
-        m = np.flatnonzero(lab >= 0)  # the new context: the last 3 plots of each track, radar
-        o = m[np.lexsort((t[m], s[m], lab[m]))]
+        # the new context: the last 3 plots of each track and radar (o: by track, radar, time)
         key = lab[o] * (int(s.max()) + 1) + s[o]
         keep = o[np.append(key[3:] != key[:-3], np.ones(min(3, o.size), dtype=bool))]
         self._context = (t[keep], s[keep], z[keep], lab[keep])

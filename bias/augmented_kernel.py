@@ -22,6 +22,10 @@ numba (:func:`compiled_update` drives it): the same equations in the same order
    mixture's prediction ``nu^T S^-1 nu`` (``nu = sum c_j nu_j``,
    ``S = sum c_j (S_j + (nu_j - nu)(nu_j - nu)^T)``).
 
+The cycle works in buffers and writes a track back only when its NIS passes
+the outlier gate; its sums over ``H``'s columns skip the ones that are zero
+for the plot's sensor (exact zeros: the same sums).
+
 :func:`fused_information` is :meth:`~mudeca.bias.augmented.AugmentedEKF._fused_information`
 track by track (each track's bias marginal inverted by Cholesky).  Numba compiles
 these on first use (about 10 s) and caches the machine code next to the module,
@@ -80,10 +84,11 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, hcols, polar_pos, pola
 
     The track's rows are left as they were: the new modes' states and
     covariances are in ``buf``'s ``x0``, ``P0`` and their probabilities in its
-    ``logl`` (:func:`_imm_batch` writes them back when the NIS passes).  ``hcols`` holds, ascending, the
-    columns where the sensor's ``H`` may be nonzero (position, velocity with a
-    clock state, its bias slots): the sums over ``H``'s columns skip the others,
-    exact zeros, so the numbers are those of the full sums.
+    ``logl`` (:func:`_imm_batch` writes them back when the NIS passes).
+    ``hcols`` holds, ascending, the columns where the sensor's ``H`` may be
+    nonzero (position, velocity with a clock state, its bias slots): the sums
+    over ``H``'s columns skip the others, exact zeros, so the numbers are those
+    of the full sums.
     """
     Pi, c, wm, x0, P0, nus, Ss, nisj, logl, H, dv, PHt, K, T1, Si, zh, J, nuc, Sc, Sci = buf
     n = x.shape[1]

@@ -460,11 +460,11 @@ class AugmentedEKF:
         n0 = self._context[0].size
         new = (plots.time, plots.sensor, plots.z, labels)
         t, s, z, lab = (np.concatenate([c, x]) for c, x in zip(self._context, new, strict=True))
-        out = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
-                            causal=True)[n0:]
+        out, o = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
+                               causal=True, return_order=True)
+        out = out[n0:]
         self.screened += int(np.count_nonzero((out < 0) & (labels >= 0)))
-        m = np.flatnonzero(lab >= 0)  # the new context: the last 3 plots of each track, radar
-        o = m[np.lexsort((t[m], s[m], lab[m]))]
+        # the new context: the last 3 plots of each track and radar (o: by track, radar, time)
         key = lab[o] * (int(s.max()) + 1) + s[o]
         keep = o[np.append(key[3:] != key[:-3], np.ones(min(3, o.size), dtype=bool))]
         self._context = (t[keep], s[keep], z[keep], lab[keep])
@@ -546,10 +546,11 @@ class AugmentedEKF:
         # P_k^-1 - P0^-1 cancels to rounding where a track saw nothing of a slot:
         # information below INFO_FLOOR of the prior's is that rounding, not data,
         # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate).
-        weak = np.diag(ne.H) < INFO_FLOOR / self._p0
-        ne.H[weak, :] = 0.0
-        ne.H[:, weak] = 0.0
-        ne.g[weak] = 0.0
+        weak = ne.H.diagonal() < INFO_FLOOR / self._p0
+        if weak.any():
+            ne.H[weak, :] = 0.0
+            ne.H[:, weak] = 0.0
+            ne.g[weak] = 0.0
         ne.n_groups = int(self._labels.size)
         ne.last_time = now
         sol, cov, det = solve_normal(ne)

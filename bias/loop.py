@@ -175,6 +175,7 @@ class MuDecaLoop:
         # (a given registration is trusted as it is)
         self._shared = SharedTracks(S, c.min_shared_tracks if self.initial is None else 0,
                                     c.min_shared_plots)
+        self._R = [measurement_noise(s) for s in self.sensors]  # R_s (constant)
         self._update_noise()
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []
@@ -208,7 +209,7 @@ class MuDecaLoop:
         if not c.closed:
             return
         S = len(self.sensors)
-        X = est.matrix.copy()
+        X = est.matrix  # (a new array: undetermined slots 0)
         PX = np.zeros((S, 3, 3))
         for k, s in enumerate(self.sensors):
             if s.reference:
@@ -216,12 +217,13 @@ class MuDecaLoop:
             # keep the prior where the estimate is less certain (it says nothing more) or
             # beyond PRIOR_SIGMAS of it (a wrong early solution of a few mis-associations)
             C = est.cov(s.id)
-            var, x = np.nan_to_num(np.diag(C), nan=np.inf), np.nan_to_num(est.matrix[k, :3])
+            var = C.diagonal()  # (an undetermined slot's NaN as inf: never below the prior)
+            var, x = np.where(np.isnan(var), np.inf, var), X[k, :3].copy()
             # (and not before it rests on enough tracks: a wrong one would not be corrected)
             det = est.determined[k, :3] & (var < self._prior) & self._shared.ready(k)
             far = det & (x * x > PRIOR_SIGMAS**2 * (self._prior + var))
             det &= ~far
-            for comp in np.flatnonzero(far[: s.n_components]):
+            for comp in np.flatnonzero(far[: s.n_components]) if far.any() else ():
                 if (k, comp) not in self._warned_far:
                     self._warned_far.add((k, comp))
                     u, f = ("m", 1.0) if comp == 0 else ("deg", float(np.degrees(1.0)))
@@ -231,15 +233,16 @@ class MuDecaLoop:
                         f"prior ({np.sqrt(self._prior[comp]) * f:.4g} {u}); not applied to the "
                         "compensation (widen the bias prior if it is real)", stacklevel=2)
             P = np.nan_to_num(C, nan=0.0)
-            P[~det, :] = 0.0
-            P[:, ~det] = 0.0
-            P[~det, ~det] = self._prior[~det]
+            if not det.all():
+                P[~det, :] = 0.0
+                P[:, ~det] = 0.0
+                P[~det, ~det] = self._prior[~det]
+                X[k, :3][~det] = 0.0
             P[2, 2] = P[2, 2] if s.is_3d else 0.0
             PX[k] = P
-            X[k, :3][~det] = 0.0
-            sd = np.sqrt(np.diag(P)[: s.n_components])
-            if det[: s.n_components].all() and np.all(
-                sd <= c.converged_ratio * s.sigma[: s.n_components]
+            n = s.n_components
+            if not self._can_start[k] and det[:n].all() and np.all(
+                np.sqrt(np.diag(P)[:n]) <= c.converged_ratio * s.sigma[:n]
             ):
                 self._can_start[k] = True
         self._X, self._PX = X, PX
@@ -270,7 +273,7 @@ class MuDecaLoop:
 
     def _update_noise(self) -> None:
         """``R_s + P_X,s`` per sensor: the noise a plot is gated and updated with."""
-        self._RX = [measurement_noise(s) + self._PX[k][: s.n_components, : s.n_components]
+        self._RX = [self._R[k] + self._PX[k][: s.n_components, : s.n_components]
                     for k, s in enumerate(self.sensors)]
 
     def _flush(self, now: float, final: bool = False) -> None:

@@ -7,13 +7,14 @@ arrive, over everything so far or a sliding window.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.adsb_check import addresses_of, excluded_reports, faulty_adsb_labels
-from mudeca.bias.alignment import default_segment, segment_index
+from mudeca.bias.alignment import SEGMENT_TOLERANCE, default_segment, segment_index
 from mudeca.bias.model import active_slots
 from mudeca.bias.part_segments import LastSegments
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
@@ -165,6 +166,7 @@ class BatchLeastSquares:
         self._full: FullSolveState | None = None  # state of the last full re-solve
         self._segment: float | None = None  # the segment length in use (max_gap: that)
         self._n = 0
+        self._t_plot = -float("inf")  # the latest time of a stored plot (an upper bound)
         self._until = float("inf")
         # start of the segment grid: given, or the first time seen
         self._origin = float("nan") if self.origin is None else self.origin
@@ -226,6 +228,7 @@ class BatchLeastSquares:
         self._parts.append(batch.plots.take(keep))  # (by index: cheaper than by mask)
         self._labels.append(batch.labels[keep])
         self._n += int(keep.size)
+        self._t_plot = max(self._t_plot, float(self._parts[-1].time.max()))
         self._t = batch.time if np.isnan(self._t) else max(self._t, batch.time)
         self._dirty = True
         if self.window is not None and len(self._parts) > 1:
@@ -483,6 +486,9 @@ class BatchLeastSquares:
         full = self._full
         D = full.segment
         k_until = full.k_until  # segments before this one are in the estimate
+        if not final and math.floor((self._t_plot - self._origin) / D
+                                    + SEGMENT_TOLERANCE) <= k_until:
+            return self._current  # no plot past the segments in: none completed (as below)
         if full.acc is None:  # segments completed since the full solve, absorbed
             full.acc = NormalEquations.empty(active_slots(self.sensors),
                                              with_K=self.weighting == "ls")

@@ -35,7 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from mudeca.bias import member_kernel
 from mudeca.bias.alignment import Alignment
+from mudeca.tracker import compiled as _compiled
 from mudeca.tracker.adsb import adsb_points
 from mudeca.tracker.plots import PlotArrays, plot_geometry, sensor_geometry
 from mudeca.tracker.quantiles import chi2_ppf
@@ -289,6 +291,8 @@ def _member(
     its NACp covariance in the common frame (:func:`mudeca.tracker.adsb.adsb_points`).
     """
     jac = not sensor.reference
+    if _compiled.USE and member_kernel.supported(sensor):  # (the same in one compiled pass)
+        return member_kernel.member_sums(z, plot, coef, pos, G, sensor)
     if sensor.is_adsb:
         if jac:
             raise ValueError(f"ADS-B source {sensor.id!r} can only be the reference")

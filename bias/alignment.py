@@ -320,11 +320,16 @@ class Segments:
                         self.e_sensor[keep], self.e_plot[keep], self.e_coef[keep])
 
     def entries(self, gidx: IntArray, s: int) -> tuple[IntArray, NDArray, IntArray]:
-        """``(plot index, coefficient, position in gidx)`` of sensor ``s`` in groups ``gidx``."""
+        """``(plot index, coefficient, position in gidx)`` of sensor ``s`` in groups ``gidx``
+        (ascending, distinct)."""
         ptr = self.__dict__.get("_ptr")
         if ptr is None:
             ptr = np.searchsorted(self.e_group, np.arange(len(self) + 1))
             object.__setattr__(self, "_ptr", ptr)
+        if gidx.size == len(self) and ptr[-1] == self.e_group.size:
+            # every group, in order (one membership pattern): every entry, as below
+            sel = self.e_sensor == s
+            return self.e_plot[sel], self.e_coef[sel], self.e_group[sel]
         starts, lens = ptr[gidx], ptr[gidx + 1] - ptr[gidx]
         offs = np.cumsum(lens) - lens
         idx = np.arange(lens.sum()) - np.repeat(offs - starts, lens)
@@ -357,6 +362,8 @@ class Segments:
 def _patterns(pres: NDArray[np.bool_]) -> list[tuple[tuple[int, ...], IntArray]]:
     if len(pres) == 0:
         return []
+    if pres.all():  # (one pattern, every sensor: as below)
+        return [(tuple(range(pres.shape[1])), np.arange(len(pres)))]
     codes = pres.astype(np.int64) @ (1 << np.arange(pres.shape[1], dtype=np.int64))
     out = []
     for code in np.unique(codes):

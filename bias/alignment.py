@@ -467,9 +467,10 @@ def align_segments(
     dev = t - tbar[cell]
     stt = np.bincount(cell, weights=dev * dev)
     ok_cell = (n >= 2) & (stt > TIME_TOLERANCE**2)
-    group_key = cells // S
-    grp_of_cell = np.unique(group_key, return_inverse=True)[1]
-    n_grp = grp_of_cell.max() + 1
+    group_key = cells // S  # (ascending, as the cells: its unique inverse is a running count)
+    grp_of_cell = np.zeros(cells.size, dtype=np.int64)
+    np.cumsum(group_key[1:] != group_key[:-1], out=grp_of_cell[1:])
+    n_grp = grp_of_cell[-1] + 1
     n_members = np.bincount(grp_of_cell, weights=ok_cell.astype(float), minlength=n_grp)
     good_grp = n_members >= 2
     ok_cell &= good_grp[grp_of_cell]
@@ -489,8 +490,6 @@ def align_segments(
     coef = 1.0 / n[ecell] + (ts - tbar[ecell]) * dev[e_ok] / stt[ecell]
     es = s[e_ok]
     ep = idx[e_ok]
-    order = np.lexsort((ep, es, eg))
-    eg, es, ep, coef = eg[order], es[order], ep[order], coef[order]
     present = np.zeros((keep_g.size, S), dtype=bool)
     present[eg, es] = True
     # groups in time order
@@ -499,7 +498,8 @@ def align_segments(
     inv = np.empty_like(o)
     inv[o] = np.arange(o.size)
     eg = inv[eg]
-    order = np.lexsort((ep, es, eg))
+    # sorted by (group, sensor, plot): the plots are ascending already (each used once)
+    order = np.argsort(eg * S + es, kind="stable")
     return Segments(gt[o] + t0, present[o], eg[order], es[order], ep[order], coef[order])
 
 

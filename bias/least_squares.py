@@ -507,12 +507,12 @@ class BatchLeastSquares:
         if k_hi is not None and (k_hi <= k_until or sum(len(p) for p, _ in recent)
                                  < self.absorb_fraction * full.n_in):
             return self._current  # no segment completed, or too few plots waiting in all
-        X = self._current.matrix
-        idx = [segment_index(p.time, D, self._origin) for p, _ in recent]
+        idx = [self._last_segment.indices(p, D, self._origin) for p, _ in recent]
         sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]
         n_new = sum(int(np.count_nonzero(m_)) for m_ in sel)
         if not final and 0 < n_new < self.absorb_fraction * full.n_in:
             return self._current  # too little new information yet: wait for more segments
+        X = self._current.matrix
         sub = concat_plots([p for p, _ in recent])
         lab = np.concatenate([lab for _, lab in recent])
         m = np.concatenate(sel)

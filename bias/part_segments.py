@@ -1,15 +1,21 @@
 """Which stored parts of a streaming estimator's data wait for a segment boundary.
 
 :class:`LastSegments` remembers, per stored part, the segment
-(:func:`~mudeca.bias.alignment.segment_index`) of its latest plot: the
+(:func:`~mudeca.bias.alignment.segment_index`) of its latest plot (and of each
+of its plots, :meth:`LastSegments.indices`): the
 incremental least-squares solve looks at every part still waiting at every
 update, and each part's answer is worked out once.
 """
 
 from __future__ import annotations
 
+import numpy as np
+from numpy.typing import NDArray
+
 from mudeca.bias.alignment import segment_index
 from mudeca.tracker.plots import PlotArrays
+
+IntArray = NDArray[np.int64]
 
 __all__ = ["LastSegments"]
 
@@ -24,6 +30,21 @@ class LastSegments:
 
     def __init__(self) -> None:
         self._seen: dict[int, tuple[PlotArrays, float, float, int]] = {}
+        self._index: dict[int, tuple[PlotArrays, float, float, IntArray]] = {}
+
+    def indices(self, part: PlotArrays, segment: float, origin: float) -> IntArray:
+        """``segment_index(part.time, segment, origin)``, worked out once per part and grid
+        (read-only: a part waiting for its segments to be absorbed is looked at again at
+        every update)."""
+        got = self._index.get(id(part))
+        if got is not None and got[0] is part and got[1] == segment and got[2] == origin:
+            return got[3]
+        if len(self._index) > 64:  # forget the parts gone (the waiting ones are recent)
+            self._index.clear()
+        idx = segment_index(part.time, segment, origin)
+        idx.setflags(write=False)
+        self._index[id(part)] = (part, segment, origin, idx)
+        return idx
 
     def suffix(self, parts: list[PlotArrays], segment: float, origin: float,
                k_until: int) -> tuple[int, int]:

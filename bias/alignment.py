@@ -452,15 +452,18 @@ def align_segments(
         if segment is None:
             return empty
     t, s, lab = time[idx], sensor[idx], labels[idx]
-    _, lab_r = np.unique(lab, return_inverse=True)
     # boundaries origin + k segment: the same plots fall in the same segment whatever
     # subset of the data is aligned (streaming passes its origin)
     t0 = float(time.min()) if origin is None else float(origin)
     seg = segment_index(t, segment, t0)
     t = t - t0  # centroids and line fits in time since the origin: exact for epoch times
     seg -= seg.min()
-    # cells: (target, segment, sensor)
-    cell_key = (lab_r * (seg.max() + 1) + seg) * S + s
+    span = int(seg.max()) + 1
+    # cells: (target, segment, sensor), in the order of the labels (their ranks when the
+    # labels themselves would overflow the key)
+    lab_r = (lab if int(lab.max()) < (1 << 62) // (span * S)
+             else np.unique(lab, return_inverse=True)[1])
+    cell_key = (lab_r * span + seg) * S + s
     cells, cell = np.unique(cell_key, return_inverse=True)
     n = np.bincount(cell).astype(float)
     tbar = np.bincount(cell, weights=t) / n

@@ -86,3 +86,22 @@ def test_median_intervals():
                                 (10, 1, 1), (10.5, 1, 1)])
     np.testing.assert_allclose(median_intervals(time, sensor, lab, 3)[:2], [1.0, 0.5])
     assert np.isnan(median_intervals(time, sensor, lab, 3)[2])
+
+
+def test_segments_do_not_depend_on_the_label_values():
+    """Huge labels (a key that would overflow: ranked first) and shuffled label values
+    give the same groups as their ranks, in the same order."""
+    from mudeca.bias.alignment import align_segments
+
+    rng = np.random.default_rng(5)
+    n = 400
+    t = np.sort(rng.uniform(0.0, 60.0, n))
+    s = rng.integers(0, 3, n)
+    lab = rng.integers(-1, 6, n)
+    ref = align_segments(t, s, lab, 3, 4.0, origin=0.0)
+    assert len(ref)
+    for values in ([3, 9, 10, 40, 41, 1000], [2**62 - 6 + k for k in range(6)]):
+        big = np.where(lab >= 0, np.asarray(values)[np.maximum(lab, 0)], -1)
+        got = align_segments(t, s, big, 3, 4.0, origin=0.0)
+        for f in ("time", "present", "e_group", "e_sensor", "e_plot", "e_coef"):
+            assert np.array_equal(getattr(got, f), getattr(ref, f)), f

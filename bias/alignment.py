@@ -320,11 +320,16 @@ class Segments:
                         self.e_sensor[keep], self.e_plot[keep], self.e_coef[keep])
 
     def entries(self, gidx: IntArray, s: int) -> tuple[IntArray, NDArray, IntArray]:
-        """``(plot index, coefficient, position in gidx)`` of sensor ``s`` in groups ``gidx``."""
+        """``(plot index, coefficient, position in gidx)`` of sensor ``s`` in groups ``gidx``
+        (ascending, distinct)."""
         ptr = self.__dict__.get("_ptr")
         if ptr is None:
             ptr = np.searchsorted(self.e_group, np.arange(len(self) + 1))
             object.__setattr__(self, "_ptr", ptr)
+        if gidx.size == len(self) and ptr[-1] == self.e_group.size:
+            # every group, in order (one membership pattern): every entry, as below
+            sel = self.e_sensor == s
+            return self.e_plot[sel], self.e_coef[sel], self.e_group[sel]
         starts, lens = ptr[gidx], ptr[gidx + 1] - ptr[gidx]
         offs = np.cumsum(lens) - lens
         idx = np.arange(lens.sum()) - np.repeat(offs - starts, lens)
@@ -357,6 +362,8 @@ class Segments:
 def _patterns(pres: NDArray[np.bool_]) -> list[tuple[tuple[int, ...], IntArray]]:
     if len(pres) == 0:
         return []
+    if pres.all():  # (one pattern, every sensor: as below)
+        return [(tuple(range(pres.shape[1])), np.arange(len(pres)))]
     codes = pres.astype(np.int64) @ (1 << np.arange(pres.shape[1], dtype=np.int64))
     out = []
     for code in np.unique(codes):
@@ -445,24 +452,28 @@ def align_segments(
         if segment is None:
             return empty
     t, s, lab = time[idx], sensor[idx], labels[idx]
-    _, lab_r = np.unique(lab, return_inverse=True)
     # boundaries origin + k segment: the same plots fall in the same segment whatever
     # subset of the data is aligned (streaming passes its origin)
     t0 = float(time.min()) if origin is None else float(origin)
     seg = segment_index(t, segment, t0)
     t = t - t0  # centroids and line fits in time since the origin: exact for epoch times
     seg -= seg.min()
-    # cells: (target, segment, sensor)
-    cell_key = (lab_r * (seg.max() + 1) + seg) * S + s
+    span = int(seg.max()) + 1
+    # cells: (target, segment, sensor), in the order of the labels (their ranks when the
+    # labels themselves would overflow the key)
+    lab_r = (lab if int(lab.max()) < (1 << 62) // (span * S)
+             else np.unique(lab, return_inverse=True)[1])
+    cell_key = (lab_r * span + seg) * S + s
     cells, cell = np.unique(cell_key, return_inverse=True)
     n = np.bincount(cell).astype(float)
     tbar = np.bincount(cell, weights=t) / n
     dev = t - tbar[cell]
     stt = np.bincount(cell, weights=dev * dev)
     ok_cell = (n >= 2) & (stt > TIME_TOLERANCE**2)
-    group_key = cells // S
-    grp_of_cell = np.unique(group_key, return_inverse=True)[1]
-    n_grp = grp_of_cell.max() + 1
+    group_key = cells // S  # (ascending, as the cells: its unique inverse is a running count)
+    grp_of_cell = np.zeros(cells.size, dtype=np.int64)
+    np.cumsum(group_key[1:] != group_key[:-1], out=grp_of_cell[1:])
+    n_grp = grp_of_cell[-1] + 1
     n_members = np.bincount(grp_of_cell, weights=ok_cell.astype(float), minlength=n_grp)
     good_grp = n_members >= 2
     ok_cell &= good_grp[grp_of_cell]
@@ -482,8 +493,6 @@ def align_segments(
     coef = 1.0 / n[ecell] + (ts - tbar[ecell]) * dev[e_ok] / stt[ecell]
     es = s[e_ok]
     ep = idx[e_ok]
-    order = np.lexsort((ep, es, eg))
-    eg, es, ep, coef = eg[order], es[order], ep[order], coef[order]
     present = np.zeros((keep_g.size, S), dtype=bool)
     present[eg, es] = True
     # groups in time order
@@ -492,7 +501,8 @@ def align_segments(
     inv = np.empty_like(o)
     inv[o] = np.arange(o.size)
     eg = inv[eg]
-    order = np.lexsort((ep, es, eg))
+    # sorted by (group, sensor, plot): the plots are ascending already (each used once)
+    order = np.argsort(eg * S + es, kind="stable")
     return Segments(gt[o] + t0, present[o], eg[order], es[order], ep[order], coef[order])
 
 

@@ -391,7 +391,12 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     if _table_format(args.out) == "parquet" and _table_format(args.plots) == "csv":
         kinds = CarriedKinds()
     watch = ChunkWatch(kinds)  # and a table of one chunk, written without reading it again
-    table, res = _streamed_loop(args, sensors, keep=True, notes=notes, kinds=watch)
+    try:
+        table, res = _streamed_loop(args, sensors, keep=True, notes=notes, kinds=watch)
+    except BaseException:
+        if kinds is not None:
+            kinds.close(cancel=True)  # the read failed: its checks are not waited for
+        raise
     with progress_bar(res.rows, f"write {args.out}", "rows", args.quiet) as bar:
         write_fused(args.out, args.plots, res, sensors, kinds=kinds,
                     chunks=[table] if table is not None else watch.chunks(),

@@ -10,7 +10,8 @@ digits (``1e+16``, ``1e-05``, ``1.5e+300``).
 :func:`float_texts` takes the digits from Arrow's cast of float64 to string
 (its shortest round-trip digits, with the same choice between equally near
 digit strings as ``repr``: round half to even) and lays them out as Python
-does in one compiled pass (:func:`_layout`, :mod:`mudeca.tracker.compiled`).
+does in one compiled pass (:func:`_layout`, :mod:`mudeca.tracker.compiled`; it
+releases the GIL, so that columns are laid out in threads side by side).
 Arrow's own layout differs (``1`` for ``1.0``, ``1e-8``), its digits do not;
 a fixed set of hard cases (ties, powers of two, subnormals, the bounds of the
 positional layout) is checked against ``repr`` once per process, and where
@@ -19,12 +20,22 @@ they disagree -- another Arrow, or no numba -- every cell is ``repr``'s own.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.tracker.compiled import AVAILABLE, jit
+from mudeca.tracker.compiled import AVAILABLE
+
+
+def _nogil_jit(f: Callable) -> Callable:
+    """``numba.njit(cache=True, nogil=True)`` of ``f`` when numba is available, else ``f``."""
+    if not AVAILABLE:
+        return f
+    from numba import njit
+
+    return njit(cache=True, nogil=True)(f)
 
 __all__ = ["float_texts"]
 
@@ -32,7 +43,7 @@ __all__ = ["float_texts"]
 _MAX_LEN = 26
 
 
-@jit
+@_nogil_jit
 def _layout(offsets: NDArray[np.int64], data: NDArray[np.uint8], buf: NDArray[np.uint8],
             out: NDArray[np.uint8], out_offsets: NDArray[np.int64]) -> int:  # pragma: no cover
     """Arrow's float texts (``offsets``, ``data``) laid out as ``repr``; NaN as ``""``.

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from mudeca.scenarios.io.background import Background
 from mudeca.scenarios.io.checks import PathArg, atomic_output
 from mudeca.scenarios.io.csv_text import frame_csv, header_csv, int_texts, join_rows
 from mudeca.scenarios.io.float_text import float_texts
@@ -135,18 +136,37 @@ class CarriedKinds:
 
     def __init__(self) -> None:
         self._seen: dict[str, set[str]] = {}
+        self._bg: Background | None = None  # the chunks' checks, beside the loop
 
     def reset(self) -> None:
         """Forget the chunks seen (the table is read again)."""
+        self.close()
         self._seen = {}
 
     def add(self, read: Any) -> None:
-        """Take a chunk (an object with ``frame`` and ``cells``)."""
-        for c, s in carried_columns(RawRows(read.frame, read.cells)).items():
+        """Take a chunk (an object with ``frame`` and ``cells``), checked on a worker thread."""
+        if self._bg is None:
+            self._bg = Background(depth=2, name="mudeca-kinds")
+        self._bg.submit(self._add, read.frame, read.cells)
+
+    def _add(self, frame: pd.DataFrame, cells: Any) -> None:
+        for c, s in carried_columns(RawRows(frame, cells)).items():
             self._seen.setdefault(str(c), set()).add(str(s.dtype))
+
+    def close(self, cancel: bool = False) -> None:
+        """Wait for the checks of the chunks taken (raising a check's exception); with
+        ``cancel`` (the read failed), drop those not started instead."""
+        bg, self._bg = self._bg, None
+        if bg is not None:
+            try:
+                if not cancel:
+                    bg.wait()
+            finally:
+                bg.close(cancel=True)
 
     def kinds(self) -> dict[str, str]:
         """Per column, the carried type (``object``: carried as text)."""
+        self.close()
         out = {}
         for c, ks in self._seen.items():
             if len(ks) == 1:
@@ -293,34 +313,42 @@ def write_fused(
     with atomic_output(out) as tmp:
         sink = _ParquetSink(tmp) if parquet else _CsvSink(tmp)
         try:
-            row0 = pos = 0
-            plan: _Plan | None = None
-            for read in reads():
-                n = len(read.frame)
-                valid = run.valid[row0:row0 + n]
-                k = int(valid.sum())
-                zc, lab, i3 = (run.plots.z[pos:pos + k], run.labels[pos:pos + k],
-                               is3[pos:pos + k])
-                row0, pos = row0 + n, pos + k
-                if plan is None:
-                    plan = _Plan([str(c) for c in read.frame.columns], template)
-                    sink.begin(plan, read, template, kinds, valid, zc, lab, i3)
-                sink.plots(plan, read, kinds, valid, zc, lab, i3)
-                written += n
-                if advance is not None:
-                    advance(n)
-            assert plan is not None, "no rows"
-            if fused is None:  # fused now, after the plot rows: the smaller peak of memory
-                groups = fused_groups(run.plots, run.labels, sensors)
-                if release:  # the kept plots are fused: gone before the groups are joined
-                    run.plots = run.labels = None
-                    release_memory()
-                fused = groups[0] if len(groups) == 1 else sorted_concat(groups)
-            run.n_fused = len(fused)
-            for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
-                part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]
-                sink.fused(plan, part)
-                written += len(part)
+            # the sink's work (texts, Arrow tables, the file) on the worker thread, the
+            # fusion here meanwhile; the fused rows' CSV text half here, half there
+            with Background(depth=2) as bg:
+                row0 = pos = 0
+                plan: _Plan | None = None
+                for read in reads():
+                    n = len(read.frame)
+                    valid = run.valid[row0:row0 + n]
+                    k = int(valid.sum())
+                    zc, lab, i3 = (run.plots.z[pos:pos + k], run.labels[pos:pos + k],
+                                   is3[pos:pos + k])
+                    row0, pos = row0 + n, pos + k
+                    if plan is None:
+                        plan = _Plan([str(c) for c in read.frame.columns], template)
+                        bg.submit(sink.begin, plan, read, template, kinds, valid, zc, lab, i3)
+                    bg.submit(sink.plots, plan, read, kinds, valid, zc, lab, i3)
+                    written += n
+                    if advance is not None:
+                        advance(n)
+                assert plan is not None, "no rows"
+                if fused is None:  # fused now, after the plot rows: the smaller peak of memory
+                    groups = fused_groups(run.plots, run.labels, sensors)
+                    if release:  # the kept plots are fused: gone before the groups are joined
+                        run.plots = run.labels = None
+                        release_memory()
+                    fused = groups[0] if len(groups) == 1 else sorted_concat(groups)
+                run.n_fused = len(fused)
+                for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
+                    part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]
+                    if parquet or len(part) < 2:
+                        bg.submit(sink.fused, plan, part)
+                    else:
+                        half = len(part) // 2
+                        bg.submit(sink.fused, plan, part.iloc[:half])
+                        bg.submit(sink.put, _CsvSink.text(plan, part.iloc[half:]))
+                    written += len(part)
         finally:
             sink.close()
     return written
@@ -350,8 +378,16 @@ class _CsvSink:
                 int_texts(track), *[""] * plan.fused_only]
         self._f.write(join_rows(cols, n))
 
+    @staticmethod
+    def text(plan: _Plan, part: pd.DataFrame) -> bytes:
+        """Fused rows as CSV lines."""
+        return frame_csv(part.reindex(columns=plan.columns))
+
     def fused(self, plan: _Plan, part: pd.DataFrame) -> None:
-        self._f.write(frame_csv(part.reindex(columns=plan.columns)))
+        self._f.write(self.text(plan, part))
+
+    def put(self, data: bytes) -> None:
+        self._f.write(data)
 
     def close(self) -> None:
         self._f.close()

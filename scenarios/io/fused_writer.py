@@ -334,7 +334,7 @@ def write_fused(
                         advance(n)
                 assert plan is not None, "no rows"
                 if fused is None:  # fused now, after the plot rows: the smaller peak of memory
-                    groups = fused_groups(run.plots, run.labels, sensors)
+                    groups = fused_groups(run.plots, run.labels, sensors, threads=True)
                     if release:  # the kept plots are fused: gone before the groups are joined
                         run.plots = run.labels = None
                         release_memory()

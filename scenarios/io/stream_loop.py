@@ -33,6 +33,7 @@ from mudeca.bias.alignment import median_intervals
 from mudeca.bias.fusion import weighted_fusion
 from mudeca.bias.loop import MuDecaLoop
 from mudeca.bias.relative import RelativeBias
+from mudeca.scenarios.io.background import Background
 from mudeca.scenarios.io.checks import PathArg, source_name
 from mudeca.scenarios.io.errors import InputWarning
 from mudeca.scenarios.io.fused import fused_rows
@@ -47,6 +48,8 @@ __all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "fused_groups", "r
 
 #: Plots fused per call of :func:`~mudeca.bias.fusion.weighted_fusion` (whole tracks).
 FUSE_GROUP_PLOTS = 250_000
+#: Fewest plots on tracks fused in two groups side by side (``fused_groups(threads=True)``).
+PARALLEL_FUSE_PLOTS = 20_000
 
 
 @dataclass
@@ -240,12 +243,18 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
 
 
 def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: SensorSet,
-                 group_plots: int | None = None) -> list[pd.DataFrame]:
+                 group_plots: int | None = None, threads: bool = False) -> list[pd.DataFrame]:
     """The fused rows of each group of tracks (:func:`fused_frame` before it puts them in
     order): one frame with ``kind`` when one group holds every track, else one frame per
-    group without it, for :func:`sorted_concat`."""
+    group without it, for :func:`sorted_concat`.
+
+    With ``threads``, two groups are fused at a time, one on a worker thread (and
+    the tracks of :data:`PARALLEL_FUSE_PLOTS` plots or more make two groups at least).
+    """
     group_plots = FUSE_GROUP_PLOTS if group_plots is None else group_plots
     good = np.flatnonzero(labels >= 0)
+    if threads and good.size >= PARALLEL_FUSE_PLOTS:
+        group_plots = min(group_plots, (good.size + 1) // 2)
     if good.size <= group_plots:
         return [fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))]
     med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
@@ -254,14 +263,29 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
     lab = labels[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])  # first plot of each track
     ends = np.r_[starts[1:], lab.size]
-    frames, a = [], 0
+
+    def fuse(a: int, b: int) -> pd.DataFrame:
+        idx = np.sort(order[starts[a]:ends[b - 1]])
+        return weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors, None,
+                               intervals=med).to_frame()
+
+    spans, a = [], 0
     while a < starts.size:  # whole tracks, about group_plots plots per group
         b = int(np.searchsorted(ends, starts[a] + group_plots, "right"))
         b = max(b, a + 1)
-        idx = np.sort(order[starts[a]:ends[b - 1]])
-        frames.append(weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors, None,
-                                      intervals=med).to_frame())
+        spans.append((a, b))
         a = b
+    if not threads or len(spans) < 2:
+        return [fuse(a, b) for a, b in spans]
+    frames: list[Any] = []
+    with Background(depth=1, name="mudeca-fuse") as bg:
+        for k in range(0, len(spans), 2):
+            if k + 1 < len(spans):
+                frames.append(bg.submit(fuse, *spans[k]))
+                frames.append(fuse(*spans[k + 1]))
+                frames[-2] = frames[-2].result()
+            else:
+                frames.append(fuse(*spans[k]))
     return frames
 
 

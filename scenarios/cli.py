@@ -390,16 +390,19 @@ def cmd_fuse(args: argparse.Namespace) -> int:
     kinds = None  # CSV to Parquet: the carried columns' types, seen while reading
     if _table_format(args.out) == "parquet" and _table_format(args.plots) == "csv":
         kinds = CarriedKinds()
-    watch = ChunkWatch(kinds)  # and a table of one chunk, written without reading it again
+    # and a table of one chunk, written without reading it again (its writer work begun)
+    watch = ChunkWatch(kinds, args.out)
     try:
         table, res = _streamed_loop(args, sensors, keep=True, notes=notes, kinds=watch)
     except BaseException:
+        watch.close(cancel=True)  # the read failed: the work beside it is not waited for
         if kinds is not None:
-            kinds.close(cancel=True)  # the read failed: its checks are not waited for
+            kinds.close(cancel=True)
         raise
     with progress_bar(res.rows, f"write {args.out}", "rows", args.quiet) as bar:
         write_fused(args.out, args.plots, res, sensors, kinds=kinds,
                     chunks=[table] if table is not None else watch.chunks(),
+                    prepared=watch.prepared() if table is None else None,
                     advance=bar.update, release=table is None)
     n_fused = res.n_fused or 0
     page = (write_report(args, table, sensors, res.labels, res.plots.z, res.estimate,

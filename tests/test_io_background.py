@@ -96,3 +96,19 @@ def test_a_check_failure_beside_the_loop_is_the_commands_error(plots, tmp_path, 
     assert len(err) == 1 and err[0].startswith("mudeca fuse: error: ")
     assert err[0].endswith("Input/output error")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("out", ["f.csv", "f.parquet"])
+def test_a_failure_of_the_writers_work_beside_the_loop_is_the_commands_error(
+        plots, tmp_path, monkeypatch, capsys, out):
+    def fail(*_a, **_k):
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(fused_writer, "_plain_lines" if out.endswith(".csv") else "_carried",
+                        fail)
+    rc = main(["fuse", str(plots / "plots.csv"), "--sensors", str(plots / "sensors.toml"),
+               "--out", str(tmp_path / out), "--quiet"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith("Input/output error")
+    assert list(tmp_path.iterdir()) == []

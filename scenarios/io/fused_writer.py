@@ -149,6 +149,12 @@ class CarriedKinds:
             self._bg = Background(depth=2, name="mudeca-kinds")
         self._bg.submit(self._add, read.frame, read.cells)
 
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run ``fn(*args)`` on the checks' thread, after the chunks' checks (a Future)."""
+        if self._bg is None:
+            self._bg = Background(depth=2, name="mudeca-kinds")
+        return self._bg.submit(fn, *args)
+
     def _add(self, frame: pd.DataFrame, cells: Any) -> None:
         for c, s in carried_columns(RawRows(frame, cells)).items():
             self._seen.setdefault(str(c), set()).add(str(s.dtype))
@@ -167,6 +173,10 @@ class CarriedKinds:
     def kinds(self) -> dict[str, str]:
         """Per column, the carried type (``object``: carried as text)."""
         self.close()
+        return self.seen()
+
+    def seen(self) -> dict[str, str]:
+        """:meth:`kinds` of the chunks checked so far (on the checks' thread: no wait)."""
         out = {}
         for c, ks in self._seen.items():
             if len(ks) == 1:
@@ -188,21 +198,31 @@ class ChunkWatch:
     of one chunk without reading it again (a longer table is read again chunk
     by chunk: only its first chunk is ever held here, until the second comes).
 
+    With ``out`` (the output table), the writer's work on the first chunk that
+    needs no loop result (its carried columns, or its lines as they are in the
+    file) is done on a worker thread while the loop runs (:meth:`prepared`).
+
     Parameters
     ----------
     kinds : CarriedKinds, optional
         Also shown every chunk (CSV to Parquet).
+    out : str or path-like, optional
+        The output table.
     """
 
-    def __init__(self, kinds: CarriedKinds | None = None) -> None:
+    def __init__(self, kinds: CarriedKinds | None = None, out: PathArg | None = None) -> None:
         self.kinds = kinds
         self._chunk: Any = None
         self._seen = 0
+        self._fmt = None if out is None else _table_format(out)
+        self._prep: Any = None  # the first chunk's writer work (a Future)
+        self._bg: Background | None = None
 
     def reset(self) -> None:
         """Forget the chunks seen (the table is read again)."""
         if self.kinds is not None:
             self.kinds.reset()
+        self.close(cancel=True)
         self._chunk, self._seen = None, 0
 
     def add(self, read: Any) -> None:
@@ -211,6 +231,40 @@ class ChunkWatch:
             self.kinds.add(read)
         self._seen += 1
         self._chunk = read if self._seen == 1 else None
+        self._prep = None
+        if self._seen == 1 and self._fmt is not None and len(read.frame):
+            if self.kinds is not None:  # after the chunk's check, on its thread
+                self._prep = self.kinds.submit(self._prepare, read)
+            else:
+                self._bg = Background(depth=1, name="mudeca-prepare")
+                self._prep = self._bg.submit(self._prepare, read)
+
+    def _prepare(self, read: Any) -> tuple[str, Any]:
+        if self._fmt == "parquet":
+            return "frame", _carried(read, None if self.kinds is None else self.kinds.seen())
+        lines = None
+        cells = read.cells
+        if not set(_ADDED) & {str(c) for c in read.frame.columns} and cells is not None \
+                and cells.fmt == "csv":
+            lines = _plain_lines(data_lines(cells.data), len(read.frame), read.frame.shape[1])
+        return ("lines", lines) if lines is not None else ("frame", _carried(read, None))
+
+    def prepared(self) -> tuple[str, Any] | None:
+        """The writer's work on the table's one chunk (``("lines", Arrow strings)`` or
+        ``("frame", carried columns)``), or None; raises that work's exception."""
+        prep, self._prep = self._prep, None
+        try:
+            return prep.result() if prep is not None and self.chunks() is not None else None
+        finally:
+            self.close()
+
+    def close(self, cancel: bool = False) -> None:
+        """Stop the worker thread of :meth:`prepared` (``cancel``: without its work)."""
+        bg, self._bg = self._bg, None
+        if cancel:
+            self._prep = None
+        if bg is not None:
+            bg.close(cancel=cancel)
 
     def chunks(self) -> list[Any] | None:
         """The table's one chunk, or None (more than one: read the table again)."""
@@ -254,6 +308,7 @@ def write_fused(
     kinds: CarriedKinds | None = None,
     advance: Callable[[int], object] | None = None,
     release: bool = False,
+    prepared: tuple[str, Any] | None = None,
 ) -> int:
     """Write the ``fuse`` table of a run to ``out`` (CSV or Parquet by extension).
 
@@ -276,6 +331,9 @@ def write_fused(
         loop read the table (otherwise the table is read once more for them).
     advance : callable, optional
         Progress: called with the plot rows written.
+    prepared : tuple, optional
+        With ``chunks`` of one chunk: :meth:`ChunkWatch.prepared`, the writer's
+        work on it done already.
     release : bool
         When the run has no fused rows yet (``stream_loop(..., fuse=False)``):
         drop its plots and labels once they are fused (``run.plots`` and
@@ -327,6 +385,7 @@ def write_fused(
                     row0, pos = row0 + n, pos + k
                     if plan is None:
                         plan = _Plan([str(c) for c in read.frame.columns], template)
+                        sink.prep = prepared if chunks is not None else None
                         bg.submit(sink.begin, plan, read, template, kinds, valid, zc, lab, i3)
                     bg.submit(sink.plots, plan, read, kinds, valid, zc, lab, i3)
                     written += n
@@ -357,6 +416,7 @@ def write_fused(
 class _CsvSink:
     def __init__(self, path: Any) -> None:
         self._f = open(path, "wb")  # noqa: SIM115 (closed by close())
+        self.prep: tuple[str, Any] | None = None  # the first chunk's, prepared
 
     def begin(self, plan: _Plan, read: Any, *_: Any) -> None:
         self._f.write(header_csv(plan.columns))
@@ -364,12 +424,16 @@ class _CsvSink:
     def plots(self, plan: _Plan, read: Any, kinds: Any, valid: np.ndarray, zc: np.ndarray,
               lab: np.ndarray, is3: np.ndarray) -> None:
         n = len(read.frame)
-        lines = None
+        lines = carried = None
         cells = read.cells
-        if plan.fast_csv and cells is not None and cells.fmt == "csv":
+        prep, self.prep = self.prep, None
+        if prep is not None:  # ChunkWatch.prepared
+            lines, carried = (prep[1], None) if prep[0] == "lines" else (None, prep[1])
+        elif plan.fast_csv and cells is not None and cells.fmt == "csv":
             lines = _plain_lines(data_lines(cells.data), n, read.frame.shape[1])
         if lines is None:
-            frame = plot_rows(_carried(read, None), valid, zc, lab, is3)
+            frame = plot_rows(carried if carried is not None else _carried(read, None), valid,
+                              zc, lab, is3)
             frame = frame.reindex(columns=plan.columns)
             self._f.write(frame_csv(frame))
             return
@@ -399,13 +463,16 @@ class _ParquetSink:
         self._w = None
         self._schema = None
         self._first: pd.DataFrame | None = None
+        self.prep: tuple[str, Any] | None = None  # the first chunk's, prepared
 
     def begin(self, plan: _Plan, read: Any, fused: pd.DataFrame, kinds: Any, valid: np.ndarray,
               zc: np.ndarray, lab: np.ndarray, is3: np.ndarray) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        first = nullable_ints(plot_rows(_carried(read, kinds), valid, zc, lab, is3))
+        prep, self.prep = self.prep, None
+        carried = prep[1] if prep is not None else _carried(read, kinds)
+        first = nullable_ints(plot_rows(carried, valid, zc, lab, is3))
         self._first = first
         plan.fix_types(first, fused)
         template = plan.cast(pd.concat([nullable_ints(first.head(2)), nullable_ints(fused.head(2))],

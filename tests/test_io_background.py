@@ -112,3 +112,15 @@ def test_a_failure_of_the_writers_work_beside_the_loop_is_the_commands_error(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].endswith("Input/output error")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_without_threads_the_jobs_run_as_submitted_on_the_calling_thread(monkeypatch):
+    from mudeca.scenarios.io.background import THREADS_ENV
+
+    monkeypatch.setenv(THREADS_ENV, "0")
+    seen = []
+    with Background(depth=2) as bg:
+        fut = bg.submit(lambda: seen.append(threading.get_ident()) or 7)
+        assert seen == [threading.get_ident()] and fut.result() == 7
+        with pytest.raises(ValueError, match="now"):
+            bg.submit(int, "now")

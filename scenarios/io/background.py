@@ -7,17 +7,23 @@ fusion on the main thread.  :class:`Background` keeps at most ``depth`` jobs
 queued (the memory of a few chunks); an exception raised by a job is raised
 again, the same exception, by the next :meth:`~Background.submit` or by
 :meth:`~Background.wait` -- the jobs after it are not run, and nothing waits on
-a job that will never run.
+a job that will never run.  ``MUDECA_IO_THREADS=0`` (:data:`THREADS_ENV`) runs
+every job on the calling thread as it is submitted (a loaded machine, where a
+second thread finds no free core, gains nothing from it).
 """
 
 from __future__ import annotations
 
+import os
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-__all__ = ["Background"]
+__all__ = ["THREADS_ENV", "Background"]
+
+#: Environment variable: ``0`` runs the jobs on the calling thread, as they are submitted.
+THREADS_ENV = "MUDECA_IO_THREADS"
 
 
 class Background:
@@ -34,7 +40,9 @@ class Background:
     """
 
     def __init__(self, depth: int = 2, name: str = "mudeca-io") -> None:
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        inline = os.environ.get(THREADS_ENV, "1") == "0"
+        self._pool = None if inline else ThreadPoolExecutor(max_workers=1,
+                                                            thread_name_prefix=name)
         self._pending: deque[Future] = deque()
         self._depth = max(1, depth)
         self._failed = False
@@ -52,6 +60,10 @@ class Background:
         """Queue ``fn(*args)``; first raise a finished job's exception, if any."""
         while self._pending and (self._pending[0].done() or len(self._pending) >= self._depth):
             self._pending.popleft().result()
+        if self._pool is None:  # $MUDECA_IO_THREADS=0: run here and now
+            fut: Future = Future()
+            fut.set_result(fn(*args))
+            return fut
         fut = self._pool.submit(self._run, fn, args)
         self._pending.append(fut)
         return fut
@@ -68,7 +80,8 @@ class Background:
             for f in self._pending:
                 f.cancel()
             self._pending.clear()
-        self._pool.shutdown(wait=True)
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
 
     def __enter__(self) -> Background:
         return self

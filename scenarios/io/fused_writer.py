@@ -395,8 +395,9 @@ def write_fused(
                 if fused is None:  # fused now, after the plot rows: the smaller peak of memory
                     groups = fused_groups(run.plots, run.labels, sensors, threads=True)
                     if release:  # the kept plots are fused: gone before the groups are joined
+                        n_kept = len(run.labels)
                         run.plots = run.labels = None
-                        release_memory()
+                        release_memory(n_kept)
                     fused = groups[0] if len(groups) == 1 else sorted_concat(groups)
                 run.n_fused = len(fused)
                 for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):

@@ -48,6 +48,8 @@ __all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "fused_groups", "r
 
 #: Plots fused per call of :func:`~mudeca.bias.fusion.weighted_fusion` (whole tracks).
 FUSE_GROUP_PLOTS = 250_000
+#: Fewest plots whose memory :func:`release_memory` gives back.
+RELEASE_MIN_PLOTS = 1_000_000
 #: Fewest plots on tracks fused in two groups side by side (``fused_groups(threads=True)``).
 PARALLEL_FUSE_PLOTS = 20_000
 
@@ -173,7 +175,7 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
         feed(batcher.add(a, seq))
     feed(batcher.finish())
     est = loop.finish()
-    release_memory()  # what reading took, before the per-plot arrays are used
+    release_memory(n_plots)  # what reading took, before the per-plot arrays are used
     if not keep:
         ids = np.fromiter(counts, dtype=np.int64, count=len(counts))
         ok = loop.confirmed(ids) >= 0
@@ -200,8 +202,14 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
                         plots=plots, labels=labels, fused=fused, n_fused=n_fused)
 
 
-def release_memory() -> None:
-    """Give freed memory back to the system (Arrow's pool, and glibc's heap where it is)."""
+def release_memory(plots: int | None = None) -> None:
+    """Give freed memory back to the system (Arrow's pool, and glibc's heap where it is).
+
+    With ``plots`` below :data:`RELEASE_MIN_PLOTS`, nothing: the little memory of a
+    short table is not worth the time (the heap walked, its pages faulted in again).
+    """
+    if plots is not None and plots < RELEASE_MIN_PLOTS:
+        return
     import ctypes
 
     import pyarrow as pa

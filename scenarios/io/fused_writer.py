@@ -19,6 +19,13 @@ a chunk whose lines are plain (no quotes, no space after a comma, no CR, every
 line with every field) is carried through line by line as it is in the file,
 which is the text the whole-table writer gives (it carries a CSV's cells as
 their exact text).
+
+Threads (:class:`~mudeca.scenarios.io.background.Background`; none with
+``MUDECA_IO_THREADS=0``): the carried columns' checks and the first chunk's
+work that needs no loop result run beside the loop; the writing (texts, Arrow
+tables, the file) runs on a worker thread beside the fusion; the fused rows'
+CSV text is made half on each thread.  A failure on a thread is raised in the
+main thread as it was raised, and the output is not left behind.
 """
 
 from __future__ import annotations

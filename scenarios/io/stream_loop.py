@@ -256,13 +256,15 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
     order): one frame with ``kind`` when one group holds every track, else one frame per
     group without it, for :func:`sorted_concat`.
 
-    With ``threads``, two groups are fused at a time, one on a worker thread (and
-    the tracks of :data:`PARALLEL_FUSE_PLOTS` plots or more make two groups at least).
+    With ``threads``, tracks of :data:`PARALLEL_FUSE_PLOTS` plots or more that
+    would be one group make two, fused side by side, one on a worker thread (the
+    memory of one group; more groups are fused one at a time).
     """
     group_plots = FUSE_GROUP_PLOTS if group_plots is None else group_plots
     good = np.flatnonzero(labels >= 0)
-    if threads and good.size >= PARALLEL_FUSE_PLOTS:
-        group_plots = min(group_plots, (good.size + 1) // 2)
+    threads = threads and PARALLEL_FUSE_PLOTS <= good.size <= group_plots
+    if threads:
+        group_plots = (good.size + 1) // 2
     if good.size <= group_plots:
         return [fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))]
     med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
@@ -283,18 +285,12 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
         b = max(b, a + 1)
         spans.append((a, b))
         a = b
-    if not threads or len(spans) < 2:
+    if not threads or len(spans) != 2:
         return [fuse(a, b) for a, b in spans]
-    frames: list[Any] = []
     with Background(depth=1, name="mudeca-fuse") as bg:
-        for k in range(0, len(spans), 2):
-            if k + 1 < len(spans):
-                frames.append(bg.submit(fuse, *spans[k]))
-                frames.append(fuse(*spans[k + 1]))
-                frames[-2] = frames[-2].result()
-            else:
-                frames.append(fuse(*spans[k]))
-    return frames
+        first = bg.submit(fuse, *spans[0])
+        second = fuse(*spans[1])
+        return [first.result(), second]
 
 
 def sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:

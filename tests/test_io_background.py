@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -124,3 +125,25 @@ def test_without_threads_the_jobs_run_as_submitted_on_the_calling_thread(monkeyp
         assert seen == [threading.get_ident()] and fut.result() == 7
         with pytest.raises(ValueError, match="now"):
             bg.submit(int, "now")
+
+
+def test_fused_rows_in_two_groups_side_by_side_are_one_calls(plots, monkeypatch):
+    from mudeca.bias.fusion import weighted_fusion
+    from mudeca.bias.loop import MuDecaLoop, loop_estimator
+    from mudeca.scenarios.io import read_sensors, stream_loop
+    from mudeca.scenarios.io.fused import fused_rows
+
+    sensors = read_sensors(plots / "sensors.toml")
+    res = stream_loop.stream_loop(
+        plots / "plots.csv", sensors,
+        lambda: MuDecaLoop(sensors, loop_estimator("gls", sensors), None), keep=True)
+    one = fused_rows(weighted_fusion(res.plots, res.labels, sensors, None))
+    monkeypatch.setattr(stream_loop, "PARALLEL_FUSE_PLOTS", 10)
+    groups = stream_loop.fused_groups(res.plots, res.labels, sensors, threads=True)
+    assert len(groups) == 2
+    pd.testing.assert_frame_equal(stream_loop.sorted_concat(groups), one)
+    one_track = np.where(res.labels == res.labels[res.labels >= 0][0], res.labels, -1)
+    alone = stream_loop.fused_groups(res.plots, one_track, sensors, threads=True)
+    assert len(alone) == 1
+    pd.testing.assert_frame_equal(
+        alone[0], fused_rows(weighted_fusion(res.plots, one_track, sensors, None)))

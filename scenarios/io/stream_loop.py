@@ -265,7 +265,7 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
     threads = threads and PARALLEL_FUSE_PLOTS <= good.size <= group_plots
     if threads:
         group_plots = (good.size + 1) // 2
-    if good.size <= group_plots:
+    if good.size <= group_plots or (threads and np.unique(labels[good]).size < 2):
         return [fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))]
     med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
     order = good[np.argsort(labels[good], kind="stable")]
@@ -283,9 +283,13 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
     while a < starts.size:  # whole tracks, about group_plots plots per group
         b = int(np.searchsorted(ends, starts[a] + group_plots, "right"))
         b = max(b, a + 1)
+        if threads:  # two groups: the tracks to about half the plots, and the others
+            b = min(b, starts.size - 1)
+            spans += [(0, b), (b, starts.size)]
+            break
         spans.append((a, b))
         a = b
-    if not threads or len(spans) != 2:
+    if len(spans) != 2 or not threads:
         return [fuse(a, b) for a, b in spans]
     with Background(depth=1, name="mudeca-fuse") as bg:
         first = bg.submit(fuse, *spans[0])

@@ -19,6 +19,13 @@ a chunk whose lines are plain (no quotes, no space after a comma, no CR, every
 line with every field) is carried through line by line as it is in the file,
 which is the text the whole-table writer gives (it carries a CSV's cells as
 their exact text).
+
+Threads (:class:`~mudeca.scenarios.io.background.Background`; none with
+``MUDECA_IO_THREADS=0``): the carried columns' checks and the first chunk's
+work that needs no loop result run beside the loop; the writing (texts, Arrow
+tables, the file) runs on a worker thread beside the fusion; the fused rows'
+CSV text is made half on each thread.  A failure on a thread is raised in the
+main thread as it was raised, and the output is not left behind.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from mudeca.scenarios.io.background import Background
 from mudeca.scenarios.io.checks import PathArg, atomic_output
 from mudeca.scenarios.io.csv_text import frame_csv, header_csv, int_texts, join_rows
 from mudeca.scenarios.io.float_text import float_texts
@@ -135,18 +143,47 @@ class CarriedKinds:
 
     def __init__(self) -> None:
         self._seen: dict[str, set[str]] = {}
+        self._bg: Background | None = None  # the chunks' checks, beside the loop
 
     def reset(self) -> None:
         """Forget the chunks seen (the table is read again)."""
+        self.close()
         self._seen = {}
 
     def add(self, read: Any) -> None:
-        """Take a chunk (an object with ``frame`` and ``cells``)."""
-        for c, s in carried_columns(RawRows(read.frame, read.cells)).items():
+        """Take a chunk (an object with ``frame`` and ``cells``), checked on a worker thread."""
+        if self._bg is None:
+            self._bg = Background(depth=2, name="mudeca-kinds")
+        self._bg.submit(self._add, read.frame, read.cells)
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run ``fn(*args)`` on the checks' thread, after the chunks' checks (a Future)."""
+        if self._bg is None:
+            self._bg = Background(depth=2, name="mudeca-kinds")
+        return self._bg.submit(fn, *args)
+
+    def _add(self, frame: pd.DataFrame, cells: Any) -> None:
+        for c, s in carried_columns(RawRows(frame, cells)).items():
             self._seen.setdefault(str(c), set()).add(str(s.dtype))
+
+    def close(self, cancel: bool = False) -> None:
+        """Wait for the checks of the chunks taken (raising a check's exception); with
+        ``cancel`` (the read failed), drop those not started instead."""
+        bg, self._bg = self._bg, None
+        if bg is not None:
+            try:
+                if not cancel:
+                    bg.wait()
+            finally:
+                bg.close(cancel=True)
 
     def kinds(self) -> dict[str, str]:
         """Per column, the carried type (``object``: carried as text)."""
+        self.close()
+        return self.seen()
+
+    def seen(self) -> dict[str, str]:
+        """:meth:`kinds` of the chunks checked so far (on the checks' thread: no wait)."""
         out = {}
         for c, ks in self._seen.items():
             if len(ks) == 1:
@@ -168,21 +205,31 @@ class ChunkWatch:
     of one chunk without reading it again (a longer table is read again chunk
     by chunk: only its first chunk is ever held here, until the second comes).
 
+    With ``out`` (the output table), the writer's work on the first chunk that
+    needs no loop result (its carried columns, or its lines as they are in the
+    file) is done on a worker thread while the loop runs (:meth:`prepared`).
+
     Parameters
     ----------
     kinds : CarriedKinds, optional
         Also shown every chunk (CSV to Parquet).
+    out : str or path-like, optional
+        The output table.
     """
 
-    def __init__(self, kinds: CarriedKinds | None = None) -> None:
+    def __init__(self, kinds: CarriedKinds | None = None, out: PathArg | None = None) -> None:
         self.kinds = kinds
         self._chunk: Any = None
         self._seen = 0
+        self._fmt = None if out is None else _table_format(out)
+        self._prep: Any = None  # the first chunk's writer work (a Future)
+        self._bg: Background | None = None
 
     def reset(self) -> None:
         """Forget the chunks seen (the table is read again)."""
         if self.kinds is not None:
             self.kinds.reset()
+        self.close(cancel=True)
         self._chunk, self._seen = None, 0
 
     def add(self, read: Any) -> None:
@@ -191,6 +238,40 @@ class ChunkWatch:
             self.kinds.add(read)
         self._seen += 1
         self._chunk = read if self._seen == 1 else None
+        self._prep = None
+        if self._seen == 1 and self._fmt is not None and len(read.frame):
+            if self.kinds is not None:  # after the chunk's check, on its thread
+                self._prep = self.kinds.submit(self._prepare, read)
+            else:
+                self._bg = Background(depth=1, name="mudeca-prepare")
+                self._prep = self._bg.submit(self._prepare, read)
+
+    def _prepare(self, read: Any) -> tuple[str, Any]:
+        if self._fmt == "parquet":
+            return "frame", _carried(read, None if self.kinds is None else self.kinds.seen())
+        lines = None
+        cells = read.cells
+        if not set(_ADDED) & {str(c) for c in read.frame.columns} and cells is not None \
+                and cells.fmt == "csv":
+            lines = _plain_lines(data_lines(cells.data), len(read.frame), read.frame.shape[1])
+        return ("lines", lines) if lines is not None else ("frame", _carried(read, None))
+
+    def prepared(self) -> tuple[str, Any] | None:
+        """The writer's work on the table's one chunk (``("lines", Arrow strings)`` or
+        ``("frame", carried columns)``), or None; raises that work's exception."""
+        prep, self._prep = self._prep, None
+        try:
+            return prep.result() if prep is not None and self.chunks() is not None else None
+        finally:
+            self.close()
+
+    def close(self, cancel: bool = False) -> None:
+        """Stop the worker thread of :meth:`prepared` (``cancel``: without its work)."""
+        bg, self._bg = self._bg, None
+        if cancel:
+            self._prep = None
+        if bg is not None:
+            bg.close(cancel=cancel)
 
     def chunks(self) -> list[Any] | None:
         """The table's one chunk, or None (more than one: read the table again)."""
@@ -234,6 +315,7 @@ def write_fused(
     kinds: CarriedKinds | None = None,
     advance: Callable[[int], object] | None = None,
     release: bool = False,
+    prepared: tuple[str, Any] | None = None,
 ) -> int:
     """Write the ``fuse`` table of a run to ``out`` (CSV or Parquet by extension).
 
@@ -256,6 +338,9 @@ def write_fused(
         loop read the table (otherwise the table is read once more for them).
     advance : callable, optional
         Progress: called with the plot rows written.
+    prepared : tuple, optional
+        With ``chunks`` of one chunk: :meth:`ChunkWatch.prepared`, the writer's
+        work on it done already.
     release : bool
         When the run has no fused rows yet (``stream_loop(..., fuse=False)``):
         drop its plots and labels once they are fused (``run.plots`` and
@@ -293,34 +378,44 @@ def write_fused(
     with atomic_output(out) as tmp:
         sink = _ParquetSink(tmp) if parquet else _CsvSink(tmp)
         try:
-            row0 = pos = 0
-            plan: _Plan | None = None
-            for read in reads():
-                n = len(read.frame)
-                valid = run.valid[row0:row0 + n]
-                k = int(valid.sum())
-                zc, lab, i3 = (run.plots.z[pos:pos + k], run.labels[pos:pos + k],
-                               is3[pos:pos + k])
-                row0, pos = row0 + n, pos + k
-                if plan is None:
-                    plan = _Plan([str(c) for c in read.frame.columns], template)
-                    sink.begin(plan, read, template, kinds, valid, zc, lab, i3)
-                sink.plots(plan, read, kinds, valid, zc, lab, i3)
-                written += n
-                if advance is not None:
-                    advance(n)
-            assert plan is not None, "no rows"
-            if fused is None:  # fused now, after the plot rows: the smaller peak of memory
-                groups = fused_groups(run.plots, run.labels, sensors)
-                if release:  # the kept plots are fused: gone before the groups are joined
-                    run.plots = run.labels = None
-                    release_memory()
-                fused = groups[0] if len(groups) == 1 else sorted_concat(groups)
-            run.n_fused = len(fused)
-            for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
-                part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]
-                sink.fused(plan, part)
-                written += len(part)
+            # the sink's work (texts, Arrow tables, the file) on the worker thread, the
+            # fusion here meanwhile; the fused rows' CSV text half here, half there
+            with Background(depth=2) as bg:
+                row0 = pos = 0
+                plan: _Plan | None = None
+                for read in reads():
+                    n = len(read.frame)
+                    valid = run.valid[row0:row0 + n]
+                    k = int(valid.sum())
+                    zc, lab, i3 = (run.plots.z[pos:pos + k], run.labels[pos:pos + k],
+                                   is3[pos:pos + k])
+                    row0, pos = row0 + n, pos + k
+                    if plan is None:
+                        plan = _Plan([str(c) for c in read.frame.columns], template)
+                        sink.prep = prepared if chunks is not None else None
+                        bg.submit(sink.begin, plan, read, template, kinds, valid, zc, lab, i3)
+                    bg.submit(sink.plots, plan, read, kinds, valid, zc, lab, i3)
+                    written += n
+                    if advance is not None:
+                        advance(n)
+                assert plan is not None, "no rows"
+                if fused is None:  # fused now, after the plot rows: the smaller peak of memory
+                    groups = fused_groups(run.plots, run.labels, sensors, threads=True)
+                    if release:  # the kept plots are fused: gone before the groups are joined
+                        n_kept = len(run.labels)
+                        run.plots = run.labels = None
+                        release_memory(n_kept)
+                    fused = groups[0] if len(groups) == 1 else sorted_concat(groups)
+                run.n_fused = len(fused)
+                for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
+                    part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]
+                    if parquet or len(part) < 2:
+                        bg.submit(sink.fused, plan, part)
+                    else:
+                        half = len(part) // 2
+                        bg.submit(sink.fused, plan, part.iloc[:half])
+                        bg.submit(sink.put, _CsvSink.text(plan, part.iloc[half:]))
+                    written += len(part)
         finally:
             sink.close()
     return written
@@ -329,6 +424,7 @@ def write_fused(
 class _CsvSink:
     def __init__(self, path: Any) -> None:
         self._f = open(path, "wb")  # noqa: SIM115 (closed by close())
+        self.prep: tuple[str, Any] | None = None  # the first chunk's, prepared
 
     def begin(self, plan: _Plan, read: Any, *_: Any) -> None:
         self._f.write(header_csv(plan.columns))
@@ -336,12 +432,16 @@ class _CsvSink:
     def plots(self, plan: _Plan, read: Any, kinds: Any, valid: np.ndarray, zc: np.ndarray,
               lab: np.ndarray, is3: np.ndarray) -> None:
         n = len(read.frame)
-        lines = None
+        lines = carried = None
         cells = read.cells
-        if plan.fast_csv and cells is not None and cells.fmt == "csv":
+        prep, self.prep = self.prep, None
+        if prep is not None:  # ChunkWatch.prepared
+            lines, carried = (prep[1], None) if prep[0] == "lines" else (None, prep[1])
+        elif plan.fast_csv and cells is not None and cells.fmt == "csv":
             lines = _plain_lines(data_lines(cells.data), n, read.frame.shape[1])
         if lines is None:
-            frame = plot_rows(_carried(read, None), valid, zc, lab, is3)
+            frame = plot_rows(carried if carried is not None else _carried(read, None), valid,
+                              zc, lab, is3)
             frame = frame.reindex(columns=plan.columns)
             self._f.write(frame_csv(frame))
             return
@@ -350,8 +450,16 @@ class _CsvSink:
                 int_texts(track), *[""] * plan.fused_only]
         self._f.write(join_rows(cols, n))
 
+    @staticmethod
+    def text(plan: _Plan, part: pd.DataFrame) -> bytes:
+        """Fused rows as CSV lines."""
+        return frame_csv(part.reindex(columns=plan.columns))
+
     def fused(self, plan: _Plan, part: pd.DataFrame) -> None:
-        self._f.write(frame_csv(part.reindex(columns=plan.columns)))
+        self._f.write(self.text(plan, part))
+
+    def put(self, data: bytes) -> None:
+        self._f.write(data)
 
     def close(self) -> None:
         self._f.close()
@@ -363,13 +471,16 @@ class _ParquetSink:
         self._w = None
         self._schema = None
         self._first: pd.DataFrame | None = None
+        self.prep: tuple[str, Any] | None = None  # the first chunk's, prepared
 
     def begin(self, plan: _Plan, read: Any, fused: pd.DataFrame, kinds: Any, valid: np.ndarray,
               zc: np.ndarray, lab: np.ndarray, is3: np.ndarray) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        first = nullable_ints(plot_rows(_carried(read, kinds), valid, zc, lab, is3))
+        prep, self.prep = self.prep, None
+        carried = prep[1] if prep is not None else _carried(read, kinds)
+        first = nullable_ints(plot_rows(carried, valid, zc, lab, is3))
         self._first = first
         plan.fix_types(first, fused)
         template = plan.cast(pd.concat([nullable_ints(first.head(2)), nullable_ints(fused.head(2))],

@@ -33,6 +33,7 @@ from mudeca.bias.alignment import median_intervals
 from mudeca.bias.fusion import weighted_fusion
 from mudeca.bias.loop import MuDecaLoop
 from mudeca.bias.relative import RelativeBias
+from mudeca.scenarios.io.background import Background
 from mudeca.scenarios.io.checks import PathArg, source_name
 from mudeca.scenarios.io.errors import InputWarning
 from mudeca.scenarios.io.fused import fused_rows
@@ -47,6 +48,10 @@ __all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "fused_groups", "r
 
 #: Plots fused per call of :func:`~mudeca.bias.fusion.weighted_fusion` (whole tracks).
 FUSE_GROUP_PLOTS = 250_000
+#: Fewest plots whose memory :func:`release_memory` gives back.
+RELEASE_MIN_PLOTS = 1_000_000
+#: Fewest plots on tracks fused in two groups side by side (``fused_groups(threads=True)``).
+PARALLEL_FUSE_PLOTS = 20_000
 
 
 @dataclass
@@ -170,7 +175,7 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
         feed(batcher.add(a, seq))
     feed(batcher.finish())
     est = loop.finish()
-    release_memory()  # what reading took, before the per-plot arrays are used
+    release_memory(n_plots)  # what reading took, before the per-plot arrays are used
     if not keep:
         ids = np.fromiter(counts, dtype=np.int64, count=len(counts))
         ok = loop.confirmed(ids) >= 0
@@ -197,8 +202,14 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
                         plots=plots, labels=labels, fused=fused, n_fused=n_fused)
 
 
-def release_memory() -> None:
-    """Give freed memory back to the system (Arrow's pool, and glibc's heap where it is)."""
+def release_memory(plots: int | None = None) -> None:
+    """Give freed memory back to the system (Arrow's pool, and glibc's heap where it is).
+
+    With ``plots`` below :data:`RELEASE_MIN_PLOTS`, nothing: the little memory of a
+    short table is not worth the time (the heap walked, its pages faulted in again).
+    """
+    if plots is not None and plots < RELEASE_MIN_PLOTS:
+        return
     import ctypes
 
     import pyarrow as pa
@@ -240,13 +251,21 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
 
 
 def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: SensorSet,
-                 group_plots: int | None = None) -> list[pd.DataFrame]:
+                 group_plots: int | None = None, threads: bool = False) -> list[pd.DataFrame]:
     """The fused rows of each group of tracks (:func:`fused_frame` before it puts them in
     order): one frame with ``kind`` when one group holds every track, else one frame per
-    group without it, for :func:`sorted_concat`."""
+    group without it, for :func:`sorted_concat`.
+
+    With ``threads``, tracks of :data:`PARALLEL_FUSE_PLOTS` plots or more that
+    would be one group make two, fused side by side, one on a worker thread (the
+    memory of one group; more groups are fused one at a time).
+    """
     group_plots = FUSE_GROUP_PLOTS if group_plots is None else group_plots
     good = np.flatnonzero(labels >= 0)
-    if good.size <= group_plots:
+    threads = threads and PARALLEL_FUSE_PLOTS <= good.size <= group_plots
+    if threads:
+        group_plots = (good.size + 1) // 2
+    if good.size <= group_plots or (threads and np.unique(labels[good]).size < 2):
         return [fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))]
     med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
     order = good[np.argsort(labels[good], kind="stable")]
@@ -254,15 +273,28 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
     lab = labels[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])  # first plot of each track
     ends = np.r_[starts[1:], lab.size]
-    frames, a = [], 0
+
+    def fuse(a: int, b: int) -> pd.DataFrame:
+        idx = np.sort(order[starts[a]:ends[b - 1]])
+        return weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors, None,
+                               intervals=med).to_frame()
+
+    spans, a = [], 0
     while a < starts.size:  # whole tracks, about group_plots plots per group
         b = int(np.searchsorted(ends, starts[a] + group_plots, "right"))
         b = max(b, a + 1)
-        idx = np.sort(order[starts[a]:ends[b - 1]])
-        frames.append(weighted_fusion(_wide(plots.take(idx)), labels[idx], sensors, None,
-                                      intervals=med).to_frame())
+        if threads:  # two groups: the tracks to about half the plots, and the others
+            b = min(b, starts.size - 1)
+            spans += [(0, b), (b, starts.size)]
+            break
+        spans.append((a, b))
         a = b
-    return frames
+    if len(spans) != 2 or not threads:
+        return [fuse(a, b) for a, b in spans]
+    with Background(depth=1, name="mudeca-fuse") as bg:
+        first = bg.submit(fuse, *spans[0])
+        second = fuse(*spans[1])
+        return [first.result(), second]
 
 
 def sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:

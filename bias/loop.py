@@ -435,10 +435,11 @@ class MuDecaLoop:
             sub = PlotArrays(plots.time[unassigned], plots.sensor[unassigned], z[unassigned],
                              plots.altitude[unassigned], plots.row[unassigned])
             rot = self.sweep.rotating(s)
-            out[unassigned] = tt.initiate(
-                sub, self.sensors, speed_gate=rot,
+            out[unassigned] = tt.initiate_and_prune(
+                sub, self.sensors, t, speed_gate=rot,
                 confirm_m=c.initiator.confirm_m + (c.rotating_extra_hits if rot else 0))
-        tt.prune(t)
+        else:
+            tt.prune(t)
         return out
 
     # ---- streaming API -------------------------------------------------------

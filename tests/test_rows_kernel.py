@@ -45,3 +45,34 @@ def test_initiate_3d_matches_numpy_path(speed_gate, confirm_m, monkeypatch):
     np.testing.assert_array_equal(fast.ever_confirmed(np.arange(200)),
                                   ref.ever_confirmed(np.arange(200)))
     assert np.array_equal(fast.P, fast.P.swapaxes(1, 2))  # symmetrised
+
+
+@pytest.mark.parametrize("speed_gate,confirm_m", [(False, 3), (True, 1)])
+def test_initiate_and_prune_matches_numpy_path(speed_gate, confirm_m, monkeypatch):
+    """One compiled pass (prune's compaction with the new rows) gives initiate, then prune."""
+    sensors = _sensors()
+    plots, _ = _scene(sensors, duration=30.0)
+    tables = []
+    for use in (True, False):
+        monkeypatch.setattr(compiled, "USE", use)
+        tt = TrackTable(20.0, revisit=[4.8, np.nan])
+        ids, n = [], []
+        for lo in np.arange(0.0, 30.0, 2.5):
+            sub = plots.take(np.flatnonzero((plots.time >= lo) & (plots.time < lo + 2.5)))
+            tt.record_scan(np.arange(0, len(tt), 3), np.arange(1, len(tt), 2), 0)
+            before = len(tt)
+            ids.append(tt.initiate_and_prune(sub, sensors, lo + 2.5, speed_gate=speed_gate,
+                                             confirm_m=confirm_m))
+            n.append(before + len(sub) - len(tt))
+        tables.append((tt, ids, n))
+    (fast, fast_ids, fast_n), (ref, ref_ids, ref_n) = tables
+    assert fast_n == ref_n and sum(ref_n) > 10  # rows were deleted on the way
+    for a, b in zip(fast_ids, ref_ids, strict=True):
+        np.testing.assert_array_equal(a, b)
+    fa, ra = _arrays(fast), _arrays(ref)
+    for name in ROW_ARRAYS:
+        assert fa[name].dtype == ra[name].dtype, name
+        assert np.array_equal(fa[name], ra[name], equal_nan=True), name
+    assert fast.time == ref.time
+    np.testing.assert_array_equal(fast.ever_confirmed(np.arange(400)),
+                                  ref.ever_confirmed(np.arange(400)))

@@ -8,8 +8,11 @@ per call, here one compiled pass that returns the table's new arrays (new
 arrays, as ``np.concatenate`` gives: an array handed out before stays as it
 was).  The values are the numpy path's, bit for bit
 (``tests/test_rows_kernel.py``).  (The compaction of :meth:`TrackTable.prune
-<mudeca.tracker.tracks.TrackTable.prune>` stays numpy: handing sixteen arrays
-in and out of a kernel costs more than taking their rows.)
+<mudeca.tracker.tracks.TrackTable.prune>` on its own stays numpy: handing
+sixteen arrays in and out of a kernel costs more than taking their rows; but
+when a sector both starts and deletes tracks, the same pass compacts them:
+:meth:`TrackTable.initiate_and_prune
+<mudeca.tracker.tracks.TrackTable.initiate_and_prune>`.)
 
 The arrays, in this order (:data:`ROW_ARRAYS`): the filter's ``x``, ``P``, ``t``,
 then the table's :attr:`TrackTable._META <mudeca.tracker.tracks.TrackTable>`.
@@ -32,35 +35,41 @@ ROW_ARRAYS = ("x", "P", "t", "track_id", "status", "hits", "misses", "opportunit
               "last_checked", "speed_gated", "confirm_m")
 
 
-def _grow1(a, k):  # pragma: no cover - compiled
-    out = np.empty(a.shape[0] + k, dtype=a.dtype)
-    out[: a.shape[0]] = a
+def _grow1(a, keep, k):  # pragma: no cover - compiled
+    out = np.empty(keep.size + k, dtype=a.dtype)
+    for i in range(keep.size):
+        out[i] = a[keep[i]]
     return out
 
 
-def _grow2(a, k):  # pragma: no cover - compiled
-    out = np.empty((a.shape[0] + k, a.shape[1]), dtype=a.dtype)
-    out[: a.shape[0]] = a
+def _grow2(a, keep, k):  # pragma: no cover - compiled
+    out = np.empty((keep.size + k, a.shape[1]), dtype=a.dtype)
+    for i in range(keep.size):
+        out[i] = a[keep[i]]
     return out
 
 
-def _grow3(a, k):  # pragma: no cover - compiled
-    out = np.empty((a.shape[0] + k, a.shape[1], a.shape[2]), dtype=a.dtype)
-    out[: a.shape[0]] = a
+def _grow3(a, keep, k):  # pragma: no cover - compiled
+    out = np.empty((keep.size + k, a.shape[1], a.shape[2]), dtype=a.dtype)
+    for i in range(keep.size):
+        out[i] = a[keep[i]]
     return out
 
 
 def _append(x, P, t, track_id, status, hits, misses, opportunities, history, last_update,
             init_sensor, seen_by, last_seen, last_checked, speed_gated, confirm_m,
             z, s, time, positions, rotations, var, v_var, first_id, speed,
-            m):  # pragma: no cover - compiled
-    n, k = x.shape[0], z.shape[0]
+            m, keep):  # pragma: no cover - compiled
+    n, k = keep.size, z.shape[0]
     x0, P0 = _initial(z, s, positions, rotations, var, v_var)
-    xn, Pn, tn = _grow2(x, k), _grow3(P, k), _grow1(t, k)
-    ids, st, hi, mi = _grow1(track_id, k), _grow1(status, k), _grow1(hits, k), _grow1(misses, k)
-    op, hs, lu = _grow1(opportunities, k), _grow1(history, k), _grow1(last_update, k)
-    ini, sb, ls = _grow1(init_sensor, k), _grow1(seen_by, k), _grow2(last_seen, k)
-    lc, sg, cm = _grow2(last_checked, k), _grow1(speed_gated, k), _grow1(confirm_m, k)
+    xn, Pn, tn = _grow2(x, keep, k), _grow3(P, keep, k), _grow1(t, keep, k)
+    ids, st = _grow1(track_id, keep, k), _grow1(status, keep, k)
+    hi, mi = _grow1(hits, keep, k), _grow1(misses, keep, k)
+    op, hs = _grow1(opportunities, keep, k), _grow1(history, keep, k)
+    lu, ini = _grow1(last_update, keep, k), _grow1(init_sensor, keep, k)
+    sb, ls = _grow1(seen_by, keep, k), _grow2(last_seen, keep, k)
+    lc, sg = _grow2(last_checked, keep, k), _grow1(speed_gated, keep, k)
+    cm = _grow1(confirm_m, keep, k)
     for r in range(k):
         i = n + r
         for a in range(6):
@@ -94,7 +103,7 @@ _append = jit(_append)
 
 def append_3d(arrays: tuple[NDArray, ...], z: NDArray, sensor: NDArray, time: NDArray,
               sensors: SensorSet, v_var: float, first_id: int, speed_gate: bool,
-              confirm_m: int) -> tuple[NDArray, ...]:
+              confirm_m: int, keep: NDArray[np.intp] | None = None) -> tuple[NDArray, ...]:
     """The arrays (:data:`ROW_ARRAYS`) with one tentative track appended per plot of a
     3-D radar: what :meth:`TrackTable.initiate
     <mudeca.tracker.tracks.TrackTable.initiate>` appends
@@ -118,14 +127,21 @@ def append_3d(arrays: tuple[NDArray, ...], z: NDArray, sensor: NDArray, time: ND
     speed_gate : bool
     confirm_m : int
         The M of every new track (already clamped).
+    keep : ndarray of int, optional
+        The rows kept ahead of the new ones (ascending; default all): the table
+        compacted as :meth:`TrackTable.prune <mudeca.tracker.tracks.TrackTable.prune>`
+        does, in the same pass.
 
     Returns
     -------
     tuple of ndarray
         The new arrays, in the same order.
     """
+    if keep is None:
+        keep = np.arange(arrays[2].shape[0])
     _, _, positions, rotations, var = stacked(sensors)
     return _append(*arrays, np.ascontiguousarray(z, dtype=float),
                    np.ascontiguousarray(sensor, dtype=np.int64),
                    np.ascontiguousarray(time, dtype=float), positions, rotations, var,
-                   float(v_var), int(first_id), bool(speed_gate), int(confirm_m))
+                   float(v_var), int(first_id), bool(speed_gate), int(confirm_m),
+                   np.ascontiguousarray(keep, dtype=np.intp))

@@ -459,15 +459,17 @@ class TrackTable:
             setattr(self, name, a)
 
     def _initiate_3d(self, plots: PlotArrays, sensors: SensorSet, speed_gate: bool,
-                     confirm_m: int | None) -> NDArray[np.int64]:
-        """:meth:`initiate` of plots of 3-D radars, in one compiled pass."""
+                     confirm_m: int | None, keep: NDArray[np.intp] | None = None,
+                     ) -> NDArray[np.int64]:
+        """:meth:`initiate` of plots of 3-D radars, in one compiled pass (after
+        compacting the table to the rows ``keep``, if given)."""
         k = len(plots)
         m = self.initiator.confirm_m if confirm_m is None else confirm_m
         m = min(max(int(m), 1), self.initiator.confirm_n)
-        start = len(self)
+        start = len(self) if keep is None else keep.size
         self._set_rows(rows_kernel.append_3d(
             self._rows_arrays(), plots.z, plots.sensor, plots.time, sensors,
-            self.initiator.max_speed**2 / 3.0, self._next_id, speed_gate, m))
+            self.initiator.max_speed**2 / 3.0, self._next_id, speed_gate, m, keep))
         new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
         self._next_id += k
         if self._next_id > self._ever.size:  # grow geometrically
@@ -476,6 +478,31 @@ class TrackTable:
         if m == 1:
             self._confirm(np.arange(start, start + k, dtype=np.intp))
         self.time = max(self.time, float(plots.time.max()))
+        return new_ids
+
+    def initiate_and_prune(self, plots: PlotArrays, sensors: SensorSet, now: float,
+                           speed_gate: bool = False, confirm_m: int | None = None,
+                           ) -> NDArray[np.int64]:
+        """:meth:`initiate` (no geometry) then :meth:`prune` at ``now``; the new ids.
+
+        In one compiled pass when both would run compiled and no new track can be
+        deleted at ``now`` (it has no miss, one opportunity and is at most
+        ``max_coast`` old): the old rows the deleter rejects are dropped while
+        the new ones are appended.
+        """
+        d, ini = self.deleter, self.initiator
+        if self._compiled_rows() and len(self) and len(plots) \
+                and type(ini).initial_state is Initiator.initial_state \
+                and type(d).to_delete is Deleter.to_delete \
+                and type(d).coast_limit is Deleter.coast_limit \
+                and isinstance(speed_gate, bool) and isinstance(confirm_m, int) \
+                and d.tentative_max_misses > 0 and d.max_misses > 0 and ini.confirm_n > 1 \
+                and now - plots.time.min() <= d.max_coast and all_radars_3d(sensors):
+            kill = book_kernel.deletions(self, float(now))  # (the old rows only)
+            keep = None if kill is None else np.flatnonzero(~kill)
+            return self._initiate_3d(plots, sensors, speed_gate, confirm_m, keep)
+        new_ids = self.initiate(plots, sensors, speed_gate=speed_gate, confirm_m=confirm_m)
+        self.prune(now)
         return new_ids
 
     def prune(self, now: float | None = None) -> NDArray[np.int64]:

@@ -92,8 +92,9 @@ class BeamSweep:
             return
         t = np.asarray(t, dtype=float)
         self._phase[s] = None  # (t0 and the sum change)
-        close = np.diff(np.sort(t)) <= SAME_TIME
-        shared = int(np.count_nonzero(np.r_[close, False] | np.r_[False, close]))
+        close = np.diff(np.sort(t)) <= SAME_TIME  # plots with a neighbour that close
+        shared = (int(np.count_nonzero(close[1:] | close[:-1]) + int(close[0]) + int(close[-1]))
+                  if close.size else 0)
         if np.isnan(self._t0[s]):
             self._t0[s] = float(t[0])
         psi = TWO_PI * (t - self._t0[s]) / T - np.asarray(azimuth, dtype=float)

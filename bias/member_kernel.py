@@ -15,12 +15,11 @@ against it.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.tracker.compiled import jit
+from mudeca.tracker.init_kernel import polar_point
 from mudeca.tracker.sensors import Sensor
 
 Array = NDArray[np.float64]
@@ -49,22 +48,7 @@ def _sums(z, plot, coef, pos, G, R, p, sd, jac):  # pragma: no cover - compiled
         g = pos[k]
         c = coef[k]
         c2 = c * c
-        r, a, e = z[j, 0], z[j, 1], z[j, 2]
-        sa, ca, se, ce = math.sin(a), math.cos(a), math.sin(e), math.cos(e)
-        rce = r * ce
-        u[0] = rce * sa  # g(z)
-        u[1] = rce * ca
-        u[2] = r * se
-        J[0, 0] = ce * sa  # dg/dz: columns d/dr, d/da, d/de
-        J[1, 0] = ce * ca
-        J[2, 0] = se
-        J[0, 1] = u[1]
-        J[1, 1] = -u[0]
-        J[2, 1] = 0.0
-        rse = r * se
-        J[0, 2] = -rse * sa
-        J[1, 2] = -rse * ca
-        J[2, 2] = rce
+        polar_point(z[j, 0], z[j, 1], z[j, 2], u, J)  # g(z) and dg/dz
         for i in range(3):  # q = R g(z) + p, A = R J
             q = ((R[i, 0] * u[0] + R[i, 1] * u[1]) + R[i, 2] * u[2]) + p[i]
             y[i, g] += q * c

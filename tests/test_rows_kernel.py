@@ -18,6 +18,19 @@ def _arrays(tt: TrackTable) -> dict:
     return {name: getattr(tt, name) for name in ROW_ARRAYS}
 
 
+def _assert_same_tables(fast, ref, fast_ids, ref_ids, n_ids):
+    """The two tables and the ids their calls returned are the same, array for array."""
+    for a, b in zip(fast_ids, ref_ids, strict=True):
+        np.testing.assert_array_equal(a, b)
+    fa, ra = _arrays(fast), _arrays(ref)
+    for name in ROW_ARRAYS:
+        assert fa[name].dtype == ra[name].dtype, name
+        assert np.array_equal(fa[name], ra[name], equal_nan=True), name
+    assert fast.time == ref.time
+    np.testing.assert_array_equal(fast.ever_confirmed(np.arange(n_ids)),
+                                  ref.ever_confirmed(np.arange(n_ids)))
+
+
 @pytest.mark.parametrize("speed_gate,confirm_m", [(False, 3), (True, 1), (True, 9)])
 def test_initiate_3d_matches_numpy_path(speed_gate, confirm_m, monkeypatch):
     sensors = _sensors()
@@ -35,15 +48,7 @@ def test_initiate_3d_matches_numpy_path(speed_gate, confirm_m, monkeypatch):
         tables.append((tt, ids))
     (fast, fast_ids), (ref, ref_ids) = tables
     assert len(ref) > 10
-    for a, b in zip(fast_ids, ref_ids, strict=True):
-        np.testing.assert_array_equal(a, b)
-    fa, ra = _arrays(fast), _arrays(ref)
-    for name in ROW_ARRAYS:
-        assert fa[name].dtype == ra[name].dtype, name
-        assert np.array_equal(fa[name], ra[name], equal_nan=True), name
-    assert fast.time == ref.time
-    np.testing.assert_array_equal(fast.ever_confirmed(np.arange(200)),
-                                  ref.ever_confirmed(np.arange(200)))
+    _assert_same_tables(fast, ref, fast_ids, ref_ids, 200)
     assert np.array_equal(fast.P, fast.P.swapaxes(1, 2))  # symmetrised
 
 
@@ -67,12 +72,4 @@ def test_initiate_and_prune_matches_numpy_path(speed_gate, confirm_m, monkeypatc
         tables.append((tt, ids, n))
     (fast, fast_ids, fast_n), (ref, ref_ids, ref_n) = tables
     assert fast_n == ref_n and sum(ref_n) > 10  # rows were deleted on the way
-    for a, b in zip(fast_ids, ref_ids, strict=True):
-        np.testing.assert_array_equal(a, b)
-    fa, ra = _arrays(fast), _arrays(ref)
-    for name in ROW_ARRAYS:
-        assert fa[name].dtype == ra[name].dtype, name
-        assert np.array_equal(fa[name], ra[name], equal_nan=True), name
-    assert fast.time == ref.time
-    np.testing.assert_array_equal(fast.ever_confirmed(np.arange(400)),
-                                  ref.ever_confirmed(np.arange(400)))
+    _assert_same_tables(fast, ref, fast_ids, ref_ids, 400)

@@ -51,6 +51,30 @@ def all_radars_3d(sensors: SensorSet) -> bool:
     return _last[2]
 
 
+def polar_point(r, a, e, u, J):  # pragma: no cover - compiled
+    """A plot's sensor-frame point ``u = g(z)`` and ``J = dg/dz`` (columns d/dr, d/da, d/de),
+    into ``u`` (3,) and ``J`` (3, 3): :func:`~mudeca.tracker.plots.sensor_geometry`'s
+    operations for one plot of a 3-D radar."""
+    sa, ca, se, ce = math.sin(a), math.cos(a), math.sin(e), math.cos(e)
+    rce = r * ce
+    u[0] = rce * sa
+    u[1] = rce * ca
+    u[2] = r * se
+    J[0, 0] = ce * sa
+    J[1, 0] = ce * ca
+    J[2, 0] = se
+    J[0, 1] = u[1]
+    J[1, 1] = -u[0]
+    J[2, 1] = 0.0
+    rse = r * se
+    J[0, 2] = -rse * sa
+    J[1, 2] = -rse * ca
+    J[2, 2] = rce
+
+
+polar_point = jit(polar_point)
+
+
 def _initial(z, s, positions, rotations, var, v_var):  # pragma: no cover - compiled
     k = z.shape[0]
     x0 = np.zeros((k, 6))
@@ -60,22 +84,7 @@ def _initial(z, s, positions, rotations, var, v_var):  # pragma: no cover - comp
     A = np.empty((3, 3))
     for n in range(k):
         R = rotations[s[n]]
-        r, a, e = z[n, 0], z[n, 1], z[n, 2]
-        sa, ca, se, ce = math.sin(a), math.cos(a), math.sin(e), math.cos(e)
-        rce = r * ce
-        u[0] = rce * sa  # g(z)
-        u[1] = rce * ca
-        u[2] = r * se
-        J[0, 0] = ce * sa  # dg/dz: columns d/dr, d/da, d/de
-        J[1, 0] = ce * ca
-        J[2, 0] = se
-        J[0, 1] = u[1]
-        J[1, 1] = -u[0]
-        J[2, 1] = 0.0
-        rse = r * se
-        J[0, 2] = -rse * sa
-        J[1, 2] = -rse * ca
-        J[2, 2] = rce
+        polar_point(z[n, 0], z[n, 1], z[n, 2], u, J)
         for i in range(3):  # q = R g(z) + p, A = R J
             x0[n, i] = ((R[i, 0] * u[0] + R[i, 1] * u[1]) + R[i, 2] * u[2]) + positions[s[n], i]
             for j in range(3):

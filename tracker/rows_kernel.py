@@ -29,7 +29,8 @@ from mudeca.tracker.sensors import SensorSet
 
 __all__ = ["ROW_ARRAYS", "append_3d"]
 
-#: The per-row arrays of a track table the kernel takes and returns, in order.
+#: The per-row arrays of a track table the kernel takes and returns, in order (the
+#: filter's, then the table's own: ``TrackTable._META`` is this list's tail).
 ROW_ARRAYS = ("x", "P", "t", "track_id", "status", "hits", "misses", "opportunities",
               "history", "last_update", "init_sensor", "seen_by", "last_seen",
               "last_checked", "speed_gated", "confirm_m")

@@ -164,20 +164,9 @@ class TrackTable:
         self._next_id = 0
         self._ever = np.zeros(64, dtype=bool)  # by track id: confirmed at some time
 
-    _META = (
-        "track_id",
-        "status",
-        "hits",
-        "misses",
-        "opportunities",
-        "history",
-        "last_update",
-        "init_sensor",
-        "seen_by",
-        "last_seen",
-        "last_checked",
-        "speed_gated", "confirm_m",
-    )
+    #: The per-track arrays besides the filter's, in the rows kernel's order
+    #: (:data:`~mudeca.tracker.rows_kernel.ROW_ARRAYS` after ``x``, ``P``, ``t``).
+    _META = rows_kernel.ROW_ARRAYS[3:]
 
     # ---- views -------------------------------------------------------------
 
@@ -401,19 +390,13 @@ class TrackTable:
         gates moves faster); ``confirm_m`` (int, per plot or for all; default
         ``Initiator.confirm_m``, clamped to ``[1, confirm_n]``): the M it needs.
         """
-        if self._compiled_rows() and geometry is None and len(plots) \
-                and type(self.initiator).initial_state is Initiator.initial_state \
-                and isinstance(speed_gate, bool) and isinstance(confirm_m, int) \
-                and all_radars_3d(sensors):  # (the same in one compiled pass)
+        if geometry is None and self._compiled_initiation(plots, sensors, speed_gate,
+                                                          confirm_m):
             return self._initiate_3d(plots, sensors, speed_gate, confirm_m)
         x0, P0, t0 = self.initiator.initial_state(plots, sensors, geometry)
         k = len(x0)
         r = self._ekf.add(x0, P0, t0)
-        new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
-        self._next_id += k
-        if self._next_id > self._ever.size:  # grow geometrically
-            self._ever = np.concatenate(
-                (self._ever, np.zeros(max(self._next_id, 2 * self._ever.size), dtype=bool)))
+        new_ids = self._new_ids(k)
         self.track_id = np.concatenate((self.track_id, new_ids))
         self.status = np.concatenate((self.status, np.zeros(k, np.int8)))
         one = np.full(k, 1, np.int64)
@@ -434,7 +417,7 @@ class TrackTable:
         m = self.initiator.confirm_m if confirm_m is None else confirm_m
         n_max = self.initiator.confirm_n
         if isinstance(m, int | np.integer) or np.ndim(m) == 0:  # (one M: clamped as a number)
-            m = np.full(k, min(max(int(m), 1), n_max), dtype=np.int64)
+            m = np.full(k, self._clamped_m(m), dtype=np.int64)
         else:
             m = np.clip(_per_track(m, k, np.int64), 1, n_max)
         self.confirm_m = np.concatenate((self.confirm_m, m))
@@ -447,6 +430,36 @@ class TrackTable:
     def _compiled_rows(self) -> bool:
         """Whether :mod:`~mudeca.tracker.rows_kernel` appends and compacts the rows."""
         return compiled.USE and type(self._ekf) is BatchEKF
+
+    def _compiled_initiation(self, plots: PlotArrays, sensors: SensorSet, speed_gate,
+                             confirm_m) -> bool:
+        """Whether :meth:`_initiate_3d` starts these tracks (no geometry given): the
+        rows kernel, the stock initial state, one speed gate and one M for all, and
+        3-D radars only."""
+        return (self._compiled_rows() and len(plots) > 0
+                and type(self.initiator).initial_state is Initiator.initial_state
+                and isinstance(speed_gate, bool) and isinstance(confirm_m, int)
+                and all_radars_3d(sensors))
+
+    def _compiled_deletions(self) -> bool:
+        """Whether :func:`~mudeca.tracker.book_kernel.deletions` decides the deletions
+        (the stock deleter's rules)."""
+        d = self.deleter
+        return (compiled.USE and type(d).to_delete is Deleter.to_delete
+                and type(d).coast_limit is Deleter.coast_limit)
+
+    def _new_ids(self, k: int) -> NDArray[np.int64]:
+        """The next ``k`` track ids (taken; the confirmed-ever flags grown to cover them)."""
+        new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        if self._next_id > self._ever.size:  # grow geometrically
+            self._ever = np.concatenate(
+                (self._ever, np.zeros(max(self._next_id, 2 * self._ever.size), dtype=bool)))
+        return new_ids
+
+    def _clamped_m(self, m) -> int:
+        """One M of M-of-N clamped to ``[1, confirm_n]``."""
+        return min(max(int(m), 1), self.initiator.confirm_n)
 
     def _rows_arrays(self) -> tuple[NDArray, ...]:
         e = self._ekf
@@ -464,17 +477,12 @@ class TrackTable:
         """:meth:`initiate` of plots of 3-D radars, in one compiled pass (after
         compacting the table to the rows ``keep``, if given)."""
         k = len(plots)
-        m = self.initiator.confirm_m if confirm_m is None else confirm_m
-        m = min(max(int(m), 1), self.initiator.confirm_n)
+        m = self._clamped_m(self.initiator.confirm_m if confirm_m is None else confirm_m)
         start = len(self) if keep is None else keep.size
         self._set_rows(rows_kernel.append_3d(
             self._rows_arrays(), plots.z, plots.sensor, plots.time, sensors,
             self.initiator.max_speed**2 / 3.0, self._next_id, speed_gate, m, keep))
-        new_ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
-        self._next_id += k
-        if self._next_id > self._ever.size:  # grow geometrically
-            self._ever = np.concatenate(
-                (self._ever, np.zeros(max(self._next_id, 2 * self._ever.size), dtype=bool)))
+        new_ids = self._new_ids(k)
         if m == 1:
             self._confirm(np.arange(start, start + k, dtype=np.intp))
         self.time = max(self.time, float(plots.time.max()))
@@ -490,14 +498,11 @@ class TrackTable:
         ``max_coast`` old): the old rows the deleter rejects are dropped while
         the new ones are appended.
         """
-        d, ini = self.deleter, self.initiator
-        if self._compiled_rows() and len(self) and len(plots) \
-                and type(ini).initial_state is Initiator.initial_state \
-                and type(d).to_delete is Deleter.to_delete \
-                and type(d).coast_limit is Deleter.coast_limit \
-                and isinstance(speed_gate, bool) and isinstance(confirm_m, int) \
-                and d.tentative_max_misses > 0 and d.max_misses > 0 and ini.confirm_n > 1 \
-                and now - plots.time.min() <= d.max_coast and all_radars_3d(sensors):
+        d = self.deleter
+        if len(self) and self._compiled_deletions() \
+                and self._compiled_initiation(plots, sensors, speed_gate, confirm_m) \
+                and d.tentative_max_misses > 0 and d.max_misses > 0 \
+                and self.initiator.confirm_n > 1 and now - plots.time.min() <= d.max_coast:
             kill = book_kernel.deletions(self, float(now))  # (the old rows only)
             keep = None if kill is None else np.flatnonzero(~kill)
             return self._initiate_3d(plots, sensors, speed_gate, confirm_m, keep)
@@ -519,8 +524,7 @@ class TrackTable:
             The deleted track ids.  Remaining rows are compacted (order kept).
         """
         now = self.time if now is None else float(now)
-        if len(self) and compiled.USE and type(self.deleter).to_delete is Deleter.to_delete \
-                and type(self.deleter).coast_limit is Deleter.coast_limit:
+        if len(self) and self._compiled_deletions():
             kill = book_kernel.deletions(self, now)
             if kill is None:
                 return np.zeros(0, dtype=np.int64)

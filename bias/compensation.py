@@ -14,13 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.tracker.compiled import jit
-from mudeca.tracker.measurement import (
-    TWO_PI,
-    cart_to_polar,
-    polar_to_cart,
-    wrap_azimuth_inplace,
-)
+from mudeca.tracker.measurement import cart_to_polar, polar_to_cart, wrap_azimuth_inplace
 from mudeca.tracker.plots import PlotArrays
+from mudeca.tracker.sector_kernel import _wrap_azimuth
 from mudeca.tracker.sensors import RANGE_GAIN, STRIDE, TIME, SensorSet
 
 Array = NDArray[np.float64]
@@ -129,11 +125,7 @@ def _rows(z, idx, X, s, z_all, used_all):  # pragma: no cover - compiled
         r = z[i, 0] - x0
         if gain:
             r /= d
-        a = z[i, 1] - x1
-        if a < 0.0:
-            a += TWO_PI
-        if a >= TWO_PI:
-            a -= TWO_PI
+        a = _wrap_azimuth(z[i, 1] - x1)
         e = z[i, 2] - x2
         out[k, 0], out[k, 1], out[k, 2] = r, a, e
         z_all[i, 0], z_all[i, 1], z_all[i, 2] = r, a, e

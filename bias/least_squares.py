@@ -222,9 +222,7 @@ class BatchLeastSquares:
     def update(self, batch: AssociatedBatch) -> None:
         if np.isnan(self._origin) and len(batch.plots):
             self._origin = float(batch.plots.time.min())
-        ok = batch.labels >= 0
-        keep = np.flatnonzero(ok & ~self._faulty_rows(batch.plots) if self._excluded_adsb
-                              else ok)  # (no aircraft excluded: no faulty rows)
+        keep = np.flatnonzero((batch.labels >= 0) & ~self._faulty_rows(batch.plots))
         if not keep.size:
             return
         self._parts.append(batch.plots.take(keep))  # (by index: cheaper than by mask)

@@ -20,6 +20,16 @@ IntArray = NDArray[np.int64]
 __all__ = ["LastSegments"]
 
 
+def _cached(cache: dict, part: PlotArrays, segment: float, origin: float):
+    """What ``cache`` holds for ``part`` on the grid ``(segment, origin)``; None if nothing
+    (an entry is ``(part, segment, origin, value)`` under ``id(part)``: the part itself is
+    kept, so that its id is not reused by another while the entry lives)."""
+    got = cache.get(id(part))
+    if got is not None and got[0] is part and got[1] == segment and got[2] == origin:
+        return got[3]
+    return None
+
+
 class LastSegments:
     """``segment_index`` of the latest plot of stored parts of data, remembered per part.
 
@@ -36,9 +46,9 @@ class LastSegments:
         """``segment_index(part.time, segment, origin)``, worked out once per part and grid
         (read-only: a part waiting for its segments to be absorbed is looked at again at
         every update)."""
-        got = self._index.get(id(part))
-        if got is not None and got[0] is part and got[1] == segment and got[2] == origin:
-            return got[3]
+        got = _cached(self._index, part, segment, origin)
+        if got is not None:
+            return got
         if len(self._index) > 64:  # forget the parts gone (the waiting ones are recent)
             self._index.clear()
         idx = segment_index(part.time, segment, origin)
@@ -60,11 +70,8 @@ class LastSegments:
         while k > 0:
             part = parts[k - 1]
             if part.time.shape[0]:
-                got = seen.get(id(part))
-                if got is not None and got[0] is part and got[1] == segment \
-                        and got[2] == origin:
-                    kp = got[3]
-                else:
+                kp = _cached(seen, part, segment, origin)
+                if kp is None:
                     kp = int(segment_index(part.time.max(), segment, origin))
                     seen[id(part)] = (part, segment, origin, kp)
                 if kp < k_until:

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import warnings
 from bisect import bisect_right
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -545,6 +546,7 @@ def run_loop(
     *,
     fuse: bool = True,
     batch_seconds: float | None = None,
+    cuts: Callable[[Array, float], IntArray] = batch_cuts,
     initial: RelativeBias | None = None,
 ) -> LoopResult:
     """Whole-table call: run the closed loop over all plots, in time order.
@@ -563,6 +565,10 @@ def run_loop(
         Feed the loop in batches of this many seconds (default: all at once).
         Synchronous radars give the same result; for rotating ones a batch's
         end also ends each radar's sector in force (:meth:`MuDecaLoop.process`).
+    cuts : callable
+        ``cuts(sorted times, batch_seconds)``: where the batches begin (all but the
+        first); default :func:`~mudeca.bias.protocol.batch_cuts` (edges from the first
+        plot on), or a reader's fixed grid.
     initial : RelativeBias, optional
         A registration in force from the first plot (:class:`MuDecaLoop`'s).
     """
@@ -575,7 +581,7 @@ def run_loop(
     if batch_seconds is None:
         chunks = [order]
     else:
-        chunks = np.split(order, batch_cuts(plots.time[order], batch_seconds))
+        chunks = np.split(order, cuts(plots.time[order], batch_seconds))
     for idx in chunks:
         if idx.size == 0:
             continue

@@ -103,7 +103,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.alignment import default_segment, segment_index
-from mudeca.bias.loop import LoopConfig, MuDecaLoop, loop_estimator
+from mudeca.bias.loop import LoopConfig, loop_estimator, run_loop
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
 from mudeca.bias.relative import RelativeBias
@@ -377,14 +377,9 @@ def stream_grid_loop(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstim
     estimate : RelativeBias
         The loop's final estimate.
     """
-    loop = MuDecaLoop(sensors, estimator, config)
-    order = np.argsort(plots.time, kind="stable")
-    labels = np.full(len(plots), -1, dtype=np.int64)
-    for idx in np.split(order, grid_cuts(plots.time[order], seconds)):
-        if idx.size:
-            labels[idx] = loop.process(plots.take(idx))[0]
-    estimate = loop.finish()
-    return loop.confirmed(labels), estimate
+    res = run_loop(plots, sensors, estimator, config, fuse=False, batch_seconds=seconds,
+                   cuts=grid_cuts)
+    return res.labels, res.estimate
 
 
 def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:

@@ -27,6 +27,14 @@ else:
 USE = AVAILABLE
 
 
-def jit(f: Callable) -> Callable:
-    """``numba.njit(cache=True)`` of ``f`` when numba is available, else ``f`` itself."""
-    return njit(cache=True)(f) if AVAILABLE else f
+def jit(f: Callable | None = None, *, nogil: bool = False) -> Callable:
+    """``numba.njit(cache=True)`` of ``f`` when numba is available, else ``f`` itself.
+
+    ``nogil``: the compiled function releases the GIL (threads run it side by side).
+    Also a decorator with keywords: ``@jit(nogil=True)``.
+    """
+    if f is None:
+        return lambda g: jit(g, nogil=nogil)
+    if not AVAILABLE:
+        return f
+    return njit(cache=True, nogil=True)(f) if nogil else njit(cache=True)(f)

@@ -20,22 +20,12 @@ they disagree -- another Arrow, or no numba -- every cell is ``repr``'s own.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
-from mudeca.tracker.compiled import AVAILABLE
-
-
-def _nogil_jit(f: Callable) -> Callable:
-    """``numba.njit(cache=True, nogil=True)`` of ``f`` when numba is available, else ``f``."""
-    if not AVAILABLE:
-        return f
-    from numba import njit
-
-    return njit(cache=True, nogil=True)(f)
+from mudeca.tracker.compiled import AVAILABLE, jit
 
 __all__ = ["float_texts"]
 
@@ -43,7 +33,7 @@ __all__ = ["float_texts"]
 _MAX_LEN = 26
 
 
-@_nogil_jit
+@jit(nogil=True)
 def _layout(offsets: NDArray[np.int64], data: NDArray[np.uint8], buf: NDArray[np.uint8],
             out: NDArray[np.uint8], out_offsets: NDArray[np.int64]) -> int:  # pragma: no cover
     """Arrow's float texts (``offsets``, ``data``) laid out as ``repr``; NaN as ``""``.

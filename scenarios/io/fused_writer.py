@@ -152,9 +152,7 @@ class CarriedKinds:
 
     def add(self, read: Any) -> None:
         """Take a chunk (an object with ``frame`` and ``cells``), checked on a worker thread."""
-        if self._bg is None:
-            self._bg = Background(depth=2, name="mudeca-kinds")
-        self._bg.submit(self._add, read.frame, read.cells)
+        self.submit(self._add, read.frame, read.cells)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
         """Run ``fn(*args)`` on the checks' thread, after the chunks' checks (a Future)."""

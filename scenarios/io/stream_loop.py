@@ -289,7 +289,7 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
             break
         spans.append((a, b))
         a = b
-    if len(spans) != 2 or not threads:
+    if not threads:
         return [fuse(a, b) for a, b in spans]
     with Background(depth=1, name="mudeca-fuse") as bg:
         first = bg.submit(fuse, *spans[0])

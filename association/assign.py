@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
-from mudeca.association import pairs_kernel
+from mudeca.association import gnn_kernel, pairs_kernel
 from mudeca.tracker import compiled
 
 Array = NDArray[np.float64]
@@ -407,7 +407,7 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     """
     if r.size == 0:
         return r, c
-    gnn = isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None
+    gnn = _plain_gnn(associator)
     if _takes_every_pair(associator) and _one_to_one(r, c):
         return r, c  # both take every pair
     ur, ir = np.unique(r, return_inverse=True)
@@ -444,8 +444,13 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
 
 def _takes_every_pair(associator: Associator) -> bool:
     """Whether ``associator`` takes every gated pair of a one-to-one set of pairs."""
-    return (isinstance(associator, GlobalNearestNeighbour)
-            and associator.unassigned_cost is None) or isinstance(associator, NearestNeighbour)
+    return _plain_gnn(associator) or isinstance(associator, NearestNeighbour)
+
+
+def _plain_gnn(associator: Associator) -> bool:
+    """Whether ``associator`` is GNN without an unassigned cost (the most pairs, then
+    the least cost: :mod:`~mudeca.association.gnn_kernel` sets up its solve)."""
+    return isinstance(associator, GlobalNearestNeighbour) and associator.unassigned_cost is None
 
 
 def _one_to_one(r: IntArray, c: IntArray) -> bool:
@@ -496,6 +501,10 @@ def assign_pairs(
     rows = np.asarray(rows, dtype=np.intp)
     cols = np.asarray(cols, dtype=np.intp)
     cost = np.asarray(cost, dtype=float)
+    if compiled.USE and _plain_gnn(associator):  # (the set-up compiled, scipy's solve)
+        fast = gnn_kernel.gnn_pairs(rows, cols, cost, shape, gamma, _COMPACT_CELLS)
+        if fast is not None:
+            return fast
     g = cost <= gamma
     r, c = _pairs_assignment(associator, rows[g], cols[g], cost[g])
     return r, c, _free(r, T), _free(c, P)
@@ -537,6 +546,12 @@ def assign_pairs_confirmed_first(
                                                        np.asarray(confirmed, dtype=bool))
         if fast is not None:
             return fast
+        if _plain_gnn(associator):  # (tracks compete: the set-up compiled, scipy's solve)
+            fast = gnn_kernel.gnn_confirmed_first(rows, cols, cost, shape, gamma,
+                                                  np.asarray(confirmed, dtype=bool),
+                                                  _COMPACT_CELLS)
+            if fast is not None:
+                return fast
     conf = np.asarray(confirmed, dtype=bool)[rows]
     g = cost <= gamma
     s1 = g & conf

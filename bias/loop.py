@@ -56,6 +56,7 @@ from mudeca.association.assign import (
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.compensation import compensate_rows
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
+from mudeca.bias.group_kernel import next_group
 from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
@@ -481,19 +482,21 @@ class MuDecaLoop:
             k = bisect_right(bounds, a) - 1  # its slice, [bounds[k], b)
             b = bounds[k + 1]
             si = int(s[a])
-            if self.sweep.rotating(si):
-                # the sector: this radar's plots over LoopConfig.sector of beam travel
-                end = int(np.searchsorted(
-                    t, t[a] + self._period[si] * self.config.sector / TWO_PI, "left"))
-                idx = a + np.flatnonzero((s[a:end] == si) & todo[a:end])
-                sector = True
+            # a rotating radar's sector: its plots over LoopConfig.sector of beam travel
+            sector = self.sweep.rotating(si)
+            span = self._period[si] * self.config.sector / TWO_PI if sector else 0.0
+            if _compiled.USE:  # (the same in one compiled pass)
+                idx, a = next_group(t, s, todo, a, b, span, sector)
             else:
-                idx = a + np.flatnonzero(todo[a:b])
-                sector = False
-            todo[idx] = False
-            a += int(np.argmax(todo[a:]))  # (stops at the first True)
-            if not todo[a]:
-                a = n  # (all done)
+                if sector:
+                    end = int(np.searchsorted(t, t[a] + span, "left"))
+                    idx = a + np.flatnonzero((s[a:end] == si) & todo[a:end])
+                else:
+                    idx = a + np.flatnonzero(todo[a:b])
+                todo[idx] = False
+                a += int(np.argmax(todo[a:]))  # (stops at the first True)
+                if not todo[a]:
+                    a = n  # (all done)
             t_scan = float(t[idx[-1]]) if sector else float(t[idx].mean())
             if t_scan >= self._next_update:
                 if np.isfinite(self._next_update):

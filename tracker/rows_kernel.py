@@ -43,17 +43,23 @@ def _grow1(a, keep, k):  # pragma: no cover - compiled
     return out
 
 
+# (element by element: a row's slice per row, ``out[i] = a[keep[i]]``, takes twice as long)
 def _grow2(a, keep, k):  # pragma: no cover - compiled
     out = np.empty((keep.size + k, a.shape[1]), dtype=a.dtype)
     for i in range(keep.size):
-        out[i] = a[keep[i]]
+        r = keep[i]
+        for b in range(a.shape[1]):
+            out[i, b] = a[r, b]
     return out
 
 
 def _grow3(a, keep, k):  # pragma: no cover - compiled
     out = np.empty((keep.size + k, a.shape[1], a.shape[2]), dtype=a.dtype)
     for i in range(keep.size):
-        out[i] = a[keep[i]]
+        r = keep[i]
+        for b in range(a.shape[1]):
+            for c in range(a.shape[2]):
+                out[i, b, c] = a[r, b, c]
     return out
 
 

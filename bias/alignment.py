@@ -35,6 +35,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias.screen_kernel import best_line_chi2
+from mudeca.bias.segments_kernel import segment_groups
+from mudeca.tracker import compiled
 from mudeca.tracker.quantiles import chi2_ppf
 
 IntArray = NDArray[np.int64]
@@ -451,10 +453,15 @@ def align_segments(
         segment = default_segment(time, sensor, np.where(use, labels, -1), S)
         if segment is None:
             return empty
-    t, s, lab = time[idx], sensor[idx], labels[idx]
     # boundaries origin + k segment: the same plots fall in the same segment whatever
     # subset of the data is aligned (streaming passes its origin)
     t0 = float(time.min()) if origin is None else float(origin)
+    if compiled.USE:  # (the same in one compiled pass)
+        got = segment_groups(time, sensor, labels, idx, S, segment, t0, SEGMENT_TOLERANCE,
+                             TIME_TOLERANCE)
+        if got is not None:
+            return Segments(*got) if got else empty
+    t, s, lab = time[idx], sensor[idx], labels[idx]
     seg = segment_index(t, segment, t0)
     t = t - t0  # centroids and line fits in time since the origin: exact for epoch times
     seg -= seg.min()

@@ -58,6 +58,7 @@ __all__ = [
     "GlobalNearestNeighbour",
     "NearestNeighbour",
     "global_nearest_neighbour",
+    "takes_every_pair",
     "nearest_neighbour",
 ]
 
@@ -408,7 +409,7 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     if r.size == 0:
         return r, c
     gnn = _plain_gnn(associator)
-    if _takes_every_pair(associator) and _one_to_one(r, c):
+    if takes_every_pair(associator) and _one_to_one(r, c):
         return r, c  # both take every pair
     ur, ir = np.unique(r, return_inverse=True)
     uc, ic = np.unique(c, return_inverse=True)
@@ -442,8 +443,9 @@ def _pairs_assignment(associator: Associator, r: IntArray, c: IntArray,
     return rr[order], cc[order]
 
 
-def _takes_every_pair(associator: Associator) -> bool:
-    """Whether ``associator`` takes every gated pair of a one-to-one set of pairs."""
+def takes_every_pair(associator: Associator) -> bool:
+    """Whether ``associator`` takes every gated pair of a one-to-one set of pairs (GNN
+    without an unassigned cost, and NN: the compiled one-to-one paths apply)."""
     return _plain_gnn(associator) or isinstance(associator, NearestNeighbour)
 
 
@@ -541,7 +543,7 @@ def assign_pairs_confirmed_first(
     rows = np.asarray(rows, dtype=np.intp)
     cols = np.asarray(cols, dtype=np.intp)
     cost = np.asarray(cost, dtype=float)
-    if compiled.USE and _takes_every_pair(associator):  # (one-to-one stages: one pass)
+    if compiled.USE and takes_every_pair(associator):  # (one-to-one stages: one pass)
         fast = pairs_kernel.one_to_one_confirmed_first(rows, cols, cost, shape, gamma,
                                                        np.asarray(confirmed, dtype=bool))
         if fast is not None:

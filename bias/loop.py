@@ -52,6 +52,7 @@ from mudeca.association.assign import (
     assign_confirmed_first,
     assign_pairs,
     assign_pairs_confirmed_first,
+    takes_every_pair,
 )
 from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.compensation import compensate_rows
@@ -60,6 +61,7 @@ from mudeca.bias.group_kernel import next_group
 from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
+from mudeca.bias.sector_step import SectorArgs, sector_step
 from mudeca.bias.shared_tracks import SharedTracks
 from mudeca.bias.solve import compensate
 from mudeca.tracker import compiled as _compiled
@@ -360,11 +362,13 @@ class MuDecaLoop:
         tt = self.tracks
         gamma = gate_threshold(c.gate_probability, m)
         gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
-        if len(tt):
+        compiled = _compiled.USE and c.track_filter is BatchEKF
+        if len(tt) and sector and compiled and takes_every_pair(c.association):
+            out, unassigned = self._sector_step(plots, s, t, z[:, :m], gamma, gamma_init)
+        elif len(tt):
             accel = c.accel_psd_rotating if sector else c.accel_std
             zm = z[:, :m]
             # NIS of the pairs that can be inside the widest gate used below (elsewhere inf)
-            compiled = _compiled.USE and c.track_filter is BatchEKF
             if sector and compiled:
                 rows, cols, nis, seen_as = sector_kernel.sector_gate(
                     tt, self.sweep, s, sensor, plots.time, plots.z[:, 1], zm, t, gamma_init,
@@ -443,6 +447,18 @@ class MuDecaLoop:
         else:
             tt.prune(t)
         return out
+
+    def _sector_step(self, plots: PlotArrays, s: int, t: float, zm: Array, gamma: float,
+                     gamma_init: float) -> tuple[IntArray, IntArray]:
+        """:meth:`_scan`'s compiled path of a rotating radar's sector
+        (:func:`~mudeca.bias.sector_step.sector_step`): the track id per plot and the
+        plots left to start tracks."""
+        c = self.config
+        a = SectorArgs(self.sweep, s, self.sensors[s], self._RX[s], t, gamma, gamma_init,
+                       gate_threshold(c.init_exclusion_probability, zm.shape[1]),
+                       c.accel_psd_rotating, c.sweep_margin, self._period[s],
+                       self._max_range[s])
+        return sector_step(self.tracks, a, plots.time, plots.z[:, 1], zm, c.association)
 
     # ---- streaming API -------------------------------------------------------
 

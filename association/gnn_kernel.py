@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
+from mudeca.association.pairs_kernel import pairs_and_rest
 from mudeca.tracker.compiled import jit
 
 IntArray = NDArray[np.intp]
@@ -160,25 +161,7 @@ def _merge(r1, c1, r2, c2, T, P):  # pragma: no cover - compiled
     for k in range(r2.size):
         col_of[r2[k]] = c2[k]
         used[c2[k]] = True
-    na = r1.size + r2.size
-    tr = np.empty(na, dtype=np.intp)
-    pc = np.empty(na, dtype=np.intp)
-    ft = np.empty(T - na, dtype=np.intp)
-    fp = np.empty(P - na, dtype=np.intp)
-    a = f = 0
-    for r in range(T):
-        if col_of[r] >= 0:
-            tr[a], pc[a] = r, col_of[r]
-            a += 1
-        else:
-            ft[f] = r
-            f += 1
-    f = 0
-    for c in range(P):
-        if not used[c]:
-            fp[f] = c
-            f += 1
-    return tr, pc, ft, fp
+    return pairs_and_rest(col_of, used)
 
 
 _stage = jit(_stage)

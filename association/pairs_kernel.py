@@ -21,7 +21,7 @@ from mudeca.tracker.compiled import jit
 
 IntArray = NDArray[np.intp]
 
-__all__ = ["one_to_one_confirmed_first"]
+__all__ = ["one_to_one_confirmed_first", "pairs_and_rest"]
 
 
 def _stages(rows, cols, cost, confirmed, gamma, T, P):  # pragma: no cover - compiled
@@ -45,6 +45,14 @@ def _stages(rows, cols, cost, confirmed, gamma, T, P):  # pragma: no cover - com
             col_of[r] = c
         if stage == 0:
             taken[:] = used
+    tr, pc, ft, fp = pairs_and_rest(col_of, used)
+    return True, tr, pc, ft, fp
+
+
+def pairs_and_rest(col_of, used):  # pragma: no cover - compiled
+    """The assigned pairs ``(row, col_of[row])`` by ascending row, then the rows without a
+    column and the columns not ``used``, ascending (``col_of``: -1 for none)."""
+    T, P = col_of.size, used.size
     na = 0
     for r in range(T):
         if col_of[r] >= 0:
@@ -67,9 +75,10 @@ def _stages(rows, cols, cost, confirmed, gamma, T, P):  # pragma: no cover - com
         if not used[c]:
             fp[f] = c
             f += 1
-    return True, tr, pc, ft, fp
+    return tr, pc, ft, fp
 
 
+pairs_and_rest = jit(pairs_and_rest)
 _stages = jit(_stages)
 
 

@@ -61,6 +61,7 @@ from mudeca.bias.group_kernel import next_group
 from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
+from mudeca.bias.scan_step import scan_step
 from mudeca.bias.sector_step import SectorArgs, sector_step
 from mudeca.bias.shared_tracks import SharedTracks
 from mudeca.bias.solve import compensate
@@ -339,21 +340,19 @@ class MuDecaLoop:
         free[unassigned] = True
         return late[free[late]]  # (ascending, as np.intersect1d)
 
-
     def _scan(self, plots: PlotArrays, s: int, t: float, z: Array,
               sector: bool = False) -> IntArray:
-        """Process one scan of sensor ``s`` (compensated values ``z``).
-
-        Returns the track id per plot.
+        """Process one scan of sensor ``s`` (compensated values ``z``); the track id per plot.
 
         Predict every track to the scan time ``t``; one measurement prediction
         (``h``, ``H``, ``S = H P H^T + R + P_X``, ``S^-1``) serves the gate, the
-        assignment and the update.  A rotating radar's ``sector`` (its plots over
-        up to ``LoopConfig.sector`` of beam travel, the last at ``t``): each pair that may gate
-        (:func:`~mudeca.tracker.sectors.sector_pairs`) is gated with the track
-        predicted to the plot's own time (:func:`~mudeca.tracker.sectors.pair_nis`),
-        and each assigned track is
-        predicted to its plot's time and updated there.
+        assignment and the update.  A rotating radar's ``sector`` (its plots over up to
+        ``LoopConfig.sector`` of beam travel, the last at ``t``): each pair that may gate
+        (:func:`~mudeca.tracker.sectors.sector_pairs`) is gated with the track predicted
+        to the plot's own time (:func:`~mudeca.tracker.sectors.pair_nis`), and each
+        assigned track is predicted to its plot's time and updated there.  Compiled, with
+        GNN or NN: one call (:func:`~mudeca.bias.scan_step.scan_step`,
+        :func:`~mudeca.bias.sector_step.sector_step`).
         """
         c = self.config
         sensor = self.sensors[s]
@@ -361,10 +360,20 @@ class MuDecaLoop:
         out = np.full(len(plots), -1, dtype=np.int64)
         tt = self.tracks
         gamma = gate_threshold(c.gate_probability, m)
-        gamma_init = max(gamma, gate_threshold(c.init_exclusion_probability, m))
+        excl = gate_threshold(c.init_exclusion_probability, m)
+        gamma_init = max(gamma, excl)
         compiled = _compiled.USE and c.track_filter is BatchEKF
-        if len(tt) and sector and compiled and takes_every_pair(c.association):
-            out, unassigned = self._sector_step(plots, s, t, z[:, :m], gamma, gamma_init)
+        step = len(tt) and compiled and takes_every_pair(c.association)  # (one call each)
+        if step and sector:
+            a = SectorArgs(self.sweep, s, sensor, self._RX[s], t, gamma, gamma_init, excl,
+                           c.accel_psd_rotating, c.sweep_margin, self._period[s],
+                           self._max_range[s])
+            out, unassigned = sector_step(tt, a, plots.time, plots.z[:, 1], z[:, :m],
+                                          c.association)
+        elif step and not self.sweep.rotating(s):
+            out, unassigned = scan_step(tt, t, sensor, s, self._RX[s], z[:, :m], gamma,
+                                        gamma_init, excl, c.accel_std, self.sweep.undecided(s),
+                                        c.association)
         elif len(tt):
             accel = c.accel_psd_rotating if sector else c.accel_std
             zm = z[:, :m]
@@ -428,7 +437,6 @@ class MuDecaLoop:
                 tt.record_scan(r_a, missed, s)
             out[p_a] = tt.track_id[r_a]
             if unassigned.size:
-                excl = gate_threshold(c.init_exclusion_probability, m)
                 if sparse:  # not far: some pair's NIS not above the exclusion gate
                     near = np.zeros(len(plots), dtype=bool)
                     near[cols[~(nis > excl)]] = True
@@ -447,18 +455,6 @@ class MuDecaLoop:
         else:
             tt.prune(t)
         return out
-
-    def _sector_step(self, plots: PlotArrays, s: int, t: float, zm: Array, gamma: float,
-                     gamma_init: float) -> tuple[IntArray, IntArray]:
-        """:meth:`_scan`'s compiled path of a rotating radar's sector
-        (:func:`~mudeca.bias.sector_step.sector_step`): the track id per plot and the
-        plots left to start tracks."""
-        c = self.config
-        a = SectorArgs(self.sweep, s, self.sensors[s], self._RX[s], t, gamma, gamma_init,
-                       gate_threshold(c.init_exclusion_probability, zm.shape[1]),
-                       c.accel_psd_rotating, c.sweep_margin, self._period[s],
-                       self._max_range[s])
-        return sector_step(self.tracks, a, plots.time, plots.z[:, 1], zm, c.association)
 
     # ---- streaming API -------------------------------------------------------
 

@@ -11,6 +11,8 @@ the radar's plots not yet done within ``span`` seconds of beam travel.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -21,7 +23,7 @@ IntArray = NDArray[np.intp]
 __all__ = ["next_group"]
 
 
-def _next(t, s, todo, a, b, span, sector):  # pragma: no cover - compiled
+def _next(t, s, todo, a, b, span, sector, r):  # pragma: no cover - compiled
     n = t.size
     idx = np.empty(n - a, dtype=np.intp)
     m = 0
@@ -39,19 +41,24 @@ def _next(t, s, todo, a, b, span, sector):  # pragma: no cover - compiled
             if todo[k]:
                 idx[m] = k
                 m += 1
+    r_max = -np.inf
     for q in range(m):
         todo[idx[q]] = False
+        v = r[idx[q]]
+        if not math.isnan(r_max) and (math.isnan(v) or v > r_max):  # (np.max's NaN)
+            r_max = v
     nxt = a
     while nxt < n and not todo[nxt]:
         nxt += 1
-    return idx[:m].copy(), nxt
+    return idx[:m].copy(), nxt, r_max
 
 
 _next = jit(_next)
 
 
 def next_group(t: NDArray[np.float64], s: NDArray[np.int64], todo: NDArray[np.bool_], a: int,
-               b: int, span: float, sector: bool) -> tuple[IntArray, int]:
+               b: int, span: float, sector: bool, r: NDArray[np.float64],
+               ) -> tuple[IntArray, int, float]:
     """The plots of the scan or sector that starts at ``a``; marks them done.
 
     Parameters
@@ -69,6 +76,8 @@ def next_group(t: NDArray[np.float64], s: NDArray[np.int64], todo: NDArray[np.bo
     sector : bool
         ``s[a]``'s plots of ``[t[a], t[a] + span)`` not done (a rotating radar's
         sector); else the slice's plots not done.
+    r : ndarray, shape (n,)
+        The plots' ranges (m).
 
     Returns
     -------
@@ -76,5 +85,7 @@ def next_group(t: NDArray[np.float64], s: NDArray[np.int64], todo: NDArray[np.bo
         The plots taken, ascending.
     next : int
         The first plot not done after them (``n`` when none is left).
+    r_max : float
+        Their largest range (``np.max``'s: NaN if one is NaN).
     """
-    return _next(t, s, todo, int(a), int(b), float(span), bool(sector))
+    return _next(t, s, todo, int(a), int(b), float(span), bool(sector), r)

@@ -489,6 +489,7 @@ class MuDecaLoop:
         z_s = ps.z.copy()
         used_s = np.zeros((n, 3))
         todo = np.ones(n, dtype=bool)  # not taken yet (by a rotating radar's sector)
+        ranges = np.ascontiguousarray(ps.z[:, 0])
         a = 0  # the first plot not done (every one before it is)
         while a < n:
             k = bisect_right(bounds, a) - 1  # its slice, [bounds[k], b)
@@ -498,7 +499,7 @@ class MuDecaLoop:
             sector = self.sweep.rotating(si)
             span = self._period[si] * self.config.sector / TWO_PI if sector else 0.0
             if _compiled.USE:  # (the same in one compiled pass)
-                idx, a = next_group(t, s, todo, a, b, span, sector)
+                idx, a, r_max = next_group(t, s, todo, a, b, span, sector, ranges)
             else:
                 if sector:
                     end = int(np.searchsorted(t, t[a] + span, "left"))
@@ -509,7 +510,8 @@ class MuDecaLoop:
                 a += int(np.argmax(todo[a:]))  # (stops at the first True)
                 if not todo[a]:
                     a = n  # (all done)
-            t_scan = float(t[idx[-1]]) if sector else float(t[idx].mean())
+                r_max = float(ranges[idx].max())
+            t_scan = float(t[idx[-1]]) if sector else float(t[idx].sum() / idx.size)  # (mean)
             if t_scan >= self._next_update:
                 if np.isfinite(self._next_update):
                     self._flush(t_scan)
@@ -517,7 +519,7 @@ class MuDecaLoop:
                                      else self._next_update) + self.config.update_interval
             sub = PlotArrays(t[idx], s[idx], ps.z[idx], ps.altitude[idx], ps.row[idx])
             self.sweep.observe(si, sub.time, sub.z[:, 1])
-            self._max_range[si] = max(self._max_range[si], float(sub.z[:, 0].max()))
+            self._max_range[si] = max(self._max_range[si], r_max)
             tracked = sub
             if not self.config.closed:
                 z = z_s[idx]

@@ -31,6 +31,9 @@ def test_walk_matches_numpy(seed):
     n = int(rng.integers(1, 400))
     t = np.sort(np.round(rng.uniform(0, 60, n), 1 if seed % 3 == 0 else 6))  # (ties too)
     s = rng.integers(0, 3, n)
+    r = rng.uniform(1e3, 2e5, n)
+    if seed % 4 == 2:
+        r[rng.random(n) < 0.1] = np.nan  # (ADS-B rows: no range)
     rotating = np.array([True, seed % 2 == 0, False])
     span = (0.5, 1.2, 3.0)[seed % 3]
     # scans: slices where the sensor changes or the time jumps
@@ -43,9 +46,10 @@ def test_walk_matches_numpy(seed):
         assert a_k == a_n
         b = int(bounds[np.searchsorted(bounds, a_n, "right")])
         sector = bool(rotating[s[a_n]])
-        got, a_k = next_group(t, s, todo_k, a_k, b, span, sector)
+        got, a_k, r_max = next_group(t, s, todo_k, a_k, b, span, sector, r)
         want, a_n = _numpy_next(t, s, todo_n, a_n, b, span, sector)
         np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(r_max, r[want].max())  # (NaN as np.max's)
         np.testing.assert_array_equal(todo_k, todo_n)
         assert got.size >= 1
         taken += got.size

@@ -49,15 +49,15 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mudeca.bias.alignment import screen_labels
 from mudeca.bias.augmented_kernel import AVAILABLE as KERNEL_AVAILABLE
 from mudeca.bias.augmented_kernel import compiled_update, fused_information
+from mudeca.bias.augmented_screen import CausalScreen
+from mudeca.bias.augmented_solve import FusedSolver
 from mudeca.bias.model import active_slots, chi2_quantile
 from mudeca.bias.nis import gated_nis_moments, nis_bin_sums
 from mudeca.bias.protocol import AssociatedBatch
 from mudeca.bias.recursive import DriftMonitor, monitor_block
 from mudeca.bias.relative import RelativeBias
-from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
 from mudeca.tracker.ekf import measurement_model
 from mudeca.tracker.measurement import wrap_angle
 from mudeca.tracker.motion import cv_process_noise_batch
@@ -203,6 +203,7 @@ class AugmentedEKF:
         #: the same numbers as :meth:`_imm_step` to rounding), when numba is there.
         self.compiled = KERNEL_AVAILABLE
         self._sens: tuple | None = None  # the sensors' arrays for the compiled pass
+        self._solver = FusedSolver(sensors, self.slots)
         self.reset()
 
     # ---- state -------------------------------------------------------------
@@ -227,8 +228,8 @@ class AugmentedEKF:
         self._t_last = float("nan")
         self.rejected = 0  # updates gated out (NIS beyond the outlier quantile)
         self.screened = 0  # plots left out by screen_labels
-        self._context = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)),
-                         np.zeros(0, np.int64))  # last plots per track for the screen
+        self._screener = (CausalScreen(self._sigma, self.outlier_probability)
+                          if self.outlier_probability is not None else None)
         p = self.slots.size
         self.monitor = (DriftMonitor(self.slots, monitor_block(self.sensors, self.drift_block),
                                      false_alarm=self.drift_false_alarm)
@@ -455,19 +456,11 @@ class AugmentedEKF:
 
         :func:`~mudeca.bias.alignment.screen_labels` in its causal form, with the
         last three plots of every track and radar from earlier batches as context,
-        so that the decisions do not depend on how the plots are cut into batches.
+        so that the decisions do not depend on how the plots are cut into batches
+        (:class:`~mudeca.bias.augmented_screen.CausalScreen`).
         """
-        n0 = self._context[0].size
-        new = (plots.time, plots.sensor, plots.z, labels)
-        t, s, z, lab = (np.concatenate([c, x]) for c, x in zip(self._context, new, strict=True))
-        out, o = screen_labels(t, s, z, lab, self._sigma, self.outlier_probability,
-                               causal=True, return_order=True)
-        out = out[n0:]
+        out = self._screener.screen(plots, labels)
         self.screened += int(np.count_nonzero((out < 0) & (labels >= 0)))
-        # the new context: the last 3 plots of each track and radar (o: by track, radar, time)
-        key = lab[o] * (int(s.max()) + 1) + s[o]
-        keep = o[np.append(key[3:] != key[:-3], np.ones(min(3, o.size), dtype=bool))]
-        self._context = (t[keep], s[keep], z[keep], lab[keep])
         return out
 
     @property
@@ -536,29 +529,22 @@ class AugmentedEKF:
 
     def estimate(self) -> RelativeBias:
         """Information fusion of the tracks' bias marginals, priors removed (moving: see above)."""
-        ne = NormalEquations.empty(self.slots)
         if self.x.shape[0] == 0:
             return RelativeBias.zero(self.sensors)
         now = self._t_last
-        ne.H, ne.g = self._fused_information(now)
+        H, g = self._fused_information(now)
         if self.monitor is not None and self.monitor.moving:
-            ne.H, ne.g = self.monitor.tracked(now, ne.H - self._snap[0], ne.g - self._snap[1])
+            H, g = self.monitor.tracked(now, H - self._snap[0], g - self._snap[1])
         # P_k^-1 - P0^-1 cancels to rounding where a track saw nothing of a slot:
         # information below INFO_FLOOR of the prior's is that rounding, not data,
         # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate).
-        weak = ne.H.diagonal() < INFO_FLOOR / self._p0
+        weak = H.diagonal() < INFO_FLOOR / self._p0
         if weak.any():
-            ne.H[weak, :] = 0.0
-            ne.H[:, weak] = 0.0
-            ne.g[weak] = 0.0
-        ne.n_groups = int(self._labels.size)
-        ne.last_time = now
-        sol, cov, det = solve_normal(ne)
-        flat = np.zeros(STRIDE * len(self.sensors))
-        flat[self.slots[det]] = sol[det]
-        X = flat.reshape(-1, STRIDE)
-        X[:, 1:3] = wrap_angle(X[:, 1:3])
-        return relative_bias_from(self.sensors, X, ne, cov, det)
+            H[weak, :] = 0.0
+            H[:, weak] = 0.0
+            g[weak] = 0.0
+        # (solve_normal and relative_bias_from, the same numbers: bias/augmented_solve.py)
+        return self._solver.estimate(H, g, int(self._labels.size), now)
 
     @property
     def nis(self) -> Array:

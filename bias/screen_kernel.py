@@ -15,7 +15,7 @@ import numpy as np
 
 from mudeca.tracker import compiled
 
-__all__ = ["AVAILABLE", "COMPILED", "best_line_chi2"]
+__all__ = ["AVAILABLE", "COMPILED", "best_line_chi2", "plot_line_chi2"]
 
 #: numba is there (:mod:`mudeca.tracker.compiled`, ``MUDECA_NUMBA=0`` switches it off).
 AVAILABLE = compiled.AVAILABLE
@@ -90,38 +90,49 @@ def _wrap(x):  # pragma: no cover - compiled
     return np.remainder(x + np.pi, 2.0 * np.pi) - np.pi
 
 
+def plot_line_chi2(i, t, s, lab, zz, sig, m3, pa, pb, acceleration, tol):  # pragma: no cover
+    """Plot ``i``'s smallest chi-square over the lines through its neighbour pairs
+    ``(i + pa[q], i + pb[q])`` (``inf`` where none exists): one entry of
+    :func:`best_line_chi2` (compiled), for callers that need some plots only."""
+    n = t.size
+    best = np.inf
+    sr = max(abs(zz[i, 0]), 1.0)
+    for q in range(pa.size):
+        ia, ib = i + pa[q], i + pb[q]
+        if ia < 0 or ib < 0 or ia >= n or ib >= n:
+            continue
+        if lab[ia] != lab[i] or lab[ib] != lab[i] or s[ia] != s[i] or s[ib] != s[i]:
+            continue
+        dt = t[ib] - t[ia]
+        if not abs(dt) > tol:
+            continue
+        lam = (t[i] - t[ia]) / dt
+        w = 1.0 + (1.0 - lam) ** 2 + lam ** 2
+        mot = (0.5 * acceleration * abs(t[i] - t[ia]) * abs(t[i] - t[ib])) ** 2
+        r0 = zz[i, 0] - (zz[ia, 0] + lam * (zz[ib, 0] - zz[ia, 0]))
+        r1 = _wrap(zz[i, 1] - (zz[ia, 1] + lam * _wrap(zz[ib, 1] - zz[ia, 1])))
+        c2 = r0 * r0 / (sig[i, 0] ** 2 * w + mot) + r1 * r1 / (sig[i, 1] ** 2 * w
+                                                              + mot / (sr * sr))
+        if m3[i]:
+            r2 = zz[i, 2] - (zz[ia, 2] + lam * (zz[ib, 2] - zz[ia, 2]))
+            if np.isfinite(r2):  # (a neighbour without elevation: none counted, as numpy)
+                c2 += r2 * r2 / (sig[i, 2] ** 2 * w + mot / (sr * sr))
+        if c2 < best:
+            best = c2
+    return best
+
+
 def _best_line_chi2(t, s, lab, zz, sig, m3, pa, pb, acceleration, tol):  # pragma: no cover
     n = t.size
     best = np.full(n, np.inf)
     for i in range(n):
-        sr = max(abs(zz[i, 0]), 1.0)
-        for q in range(pa.size):
-            ia, ib = i + pa[q], i + pb[q]
-            if ia < 0 or ib < 0 or ia >= n or ib >= n:
-                continue
-            if lab[ia] != lab[i] or lab[ib] != lab[i] or s[ia] != s[i] or s[ib] != s[i]:
-                continue
-            dt = t[ib] - t[ia]
-            if not abs(dt) > tol:
-                continue
-            lam = (t[i] - t[ia]) / dt
-            w = 1.0 + (1.0 - lam) ** 2 + lam ** 2
-            mot = (0.5 * acceleration * abs(t[i] - t[ia]) * abs(t[i] - t[ib])) ** 2
-            r0 = zz[i, 0] - (zz[ia, 0] + lam * (zz[ib, 0] - zz[ia, 0]))
-            r1 = _wrap(zz[i, 1] - (zz[ia, 1] + lam * _wrap(zz[ib, 1] - zz[ia, 1])))
-            c2 = r0 * r0 / (sig[i, 0] ** 2 * w + mot) + r1 * r1 / (sig[i, 1] ** 2 * w
-                                                                  + mot / (sr * sr))
-            if m3[i]:
-                r2 = zz[i, 2] - (zz[ia, 2] + lam * (zz[ib, 2] - zz[ia, 2]))
-                if np.isfinite(r2):  # (a neighbour without elevation: none counted, as numpy)
-                    c2 += r2 * r2 / (sig[i, 2] ** 2 * w + mot / (sr * sr))
-            if c2 < best[i]:
-                best[i] = c2
+        best[i] = plot_line_chi2(i, t, s, lab, zz, sig, m3, pa, pb, acceleration, tol)
     return best
 
 
 if AVAILABLE:
     _wrap = compiled.jit(_wrap)
+    plot_line_chi2 = compiled.jit(plot_line_chi2)
     _compiled = compiled.jit(_best_line_chi2)
 else:  # pragma: no cover
     _compiled = None

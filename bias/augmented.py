@@ -203,7 +203,7 @@ class AugmentedEKF:
         #: the same numbers as :meth:`_imm_step` to rounding), when numba is there.
         self.compiled = KERNEL_AVAILABLE
         self._sens: tuple | None = None  # the sensors' arrays for the compiled pass
-        self._solver = FusedSolver(sensors, self.slots)
+        self._solver = FusedSolver(sensors, self.slots, INFO_FLOOR / self._p0)
         self.reset()
 
     # ---- state -------------------------------------------------------------
@@ -403,15 +403,17 @@ class AugmentedEKF:
         labels = batch.labels
         if self.outlier_probability is not None:  # wrong associations, plot by plot
             labels = self._screen(batch.plots, labels)
-        keep = labels >= 0
-        if not np.any(keep):
+        keep = np.flatnonzero(labels >= 0)
+        if not keep.size:
+            return
+        if self.compiled and self.n_modes > 1:  # (the batch's arrays as they are, by index)
+            p = batch.plots
+            order = keep[np.lexsort((labels[keep], p.sensor[keep], p.time[keep]))]
+            compiled_update(self, p, labels, order)
             return
         plots = batch.plots.take(keep)
         labels = labels[keep]
         order = np.lexsort((labels, plots.sensor, plots.time))
-        if self.compiled and self.n_modes > 1:
-            compiled_update(self, plots, labels, order)
-            return
         t, s, lab = plots.time[order], plots.sensor[order], labels[order]
         # steps: runs of one sensor at one time; a label appears once per step
         brk = np.flatnonzero((np.diff(t) != 0) | (np.diff(s) != 0) | (np.diff(lab) == 0)) + 1
@@ -519,7 +521,7 @@ class AugmentedEKF:
         mon = self.monitor
         if np.isnan(mon.origin):
             mon.origin = t
-        k = int(mon.block_of(t))
+        k = mon.block_index(t)
         if self._snap_k is None:
             self._snap_k, self._block_t0 = k, t
         elif k > self._snap_k and self.x.shape[0]:
@@ -537,13 +539,8 @@ class AugmentedEKF:
             H, g = self.monitor.tracked(now, H - self._snap[0], g - self._snap[1])
         # P_k^-1 - P0^-1 cancels to rounding where a track saw nothing of a slot:
         # information below INFO_FLOOR of the prior's is that rounding, not data,
-        # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate).
-        weak = H.diagonal() < INFO_FLOOR / self._p0
-        if weak.any():
-            H[weak, :] = 0.0
-            H[:, weak] = 0.0
-            g[weak] = 0.0
-        # (solve_normal and relative_bias_from, the same numbers: bias/augmented_solve.py)
+        # and the slot stays undetermined (else sigma ~ 1e10 m would pass as an estimate);
+        # then solve_normal and relative_bias_from, the same numbers (bias/augmented_solve.py)
         return self._solver.estimate(H, g, int(self._labels.size), now)
 
     @property

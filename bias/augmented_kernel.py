@@ -461,11 +461,12 @@ def compiled_update(ekf, plots, labels, order) -> None:
     ----------
     ekf : AugmentedEKF
     plots : PlotArrays
-        The batch's plots that have a label.
+        The batch's plots.
     labels : ndarray of int
         Their labels.
     order : ndarray of int
-        Their processing order (by time, sensor, label).
+        The plots to run, those with a label, in their processing order (by time, sensor,
+        label).
     """
     if ekf._sens is None:
         ekf._sens = sensor_arrays(ekf)
@@ -474,8 +475,9 @@ def compiled_update(ekf, plots, labels, order) -> None:
     pieces = [order]
     if ekf.monitor is not None:
         ekf._block_edge(float(t_all[0]))
-        cuts = np.flatnonzero(np.diff(ekf.monitor.block_of(t_all)))
-        if cuts.size:
+        mon = ekf.monitor
+        if mon.block_index(float(t_all[-1])) != mon.block_index(float(t_all[0])):  # (sorted)
+            cuts = np.flatnonzero(np.diff(mon.block_of(t_all)))
             pieces = np.split(order, cuts + 1)
     w, V, Vi = ekf._gen
     for j, piece in enumerate(pieces):
@@ -508,5 +510,5 @@ def compiled_update(ekf, plots, labels, order) -> None:
             ekf._nis_m.append(ms[s_i[ok]])
             ekf._nis_t.append(t_i[ok])
         ekf._snap_t = float(plots.time[piece[-1]])
-    ekf._t_last = float(plots.time.max()) if np.isnan(ekf._t_last) else max(
-        ekf._t_last, float(plots.time.max()))
+    t_max = float(t_all[-1])
+    ekf._t_last = t_max if np.isnan(ekf._t_last) else max(ekf._t_last, t_max)

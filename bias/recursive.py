@@ -32,6 +32,7 @@ covariance what a random walk of that intensity moves within its window.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -244,6 +245,11 @@ class DriftMonitor:
         """Index of the block holding time ``t``: ``floor((t - origin) / block)``."""
         o = 0.0 if np.isnan(self.origin) else self.origin
         return np.floor((np.asarray(t, float) - o) / self.block).astype(np.int64)
+
+    def block_index(self, t: float) -> int:
+        """:meth:`block_of` of one time (the same arithmetic in Python floats)."""
+        o = 0.0 if self.origin != self.origin else self.origin
+        return math.floor((float(t) - o) / self.block)
 
     def add(self, t: float, H: Array, b: Array, t_first: float | None = None) -> None:
         """Add the information of new groups whose latest time is ``t`` (earliest ``t_first``), s.

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mudeca.bias import augmented_screen
+from mudeca.bias import augmented_screen, augmented_solve
 from mudeca.bias.augmented_screen import CausalScreen
 from mudeca.bias.augmented_solve import FusedSolver
 from mudeca.bias.model import active_slots
@@ -77,9 +77,14 @@ def _same(a, b):
                                                               b.reference)
 
 
-def test_the_fused_solve_equals_solve_normal_bit_for_bit():
+@pytest.mark.parametrize("compiled", [False, True])
+def test_the_fused_solve_equals_solve_normal_bit_for_bit(monkeypatch, compiled):
     """Full rank, an empty slot, a rank-deficient pair of slots (solve_normal decides),
-    a singular matrix and no information: the same estimate as the long way."""
+    a singular matrix and no information, numpy and compiled bookkeeping: the same
+    estimate as the long way."""
+    if compiled and not augmented_solve.COMPILED:
+        pytest.skip("numba is not installed")
+    monkeypatch.setattr(augmented_solve, "COMPILED", compiled)
     solver, p = _solver()
     rng = np.random.default_rng(0)
     A = rng.normal(size=(3 * p, p)) * np.array([1e-2, 1e4, 1e4])[:p]
@@ -99,3 +104,8 @@ def test_the_fused_solve_equals_solve_normal_bit_for_bit():
     est = solver.estimate(H.copy(), g.copy(), 7, 12.5)
     assert est.determined[1, :p].all()
     assert not solver.estimate(np.zeros((p, p)), g.copy(), 7, 12.5).determined.any()
+    # a floor: the slot below it is dropped, its row and column zeroed
+    floored = FusedSolver(solver.sensors, solver.slots, np.r_[2.0 * H[0, 0], np.zeros(p - 1)])
+    a = floored.estimate(H.copy(), g.copy(), 7, 12.5)
+    _same(a, floored.reference_estimate(H, g, 7, 12.5))
+    assert not a.determined[1, 0] and a.determined[1, 1:p].all()

@@ -245,13 +245,15 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, hcols, polar_pos, pola
                 S[e, f] = v_
                 S[f, e] = v_
         _inv_small(S, Si, m)
-        for f in range(m):
-            for e in range(n):
-                K[f, e] = 0.0
-            for g in range(m):
-                si = Si[g, f]
+        for f in range(m):  # (the sums over g written out: m is 2 or 3)
+            s0, s1 = Si[0, f], Si[1, f]
+            if m == 3:
+                s2 = Si[2, f]
                 for e in range(n):
-                    K[f, e] += PHt[g, e] * si
+                    K[f, e] = ((0.0 + PHt[0, e] * s0) + PHt[1, e] * s1) + PHt[2, e] * s2
+            else:
+                for e in range(n):
+                    K[f, e] = (0.0 + PHt[0, e] * s0) + PHt[1, e] * s1
         for e in range(n):
             s_ = 0.0
             for f in range(m):
@@ -260,20 +262,33 @@ def _cycle(x, P, trow, q, mu, k, ta, za, m, Rs, ps, sig2, hcols, polar_pos, pola
         # Joseph form, (I - K H) P (I - K H)^T + K R K^T, expanded: with PHt = P H^T and
         # S = H P H^T + R it is P - K PHt^T - PHt K^T + K S K^T, for any K (O(n^2 m));
         # in place, row by row (entry e, f >= e reads only itself of P), then mirrored
-        for g in range(m):
-            for e in range(n):
-                T1[g, e] = 0.0
-            for h in range(m):
-                sh = S[h, g]
+        for g in range(m):  # (K S)^T
+            s0, s1 = S[0, g], S[1, g]
+            if m == 3:
+                s2 = S[2, g]
                 for e in range(n):
-                    T1[g, e] += K[h, e] * sh  # (K S)^T
+                    T1[g, e] = ((0.0 + K[0, e] * s0) + K[1, e] * s1) + K[2, e] * s2
+            else:
+                for e in range(n):
+                    T1[g, e] = (0.0 + K[0, e] * s0) + K[1, e] * s1
+        # (entry by entry the terms of g = 0, 1 (, 2) in turn, as row-by-row sweeps add them)
         for e in range(n):
-            for g in range(m):
-                a_, b_, c_ = -K[g, e], PHt[g, e], T1[g, e]
+            a0, b0, c0 = -K[0, e], PHt[0, e], T1[0, e]
+            a1, b1, c1 = -K[1, e], PHt[1, e], T1[1, e]
+            if m == 3:
+                a2, b2, c2 = -K[2, e], PHt[2, e], T1[2, e]
                 for f in range(e, n):
-                    Pj[e, f] += a_ * PHt[g, f] - b_ * K[g, f] + c_ * K[g, f]
-            for f in range(e + 1, n):
-                Pj[f, e] = Pj[e, f]
+                    v_ = Pj[e, f] + (a0 * PHt[0, f] - b0 * K[0, f] + c0 * K[0, f])
+                    v_ = v_ + (a1 * PHt[1, f] - b1 * K[1, f] + c1 * K[1, f])
+                    v_ = v_ + (a2 * PHt[2, f] - b2 * K[2, f] + c2 * K[2, f])
+                    Pj[e, f] = v_
+                    Pj[f, e] = v_
+            else:
+                for f in range(e, n):
+                    v_ = Pj[e, f] + (a0 * PHt[0, f] - b0 * K[0, f] + c0 * K[0, f])
+                    v_ = v_ + (a1 * PHt[1, f] - b1 * K[1, f] + c1 * K[1, f])
+                    Pj[e, f] = v_
+                    Pj[f, e] = v_
         s_ = 0.0
         for e in range(m):
             for f in range(m):

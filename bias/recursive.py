@@ -38,6 +38,7 @@ from collections import deque
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mudeca.bias import drift_kernel
 from mudeca.bias.model import active_slots, chi2_quantile, iter_factors
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.relative import RelativeBias
@@ -121,6 +122,18 @@ def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) ->
                                    false_alarm)[0])
 
 
+def _median_rows(a: Array) -> Array:
+    """``np.median(a, axis=-1)`` by one sort (the middle entry, or the mean of the two
+    middle ones: the same numbers), NaN-aware as ``np.median`` by falling back to it."""
+    if not np.isfinite(a).all():
+        return np.median(a, axis=-1)
+    s = np.sort(a, axis=-1)
+    n = s.shape[-1]
+    if n % 2:
+        return s[..., n // 2]
+    return (s[..., n // 2 - 1] + s[..., n // 2]) / 2.0
+
+
 def random_walk_tests(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -> Array:
     """:func:`random_walk_test` of several sequences at the same times, at once (row by row
     the same numbers).
@@ -143,20 +156,23 @@ def random_walk_tests(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -
     if K < 4:
         return np.zeros(p)
     dt = np.diff(t)
-    scale = np.median(c, axis=1) / max(float(np.median(dt)), 1e-9)
+    scale = _median_rows(c) / max(float(_median_rows(dt)), 1e-9)
     qs = np.concatenate((np.zeros((p, 1)), scale[:, None] * np.logspace(-3.0, 3.0, 31)), axis=1)
     ss = np.linspace(0.5, 3.0, 11)  # (the grids: q along axis 1, the noise scale along 2)
-    m = np.repeat(np.repeat(x[:, :1, None], qs.shape[1], axis=1), ss.size, axis=2)
-    P = ss * c[:, :1, None]
-    ll = np.zeros(m.shape)
-    for k in range(1, K):
-        Pp = P + qs[:, :, None] * dt[k - 1]
-        S = Pp + ss * c[:, k, None, None]
-        nu = x[:, k, None, None] - m
-        ll -= 0.5 * (np.log(S) + nu * nu / S)
-        G = Pp / S
-        m = m + G * nu
-        P = (1.0 - G) * Pp
+    if drift_kernel.COMPILED:  # (the loop below compiled, the same numbers)
+        ll = drift_kernel.random_walk_loglik(x, c, dt, qs, ss)
+    else:
+        m = np.repeat(np.repeat(x[:, :1, None], qs.shape[1], axis=1), ss.size, axis=2)
+        P = ss * c[:, :1, None]
+        ll = np.zeros(m.shape)
+        for k in range(1, K):
+            Pp = P + qs[:, :, None] * dt[k - 1]
+            S = Pp + ss * c[:, k, None, None]
+            nu = x[:, k, None, None] - m
+            ll -= 0.5 * (np.log(S) + nu * nu / S)
+            G = Pp / S
+            m = m + G * nu
+            P = (1.0 - G) * Pp
     lr = 2.0 * (ll[:, 1:].reshape(p, -1).max(axis=1) - ll[:, 0].max(axis=1))
     moving = lr > chi2_isf(false_alarm, 1)
     if not moving.all():  # the slope test
@@ -173,6 +189,20 @@ def random_walk_tests(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -
         iq, _ = np.unravel_index(np.argmax(ll[j, 1:]), ll[j, 1:].shape)
         q[j] = qs[j, 1 + iq]
     return q
+
+
+def _well_conditioned_inverse(H: Array, limit: float) -> Array | None:
+    """``inv(H)`` if ``cond(H) < limit``, else None: ``cond`` (an SVD) only when the bound
+    ``cond_2 <= ||H||_F ||H^-1||_F`` of the inverse does not settle it with a factor 2."""
+    try:
+        with np.errstate(all="ignore"):
+            C = np.linalg.inv(H)
+            bound = np.linalg.norm(H) * np.linalg.norm(C)
+    except np.linalg.LinAlgError:
+        C, bound = None, np.inf
+    if C is not None and bound < 0.5 * limit:
+        return C
+    return np.linalg.inv(H) if np.linalg.cond(H) < limit else None
 
 
 def monitor_block(sensors, drift_block: float) -> float:
@@ -286,8 +316,8 @@ class DriftMonitor:
         if ok.any():
             idx = np.flatnonzero(ok)
             Hr = H[np.ix_(idx, idx)]
-            if np.linalg.cond(Hr) < 1e12:
-                C = np.linalg.inv(Hr)
+            C = _well_conditioned_inverse(Hr, 1e12)
+            if C is not None:
                 x[idx] = C @ b[idx]
                 c[idx] = np.diag(C)
         self._blocks.append((t, H, b, x, c))

@@ -109,3 +109,45 @@ def test_the_fused_solve_equals_solve_normal_bit_for_bit(monkeypatch, compiled):
     a = floored.estimate(H.copy(), g.copy(), 7, 12.5)
     _same(a, floored.reference_estimate(H, g, 7, 12.5))
     assert not a.determined[1, 0] and a.determined[1, 1:p].all()
+
+
+def test_the_compiled_random_walk_grid_equals_the_loop_bit_for_bit(monkeypatch):
+    """bias/drift_kernel.py against the scalar Kalman filters written out here with
+    numpy, block by block, on the test's grid; and the drift test's decisions and
+    intensities with and without it (constant, drifting and random-walking sequences)."""
+    from mudeca.bias import drift_kernel, recursive
+
+    if not drift_kernel.COMPILED:
+        pytest.skip("numba is not installed")
+    rng = np.random.default_rng(3)
+    for K, p in ((4, 1), (17, 3), (40, 5)):
+        t = np.cumsum(rng.uniform(8.0, 12.0, K))
+        c = 10.0 ** rng.uniform(-10, 3, (p, 1)) * rng.uniform(0.5, 2.0, (p, K))
+        x = rng.normal(size=(p, K)) * np.sqrt(c)
+        x[0] += np.cumsum(rng.normal(size=K)) * np.sqrt(c[0]) * (K > 4)
+        dt = np.diff(t)
+        qs = np.concatenate((np.zeros((p, 1)), np.median(c, axis=1)[:, None]
+                             * np.logspace(-3.0, 3.0, 31)), axis=1)
+        ss = np.linspace(0.5, 3.0, 11)
+        m = np.repeat(np.repeat(x[:, :1, None], qs.shape[1], axis=1), ss.size, axis=2)
+        P = ss * c[:, :1, None]
+        ll = np.zeros(m.shape)
+        for k in range(1, K):
+            Pp = P + qs[:, :, None] * dt[k - 1]
+            S = Pp + ss * c[:, k, None, None]
+            nu = x[:, k, None, None] - m
+            ll -= 0.5 * (np.log(S) + nu * nu / S)
+            G = Pp / S
+            m = m + G * nu
+            P = (1.0 - G) * Pp
+        np.testing.assert_array_equal(drift_kernel.random_walk_loglik(x, c, dt, qs, ss), ll)
+        x[1 % p] += 0.3 * np.sqrt(c[1 % p]) * np.arange(K)  # a steady drift
+        q = {}
+        for flag in (True, False):
+            monkeypatch.setattr(drift_kernel, "COMPILED", flag)
+            q[flag] = recursive.random_walk_tests(t, x, c, 1e-3)
+        np.testing.assert_array_equal(q[True], q[False])
+    assert (q[True] > 0).any()
+    for n in range(1, 12):
+        a = rng.normal(size=(2, n))
+        np.testing.assert_array_equal(recursive._median_rows(a), np.median(a, axis=1))

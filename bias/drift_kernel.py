@@ -10,7 +10,7 @@ same numbers: the recursion compiled (:func:`_recursion`: per grid point the sam
 operations in the same order), the logarithms of all the innovation variances by one
 ``np.log`` (numpy's, as the loop takes them, element by element the same), and the sum
 over the blocks in block order (:func:`_accumulate`).  The test compares it with the
-loop.
+loop.  :func:`median_rows` is the test's ``np.median`` by one sort.
 """
 
 from __future__ import annotations
@@ -22,10 +22,32 @@ from mudeca.tracker import compiled
 
 Array = NDArray[np.float64]
 
-__all__ = ["COMPILED", "random_walk_loglik"]
+__all__ = ["COMPILED", "median_rows", "random_walk_loglik"]
 
 #: Run the compiled recursion (numba there and not ``MUDECA_NUMBA=0``).
 COMPILED = compiled.AVAILABLE
+
+
+def median_rows(a: Array) -> Array:
+    """``np.median(a, axis=-1)`` by one sort: the middle entry, or the mean of the two middle
+    ones, the same numbers (``np.median`` itself where ``a`` is not all finite).
+
+    Parameters
+    ----------
+    a : ndarray
+
+    Returns
+    -------
+    ndarray or float
+        The median along the last axis.
+    """
+    if not np.isfinite(a).all():
+        return np.median(a, axis=-1)
+    s = np.sort(a, axis=-1)
+    n = s.shape[-1]
+    if n % 2:
+        return s[..., n // 2]
+    return (s[..., n // 2 - 1] + s[..., n // 2]) / 2.0
 
 
 def random_walk_loglik(x: Array, c: Array, dt: Array, qs: Array, ss: Array) -> Array:

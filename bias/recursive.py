@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mudeca.bias import drift_kernel
+from mudeca.bias.drift_kernel import median_rows
 from mudeca.bias.model import active_slots, chi2_quantile, iter_factors
 from mudeca.bias.protocol import AssociatedBatch, concat_plots
 from mudeca.bias.relative import RelativeBias
@@ -122,18 +123,6 @@ def random_walk_test(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) ->
                                    false_alarm)[0])
 
 
-def _median_rows(a: Array) -> Array:
-    """``np.median(a, axis=-1)`` by one sort (the middle entry, or the mean of the two
-    middle ones: the same numbers), NaN-aware as ``np.median`` by falling back to it."""
-    if not np.isfinite(a).all():
-        return np.median(a, axis=-1)
-    s = np.sort(a, axis=-1)
-    n = s.shape[-1]
-    if n % 2:
-        return s[..., n // 2]
-    return (s[..., n // 2 - 1] + s[..., n // 2]) / 2.0
-
-
 def random_walk_tests(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -> Array:
     """:func:`random_walk_test` of several sequences at the same times, at once (row by row
     the same numbers).
@@ -156,7 +145,7 @@ def random_walk_tests(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -
     if K < 4:
         return np.zeros(p)
     dt = np.diff(t)
-    scale = _median_rows(c) / max(float(_median_rows(dt)), 1e-9)
+    scale = median_rows(c) / max(float(median_rows(dt)), 1e-9)
     qs = np.concatenate((np.zeros((p, 1)), scale[:, None] * np.logspace(-3.0, 3.0, 31)), axis=1)
     ss = np.linspace(0.5, 3.0, 11)  # (the grids: q along axis 1, the noise scale along 2)
     if drift_kernel.COMPILED:  # (the loop below compiled, the same numbers)
@@ -277,7 +266,18 @@ class DriftMonitor:
         return np.floor((np.asarray(t, float) - o) / self.block).astype(np.int64)
 
     def block_index(self, t: float) -> int:
-        """:meth:`block_of` of one time (the same arithmetic in Python floats)."""
+        """:meth:`block_of` of one time, the same arithmetic in Python floats (cheaper).
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+
+        Returns
+        -------
+        int
+            ``floor((t - origin) / block)``.
+        """
         o = 0.0 if self.origin != self.origin else self.origin
         return math.floor((float(t) - o) / self.block)
 

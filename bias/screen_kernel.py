@@ -90,10 +90,27 @@ def _wrap(x):  # pragma: no cover - compiled
     return np.remainder(x + np.pi, 2.0 * np.pi) - np.pi
 
 
-def plot_line_chi2(i, t, s, lab, zz, sig, m3, pa, pb, acceleration, tol):  # pragma: no cover
-    """Plot ``i``'s smallest chi-square over the lines through its neighbour pairs
-    ``(i + pa[q], i + pb[q])`` (``inf`` where none exists): one entry of
-    :func:`best_line_chi2` (compiled), for callers that need some plots only."""
+def plot_line_chi2(i: int, t, s, lab, zz, sig, m3, pa, pb, acceleration: float,
+                   tol: float) -> float:  # pragma: no cover - compiled
+    """One entry of :func:`best_line_chi2` (compiled), for callers that need some plots only.
+
+    Parameters
+    ----------
+    i : int
+        The plot's position in the arrays.
+    t, s, lab, zz, sig, m3
+        As for :func:`best_line_chi2` (sorted by label, sensor and time).
+    pa, pb : ndarray of int
+        Offsets of the two neighbours of each line.
+    acceleration, tol : float
+        As for :func:`best_line_chi2`.
+
+    Returns
+    -------
+    float
+        Plot ``i``'s smallest chi-square over the lines through ``(i + pa[q], i + pb[q])``
+        (same track and radar), ``inf`` where none exists.
+    """
     n = t.size
     best = np.inf
     sr = max(abs(zz[i, 0]), 1.0)

@@ -150,4 +150,4 @@ def test_the_compiled_random_walk_grid_equals_the_loop_bit_for_bit(monkeypatch):
     assert (q[True] > 0).any()
     for n in range(1, 12):
         a = rng.normal(size=(2, n))
-        np.testing.assert_array_equal(recursive._median_rows(a), np.median(a, axis=1))
+        np.testing.assert_array_equal(drift_kernel.median_rows(a), np.median(a, axis=1))

@@ -194,17 +194,16 @@ class FusedSolver:
                 Hinv = np.linalg.inv(Hr)
             except np.linalg.LinAlgError:
                 pass
-        if n == 0 or Hinv is None or not _settled(Hr, Hinv, RANK_TOLERANCE):
+        Hs = np.empty((n, n))
+        if n == 0 or Hinv is None or not _settled(Hr, Hinv, RANK_TOLERANCE, Hs):
             return self._result(*self._general(H, g), n_groups, time)
-        Hinv = 0.5 * (Hinv + Hinv.T)
         ii = idx[:n]
-        step = Hinv @ g[ii]
+        step = Hs @ g[ii]  # (Hs: 0.5 (Hinv + Hinv^T))
         vec = self._vec0.copy()
         cov = self._cov0.copy()
         determined = np.zeros((self._S, STRIDE), dtype=bool)
-        _place(self.slots, ii, Hinv, step, vec, cov, determined.reshape(-1))
-        if self._angle_slots.size:
-            a = self._angle_slots
+        if not _place(self.slots, ii, Hs, step, self._angle, vec, cov, determined.reshape(-1)):
+            a = self._angle_slots  # (an angle beyond [-pi, pi): wrapped here, unwrapped there)
             vec[a] = wrap_angle(vec[a])  # (NaN where undetermined: stays NaN)
         return RelativeBias(self._ids, self._ref_id, vec, cov, determined, time=time,
                             n_pairs=n_groups)
@@ -252,8 +251,9 @@ def _prepare(H, g, floor, Hr, idx):  # pragma: no cover - compiled
     return n
 
 
-def _settled(Hr, Hinv, tol):  # pragma: no cover - compiled
-    """:meth:`FusedSolver._settled` (``d`` the diagonal of ``Hr``)."""
+def _settled(Hr, Hinv, tol, Hs):  # pragma: no cover - compiled
+    """:meth:`FusedSolver._settled` (``d`` the diagonal of ``Hr``); ``Hs`` gets
+    ``0.5 (Hinv + Hinv^T)``."""
     n = Hr.shape[0]
     upper = 0.0
     inv_norm = 0.0
@@ -262,20 +262,35 @@ def _settled(Hr, Hinv, tol):  # pragma: no cover - compiled
             s_ = np.sqrt(Hr[i, i]) * np.sqrt(Hr[j, j])
             upper += (Hr[i, j] / s_) ** 2
             inv_norm += (Hinv[i, j] * s_) ** 2
+            Hs[i, j] = 0.5 * (Hinv[i, j] + Hinv[j, i])
     if not (np.isfinite(upper) and np.isfinite(inv_norm)) or inv_norm == 0.0:
         return False
     return 1.0 / np.sqrt(inv_norm) > 2.0 * tol * np.sqrt(upper) + 1e-12
 
 
-def _place(slots, ii, Hinv, step, vec, cov, det):  # pragma: no cover - compiled
-    """The solution and covariance of the slots ``slots[ii]`` into the sensors' layout."""
+def _place(slots, ii, Hinv, step, angle, vec, cov, det):  # pragma: no cover - compiled
+    """The solution and covariance of the slots ``slots[ii]`` into the sensors' layout,
+    the angles (``angle``) wrapped as ``wrap_angle`` does when all lie in ``[-pi, pi)``:
+    there ``np.mod(x + pi, 2 pi) = x + pi`` exactly.  Returns whether they did (else
+    they are left as they are)."""
     n = ii.size
+    inside = True
+    for i in range(n):
+        if angle[ii[i]]:
+            y = step[i] + np.pi
+            inside = inside and 0.0 <= y < 2.0 * np.pi
     for i in range(n):
         a = slots[ii[i]]
-        vec[a] = step[i]
+        v = step[i]
+        if inside and angle[ii[i]]:
+            v = (v + np.pi) - np.pi
+            if v == -np.pi:
+                v = np.pi
+        vec[a] = v
         det[a] = True
         for j in range(n):
             cov[a, slots[ii[j]]] = Hinv[i, j]
+    return inside
 
 
 if COMPILED:

@@ -101,6 +101,10 @@ def test_the_fused_solve_equals_solve_normal_bit_for_bit(monkeypatch, compiled):
         case = 0.5 * (case + case.T)
         _same(solver.estimate(case.copy(), g.copy(), 7, 12.5),
               solver.reference_estimate(case, g, 7, 12.5))
+    for angles in ([3.0, -2.0], [np.pi, -np.pi], [7.0, -0.1], [-3.5, 1.0]):  # wrapped or not
+        gb = H @ np.r_[100.0, angles][:p]
+        _same(solver.estimate(H.copy(), gb.copy(), 7, 12.5),
+              solver.reference_estimate(H, gb, 7, 12.5))
     est = solver.estimate(H.copy(), g.copy(), 7, 12.5)
     assert est.determined[1, :p].all()
     assert not solver.estimate(np.zeros((p, p)), g.copy(), 7, 12.5).determined.any()

@@ -22,7 +22,7 @@ from mudeca.tracker import compiled
 
 Array = NDArray[np.float64]
 
-__all__ = ["COMPILED", "median_rows", "random_walk_loglik"]
+__all__ = ["COMPILED", "median_rows", "random_walk_loglik", "random_walk_loglik_numpy"]
 
 #: Run the compiled recursion (numba there and not ``MUDECA_NUMBA=0``).
 COMPILED = compiled.AVAILABLE
@@ -48,6 +48,25 @@ def median_rows(a: Array) -> Array:
     if n % 2:
         return s[..., n // 2]
     return (s[..., n // 2 - 1] + s[..., n // 2]) / 2.0
+
+
+def random_walk_loglik_numpy(x: Array, c: Array, dt: Array, qs: Array, ss: Array) -> Array:
+    """:func:`random_walk_loglik` in numpy (the reference): per block ``k`` the scalar
+    filters' prediction ``P + q dt``, innovation variance ``S = P + s c_k``, the
+    log-likelihood term ``-(ln S + nu^2 / S) / 2`` and the update, on the whole grid."""
+    K = x.shape[1]
+    m = np.repeat(np.repeat(x[:, :1, None], qs.shape[1], axis=1), ss.size, axis=2)
+    P = ss * c[:, :1, None]
+    ll = np.zeros(m.shape)
+    for k in range(1, K):
+        Pp = P + qs[:, :, None] * dt[k - 1]
+        S = Pp + ss * c[:, k, None, None]
+        nu = x[:, k, None, None] - m
+        ll -= 0.5 * (np.log(S) + nu * nu / S)
+        G = Pp / S
+        m = m + G * nu
+        P = (1.0 - G) * Pp
+    return ll
 
 
 def random_walk_loglik(x: Array, c: Array, dt: Array, qs: Array, ss: Array) -> Array:

@@ -148,20 +148,9 @@ def random_walk_tests(t: Array, x: Array, c: Array, false_alarm: float = 1e-3) -
     scale = median_rows(c) / max(float(median_rows(dt)), 1e-9)
     qs = np.concatenate((np.zeros((p, 1)), scale[:, None] * np.logspace(-3.0, 3.0, 31)), axis=1)
     ss = np.linspace(0.5, 3.0, 11)  # (the grids: q along axis 1, the noise scale along 2)
-    if drift_kernel.COMPILED:  # (the loop below compiled, the same numbers)
-        ll = drift_kernel.random_walk_loglik(x, c, dt, qs, ss)
-    else:
-        m = np.repeat(np.repeat(x[:, :1, None], qs.shape[1], axis=1), ss.size, axis=2)
-        P = ss * c[:, :1, None]
-        ll = np.zeros(m.shape)
-        for k in range(1, K):
-            Pp = P + qs[:, :, None] * dt[k - 1]
-            S = Pp + ss * c[:, k, None, None]
-            nu = x[:, k, None, None] - m
-            ll -= 0.5 * (np.log(S) + nu * nu / S)
-            G = Pp / S
-            m = m + G * nu
-            P = (1.0 - G) * Pp
+    loglik = (drift_kernel.random_walk_loglik if drift_kernel.COMPILED  # (the same numbers)
+              else drift_kernel.random_walk_loglik_numpy)
+    ll = loglik(x, c, dt, qs, ss)
     lr = 2.0 * (ll[:, 1:].reshape(p, -1).max(axis=1) - ll[:, 0].max(axis=1))
     moving = lr > chi2_isf(false_alarm, 1)
     if not moving.all():  # the slope test

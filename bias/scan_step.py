@@ -32,7 +32,7 @@ from mudeca.tracker.tracks import TrackTable
 
 IntArray = NDArray[np.intp]
 
-__all__ = ["scan_step"]
+__all__ = ["labels_and_free", "scan_step"]
 
 
 def _tail(tr, pc, ft, fp, rows, cols, nis, x, P, t_state, z, zhat, Hp, S, Si, s, undecided,
@@ -57,10 +57,17 @@ def _tail(tr, pc, ft, fp, rows, cols, nis, x, P, t_state, z, zhat, Hp, S, Si, s,
     _record(tr, missed[:n_miss], s, hits, misses, history, opportunities, last_update, t_state,
             seen_by, last_seen, status, confirm_m, speed_gated, x, max_speed2, ever, track_id,
             mask)
-    labels = np.full(z.shape[0], -1, dtype=np.int64)
+    return labels_and_free(tr, pc, track_id, cols, nis, excl, fp, z.shape[0])
+
+
+def labels_and_free(tr, pc, track_id, cols, nis, excl, fp, n_plots):  # pragma: no cover
+    """The track id per plot (``pc[k]`` took ``tr[k]``; -1 elsewhere) and the unassigned
+    plots ``fp`` outside every track's exclusion gate (no pair's NIS at most ``excl``):
+    the plots left to start tracks."""
+    labels = np.full(n_plots, -1, dtype=np.int64)
     for k in range(tr.size):
         labels[pc[k]] = track_id[tr[k]]
-    near = np.zeros(z.shape[0], dtype=np.bool_)  # some pair within the exclusion gate
+    near = np.zeros(n_plots, dtype=np.bool_)  # some pair within the exclusion gate
     for k in range(cols.size):
         if not nis[k] > excl:
             near[cols[k]] = True
@@ -73,6 +80,7 @@ def _tail(tr, pc, ft, fp, rows, cols, nis, x, P, t_state, z, zhat, Hp, S, Si, s,
     return labels, free[:n_free].copy()
 
 
+labels_and_free = jit(labels_and_free)
 _tail = jit(_tail)
 
 

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from mudeca.association.assign import Associator, assign_pairs_confirmed_first
 from mudeca.association.pairs_kernel import _stages
+from mudeca.bias.scan_step import labels_and_free
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.book_kernel import _record
 from mudeca.tracker.compiled import jit
@@ -58,20 +59,8 @@ def _tail(tr, pc, ft, rows, cols, nis, seen_as, x, P, t_state, pos, rot, ptime, 
         _predict_update(x, P, t_state, tr, times, zz, pos, rot, noise, accel)
     _record(tr, missed, s, hits, misses, history, opportunities, last_update, t_state, seen_by,
             last_seen, status, confirm_m, speed_gated, x, max_speed2, ever, track_id, mask)
-    labels = np.full(ptime.size, -1, dtype=np.int64)
-    for k in range(tr.size):
-        labels[pc[k]] = track_id[tr[k]]
-    near = np.zeros(ptime.size, dtype=np.bool_)  # some pair within the exclusion gate
-    for k in range(cols.size):
-        if not nis[k] > excl:
-            near[cols[k]] = True
-    n_free = 0
-    free = np.empty(fp.size, dtype=np.intp)
-    for p in fp:
-        if not near[p]:
-            free[n_free] = p
-            n_free += 1
-    return labels, free[:n_free].copy(), t_max
+    labels, free = labels_and_free(tr, pc, track_id, cols, nis, excl, fp, ptime.size)
+    return labels, free, t_max
 
 
 _tail = jit(_tail)

@@ -133,17 +133,7 @@ def test_the_compiled_random_walk_grid_equals_the_loop_bit_for_bit(monkeypatch):
         qs = np.concatenate((np.zeros((p, 1)), np.median(c, axis=1)[:, None]
                              * np.logspace(-3.0, 3.0, 31)), axis=1)
         ss = np.linspace(0.5, 3.0, 11)
-        m = np.repeat(np.repeat(x[:, :1, None], qs.shape[1], axis=1), ss.size, axis=2)
-        P = ss * c[:, :1, None]
-        ll = np.zeros(m.shape)
-        for k in range(1, K):
-            Pp = P + qs[:, :, None] * dt[k - 1]
-            S = Pp + ss * c[:, k, None, None]
-            nu = x[:, k, None, None] - m
-            ll -= 0.5 * (np.log(S) + nu * nu / S)
-            G = Pp / S
-            m = m + G * nu
-            P = (1.0 - G) * Pp
+        ll = drift_kernel.random_walk_loglik_numpy(x, c, dt, qs, ss)
         np.testing.assert_array_equal(drift_kernel.random_walk_loglik(x, c, dt, qs, ss), ll)
         x[1 % p] += 0.3 * np.sqrt(c[1 % p]) * np.arange(K)  # a steady drift
         q = {}

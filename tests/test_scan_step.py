@@ -11,29 +11,18 @@ GNN and NN) where both branches occur.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
-import mudeca.bias.loop as loop_module
 from mudeca.association.assign import NearestNeighbour
 from mudeca.bias import scan_step
-from mudeca.bias.loop import LoopConfig, MuDecaLoop
+from mudeca.bias.loop import LoopConfig
 from mudeca.scenarios.simulation.simulate import simulate
 from mudeca.tracker import compiled
+from tests.one_call import step_matches_kernels
 from tests.synthetic import SIG3, _rotating_plots, load_builtin
 
 pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason="numba not available")
-
-
-def _run(plots, sensors, config):
-    loop = MuDecaLoop(sensors, "gls", config)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        labels, zc, _ = loop.process(plots)
-        est = loop.finish()
-    return loop, labels, zc, est
 
 
 def _crowded_2d():
@@ -68,30 +57,6 @@ def test_one_call_is_the_separate_kernels(name, config, monkeypatch):
         plots, sensors = sim.plot_arrays(), sim.sensors
         keep = plots.time <= plots.time.min() + 120.0  # two minutes: enough of both branches
         plots = plots.take(np.flatnonzero(keep))
-    calls = {"step": 0, "solved": 0}
-    step, assign = scan_step.scan_step, scan_step.assign_pairs
-
-    def counted_step(*a, **k):
-        calls["step"] += 1
-        return step(*a, **k)
-
-    def counted_assign(*a, **k):
-        calls["solved"] += 1
-        return assign(*a, **k)
-
-    monkeypatch.setattr(loop_module, "scan_step", counted_step)
-    monkeypatch.setattr(scan_step, "assign_pairs", counted_assign)
-    fast, lab_f, zc_f, est_f = _run(plots, sensors, config)
-    assert calls["step"] > 50 and calls["solved"] > 0  # both branches ran
-    monkeypatch.undo()
-    monkeypatch.setattr(loop_module, "takes_every_pair", lambda associator: False)
-    ref, lab_r, zc_r, est_r = _run(plots, sensors, config)
-    assert (lab_r >= 0).mean() > 0.6  # the scene is tracked
-    np.testing.assert_array_equal(lab_f, lab_r)
-    np.testing.assert_array_equal(zc_f, zc_r)
-    np.testing.assert_array_equal(est_f.vector, est_r.vector)
-    a, b = fast.tracks, ref.tracks
-    assert len(a) == len(b)
-    for field in ("x", "P", "t", "track_id", "status", "hits", "misses", "history",
-                  "opportunities", "last_update", "seen_by", "last_seen"):
-        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    labels = step_matches_kernels(monkeypatch, plots, sensors, config, scan_step, "scan_step",
+                                  "assign_pairs", 1)
+    assert (labels >= 0).mean() > 0.6  # the scene is tracked

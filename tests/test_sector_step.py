@@ -10,15 +10,12 @@ rotating scenes with clutter (3-D and 2-D radars) where both branches occur.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
-import mudeca.bias.loop as loop_module
 from mudeca.bias import sector_step
-from mudeca.bias.loop import MuDecaLoop
 from mudeca.tracker import compiled
+from tests.one_call import step_matches_kernels
 from tests.synthetic import SIG3, _rotating_plots
 
 pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason="numba not available")
@@ -43,42 +40,9 @@ def _scene(two_d: bool):
     return plots, truth, sensors
 
 
-def _run(plots, sensors):
-    loop = MuDecaLoop(sensors, "gls")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        labels, zc, _ = loop.process(plots)
-        est = loop.finish()
-    return loop, labels, zc, est
-
-
 @pytest.mark.parametrize("two_d", [False, True])
 def test_one_call_is_the_five_kernels(two_d, monkeypatch):
     plots, truth, sensors = _scene(two_d)
-    calls = {"step": 0, "solved": 0}
-    step, assign = sector_step.sector_step, sector_step.assign_pairs_confirmed_first
-
-    def counted_step(*a, **k):
-        calls["step"] += 1
-        return step(*a, **k)
-
-    def counted_assign(*a, **k):
-        calls["solved"] += 1
-        return assign(*a, **k)
-
-    monkeypatch.setattr(loop_module, "sector_step", counted_step)
-    monkeypatch.setattr(sector_step, "assign_pairs_confirmed_first", counted_assign)
-    fast, lab_f, zc_f, est_f = _run(plots, sensors)
-    assert calls["step"] > 50 and calls["solved"] > 5  # both branches ran
-    monkeypatch.undo()
-    monkeypatch.setattr(loop_module, "takes_every_pair", lambda associator: False)
-    ref, lab_r, zc_r, est_r = _run(plots, sensors)
-    assert (lab_r[truth >= 0] >= 0).mean() > 0.6  # the scene is tracked
-    np.testing.assert_array_equal(lab_f, lab_r)
-    np.testing.assert_array_equal(zc_f, zc_r)
-    np.testing.assert_array_equal(est_f.vector, est_r.vector)
-    a, b = fast.tracks, ref.tracks
-    assert len(a) == len(b)
-    for name in ("x", "P", "t", "track_id", "status", "hits", "misses", "history",
-                 "opportunities", "last_update", "seen_by", "last_seen", "last_checked"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    labels = step_matches_kernels(monkeypatch, plots, sensors, None, sector_step,
+                                  "sector_step", "assign_pairs_confirmed_first", 6)
+    assert (labels[truth >= 0] >= 0).mean() > 0.6  # the scene is tracked

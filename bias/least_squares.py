@@ -222,7 +222,10 @@ class BatchLeastSquares:
     def update(self, batch: AssociatedBatch) -> None:
         if np.isnan(self._origin) and len(batch.plots):
             self._origin = float(batch.plots.time.min())
-        keep = np.flatnonzero((batch.labels >= 0) & ~self._faulty_rows(batch.plots))
+        use = batch.labels >= 0
+        if self._excluded_adsb:  # (else no report is faulty)
+            use &= ~self._faulty_rows(batch.plots)
+        keep = np.flatnonzero(use)
         if not keep.size:
             return
         self._parts.append(batch.plots.take(keep))  # (by index: cheaper than by mask)

@@ -65,8 +65,8 @@ from mudeca.bias.scan_step import scan_step
 from mudeca.bias.sector_step import SectorArgs, sector_step
 from mudeca.bias.shared_tracks import SharedTracks
 from mudeca.bias.solve import compensate
+from mudeca.tracker import book_kernel, crossing_kernel, scan_kernel, sector_kernel
 from mudeca.tracker import compiled as _compiled
-from mudeca.tracker import crossing_kernel, scan_kernel, sector_kernel
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.ekf import BatchEKF, measurement_noise
 from mudeca.tracker.plots import PlotArrays
@@ -300,6 +300,8 @@ class MuDecaLoop:
 
     def _confirmed_labels(self, track: IntArray) -> IntArray:
         """Track ids of confirmed tracks (and of confirmed tracks since deleted); else -1."""
+        if _compiled.USE:  # (the same in one compiled pass)
+            return book_kernel.confirmed_labels(self.tracks, track)
         return np.where(self.tracks.ever_confirmed(track), track, -1)
 
     # ---- one scan ------------------------------------------------------------

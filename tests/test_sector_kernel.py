@@ -224,6 +224,12 @@ def test_record_scan_kernel_matches_numpy(monkeypatch):
             np.testing.assert_array_equal(getattr(tt, name), getattr(ref, name), err_msg=name)
         np.testing.assert_array_equal(tt.ever_confirmed(np.arange(len(tt))),
                                       ref.ever_confirmed(np.arange(len(tt))))
+        # the loop's confirmed labels: live, deleted-looking (beyond the ids given) and -1
+        ids = rng.integers(-1, len(tt) + 5, 50)
+        from mudeca.tracker.book_kernel import confirmed_labels
+
+        np.testing.assert_array_equal(confirmed_labels(tt, ids),
+                                      np.where(ref.ever_confirmed(ids), ids, -1))
     assert 0 < tt.confirmed.sum() < len(tt)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from mudeca.tracker.compiled import jit
 
-__all__ = ["deletions", "record_scan"]
+__all__ = ["confirmed_labels", "deletions", "record_scan"]
 
 
 def _record(hit_rows, miss_rows, s, hits, misses, history, opportunities, last_update, t,
@@ -133,3 +133,28 @@ def deletions(table, now: float) -> np.ndarray | None:
                     int(d.max_misses), float(d.max_coast), float(d.max_coast_revolutions),
                     int(table.initiator.confirm_n))
     return kill if n else None
+
+
+def _confirmed(ids, ever, next_id):  # pragma: no cover - compiled
+    out = np.empty(ids.size, dtype=np.int64)
+    for k in range(ids.size):
+        i = ids[k]
+        out[k] = i if 0 <= i < next_id and ever[i] else -1
+    return out
+
+
+_confirmed = jit(_confirmed)
+
+
+def confirmed_labels(table, ids: np.ndarray) -> np.ndarray:
+    """``ids`` with the ids of tracks never confirmed (and -1) as -1, in one compiled pass:
+    ``np.where(table.ever_confirmed(ids), ids, -1)`` (:meth:`TrackTable.ever_confirmed
+    <mudeca.tracker.tracks.TrackTable.ever_confirmed>`).
+
+    Parameters
+    ----------
+    table : TrackTable
+    ids : ndarray of int, shape (n,)
+        Track ids (live or deleted), -1 for none.
+    """
+    return _confirmed(np.ascontiguousarray(ids, dtype=np.int64), table._ever, int(table._next_id))

@@ -18,8 +18,8 @@ Each scan goes through the public scan protocol of
 :class:`~mudeca.tracker.tracks.TrackTable` (``predict``,
 ``measurement_prediction``, ``update``, ``initiate``, ``prune``) and
 :func:`~mudeca.bias.solve.compensate`; with numba, the same steps of a scan or a
-rotating radar's sector run as one compiled call
-(:mod:`~mudeca.bias.scan_step`, :mod:`~mudeca.bias.sector_step`).  The loop works on unlabelled plots of
+rotating radar's sector run as one compiled call (:mod:`~mudeca.bias.scan_step`,
+:mod:`~mudeca.bias.sector_step`).  The loop works on unlabelled plots of
 non-cooperative targets; it never reads truth.  It does not know which
 estimator it holds: anything with the
 :class:`~mudeca.bias.protocol.BiasEstimator` interface plugs in (``ls``,

@@ -32,7 +32,7 @@ from mudeca.tracker.tracks import TrackTable
 
 IntArray = NDArray[np.intp]
 
-__all__ = ["labels_and_free", "scan_step"]
+__all__ = ["booking_arrays", "labels_and_free", "scan_step"]
 
 
 def _tail(tr, pc, ft, fp, rows, cols, nis, x, P, t_state, z, zhat, Hp, S, Si, s, undecided,
@@ -119,11 +119,17 @@ def _step(x, P, t_state, t_scan, pos, rot, noise, z, bound, accel, gamma, s, und
 _step = jit(_step)
 
 
+def booking_arrays(tt: TrackTable) -> tuple:
+    """What :func:`~mudeca.tracker.book_kernel.record_scan` books into, after ``seen_by`` and
+    ``last_seen``: the table's arrays in the compiled ``_record``'s order, then the speed
+    gate, the confirmed-ever flags, the ids and the M-of-N history mask."""
+    return (tt.hits, tt.misses, tt.history, tt.opportunities, tt.last_update, tt.status,
+            tt.confirm_m, tt.speed_gated, float(tt.initiator.max_speed) ** 2, tt._ever,
+            tt.track_id, (1 << tt.initiator.confirm_n) - 1)
+
+
 def _table(tt: TrackTable) -> tuple:
-    return (tt.last_seen, tt.seen_by, tt.hits, tt.misses, tt.history, tt.opportunities,
-            tt.last_update, tt.status, tt.confirm_m, tt.speed_gated,
-            float(tt.initiator.max_speed) ** 2, tt._ever, tt.track_id,
-            (1 << tt.initiator.confirm_n) - 1)
+    return (tt.last_seen, tt.seen_by, *booking_arrays(tt))
 
 
 def scan_step(tt: TrackTable, t: float, sensor: Sensor, s: int, noise: NDArray, z: NDArray,

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from mudeca.association.assign import Associator, assign_pairs_confirmed_first
 from mudeca.association.pairs_kernel import _stages
-from mudeca.bias.scan_step import labels_and_free
+from mudeca.bias.scan_step import booking_arrays, labels_and_free
 from mudeca.tracker.beams import TWO_PI, BeamSweep
 from mudeca.tracker.book_kernel import _record
 from mudeca.tracker.compiled import jit
@@ -129,12 +129,6 @@ class SectorArgs:
         self.before = self.t_hi - self.revolution * self.margin / TWO_PI
 
 
-def _table(tt: TrackTable) -> tuple:
-    return (tt.hits, tt.misses, tt.history, tt.opportunities, tt.last_update, tt.status,
-            tt.confirm_m, tt.speed_gated, float(tt.initiator.max_speed) ** 2, tt._ever,
-            tt.track_id, (1 << tt.initiator.confirm_n) - 1)
-
-
 def sector_step(tt: TrackTable, a: SectorArgs, time: NDArray, azimuth: NDArray, z: NDArray,
                 associator: Associator) -> tuple[NDArray[np.int64], IntArray]:
     """Gate, assign, book the missed crossings, update and book one sector.
@@ -168,7 +162,7 @@ def sector_step(tt: TrackTable, a: SectorArgs, time: NDArray, azimuth: NDArray, 
     ok, rows, cols, nis, seen_as, labels, free, t_max = _step(
         tt.x, tt.P, tt.t, pos, rot, period, t0, psi, time, azimuth, z, a.noise, a.t_hi,
         a.gamma_init, a.accel, a.margin, a.gamma, tt.last_checked, tt.last_seen, tt.seen_by,
-        a.s, a.before, a.revolution, a.max_range, *_table(tt), a.excl)
+        a.s, a.before, a.revolution, a.max_range, *booking_arrays(tt), a.excl)
     if not ok:  # tracks compete for plots
         r_a, p_a, free_t, free_p = assign_pairs_confirmed_first(
             associator, rows, cols, nis, (len(tt), time.size), a.gamma, tt.confirmed)
@@ -176,7 +170,7 @@ def sector_step(tt: TrackTable, a: SectorArgs, time: NDArray, azimuth: NDArray, 
             np.asarray(r_a, dtype=np.intp), np.asarray(p_a, dtype=np.intp),
             np.asarray(free_t, dtype=np.intp), rows, cols, nis, seen_as, tt.x, tt.P, tt.t,
             pos, rot, time, z, a.noise, a.accel, tt.last_checked, tt.last_seen, tt.seen_by,
-            a.s, t0, psi, period, a.before, a.revolution, a.max_range, *_table(tt), a.excl,
+            a.s, t0, psi, period, a.before, a.revolution, a.max_range, *booking_arrays(tt), a.excl,
             np.asarray(free_p, dtype=np.intp))
     if t_max > -math.inf:
         tt.time = max(tt.time, t_max)

@@ -283,13 +283,16 @@ class BatchLeastSquares:
         when it is absorbed, and the dropped ones stay linearised where they were --
         which, by the test above, changes the compensated plots by less than a tenth
         of the estimate's sigma.  A long recording then costs memory for the plots
-        of the recent segments only.
+        of the recent segments only.  Later retirements need no such test (the
+        estimate's sigma shrinks as data come, the first points stay where they
+        were: the test would fail for good and the plots pile up again); they
+        drop the plots as soon as more than ``max_stored`` are stored.
         """
         full = self._full
         if (self.max_stored is None or full is None or self.window is not None
                 or self._n - self.retired_plots <= self.max_stored  # the plots stored
-                or not self._at_linearisation_point()):
-            return
+                or not (self._retired or self._at_linearisation_point())):
+            return  # (once retired, nothing re-linearises stored plots: no test needed)
         D, k_until = full.segment, full.k_until
         k = 0
         while k < len(self._parts) and (len(self._parts[k]) == 0 or int(

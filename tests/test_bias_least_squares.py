@@ -234,6 +234,39 @@ def test_a_long_stream_runs_in_bounded_memory_with_the_same_estimate():
     assert np.all(np.abs(_err(capped[0], "B", mu) / capped[0].sigma("B")) < 4.0)
 
 
+def test_plots_stay_bounded_after_the_first_retirement_whatever_the_estimate_does(monkeypatch):
+    """Once plots are retired no full re-solve runs again, so later retirements must not
+    wait for the linearisation-point test (on a long recording it fails for good as the
+    sigma shrinks, and every plot was then kept): with the test failing after the first
+    retirement, the stored plots stay bounded and the estimate is the same."""
+    from mudeca.bias.least_squares import BatchLeastSquares
+    from mudeca.bias.protocol import AssociatedBatch
+
+    S = _two()
+    mu = np.array([300.0, np.radians(0.5), np.radians(-0.3)])
+    plots, lab = _plots(S, _paths(6, t=np.arange(0.0, 1800.0, 2.0)), [np.zeros(3), mu],
+                        noise=True, seed=5, phase=[0.0, 0.7])
+    order = np.argsort(plots.time, kind="stable")
+    plots, lab = plots.take(order), lab[order]
+    edges = np.searchsorted(plots.time, np.arange(10.0, 1800.0, 10.0))
+    out = {}
+    for fails in (False, True):
+        est = BatchLeastSquares(S, "gls", max_stored=2000, outlier_probability=0.999)
+        if fails:  # the test passes until the first retirement, then fails for good
+            def failing(e=est, real=est._at_linearisation_point):
+                return real() and not e._retired
+
+            monkeypatch.setattr(est, "_at_linearisation_point", failing)
+        most = 0
+        for idx in np.split(np.arange(len(plots)), edges):
+            est.update(AssociatedBatch(plots.take(idx), lab[idx], float(plots.time[idx].max())))
+            est.estimate()
+            most = max(most, sum(len(p) for p in est._parts))
+        out[fails] = (est.finalize(), most, est.retired_plots)
+    assert out[True][1] <= 2 * 2000 and out[True][2] > 0.6 * len(plots)
+    np.testing.assert_array_equal(out[True][0].vector, out[False][0].vector)
+
+
 def test_a_radar_joining_a_warm_start_is_fitted_not_rejected():
     """A warm start (B known) where C's bias is not determined yet (NaN): C's groups are
     all far from X_C = 0, several noise widths; rejected as outliers there, C would never be

@@ -49,6 +49,7 @@ from mudeca.scenarios.io.fused import (
 )
 from mudeca.scenarios.io.plot_stream import iter_table_chunks
 from mudeca.scenarios.io.plots import _table_format
+from mudeca.scenarios.io.spilled_fusion import SpilledFusion
 from mudeca.scenarios.io.stream_loop import (
     StreamedLoop,
     fused_frame,
@@ -349,9 +350,30 @@ def write_fused(
     int
         Rows written.
     """
-    assert run.plots is not None and run.labels is not None and run.valid is not None
-    fused = run.fused
-    template = fused if fused is not None else _fused_template(run, sensors)
+    spill = run.spill
+    spilled = None if spill is None else SpilledFusion(spill, sensors)
+    try:
+        return _write_fused(out, source, run, sensors, rows, chunks, kinds, advance, release,
+                            prepared, spilled)
+    finally:
+        if spilled is not None:
+            spilled.close()
+        if spill is not None:
+            spill.close()
+
+
+def _write_fused(out: PathArg, source: PathArg, run: StreamedLoop, sensors: SensorSet,
+                 rows: int | None, chunks: Iterable[Any] | None, kinds: CarriedKinds | None,
+                 advance: Callable[[int], object] | None, release: bool,
+                 prepared: tuple[str, Any] | None, spilled: SpilledFusion | None) -> int:
+    spill = run.spill
+    if spilled is not None:
+        assert spill is not None
+        fused, template = None, spilled.template
+    else:
+        assert run.plots is not None and run.labels is not None and run.valid is not None
+        fused = run.fused
+        template = fused if fused is not None else _fused_template(run, sensors)
     parquet = _table_format(out) == "parquet"
 
     def reads() -> Iterator[Any]:
@@ -371,7 +393,18 @@ def write_fused(
         kinds = seen.kinds()
     elif kinds is not None:
         kinds = kinds.kinds()
-    is3 = sensors.is_3d[run.plots.sensor]
+    def results(row0: int, n: int, pos: int) -> tuple[Any, ...]:
+        """Rows ``row0:row0 + n``'s validity and their valid plots' results, from ``pos``."""
+        if spill is not None:
+            valid = spill.read("valid", row0, row0 + n)
+            k = int(valid.sum())
+            p, lab = spill.plots(pos, pos + k)
+            return valid, k, p.z, lab, sensors.is_3d[p.sensor]
+        valid = run.valid[row0:row0 + n]
+        k = int(valid.sum())
+        return (valid, k, run.plots.z[pos:pos + k], run.labels[pos:pos + k],
+                sensors.is_3d[run.plots.sensor[pos:pos + k]])
+
     written = 0
     with atomic_output(out) as tmp:
         sink = _ParquetSink(tmp) if parquet else _CsvSink(tmp)
@@ -383,10 +416,7 @@ def write_fused(
                 plan: _Plan | None = None
                 for read in reads():
                     n = len(read.frame)
-                    valid = run.valid[row0:row0 + n]
-                    k = int(valid.sum())
-                    zc, lab, i3 = (run.plots.z[pos:pos + k], run.labels[pos:pos + k],
-                                   is3[pos:pos + k])
+                    valid, k, zc, lab, i3 = results(row0, n, pos)
                     row0, pos = row0 + n, pos + k
                     if plan is None:
                         plan = _Plan([str(c) for c in read.frame.columns], template)
@@ -397,6 +427,12 @@ def write_fused(
                     if advance is not None:
                         advance(n)
                 assert plan is not None, "no rows"
+                if spilled is not None:  # merged from the runs on disk, a part at a time
+                    run.n_fused = spilled.n_rows
+                    for part in spilled.parts(FUSED_ROWS_PER_CHUNK):
+                        _put_fused(bg, sink, plan, part, parquet)
+                        written += len(part)
+                    return written
                 if fused is None:  # fused now, after the plot rows: the smaller peak of memory
                     groups = fused_groups(run.plots, run.labels, sensors, threads=True)
                     if release:  # the kept plots are fused: gone before the groups are joined
@@ -407,16 +443,22 @@ def write_fused(
                 run.n_fused = len(fused)
                 for a in range(0, len(fused), FUSED_ROWS_PER_CHUNK):
                     part = fused.iloc[a:a + FUSED_ROWS_PER_CHUNK]
-                    if parquet or len(part) < 2:
-                        bg.submit(sink.fused, plan, part)
-                    else:
-                        half = len(part) // 2
-                        bg.submit(sink.fused, plan, part.iloc[:half])
-                        bg.submit(sink.put, _CsvSink.text(plan, part.iloc[half:]))
+                    _put_fused(bg, sink, plan, part, parquet)
                     written += len(part)
         finally:
             sink.close()
     return written
+
+
+def _put_fused(bg: Background, sink: Any, plan: _Plan, part: pd.DataFrame, parquet: bool
+               ) -> None:
+    """Hand a part of the fused rows to the sink (a CSV's text half here, half there)."""
+    if parquet or len(part) < 2:
+        bg.submit(sink.fused, plan, part)
+    else:
+        half = len(part) // 2
+        bg.submit(sink.fused, plan, part.iloc[:half])
+        bg.submit(sink.put, _CsvSink.text(plan, part.iloc[half:]))
 
 
 class _CsvSink:

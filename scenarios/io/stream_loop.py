@@ -6,9 +6,13 @@ plots in time order to a :class:`~mudeca.bias.loop.MuDecaLoop` in batches of a
 fixed time grid (:class:`~mudeca.scenarios.io.time_batches.TimeBatcher`) and
 keeps only what its caller needs: the estimate, its history and the count of
 plots per track for ``estimate``; for ``fuse`` (``keep=True``) also the
-compensated value and label of every valid plot (38 bytes per plot; the
-input's other columns are read again when the output is written,
-:mod:`mudeca.scenarios.io.fused_writer`).
+compensated value and label of every valid plot (the input's other columns are
+read again when the output is written, :mod:`mudeca.scenarios.io.fused_writer`):
+in memory (38 bytes per plot), or, for a table of
+:data:`~mudeca.scenarios.io.plot_spill.SPILL_PLOTS` plots or more, on disk
+(:mod:`mudeca.scenarios.io.plot_spill`, fused by
+:mod:`mudeca.scenarios.io.spilled_fusion`).  Every million plots read, the
+memory freed is given back (:func:`release_memory`).
 
 The batches do not depend on the chunks: a table read in many chunks gives
 the same result as read in one (:func:`stream_table` runs the same batches on
@@ -37,7 +41,8 @@ from mudeca.scenarios.io.background import Background
 from mudeca.scenarios.io.checks import PathArg, source_name
 from mudeca.scenarios.io.errors import InputWarning
 from mudeca.scenarios.io.fused import fused_rows
-from mudeca.scenarios.io.plot_stream import iter_plot_chunks
+from mudeca.scenarios.io.plot_spill import SPILL_PLOTS, PlotSpill, SpilledPlots
+from mudeca.scenarios.io.plot_stream import iter_plot_chunks, table_size
 from mudeca.scenarios.io.plots import PlotTable
 from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS, OutOfOrder, TimeBatcher
 from mudeca.tracker.plots import PlotArrays
@@ -48,7 +53,8 @@ __all__ = ["FUSE_GROUP_PLOTS", "StreamedLoop", "fused_frame", "fused_groups", "r
 
 #: Plots fused per call of :func:`~mudeca.bias.fusion.weighted_fusion` (whole tracks).
 FUSE_GROUP_PLOTS = 250_000
-#: Fewest plots whose memory :func:`release_memory` gives back.
+#: Fewest plots whose memory :func:`release_memory` gives back; also how often (in plots
+#: read) a long run gives back what its chunks and batches left behind.
 RELEASE_MIN_PLOTS = 1_000_000
 #: Fewest plots on tracks fused in two groups side by side (``fused_groups(threads=True)``).
 PARALLEL_FUSE_PLOTS = 20_000
@@ -102,6 +108,7 @@ class StreamedLoop:
     fused: pd.DataFrame | None = field(default=None, repr=False)
     read_whole: bool = False
     n_fused: int | None = None
+    spill: SpilledPlots | None = field(default=None, repr=False)
 
 
 class _Grow:
@@ -134,7 +141,14 @@ class _Grow:
 def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
          keep: bool, seconds: float, lag: float,
          inspect: Callable[[PlotTable], object] | None = None,
-         fuse_now: bool = True) -> StreamedLoop:
+         fuse_now: bool = True, spill: bool = False) -> StreamedLoop:
+    if keep and spill:
+        kept = PlotSpill()
+        try:
+            return _run_spilled(chunks, make_loop, src, kept, seconds, lag, inspect)
+        except BaseException:
+            kept.discard()
+            raise
     loop = make_loop()
     batcher = TimeBatcher(seconds, lag, src=src)
     counts: Counter[int] = Counter()
@@ -173,6 +187,8 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
             cols["z"].reserve(len(a))
             cols["label"].reserve(len(a))
         feed(batcher.add(a, seq))
+        if n_plots // RELEASE_MIN_PLOTS > (n_plots - len(a)) // RELEASE_MIN_PLOTS:
+            release_memory()  # the heap the chunks and batches left behind
     feed(batcher.finish())
     est = loop.finish()
     release_memory(n_plots)  # what reading took, before the per-plot arrays are used
@@ -322,6 +338,12 @@ def sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
     return out
 
 
+def _expected_plots(path: PathArg) -> float:
+    """About how many plots a table holds (Parquet: its rows; CSV: 100 bytes a row)."""
+    total, unit = table_size(path)
+    return float(total) if unit == "plots" else total / 100.0
+
+
 def stream_loop(
     path: PathArg,
     sensors: SensorSet,
@@ -382,17 +404,47 @@ def stream_loop(
         return iter_plot_chunks(path, sensors, skip_invalid=skip_invalid, rows=rows,
                                 advance=advance)
 
+    spill = keep and not fuse and _expected_plots(path) >= SPILL_PLOTS
     try:
-        return _run(chunks(), make_loop, src, keep, seconds, seconds, inspect, fuse)
+        return _run(chunks(), make_loop, src, keep, seconds, seconds, inspect, fuse, spill)
     except OutOfOrder as late:
         warnings.warn(f"{src}: {late}: the plots are more than {seconds:g} s out of time "
                       "order, so the whole table was read into memory (sort it by time to "
                       "stream it)", InputWarning, stacklevel=2)
     if restart is not None:
         restart()
-    res = _run(chunks(), make_loop, src, keep, seconds, np.inf, inspect, fuse)
+    res = _run(chunks(), make_loop, src, keep, seconds, np.inf, inspect, fuse, spill)
     res.read_whole = True
     return res
+
+
+def _run_spilled(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
+                 kept: PlotSpill, seconds: float, lag: float,
+                 inspect: Callable[[PlotTable], object] | None) -> StreamedLoop:
+    """:func:`_run` with ``keep``, the kept plots on disk (:mod:`.plot_spill`)."""
+    loop = make_loop()
+    batcher = TimeBatcher(seconds, lag, src=src)
+    rejected: list[dict[str, Any]] = []
+    for table in chunks:
+        if inspect is not None:
+            inspect(table)
+        rejected.extend(table.rejected)
+        seq = np.arange(kept.n, kept.n + len(table.arrays), dtype=np.int64)
+        kept.add(table.arrays, table.valid)
+        for plots, s in batcher.add(table.arrays, seq):
+            lab, zc, _ = loop.process(plots)
+            kept.put(s, zc, lab)
+        if kept.n // RELEASE_MIN_PLOTS > (kept.n - len(seq)) // RELEASE_MIN_PLOTS:
+            release_memory()
+    for plots, s in batcher.finish():
+        lab, zc, _ = loop.process(plots)
+        kept.put(s, zc, lab)
+    est = loop.finish()
+    spilled = kept.finish()
+    spilled.confirm(loop.confirmed)
+    release_memory(spilled.n)
+    return StreamedLoop(est, loop.history, spilled.rows, spilled.n, spilled.used,
+                        len(spilled.track_ids), rejected, spill=spilled)
 
 
 def stream_table(table: PlotTable, make_loop: Callable[[], MuDecaLoop], *, keep: bool = True,

@@ -125,3 +125,23 @@ def test_spilled_fuse_that_fails_leaves_no_files(recordings, tmp_path, monkeypat
                  "--out", str(tmp_path / "o.csv"), "--quiet"]) == 2
     assert "NOPE" in capsys.readouterr().err
     assert not (tmp_path / "o.csv").exists() and not list(tmp.iterdir())
+
+
+def test_estimate_counts_the_plots_and_tracks_fuse_keeps_under_clutter(recordings):
+    """``estimate`` folds its per-track counts as tracks are deleted (clutter starts many that
+    never confirm): the plots used and confirmed tracks are those of the kept labels."""
+    from mudeca.bias.loop import MuDecaLoop, loop_estimator
+    from mudeca.scenarios.io.sensors import read_sensors
+
+    d = recordings["terminal"]
+    sensors = read_sensors(d / "sensors.toml")
+
+    def make():
+        return MuDecaLoop(sensors, loop_estimator("gls", sensors), None)
+
+    kept = stream_loop.stream_loop(d / "plots.csv", sensors, make, keep=True, rows=1500,
+                                   seconds=60.0)
+    counted = stream_loop.stream_loop(d / "plots.csv", sensors, make, rows=1500, seconds=60.0)
+    good = kept.labels >= 0
+    assert counted.used == kept.used == int(good.sum()) > 0
+    assert counted.n_tracks == kept.n_tracks == np.unique(kept.labels[good]).size

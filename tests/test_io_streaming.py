@@ -122,6 +122,59 @@ def test_chunks_validate_as_the_whole_file(tmp_path, sensors, name, skip):
         _same(_chunked(p, sensors, rows, skip_invalid=skip), whole)
 
 
+@pytest.mark.parametrize("name", [*CASES, "duplicate far behind"])
+@pytest.mark.parametrize("skip", [False, True])
+def test_chunks_validate_as_the_whole_file_with_old_row_keys_on_disk(tmp_path, sensors,
+                                                                     monkeypatch, name, skip):
+    """The duplicate-row check's keys of rows far behind the table's time on disk
+    (scenarios/io/timed_hashes.py, here after 1 s): the same answer."""
+    import mudeca.scenarios.io.timed_hashes as timed_hashes
+
+    monkeypatch.setattr(timed_hashes, "BLOCK_SECONDS", 1.0)
+    monkeypatch.setattr(timed_hashes, "KEEP_SECONDS", 0.0)
+    # (far behind: lines 5 and 2 again 400 s on, several 4 kB pieces of CSV later)
+    lines = CASES.get(name) or [*GOOD, *[f"{t}.5,R2,1000,10,1,,z" for t in range(10, 410)],
+                                GOOD[3], GOOD[0]]
+    p = _write(tmp_path, "\n".join([HEADER, *lines]) + "\n")
+    whole = _whole(p, sensors, skip_invalid=skip)
+    for rows in (1, 2, 3, 5, 1000):
+        _same(_chunked(p, sensors, rows, skip_invalid=skip), whole)
+    if name == "duplicate far behind":
+        assert len(list(iter_plot_chunks(p, sensors, rows=1, skip_invalid=True))) > 2
+        assert ("line 410: duplicate of line 5" in whole if isinstance(whole, str)
+                else [r["row"] for r in whole[4]] == [410, 411])
+
+
+def test_timed_hashes_answer_as_one_set_of_every_key(monkeypatch):
+    import mudeca.scenarios.io.timed_hashes as timed_hashes
+    from mudeca.scenarios.io.plot_chunks import SeenHashes
+
+    monkeypatch.setattr(timed_hashes, "BLOCK_SECONDS", 10.0)
+    monkeypatch.setattr(timed_hashes, "KEEP_SECONDS", 30.0)
+    rng = np.random.default_rng(4)
+    keys = rng.integers(0, 50, size=(4000, 2)).astype(np.uint64)  # many repeats
+    times = np.where(rng.random(4000) < 0.05, np.nan, np.floor(np.arange(4000) / 10.0))
+    times[rng.random(4000) < 0.02] = 1e300  # far-off times
+    timed, one = timed_hashes.TimedHashes(SeenHashes), SeenHashes()
+    # a key's time is its first copy's (a repeated row repeats its time)
+    first_time: dict[tuple[int, int], float] = {}
+    for a in range(0, 4000, 100):
+        h1, h2 = keys[a:a + 100, 0], keys[a:a + 100, 1].astype(np.uint32)
+        t = np.array([first_time.setdefault((int(x), int(y)), tt) for x, y, tt in
+                      zip(h1, h2, times[a:a + 100], strict=True)])
+        line = np.arange(a, a + 100, dtype=np.int64)
+        got, want = timed.lookup(h1, h2, t), one.lookup(h1, h2)
+        np.testing.assert_array_equal(got, want)
+        _, first = np.unique(np.stack([h1, h2.astype(np.uint64)], 1), axis=0, return_index=True)
+        new = np.zeros(100, bool)
+        new[first] = True
+        new &= want < 0
+        timed.add(h1[new], h2[new], line[new], t[new])
+        one.add(h1[new], h2[new], line[new])
+    assert timed._disk  # blocks went to disk
+    timed.close()
+
+
 def test_chunks_validate_as_the_whole_file_in_parquet(tmp_path, sensors):
     df = pd.read_csv(io.StringIO("\n".join([HEADER, *CASES["bad range late"], GOOD[2]])))
     df["plot_id"] = np.arange(len(df)) * 10

@@ -10,8 +10,10 @@ through a :class:`ChunkChecks`, which remembers the earlier chunks:
   :meth:`ChunkChecks.earlier_rows`): rows by a 96-bit hash (two 64-bit
   hashes with different keys, one cut to 32 bits: a false match among 10^9
   rows has odds of about 10^-11), whole-number ids by their value, other ids
-  by the hash; 16 bytes per distinct row and per distinct ``plot_id`` (ids
-  counting up one by one on consecutive lines, the usual case, cost nothing);
+  by the hash; 16 bytes per distinct ``plot_id`` (ids counting up one by one
+  on consecutive lines, the usual case, cost nothing) and per distinct row of
+  the last quarter hour or so of the table's time (the rows' keys by their
+  time, the older ones on disk: :mod:`~mudeca.scenarios.io.timed_hashes`);
   numbers compare as numbers whatever type a chunk inferred (``7`` in one
   chunk equals ``7.0`` in another), text as text;
 - the codes of an ``--associate-by`` label (:meth:`ChunkChecks.label_codes`),
@@ -35,6 +37,7 @@ from numpy.typing import NDArray
 
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.plot_checks import elevation_on_2d
+from mudeca.scenarios.io.timed_hashes import TimedHashes, lookup_run
 
 __all__ = ["ChunkChecks", "IdRanges", "SeenHashes"]
 
@@ -63,15 +66,13 @@ class SeenHashes:
     def lookup(self, h1: NDArray[np.uint64], h2: NDArray[np.uint32]) -> NDArray[np.int64]:
         """The line where each key was first seen (-1: never)."""
         out = np.full(len(h1), -1, dtype=np.int64)
-        for a, b, ln in self._runs:
-            lo = np.searchsorted(a, h1, "left")
-            hi = np.searchsorted(a, h1, "right")
-            for i in np.flatnonzero(hi > lo):  # only keys seen before (real duplicates)
-                hit = np.flatnonzero(b[lo[i]:hi[i]] == h2[i])
-                if hit.size:
-                    v = int(ln[lo[i] + hit[0]])
-                    out[i] = v if out[i] < 0 else min(out[i], v)
+        for run in self._runs:
+            lookup_run(run, h1, h2, out)
         return out
+
+    def runs(self) -> list[tuple[NDArray[np.uint64], NDArray[np.uint32], NDArray[np.uint32]]]:
+        """The sorted runs of keys, second parts and lines."""
+        return list(self._runs)
 
     def add(self, h1: NDArray[np.uint64], h2: NDArray[np.uint32], line: NDArray[np.int64]) -> None:
         """Remember new keys (not seen before) and their lines."""
@@ -178,8 +179,9 @@ class ChunkChecks:
         self.rows = 0
         self.n_rejected = 0
         self.first_rejected: dict[str, Any] | None = None
-        self._rows = SeenHashes()
-        self._first: tuple[pd.DataFrame, NDArray[np.bool_], NDArray[np.int64]] | None = None
+        self._rows = TimedHashes(SeenHashes)
+        self._first: tuple[pd.DataFrame, NDArray[np.bool_], NDArray[np.int64],
+                           NDArray[np.float64]] | None = None
         self._row_chunks = 0
         self._pids = SeenHashes()
         self._id_runs = IdRanges()
@@ -214,24 +216,27 @@ class ChunkChecks:
         return earlier
 
     def earlier_rows(self, frame: pd.DataFrame, dup_here: NDArray[np.bool_],
-                     first_line: NDArray[np.int64]
+                     first_line: NDArray[np.int64], times: NDArray[np.float64]
                      ) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
         """Rows that repeat a row of an earlier chunk: the duplicate mask and first lines.
 
-        The first chunk has no earlier rows: its keys are made only when a
-        second chunk comes (:meth:`_add_first`), so that a table of one chunk
-        is never hashed.
+        ``times``: the rows' times (NaN where none), by which the keys are kept
+        (:class:`~mudeca.scenarios.io.timed_hashes.TimedHashes`: a repeated row
+        has its first copy's time).  The first chunk has no earlier rows: its
+        keys are made only when a second chunk comes (:meth:`_add_first`), so
+        that a table of one chunk is never hashed.
         """
         self._row_chunks += 1
+        times = np.asarray(times, dtype=np.float64)
         if self._row_chunks == 1:
             snapshot = frame.copy(deep=not _COPY_ON_WRITE)
-            self._first = (snapshot, ~dup_here, first_line.copy())
+            self._first = (snapshot, ~dup_here, first_line.copy(), times.copy())
             return dup_here.copy(), first_line.copy()
         self._add_first()
         h1, h2 = _hashes(frame)
-        earlier = self._rows.lookup(h1, h2)
+        earlier = self._rows.lookup(h1, h2, times)
         new = ~dup_here & (earlier < 0)
-        self._rows.add(h1[new], h2[new], first_line[new])
+        self._rows.add(h1[new], h2[new], first_line[new], times[new])
         # a copy inside this chunk of a row of an earlier chunk points at the earlier one
         seen = earlier >= 0
         if seen.any() and dup_here.any():
@@ -245,10 +250,10 @@ class ChunkChecks:
     def _add_first(self) -> None:
         """Remember the first chunk's rows (:meth:`earlier_rows`)."""
         if self._first is not None:
-            frame, new, line = self._first
+            frame, new, line, times = self._first
             self._first = None
             h1, h2 = _hashes(frame)
-            self._rows.add(h1[new], h2[new], line[new])
+            self._rows.add(h1[new], h2[new], line[new], times[new])
 
     def label_codes(self, labels: NDArray[np.object_]) -> NDArray[np.int64]:
         """Codes of label texts, ``0, 1, 2, ...`` in order of first appearance in the file."""

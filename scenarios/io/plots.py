@@ -344,7 +344,7 @@ def _validate(
     a_far &= radar
     first_line = line[first_copy]
     if chunk is not None:
-        row_dup, first_line = chunk.earlier_rows(df, row_dup, first_line)
+        row_dup, first_line = chunk.earlier_rows(df, row_dup, first_line, t.values)
 
     with np.errstate(invalid="ignore"):
         r_nonpos = r.finite & (r.values <= 0.0) & radar

@@ -24,7 +24,6 @@ length out of time order make the whole table be read into memory first
 from __future__ import annotations
 
 import warnings
-from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -138,6 +137,39 @@ class _Grow:
         return self._a[: self.n]
 
 
+class _TrackCounts:
+    """Plots per track for ``estimate``, folded into totals as the tracks' fates are known.
+
+    A track no longer in the loop's table is deleted for good: its plots count
+    (``used``) if it was ever confirmed, and it leaves the table here, so that the
+    tracks clutter starts and the loop drops do not pile up over a long recording.
+    """
+
+    def __init__(self) -> None:
+        self.ids = np.zeros(0, np.int64)
+        self.n = np.zeros(0, np.int64)
+        self.used = self.tracks = 0
+
+    def add(self, lab: NDArray[np.integer]) -> None:
+        ids, n = np.unique(lab[lab >= 0], return_counts=True)
+        if not ids.size:
+            return
+        both = np.concatenate((self.ids, ids))
+        self.ids, inv = np.unique(both, return_inverse=True)
+        self.n = np.bincount(inv, weights=np.concatenate((self.n, n)),
+                             minlength=self.ids.size).astype(np.int64)
+
+    def fold(self, loop: MuDecaLoop, everything: bool = False) -> None:
+        """Count the tracks deleted since (``everything``: all of them, at the end)."""
+        done = (np.ones(self.ids.size, bool) if everything
+                else ~np.isin(self.ids, loop.tracks.track_id))
+        if done.any():
+            ok = loop.confirmed(self.ids[done]) >= 0
+            self.used += int(self.n[done][ok].sum())
+            self.tracks += int(ok.sum())
+            self.ids, self.n = self.ids[~done], self.n[~done]
+
+
 def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
          keep: bool, seconds: float, lag: float,
          inspect: Callable[[PlotTable], object] | None = None,
@@ -151,7 +183,7 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
             raise
     loop = make_loop()
     batcher = TimeBatcher(seconds, lag, src=src)
-    counts: Counter[int] = Counter()
+    counts = _TrackCounts()
     rejected: list[dict[str, Any]] = []
     rows = n_plots = 0
     if keep:
@@ -167,8 +199,9 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
                 cols["z"].put(seq, zc)
                 cols["label"].put(seq, lab)
             else:
-                ids, n = np.unique(lab[lab >= 0], return_counts=True)
-                counts.update(dict(zip(ids.tolist(), n.tolist(), strict=True)))
+                counts.add(lab)
+        if not keep:
+            counts.fold(loop)
 
     for table in chunks:
         if inspect is not None:
@@ -193,10 +226,9 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
     est = loop.finish()
     release_memory(n_plots)  # what reading took, before the per-plot arrays are used
     if not keep:
-        ids = np.fromiter(counts, dtype=np.int64, count=len(counts))
-        ok = loop.confirmed(ids) >= 0
-        used = int(sum(counts[int(i)] for i in ids[ok]))
-        return StreamedLoop(est, loop.history, rows, n_plots, used, int(ok.sum()), rejected)
+        counts.fold(loop, everything=True)
+        return StreamedLoop(est, loop.history, rows, n_plots, counts.used, counts.tracks,
+                            rejected)
     labels = cols["label"].array()  # 32-bit; confirmed in place, a slice at a time
     for a in range(0, len(labels), 1 << 20):
         labels[a:a + (1 << 20)] = loop.confirmed(labels[a:a + (1 << 20)])

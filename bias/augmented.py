@@ -516,6 +516,33 @@ class AugmentedEKF:
         ik = np.einsum("kij,kj->ki", Ipost, m) - np.einsum("kij,kj->ki", I0, self._b0)
         return 0.5 * (Ik.sum(0) + Ik.sum(0).T), ik.sum(0)
 
+    def track_information(self) -> tuple[IntArray, Array, Array]:
+        """Each track's bias information, its prior removed: what :meth:`estimate` sums.
+
+        Returns
+        -------
+        labels : ndarray of int, shape (K,)
+            The tracks (:attr:`labels`).
+        I, i : ndarray, shapes (K, p, p) and (K, p)
+            ``I_k = P_k^-1 - P0^-1`` and ``i_k = P_k^-1 m_k - P0^-1 b0`` over the active
+            slots, each track's marginal (and prior) predicted to the last plot's time
+            when the biases drift (``bias_noise``).
+        """
+        p = self.slots.size
+        m, Pb, t = self.bias_marginals()
+        now = self._t_last
+        Pb = Pb + (np.abs(now - t)[:, None] * self._qb)[:, :, None] * np.eye(p)
+        d0 = self._p0[None] + np.abs(now - self._t0)[:, None] * self._qb  # (a diagonal prior)
+        Ipost = np.linalg.inv(Pb) if Pb.shape[0] else Pb
+        Ik = Ipost - np.eye(p)[None] / d0[:, :, None]
+        ik = np.einsum("kij,kj->ki", Ipost, m) - self._b0 / d0
+        return self._labels.copy(), 0.5 * (Ik + Ik.transpose(0, 2, 1)), ik
+
+    @property
+    def information_floor(self) -> Array:
+        """Per active slot, fused information below which a slot is undetermined (rounding)."""
+        return INFO_FLOOR / self._p0
+
     def _block_edge(self, t: float) -> None:
         """Before a plot at ``t``: on entering a new block, hand the last one's information on."""
         mon = self.monitor

@@ -60,7 +60,7 @@ from mudeca.association.gating import gate_threshold, polar_nis_within
 from mudeca.bias.compensation import compensate_rows
 from mudeca.bias.fusion import FusedPlots, weighted_fusion
 from mudeca.bias.group_kernel import next_group
-from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop
+from mudeca.bias.loop_config import LoopConfig, loop_estimator, open_loop, update_grid
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator, batch_cuts, concat_plots
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.scan_step import scan_step
@@ -106,6 +106,8 @@ class LoopResult:
         The estimate after every update.
     fused : FusedPlots
         Weighted fusion of the compensated plots, per track.
+    update_origin : float
+        Time of the loop's first scan, where its update grid begins (:class:`LoopConfig`).
     """
 
     labels: IntArray
@@ -114,6 +116,7 @@ class LoopResult:
     estimate: RelativeBias
     history: list[RelativeBias]
     fused: FusedPlots | None = None
+    update_origin: float = float("nan")
 
 
 class MuDecaLoop:
@@ -186,7 +189,7 @@ class MuDecaLoop:
         self._update_noise()
         # data processed since the last estimator update
         self._pending: list[tuple[PlotArrays, IntArray]] = []
-        self._next_update = -np.inf
+        self._next_update, self.update_origin = -np.inf, float("nan")
         self._t = -np.inf
         if self.initial is not None:  # a known registration, in force from the first plot
             self._apply_initial(self.initial)
@@ -519,8 +522,9 @@ class MuDecaLoop:
             if t_scan >= self._next_update:
                 if np.isfinite(self._next_update):
                     self._flush(t_scan)
-                self._next_update = (t_scan if not np.isfinite(self._next_update)
-                                     else self._next_update) + self.config.update_interval
+                else:  # the first scan: the update grid's origin (LoopConfig.update_origin)
+                    self.update_origin, self._next_update = t_scan, update_grid(self.config, t_scan)
+                self._next_update += self.config.update_interval
             sub = PlotArrays(t[idx], s[idx], ps.z[idx], ps.altitude[idx], ps.row[idx])
             self.sweep.observe(si, sub.time, sub.z[:, 1])
             self._max_range[si] = max(self._max_range[si], r_max)
@@ -596,13 +600,10 @@ def run_loop(
     loop = MuDecaLoop(sensors, estimator, config, initial)
     n = len(plots)
     labels = np.full(n, -1, dtype=np.int64)
-    zc = np.zeros((n, 3))
-    used = np.zeros((n, 3))
+    zc, used = np.zeros((n, 3)), np.zeros((n, 3))
     order = np.argsort(plots.time, kind="stable")
-    if batch_seconds is None:
-        chunks = [order]
-    else:
-        chunks = np.split(order, cuts(plots.time[order], batch_seconds))
+    chunks = ([order] if batch_seconds is None
+              else np.split(order, cuts(plots.time[order], batch_seconds)))
     for idx in chunks:
         if idx.size == 0:
             continue
@@ -616,4 +617,4 @@ def run_loop(
         t_c = plots.time - loop.bias_full[plots.sensor, TIME]
         comp = PlotArrays(t_c, plots.sensor, zc, plots.altitude, plots.row)
         fused = weighted_fusion(comp, labels, sensors, None)
-    return LoopResult(labels, zc, used, est, loop.history, fused)
+    return LoopResult(labels, zc, used, est, loop.history, fused, loop.update_origin)

@@ -101,6 +101,12 @@ class LoopConfig:
         Makes the (empty) track filter each time the loop starts (``reset``):
         :class:`~mudeca.tracker.ekf.BatchEKF` or a factory of an object with
         its interface (see :class:`~mudeca.tracker.tracks.TrackTable`).
+    update_origin : float, optional
+        Where the grid of estimator updates (every ``update_interval`` s) begins;
+        None (default): at the loop's first scan.  A loop over a later part of a
+        recording given the first scan time of a loop over the whole
+        (:attr:`~mudeca.bias.loop.LoopResult.update_origin`) updates when that
+        one does (:mod:`mudeca.scenarios.evaluation.chunked`).
 
     The estimator is given to :class:`MuDecaLoop` beside the config; together
     these are every component of the loop (Stone Soup's composition: filter,
@@ -126,6 +132,21 @@ class LoopConfig:
     sector: float = float(np.radians(90.0))
     accel_psd_rotating: float = 25.0
     rotating_extra_hits: int = 1
+    update_origin: float | None = None
+
+
+def update_grid(config: LoopConfig, t: float) -> float:
+    """The last point of the loop's update grid at or before its first scan's time ``t``.
+
+    ``t`` itself without ``config.update_origin`` (the grid begins at the first
+    scan); otherwise ``origin + k update_interval``, ``k = floor((t - origin) /
+    update_interval)``.  The loop re-estimates at its first scan at or after each
+    later point of the grid.
+    """
+    if config.update_origin is None:
+        return t
+    o, d = float(config.update_origin), float(config.update_interval)
+    return o + d * np.floor((t - o) / d)
 
 
 def loop_estimator(name: str, sensors: SensorSet, config: LoopConfig | None = None,

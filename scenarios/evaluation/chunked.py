@@ -96,18 +96,25 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.alignment import default_segment, segment_index
-from mudeca.bias.loop import LoopConfig, loop_estimator, run_loop
+from mudeca.bias.loop import LoopConfig, LoopResult, loop_estimator, run_loop
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
+from mudeca.scenarios.evaluation.chunk_tracks import (
+    TrackPieces,
+    edge_information,
+    floored,
+    stitch,
+    track_equations,
+)
 from mudeca.scenarios.evaluation.executors import ordered_map
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS, grid_cuts
@@ -201,43 +208,43 @@ class _OwnSpan:
 
     The loop associates the plots before ``start`` (the lead-in) too.  An
     estimator whose information adds over data (it has ``information()``, the
-    batch ``gls``/``ls``) is given the chunk's own plots only.  One that carries
-    a state through the data (the ``ekf``'s track filters) is given the lead-in
-    too, so that its filters are under way when the chunk begins, and the
-    information it held at ``start`` is subtracted from its final one: what
-    remains is the chunk's own plots' information given the lead-in
-    (:meth:`information`).  The loop compensates with ``start_estimate``
-    (None: no common start, chunk 0) and ``inner``'s estimate fused by
-    information (data counted twice there, for the compensation only, which
-    steers the association, never in :meth:`information`).
+    batch ``gls``/``ls``) is given the chunk's own plots only.  The ``ekf`` (it
+    has ``track_information()``) is given the lead-in too, so that its track
+    filters are under way when the chunk begins, and the plots it is given on
+    its tracks are kept: :meth:`information` sums its tracks but the edge ones
+    (given plots before ``start`` or from ``tail`` on), :meth:`edges` hands
+    those back (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).  The plots'
+    ``row`` must be their positions in the recording.  The loop compensates
+    with ``start_estimate`` (None: no common start, chunk 0) and ``inner``'s
+    estimate fused by information (data counted twice there, for the
+    compensation only, which steers the association, never in :meth:`information`).
     """
 
     def __init__(self, inner: BiasEstimator, start: float,
-                 start_estimate: RelativeBias | None) -> None:
+                 start_estimate: RelativeBias | None, tail: float = np.inf) -> None:
         self.inner, self.start, self.start_estimate = inner, float(start), start_estimate
+        self.tail = float(tail)
         self.name = inner.name
         self._slots = active_slots(inner.sensors)
         self._additive = callable(getattr(inner, "information", None))
+        if not self._additive and not callable(getattr(inner, "track_information", None)):
+            raise TypeError(f"{inner.name}: its information does not combine over chunks")
         self._start_info = (None if start_estimate is None
                             else estimate_information(start_estimate, self._slots))
-        self._before: NormalEquations | None = None  # a filter's information at ``start``
+        self._fed: list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]] = []
         self._seen: RelativeBias | None = None
         self._fused = start_estimate
 
     def update(self, batch: AssociatedBatch) -> None:
-        lead = batch.plots.time < self.start
-        if self._additive or self._before is not None or lead.all():
-            m = ~lead if self._additive else np.ones(lead.size, dtype=bool)
+        if self._additive:
+            m = batch.plots.time >= self.start
             if np.any(m):
                 self.inner.update(AssociatedBatch(batch.plots.take(m), batch.labels[m],
                                                   batch.time))
             return
-        if lead.any():
-            self.inner.update(AssociatedBatch(batch.plots.take(lead), batch.labels[lead],
-                                              float(batch.plots.time[lead].max())))
-        self._before = estimate_information(self.inner.estimate(), self._slots)
-        self.inner.update(AssociatedBatch(batch.plots.take(~lead), batch.labels[~lead],
-                                          batch.time))
+        on = batch.labels >= 0
+        self._fed.append((batch.plots.row[on], batch.plots.time[on], batch.labels[on]))
+        self.inner.update(batch)
 
     def estimate(self) -> RelativeBias:
         est = self.inner.estimate()
@@ -254,18 +261,37 @@ class _OwnSpan:
 
     def reset(self) -> None:
         self.inner.reset()
-        self._before, self._seen, self._fused = None, None, self.start_estimate
+        self._fed, self._seen, self._fused = [], None, self.start_estimate
+
+    def _edge_labels(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+        """The fed plots (rows, labels, sorted by row) and the edge tracks' labels."""
+        if not self._fed:
+            e = np.zeros(0, dtype=np.int64)
+            return e, e, e
+        row, t, lab = (np.concatenate(x) for x in zip(*self._fed, strict=True))
+        o = np.argsort(row, kind="stable")
+        edge = np.unique(lab[(t < self.start) | (t >= self.tail)])
+        return row[o].astype(np.int64), lab[o], edge
 
     def information(self) -> NormalEquations:
-        """The chunk's own information, absolute form (call after :meth:`finalize`)."""
+        """The chunk's own information, absolute form (call after :meth:`finalize`).
+
+        ``ekf``: its tracks' but the edge ones', not floored (:func:`~mudeca.scenarios.
+        evaluation.chunk_tracks.floored`).
+        """
         if self._additive:
             return self.inner.information()  # type: ignore[attr-defined]
-        ne = estimate_information(self.inner.finalize(), self._slots)
-        if self._before is not None:
-            ne.H = ne.H - self._before.H
-            ne.g = ne.g - self._before.g
-            ne.n_groups -= self._before.n_groups
-        return ne
+        labels, I, i = self.inner.track_information()  # type: ignore[attr-defined]  # noqa: E741
+        keep = ~np.isin(labels, self._edge_labels()[2])
+        return track_equations(labels, I, i, self._slots, keep, self.inner.finalize().time)
+
+    def edges(self) -> TrackPieces | None:
+        """The plots (and labels) it was given on its edge tracks; None for ``gls``/``ls``."""
+        if self._additive:
+            return None
+        row, lab, edge = self._edge_labels()
+        m = np.isin(lab, edge)
+        return TrackPieces(row[m], lab[m])
 
 
 def estimate_information(est: RelativeBias, slots: NDArray[np.int64]) -> NormalEquations:
@@ -300,6 +326,7 @@ class ChunkJob:
     options: dict
     config: LoopConfig
     start_estimate: RelativeBias
+    tail: float = np.inf  # the next chunk's lead-in begins: later plots' tracks are edge tracks
 
 
 @dataclass(frozen=True)
@@ -326,6 +353,9 @@ class ChunkResult:
         (:func:`~mudeca.bias.alignment.default_segment`).
     seconds : float
         Wall time of its loop where it ran (the only field that depends on where).
+    edges : TrackPieces or None
+        ``ekf``: the plots of its edge tracks, whose information is not in
+        ``information`` (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).
     """
 
     index: int
@@ -338,13 +368,14 @@ class ChunkResult:
     tracks: int
     segment: float | None
     seconds: float = float("nan")
+    edges: TrackPieces | None = None
 
 
 def run_chunk(job: ChunkJob) -> ChunkResult:
     """Run one chunk's closed loop (from the common start, if any); return its information."""
     t0 = time.perf_counter()
     est = loop_estimator(job.estimator, job.sensors, job.config, **job.options)
-    own = _OwnSpan(est, job.start, job.start_estimate)
+    own = _OwnSpan(est, job.start, job.start_estimate, job.tail)
     labels, estimate = stream_grid_loop(job.plots, job.sensors, own, job.config)
     mine = job.plots.time >= job.start
     lab = labels[mine]
@@ -353,7 +384,7 @@ def run_chunk(job: ChunkJob) -> ChunkResult:
     return ChunkResult(job.index, float(t.min()), float(t.max()), own.information(),
                        estimate, int(mine.sum()), int((lab >= 0).sum()),
                        int(np.unique(lab[lab >= 0]).size), segment,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, own.edges())
 
 
 def stream_grid_loop(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstimator,
@@ -377,16 +408,34 @@ def stream_grid_loop(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstim
     estimate : RelativeBias
         The loop's final estimate.
     """
-    res = run_loop(plots, sensors, estimator, config, fuse=False, batch_seconds=seconds,
-                   cuts=grid_cuts)
+    res = _stream(plots, sensors, estimator, config, seconds)
     return res.labels, res.estimate
 
 
-def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:
-    """The estimate of summed normal equations (absolute form): ``X = (sum H)^-1 sum g``."""
+def _stream(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstimator,
+            config: LoopConfig | None, seconds: float = DEFAULT_BATCH_SECONDS) -> LoopResult:
+    return run_loop(plots, sensors, estimator, config, fuse=False, batch_seconds=seconds,
+                    cuts=grid_cuts)
+
+
+def _information_upto(results: Sequence[ChunkResult], ps: PlotArrays, cuts: NDArray[np.int64],
+                      sensors: SensorSet, estimator: str, config: LoopConfig, options: dict
+                      ) -> list[NormalEquations]:
+    """The information of the chunks up to each chunk, summed (``ekf``: edge tracks stitched)."""
+    infos = [r.information for r in results]
+    if estimator != "ekf":
+        return [_summed(infos[: k + 1], sensors) for k in range(len(infos))]
+    labels = stitch([r.edges for r in results], cuts, len(ps))
+    edges = edge_information(ps, labels, cuts,
+                             lambda: loop_estimator(estimator, sensors, config, **options))
+    floor = loop_estimator(estimator, sensors, config, **options).information_floor
+    return [floored(_summed([*infos[: k + 1], edges[k]], sensors), floor)
+            for k in range(len(infos))]
+
+
+def _summed(infos: Sequence[NormalEquations], sensors: SensorSet) -> NormalEquations:
     slots = active_slots(sensors)
-    with_k = any(ne.K is not None for ne in infos)
-    tot = NormalEquations.empty(slots, with_K=with_k)
+    tot = NormalEquations.empty(slots, with_K=any(ne.K is not None for ne in infos))
     for ne in infos:
         if not np.array_equal(ne.slots, slots):
             raise ValueError("combine: normal equations over different slots")
@@ -397,6 +446,13 @@ def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBia
         tot.n_groups += ne.n_groups
         tot.chi2 += ne.chi2
         tot.last_time = max(tot.last_time, ne.last_time)
+    return tot
+
+
+def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:
+    """The estimate of summed normal equations (absolute form): ``X = (sum H)^-1 sum g``."""
+    slots = active_slots(sensors)
+    tot = _summed(infos, sensors)
     sol, cov, det = solve_normal(tot)
     flat = np.zeros(RelativeBias.zero(sensors).vector.size)
     flat[slots[det]] = sol[det]
@@ -491,8 +547,11 @@ def chunked_estimate(
     first = ps.take(np.flatnonzero(t <= t[0] + pilot))
     t_pilot = time.perf_counter()
     est0 = loop_estimator(estimator, sensors, config, **options)
-    pilot_labels, pilot_estimate = stream_grid_loop(first, sensors, est0, config)
+    res0 = _stream(first, sensors, est0, config)
+    pilot_labels, pilot_estimate = res0.labels, res0.estimate
     t_pilot = time.perf_counter() - t_pilot
+    if config.update_origin is None:  # every chunk's loop updates when a single run does
+        config = replace(config, update_origin=res0.update_origin)
     segment = None
     if estimator != "ekf" and options.get("scheme", "segment") == "segment":
         # one segment grid for every chunk, a single run's: its origin, and the length its
@@ -502,18 +561,22 @@ def chunked_estimate(
         if segment is not None:
             options.update(max_gap=segment, origin=float(t[0]))
     cuts = chunk_cuts(t, chunk, segment)
+    los = [int(np.searchsorted(t, t[a] - lead_in, side="left")) for a in cuts[:-1]]
+    if estimator == "ekf":  # (its edge tracks' plots are named by their place in ps)
+        ps = replace(ps, row=np.arange(len(ps), dtype=np.int64))
     jobs = []
     for k, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
         # chunk 0 starts cold, as a single run does; the others from the pilot's estimate
-        lo = int(np.searchsorted(t, t[a] - lead_in, side="left"))
-        jobs.append(ChunkJob(k, ps.take(np.arange(lo, b)), float(t[a]), sensors, estimator,
-                             options, config, None if k == 0 else pilot_estimate))
+        tail = float(t[los[k + 1]]) if k + 1 < len(los) else np.inf
+        jobs.append(ChunkJob(k, ps.take(np.arange(los[k], b)), float(t[a]), sensors, estimator,
+                             options, config, None if k == 0 else pilot_estimate, tail))
     results = list(ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler))
+    upto = _information_upto(results, ps, cuts, sensors, estimator, config, options)
     history = []
     for k, r in enumerate(results):  # a chunk that adds no information adds no row
-        if k == 0 or np.any(r.information.H):
-            history.append(combine([c.information for c in results[: k + 1]], sensors))
+        if k == 0 or np.any(r.information.H) or (r.edges is not None and r.edges.index.size):
+            history.append(combine([upto[k]], sensors))
     if len(history) < len(results):
-        history[-1] = combine([c.information for c in results], sensors)
+        history[-1] = combine([upto[-1]], sensors)
     return ChunkedResult(history[-1], history, results, pilot_estimate, pilot, lead_in,
                          chunk, t_pilot)

@@ -44,7 +44,7 @@ def _four_chunks(plots, labels, sensors) -> float:
 
 
 @pytest.mark.parametrize(("scenario", "seed", "estimator"),
-                         [("dense", 1, "gls"), ("shipborne", 1, "ekf")])
+                         [("dense", 1, "gls"), ("shipborne", 1, "ekf"), ("terminal", 2, "ekf")])
 def test_four_chunks_equal_a_single_run_within_a_tenth_of_the_bound(scenario, seed, estimator):
     """Four chunks, each its own closed loop from chunk 0's estimate, combined by information:
     every component within 0.1 sqrt(CRLB) of the single run (the bound from the truth)."""
@@ -301,3 +301,110 @@ def test_a_chunk_is_fed_as_the_command_line_feeds_a_single_run(tmp_path, capsys)
             moved = max(moved, abs(other[s.id][c] - cli[s.id][c]) / sd)
     assert moved > 1e-6  # fed whole, the sectors are cut elsewhere: the test can tell
 
+
+
+def test_ekf_tracks_a_boundary_cuts_are_stitched_and_filtered_whole():
+    """The ekf's estimate sums its tracks' filters, and a filter restarted at a boundary is
+    another filter (2-D radars: the target's altitude is hardly observed).  On the truth's
+    labels (rotating 2-D radars, 4 chunks with their lead-ins), the chunks' inner tracks and
+    their edge tracks stitched and filtered once give the single ekf to rounding; summing
+    each chunk's tracks after its lead-in (the information at its start subtracted) does not."""
+    from dataclasses import replace
+
+    from mudeca.scenarios.evaluation.chunk_tracks import edge_information, floored, stitch
+    from mudeca.scenarios.evaluation.chunked import (
+        _OwnSpan,
+        _summed,
+        chunk_cuts,
+        combine,
+        default_lead_in,
+        estimate_information,
+    )
+
+    sim = simulate(load_scenario("terminal"), seed=0)
+    sensors, slots = sim.sensors, active_slots(sim.sensors)
+    order = np.argsort(sim.plot_arrays().time, kind="stable")
+    ps, lab = sim.plot_arrays().take(order), truth_labels(sim)[order]
+    ps = replace(ps, row=np.arange(len(ps)))  # (edge plots are named by their place)
+    t = ps.time
+    cuts = chunk_cuts(t, (t[-1] - t[0]) / 4 + 1e-6)
+    los = [int(np.searchsorted(t, t[a] - default_lead_in(sensors))) for a in cuts[:-1]]
+
+    def ekf():
+        return loop_estimator("ekf", sensors)
+
+    def fed(est, lo, hi):
+        for idx in np.array_split(np.arange(lo, hi), 10):
+            est.update(AssociatedBatch.of(ps.take(idx), lab[idx]))
+            est.estimate()
+        return est
+
+    one = fed(ekf(), 0, len(ps))
+    want = one.finalize()
+    inner, pieces, before = [], [], []
+    for k, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
+        tail = t[los[k + 1]] if k + 1 < len(los) else np.inf
+        own = fed(_OwnSpan(ekf(), t[a], None, tail), los[k], b)
+        own.finalize()
+        inner.append(own.information())
+        pieces.append(own.edges())
+        # before: the filters' information at the chunk's start subtracted
+        e = fed(ekf(), los[k], a)
+        at_start = estimate_information(e.estimate(), slots)
+        ne = estimate_information(fed(e, a, b).finalize(), slots)
+        if a > los[k]:
+            ne.H, ne.g = ne.H - at_start.H, ne.g - at_start.g
+        before.append(ne)
+    assert all(p.index.size for p in pieces)  # every chunk has tracks a boundary cuts
+    edges = edge_information(ps, stitch(pieces, cuts, len(ps)), cuts, ekf)
+    got = combine([floored(_summed([*inner, edges[-1]], sensors), one.information_floor)],
+                  sensors)
+    sd = np.sqrt(np.diag(truth_crlb(sim)))[slots]
+    np.testing.assert_allclose((got.vector[slots] - want.vector[slots]) / sd, 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.diag(got.covariance)[slots], np.diag(want.covariance)[slots],
+                               rtol=1e-6)
+    old = combine(before, sensors)
+    assert np.abs((old.vector[slots] - want.vector[slots]) / sd).max() > 0.1  # it can tell
+
+
+def test_a_chunks_loop_updates_on_the_single_runs_grid():
+    """``LoopConfig.update_origin``: a loop over a later span given the whole run's first scan
+    (``LoopResult.update_origin``) updates its estimator when the whole run does (rotating
+    radars, sectors closer than the update interval); from its own first scan it does not."""
+    from mudeca.scenarios.evaluation.chunked import _stream
+
+    sim = simulate(load_scenario("terminal"), seed=0)
+    ps, sensors = sim.plot_arrays(), sim.sensors
+
+    class Times:
+        def __init__(self):
+            self.inner, self.name, self.sensors = loop_estimator("gls", sensors), "gls", sensors
+            self.times = []
+
+        def update(self, batch):
+            self.times.append(batch.time)
+            self.inner.update(batch)
+
+        def estimate(self):
+            return self.inner.estimate()
+
+        def finalize(self):
+            return self.inner.finalize()
+
+        def reset(self):
+            self.inner.reset()
+
+    whole = Times()
+    res = _stream(ps, sensors, whole, None)
+    assert res.update_origin == pytest.approx(float(ps.time.min()), abs=1.0)
+    later = np.flatnonzero(ps.time >= 400.0)
+    common = {}
+    for origin in (None, res.update_origin):
+        part = Times()
+        _stream(ps.take(later), sensors, part, LoopConfig(update_origin=origin))
+        a, b = np.array(whole.times), np.array(part.times)
+        a, b = a[a > 460.0], b[b > 460.0]  # (after the part's tracks have started)
+        common[origin] = (np.intersect1d(a, b).size, a.size, b.size)
+    n, na, nb = common[res.update_origin]
+    assert n == na == nb > 400
+    assert common[None][0] < 0.97 * na

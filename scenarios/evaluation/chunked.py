@@ -8,7 +8,9 @@
    estimate ``X0`` is the chunks' common starting registration and whose
    associations fix one segment grid for all chunks (origin: the first plot;
    length: :func:`~mudeca.bias.alignment.default_segment`), as a single run
-   lays it out.  Only this pass runs before the chunks.
+   lays it out, and the time of its first scan, where every chunk's loop
+   takes its grid of estimator updates from (``LoopConfig.update_origin``), as
+   a single run does.  Only this pass runs before the chunks.
 2. **Chunks.**  The plots are cut by time into chunks of ``DURATION``, rounded
    to whole segments (:func:`chunk_cuts`), so that no segment is cut.  Each
    chunk runs its own closed loop (:func:`~mudeca.bias.loop.run_loop`: its own
@@ -28,12 +30,13 @@
    ``ekf`` the information-form sum over the chunk's tracks of each track's bias
    posterior minus its prior, which is what the ekf's estimate is made of
    (:class:`~mudeca.bias.augmented.AugmentedEKF`: estimate ``I^-1 sum i_k``,
-   covariance ``I^-1``, ``I = sum_k I_k``), read back as the inverse of the
-   estimate's covariance and that times the estimate
-   (:func:`estimate_information`), minus the same at the chunk's start (below).
-   (When the ekf's drift monitor finds a moving bias the estimate is its
-   random-walk filter, and this is that filter's information: a constant-bias
-   combination of chunks is then an approximation.)
+   covariance ``I^-1``, ``I = sum_k I_k``;
+   :meth:`~mudeca.bias.augmented.AugmentedEKF.track_information`), over the
+   tracks that lie inside the chunk; the tracks a boundary cuts are handed
+   back as their plots, stitched to their other pieces and filtered once, whole
+   (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).  (When the ekf's drift
+   monitor finds a moving bias a single run's estimate is its random-walk
+   filter: a constant-bias combination of chunks is then an approximation.)
 4. **Combination.**  The chunks' equations add: ``X = (sum H)^-1 sum g``, with
    covariance ``(sum H)^-1`` (``ls``: the sandwich with ``sum K``).  Each
    plot's information enters once.  A component that a chunk does not
@@ -46,22 +49,32 @@ target until its tracks confirm) would reach no estimator.  So each chunk's
 loop also runs over the ``lead_in`` seconds before the chunk (default
 :func:`default_lead_in`: ``max(60 s, 10`` revolutions of the slowest radar),
 120 s at enroute's 12 s) to start its tracks; ``gls``/``ls`` are given the
-chunk's own plots only, and the ``ekf``'s track filters run over the lead-in
-too (so that their velocities have settled) and the information they held at
-the chunk's start is subtracted.  A boundary so costs that lead-in's work
-done twice (``lead_in / DURATION`` more loop time: 7 % at 15-min chunks), not
-lost data.  What remains: associations near a boundary may differ from a
-single run's, and for the ``ekf`` a track's information after the boundary is
-conditioned on the lead-in only, not on the track's whole past.
+chunk's own plots only.  A boundary so costs that lead-in's work done twice
+(``lead_in / DURATION`` more loop time: 7 % at 15-min chunks), not lost data.
+The ``ekf``'s estimate is a sum over tracks, each its own filter's, and a
+filter restarted at a boundary is another filter: on 2-D radars, whose
+targets' altitudes its filters hardly observe, its information differs by up
+to a whole track's (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).  Summing
+each chunk's tracks after its lead-in (the information at the chunk's start
+subtracted), as this did before, put the soak's terminal hour 0.39
+sqrt(CRLB) from the single run at 15-min chunks (0.41 with the truth's
+labels).  So the ``ekf``'s track filters run over the lead-in too, for the
+association only, and each chunk hands back its edge tracks' plots: those
+tracks are stitched and filtered once more, whole, after the chunks (on the
+truth's labels the combination is then the single run's to 1e-6 sigma, where
+the lead-in subtraction was 0.41 off); on the soak's hour that refilters 80 %
+of the plots, the ekf's own work only, not the loop's.  What remains is that
+associations may differ from a single run's.
 
 Agreement with a single run (measured, ``tests/test_chunked.py`` and
 ``benchmarks/bench_chunked.py``, against ``mudeca estimate`` on the whole
 file): on the synchronous built-ins (``dense``, ``shipborne``, ``atc``,
 ``two_site``; 4 chunks; ``gls`` and ``ekf``; seeds 0-2) within 0.096
 sqrt(CRLB) per component (``ls``, less efficient, on ``dense`` and ``atc``,
-seeds 0-1: 0.08-0.15).  With rotating radars ``gls`` is within 0.047 (the
-soak's terminal hour at 30-min chunks), 0.063 (15-min) and 0.085
-(``enroute``, 7.5-min), with two things the same as the single run's by construction:
+seeds 0-1: 0.08-0.15).  With rotating radars ``gls`` is within 0.018 (the
+soak's terminal hour at 30-min chunks), 0.039 (15-min) and 0.085
+(``enroute``, 7.5-min), with three things the same as the single run's by
+construction:
 
 - one segment grid: the chunks take the segment length of the pilot's
   streaming solve (:attr:`~mudeca.bias.least_squares.BatchLeastSquares.segment`),
@@ -73,19 +86,31 @@ soak's terminal hour at 30-min chunks), 0.063 (15-min) and 0.085
   command line feeds the loop in the batches of its reader's time grid, so
   every chunk's loop is fed in those same batches (:func:`stream_grid_loop`),
   and beyond its first batch edge cuts its sectors where the single run does.
+- the same estimator updates: a track's plots from before it was confirmed
+  reach the estimator only if the track is confirmed at the next update
+  (``LoopConfig.update_interval``), so every chunk's loop updates on the single
+  run's grid (``LoopConfig.update_origin``, the pilot's first scan); with
+  updates from each chunk's own first scan instead, 0.060 and 0.061 (soak,
+  15- and 30-min).
 
-What remains is not the association (on ``enroute`` the chunks' labels are
-the single run's, plot for plot) but which plots reach the estimator: a
-track's plots from before it was confirmed reach it only if the track is
-confirmed at the next estimator update (``LoopConfig.update_interval``), and a
-chunk's updates fall at other times than the single run's.  (The single run's
-estimate itself differs from a batch solve of its own final labels by as
-much, 0.1 sqrt(CRLB) on ``enroute``, for the same reason.)
+What remains on the soak is association: a chunk's tracks and compensation
+have a shorter past than a single run's, and a marginal plot, at a turn or a
+close pass, may go another way.  Not on ``enroute``: there the plots that
+reach the chunks' estimators are the single run's but 11 of 7 100, the same
+tracks, and the update grid changes nothing (a sector every 1.5 s, each scan
+an update); what its 0.085 is made of is not traced here.
 
-The ``ekf`` on rotating radars is within 0.055 on ``enroute`` (7.5-min
-chunks) but 0.13-0.21 on the soak's terminal hour (2-D radars; 30- and
-15-min chunks, and moving by as much with the lead-in): its information after
-a boundary rests on tracks conditioned on the lead-in only.
+The ``ekf`` on rotating radars is within 0.006 on ``enroute`` (7.5-min chunks)
+and 0.071 on the soak's terminal hour at 30-min chunks, but 0.107 at 15-min
+(before the stitching: 0.055, 0.19 and 0.39), all of it association: each
+track break that the single run makes and a chunk does not (or the other way
+round) restarts an ekf filter on the 2-D radars, and each such track moves the
+estimate by up to 0.05 sqrt(CRLB) there (the soak's 15-min chunks: one track
+the single run breaks at a close pass 0.044, one of 8 plots with a plot more
+0.027), and by 0.19 on ``terminal`` (seed 0, 4 chunks, before 0.39: one track
+of its eight, lost by the single run on a turn and kept by the chunk whose
+track began in its lead-in, 55 s after the single run's; seeds 1 and 2: 0.10
+and 0.06, before 0.32 and 0.47).
 
 ``--history`` with chunks writes the combined estimate as it stood at the end
 of each chunk (the chunks' information summed up to that chunk), one row per

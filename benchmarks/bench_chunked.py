@@ -97,7 +97,7 @@ def main() -> None:
             print(f"  {what:<36} {seconds[what]:6.1f} s  speed-up "
                   f"{seconds['single run'] / seconds[what]:4.2f}x  "
                   f"max |chunked - single| = {worst:.3f} sqrt(CRLB)")
-    # where the time goes, in this process: the pilot, then the chunks (parallel work)
+    # where the time goes, in this process: the pilot, the chunks (parallel work), the combination
     from mudeca.bias.loop import run_loop
     from mudeca.scenarios.cli_args import parse_duration
     from mudeca.scenarios.evaluation.chunked import chunked_estimate
@@ -108,10 +108,11 @@ def main() -> None:
     t_single = time.perf_counter() - t0
     ch = chunked_estimate(plots, sensors, a.estimator, chunk=parse_duration(a.chunk))
     each = [c.seconds for c in ch.chunks]
-    path = ch.pilot_seconds + max(each)
+    path = ch.pilot_seconds + max(each) + ch.combine_seconds
     print(f"  loop alone: single {t_single:.1f} s; pilot ({ch.pilot:g} s of data) "
-          f"{ch.pilot_seconds:.1f} s, chunks {', '.join(f'{x:.1f}' for x in each)} s: critical "
-          f"path {path:.1f} s on {len(each)} free workers ({t_single / path:.2f}x)")
+          f"{ch.pilot_seconds:.1f} s, chunks {', '.join(f'{x:.1f}' for x in each)} s, "
+          f"combination {ch.combine_seconds:.1f} s: critical path {path:.1f} s on "
+          f"{len(each)} free workers ({t_single / path:.2f}x)")
 
 
 if __name__ == "__main__":

@@ -500,8 +500,11 @@ class ChunkedResult:
     pilot, lead_in, chunk : float
         Seconds of the pilot pass, of each chunk's lead-in, of a chunk.
     pilot_seconds : float
-        Wall time of the pilot pass (with the chunks' :attr:`ChunkResult.seconds`, the
-        critical path: ``pilot_seconds + max(seconds)`` on as many free workers as chunks).
+        Wall time of the pilot pass (with the chunks' :attr:`ChunkResult.seconds` and
+        ``combine_seconds``, the critical path: ``pilot_seconds + max(seconds) +
+        combine_seconds`` on as many free workers as chunks).
+    combine_seconds : float
+        Wall time of the combination after the chunks (``ekf``: its edge tracks filtered).
     """
 
     estimate: RelativeBias
@@ -512,6 +515,7 @@ class ChunkedResult:
     lead_in: float
     chunk: float
     pilot_seconds: float = float("nan")
+    combine_seconds: float = float("nan")
 
     @property
     def plots_used(self) -> int:
@@ -596,6 +600,7 @@ def chunked_estimate(
         jobs.append(ChunkJob(k, ps.take(np.arange(los[k], b)), float(t[a]), sensors, estimator,
                              options, config, None if k == 0 else pilot_estimate, tail))
     results = list(ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler))
+    t_comb = time.perf_counter()
     upto = _information_upto(results, ps, cuts, sensors, estimator, config, options)
     history = []
     for k, r in enumerate(results):  # a chunk that adds no information adds no row
@@ -604,4 +609,4 @@ def chunked_estimate(
     if len(history) < len(results):
         history[-1] = combine([upto[-1]], sensors)
     return ChunkedResult(history[-1], history, results, pilot_estimate, pilot, lead_in,
-                         chunk, t_pilot)
+                         chunk, t_pilot, time.perf_counter() - t_comb)

@@ -13,7 +13,7 @@ chunk's tracks' information after the lead-in, and it differed from a single run
 by 0.39 sqrt(CRLB) on the soak at 15-min chunks (truth labels: 0.41): its
 restarted filters were other filters, with other information.  One aircraft's
 track there was lost by the single run's filter 110 s after its start (altitude
-from 5900 m to -6300 m, half its plots gated out: no range information in the
+from 5900 m to -6300 m, nearly half its plots gated out: no range information in the
 next chunk), and kept by the chunk's restarted one (350 plots' worth).
 
 So the tracks a boundary cuts are joined again, and each filtered once:

@@ -69,9 +69,9 @@ associations may differ from a single run's.
 Agreement with a single run (measured, ``tests/test_chunked.py`` and
 ``benchmarks/bench_chunked.py``, against ``mudeca estimate`` on the whole
 file): on the synchronous built-ins (``dense``, ``shipborne``, ``atc``,
-``two_site``; 4 chunks; ``gls`` and ``ekf``; seeds 0-2) within 0.096
-sqrt(CRLB) per component (``ls``, less efficient, on ``dense`` and ``atc``,
-seeds 0-1: 0.08-0.15).  With rotating radars ``gls`` is within 0.018 (the
+``two_site``; 4 chunks; seeds 0-2; ``LoopConfig()``) ``gls`` within 0.105 and
+``ekf`` within 0.088 sqrt(CRLB) per component (``ls``, less efficient, on
+``dense`` and ``atc``, seeds 0-1: 0.08-0.15).  With rotating radars ``gls`` is within 0.018 (the
 soak's terminal hour at 30-min chunks), 0.039 (15-min) and 0.085
 (``enroute``, 7.5-min), with three things the same as the single run's by
 construction:

@@ -8,7 +8,9 @@
    estimate ``X0`` is the chunks' common starting registration and whose
    associations fix one segment grid for all chunks (origin: the first plot;
    length: :func:`~mudeca.bias.alignment.default_segment`), as a single run
-   lays it out.  Only this pass runs before the chunks.
+   lays it out, and the time of its first scan, where every chunk's loop
+   takes its grid of estimator updates from (``LoopConfig.update_origin``), as
+   a single run does.  Only this pass runs before the chunks.
 2. **Chunks.**  The plots are cut by time into chunks of ``DURATION``, rounded
    to whole segments (:func:`chunk_cuts`), so that no segment is cut.  Each
    chunk runs its own closed loop (:func:`~mudeca.bias.loop.run_loop`: its own
@@ -28,12 +30,13 @@
    ``ekf`` the information-form sum over the chunk's tracks of each track's bias
    posterior minus its prior, which is what the ekf's estimate is made of
    (:class:`~mudeca.bias.augmented.AugmentedEKF`: estimate ``I^-1 sum i_k``,
-   covariance ``I^-1``, ``I = sum_k I_k``), read back as the inverse of the
-   estimate's covariance and that times the estimate
-   (:func:`estimate_information`), minus the same at the chunk's start (below).
-   (When the ekf's drift monitor finds a moving bias the estimate is its
-   random-walk filter, and this is that filter's information: a constant-bias
-   combination of chunks is then an approximation.)
+   covariance ``I^-1``, ``I = sum_k I_k``;
+   :meth:`~mudeca.bias.augmented.AugmentedEKF.track_information`), over the
+   tracks that lie inside the chunk; the tracks a boundary cuts are handed
+   back as their plots, stitched to their other pieces and filtered once, whole
+   (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).  (When the ekf's drift
+   monitor finds a moving bias a single run's estimate is its random-walk
+   filter: a constant-bias combination of chunks is then an approximation.)
 4. **Combination.**  The chunks' equations add: ``X = (sum H)^-1 sum g``, with
    covariance ``(sum H)^-1`` (``ls``: the sandwich with ``sum K``).  Each
    plot's information enters once.  A component that a chunk does not
@@ -46,22 +49,32 @@ target until its tracks confirm) would reach no estimator.  So each chunk's
 loop also runs over the ``lead_in`` seconds before the chunk (default
 :func:`default_lead_in`: ``max(60 s, 10`` revolutions of the slowest radar),
 120 s at enroute's 12 s) to start its tracks; ``gls``/``ls`` are given the
-chunk's own plots only, and the ``ekf``'s track filters run over the lead-in
-too (so that their velocities have settled) and the information they held at
-the chunk's start is subtracted.  A boundary so costs that lead-in's work
-done twice (``lead_in / DURATION`` more loop time: 7 % at 15-min chunks), not
-lost data.  What remains: associations near a boundary may differ from a
-single run's, and for the ``ekf`` a track's information after the boundary is
-conditioned on the lead-in only, not on the track's whole past.
+chunk's own plots only.  A boundary so costs that lead-in's work done twice
+(``lead_in / DURATION`` more loop time: 7 % at 15-min chunks), not lost data.
+The ``ekf``'s estimate is a sum over tracks, each its own filter's, and a
+filter restarted at a boundary is another filter: on 2-D radars, whose
+targets' altitudes its filters hardly observe, its information differs by up
+to a whole track's (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).  Summing
+each chunk's tracks after its lead-in (the information at the chunk's start
+subtracted), as this did before, put the soak's terminal hour 0.39
+sqrt(CRLB) from the single run at 15-min chunks (0.41 with the truth's
+labels).  So the ``ekf``'s track filters run over the lead-in too, for the
+association only, and each chunk hands back its edge tracks' plots: those
+tracks are stitched and filtered once more, whole, after the chunks (on the
+truth's labels the combination is then the single run's to 1e-6 sigma, where
+the lead-in subtraction was 0.41 off); on the soak's hour that refilters 80 %
+of the plots, the ekf's own work only, not the loop's.  What remains is that
+associations may differ from a single run's.
 
 Agreement with a single run (measured, ``tests/test_chunked.py`` and
 ``benchmarks/bench_chunked.py``, against ``mudeca estimate`` on the whole
 file): on the synchronous built-ins (``dense``, ``shipborne``, ``atc``,
-``two_site``; 4 chunks; ``gls`` and ``ekf``; seeds 0-2) within 0.096
-sqrt(CRLB) per component (``ls``, less efficient, on ``dense`` and ``atc``,
-seeds 0-1: 0.08-0.15).  With rotating radars ``gls`` is within 0.047 (the
-soak's terminal hour at 30-min chunks), 0.063 (15-min) and 0.085
-(``enroute``, 7.5-min), with two things the same as the single run's by construction:
+``two_site``; 4 chunks; seeds 0-2; ``LoopConfig()``) ``gls`` within 0.105 and
+``ekf`` within 0.088 sqrt(CRLB) per component (``ls``, less efficient, on
+``dense`` and ``atc``, seeds 0-1: 0.08-0.15).  With rotating radars ``gls`` is within 0.018 (the
+soak's terminal hour at 30-min chunks), 0.039 (15-min) and 0.085
+(``enroute``, 7.5-min), with three things the same as the single run's by
+construction:
 
 - one segment grid: the chunks take the segment length of the pilot's
   streaming solve (:attr:`~mudeca.bias.least_squares.BatchLeastSquares.segment`),
@@ -73,19 +86,31 @@ soak's terminal hour at 30-min chunks), 0.063 (15-min) and 0.085
   command line feeds the loop in the batches of its reader's time grid, so
   every chunk's loop is fed in those same batches (:func:`stream_grid_loop`),
   and beyond its first batch edge cuts its sectors where the single run does.
+- the same estimator updates: a track's plots from before it was confirmed
+  reach the estimator only if the track is confirmed at the next update
+  (``LoopConfig.update_interval``), so every chunk's loop updates on the single
+  run's grid (``LoopConfig.update_origin``, the pilot's first scan); with
+  updates from each chunk's own first scan instead, 0.060 and 0.061 (soak,
+  15- and 30-min).
 
-What remains is not the association (on ``enroute`` the chunks' labels are
-the single run's, plot for plot) but which plots reach the estimator: a
-track's plots from before it was confirmed reach it only if the track is
-confirmed at the next estimator update (``LoopConfig.update_interval``), and a
-chunk's updates fall at other times than the single run's.  (The single run's
-estimate itself differs from a batch solve of its own final labels by as
-much, 0.1 sqrt(CRLB) on ``enroute``, for the same reason.)
+What remains on the soak is association: a chunk's tracks and compensation
+have a shorter past than a single run's, and a marginal plot, at a turn or a
+close pass, may go another way.  Not on ``enroute``: there the plots that
+reach the chunks' estimators are the single run's but 11 of 7 100, the same
+tracks, and the update grid changes nothing (a sector every 1.5 s, each scan
+an update); what its 0.085 is made of is not traced here.
 
-The ``ekf`` on rotating radars is within 0.055 on ``enroute`` (7.5-min
-chunks) but 0.13-0.21 on the soak's terminal hour (2-D radars; 30- and
-15-min chunks, and moving by as much with the lead-in): its information after
-a boundary rests on tracks conditioned on the lead-in only.
+The ``ekf`` on rotating radars is within 0.006 on ``enroute`` (7.5-min chunks)
+and 0.071 on the soak's terminal hour at 30-min chunks, but 0.107 at 15-min
+(before the stitching: 0.055, 0.19 and 0.39), all of it association: each
+track break that the single run makes and a chunk does not (or the other way
+round) restarts an ekf filter on the 2-D radars, and each such track moves the
+estimate by up to 0.05 sqrt(CRLB) there (the soak's 15-min chunks: one track
+the single run breaks at a close pass 0.044, one of 8 plots with a plot more
+0.027), and by 0.19 on ``terminal`` (seed 0, 4 chunks, before 0.39: one track
+of its eight, lost by the single run on a turn and kept by the chunk whose
+track began in its lead-in, 55 s after the single run's; seeds 1 and 2: 0.10
+and 0.06, before 0.32 and 0.47).
 
 ``--history`` with chunks writes the combined estimate as it stood at the end
 of each chunk (the chunks' information summed up to that chunk), one row per
@@ -96,18 +121,25 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mudeca.bias.alignment import default_segment, segment_index
-from mudeca.bias.loop import LoopConfig, loop_estimator, run_loop
+from mudeca.bias.loop import LoopConfig, LoopResult, loop_estimator, run_loop
 from mudeca.bias.model import active_slots
 from mudeca.bias.protocol import AssociatedBatch, BiasEstimator
 from mudeca.bias.relative import RelativeBias
 from mudeca.bias.solve import NormalEquations, relative_bias_from, solve_normal
+from mudeca.scenarios.evaluation.chunk_tracks import (
+    TrackPieces,
+    edge_information,
+    floored,
+    stitch,
+    track_equations,
+)
 from mudeca.scenarios.evaluation.executors import ordered_map
 from mudeca.scenarios.io.errors import InputError
 from mudeca.scenarios.io.time_batches import DEFAULT_BATCH_SECONDS, grid_cuts
@@ -201,43 +233,43 @@ class _OwnSpan:
 
     The loop associates the plots before ``start`` (the lead-in) too.  An
     estimator whose information adds over data (it has ``information()``, the
-    batch ``gls``/``ls``) is given the chunk's own plots only.  One that carries
-    a state through the data (the ``ekf``'s track filters) is given the lead-in
-    too, so that its filters are under way when the chunk begins, and the
-    information it held at ``start`` is subtracted from its final one: what
-    remains is the chunk's own plots' information given the lead-in
-    (:meth:`information`).  The loop compensates with ``start_estimate``
-    (None: no common start, chunk 0) and ``inner``'s estimate fused by
-    information (data counted twice there, for the compensation only, which
-    steers the association, never in :meth:`information`).
+    batch ``gls``/``ls``) is given the chunk's own plots only.  The ``ekf`` (it
+    has ``track_information()``) is given the lead-in too, so that its track
+    filters are under way when the chunk begins, and the plots it is given on
+    its tracks are kept: :meth:`information` sums its tracks but the edge ones
+    (given plots before ``start`` or from ``tail`` on), :meth:`edges` hands
+    those back (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).  The plots'
+    ``row`` must be their positions in the recording.  The loop compensates
+    with ``start_estimate`` (None: no common start, chunk 0) and ``inner``'s
+    estimate fused by information (data counted twice there, for the
+    compensation only, which steers the association, never in :meth:`information`).
     """
 
     def __init__(self, inner: BiasEstimator, start: float,
-                 start_estimate: RelativeBias | None) -> None:
+                 start_estimate: RelativeBias | None, tail: float = np.inf) -> None:
         self.inner, self.start, self.start_estimate = inner, float(start), start_estimate
+        self.tail = float(tail)
         self.name = inner.name
         self._slots = active_slots(inner.sensors)
         self._additive = callable(getattr(inner, "information", None))
+        if not self._additive and not callable(getattr(inner, "track_information", None)):
+            raise TypeError(f"{inner.name}: its information does not combine over chunks")
         self._start_info = (None if start_estimate is None
                             else estimate_information(start_estimate, self._slots))
-        self._before: NormalEquations | None = None  # a filter's information at ``start``
+        self._fed: list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]] = []
         self._seen: RelativeBias | None = None
         self._fused = start_estimate
 
     def update(self, batch: AssociatedBatch) -> None:
-        lead = batch.plots.time < self.start
-        if self._additive or self._before is not None or lead.all():
-            m = ~lead if self._additive else np.ones(lead.size, dtype=bool)
+        if self._additive:
+            m = batch.plots.time >= self.start
             if np.any(m):
                 self.inner.update(AssociatedBatch(batch.plots.take(m), batch.labels[m],
                                                   batch.time))
             return
-        if lead.any():
-            self.inner.update(AssociatedBatch(batch.plots.take(lead), batch.labels[lead],
-                                              float(batch.plots.time[lead].max())))
-        self._before = estimate_information(self.inner.estimate(), self._slots)
-        self.inner.update(AssociatedBatch(batch.plots.take(~lead), batch.labels[~lead],
-                                          batch.time))
+        on = batch.labels >= 0
+        self._fed.append((batch.plots.row[on], batch.plots.time[on], batch.labels[on]))
+        self.inner.update(batch)
 
     def estimate(self) -> RelativeBias:
         est = self.inner.estimate()
@@ -254,18 +286,37 @@ class _OwnSpan:
 
     def reset(self) -> None:
         self.inner.reset()
-        self._before, self._seen, self._fused = None, None, self.start_estimate
+        self._fed, self._seen, self._fused = [], None, self.start_estimate
+
+    def _edge_labels(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+        """The fed plots (rows, labels, sorted by row) and the edge tracks' labels."""
+        if not self._fed:
+            e = np.zeros(0, dtype=np.int64)
+            return e, e, e
+        row, t, lab = (np.concatenate(x) for x in zip(*self._fed, strict=True))
+        o = np.argsort(row, kind="stable")
+        edge = np.unique(lab[(t < self.start) | (t >= self.tail)])
+        return row[o].astype(np.int64), lab[o], edge
 
     def information(self) -> NormalEquations:
-        """The chunk's own information, absolute form (call after :meth:`finalize`)."""
+        """The chunk's own information, absolute form (call after :meth:`finalize`).
+
+        ``ekf``: its tracks' but the edge ones', not floored (:func:`~mudeca.scenarios.
+        evaluation.chunk_tracks.floored`).
+        """
         if self._additive:
             return self.inner.information()  # type: ignore[attr-defined]
-        ne = estimate_information(self.inner.finalize(), self._slots)
-        if self._before is not None:
-            ne.H = ne.H - self._before.H
-            ne.g = ne.g - self._before.g
-            ne.n_groups -= self._before.n_groups
-        return ne
+        labels, I, i = self.inner.track_information()  # type: ignore[attr-defined]  # noqa: E741
+        keep = ~np.isin(labels, self._edge_labels()[2])
+        return track_equations(labels, I, i, self._slots, keep, self.inner.finalize().time)
+
+    def edges(self) -> TrackPieces | None:
+        """The plots (and labels) it was given on its edge tracks; None for ``gls``/``ls``."""
+        if self._additive:
+            return None
+        row, lab, edge = self._edge_labels()
+        m = np.isin(lab, edge)
+        return TrackPieces(row[m], lab[m])
 
 
 def estimate_information(est: RelativeBias, slots: NDArray[np.int64]) -> NormalEquations:
@@ -300,6 +351,7 @@ class ChunkJob:
     options: dict
     config: LoopConfig
     start_estimate: RelativeBias
+    tail: float = np.inf  # the next chunk's lead-in begins: later plots' tracks are edge tracks
 
 
 @dataclass(frozen=True)
@@ -326,6 +378,9 @@ class ChunkResult:
         (:func:`~mudeca.bias.alignment.default_segment`).
     seconds : float
         Wall time of its loop where it ran (the only field that depends on where).
+    edges : TrackPieces or None
+        ``ekf``: the plots of its edge tracks, whose information is not in
+        ``information`` (:mod:`~mudeca.scenarios.evaluation.chunk_tracks`).
     """
 
     index: int
@@ -338,13 +393,14 @@ class ChunkResult:
     tracks: int
     segment: float | None
     seconds: float = float("nan")
+    edges: TrackPieces | None = None
 
 
 def run_chunk(job: ChunkJob) -> ChunkResult:
     """Run one chunk's closed loop (from the common start, if any); return its information."""
     t0 = time.perf_counter()
     est = loop_estimator(job.estimator, job.sensors, job.config, **job.options)
-    own = _OwnSpan(est, job.start, job.start_estimate)
+    own = _OwnSpan(est, job.start, job.start_estimate, job.tail)
     labels, estimate = stream_grid_loop(job.plots, job.sensors, own, job.config)
     mine = job.plots.time >= job.start
     lab = labels[mine]
@@ -353,7 +409,7 @@ def run_chunk(job: ChunkJob) -> ChunkResult:
     return ChunkResult(job.index, float(t.min()), float(t.max()), own.information(),
                        estimate, int(mine.sum()), int((lab >= 0).sum()),
                        int(np.unique(lab[lab >= 0]).size), segment,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, own.edges())
 
 
 def stream_grid_loop(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstimator,
@@ -377,16 +433,34 @@ def stream_grid_loop(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstim
     estimate : RelativeBias
         The loop's final estimate.
     """
-    res = run_loop(plots, sensors, estimator, config, fuse=False, batch_seconds=seconds,
-                   cuts=grid_cuts)
+    res = _stream(plots, sensors, estimator, config, seconds)
     return res.labels, res.estimate
 
 
-def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:
-    """The estimate of summed normal equations (absolute form): ``X = (sum H)^-1 sum g``."""
+def _stream(plots: PlotArrays, sensors: SensorSet, estimator: BiasEstimator,
+            config: LoopConfig | None, seconds: float = DEFAULT_BATCH_SECONDS) -> LoopResult:
+    return run_loop(plots, sensors, estimator, config, fuse=False, batch_seconds=seconds,
+                    cuts=grid_cuts)
+
+
+def _information_upto(results: Sequence[ChunkResult], ps: PlotArrays, cuts: NDArray[np.int64],
+                      sensors: SensorSet, estimator: str, config: LoopConfig, options: dict
+                      ) -> list[NormalEquations]:
+    """The information of the chunks up to each chunk, summed (``ekf``: edge tracks stitched)."""
+    infos = [r.information for r in results]
+    if estimator != "ekf":
+        return [_summed(infos[: k + 1], sensors) for k in range(len(infos))]
+    labels = stitch([r.edges for r in results], cuts, len(ps))
+    edges = edge_information(ps, labels, cuts,
+                             lambda: loop_estimator(estimator, sensors, config, **options))
+    floor = loop_estimator(estimator, sensors, config, **options).information_floor
+    return [floored(_summed([*infos[: k + 1], edges[k]], sensors), floor)
+            for k in range(len(infos))]
+
+
+def _summed(infos: Sequence[NormalEquations], sensors: SensorSet) -> NormalEquations:
     slots = active_slots(sensors)
-    with_k = any(ne.K is not None for ne in infos)
-    tot = NormalEquations.empty(slots, with_K=with_k)
+    tot = NormalEquations.empty(slots, with_K=any(ne.K is not None for ne in infos))
     for ne in infos:
         if not np.array_equal(ne.slots, slots):
             raise ValueError("combine: normal equations over different slots")
@@ -397,6 +471,13 @@ def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBia
         tot.n_groups += ne.n_groups
         tot.chi2 += ne.chi2
         tot.last_time = max(tot.last_time, ne.last_time)
+    return tot
+
+
+def combine(infos: Sequence[NormalEquations], sensors: SensorSet) -> RelativeBias:
+    """The estimate of summed normal equations (absolute form): ``X = (sum H)^-1 sum g``."""
+    slots = active_slots(sensors)
+    tot = _summed(infos, sensors)
     sol, cov, det = solve_normal(tot)
     flat = np.zeros(RelativeBias.zero(sensors).vector.size)
     flat[slots[det]] = sol[det]
@@ -419,8 +500,11 @@ class ChunkedResult:
     pilot, lead_in, chunk : float
         Seconds of the pilot pass, of each chunk's lead-in, of a chunk.
     pilot_seconds : float
-        Wall time of the pilot pass (with the chunks' :attr:`ChunkResult.seconds`, the
-        critical path: ``pilot_seconds + max(seconds)`` on as many free workers as chunks).
+        Wall time of the pilot pass (with the chunks' :attr:`ChunkResult.seconds` and
+        ``combine_seconds``, the critical path: ``pilot_seconds + max(seconds) +
+        combine_seconds`` on as many free workers as chunks).
+    combine_seconds : float
+        Wall time of the combination after the chunks (``ekf``: its edge tracks filtered).
     """
 
     estimate: RelativeBias
@@ -431,6 +515,7 @@ class ChunkedResult:
     lead_in: float
     chunk: float
     pilot_seconds: float = float("nan")
+    combine_seconds: float = float("nan")
 
     @property
     def plots_used(self) -> int:
@@ -491,8 +576,11 @@ def chunked_estimate(
     first = ps.take(np.flatnonzero(t <= t[0] + pilot))
     t_pilot = time.perf_counter()
     est0 = loop_estimator(estimator, sensors, config, **options)
-    pilot_labels, pilot_estimate = stream_grid_loop(first, sensors, est0, config)
+    res0 = _stream(first, sensors, est0, config)
+    pilot_labels, pilot_estimate = res0.labels, res0.estimate
     t_pilot = time.perf_counter() - t_pilot
+    if config.update_origin is None:  # every chunk's loop updates when a single run does
+        config = replace(config, update_origin=res0.update_origin)
     segment = None
     if estimator != "ekf" and options.get("scheme", "segment") == "segment":
         # one segment grid for every chunk, a single run's: its origin, and the length its
@@ -502,18 +590,23 @@ def chunked_estimate(
         if segment is not None:
             options.update(max_gap=segment, origin=float(t[0]))
     cuts = chunk_cuts(t, chunk, segment)
+    los = [int(np.searchsorted(t, t[a] - lead_in, side="left")) for a in cuts[:-1]]
+    if estimator == "ekf":  # (its edge tracks' plots are named by their place in ps)
+        ps = replace(ps, row=np.arange(len(ps), dtype=np.int64))
     jobs = []
     for k, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
         # chunk 0 starts cold, as a single run does; the others from the pilot's estimate
-        lo = int(np.searchsorted(t, t[a] - lead_in, side="left"))
-        jobs.append(ChunkJob(k, ps.take(np.arange(lo, b)), float(t[a]), sensors, estimator,
-                             options, config, None if k == 0 else pilot_estimate))
+        tail = float(t[los[k + 1]]) if k + 1 < len(los) else np.inf
+        jobs.append(ChunkJob(k, ps.take(np.arange(los[k], b)), float(t[a]), sensors, estimator,
+                             options, config, None if k == 0 else pilot_estimate, tail))
     results = list(ordered_map(run_chunk, jobs, workers=workers, scheduler=scheduler))
+    t_comb = time.perf_counter()
+    upto = _information_upto(results, ps, cuts, sensors, estimator, config, options)
     history = []
     for k, r in enumerate(results):  # a chunk that adds no information adds no row
-        if k == 0 or np.any(r.information.H):
-            history.append(combine([c.information for c in results[: k + 1]], sensors))
+        if k == 0 or np.any(r.information.H) or (r.edges is not None and r.edges.index.size):
+            history.append(combine([upto[k]], sensors))
     if len(history) < len(results):
-        history[-1] = combine([c.information for c in results], sensors)
+        history[-1] = combine([upto[-1]], sensors)
     return ChunkedResult(history[-1], history, results, pilot_estimate, pilot, lead_in,
-                         chunk, t_pilot)
+                         chunk, t_pilot, time.perf_counter() - t_comb)

@@ -203,6 +203,16 @@ def test_compensate_into_a_buffer_is_the_same_compensation():
     assert 0.0 <= out[:, 1].min() and out[:, 1].max() < 2 * np.pi
 
 
+def _half_hour_stream():
+    """Two radars, six targets over 30 min, B biased: sensors, bias, plots in time order."""
+    S = _two()
+    mu = np.array([300.0, np.radians(0.5), np.radians(-0.3)])
+    plots, lab = _plots(S, _paths(6, t=np.arange(0.0, 1800.0, 2.0)), [np.zeros(3), mu],
+                        noise=True, seed=5, phase=[0.0, 0.7])
+    order = np.argsort(plots.time, kind="stable")
+    return S, mu, plots.take(order), lab[order]
+
+
 def test_a_long_stream_runs_in_bounded_memory_with_the_same_estimate():
     """``max_stored``: a streamed GLS that drops the plots already in its estimate (keeping
     their normal equations) ends where the one that keeps every plot does, while storing
@@ -210,12 +220,7 @@ def test_a_long_stream_runs_in_bounded_memory_with_the_same_estimate():
     from mudeca.bias.least_squares import BatchLeastSquares
     from mudeca.bias.protocol import AssociatedBatch
 
-    S = _two()
-    mu = np.array([300.0, np.radians(0.5), np.radians(-0.3)])
-    plots, lab = _plots(S, _paths(6, t=np.arange(0.0, 1800.0, 2.0)), [np.zeros(3), mu],
-                        noise=True, seed=5, phase=[0.0, 0.7])
-    order = np.argsort(plots.time, kind="stable")
-    plots, lab = plots.take(order), lab[order]
+    S, mu, plots, lab = _half_hour_stream()
     ests = {}
     for cap in (None, 2000):
         est = BatchLeastSquares(S, "gls", max_stored=cap, outlier_probability=0.999)
@@ -242,12 +247,7 @@ def test_plots_stay_bounded_after_the_first_retirement_whatever_the_estimate_doe
     from mudeca.bias.least_squares import BatchLeastSquares
     from mudeca.bias.protocol import AssociatedBatch
 
-    S = _two()
-    mu = np.array([300.0, np.radians(0.5), np.radians(-0.3)])
-    plots, lab = _plots(S, _paths(6, t=np.arange(0.0, 1800.0, 2.0)), [np.zeros(3), mu],
-                        noise=True, seed=5, phase=[0.0, 0.7])
-    order = np.argsort(plots.time, kind="stable")
-    plots, lab = plots.take(order), lab[order]
+    S, mu, plots, lab = _half_hour_stream()
     edges = np.searchsorted(plots.time, np.arange(10.0, 1800.0, 10.0))
     out = {}
     for fails in (False, True):

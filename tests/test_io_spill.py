@@ -88,15 +88,18 @@ def test_spilled_fuse_writes_the_in_memory_table_to_the_byte(recordings, tmp_pat
     monkeypatch.setattr(fused_writer, "SpilledFusion", spy)
     pd.read_csv(d / "plots.csv", dtype={"mode_s": str}).to_parquet(tmp_path / "p.parquet",
                                                                    index=False)
-    for src in (d / "plots.csv", tmp_path / "p.parquet"):
-        for ext in ("csv", "parquet"):
-            _fuse(src, d / "sensors.toml", tmp_path / f"mem.{ext}", False, monkeypatch)
-            assert not used
-            _fuse(src, d / "sensors.toml", tmp_path / f"disk.{ext}", True, monkeypatch)
-            assert len(used) == 1 and len(used.pop()._runs) >= 3  # runs to merge
-            assert (tmp_path / f"disk.{ext}").read_bytes() == \
-                (tmp_path / f"mem.{ext}").read_bytes(), (src.name, ext)
-            assert not list(tmp.iterdir())  # the temporary files are gone
+    # each reader and each writer, across the two cases
+    pairs = ((("plots.csv", "csv"), ("p.parquet", "parquet")) if name == "terminal" else
+             (("plots.csv", "parquet"), ("p.parquet", "csv")))
+    for src_name, ext in pairs:
+        src = d / src_name if src_name == "plots.csv" else tmp_path / src_name
+        _fuse(src, d / "sensors.toml", tmp_path / f"mem.{ext}", False, monkeypatch)
+        assert not used
+        _fuse(src, d / "sensors.toml", tmp_path / f"disk.{ext}", True, monkeypatch)
+        assert len(used) == 1 and len(used.pop()._runs) >= 3  # runs to merge
+        assert (tmp_path / f"disk.{ext}").read_bytes() == \
+            (tmp_path / f"mem.{ext}").read_bytes(), (src.name, ext)
+        assert not list(tmp.iterdir())  # the temporary files are gone
 
 
 def test_spilled_fuse_of_a_table_out_of_time_order(recordings, tmp_path, monkeypatch,

@@ -87,7 +87,10 @@ class BatchLeastSquares:
         change its information, and so the estimate, by less than that
         fraction); until then the estimate stands.  ``0`` absorbs every
         completed segment at once.  The cadence of a long run's estimates so
-        slows as the estimate matures; :meth:`finalize` uses everything.
+        slows as the estimate matures; :meth:`finalize` uses everything.  With
+        ``max_stored``, segments are absorbed once they hold half that many
+        plots at the latest (else the plots waiting would grow with the
+        recording: 5 % of 10^8 plots is 5 x 10^6 plots held).
     adaptive : bool
         With ``window`` (``sliding``): make the reported covariance honest when the
         bias moves (default on).  Each completed block of ``drift_block`` s of groups,
@@ -478,6 +481,11 @@ class BatchLeastSquares:
         cov[d, d] += mon.q * self.window / 3.0
         return replace(est, covariance=cov)
 
+    def _absorb_at(self, n_in: int) -> float:
+        """Plots of completed segments from which they are absorbed (``absorb_fraction``)."""
+        at = self.absorb_fraction * n_in
+        return at if self.max_stored is None else min(at, 0.5 * self.max_stored)
+
     def _incremental(self, final: bool = False) -> RelativeBias:
         """Full-solve normal equations + the segments completed since, each linearised once.
 
@@ -511,12 +519,12 @@ class BatchLeastSquares:
             return self._current
         k_hi = None if final else k_last
         if k_hi is not None and (k_hi <= k_until or sum(len(p) for p, _ in recent)
-                                 < self.absorb_fraction * full.n_in):
+                                 < self._absorb_at(full.n_in)):
             return self._current  # no segment completed, or too few plots waiting in all
         idx = [self._last_segment.indices(p, D, self._origin) for p, _ in recent]
         sel = [(i >= k_until) & (True if k_hi is None else i < k_hi) for i in idx]
         n_new = sum(int(np.count_nonzero(m_)) for m_ in sel)
-        if not final and 0 < n_new < self.absorb_fraction * full.n_in:
+        if not final and 0 < n_new < self._absorb_at(full.n_in):
             return self._current  # too little new information yet: wait for more segments
         X = self._current.matrix
         sub = concat_plots([p for p, _ in recent])

@@ -267,6 +267,30 @@ def test_plots_stay_bounded_after_the_first_retirement_whatever_the_estimate_doe
     np.testing.assert_array_equal(out[True][0].vector, out[False][0].vector)
 
 
+def test_segments_waiting_to_be_absorbed_stay_under_max_stored():
+    """``absorb_fraction`` waits for 5 % of the plots in the estimate, which grows with the
+    recording; with ``max_stored`` the wait ends at half that many plots at the latest, so
+    the plots held stay under it (here 200 of 10 800; 492 with the 5 % alone), the estimate
+    within a tenth of sigma of the one that keeps everything."""
+    from mudeca.bias.least_squares import BatchLeastSquares
+    from mudeca.bias.protocol import AssociatedBatch
+
+    S, mu, plots, lab = _half_hour_stream()
+    edges = np.searchsorted(plots.time, np.arange(10.0, 1800.0, 10.0))
+    out = {}
+    for cap in (None, 200):
+        est = BatchLeastSquares(S, "gls", max_stored=cap, outlier_probability=0.999)
+        most = 0
+        for idx in np.split(np.arange(len(plots)), edges):
+            est.update(AssociatedBatch(plots.take(idx), lab[idx], float(plots.time[idx].max())))
+            est.estimate()
+            most = max(most, sum(len(p) for p in est._parts))
+        out[cap] = (est.finalize(), most)
+    assert out[200][1] <= 200 < 0.05 * len(plots)
+    diff = (out[200][0].value("B") - out[None][0].value("B")) / out[None][0].sigma("B")
+    assert np.all(np.abs(diff) < 0.1), diff
+
+
 def test_a_radar_joining_a_warm_start_is_fitted_not_rejected():
     """A warm start (B known) where C's bias is not determined yet (NaN): C's groups are
     all far from X_C = 0, several noise widths; rejected as outliers there, C would never be

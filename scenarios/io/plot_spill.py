@@ -72,6 +72,7 @@ class SpilledPlots:
         self._cleanup = weakref.finalize(self, shutil.rmtree, folder, True)
 
     def path(self, name: str) -> str:
+        """The file of a column (see ``_COLUMNS``)."""
         return os.path.join(self.folder, name)
 
     def read(self, name: str, a: int, b: int) -> NDArray[Any]:

@@ -114,21 +114,29 @@ def _keys(label_rank: IntArray, t: NDArray[np.float64], t0: float, stride: float
     return label_rank * stride + (t - t0)
 
 
+def plot_intervals(
+    time: NDArray[np.float64], sensor: IntArray, labels: IntArray, s: int
+) -> NDArray[np.float64]:
+    """Times between consecutive plots of one target from sensor ``s`` (longer than
+    :data:`TIME_TOLERANCE`), target by target: what :func:`median_intervals` takes the
+    median of."""
+    m = (labels >= 0) & (sensor == s)
+    if m.sum() < 2:
+        return np.zeros(0)
+    lab, t = labels[m], time[m]
+    order = np.lexsort((t, lab))
+    lab, t = lab[order], t[order]
+    dt = np.diff(t)[np.diff(lab) == 0]
+    return dt[dt > TIME_TOLERANCE]
+
+
 def median_intervals(
     time: NDArray[np.float64], sensor: IntArray, labels: IntArray, n_sensors: int
 ) -> NDArray[np.float64]:
     """Median time between consecutive plots of one target, per sensor (NaN if none)."""
     out = np.full(n_sensors, np.nan)
-    ok = labels >= 0
     for s in range(n_sensors):
-        m = ok & (sensor == s)
-        if m.sum() < 2:
-            continue
-        lab, t = labels[m], time[m]
-        order = np.lexsort((t, lab))
-        lab, t = lab[order], t[order]
-        dt = np.diff(t)[np.diff(lab) == 0]
-        dt = dt[dt > TIME_TOLERANCE]
+        dt = plot_intervals(time, sensor, labels, s)
         if dt.size:
             out[s] = float(np.median(dt))
     return out

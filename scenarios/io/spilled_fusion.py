@@ -35,10 +35,14 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from mudeca.bias.alignment import TIME_TOLERANCE
-from mudeca.bias.fusion import weighted_fusion
+from mudeca.bias.alignment import plot_intervals
 from mudeca.scenarios.io.plot_spill import SLICE_PLOTS, SpilledPlots
-from mudeca.scenarios.io.stream_loop import FUSE_GROUP_PLOTS, fused_frame
+from mudeca.scenarios.io.stream_loop import (
+    FUSE_GROUP_PLOTS,
+    fused_frame,
+    fused_groups,
+    sorted_concat,
+)
 from mudeca.tracker.plots import PlotArrays
 from mudeca.tracker.sensors import SensorSet
 
@@ -46,7 +50,6 @@ __all__ = ["SpilledFusion", "exact_median"]
 
 #: Rows per block of a run's file (what the merge holds of each open run).
 RUN_BLOCK_ROWS = 8192
-_NUMERIC = ("time", "track", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z", "n_sensors")
 
 
 def _values(path: str, step: int = SLICE_PLOTS) -> Iterator[NDArray[np.float64]]:
@@ -59,30 +62,30 @@ def exact_median(path: str) -> float:
     """``numpy.median`` of the positive float64 values in a file, in bounded memory.
 
     Positive floats order as their bit patterns do (as unsigned integers); each
-    pass fixes 16 more bits of the two middle values by counting the values
-    that share the bits fixed so far.  NaN for no values.
+    pass over the file fixes 16 more bits of the two middle values (one for an
+    odd count) by counting the values that share the bits fixed so far.  NaN
+    for no values.
     """
     n = os.path.getsize(path) // 8
     if n == 0:
         return float("nan")
-    ks = [(n - 1) // 2, n // 2]
-    found = []
-    for k in ks:
-        prefix = 0
-        for shift in (48, 32, 16, 0):
-            counts = np.zeros(1 << 16, dtype=np.int64)
-            for v in _values(path):
-                u = v.view(np.uint64)
-                if shift < 48:
-                    u = u[(u >> np.uint64(shift + 16)) == np.uint64(prefix)]
-                counts += np.bincount(((u >> np.uint64(shift)) & np.uint64(0xFFFF))
-                                      .astype(np.int64), minlength=1 << 16)
-            c = np.cumsum(counts)
-            d = int(np.searchsorted(c, k, "right"))
-            k -= int(c[d - 1]) if d else 0
-            prefix = (prefix << 16) | d
-        found.append(np.array([prefix], dtype=np.uint64).view(np.float64)[0])
-    return float(np.mean(np.array(found[:1] if n % 2 else found)))
+    # per middle rank: (its rank among the values that share the prefix, the prefix)
+    ks = sorted({(n - 1) // 2, n // 2})
+    state = {k: (k, 0) for k in ks}
+    for shift in (48, 32, 16, 0):
+        counts = {k: np.zeros(1 << 16, dtype=np.int64) for k in state}
+        for v in _values(path):
+            u = v.view(np.uint64)
+            for k, (_, prefix) in state.items():
+                w = u if shift == 48 else u[(u >> np.uint64(shift + 16)) == np.uint64(prefix)]
+                counts[k] += np.bincount(((w >> np.uint64(shift)) & np.uint64(0xFFFF))
+                                         .astype(np.int64), minlength=1 << 16)
+        for k, (r, prefix) in state.items():
+            c = np.cumsum(counts[k])
+            d = int(np.searchsorted(c, r, "right"))
+            state[k] = (r - (int(c[d - 1]) if d else 0), (prefix << 16) | d)
+    found = np.array([state[k][1] for k in ks], dtype=np.uint64)
+    return float(np.mean(found.view(np.float64)))
 
 
 def _take(p: dict[str, NDArray[Any]], m: NDArray[Any]) -> dict[str, NDArray[Any]]:
@@ -116,8 +119,10 @@ def _finished_tracks(spill: SpilledPlots) -> Iterator[dict[str, NDArray[Any]]]:
 
 
 def _plot_arrays(p: dict[str, NDArray[Any]]) -> PlotArrays:
-    return PlotArrays(p["time"], p["sensor"].astype(np.int64), p["z"], p["altitude"],
-                      np.zeros(len(p["time"]), dtype=np.int64))
+    """The plots of :func:`_finished_tracks` (16-bit sensors, widened by the fusion's groups;
+    ``row`` zeros, unmapped)."""
+    return PlotArrays(p["time"], p["sensor"], p["z"], p["altitude"],
+                      np.broadcast_to(np.int64(0), (len(p["time"]),)))
 
 
 class SpilledFusion:
@@ -158,16 +163,10 @@ class SpilledFusion:
         paths = [os.path.join(self.folder, f"dt{s}") for s in range(S)]
         files = [open(p, "wb") for p in paths]  # noqa: SIM115
         try:
-            for p in _finished_tracks(spill):
+            for p in _finished_tracks(spill):  # whole tracks: their intervals are all there
                 for s in range(S):
-                    m = p["sensor"] == s
-                    if m.sum() < 2:
-                        continue
-                    lab, t = p["label"][m], p["time"][m]
-                    order = np.lexsort((t, lab))
-                    lab, t = lab[order], t[order]
-                    dt = np.diff(t)[np.diff(lab) == 0]
-                    files[s].write(dt[dt > TIME_TOLERANCE].tobytes())
+                    files[s].write(plot_intervals(p["time"], p["sensor"], p["label"], s)
+                                   .tobytes())
         finally:
             for f in files:
                 f.close()
@@ -181,18 +180,10 @@ class SpilledFusion:
         if first is not None and self.template is None and np.any(lab == first):
             m = lab == first  # the writer's template: that track alone, as in memory
             self.template = fused_frame(_plot_arrays(_take(p, m)), lab[m], self.sensors)
-        ids, counts = np.unique(lab, return_counts=True)
-        ends = np.cumsum(counts)
-        a = 0
-        while a < ids.size:  # whole tracks, about group_plots plots per group
-            start = ends[a - 1] if a else 0
-            b = max(int(np.searchsorted(ends, start + self.group_plots, "right")), a + 1)
-            m = np.isin(lab, ids[a:b])
-            f = weighted_fusion(_plot_arrays(_take(p, m)), lab[m], self.sensors, None,
-                                intervals=self.intervals).to_frame()
+        for f in fused_groups(_plot_arrays(p), lab, self.sensors, self.group_plots,
+                              intervals=self.intervals):
             self._write_run(f.take(np.lexsort((f["track"].to_numpy(), f["time"].to_numpy())))
                             .reset_index(drop=True))
-            a = b
 
     def _write_run(self, f: pd.DataFrame) -> None:
         if not len(f):
@@ -208,17 +199,16 @@ class SpilledFusion:
     def parts(self, rows: int) -> Iterator[pd.DataFrame]:
         """The fused rows (with ``kind``) in (time, track) order, ``rows`` at a time."""
         buf: list[pd.DataFrame] = []
-        held = done = 0
+        held = 0
         for taken in _merge(self._runs):
             buf.append(taken)
             held += len(taken)
             while held >= rows:
                 part, buf = _split(buf, rows)
                 held -= rows
-                yield _part(part, done)
-                done += rows
+                yield sorted_concat(part, in_order=True)  # (merged: joined only)
         if held:
-            yield _part(buf, done)
+            yield sorted_concat(buf, in_order=True)
 
     def close(self) -> None:
         """Remove the runs' files."""
@@ -237,20 +227,6 @@ def _split(buf: list[pd.DataFrame], rows: int) -> tuple[list[pd.DataFrame], list
         head.append(f)
         n += len(f)
     return head, []
-
-
-def _part(frames: list[pd.DataFrame], start: int) -> pd.DataFrame:
-    """Frames joined as :func:`~mudeca.scenarios.io.stream_loop.sorted_concat` joins the rows."""
-    cols: dict[str, Any] = {}
-    for c in frames[0].columns:
-        if isinstance(frames[0][c].dtype, np.dtype):
-            cols[c] = np.concatenate([f[c].to_numpy() for f in frames])
-        else:
-            cols[c] = pd.concat([f[c] for f in frames], ignore_index=True)
-    out = pd.DataFrame(cols, copy=False)
-    out.insert(0, "kind", "fused")
-    out.index = pd.RangeIndex(start, start + len(out))
-    return out
 
 
 class _Run:

@@ -150,7 +150,12 @@ class _TrackCounts:
         self.n = np.zeros(0, np.int64)
         self.used = self.tracks = 0
 
-    def add(self, lab: NDArray[np.integer]) -> None:
+    def add(self, a: PlotArrays, valid: NDArray[np.bool_], seq: NDArray[np.int64]) -> None:
+        """A chunk's valid plots as read: nothing to keep."""
+
+    def put(self, seq: NDArray[np.int64], zc: NDArray[np.float64],
+            lab: NDArray[np.integer]) -> None:
+        """A batch's labels from the loop, counted per track."""
         ids, n = np.unique(lab[lab >= 0], return_counts=True)
         if not ids.size:
             return
@@ -169,39 +174,127 @@ class _TrackCounts:
             self.tracks += int(ok.sum())
             self.ids, self.n = self.ids[~done], self.n[~done]
 
+    def done(self, loop: MuDecaLoop, fuse_now: bool) -> tuple[int, int, dict[str, Any]]:
+        """Plots on confirmed tracks, confirmed tracks, and nothing more for the result."""
+        self.fold(loop, everything=True)
+        return self.used, self.tracks, {}
+
+    def discard(self) -> None:
+        """Nothing to remove."""
+
+
+class _KeptInMemory:
+    """``keep``: every valid plot's time, sensor, compensated plot, altitude and label, in
+    memory (38 bytes a plot; an altitude only for the chunks that have one)."""
+
+    def __init__(self) -> None:
+        self.cols = {"time": _Grow(float), "sensor": _Grow(np.int16),
+                     "z": _Grow(float, 3), "label": _Grow(np.int32)}
+        self.alt_parts: list[tuple[int, NDArray[np.float64]]] = []  # chunks with an altitude
+        self.valid_parts: list[NDArray[np.bool_]] = []
+
+    def add(self, a: PlotArrays, valid: NDArray[np.bool_], seq: NDArray[np.int64]) -> None:
+        """A chunk's valid plots as read, and its rows' validity."""
+        self.valid_parts.append(valid)
+        for k, v in (("time", a.time), ("sensor", a.sensor)):
+            self.cols[k].extend(v)
+        if np.isfinite(a.altitude).any():
+            self.alt_parts.append((int(seq[0]), a.altitude.copy()))
+        self.cols["z"].reserve(len(a))
+        self.cols["label"].reserve(len(a))
+
+    def put(self, seq: NDArray[np.int64], zc: NDArray[np.float64],
+            lab: NDArray[np.integer]) -> None:
+        """The loop's compensated plots and labels for the plots at positions ``seq``."""
+        self.cols["z"].put(seq, zc)
+        self.cols["label"].put(seq, lab)
+
+    def fold(self, loop: MuDecaLoop) -> None:
+        """Nothing to fold (the labels are confirmed at the end)."""
+
+    def done(self, loop: MuDecaLoop, fuse_now: bool) -> tuple[int, int, dict[str, Any]]:
+        """Plots on confirmed tracks, confirmed tracks, and the kept arrays (and the fused
+        rows with ``fuse_now``)."""
+        cols = self.cols
+        labels = cols["label"].array()  # 32-bit; confirmed in place, a slice at a time
+        for a in range(0, len(labels), 1 << 20):
+            labels[a:a + (1 << 20)] = loop.confirmed(labels[a:a + (1 << 20)])
+        n = cols["time"].n  # rows are not kept (nothing downstream reads them): zeros, unmapped
+        if self.alt_parts:
+            alt = np.full(n, np.nan)
+            for a0, v in self.alt_parts:
+                alt[a0:a0 + len(v)] = v
+        else:  # no altitude anywhere (3-D radars): no memory for it
+            alt = np.broadcast_to(np.float64(np.nan), (n,))
+        plots = PlotArrays(cols["time"].array(), cols["sensor"].array(), cols["z"].array(),
+                           alt, np.zeros(n, dtype=np.int64))
+        fused = fused_frame(plots, labels, loop.sensors) if fuse_now else None
+        good = labels >= 0
+        valid = (np.concatenate(self.valid_parts) if self.valid_parts
+                 else np.zeros(0, bool))
+        return int(good.sum()), int(np.unique(labels[good]).size), dict(
+            valid=valid, plots=plots, labels=labels, fused=fused,
+            n_fused=None if fused is None else len(fused))
+
+    def discard(self) -> None:
+        """Nothing to remove."""
+
+
+class _KeptOnDisk:
+    """``keep`` for a long table: the same, on disk (:mod:`.plot_spill`)."""
+
+    def __init__(self) -> None:
+        self.spill = PlotSpill()
+
+    def add(self, a: PlotArrays, valid: NDArray[np.bool_], seq: NDArray[np.int64]) -> None:
+        """A chunk's valid plots as read, and its rows' validity."""
+        self.spill.add(a, valid)
+
+    def put(self, seq: NDArray[np.int64], zc: NDArray[np.float64],
+            lab: NDArray[np.integer]) -> None:
+        """The loop's compensated plots and labels for the plots at positions ``seq``."""
+        self.spill.put(seq, zc, lab)
+
+    def fold(self, loop: MuDecaLoop) -> None:
+        """Nothing to fold (the labels are confirmed at the end)."""
+
+    def done(self, loop: MuDecaLoop, fuse_now: bool) -> tuple[int, int, dict[str, Any]]:
+        """Plots on confirmed tracks, confirmed tracks, and the plots on disk (fused by the
+        writer, :mod:`.spilled_fusion`)."""
+        spilled = self.spill.finish()
+        spilled.confirm(loop.confirmed)
+        return spilled.used, len(spilled.track_ids), dict(spill=spilled)
+
+    def discard(self) -> None:
+        """Close and remove the files."""
+        self.spill.discard()
+
 
 def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
          keep: bool, seconds: float, lag: float,
          inspect: Callable[[PlotTable], object] | None = None,
          fuse_now: bool = True, spill: bool = False) -> StreamedLoop:
-    if keep and spill:
-        kept = PlotSpill()
-        try:
-            return _run_spilled(chunks, make_loop, src, kept, seconds, lag, inspect)
-        except BaseException:
-            kept.discard()
-            raise
+    kept = (_KeptOnDisk() if spill else _KeptInMemory()) if keep else _TrackCounts()
+    try:
+        return _run_kept(chunks, make_loop, src, kept, seconds, lag, inspect, fuse_now)
+    except BaseException:
+        kept.discard()
+        raise
+
+
+def _run_kept(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
+              kept: _TrackCounts | _KeptInMemory | _KeptOnDisk, seconds: float, lag: float,
+              inspect: Callable[[PlotTable], object] | None, fuse_now: bool) -> StreamedLoop:
     loop = make_loop()
     batcher = TimeBatcher(seconds, lag, src=src)
-    counts = _TrackCounts()
     rejected: list[dict[str, Any]] = []
     rows = n_plots = 0
-    if keep:
-        cols = {"time": _Grow(float), "sensor": _Grow(np.int16),
-                "z": _Grow(float, 3), "label": _Grow(np.int32)}
-        alt_parts: list[tuple[int, NDArray[np.float64]]] = []  # chunks with an altitude
-        valid_parts: list[NDArray[np.bool_]] = []
 
     def feed(batches: list) -> None:
         for plots, seq in batches:
             lab, zc, _ = loop.process(plots)
-            if keep:
-                cols["z"].put(seq, zc)
-                cols["label"].put(seq, lab)
-            else:
-                counts.add(lab)
-        if not keep:
-            counts.fold(loop)
+            kept.put(seq, zc, lab)
+        kept.fold(loop)
 
     for table in chunks:
         if inspect is not None:
@@ -211,43 +304,15 @@ def _run(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: 
         rejected.extend(table.rejected)
         seq = np.arange(n_plots, n_plots + len(a), dtype=np.int64)
         n_plots += len(a)
-        if keep:
-            valid_parts.append(table.valid)
-            for k, v in (("time", a.time), ("sensor", a.sensor)):
-                cols[k].extend(v)
-            if np.isfinite(a.altitude).any():
-                alt_parts.append((int(seq[0]), a.altitude.copy()))
-            cols["z"].reserve(len(a))
-            cols["label"].reserve(len(a))
+        kept.add(a, table.valid, seq)
         feed(batcher.add(a, seq))
         if n_plots // RELEASE_MIN_PLOTS > (n_plots - len(a)) // RELEASE_MIN_PLOTS:
             release_memory()  # the heap the chunks and batches left behind
     feed(batcher.finish())
     est = loop.finish()
     release_memory(n_plots)  # what reading took, before the per-plot arrays are used
-    if not keep:
-        counts.fold(loop, everything=True)
-        return StreamedLoop(est, loop.history, rows, n_plots, counts.used, counts.tracks,
-                            rejected)
-    labels = cols["label"].array()  # 32-bit; confirmed in place, a slice at a time
-    for a in range(0, len(labels), 1 << 20):
-        labels[a:a + (1 << 20)] = loop.confirmed(labels[a:a + (1 << 20)])
-    n = cols["time"].n  # rows are not kept (nothing downstream reads them): zeros, unmapped
-    if alt_parts:
-        alt = np.full(n, np.nan)
-        for a0, v in alt_parts:
-            alt[a0:a0 + len(v)] = v
-    else:  # no altitude anywhere (3-D radars): no memory for it
-        alt = np.broadcast_to(np.float64(np.nan), (n,))
-    plots = PlotArrays(cols["time"].array(), cols["sensor"].array(), cols["z"].array(),
-                       alt, np.zeros(n, dtype=np.int64))
-    fused = fused_frame(plots, labels, loop.sensors) if fuse_now else None
-    n_fused = None if fused is None else len(fused)
-    good = labels >= 0
-    return StreamedLoop(est, loop.history, rows, n_plots, int(good.sum()),
-                        int(np.unique(labels[good]).size), rejected,
-                        valid=np.concatenate(valid_parts) if valid_parts else np.zeros(0, bool),
-                        plots=plots, labels=labels, fused=fused, n_fused=n_fused)
+    used, n_tracks, extra = kept.done(loop, fuse_now)
+    return StreamedLoop(est, loop.history, rows, n_plots, used, n_tracks, rejected, **extra)
 
 
 def release_memory(plots: int | None = None) -> None:
@@ -299,23 +364,29 @@ def fused_frame(plots: PlotArrays, labels: NDArray[np.int64], sensors: SensorSet
 
 
 def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: SensorSet,
-                 group_plots: int | None = None, threads: bool = False) -> list[pd.DataFrame]:
+                 group_plots: int | None = None, threads: bool = False,
+                 intervals: NDArray[np.float64] | None = None) -> list[pd.DataFrame]:
     """The fused rows of each group of tracks (:func:`fused_frame` before it puts them in
     order): one frame with ``kind`` when one group holds every track, else one frame per
     group without it, for :func:`sorted_concat`.
 
     With ``threads``, tracks of :data:`PARALLEL_FUSE_PLOTS` plots or more that
     would be one group make two, fused side by side, one on a worker thread (the
-    memory of one group; more groups are fused one at a time).
+    memory of one group; more groups are fused one at a time).  With
+    ``intervals`` (each radar's median plot interval over more plots than these,
+    :func:`~mudeca.bias.alignment.median_intervals`): always one frame per group,
+    without ``kind``, fused with them.
     """
     group_plots = FUSE_GROUP_PLOTS if group_plots is None else group_plots
     good = np.flatnonzero(labels >= 0)
     threads = threads and PARALLEL_FUSE_PLOTS <= good.size <= group_plots
     if threads:
         group_plots = (good.size + 1) // 2
-    if good.size <= group_plots or (threads and np.unique(labels[good]).size < 2):
+    if intervals is None and (good.size <= group_plots
+                              or (threads and np.unique(labels[good]).size < 2)):
         return [fused_rows(weighted_fusion(_wide(plots), labels, sensors, None))]
-    med = median_intervals(plots.time, plots.sensor, labels, len(sensors))
+    med = (median_intervals(plots.time, plots.sensor, labels, len(sensors))
+           if intervals is None else intervals)
     order = good[np.argsort(labels[good], kind="stable")]
     del good
     lab = labels[order]
@@ -345,11 +416,12 @@ def fused_groups(plots: PlotArrays, labels: NDArray[np.integer], sensors: Sensor
         return [first.result(), second]
 
 
-def sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
+def sorted_concat(frames: list[pd.DataFrame], in_order: bool = False) -> pd.DataFrame:
     """The groups' rows (:func:`fused_groups`) in (time, track) order, with ``kind``.
 
     A column at a time, each taken out of the groups as it is joined, so that
-    the peak is the groups plus one column.  ``frames`` is emptied.
+    the peak is the groups plus one column.  ``frames`` is emptied.  ``in_order``:
+    the frames' rows, one after the other, are in that order already (joined only).
     """
     names = list(frames[0].columns)
     cols: dict[str, Any] = {}
@@ -361,10 +433,12 @@ def sorted_concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
         for f in frames:
             del f[c]
     frames.clear()
-    order = np.lexsort((cols["track"], cols["time"]))
-    for c in names:
-        v = cols[c]
-        cols[c] = v[order] if isinstance(v, np.ndarray) else v.take(order).reset_index(drop=True)
+    if not in_order:
+        order = np.lexsort((cols["track"], cols["time"]))
+        for c in names:
+            v = cols[c]
+            cols[c] = (v[order] if isinstance(v, np.ndarray)
+                       else v.take(order).reset_index(drop=True))
     out = pd.DataFrame(cols, copy=False)
     out.insert(0, "kind", "fused")
     return out
@@ -448,35 +522,6 @@ def stream_loop(
     res = _run(chunks(), make_loop, src, keep, seconds, np.inf, inspect, fuse, spill)
     res.read_whole = True
     return res
-
-
-def _run_spilled(chunks: Iterable[PlotTable], make_loop: Callable[[], MuDecaLoop], src: str,
-                 kept: PlotSpill, seconds: float, lag: float,
-                 inspect: Callable[[PlotTable], object] | None) -> StreamedLoop:
-    """:func:`_run` with ``keep``, the kept plots on disk (:mod:`.plot_spill`)."""
-    loop = make_loop()
-    batcher = TimeBatcher(seconds, lag, src=src)
-    rejected: list[dict[str, Any]] = []
-    for table in chunks:
-        if inspect is not None:
-            inspect(table)
-        rejected.extend(table.rejected)
-        seq = np.arange(kept.n, kept.n + len(table.arrays), dtype=np.int64)
-        kept.add(table.arrays, table.valid)
-        for plots, s in batcher.add(table.arrays, seq):
-            lab, zc, _ = loop.process(plots)
-            kept.put(s, zc, lab)
-        if kept.n // RELEASE_MIN_PLOTS > (kept.n - len(seq)) // RELEASE_MIN_PLOTS:
-            release_memory()
-    for plots, s in batcher.finish():
-        lab, zc, _ = loop.process(plots)
-        kept.put(s, zc, lab)
-    est = loop.finish()
-    spilled = kept.finish()
-    spilled.confirm(loop.confirmed)
-    release_memory(spilled.n)
-    return StreamedLoop(est, loop.history, spilled.rows, spilled.n, spilled.used,
-                        len(spilled.track_ids), rejected, spill=spilled)
 
 
 def stream_table(table: PlotTable, make_loop: Callable[[], MuDecaLoop], *, keep: bool = True,

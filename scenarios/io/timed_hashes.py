@@ -66,9 +66,6 @@ class TimedHashes:
         self._cleanup: Any = None
         self._now = -math.inf  # about where the table has got to (s)
 
-    def __len__(self) -> int:
-        return sum(len(s) for s in self._mem.values())
-
     @staticmethod
     def _blocks(t: NDArray[np.float64]) -> list[tuple[float | None, NDArray[np.int64]]]:
         fin = np.isfinite(t)
